@@ -5,3 +5,5 @@
 
 pub mod game;
 pub mod teaching;
+pub mod study;
+pub mod cli;

@@ -168,12 +168,10 @@ mod tests {
 
     #[test]
     fn min_norm_ignores_slack_constraint() {
-        // (1, 1)/sqrt2 alone gives w = (1,1)/sqrt2; (1, 0) is then slack only if w0 >= 1.
+        // 0.5 w0 >= 1 forces w0 >= 2; then (1,1)/sqrt2 . (2, 0) = 1.41 >= 1 is slack.
         let s = 0.5f64.sqrt();
         let w = min_norm_qp(&[vec![s, s], vec![0.5, 0.0]], 2).unwrap();
-        // With (0.5, 0): w0 >= 2, so the optimum is on both: w = (2, x) with s*(2+x) = 1.
-        assert!((w[0] - 2.0).abs() < 1e-9, "{w:?}");
-        assert!((s * (w[0] + w[1]) - 1.0).abs() < 1e-9, "{w:?}");
+        assert!((w[0] - 2.0).abs() < 1e-12 && w[1].abs() < 1e-12, "{w:?}");
     }
 
     #[test]

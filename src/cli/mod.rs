@@ -1,0 +1,33 @@
+//! The `coteach` command line: one binary, one subcommand per job.
+
+pub mod teach;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Debug, Parser)]
+#[command(name = "coteach", version, about = "Study server for human-robot machine-teaching studies")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Compute every teaching set of the study, print the table and write the teaching bundle.
+    Teach(teach::TeachArgs),
+}
+
+/// The study file flag shared by every subcommand.
+#[derive(Debug, Clone, clap::Args)]
+pub struct StudyArg {
+    /// The study file.
+    #[arg(long = "study", env = "COTEACH_STUDY", default_value = "./study.toml")]
+    pub study: PathBuf,
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Teach(a) => teach::run(a),
+    }
+}

@@ -1,0 +1,79 @@
+use super::StudyArg;
+use crate::study::{Study, bundle};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+#[derive(Debug, clap::Args)]
+pub struct TeachArgs {
+    #[command(flatten)]
+    pub study: StudyArg,
+    /// Highest complexity (objects of each kind at most); default: the study file's k_max.
+    #[arg(long = "k-max")]
+    pub k_max: Option<u8>,
+    /// Print the report as one JSON object instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Where to write the teaching bundle the server serves.
+    #[arg(long, env = "COTEACH_BUNDLE", default_value = "./teaching.json")]
+    pub bundle: PathBuf,
+}
+
+pub fn run(args: TeachArgs) -> anyhow::Result<()> {
+    let study = Study::from_path(&args.study.study)?;
+    let k_max = args.k_max.unwrap_or(study.k_max);
+    anyhow::ensure!((1..=12).contains(&k_max), "--k-max must be between 1 and 12");
+    let total = (study.configurations.len() * k_max as usize) as u64;
+    let bar = if std::io::stderr().is_terminal() && !args.json { ProgressBar::new(total) } else { ProgressBar::hidden() };
+    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} teaching sets {elapsed}").expect("valid template"));
+    let (bundle, _) = bundle::compute(&study, k_max, |done, _| bar.set_position(done as u64));
+    bar.finish_and_clear();
+    let json = bundle.to_json();
+    // A bundle for a lower k_max than the study needs would be refused by the server anyway.
+    if k_max >= study.k_max {
+        std::fs::write(&args.bundle, &json)?;
+    }
+    if args.json {
+        print!("{json}");
+    } else {
+        print!("{}", table(&bundle));
+        if k_max >= study.k_max {
+            println!("teaching bundle written to {}", args.bundle.display());
+        } else {
+            println!("teaching bundle not written: --k-max {k_max} is below the study's k_max {}", study.k_max);
+        }
+    }
+    Ok(())
+}
+
+pub fn table(b: &bundle::Bundle) -> String {
+    let mut out = format!(
+        "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9} {:>8} {:>5}  {}\n",
+        "configuration", "k", "target", "uncovered", "greedy", "added", "demos", "steps", "loss_mean", "loss_max", "exact", "contexts shown"
+    );
+    for c in &b.configurations {
+        for l in &c.levels {
+            let shown: Vec<String> = l
+                .demonstrations
+                .iter()
+                .map(|d| format!("({})", d.counts.values().map(|v| v.to_string()).collect::<Vec<_>>().join(",")))
+                .collect();
+            out += &format!(
+                "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9.4} {:>8.4} {:>5}  {}\n",
+                c.name,
+                l.k,
+                l.target,
+                l.uncovered,
+                l.greedy,
+                l.added,
+                l.demonstrations.len(),
+                l.demonstrated_steps,
+                l.loss_mean,
+                l.loss_max,
+                l.exact_minimum.map(|e| e.to_string()).unwrap_or_else(|| "-".into()),
+                shown.join(" ")
+            );
+        }
+    }
+    out
+}

@@ -1,0 +1,279 @@
+//! The study's own logic, as plain Rust: the study file, condition assignment, the round
+//! order, the stages a participant moves through, and the per-game measures.
+
+pub mod bundle;
+pub mod file;
+
+pub use file::{Condition, Configuration, EXPLICIT, Study, StudyFileError, SurveyItem};
+
+use rand::Rng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::SeedableRng;
+use serde::{Deserialize, Serialize};
+
+/// Picks the condition with the fewest counted participants; ties at random.
+/// `counts[i]` is the number of completed or recently active participants in condition `i`.
+pub fn assign_condition(counts: &[u64], rng: &mut impl Rng) -> usize {
+    let min = *counts.iter().min().expect("at least one condition");
+    let tied: Vec<usize> = (0..counts.len()).filter(|&i| counts[i] == min).collect();
+    tied[rng.random_range(0..tied.len())]
+}
+
+/// A balanced Latin square (Williams design): every item appears once in each position and
+/// follows every other item equally often. `n` rows for even `n`, `2n` for odd `n`.
+pub fn balanced_latin_square(n: usize) -> Vec<Vec<usize>> {
+    if n == 0 {
+        return Vec::new();
+    }
+    // First row 0, 1, n-1, 2, n-2, ...; row r adds r to every entry.
+    let mut first = Vec::with_capacity(n);
+    let (mut lo, mut hi) = (1usize, n - 1);
+    first.push(0);
+    for j in 1..n {
+        if j % 2 == 1 {
+            first.push(lo);
+            lo += 1;
+        } else {
+            first.push(hi);
+            hi -= 1;
+        }
+    }
+    let mut rows: Vec<Vec<usize>> = (0..n).map(|r| first.iter().map(|&x| (x + r) % n).collect()).collect();
+    if n % 2 == 1 {
+        let reversed: Vec<Vec<usize>> = rows.iter().map(|r| r.iter().rev().cloned().collect()).collect();
+        rows.extend(reversed);
+    }
+    rows
+}
+
+/// The order of the strategy options for one participant: seeded, so a reload shows the same.
+pub fn shuffled_options(n: usize, seed: u64) -> Vec<usize> {
+    let mut v: Vec<usize> = (0..n).collect();
+    v.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    v
+}
+
+/// Where a participant is. Rounds are numbered from 0.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    Practice,
+    Teaching,
+    Game,
+    Strategy,
+    Survey,
+    Completion,
+    Done,
+}
+
+impl Stage {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Stage::Practice => "practice",
+            Stage::Teaching => "teaching",
+            Stage::Game => "game",
+            Stage::Strategy => "strategy",
+            Stage::Survey => "survey",
+            Stage::Completion => "completion",
+            Stage::Done => "done",
+        }
+    }
+    pub fn parse(s: &str) -> Option<Stage> {
+        Some(match s {
+            "practice" => Stage::Practice,
+            "teaching" => Stage::Teaching,
+            "game" => Stage::Game,
+            "strategy" => Stage::Strategy,
+            "survey" => Stage::Survey,
+            "completion" => Stage::Completion,
+            "done" => Stage::Done,
+            _ => return None,
+        })
+    }
+    pub fn has_round(self) -> bool {
+        matches!(self, Stage::Teaching | Stage::Game | Stage::Strategy)
+    }
+}
+
+/// A participant's position: the stage, and the round for round stages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Position {
+    pub stage: Stage,
+    pub round: u32,
+}
+
+impl Position {
+    /// Where the participant goes after finishing the current step.
+    pub fn next(self, rounds: u32) -> Position {
+        let at = |stage, round| Position { stage, round };
+        match self.stage {
+            Stage::Practice => at(Stage::Teaching, 0),
+            Stage::Teaching => at(Stage::Game, self.round),
+            Stage::Game => at(Stage::Strategy, self.round),
+            Stage::Strategy if self.round + 1 < rounds => at(Stage::Teaching, self.round + 1),
+            Stage::Strategy => at(Stage::Survey, 0),
+            Stage::Survey => at(Stage::Completion, 0),
+            Stage::Completion | Stage::Done => at(Stage::Done, 0),
+        }
+    }
+
+    /// How far through the study, 0..=1, for the progress bar.
+    pub fn progress(self, rounds: u32) -> f64 {
+        let total = 2 + 3 * rounds + 2;
+        let done = match self.stage {
+            Stage::Practice => 1,
+            Stage::Teaching => 2 + 3 * self.round,
+            Stage::Game => 3 + 3 * self.round,
+            Stage::Strategy => 4 + 3 * self.round,
+            Stage::Survey => 2 + 3 * rounds,
+            Stage::Completion => 3 + 3 * rounds,
+            Stage::Done => total,
+        };
+        done as f64 / total as f64
+    }
+}
+
+/// One played turn as the fluency measures need it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TurnRecord {
+    pub human_idle: bool,
+    pub robot_idle: bool,
+    pub collision: bool,
+    pub decision_ms: Option<f64>,
+}
+
+/// Turn-based fluency measures adapted from Hoffman (2019).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Fluency {
+    pub human_idle_share: f64,
+    pub robot_idle_share: f64,
+    /// Share of turns where both agents acted (picked, collision or not).
+    pub concurrent_share: f64,
+    pub collisions: u32,
+    pub mean_decision_ms: Option<f64>,
+}
+
+pub fn fluency(turns: &[TurnRecord]) -> Fluency {
+    let n = turns.len().max(1) as f64;
+    let share = |f: &dyn Fn(&TurnRecord) -> bool| turns.iter().filter(|t| f(t)).count() as f64 / n;
+    let times: Vec<f64> = turns.iter().filter_map(|t| t.decision_ms).collect();
+    Fluency {
+        human_idle_share: share(&|t| t.human_idle),
+        robot_idle_share: share(&|t| t.robot_idle),
+        concurrent_share: share(&|t| !t.human_idle && !t.robot_idle),
+        collisions: turns.iter().filter(|t| t.collision).count() as u32,
+        mean_decision_ms: (!times.is_empty()).then(|| times.iter().sum::<f64>() / times.len() as f64),
+    }
+}
+
+/// Performance ratio: team score over the optimal score (positive by study-file validation).
+pub fn performance_ratio(score: f64, optimal: f64) -> f64 {
+    score / optimal
+}
+
+/// Mean and standard error of the mean (`None` for the error below two values).
+pub fn mean_se(values: &[f64]) -> Option<(f64, Option<f64>)> {
+    if values.is_empty() {
+        return None;
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    if values.len() < 2 {
+        return Some((mean, None));
+    }
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    Some((mean, Some((var / n).sqrt())))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn williams_square_is_latin_and_balanced() {
+        for n in 2..=7 {
+            let sq = balanced_latin_square(n);
+            assert_eq!(sq.len(), if n % 2 == 0 { n } else { 2 * n });
+            for row in &sq {
+                let mut r = row.clone();
+                r.sort();
+                assert_eq!(r, (0..n).collect::<Vec<_>>());
+            }
+            for pos in 0..n {
+                let mut col: Vec<usize> = sq.iter().map(|r| r[pos]).collect();
+                col.sort();
+                let per = sq.len() / n;
+                for (i, v) in (0..n).flat_map(|v| std::iter::repeat_n(v, per)).enumerate() {
+                    assert_eq!(col[i], v, "column {pos} of n={n}");
+                }
+            }
+            // Carry-over balance: each ordered pair (a, b), a != b, adjacent equally often.
+            let mut pairs = vec![vec![0; n]; n];
+            for row in &sq {
+                for w in row.windows(2) {
+                    pairs[w[0]][w[1]] += 1;
+                }
+            }
+            let expect = pairs[0][1];
+            for a in 0..n {
+                for b in 0..n {
+                    if a != b {
+                        assert_eq!(pairs[a][b], expect, "pair ({a},{b}) n={n}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn assignment_goes_to_the_smallest_condition() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        assert_eq!(assign_condition(&[3, 1, 2, 2], &mut rng), 1);
+        let mut seen = [0; 4];
+        for _ in 0..400 {
+            seen[assign_condition(&[0, 0, 0, 0], &mut rng)] += 1;
+        }
+        assert!(seen.iter().all(|&s| s > 60), "ties are random: {seen:?}");
+    }
+
+    #[test]
+    fn stages_run_in_order() {
+        let mut p = Position { stage: Stage::Practice, round: 0 };
+        let mut seen = vec![];
+        while p.stage != Stage::Done {
+            seen.push((p.stage.as_str(), p.round));
+            p = p.next(2);
+        }
+        assert_eq!(
+            seen,
+            [("practice", 0), ("teaching", 0), ("game", 0), ("strategy", 0), ("teaching", 1), ("game", 1), ("strategy", 1), ("survey", 0), ("completion", 0)]
+        );
+    }
+
+    #[test]
+    fn fluency_counts_shares() {
+        let t = |h, r, c| TurnRecord { human_idle: h, robot_idle: r, collision: c, decision_ms: Some(100.0) };
+        let f = fluency(&[t(true, false, false), t(false, false, true), t(false, false, false), t(false, true, false)]);
+        assert_eq!(f.human_idle_share, 0.25);
+        assert_eq!(f.robot_idle_share, 0.25);
+        assert_eq!(f.concurrent_share, 0.5);
+        assert_eq!(f.collisions, 1);
+        assert_eq!(f.mean_decision_ms, Some(100.0));
+    }
+
+    #[test]
+    fn shuffle_is_seeded() {
+        assert_eq!(shuffled_options(4, 7), shuffled_options(4, 7));
+        let mut s = shuffled_options(4, 7);
+        s.sort();
+        assert_eq!(s, vec![0, 1, 2, 3]);
+    }
+
+    #[test]
+    fn mean_and_standard_error() {
+        let (m, se) = mean_se(&[1.0, 2.0, 3.0, 4.0]).unwrap();
+        assert_eq!(m, 2.5);
+        assert!((se.unwrap() - (1.6666666666666667f64 / 4.0).sqrt()).abs() < 1e-12);
+    }
+}
