@@ -7,3 +7,11 @@ pub mod game;
 pub mod teaching;
 pub mod study;
 pub mod cli;
+pub mod store;
+pub mod web;
+
+/// Logs to standard error (standard output carries the start-up lines scripts read).
+pub fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("COTEACH_LOG").unwrap_or_else(|_| "coteach=info,tower_http=warn".into());
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}

@@ -1,5 +1,6 @@
 //! The `coteach` command line: one binary, one subcommand per job.
 
+pub mod serve;
 pub mod teach;
 
 use clap::{Parser, Subcommand};
@@ -16,6 +17,8 @@ pub struct Cli {
 pub enum Command {
     /// Compute every teaching set of the study, print the table and write the teaching bundle.
     Teach(teach::TeachArgs),
+    /// Run the study server.
+    Serve(serve::ServeArgs),
 }
 
 /// The study file flag shared by every subcommand.
@@ -29,5 +32,6 @@ pub struct StudyArg {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Teach(a) => teach::run(a),
+        Command::Serve(a) => serve::run(a),
     }
 }

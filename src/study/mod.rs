@@ -4,7 +4,7 @@
 pub mod bundle;
 pub mod file;
 
-pub use file::{Condition, Configuration, EXPLICIT, Study, StudyFileError, SurveyItem};
+pub use file::{Condition, Configuration, DemographicKind, EXPLICIT, Study, StudyFileError, SurveyItem};
 
 use rand::Rng;
 use rand::seq::SliceRandom;

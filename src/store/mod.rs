@@ -1,0 +1,572 @@
+//! Storage: the only module with SQL. SQLite in WAL mode; every state change goes through
+//! one writer connection inside a transaction, committed before the client hears of it.
+
+use serde::Serialize;
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::{FromRow, Sqlite, Transaction};
+use std::path::Path;
+use std::time::Duration;
+
+pub type StoreResult<T> = Result<T, sqlx::Error>;
+
+/// Two pools over one file: a single writer (so writes never contend and assignment is
+/// serialised) and several readers (WAL lets them read while the writer writes).
+#[derive(Clone, Debug)]
+pub struct Store {
+    write: SqlitePool,
+    read: SqlitePool,
+}
+
+#[derive(Debug, Clone, FromRow, Serialize)]
+pub struct ParticipantRow {
+    pub id: i64,
+    pub code: String,
+    pub condition: String,
+    pub latin_row: i64,
+    pub round_order: String,
+    pub option_seed: i64,
+    pub stage: String,
+    pub round: i64,
+    pub demographics: String,
+    pub simulated: bool,
+    pub excluded: bool,
+    pub exclusion_reason: Option<String>,
+    pub completion_code: Option<String>,
+    pub created_at: String,
+    pub last_seen_at: String,
+    pub completed_at: Option<String>,
+}
+
+impl ParticipantRow {
+    pub fn rounds(&self) -> Vec<String> {
+        serde_json::from_str(&self.round_order).unwrap_or_default()
+    }
+}
+
+#[derive(Debug, Clone, FromRow, Serialize)]
+pub struct GameRow {
+    pub id: i64,
+    pub participant_id: i64,
+    pub round: i64,
+    pub configuration: String,
+    pub counts: String,
+    pub steps_left: i64,
+    pub turn: i64,
+    pub score: f64,
+    pub done: bool,
+    pub started_at: String,
+    pub state_shown_at: String,
+    pub finished_at: Option<String>,
+    pub optimal_score: f64,
+    pub performance_ratio: Option<f64>,
+    pub human_idle_share: Option<f64>,
+    pub robot_idle_share: Option<f64>,
+    pub concurrent_share: Option<f64>,
+    pub collisions: Option<i64>,
+    pub mean_decision_ms: Option<f64>,
+}
+
+impl GameRow {
+    pub fn counts(&self) -> Vec<u8> {
+        serde_json::from_str(&self.counts).unwrap_or_default()
+    }
+}
+
+#[derive(Debug, Clone, FromRow, Serialize)]
+pub struct TurnRow {
+    pub game_id: i64,
+    pub turn: i64,
+    pub counts_before: String,
+    pub steps_left_before: i64,
+    pub human: String,
+    pub robot: String,
+    pub collision: bool,
+    pub reward: f64,
+    pub score: f64,
+    pub shown_at: String,
+    pub received_at: String,
+    pub decision_ms: Option<f64>,
+    pub answer: String,
+}
+
+#[derive(Debug, Clone, FromRow, Serialize)]
+pub struct StrategyRow {
+    pub participant_id: i64,
+    pub round: i64,
+    pub configuration: String,
+    pub choice: String,
+    pub correct: bool,
+    pub option_order: String,
+    pub answered_at: String,
+}
+
+#[derive(Debug, Clone, FromRow, Serialize)]
+pub struct SurveyRow {
+    pub participant_id: i64,
+    pub item_id: String,
+    pub value: i64,
+    pub answered_at: String,
+}
+
+#[derive(Debug, Clone, FromRow, Serialize)]
+pub struct PlatformRow {
+    pub participant_id: i64,
+    pub prolific_pid: Option<String>,
+    pub study_id: Option<String>,
+    pub session_id: Option<String>,
+}
+
+/// A new participant, as the study logic decided it.
+#[derive(Debug, Clone)]
+pub struct NewParticipant {
+    pub code: String,
+    pub token_hash: String,
+    pub round_order: Vec<String>,
+    pub option_seed: i64,
+    pub demographics: String,
+    pub simulated: bool,
+    pub prolific_pid: Option<String>,
+    pub study_id: Option<String>,
+    pub session_id: Option<String>,
+}
+
+/// A played turn, ready to be stored with the game's new state.
+#[derive(Debug, Clone)]
+pub struct NewTurn {
+    pub game_id: i64,
+    pub turn: i64,
+    pub counts_before: String,
+    pub steps_left_before: i64,
+    pub human: String,
+    pub robot: String,
+    pub collision: bool,
+    pub reward: f64,
+    pub score: f64,
+    pub shown_at: String,
+    pub received_at: String,
+    pub decision_ms: Option<f64>,
+    pub answer: String,
+    pub counts_after: String,
+    pub steps_left_after: i64,
+}
+
+/// The measures stored when a game ends.
+#[derive(Debug, Clone, Copy)]
+pub struct GameEnd {
+    pub performance_ratio: f64,
+    pub human_idle_share: f64,
+    pub robot_idle_share: f64,
+    pub concurrent_share: f64,
+    pub collisions: i64,
+    pub mean_decision_ms: Option<f64>,
+}
+
+/// Condition counts for assignment: participants completed or seen since `since`.
+#[derive(Debug, Clone, FromRow)]
+struct ConditionCount {
+    condition: String,
+    n: i64,
+}
+
+pub fn now() -> String {
+    let t = time::OffsetDateTime::now_utc();
+    t.format(&time::format_description::well_known::Rfc3339).expect("formats")
+}
+
+pub fn minutes_ago(m: u32) -> String {
+    let t = time::OffsetDateTime::now_utc() - time::Duration::minutes(m as i64);
+    t.format(&time::format_description::well_known::Rfc3339).expect("formats")
+}
+
+impl Store {
+    /// Opens (creating when missing) the database file and applies the migrations.
+    pub async fn open(path: &Path) -> StoreResult<Store> {
+        let opts = SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            // NORMAL in WAL mode: a commit survives a process crash (kill -9); an OS crash or
+            // power cut may lose the last commits. See docs/reliability.md.
+            .synchronous(SqliteSynchronous::Normal)
+            .foreign_keys(true)
+            .busy_timeout(Duration::from_secs(5));
+        let write = SqlitePoolOptions::new().max_connections(1).connect_with(opts.clone()).await?;
+        sqlx::migrate!("./migrations").run(&write).await?;
+        let read = SqlitePoolOptions::new().max_connections(4).connect_with(opts.read_only(true)).await?;
+        Ok(Store { write, read })
+    }
+
+    pub async fn close(&self) {
+        self.write.close().await;
+        self.read.close().await;
+    }
+
+    pub async fn ping(&self) -> StoreResult<()> {
+        sqlx::query("SELECT 1").execute(&self.read).await.map(|_| ())
+    }
+
+    pub async fn begin(&self) -> StoreResult<WriteTx> {
+        Ok(WriteTx(self.write.begin().await?))
+    }
+
+    pub async fn setting(&self, key: &str) -> StoreResult<Option<String>> {
+        sqlx::query_scalar("SELECT value FROM settings WHERE key = ?").bind(key).fetch_optional(&self.read).await
+    }
+
+    pub async fn set_setting(&self, key: &str, value: &str) -> StoreResult<()> {
+        sqlx::query("INSERT INTO settings (key, value) VALUES (?, ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value")
+            .bind(key)
+            .bind(value)
+            .execute(&self.write)
+            .await
+            .map(|_| ())
+    }
+
+    pub async fn participant_by_token(&self, token_hash: &str) -> StoreResult<Option<ParticipantRow>> {
+        sqlx::query_as::<_, ParticipantRow>(
+            "SELECT p.* FROM sessions s JOIN participants p ON p.id = s.participant_id WHERE s.token_hash = ?",
+        )
+        .bind(token_hash)
+        .fetch_optional(&self.read)
+        .await
+    }
+
+    pub async fn participant_by_code(&self, code: &str) -> StoreResult<Option<ParticipantRow>> {
+        sqlx::query_as::<_, ParticipantRow>(
+            "SELECT * FROM participants WHERE code = ?",
+        )
+        .bind(code)
+        .fetch_optional(&self.read)
+        .await
+    }
+
+    pub async fn participants(&self) -> StoreResult<Vec<ParticipantRow>> {
+        sqlx::query_as::<_, ParticipantRow>(
+            "SELECT * FROM participants ORDER BY id",
+        )
+        .fetch_all(&self.read)
+        .await
+    }
+
+    pub async fn game(&self, participant_id: i64, round: i64) -> StoreResult<Option<GameRow>> {
+        sqlx::query_as::<_, GameRow>("SELECT * FROM games WHERE participant_id = ? AND round = ?")
+            .bind(participant_id)
+            .bind(round)
+            .fetch_optional(&self.read)
+            .await
+    }
+
+    pub async fn games(&self) -> StoreResult<Vec<GameRow>> {
+        sqlx::query_as::<_, GameRow>("SELECT * FROM games ORDER BY participant_id, round").fetch_all(&self.read).await
+    }
+
+    pub async fn games_of(&self, participant_id: i64) -> StoreResult<Vec<GameRow>> {
+        sqlx::query_as::<_, GameRow>("SELECT * FROM games WHERE participant_id = ? ORDER BY round")
+            .bind(participant_id)
+            .fetch_all(&self.read)
+            .await
+    }
+
+    pub async fn turns(&self, game_id: i64) -> StoreResult<Vec<TurnRow>> {
+        sqlx::query_as::<_, TurnRow>("SELECT * FROM turns WHERE game_id = ? ORDER BY turn").bind(game_id).fetch_all(&self.read).await
+    }
+
+    pub async fn all_turns(&self) -> StoreResult<Vec<TurnRow>> {
+        sqlx::query_as::<_, TurnRow>("SELECT * FROM turns ORDER BY game_id, turn").fetch_all(&self.read).await
+    }
+
+    pub async fn views(&self, participant_id: i64, round: i64) -> StoreResult<Vec<i64>> {
+        sqlx::query_scalar("SELECT demonstration FROM demonstration_views WHERE participant_id = ? AND round = ? ORDER BY demonstration")
+            .bind(participant_id)
+            .bind(round)
+            .fetch_all(&self.read)
+            .await
+    }
+
+    pub async fn strategy_answers(&self) -> StoreResult<Vec<StrategyRow>> {
+        sqlx::query_as::<_, StrategyRow>("SELECT * FROM strategy_answers ORDER BY participant_id, round").fetch_all(&self.read).await
+    }
+
+    pub async fn strategy_answers_of(&self, participant_id: i64) -> StoreResult<Vec<StrategyRow>> {
+        sqlx::query_as::<_, StrategyRow>("SELECT * FROM strategy_answers WHERE participant_id = ? ORDER BY round")
+            .bind(participant_id)
+            .fetch_all(&self.read)
+            .await
+    }
+
+    pub async fn survey_answers(&self) -> StoreResult<Vec<SurveyRow>> {
+        sqlx::query_as::<_, SurveyRow>("SELECT * FROM survey_answers ORDER BY participant_id, item_id").fetch_all(&self.read).await
+    }
+
+    pub async fn survey_answers_of(&self, participant_id: i64) -> StoreResult<Vec<SurveyRow>> {
+        sqlx::query_as::<_, SurveyRow>("SELECT * FROM survey_answers WHERE participant_id = ? ORDER BY item_id")
+            .bind(participant_id)
+            .fetch_all(&self.read)
+            .await
+    }
+
+    pub async fn platform_ids(&self) -> StoreResult<Vec<PlatformRow>> {
+        sqlx::query_as::<_, PlatformRow>("SELECT * FROM platform_ids ORDER BY participant_id").fetch_all(&self.read).await
+    }
+
+    pub async fn set_excluded(&self, participant_id: i64, excluded: bool, reason: Option<&str>) -> StoreResult<bool> {
+        let r = sqlx::query("UPDATE participants SET excluded = ?, exclusion_reason = ? WHERE id = ?")
+            .bind(excluded)
+            .bind(reason)
+            .bind(participant_id)
+            .execute(&self.write)
+            .await?;
+        Ok(r.rows_affected() == 1)
+    }
+
+    /// Copies a consistent snapshot of the database to `dest` (SQLite's VACUUM INTO), safe
+    /// while the server writes.
+    pub async fn backup_to(&self, dest: &Path) -> StoreResult<()> {
+        sqlx::query("VACUUM INTO ?").bind(dest.to_string_lossy().to_string()).execute(&self.write).await.map(|_| ())
+    }
+
+    pub async fn integrity_check(&self) -> StoreResult<String> {
+        sqlx::query_scalar("PRAGMA integrity_check").fetch_one(&self.read).await
+    }
+}
+
+/// One write transaction. Dropping it without `commit` rolls everything back.
+pub struct WriteTx(Transaction<'static, Sqlite>);
+
+impl WriteTx {
+    pub async fn commit(self) -> StoreResult<()> {
+        self.0.commit().await
+    }
+
+    pub async fn participant_by_prolific(&mut self, pid: &str) -> StoreResult<Option<ParticipantRow>> {
+        sqlx::query_as::<_, ParticipantRow>(
+            "SELECT p.* FROM platform_ids x JOIN participants p ON p.id = x.participant_id WHERE x.prolific_pid = ?",
+        )
+        .bind(pid)
+        .fetch_optional(&mut *self.0)
+        .await
+    }
+
+    pub async fn participant(&mut self, id: i64) -> StoreResult<ParticipantRow> {
+        sqlx::query_as::<_, ParticipantRow>(
+            "SELECT * FROM participants WHERE id = ?",
+        )
+        .bind(id)
+        .fetch_one(&mut *self.0)
+        .await
+    }
+
+    /// Participants per condition that count for balance: completed, or seen since `since`.
+    pub async fn balance_counts(&mut self, since: &str) -> StoreResult<Vec<(String, i64)>> {
+        let rows = sqlx::query_as::<_, ConditionCount>(
+            "SELECT condition, COUNT(*) AS n FROM participants WHERE completed_at IS NOT NULL OR last_seen_at >= ? GROUP BY condition",
+        )
+        .bind(since)
+        .fetch_all(&mut *self.0)
+        .await?;
+        Ok(rows.into_iter().map(|r| (r.condition, r.n)).collect())
+    }
+
+    /// Everyone ever assigned to a condition: drives the Latin-square row.
+    pub async fn assigned_to(&mut self, condition: &str) -> StoreResult<i64> {
+        sqlx::query_scalar("SELECT COUNT(*) FROM participants WHERE condition = ?").bind(condition).fetch_one(&mut *self.0).await
+    }
+
+    pub async fn insert_participant(&mut self, p: &NewParticipant, condition: &str, latin_row: i64) -> StoreResult<i64> {
+        let now = now();
+        let id: i64 = sqlx::query_scalar(
+            "INSERT INTO participants (code, condition, latin_row, round_order, option_seed, stage, round, demographics, simulated, created_at, last_seen_at)
+             VALUES (?, ?, ?, ?, ?, 'practice', 0, ?, ?, ?, ?) RETURNING id",
+        )
+        .bind(&p.code)
+        .bind(condition)
+        .bind(latin_row)
+        .bind(serde_json::to_string(&p.round_order).expect("names serialise"))
+        .bind(p.option_seed)
+        .bind(&p.demographics)
+        .bind(p.simulated)
+        .bind(&now)
+        .bind(&now)
+        .fetch_one(&mut *self.0)
+        .await?;
+        if p.prolific_pid.is_some() || p.study_id.is_some() || p.session_id.is_some() {
+            sqlx::query("INSERT INTO platform_ids (participant_id, prolific_pid, study_id, session_id) VALUES (?, ?, ?, ?)")
+                .bind(id)
+                .bind(&p.prolific_pid)
+                .bind(&p.study_id)
+                .bind(&p.session_id)
+                .execute(&mut *self.0)
+                .await?;
+        }
+        self.insert_session(id, &p.token_hash).await?;
+        Ok(id)
+    }
+
+    pub async fn insert_session(&mut self, participant_id: i64, token_hash: &str) -> StoreResult<()> {
+        sqlx::query("INSERT INTO sessions (token_hash, participant_id, created_at) VALUES (?, ?, ?)")
+            .bind(token_hash)
+            .bind(participant_id)
+            .bind(now())
+            .execute(&mut *self.0)
+            .await
+            .map(|_| ())
+    }
+
+    pub async fn set_position(&mut self, participant_id: i64, stage: &str, round: i64) -> StoreResult<()> {
+        sqlx::query("UPDATE participants SET stage = ?, round = ?, last_seen_at = ? WHERE id = ?")
+            .bind(stage)
+            .bind(round)
+            .bind(now())
+            .bind(participant_id)
+            .execute(&mut *self.0)
+            .await
+            .map(|_| ())
+    }
+
+    pub async fn touch(&mut self, participant_id: i64) -> StoreResult<()> {
+        sqlx::query("UPDATE participants SET last_seen_at = ? WHERE id = ?").bind(now()).bind(participant_id).execute(&mut *self.0).await.map(|_| ())
+    }
+
+    pub async fn complete(&mut self, participant_id: i64, code: &str) -> StoreResult<()> {
+        let now = now();
+        sqlx::query("UPDATE participants SET stage = 'done', round = 0, completion_code = ?, completed_at = ?, last_seen_at = ? WHERE id = ?")
+            .bind(code)
+            .bind(&now)
+            .bind(&now)
+            .bind(participant_id)
+            .execute(&mut *self.0)
+            .await
+            .map(|_| ())
+    }
+
+    pub async fn record_view(&mut self, participant_id: i64, round: i64, demonstration: i64) -> StoreResult<()> {
+        sqlx::query("INSERT OR IGNORE INTO demonstration_views (participant_id, round, demonstration, viewed_at) VALUES (?, ?, ?, ?)")
+            .bind(participant_id)
+            .bind(round)
+            .bind(demonstration)
+            .bind(now())
+            .execute(&mut *self.0)
+            .await
+            .map(|_| ())
+    }
+
+    pub async fn views(&mut self, participant_id: i64, round: i64) -> StoreResult<Vec<i64>> {
+        sqlx::query_scalar("SELECT demonstration FROM demonstration_views WHERE participant_id = ? AND round = ? ORDER BY demonstration")
+            .bind(participant_id)
+            .bind(round)
+            .fetch_all(&mut *self.0)
+            .await
+    }
+
+    pub async fn game(&mut self, participant_id: i64, round: i64) -> StoreResult<Option<GameRow>> {
+        sqlx::query_as::<_, GameRow>("SELECT * FROM games WHERE participant_id = ? AND round = ?")
+            .bind(participant_id)
+            .bind(round)
+            .fetch_optional(&mut *self.0)
+            .await
+    }
+
+    pub async fn insert_game(&mut self, participant_id: i64, round: i64, configuration: &str, counts: &str, steps_left: i64, optimal: f64) -> StoreResult<()> {
+        let now = now();
+        sqlx::query(
+            "INSERT INTO games (participant_id, round, configuration, counts, steps_left, started_at, state_shown_at, optimal_score) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(participant_id)
+        .bind(round)
+        .bind(configuration)
+        .bind(counts)
+        .bind(steps_left)
+        .bind(&now)
+        .bind(&now)
+        .bind(optimal)
+        .execute(&mut *self.0)
+        .await
+        .map(|_| ())
+    }
+
+    pub async fn turn(&mut self, game_id: i64, turn: i64) -> StoreResult<Option<TurnRow>> {
+        sqlx::query_as::<_, TurnRow>("SELECT * FROM turns WHERE game_id = ? AND turn = ?").bind(game_id).bind(turn).fetch_optional(&mut *self.0).await
+    }
+
+    pub async fn turns(&mut self, game_id: i64) -> StoreResult<Vec<TurnRow>> {
+        sqlx::query_as::<_, TurnRow>("SELECT * FROM turns WHERE game_id = ? ORDER BY turn").bind(game_id).fetch_all(&mut *self.0).await
+    }
+
+    /// Stores the turn and the game's state after it.
+    pub async fn insert_turn(&mut self, t: &NewTurn, done: bool) -> StoreResult<()> {
+        sqlx::query(
+            "INSERT INTO turns (game_id, turn, counts_before, steps_left_before, human, robot, collision, reward, score, shown_at, received_at, decision_ms, answer)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(t.game_id)
+        .bind(t.turn)
+        .bind(&t.counts_before)
+        .bind(t.steps_left_before)
+        .bind(&t.human)
+        .bind(&t.robot)
+        .bind(t.collision)
+        .bind(t.reward)
+        .bind(t.score)
+        .bind(&t.shown_at)
+        .bind(&t.received_at)
+        .bind(t.decision_ms)
+        .bind(&t.answer)
+        .execute(&mut *self.0)
+        .await?;
+        // The next state is shown when this answer is sent: its shown time is now.
+        sqlx::query("UPDATE games SET counts = ?, steps_left = ?, turn = ?, score = ?, done = ?, state_shown_at = ? WHERE id = ?")
+            .bind(&t.counts_after)
+            .bind(t.steps_left_after)
+            .bind(t.turn + 1)
+            .bind(t.score)
+            .bind(done)
+            .bind(now())
+            .bind(t.game_id)
+            .execute(&mut *self.0)
+            .await
+            .map(|_| ())
+    }
+
+    pub async fn finish_game(&mut self, game_id: i64, end: &GameEnd) -> StoreResult<()> {
+        sqlx::query(
+            "UPDATE games SET finished_at = ?, performance_ratio = ?, human_idle_share = ?, robot_idle_share = ?, concurrent_share = ?, collisions = ?, mean_decision_ms = ? WHERE id = ?",
+        )
+        .bind(now())
+        .bind(end.performance_ratio)
+        .bind(end.human_idle_share)
+        .bind(end.robot_idle_share)
+        .bind(end.concurrent_share)
+        .bind(end.collisions)
+        .bind(end.mean_decision_ms)
+        .bind(game_id)
+        .execute(&mut *self.0)
+        .await
+        .map(|_| ())
+    }
+
+    pub async fn insert_strategy(&mut self, r: &StrategyRow) -> StoreResult<()> {
+        sqlx::query("INSERT INTO strategy_answers (participant_id, round, configuration, choice, correct, option_order, answered_at) VALUES (?, ?, ?, ?, ?, ?, ?)")
+            .bind(r.participant_id)
+            .bind(r.round)
+            .bind(&r.configuration)
+            .bind(&r.choice)
+            .bind(r.correct)
+            .bind(&r.option_order)
+            .bind(&r.answered_at)
+            .execute(&mut *self.0)
+            .await
+            .map(|_| ())
+    }
+
+    pub async fn insert_survey_answer(&mut self, participant_id: i64, item_id: &str, value: i64) -> StoreResult<()> {
+        sqlx::query("INSERT INTO survey_answers (participant_id, item_id, value, answered_at) VALUES (?, ?, ?, ?)")
+            .bind(participant_id)
+            .bind(item_id)
+            .bind(value)
+            .bind(now())
+            .execute(&mut *self.0)
+            .await
+            .map(|_| ())
+    }
+}
+

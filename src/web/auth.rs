@@ -1,0 +1,85 @@
+//! Who is asking: a participant (bearer token or session cookie) or the experimenter
+//! (admin bearer token or admin cookie). Tokens are stored and compared as SHA-256 hashes.
+
+use super::AppState;
+use super::error::ApiError;
+use crate::store::ParticipantRow;
+use axum::extract::FromRequestParts;
+use axum::http::{HeaderMap, header, request::Parts};
+use base64::Engine;
+use rand::RngCore;
+use sha2::{Digest, Sha256};
+use std::sync::Arc;
+use subtle::ConstantTimeEq;
+
+pub const PARTICIPANT_COOKIE: &str = "coteach_session";
+pub const ADMIN_COOKIE: &str = "coteach_admin";
+
+/// 256 random bits, URL-safe.
+pub fn new_token() -> String {
+    let mut b = [0u8; 32];
+    rand::rng().fill_bytes(&mut b);
+    base64::engine::general_purpose::URL_SAFE_NO_PAD.encode(b)
+}
+
+pub fn hash_token(token: &str) -> String {
+    hex::encode(Sha256::digest(token.as_bytes()))
+}
+
+pub fn cookie(headers: &HeaderMap, name: &str) -> Option<String> {
+    headers.get_all(header::COOKIE).iter().filter_map(|v| v.to_str().ok()).flat_map(|v| v.split(';')).find_map(|kv| {
+        let (k, v) = kv.trim().split_once('=')?;
+        (k == name).then(|| v.to_string())
+    })
+}
+
+pub fn bearer(headers: &HeaderMap) -> Option<String> {
+    let v = headers.get(header::AUTHORIZATION)?.to_str().ok()?;
+    let t = v.strip_prefix("Bearer ").or_else(|| v.strip_prefix("bearer "))?;
+    Some(t.trim().to_string())
+}
+
+pub fn set_cookie(name: &str, value: &str, secure: bool, max_age_days: u32) -> String {
+    format!(
+        "{name}={value}; Path=/; HttpOnly; SameSite=Lax; Max-Age={}{}",
+        max_age_days as u64 * 86400,
+        if secure { "; Secure" } else { "" }
+    )
+}
+
+/// The participant making the request.
+pub struct Participant(pub ParticipantRow);
+
+impl FromRequestParts<Arc<AppState>> for Participant {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &Arc<AppState>) -> Result<Self, Self::Rejection> {
+        let token = bearer(&parts.headers)
+            .or_else(|| cookie(&parts.headers, PARTICIPANT_COOKIE))
+            .ok_or_else(|| ApiError::unauthorized("send the participant token as 'Authorization: Bearer <token>'"))?;
+        if token.is_empty() || token.len() > 128 {
+            return Err(ApiError::unauthorized("unknown participant token"));
+        }
+        match state.store.participant_by_token(&hash_token(&token)).await? {
+            Some(p) => Ok(Participant(p)),
+            None => Err(ApiError::unauthorized("unknown participant token")),
+        }
+    }
+}
+
+/// The experimenter: proven by the admin token, as bearer or login cookie.
+pub struct Admin;
+
+pub fn is_admin(headers: &HeaderMap, state: &AppState) -> bool {
+    let Some(token) = bearer(headers).or_else(|| cookie(headers, ADMIN_COOKIE)) else { return false };
+    let given = hash_token(&token);
+    given.as_bytes().ct_eq(state.admin_token_hash.as_bytes()).into()
+}
+
+impl FromRequestParts<Arc<AppState>> for Admin {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &Arc<AppState>) -> Result<Self, Self::Rejection> {
+        if is_admin(&parts.headers, state) { Ok(Admin) } else { Err(ApiError::unauthorized("admin token required")) }
+    }
+}

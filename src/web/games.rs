@@ -1,0 +1,260 @@
+//! The interactive game, server-authoritative: the human's move comes in, the robot's reply
+//! is `pi*` of the state alone, and the turn is stored in one transaction with the game.
+
+use super::auth::Participant;
+use super::error::{ApiError, ApiResult};
+use super::teaching::SCORE_SHEET;
+use super::{AppState, json_body, position, require_stage, round_param};
+use crate::game::{Counts, JointAction, State as GameState, check_action, step};
+use crate::store::{GameEnd, GameRow, NewTurn, ParticipantRow, TurnRow, WriteTx, now};
+use crate::study::{Stage, TurnRecord, fluency, performance_ratio};
+use axum::body::Bytes;
+use axum::extract::{Path, State};
+use axum::http::HeaderMap;
+use axum::routing::post;
+use axum::{Json, Router};
+use serde::Deserialize;
+use serde_json::{Value, json};
+use std::sync::Arc;
+
+/// The practice game's round number in storage.
+pub const PRACTICE: i64 = -1;
+
+pub fn router() -> Router<Arc<AppState>> {
+    Router::new()
+        .route("/api/v1/practice/game", post(start_practice).get(get_practice))
+        .route("/api/v1/practice/game/turns", post(turn_practice))
+        .route("/api/v1/rounds/{round}/game", post(start_round).get(get_round))
+        .route("/api/v1/rounds/{round}/game/turns", post(turn_round))
+}
+
+/// Which game a request is about, and the stage that plays it.
+#[derive(Clone, Copy)]
+struct Slot {
+    round: i64,
+}
+
+impl Slot {
+    fn stage(self) -> (Stage, Option<i64>) {
+        if self.round == PRACTICE { (Stage::Practice, None) } else { (Stage::Game, Some(self.round)) }
+    }
+    fn require(self, p: &ParticipantRow) -> ApiResult<()> {
+        let (stage, round) = self.stage();
+        require_stage(p, stage, round)
+    }
+}
+
+fn round_value(round: i64) -> Value {
+    if round == PRACTICE { Value::Null } else { Value::from(round) }
+}
+
+pub fn game_json(state: &AppState, g: &GameRow, history: &[TurnRow]) -> Value {
+    let mut v = json!({
+        "round": round_value(g.round),
+        "configuration": g.configuration,
+        "counts": crate::study::bundle::counts_json(&state.study.kinds, &g.counts()),
+        "steps_left": g.steps_left,
+        "turn": g.turn,
+        "score": g.score,
+        "done": g.done,
+        "history": history.iter().map(|t| serde_json::from_str::<Value>(&t.answer).unwrap_or(Value::Null)).collect::<Vec<_>>(),
+    });
+    if g.done {
+        v["optimal_score"] = json!(g.optimal_score);
+        v["performance_ratio"] = json!(performance_ratio(g.score, g.optimal_score));
+    }
+    v
+}
+
+async fn load_state(state: &AppState, p: &ParticipantRow, slot: Slot) -> ApiResult<Json<Value>> {
+    let Some(g) = state.store.game(p.id, slot.round).await? else {
+        return Err(ApiError::wrong_stage("this game has not started"));
+    };
+    let history = state.store.turns(g.id).await?;
+    Ok(Json(game_json(state, &g, &history)))
+}
+
+async fn get_practice(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Value>> {
+    load_state(&s, &p, Slot { round: PRACTICE }).await
+}
+
+async fn get_round(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<Value>> {
+    let round = round_param(&round)?;
+    load_state(&s, &p, Slot { round }).await
+}
+
+async fn create_game(state: &AppState, tx: &mut WriteTx, p: &ParticipantRow, round: i64) -> ApiResult<()> {
+    let cfg = if round == PRACTICE { &state.study.practice } else { state.round_configuration(p, round)? };
+    let optimal = state.robots[&cfg.name].value(&cfg.game.start());
+    let counts = serde_json::to_string(&cfg.game.counts.0).expect("counts serialise");
+    tx.insert_game(p.id, round, &cfg.name, &counts, cfg.game.horizon as i64, optimal).await?;
+    Ok(())
+}
+
+async fn start_practice(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Value>> {
+    require_stage(&p, Stage::Practice, None)?;
+    let mut tx = s.store.begin().await?;
+    if tx.game(p.id, PRACTICE).await?.is_none() {
+        create_game(&s, &mut tx, &p, PRACTICE).await?;
+    }
+    tx.touch(p.id).await?;
+    tx.commit().await?;
+    load_state(&s, &p, Slot { round: PRACTICE }).await
+}
+
+/// Opens the round's game once its teaching is done; calling it again returns the game.
+async fn start_round(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<Value>> {
+    let round = round_param(&round)?;
+    if require_stage(&p, Stage::Game, Some(round)).is_ok() {
+        return load_state(&s, &p, Slot { round }).await;
+    }
+    require_stage(&p, Stage::Teaching, Some(round))?;
+    let cfg = s.round_configuration(&p, round)?;
+    let mut tx = s.store.begin().await?;
+    let views = tx.views(p.id, round).await?;
+    match s.teaching_level(&p, cfg) {
+        Some(level) => {
+            let missing: Vec<String> = (0..level.demonstrations.len() as i64).filter(|d| !views.contains(d)).map(|d| d.to_string()).collect();
+            if !missing.is_empty() {
+                return Err(ApiError::wrong_stage(format!("watch every demonstration first; not yet watched: {}", missing.join(", "))));
+            }
+        }
+        None if !views.contains(&SCORE_SHEET) => return Err(ApiError::wrong_stage("read the score sheet first (GET the round's teaching)")),
+        None => {}
+    }
+    if tx.game(p.id, round).await?.is_none() {
+        create_game(&s, &mut tx, &p, round).await?;
+    }
+    tx.set_position(p.id, Stage::Game.as_str(), round).await?;
+    tx.commit().await?;
+    load_state(&s, &p, Slot { round }).await
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TurnRequest {
+    turn: u32,
+    action: String,
+    decision_ms: Option<f64>,
+}
+
+async fn turn_practice(State(s): State<Arc<AppState>>, Participant(p): Participant, headers: HeaderMap, body: Bytes) -> ApiResult<Json<Value>> {
+    play(&s, &p, Slot { round: PRACTICE }, &headers, &body).await
+}
+
+async fn turn_round(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<Json<Value>> {
+    let round = round_param(&round)?;
+    play(&s, &p, Slot { round }, &headers, &body).await
+}
+
+/// True when the participant has just finished this slot's game, so only a resent last turn
+/// (whose answer may have been lost) can still be answered.
+fn just_finished(p: &ParticipantRow, slot: Slot) -> bool {
+    let here = position(p);
+    if slot.round == PRACTICE {
+        here.stage == Stage::Teaching && here.round == 0
+    } else {
+        here.stage == Stage::Strategy && here.round as i64 == slot.round
+    }
+}
+
+/// SPEC's order of checks: stage, body, turn number, legality.
+async fn play(s: &AppState, p: &ParticipantRow, slot: Slot, headers: &HeaderMap, body: &[u8]) -> ApiResult<Json<Value>> {
+    let replay_only = match slot.require(p) {
+        Ok(()) => false,
+        Err(e) if !just_finished(p, slot) => return Err(e),
+        Err(_) => true,
+    };
+    let req: TurnRequest = json_body(headers, body)?;
+    let kinds = &s.study.kinds;
+    let human = kinds
+        .parse_action(&req.action)
+        .map_err(|_| ApiError::invalid("invalid_action", format!("action must be \"none\" or one of {}", kinds.names().join(", "))))?;
+    if let Some(ms) = req.decision_ms {
+        if !(ms.is_finite() && (0.0..=3_600_000.0).contains(&ms)) {
+            return Err(ApiError::invalid("invalid_body", "decision_ms must be a number of milliseconds between 0 and 3600000"));
+        }
+    }
+    let received_at = now();
+    let mut tx = s.store.begin().await?;
+    let Some(g) = tx.game(p.id, slot.round).await? else {
+        return Err(ApiError::wrong_stage("start the game first (POST the game)"));
+    };
+    let turn = req.turn as i64;
+    if turn + 1 == g.turn {
+        let last = tx.turn(g.id, turn).await?.ok_or_else(|| ApiError::internal("replay", "last turn row missing"))?;
+        if last.human == req.action {
+            return Ok(Json(serde_json::from_str(&last.answer).map_err(|e| ApiError::internal("stored answer", e))?));
+        }
+        return Err(ApiError::wrong_turn(format!("turn {turn} was already played with {:?}; the next turn is {}", last.human, g.turn)));
+    }
+    if replay_only || g.done || turn != g.turn {
+        let expect = if g.done { "the game is over".to_string() } else { format!("the next turn is {}", g.turn) };
+        return Err(ApiError::wrong_turn(format!("turn {turn} cannot be played: {expect}")));
+    }
+    let before = GameState { counts: Counts(g.counts()), steps_left: g.steps_left as u32 };
+    check_action(kinds, &before, "you", human).map_err(|e| ApiError::invalid("illegal_action", e.to_string()))?;
+    let robot_table = &s.robots[&g.configuration];
+    let robot = robot_table.policy(&before).ok_or_else(|| ApiError::internal("robot", "no robot action in a live state"))?.robot;
+    let a = JointAction { human, robot };
+    let out = step(&before, a);
+    let reward = robot_table.reward(&before, a);
+    let score = g.score + reward;
+    let done = out.next.is_terminal();
+    let mut answer = json!({
+        "turn": turn,
+        "human": kinds.action_name(human),
+        "robot": kinds.action_name(robot),
+        "collision": out.collision,
+        "reward": reward,
+        "score": score,
+        "counts": crate::study::bundle::counts_json(kinds, &out.next.counts.0),
+        "steps_left": out.next.steps_left,
+        "done": done,
+    });
+    if done {
+        answer["optimal_score"] = json!(g.optimal_score);
+        answer["performance_ratio"] = json!(performance_ratio(score, g.optimal_score));
+    }
+    let new_turn = NewTurn {
+        game_id: g.id,
+        turn,
+        counts_before: g.counts.clone(),
+        steps_left_before: g.steps_left,
+        human: req.action.clone(),
+        robot: kinds.action_name(robot).to_string(),
+        collision: out.collision,
+        reward,
+        score,
+        shown_at: g.state_shown_at.clone(),
+        received_at,
+        decision_ms: req.decision_ms,
+        answer: answer.to_string(),
+        counts_after: serde_json::to_string(&out.next.counts.0).expect("counts serialise"),
+        steps_left_after: out.next.steps_left as i64,
+    };
+    tx.insert_turn(&new_turn, done).await?;
+    if done {
+        let turns = tx.turns(g.id).await?;
+        let records: Vec<TurnRecord> = turns
+            .iter()
+            .map(|t| TurnRecord { human_idle: t.human == "none", robot_idle: t.robot == "none", collision: t.collision, decision_ms: t.decision_ms })
+            .collect();
+        let f = fluency(&records);
+        let end = GameEnd {
+            performance_ratio: performance_ratio(score, g.optimal_score),
+            human_idle_share: f.human_idle_share,
+            robot_idle_share: f.robot_idle_share,
+            concurrent_share: f.concurrent_share,
+            collisions: f.collisions as i64,
+            mean_decision_ms: f.mean_decision_ms,
+        };
+        tx.finish_game(g.id, &end).await?;
+        let next = position(p).next(p.rounds().len() as u32);
+        tx.set_position(p.id, next.stage.as_str(), next.round as i64).await?;
+    } else {
+        tx.touch(p.id).await?;
+    }
+    tx.commit().await?;
+    Ok(Json(answer))
+}

@@ -1,0 +1,109 @@
+//! HTTP: the JSON API of SPEC section 4, the participant pages and the admin side.
+//! Each module owns one resource and its `Router`; `app` merges them.
+
+pub mod admin;
+pub mod auth;
+pub mod error;
+pub mod games;
+pub mod health;
+pub mod limits;
+pub mod participants;
+pub mod questions;
+pub mod teaching;
+
+use crate::game::{PolicyTable, Solver, TIE_TOLERANCE};
+use crate::store::{ParticipantRow, Store};
+use crate::study::bundle::{Bundle, Level};
+use crate::study::{Configuration, Position, Stage, Study, balanced_latin_square};
+use axum::Router;
+use error::ApiError;
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// Everything a request handler may need, built once at start-up.
+pub struct AppState {
+    pub study: Study,
+    pub bundle: Bundle,
+    /// `pi*` of each configuration (and the practice) over its game context: the robot.
+    pub robots: HashMap<String, PolicyTable>,
+    pub store: Store,
+    pub admin_token_hash: String,
+    pub latin_square: Vec<Vec<usize>>,
+    pub secure_cookies: bool,
+    pub limits: limits::RateLimits,
+}
+
+impl AppState {
+    pub fn new(study: Study, bundle: Bundle, store: Store, admin_token_hash: String, secure_cookies: bool) -> Self {
+        let robots = std::iter::once(&study.practice)
+            .chain(&study.configurations)
+            .map(|c| (c.name.clone(), Solver::covering([&c.game]).solve(&c.weights, study.gamma, TIE_TOLERANCE)))
+            .collect();
+        let latin_square = balanced_latin_square(study.configurations.len());
+        AppState { study, bundle, robots, store, admin_token_hash, latin_square, secure_cookies, limits: limits::RateLimits::default() }
+    }
+
+    /// The configuration a participant plays in round `round`.
+    pub fn round_configuration(&self, p: &ParticipantRow, round: i64) -> Result<&Configuration, ApiError> {
+        let names = p.rounds();
+        let name = usize::try_from(round)
+            .ok()
+            .and_then(|r| names.get(r))
+            .ok_or_else(|| ApiError::not_found(format!("there is no round {round}; rounds are 0 to {}", names.len().saturating_sub(1))))?;
+        self.study.configuration(name).ok_or_else(|| ApiError::internal("round configuration", format!("configuration {name} missing from study")))
+    }
+
+    /// The teaching set a participant sees in a round, or `None` in the explicit condition.
+    pub fn teaching_level(&self, p: &ParticipantRow, cfg: &Configuration) -> Option<&Level> {
+        let k = self.study.condition(&p.condition)?.complexity?;
+        self.bundle.level(&cfg.name, k)
+    }
+}
+
+pub fn position(p: &ParticipantRow) -> Position {
+    Position { stage: Stage::parse(&p.stage).unwrap_or(Stage::Practice), round: p.round.max(0) as u32 }
+}
+
+/// A request for a step other than the current one is refused before its body is read.
+pub fn require_stage(p: &ParticipantRow, stage: Stage, round: Option<i64>) -> Result<(), ApiError> {
+    let here = position(p);
+    let round_ok = round.is_none_or(|r| r == here.round as i64);
+    if here.stage == stage && round_ok {
+        return Ok(());
+    }
+    let at = if here.stage.has_round() { format!("{} of round {}", here.stage.as_str(), here.round) } else { here.stage.as_str().to_string() };
+    let want = match round {
+        Some(r) => format!("{} of round {r}", stage.as_str()),
+        None => stage.as_str().to_string(),
+    };
+    Err(ApiError::wrong_stage(format!("this is the {want} step, but the participant is at {at}")))
+}
+
+pub fn app(state: Arc<AppState>) -> Router {
+    Router::new()
+        .merge(health::router())
+        .merge(participants::router())
+        .merge(teaching::router())
+        .merge(games::router())
+        .merge(questions::router())
+        .merge(admin::router())
+        .with_state(state)
+        .layer(tower_http::limit::RequestBodyLimitLayer::new(64 * 1024))
+        .layer(tower_http::trace::TraceLayer::new_for_http())
+}
+
+/// Parses a JSON body into `T`, refusing other content types (415) and malformed or
+/// ill-typed JSON (422) with a JSON error that says what was wrong.
+pub fn json_body<T: serde::de::DeserializeOwned>(headers: &axum::http::HeaderMap, body: &[u8]) -> Result<T, ApiError> {
+    let ct = headers.get(axum::http::header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).unwrap_or("");
+    let is_json = ct.split(';').next().is_some_and(|m| m.trim().eq_ignore_ascii_case("application/json"));
+    if !is_json {
+        return Err(ApiError::new(axum::http::StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type", "send the body as Content-Type: application/json"));
+    }
+    serde_json::from_slice(body).map_err(|e| ApiError::invalid("invalid_body", format!("the request body is not valid: {e}")))
+}
+
+/// A round number from the path; anything but a small non-negative integer is no round.
+pub fn round_param(raw: &str) -> Result<i64, ApiError> {
+    raw.parse::<u16>().map(i64::from).map_err(|_| ApiError::not_found(format!("there is no round {raw:?}")))
+}

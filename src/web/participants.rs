@@ -1,0 +1,181 @@
+//! Enrolment (consent, condition assignment, round order) and the participant's own view.
+
+use super::auth::{PARTICIPANT_COOKIE, Participant, hash_token, new_token, set_cookie};
+use super::error::{ApiError, ApiResult};
+use super::{AppState, json_body, position};
+use crate::store::{NewParticipant, ParticipantRow, minutes_ago};
+use crate::study::{DemographicKind, assign_condition};
+use axum::extract::State;
+use super::limits::ClientIp;
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use axum::body::Bytes;
+use rand::Rng;
+use serde::Deserialize;
+use serde_json::{Map, Value, json};
+use std::sync::Arc;
+
+pub fn router() -> Router<Arc<AppState>> {
+    Router::new().route("/api/v1/participants", post(create)).route("/api/v1/me", get(me))
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Enrolment {
+    pub consent: Option<bool>,
+    pub prolific_pid: Option<String>,
+    pub study_id: Option<String>,
+    pub session_id: Option<String>,
+    #[serde(default)]
+    pub demographics: Map<String, Value>,
+    #[serde(default)]
+    pub simulated: bool,
+}
+
+fn platform_id(field: &str, v: &Option<String>) -> ApiResult<Option<String>> {
+    match v.as_deref().map(str::trim) {
+        None | Some("") => Ok(None),
+        Some(s) if s.len() <= 64 && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') => Ok(Some(s.to_string())),
+        Some(_) => Err(ApiError::invalid("invalid_body", format!("{field} must be at most 64 letters, digits, '_' or '-'"))),
+    }
+}
+
+fn demographics(state: &AppState, given: &Map<String, Value>) -> ApiResult<String> {
+    let mut out = Map::new();
+    for (k, v) in given {
+        let Some(d) = state.study.demographics.iter().find(|d| &d.id == k) else {
+            return Err(ApiError::invalid("invalid_body", format!("unknown demographic {k:?}")));
+        };
+        if v.is_null() || v.as_str() == Some("") {
+            continue;
+        }
+        let ok = match &d.kind {
+            DemographicKind::Number => v.as_i64().or_else(|| v.as_str().and_then(|s| s.trim().parse().ok())).filter(|n| (0..=150).contains(n)).map(Value::from),
+            DemographicKind::Choice(c) => v.as_str().filter(|s| c.iter().any(|x| x == s)).map(Value::from),
+        };
+        match ok {
+            Some(v) => {
+                out.insert(k.clone(), v);
+            }
+            None => return Err(ApiError::invalid("invalid_body", format!("{k}: not an allowed answer"))),
+        }
+    }
+    Ok(Value::Object(out).to_string())
+}
+
+/// The outcome of enrolment: who, with which token, and whether they were new.
+pub struct Enrolled {
+    pub participant: ParticipantRow,
+    pub token: String,
+    pub created: bool,
+}
+
+/// Consent, then either the returning participant of a platform id or a new one assigned
+/// to the least-filled condition, inside one write transaction so that simultaneous
+/// arrivals see each other.
+pub async fn enrol(state: &AppState, e: &Enrolment) -> ApiResult<Enrolled> {
+    if e.consent != Some(true) {
+        return Err(ApiError::invalid("consent_required", "taking part needs consent: send \"consent\": true"));
+    }
+    let prolific_pid = platform_id("prolific_pid", &e.prolific_pid)?;
+    let study_id = platform_id("study_id", &e.study_id)?;
+    let session_id = platform_id("session_id", &e.session_id)?;
+    let demographics = demographics(state, &e.demographics)?;
+    let token = new_token();
+    let token_hash = hash_token(&token);
+
+    let mut tx = state.store.begin().await?;
+    if let Some(pid) = &prolific_pid {
+        if let Some(p) = tx.participant_by_prolific(pid).await? {
+            tx.insert_session(p.id, &token_hash).await?;
+            tx.touch(p.id).await?;
+            tx.commit().await?;
+            return Ok(Enrolled { participant: p, token, created: false });
+        }
+    }
+    let counts = tx.balance_counts(&minutes_ago(state.study.active_window_minutes)).await?;
+    let per_condition: Vec<u64> = state
+        .study
+        .conditions
+        .iter()
+        .map(|c| counts.iter().find(|(n, _)| n == &c.name).map_or(0, |(_, k)| *k as u64))
+        .collect();
+    let condition = &state.study.conditions[assign_condition(&per_condition, &mut rand::rng())].name;
+    // Rows of the Latin square go to a condition's participants in turn.
+    let latin_row = tx.assigned_to(condition).await? as usize % state.latin_square.len();
+    let round_order = state.latin_square[latin_row].iter().map(|&i| state.study.configurations[i].name.clone()).collect();
+    let new = NewParticipant {
+        code: participant_code(),
+        token_hash,
+        round_order,
+        option_seed: rand::rng().random::<i64>(),
+        demographics,
+        simulated: e.simulated,
+        prolific_pid,
+        study_id,
+        session_id,
+    };
+    let id = tx.insert_participant(&new, condition, latin_row as i64).await?;
+    let participant = tx.participant(id).await?;
+    tx.commit().await?;
+    tracing::info!(participant = %participant.code, condition = %participant.condition, "participant enrolled");
+    Ok(Enrolled { participant, token, created: true })
+}
+
+/// A random code for exports and the admin side: never the platform id.
+fn participant_code() -> String {
+    const ALPHABET: &[u8] = b"ABCDEFGHJKLMNPQRSTUVWXYZ23456789";
+    let mut rng = rand::rng();
+    let s: String = (0..10).map(|_| ALPHABET[rng.random_range(0..ALPHABET.len())] as char).collect();
+    format!("P{s}")
+}
+
+pub fn rounds_json(p: &ParticipantRow) -> Value {
+    Value::Array(p.rounds().iter().enumerate().map(|(i, c)| json!({"index": i, "configuration": c})).collect())
+}
+
+async fn create(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, headers: HeaderMap, body: Bytes) -> ApiResult<Response> {
+    if let Some(ip) = ip {
+        if !state.limits.participant_creation.allow(ip) {
+            return Err(ApiError::too_many("too many new participants from this address; wait a minute"));
+        }
+    }
+    let e: Enrolment = json_body(&headers, &body)?;
+    let done = enrol(&state, &e).await?;
+    let p = &done.participant;
+    let body = json!({
+        "participant_id": p.code,
+        "token": done.token,
+        "condition": p.condition,
+        "rounds": rounds_json(p),
+    });
+    let status = if done.created { StatusCode::CREATED } else { StatusCode::OK };
+    let cookie = set_cookie(PARTICIPANT_COOKIE, &done.token, state.secure_cookies, 30);
+    Ok((status, [(header::SET_COOKIE, cookie)], Json(body)).into_response())
+}
+
+pub fn me_json(state: &AppState, p: &ParticipantRow) -> Value {
+    let pos = position(p);
+    let rounds = p.rounds().len() as u32;
+    let mut v = json!({
+        "participant_id": p.code,
+        "condition": p.condition,
+        "stage": pos.stage.as_str(),
+        "round": if pos.stage.has_round() { Value::from(pos.round) } else { Value::Null },
+        "rounds": rounds_json(p),
+        "progress": pos.progress(rounds),
+    });
+    if let Some(c) = &p.completion_code {
+        v["completion_code"] = Value::from(c.clone());
+        if let Some(u) = &state.study.completion_url {
+            v["redirect_url"] = Value::from(u.replace("{code}", c));
+        }
+    }
+    v
+}
+
+async fn me(State(state): State<Arc<AppState>>, Participant(p): Participant) -> Json<Value> {
+    Json(me_json(&state, &p))
+}

@@ -1,0 +1,154 @@
+//! After each game the strategy question; at the end the questionnaire and completion.
+
+use super::auth::Participant;
+use super::error::{ApiError, ApiResult};
+use super::{AppState, json_body, position, require_stage, round_param};
+use crate::store::{ParticipantRow, StrategyRow, now};
+use crate::study::{Stage, shuffled_options};
+use axum::body::Bytes;
+use axum::extract::{Path, State};
+use axum::http::{HeaderMap, StatusCode};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use rand::Rng;
+use serde::Deserialize;
+use serde_json::{Map, Value, json};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+pub fn router() -> Router<Arc<AppState>> {
+    Router::new()
+        .route("/api/v1/rounds/{round}/strategy", get(get_strategy).post(post_strategy))
+        .route("/api/v1/survey", get(get_survey).post(post_survey))
+        .route("/api/v1/complete", post(complete))
+}
+
+/// The configurations' sentences in this participant's order (same order on every reload).
+pub fn strategy_options(state: &AppState, p: &ParticipantRow) -> Vec<(String, String)> {
+    let cfgs = &state.study.configurations;
+    shuffled_options(cfgs.len(), p.option_seed as u64).into_iter().map(|i| (cfgs[i].name.clone(), cfgs[i].strategy.clone())).collect()
+}
+
+async fn get_strategy(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<Value>> {
+    let round = round_param(&round)?;
+    require_stage(&p, Stage::Strategy, Some(round))?;
+    let options: Vec<Value> = strategy_options(&s, &p).into_iter().map(|(id, text)| json!({"id": id, "text": text})).collect();
+    Ok(Json(json!({"round": round, "question": "Which strategy was the robot teaching you in this round?", "options": options})))
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StrategyChoice {
+    choice: String,
+}
+
+async fn post_strategy(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
+    let round = round_param(&round)?;
+    require_stage(&p, Stage::Strategy, Some(round))?;
+    let c: StrategyChoice = json_body(&headers, &body)?;
+    let options = strategy_options(&s, &p);
+    if !options.iter().any(|(id, _)| id == &c.choice) {
+        return Err(ApiError::invalid("invalid_choice", "choice must be the id of one of the options"));
+    }
+    let cfg = s.round_configuration(&p, round)?;
+    let row = StrategyRow {
+        participant_id: p.id,
+        round,
+        configuration: cfg.name.clone(),
+        choice: c.choice.clone(),
+        correct: c.choice == cfg.name,
+        option_order: serde_json::to_string(&options.iter().map(|o| &o.0).collect::<Vec<_>>()).expect("serialises"),
+        answered_at: now(),
+    };
+    let next = position(&p).next(p.rounds().len() as u32);
+    let mut tx = s.store.begin().await?;
+    tx.insert_strategy(&row).await?;
+    tx.set_position(p.id, next.stage.as_str(), next.round as i64).await?;
+    tx.commit().await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+pub fn survey_json(s: &AppState) -> Value {
+    let sv = &s.study.survey;
+    json!({
+        "min": sv.min,
+        "max": sv.max,
+        "min_label": sv.min_label,
+        "max_label": sv.max_label,
+        "items": sv.items,
+    })
+}
+
+async fn get_survey(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Value>> {
+    require_stage(&p, Stage::Survey, None)?;
+    Ok(Json(survey_json(&s)))
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SurveyAnswers {
+    pub answers: Map<String, Value>,
+}
+
+/// Every item answered once with an integer in range, and nothing else.
+pub fn check_answers(s: &AppState, a: &Map<String, Value>) -> ApiResult<BTreeMap<String, i64>> {
+    let sv = &s.study.survey;
+    let mut out = BTreeMap::new();
+    for (k, v) in a {
+        if !sv.items.iter().any(|i| &i.id == k) {
+            return Err(ApiError::invalid("invalid_answers", format!("unknown item {k:?}")));
+        }
+        match v.as_i64() {
+            Some(x) if (sv.min..=sv.max).contains(&x) => {
+                out.insert(k.clone(), x);
+            }
+            _ => return Err(ApiError::invalid("invalid_answers", format!("{k}: answer with a whole number from {} to {}", sv.min, sv.max))),
+        }
+    }
+    let missing: Vec<&str> = sv.items.iter().filter(|i| !out.contains_key(&i.id)).map(|i| i.id.as_str()).collect();
+    if !missing.is_empty() {
+        return Err(ApiError::invalid("invalid_answers", format!("every item needs an answer; missing: {}", missing.join(", "))));
+    }
+    Ok(out)
+}
+
+pub async fn store_survey(s: &AppState, p: &ParticipantRow, answers: &BTreeMap<String, i64>) -> ApiResult<()> {
+    let mut tx = s.store.begin().await?;
+    for (k, v) in answers {
+        tx.insert_survey_answer(p.id, k, *v).await?;
+    }
+    tx.set_position(p.id, Stage::Completion.as_str(), 0).await?;
+    tx.commit().await?;
+    Ok(())
+}
+
+async fn post_survey(State(s): State<Arc<AppState>>, Participant(p): Participant, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
+    require_stage(&p, Stage::Survey, None)?;
+    let a: SurveyAnswers = json_body(&headers, &body)?;
+    let answers = check_answers(&s, &a.answers)?;
+    store_survey(&s, &p, &answers).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+fn completion_code() -> String {
+    const ALPHABET: &[u8] = b"ABCDEFGHJKLMNPQRSTUVWXYZ23456789";
+    let mut rng = rand::rng();
+    (0..8).map(|_| ALPHABET[rng.random_range(0..ALPHABET.len())] as char).collect()
+}
+
+pub async fn finish(s: &AppState, p: &ParticipantRow) -> ApiResult<Value> {
+    require_stage(p, Stage::Completion, None)?;
+    let code = completion_code();
+    let mut tx = s.store.begin().await?;
+    tx.complete(p.id, &code).await?;
+    tx.commit().await?;
+    let mut v = json!({"completion_code": code});
+    if let Some(u) = &s.study.completion_url {
+        v["redirect_url"] = Value::from(u.replace("{code}", &code));
+    }
+    Ok(v)
+}
+
+async fn complete(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Value>> {
+    Ok(Json(finish(&s, &p).await?))
+}
