@@ -160,10 +160,11 @@ fn just_finished(p: &ParticipantRow, slot: Slot) -> bool {
 
 /// SPEC's order of checks: stage, body, turn number, legality.
 async fn play(s: &AppState, p: &ParticipantRow, slot: Slot, headers: &HeaderMap, body: &[u8]) -> ApiResult<Json<Value>> {
-    let replay_only = match slot.require(p) {
-        Ok(()) => false,
+    // After the last turn the stage has moved on; only that turn resent is still answered.
+    let stage_error = match slot.require(p) {
+        Ok(()) => None,
         Err(e) if !just_finished(p, slot) => return Err(e),
-        Err(_) => true,
+        Err(e) => Some(e),
     };
     let req: TurnRequest = json_body(headers, body)?;
     let kinds = &s.study.kinds;
@@ -186,9 +187,15 @@ async fn play(s: &AppState, p: &ParticipantRow, slot: Slot, headers: &HeaderMap,
         if last.human == req.action {
             return Ok(Json(serde_json::from_str(&last.answer).map_err(|e| ApiError::internal("stored answer", e))?));
         }
+        if let Some(e) = stage_error {
+            return Err(e);
+        }
         return Err(ApiError::wrong_turn(format!("turn {turn} was already played with {:?}; the next turn is {}", last.human, g.turn)));
     }
-    if replay_only || g.done || turn != g.turn {
+    if let Some(e) = stage_error {
+        return Err(e);
+    }
+    if g.done || turn != g.turn {
         let expect = if g.done { "the game is over".to_string() } else { format!("the next turn is {}", g.turn) };
         return Err(ApiError::wrong_turn(format!("turn {turn} cannot be played: {expect}")));
     }

@@ -1,0 +1,231 @@
+//! `spawn_app()`: the study server in-process on a free port with a fresh temp database.
+
+use coteach::cli::StudyArg;
+use coteach::cli::serve::{ServeArgs, build_state};
+use coteach::game::{Counts, Solver, State, TIE_TOLERANCE};
+use coteach::study::Study;
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+use sqlx::sqlite::{SqliteConnectOptions, SqlitePool};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+pub const ADMIN_TOKEN: &str = "test-admin-token-0123456789";
+
+pub struct TestApp {
+    pub base: String,
+    pub dir: tempfile::TempDir,
+    pub http: reqwest::Client,
+    pub study: Study,
+    _server: tokio::task::JoinHandle<()>,
+}
+
+pub fn repo_file(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(name)
+}
+
+pub fn serve_args(dir: &std::path::Path) -> ServeArgs {
+    ServeArgs {
+        study: StudyArg { study: repo_file("study.toml") },
+        bind: "127.0.0.1:0".into(),
+        db: dir.join("study.db"),
+        bundle: dir.join("teaching.json"),
+        admin_token: Some(ADMIN_TOKEN.into()),
+        secure_cookies: false,
+    }
+}
+
+pub async fn spawn_app() -> TestApp {
+    let dir = tempfile::tempdir().unwrap();
+    // The shipped bundle computation is quick; each test gets its own.
+    let args = serve_args(dir.path());
+    let (state, _) = build_state(&args).await.unwrap();
+    let study = state.study.clone();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let server = tokio::spawn(async move {
+        axum::serve(listener, coteach::web::app(state).into_make_service_with_connect_info::<SocketAddr>()).await.unwrap();
+    });
+    TestApp { base: format!("http://{addr}"), dir, http: reqwest::Client::new(), study, _server: server }
+}
+
+impl TestApp {
+    pub fn db_path(&self) -> PathBuf {
+        self.dir.path().join("study.db")
+    }
+
+    /// A separate read connection to the server's database, to check stored rows.
+    pub async fn db(&self) -> SqlitePool {
+        SqlitePool::connect_with(SqliteConnectOptions::new().filename(self.db_path()).read_only(true)).await.unwrap()
+    }
+
+    pub fn client(&self, token: Option<&str>) -> Client {
+        Client { base: self.base.clone(), token: token.map(str::to_string), http: self.http.clone() }
+    }
+
+    pub async fn enrol(&self) -> (Client, Value) {
+        let c = self.client(None);
+        let (st, v) = c.post("/api/v1/participants", json!({"consent": true})).await;
+        assert_eq!(st, StatusCode::CREATED, "{v}");
+        (self.client(Some(v["token"].as_str().unwrap())), v)
+    }
+}
+
+#[derive(Clone)]
+pub struct Client {
+    pub base: String,
+    pub token: Option<String>,
+    pub http: reqwest::Client,
+}
+
+async fn read(r: reqwest::Response) -> (StatusCode, Value) {
+    let st = r.status();
+    let text = r.text().await.unwrap();
+    let v = if text.is_empty() { Value::Null } else { serde_json::from_str(&text).unwrap_or(Value::String(text)) };
+    (st, v)
+}
+
+impl Client {
+    fn auth(&self, rb: reqwest::RequestBuilder) -> reqwest::RequestBuilder {
+        match &self.token {
+            Some(t) => rb.bearer_auth(t),
+            None => rb,
+        }
+    }
+    pub async fn get(&self, path: &str) -> (StatusCode, Value) {
+        read(self.auth(self.http.get(format!("{}{path}", self.base))).send().await.unwrap()).await
+    }
+    pub async fn post(&self, path: &str, body: Value) -> (StatusCode, Value) {
+        read(self.auth(self.http.post(format!("{}{path}", self.base))).json(&body).send().await.unwrap()).await
+    }
+    pub async fn post_empty(&self, path: &str) -> (StatusCode, Value) {
+        read(self.auth(self.http.post(format!("{}{path}", self.base))).send().await.unwrap()).await
+    }
+    pub async fn post_raw(&self, path: &str, content_type: &str, body: impl Into<reqwest::Body>) -> (StatusCode, Value) {
+        read(self.auth(self.http.post(format!("{}{path}", self.base))).header("content-type", content_type).body(body).send().await.unwrap()).await
+    }
+}
+
+/// How the simulated human plays a game.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Play {
+    /// The human half of `pi*`: with the robot's half, the optimal score.
+    Optimal,
+    /// Always the first kind still on the table, whatever it costs.
+    Greedy,
+    /// Always waits.
+    Idle,
+}
+
+pub fn choose(study: &Study, configuration: &str, game: &Value, play: Play) -> String {
+    let kinds = &study.kinds;
+    let counts: Vec<u8> = kinds.names().iter().map(|k| game["counts"][k].as_u64().unwrap() as u8).collect();
+    match play {
+        Play::Idle => "none".into(),
+        Play::Greedy => kinds.names().iter().zip(&counts).find(|(_, c)| **c > 0).map(|(k, _)| k.clone()).unwrap(),
+        Play::Optimal => {
+            let cfg = study.configuration(configuration).unwrap();
+            let table = Solver::covering([&cfg.game]).solve(&cfg.weights, study.gamma, TIE_TOLERANCE);
+            let s = State { counts: Counts(counts), steps_left: game["steps_left"].as_u64().unwrap() as u32 };
+            kinds.action_name(table.policy(&s).unwrap().human).to_string()
+        }
+    }
+}
+
+/// Plays a started game to its end; returns the last answer.
+pub async fn play_game(c: &Client, study: &Study, prefix: &str, configuration: &str, play: Play) -> Value {
+    let (st, mut g) = c.get(&format!("{prefix}/game")).await;
+    assert_eq!(st, StatusCode::OK, "{g}");
+    loop {
+        let action = choose(study, configuration, &g, play);
+        let turn = g["turn"].as_u64().unwrap();
+        let (st, a) = c.post(&format!("{prefix}/game/turns"), json!({"turn": turn, "action": action, "decision_ms": 800})).await;
+        assert_eq!(st, StatusCode::OK, "{a}");
+        assert_eq!(a["turn"], turn);
+        if a["done"] == true {
+            return a;
+        }
+        g = json!({"counts": a["counts"], "steps_left": a["steps_left"], "turn": turn + 1});
+    }
+}
+
+/// Watches a round's teaching as its condition requires.
+pub async fn watch_teaching(c: &Client, round: usize) -> Value {
+    let (st, t) = c.get(&format!("/api/v1/rounds/{round}/teaching")).await;
+    assert_eq!(st, StatusCode::OK, "{t}");
+    if t["kind"] == "demonstrations" {
+        for j in 0..t["demonstrations"].as_array().unwrap().len() {
+            let (st, v) = c.post(&format!("/api/v1/rounds/{round}/teaching/viewed"), json!({"demonstration": j})).await;
+            assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
+        }
+    }
+    t
+}
+
+pub async fn finish_practice(c: &Client, study: &Study) {
+    let (st, _) = c.post_empty("/api/v1/practice/game").await;
+    assert_eq!(st, StatusCode::OK);
+    let last = play_game(c, study, "/api/v1/practice", "practice", Play::Optimal).await;
+    assert_eq!(last["performance_ratio"], 1.0);
+}
+
+pub fn all_answers(study: &Study, value: i64) -> Value {
+    Value::Object(study.survey.items.iter().map(|i| (i.id.clone(), json!(value))).collect())
+}
+
+/// Runs a participant through the whole study with the given play; returns the /me at the end.
+pub async fn run_participant(c: &Client, study: &Study, play: Play) -> Value {
+    finish_practice(c, study).await;
+    let (_, me) = c.get("/api/v1/me").await;
+    for r in me["rounds"].as_array().unwrap() {
+        let i = r["index"].as_u64().unwrap() as usize;
+        let cfg = r["configuration"].as_str().unwrap();
+        watch_teaching(c, i).await;
+        let (st, g) = c.post_empty(&format!("/api/v1/rounds/{i}/game")).await;
+        assert_eq!(st, StatusCode::OK, "{g}");
+        play_game(c, study, &format!("/api/v1/rounds/{i}"), cfg, play).await;
+        let (st, opts) = c.get(&format!("/api/v1/rounds/{i}/strategy")).await;
+        assert_eq!(st, StatusCode::OK, "{opts}");
+        let (st, v) = c.post(&format!("/api/v1/rounds/{i}/strategy"), json!({"choice": cfg})).await;
+        assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
+    }
+    let (st, _) = c.get("/api/v1/survey").await;
+    assert_eq!(st, StatusCode::OK);
+    let (st, v) = c.post("/api/v1/survey", json!({"answers": all_answers(study, 5)})).await;
+    assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
+    let (st, done) = c.post_empty("/api/v1/complete").await;
+    assert_eq!(st, StatusCode::OK, "{done}");
+    assert_eq!(done["completion_code"].as_str().unwrap().len(), 8);
+    let (_, me) = c.get("/api/v1/me").await;
+    assert_eq!(me["stage"], "done");
+    assert_eq!(me["completion_code"], done["completion_code"]);
+    me
+}
+
+/// Every row that a refused request must leave as it was, as one comparable value.
+pub async fn snapshot(app: &TestApp) -> Vec<Option<String>> {
+    let db = app.db().await;
+    let queries = [
+        "SELECT group_concat(id||'|'||stage||'|'||round||'|'||last_seen_at||'|'||ifnull(completion_code,'')||'|'||excluded, ';') FROM participants",
+        "SELECT group_concat(id||'|'||turn||'|'||counts||'|'||score||'|'||done||'|'||state_shown_at, ';') FROM games",
+        "SELECT group_concat(game_id||'|'||turn||'|'||human||'|'||answer, ';') FROM turns",
+        "SELECT group_concat(participant_id||'|'||round||'|'||demonstration, ';') FROM demonstration_views",
+        "SELECT group_concat(participant_id||'|'||round||'|'||choice, ';') FROM strategy_answers",
+        "SELECT group_concat(participant_id||'|'||item_id||'|'||value, ';') FROM survey_answers",
+        "SELECT CAST(COUNT(*) AS TEXT) FROM sessions",
+        "SELECT CAST(COUNT(*) AS TEXT) FROM platform_ids",
+    ];
+    let mut out = Vec::new();
+    for q in queries {
+        out.push(sqlx::query_scalar::<_, Option<String>>(q).fetch_one(&db).await.unwrap());
+    }
+    db.close().await;
+    out
+}
+
+/// Asserts the status and error code of a refused request.
+pub fn refused(got: (StatusCode, Value), status: StatusCode, code: &str) {
+    assert_eq!(got.0, status, "{}", got.1);
+    assert_eq!(got.1["error"]["code"], code, "{}", got.1);
+    assert!(got.1["error"]["message"].as_str().is_some_and(|m| !m.is_empty()));
+}

@@ -1,0 +1,7 @@
+//! HTTP integration tests: a real server on port 0 with a fresh database file per test.
+
+mod common;
+mod errors;
+mod flow;
+mod restart;
+mod admin;

@@ -1,0 +1,70 @@
+//! Kill the real server process mid-game, start it again: the participant goes on.
+
+use crate::common::*;
+use reqwest::StatusCode;
+use serde_json::json;
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+
+pub struct ServerProcess {
+    pub child: Child,
+    pub base: String,
+}
+
+/// Starts `coteach serve` on a free port and waits for its `listening on` line.
+pub fn start_server(dir: &std::path::Path) -> ServerProcess {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_coteach"))
+        .arg("serve")
+        .env("COTEACH_BIND", "127.0.0.1:0")
+        .env("COTEACH_DB", dir.join("study.db"))
+        .env("COTEACH_STUDY", repo_file("study.toml"))
+        .env("COTEACH_BUNDLE", dir.join("teaching.json"))
+        .env("COTEACH_ADMIN_TOKEN", ADMIN_TOKEN)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
+    let base = line.trim().strip_prefix("listening on ").unwrap_or_else(|| panic!("first line was {line:?}")).to_string();
+    ServerProcess { child, base }
+}
+
+#[tokio::test]
+async fn a_killed_server_resumes_mid_game() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = coteach::study::Study::from_path(&repo_file("study.toml")).unwrap();
+    let http = reqwest::Client::new();
+    let mut server = start_server(dir.path());
+    let anon = Client { base: server.base.clone(), token: None, http: http.clone() };
+    let (st, v) = anon.post("/api/v1/participants", json!({"consent": true})).await;
+    assert_eq!(st, StatusCode::CREATED);
+    let token = v["token"].as_str().unwrap().to_string();
+    let c = Client { token: Some(token.clone()), ..anon.clone() };
+    finish_practice(&c, &study).await;
+    watch_teaching(&c, 0).await;
+    c.post_empty("/api/v1/rounds/0/game").await;
+    let (_, a) = c.post("/api/v1/rounds/0/game/turns", json!({"turn": 0, "action": "none"})).await;
+    let (_, before) = c.get("/api/v1/rounds/0/game").await;
+    // SIGKILL: no shutdown, no flush beyond what each commit did.
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+
+    let mut server = start_server(dir.path());
+    let c = Client { base: server.base.clone(), token: Some(token), http };
+    let (st, me) = c.get("/api/v1/me").await;
+    assert_eq!(st, StatusCode::OK);
+    assert_eq!((me["stage"].as_str(), me["round"].as_u64()), (Some("game"), Some(0)));
+    assert_eq!(me["condition"], v["condition"]);
+    let (_, after) = c.get("/api/v1/rounds/0/game").await;
+    assert_eq!(after, before);
+    assert_eq!(after["turn"], 1);
+    // The acknowledged turn is replayed from storage, and the game goes on to the end.
+    let (_, again) = c.post("/api/v1/rounds/0/game/turns", json!({"turn": 0, "action": "none"})).await;
+    assert_eq!(again, a);
+    let cfg = me["rounds"][0]["configuration"].as_str().unwrap();
+    let last = play_game(&c, &study, "/api/v1/rounds/0", cfg, Play::Optimal).await;
+    assert_eq!(last["done"], true);
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+}
