@@ -7,6 +7,7 @@ pub mod error;
 pub mod games;
 pub mod health;
 pub mod limits;
+pub mod pages;
 pub mod participants;
 pub mod questions;
 pub mod teaching;
@@ -87,9 +88,47 @@ pub fn app(state: Arc<AppState>) -> Router {
         .merge(games::router())
         .merge(questions::router())
         .merge(admin::router())
+        .merge(pages::router())
         .with_state(state)
         .layer(tower_http::limit::RequestBodyLimitLayer::new(64 * 1024))
+        .layer(axum::middleware::map_response(security_headers))
         .layer(tower_http::trace::TraceLayer::new_for_http())
+}
+
+/// No inline scripts or styles anywhere: every script and stylesheet is a file under
+/// /static, so the CSP can forbid everything else.
+pub const CONTENT_SECURITY_POLICY: &str = "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; font-src 'self'; connect-src 'self'; frame-ancestors 'none'; base-uri 'none'; form-action 'self'; object-src 'none'";
+
+async fn security_headers(mut r: axum::response::Response) -> axum::response::Response {
+    use axum::http::{HeaderValue, header};
+    let h = r.headers_mut();
+    h.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static(CONTENT_SECURITY_POLICY));
+    h.insert(header::X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
+    h.insert(header::REFERRER_POLICY, HeaderValue::from_static("no-referrer"));
+    h.insert(header::X_FRAME_OPTIONS, HeaderValue::from_static("DENY"));
+    if !h.contains_key(header::CACHE_CONTROL) {
+        h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    }
+    r
+}
+
+/// CSRF protection for browser form posts: the Origin (or, failing that, the Referer) must
+/// be this server. SameSite=Lax cookies are the second line.
+pub fn same_origin(headers: &axum::http::HeaderMap) -> Result<(), ApiError> {
+    use axum::http::header;
+    let host = headers.get(header::HOST).and_then(|v| v.to_str().ok()).unwrap_or("");
+    let origin = headers
+        .get(header::ORIGIN)
+        .or_else(|| headers.get(header::REFERER))
+        .and_then(|v| v.to_str().ok())
+        .ok_or_else(|| ApiError::new(axum::http::StatusCode::FORBIDDEN, "cross_origin", "this form must be sent from the study's own pages"))?;
+    let rest = origin.split_once("://").map(|(_, r)| r).unwrap_or("");
+    let origin_host = rest.split('/').next().unwrap_or("");
+    if !host.is_empty() && origin_host.eq_ignore_ascii_case(host) {
+        Ok(())
+    } else {
+        Err(ApiError::new(axum::http::StatusCode::FORBIDDEN, "cross_origin", "this form must be sent from the study's own pages"))
+    }
 }
 
 /// Parses a JSON body into `T`, refusing other content types (415) and malformed or
