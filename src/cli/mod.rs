@@ -1,6 +1,7 @@
 //! The `coteach` command line: one binary, one subcommand per job.
 
 pub mod serve;
+pub mod simulate;
 pub mod teach;
 
 use clap::{Parser, Subcommand};
@@ -19,6 +20,8 @@ pub enum Command {
     Teach(teach::TeachArgs),
     /// Run the study server.
     Serve(serve::ServeArgs),
+    /// Run simulated participants through the real HTTP API and predict the study's results.
+    Simulate(simulate::SimulateArgs),
 }
 
 /// The study file flag shared by every subcommand.
@@ -33,5 +36,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Teach(a) => teach::run(a),
         Command::Serve(a) => serve::run(a),
+        Command::Simulate(a) => simulate::run(a),
     }
 }

@@ -29,6 +29,9 @@ pub struct ServeArgs {
     /// Mark cookies Secure (set when the server is behind HTTPS).
     #[arg(long, env = "COTEACH_SECURE_COOKIES")]
     pub secure_cookies: bool,
+    /// Seed for condition tie-breaks and strategy-option orders (reproducible pilots and bots).
+    #[arg(long, env = "COTEACH_SEED")]
+    pub seed: Option<u64>,
 }
 
 /// The teaching bundle for the study: the file when it fits, else computed and written.
@@ -80,7 +83,7 @@ pub async fn build_state(args: &ServeArgs) -> anyhow::Result<(Arc<AppState>, Opt
     }
     let store = Store::open(&args.db).await.with_context(|| format!("cannot open the database {}", args.db.display()))?;
     let (hash, printed) = admin_token_hash(&store, args.admin_token.clone()).await?;
-    Ok((Arc::new(AppState::new(study, bundle, store, hash, args.secure_cookies)), printed))
+    Ok((Arc::new(AppState::new(study, bundle, store, hash, args.secure_cookies, args.seed)), printed))
 }
 
 pub fn run(args: ServeArgs) -> anyhow::Result<()> {

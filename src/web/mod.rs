@@ -32,16 +32,24 @@ pub struct AppState {
     pub latin_square: Vec<Vec<usize>>,
     pub secure_cookies: bool,
     pub limits: limits::RateLimits,
+    /// Drives assignment ties and option orders: seeded for reproducible pilots and bots,
+    /// from the OS otherwise. Tokens never come from it.
+    pub study_rng: std::sync::Mutex<rand_chacha::ChaCha8Rng>,
 }
 
 impl AppState {
-    pub fn new(study: Study, bundle: Bundle, store: Store, admin_token_hash: String, secure_cookies: bool) -> Self {
+    pub fn new(study: Study, bundle: Bundle, store: Store, admin_token_hash: String, secure_cookies: bool, seed: Option<u64>) -> Self {
+        use rand_chacha::rand_core::SeedableRng;
         let robots = std::iter::once(&study.practice)
             .chain(&study.configurations)
             .map(|c| (c.name.clone(), Solver::covering([&c.game]).solve(&c.weights, study.gamma, TIE_TOLERANCE)))
             .collect();
         let latin_square = balanced_latin_square(study.configurations.len());
-        AppState { study, bundle, robots, store, admin_token_hash, latin_square, secure_cookies, limits: limits::RateLimits::default() }
+        let study_rng = std::sync::Mutex::new(match seed {
+            Some(s) => rand_chacha::ChaCha8Rng::seed_from_u64(s),
+            None => rand_chacha::ChaCha8Rng::from_os_rng(),
+        });
+        AppState { study, bundle, robots, store, admin_token_hash, latin_square, secure_cookies, limits: limits::RateLimits::default(), study_rng }
     }
 
     /// The configuration a participant plays in round `round`.

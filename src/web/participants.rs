@@ -102,7 +102,11 @@ pub async fn enrol(state: &AppState, e: &Enrolment) -> ApiResult<Enrolled> {
         .iter()
         .map(|c| counts.iter().find(|(n, _)| n == &c.name).map_or(0, |(_, k)| *k as u64))
         .collect();
-    let condition = &state.study.conditions[assign_condition(&per_condition, &mut rand::rng())].name;
+    let (chosen, option_seed) = {
+        let mut rng = state.study_rng.lock().expect("study rng");
+        (assign_condition(&per_condition, &mut *rng), rng.random::<i64>())
+    };
+    let condition = &state.study.conditions[chosen].name;
     // Rows of the Latin square go to a condition's participants in turn.
     let latin_row = tx.assigned_to(condition).await? as usize % state.latin_square.len();
     let round_order = state.latin_square[latin_row].iter().map(|&i| state.study.configurations[i].name.clone()).collect();
@@ -110,7 +114,7 @@ pub async fn enrol(state: &AppState, e: &Enrolment) -> ApiResult<Enrolled> {
         code: participant_code(),
         token_hash,
         round_order,
-        option_seed: rand::rng().random::<i64>(),
+        option_seed,
         demographics,
         simulated: e.simulated,
         prolific_pid,

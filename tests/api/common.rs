@@ -32,6 +32,7 @@ pub fn serve_args(dir: &std::path::Path) -> ServeArgs {
         bundle: dir.join("teaching.json"),
         admin_token: Some(ADMIN_TOKEN.into()),
         secure_cookies: false,
+        seed: None,
     }
 }
 
