@@ -80,8 +80,29 @@ CREATE TABLE turns (
     received_at     TEXT NOT NULL,
     decision_ms     REAL,
     answer          TEXT NOT NULL,          -- the JSON answer, replayed for a retried turn
+    counts_after    TEXT NOT NULL,
+    steps_left_after INTEGER NOT NULL,
+    done_after      INTEGER NOT NULL,
     PRIMARY KEY (game_id, turn)
 );
+
+-- A turn is stored only as the game's next turn, and storing it advances the game: one
+-- statement, so a turn and its game's new state commit together (and cheaply).
+CREATE TRIGGER turn_must_be_next BEFORE INSERT ON turns
+WHEN (SELECT turn FROM games WHERE id = NEW.game_id) IS NOT NEW.turn
+  OR (SELECT done FROM games WHERE id = NEW.game_id) = 1
+BEGIN
+    SELECT RAISE(ABORT, 'stale turn');
+END;
+
+CREATE TRIGGER turn_advances_game AFTER INSERT ON turns
+BEGIN
+    UPDATE games SET counts = NEW.counts_after, steps_left = NEW.steps_left_after, turn = NEW.turn + 1,
+        score = NEW.score, done = NEW.done_after, state_shown_at = NEW.received_at
+    WHERE id = NEW.game_id;
+    UPDATE participants SET last_seen_at = NEW.received_at
+    WHERE id = (SELECT participant_id FROM games WHERE id = NEW.game_id);
+END;
 
 CREATE TABLE strategy_answers (
     participant_id  INTEGER NOT NULL REFERENCES participants(id),

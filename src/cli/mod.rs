@@ -1,5 +1,6 @@
 //! The `coteach` command line: one binary, one subcommand per job.
 
+pub mod bench;
 pub mod serve;
 pub mod simulate;
 pub mod teach;
@@ -22,6 +23,8 @@ pub enum Command {
     Serve(serve::ServeArgs),
     /// Run simulated participants through the real HTTP API and predict the study's results.
     Simulate(simulate::SimulateArgs),
+    /// Print the benchmark figures of docs/benchmarks.md.
+    Bench(bench::BenchArgs),
 }
 
 /// The study file flag shared by every subcommand.
@@ -37,5 +40,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Teach(a) => teach::run(a),
         Command::Serve(a) => serve::run(a),
         Command::Simulate(a) => simulate::run(a),
+        Command::Bench(a) => bench::run(a),
     }
 }

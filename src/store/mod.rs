@@ -87,6 +87,9 @@ pub struct TurnRow {
     pub received_at: String,
     pub decision_ms: Option<f64>,
     pub answer: String,
+    pub counts_after: String,
+    pub steps_left_after: i64,
+    pub done_after: bool,
 }
 
 #[derive(Debug, Clone, FromRow, Serialize)]
@@ -114,6 +117,22 @@ pub struct PlatformRow {
     pub prolific_pid: Option<String>,
     pub study_id: Option<String>,
     pub session_id: Option<String>,
+}
+
+#[derive(Debug, FromRow)]
+struct TurnContextRow {
+    #[sqlx(flatten)]
+    participant: ParticipantRow,
+    g_id: Option<i64>,
+    g_configuration: Option<String>,
+    g_counts: Option<String>,
+    g_steps_left: Option<i64>,
+    g_turn: Option<i64>,
+    g_score: Option<f64>,
+    g_done: Option<bool>,
+    g_started_at: Option<String>,
+    g_state_shown_at: Option<String>,
+    g_optimal_score: Option<f64>,
 }
 
 /// A new participant, as the study logic decided it.
@@ -231,6 +250,50 @@ impl Store {
         .await
     }
 
+    /// The participant of a token and their game of one round, in one query: the turn
+    /// endpoint's hot path.
+    pub async fn turn_context(&self, token_hash: &str, round: i64) -> StoreResult<Option<(ParticipantRow, Option<GameRow>)>> {
+        let row = sqlx::query_as::<_, TurnContextRow>(
+            "SELECT p.*, g.id AS g_id, g.configuration AS g_configuration, g.counts AS g_counts, g.steps_left AS g_steps_left,
+                    g.turn AS g_turn, g.score AS g_score, g.done AS g_done, g.started_at AS g_started_at,
+                    g.state_shown_at AS g_state_shown_at, g.optimal_score AS g_optimal_score
+             FROM sessions s JOIN participants p ON p.id = s.participant_id
+             LEFT JOIN games g ON g.participant_id = p.id AND g.round = ?
+             WHERE s.token_hash = ?",
+        )
+        .bind(round)
+        .bind(token_hash)
+        .fetch_optional(&self.read)
+        .await?;
+        Ok(row.map(|r| {
+            let game = match (r.g_id, r.g_configuration, r.g_counts, r.g_steps_left, r.g_turn, r.g_score, r.g_done, r.g_started_at, r.g_state_shown_at, r.g_optimal_score) {
+                (Some(id), Some(configuration), Some(counts), Some(steps_left), Some(turn), Some(score), Some(done), Some(started_at), Some(state_shown_at), Some(optimal_score)) => Some(GameRow {
+                    id,
+                    participant_id: r.participant.id,
+                    round,
+                    configuration,
+                    counts,
+                    steps_left,
+                    turn,
+                    score,
+                    done,
+                    started_at,
+                    state_shown_at,
+                    finished_at: None,
+                    optimal_score,
+                    performance_ratio: None,
+                    human_idle_share: None,
+                    robot_idle_share: None,
+                    concurrent_share: None,
+                    collisions: None,
+                    mean_decision_ms: None,
+                }),
+                _ => None,
+            };
+            (r.participant, game)
+        }))
+    }
+
     pub async fn participant_by_code(&self, code: &str) -> StoreResult<Option<ParticipantRow>> {
         sqlx::query_as::<_, ParticipantRow>(
             "SELECT * FROM participants WHERE code = ?",
@@ -319,6 +382,21 @@ impl Store {
         Ok(r.rows_affected() == 1)
     }
 
+    /// Stores a turn that does not end its game, outside any transaction: the statement and
+    /// its triggers commit atomically on their own. `Ok(false)`: the turn was not the game's
+    /// next (a concurrent copy of the same request got there first).
+    pub async fn record_turn(&self, t: &NewTurn) -> StoreResult<bool> {
+        match insert_turn_query(t, false).execute(&self.write).await {
+            Ok(_) => Ok(true),
+            Err(e) if is_stale_turn(&e) => Ok(false),
+            Err(e) => Err(e),
+        }
+    }
+
+    pub async fn turn(&self, game_id: i64, turn: i64) -> StoreResult<Option<TurnRow>> {
+        sqlx::query_as::<_, TurnRow>("SELECT * FROM turns WHERE game_id = ? AND turn = ?").bind(game_id).bind(turn).fetch_optional(&self.read).await
+    }
+
     /// Copies a consistent snapshot of the database to `dest` (SQLite's VACUUM INTO), safe
     /// while the server writes.
     pub async fn backup_to(&self, dest: &Path) -> StoreResult<()> {
@@ -328,6 +406,37 @@ impl Store {
     pub async fn integrity_check(&self) -> StoreResult<String> {
         sqlx::query_scalar("PRAGMA integrity_check").fetch_one(&self.read).await
     }
+}
+
+/// The turn's insert was refused because it is not the game's next turn.
+pub fn is_stale_turn(e: &sqlx::Error) -> bool {
+    match e {
+        sqlx::Error::Database(d) => d.message().contains("stale turn") || d.is_unique_violation(),
+        _ => false,
+    }
+}
+
+fn insert_turn_query(t: &NewTurn, done: bool) -> sqlx::query::Query<'_, Sqlite, sqlx::sqlite::SqliteArguments> {
+    sqlx::query(
+        "INSERT INTO turns (game_id, turn, counts_before, steps_left_before, human, robot, collision, reward, score, shown_at, received_at, decision_ms, answer, counts_after, steps_left_after, done_after)
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+    )
+    .bind(t.game_id)
+    .bind(t.turn)
+    .bind(&t.counts_before)
+    .bind(t.steps_left_before)
+    .bind(&t.human)
+    .bind(&t.robot)
+    .bind(t.collision)
+    .bind(t.reward)
+    .bind(t.score)
+    .bind(&t.shown_at)
+    .bind(&t.received_at)
+    .bind(t.decision_ms)
+    .bind(&t.answer)
+    .bind(&t.counts_after)
+    .bind(t.steps_left_after)
+    .bind(done)
 }
 
 /// One write transaction. Dropping it without `commit` rolls everything back.
@@ -492,39 +601,9 @@ impl WriteTx {
         sqlx::query_as::<_, TurnRow>("SELECT * FROM turns WHERE game_id = ? ORDER BY turn").bind(game_id).fetch_all(&mut *self.0).await
     }
 
-    /// Stores the turn and the game's state after it.
+    /// Stores the turn; the `turn_advances_game` trigger moves the game to the state after it.
     pub async fn insert_turn(&mut self, t: &NewTurn, done: bool) -> StoreResult<()> {
-        sqlx::query(
-            "INSERT INTO turns (game_id, turn, counts_before, steps_left_before, human, robot, collision, reward, score, shown_at, received_at, decision_ms, answer)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-        )
-        .bind(t.game_id)
-        .bind(t.turn)
-        .bind(&t.counts_before)
-        .bind(t.steps_left_before)
-        .bind(&t.human)
-        .bind(&t.robot)
-        .bind(t.collision)
-        .bind(t.reward)
-        .bind(t.score)
-        .bind(&t.shown_at)
-        .bind(&t.received_at)
-        .bind(t.decision_ms)
-        .bind(&t.answer)
-        .execute(&mut *self.0)
-        .await?;
-        // The next state is shown when this answer is sent: its shown time is now.
-        sqlx::query("UPDATE games SET counts = ?, steps_left = ?, turn = ?, score = ?, done = ?, state_shown_at = ? WHERE id = ?")
-            .bind(&t.counts_after)
-            .bind(t.steps_left_after)
-            .bind(t.turn + 1)
-            .bind(t.score)
-            .bind(done)
-            .bind(now())
-            .bind(t.game_id)
-            .execute(&mut *self.0)
-            .await
-            .map(|_| ())
+        insert_turn_query(t, done).execute(&mut *self.0).await.map(|_| ())
     }
 
     pub async fn finish_game(&mut self, game_id: i64, end: &GameEnd) -> StoreResult<()> {

@@ -47,6 +47,28 @@ pub fn set_cookie(name: &str, value: &str, secure: bool, max_age_days: u32) -> S
     )
 }
 
+/// The participant token of a request, not yet looked up (for handlers that fetch the
+/// participant together with what they need).
+pub struct Token(pub String);
+
+pub fn participant_token(parts: &Parts) -> Result<String, ApiError> {
+    let token = bearer(&parts.headers)
+        .or_else(|| cookie(&parts.headers, PARTICIPANT_COOKIE))
+        .ok_or_else(|| ApiError::unauthorized("send the participant token as 'Authorization: Bearer <token>'"))?;
+    if token.is_empty() || token.len() > 128 {
+        return Err(ApiError::unauthorized("unknown participant token"));
+    }
+    Ok(token)
+}
+
+impl<S: Send + Sync> FromRequestParts<S> for Token {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, Self::Rejection> {
+        participant_token(parts).map(Token)
+    }
+}
+
 /// The participant making the request.
 pub struct Participant(pub ParticipantRow);
 
@@ -54,12 +76,7 @@ impl FromRequestParts<Arc<AppState>> for Participant {
     type Rejection = ApiError;
 
     async fn from_request_parts(parts: &mut Parts, state: &Arc<AppState>) -> Result<Self, Self::Rejection> {
-        let token = bearer(&parts.headers)
-            .or_else(|| cookie(&parts.headers, PARTICIPANT_COOKIE))
-            .ok_or_else(|| ApiError::unauthorized("send the participant token as 'Authorization: Bearer <token>'"))?;
-        if token.is_empty() || token.len() > 128 {
-            return Err(ApiError::unauthorized("unknown participant token"));
-        }
+        let token = participant_token(parts)?;
         match state.store.participant_by_token(&hash_token(&token)).await? {
             Some(p) => Ok(Participant(p)),
             None => Err(ApiError::unauthorized("unknown participant token")),

@@ -1,12 +1,12 @@
 //! The interactive game, server-authoritative: the human's move comes in, the robot's reply
 //! is `pi*` of the state alone, and the turn is stored in one transaction with the game.
 
-use super::auth::Participant;
+use super::auth::{Participant, Token, hash_token};
 use super::error::{ApiError, ApiResult};
 use super::teaching::SCORE_SHEET;
 use super::{AppState, json_body, position, require_stage, round_param};
 use crate::game::{Counts, JointAction, State as GameState, check_action, step};
-use crate::store::{GameEnd, GameRow, NewTurn, ParticipantRow, TurnRow, WriteTx, now};
+use crate::store::{GameEnd, GameRow, NewTurn, ParticipantRow, TurnRow, WriteTx, is_stale_turn, now};
 use crate::study::{Stage, TurnRecord, fluency, performance_ratio};
 use axum::body::Bytes;
 use axum::extract::{Path, State};
@@ -138,13 +138,13 @@ struct TurnRequest {
     decision_ms: Option<f64>,
 }
 
-async fn turn_practice(State(s): State<Arc<AppState>>, Participant(p): Participant, headers: HeaderMap, body: Bytes) -> ApiResult<Json<Value>> {
-    play(&s, &p, Slot { round: PRACTICE }, &headers, &body).await
+async fn turn_practice(State(s): State<Arc<AppState>>, Token(token): Token, headers: HeaderMap, body: Bytes) -> ApiResult<Json<Value>> {
+    play(&s, &token, Slot { round: PRACTICE }, &headers, &body).await
 }
 
-async fn turn_round(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<Json<Value>> {
+async fn turn_round(State(s): State<Arc<AppState>>, Token(token): Token, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<Json<Value>> {
     let round = round_param(&round)?;
-    play(&s, &p, Slot { round }, &headers, &body).await
+    play(&s, &token, Slot { round }, &headers, &body).await
 }
 
 /// True when the participant has just finished this slot's game, so only a resent last turn
@@ -159,7 +159,10 @@ fn just_finished(p: &ParticipantRow, slot: Slot) -> bool {
 }
 
 /// SPEC's order of checks: stage, body, turn number, legality.
-async fn play(s: &AppState, p: &ParticipantRow, slot: Slot, headers: &HeaderMap, body: &[u8]) -> ApiResult<Json<Value>> {
+async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: &[u8]) -> ApiResult<Json<Value>> {
+    // The participant and the game in one read: this is the hot path.
+    let (p, game) = s.store.turn_context(&hash_token(token), slot.round).await?.ok_or_else(|| ApiError::unauthorized("unknown participant token"))?;
+    let p = &p;
     // After the last turn the stage has moved on; only that turn resent is still answered.
     let stage_error = match slot.require(p) {
         Ok(()) => None,
@@ -177,20 +180,12 @@ async fn play(s: &AppState, p: &ParticipantRow, slot: Slot, headers: &HeaderMap,
         }
     }
     let received_at = now();
-    let mut tx = s.store.begin().await?;
-    let Some(g) = tx.game(p.id, slot.round).await? else {
+    let Some(g) = game else {
         return Err(ApiError::wrong_stage("start the game first (POST the game)"));
     };
     let turn = req.turn as i64;
     if turn + 1 == g.turn {
-        let last = tx.turn(g.id, turn).await?.ok_or_else(|| ApiError::internal("replay", "last turn row missing"))?;
-        if last.human == req.action {
-            return Ok(Json(serde_json::from_str(&last.answer).map_err(|e| ApiError::internal("stored answer", e))?));
-        }
-        if let Some(e) = stage_error {
-            return Err(e);
-        }
-        return Err(ApiError::wrong_turn(format!("turn {turn} was already played with {:?}; the next turn is {}", last.human, g.turn)));
+        return replay(s, &g, turn, &req.action, stage_error).await;
     }
     if let Some(e) = stage_error {
         return Err(e);
@@ -240,28 +235,54 @@ async fn play(s: &AppState, p: &ParticipantRow, slot: Slot, headers: &HeaderMap,
         counts_after: serde_json::to_string(&out.next.counts.0).expect("counts serialise"),
         steps_left_after: out.next.steps_left as i64,
     };
-    tx.insert_turn(&new_turn, done).await?;
-    if done {
-        let turns = tx.turns(g.id).await?;
-        let records: Vec<TurnRecord> = turns
-            .iter()
-            .map(|t| TurnRecord { human_idle: t.human == "none", robot_idle: t.robot == "none", collision: t.collision, decision_ms: t.decision_ms })
-            .collect();
-        let f = fluency(&records);
-        let end = GameEnd {
-            performance_ratio: performance_ratio(score, g.optimal_score),
-            human_idle_share: f.human_idle_share,
-            robot_idle_share: f.robot_idle_share,
-            concurrent_share: f.concurrent_share,
-            collisions: f.collisions as i64,
-            mean_decision_ms: f.mean_decision_ms,
-        };
-        tx.finish_game(g.id, &end).await?;
-        let next = position(p).next(p.rounds().len() as u32);
-        tx.set_position(p.id, next.stage.as_str(), next.round as i64).await?;
-    } else {
-        tx.touch(p.id).await?;
+    if !done {
+        // Most turns: one statement, its triggers advance the game, committed on its own.
+        if !s.store.record_turn(&new_turn).await? {
+            return replay(s, &g, turn, &req.action, None).await;
+        }
+        return Ok(Json(answer));
     }
+    // The last turn also stores the game's measures and moves the participant on.
+    let mut tx = s.store.begin().await?;
+    match tx.insert_turn(&new_turn, true).await {
+        Ok(()) => {}
+        Err(e) if is_stale_turn(&e) => {
+            drop(tx);
+            return replay(s, &g, turn, &req.action, None).await;
+        }
+        Err(e) => return Err(e.into()),
+    }
+    let turns = tx.turns(g.id).await?;
+    let records: Vec<TurnRecord> = turns
+        .iter()
+        .map(|t| TurnRecord { human_idle: t.human == "none", robot_idle: t.robot == "none", collision: t.collision, decision_ms: t.decision_ms })
+        .collect();
+    let f = fluency(&records);
+    let end = GameEnd {
+        performance_ratio: performance_ratio(score, g.optimal_score),
+        human_idle_share: f.human_idle_share,
+        robot_idle_share: f.robot_idle_share,
+        concurrent_share: f.concurrent_share,
+        collisions: f.collisions as i64,
+        mean_decision_ms: f.mean_decision_ms,
+    };
+    tx.finish_game(g.id, &end).await?;
+    let next = position(p).next(p.rounds().len() as u32);
+    tx.set_position(p.id, next.stage.as_str(), next.round as i64).await?;
     tx.commit().await?;
     Ok(Json(answer))
+}
+
+/// A turn sent again: the stored answer when it is the same move, else a refusal.
+async fn replay(s: &AppState, g: &GameRow, turn: i64, action: &str, stage_error: Option<ApiError>) -> ApiResult<Json<Value>> {
+    let Some(last) = s.store.turn(g.id, turn).await? else {
+        return Err(ApiError::wrong_turn(format!("turn {turn} is not the next turn")));
+    };
+    if last.human == action {
+        return Ok(Json(serde_json::from_str(&last.answer).map_err(|e| ApiError::internal("stored answer", e))?));
+    }
+    if let Some(e) = stage_error {
+        return Err(e);
+    }
+    Err(ApiError::wrong_turn(format!("turn {turn} was already played with {:?}; the next turn is {}", last.human, turn + 1)))
 }

@@ -1,0 +1,398 @@
+//! `coteach bench`: the figures behind docs/benchmarks.md. Engine cases run each in a child
+//! process so that each one's peak memory is its own.
+
+use crate::cli::StudyArg;
+use crate::cli::serve::{ServeArgs, build_state};
+use crate::game::{Counts, Solver, State, TIE_TOLERANCE};
+use crate::study::{Study, bundle};
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    pub what: Option<BenchWhat>,
+}
+
+#[derive(Debug, Clone, clap::Subcommand)]
+pub enum BenchWhat {
+    /// The teaching engine: shipped study, a 3-kind and a 4-kind study.
+    Engine,
+    /// Simulated participants over loopback through whole studies.
+    Load {
+        /// Comma-separated participant counts.
+        #[arg(long, default_value = "1,16,64,256")]
+        participants: String,
+    },
+    /// One engine case (used by `bench engine`, one child process per case).
+    #[command(hide = true)]
+    EngineCase { name: String },
+}
+
+pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    match args.what {
+        None => {
+            engine()?;
+            load("1,16,64,256")
+        }
+        Some(BenchWhat::Engine) => engine(),
+        Some(BenchWhat::Load { participants }) => load(&participants),
+        Some(BenchWhat::EngineCase { name }) => engine_case(&name),
+    }
+}
+
+const THREE_KINDS: &str = r#"
+[study]
+title = "bench: three kinds"
+kinds = ["duck", "lego", "cup"]
+k_max = 4
+consent = "bench"
+[conditions]
+easy = 2
+[practice]
+name = "practice"
+weights = [1, 1, 1, 1, 1, 1, -0.5]
+game = { duck = 1, lego = 1, cup = 1 }
+strategy = "anything"
+[[configurations]]
+name = "divide_three"
+weights = [3, 1, 2, 1, 3, 1, -1]
+strategy = "You pick ducks and cups, the robot picks legos."
+game = { duck = 2, lego = 2, cup = 2 }
+[[configurations]]
+name = "robot_solo_three"
+weights = [-2, -2, -2, 2, 2, 2, -0.5]
+strategy = "The robot cleans up."
+game = { duck = 2, lego = 2, cup = 2 }
+[survey]
+min = 1
+max = 7
+[[survey.items]]
+id = "a"
+scale = "s"
+text = "t"
+"#;
+
+fn four_kinds() -> String {
+    THREE_KINDS
+        .replace("\"bench: three kinds\"", "\"bench: four kinds\"")
+        .replace("[\"duck\", \"lego\", \"cup\"]", "[\"duck\", \"lego\", \"cup\", \"ball\"]")
+        .replace("k_max = 4", "k_max = 3")
+        .replace("[1, 1, 1, 1, 1, 1, -0.5]", "[1, 1, 1, 1, 1, 1, 1, 1, -0.5]")
+        .replace("{ duck = 1, lego = 1, cup = 1 }", "{ duck = 1, lego = 1, cup = 1, ball = 1 }")
+        .replace("[3, 1, 2, 1, 3, 1, -1]", "[3, 1, 2, 1, 1, 3, 1, 2, -1]")
+        .replace("[-2, -2, -2, 2, 2, 2, -0.5]", "[-2, -2, -2, -2, 2, 2, 2, 2, -0.5]")
+        .replace("{ duck = 2, lego = 2, cup = 2 }", "{ duck = 2, lego = 2, cup = 2, ball = 1 }")
+}
+
+fn peak_rss_mb() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 = s.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+fn engine_case(name: &str) -> anyhow::Result<()> {
+    let (study, k_max) = match name {
+        "shipped" => (Study::parse(include_str!("../../study.toml"))?, 4),
+        "three-kinds" => (Study::parse(THREE_KINDS)?, 4),
+        "four-kinds" => (Study::parse(&four_kinds())?, 3),
+        other => anyhow::bail!("unknown engine case {other}"),
+    };
+    let t = Instant::now();
+    let (b, effort) = bundle::compute(&study, k_max, |_, _| {});
+    let secs = t.elapsed().as_secs_f64();
+    let sets: usize = b.configurations.iter().map(|c| c.levels.len()).sum();
+    println!(
+        "{}",
+        json!({"case": name, "kinds": study.kinds.len(), "configurations": study.configurations.len(), "k_max": k_max,
+               "teaching_sets": sets, "seconds": secs, "lps": effort.lps, "qps": effort.qps,
+               "states_solved": effort.states_solved, "peak_rss_mb": peak_rss_mb()})
+    );
+    Ok(())
+}
+
+fn engine() -> anyhow::Result<()> {
+    let exe = std::env::current_exe()?;
+    println!("teaching engine (release build, one process per case)");
+    println!("{:<12} {:>5} {:>7} {:>3} {:>5} {:>9} {:>7} {:>7} {:>13} {:>8}", "case", "kinds", "configs", "k", "sets", "wall_s", "LPs", "QPs", "states_solved", "peak_MB");
+    for case in ["shipped", "three-kinds", "four-kinds"] {
+        let out = std::process::Command::new(&exe).args(["bench", "engine-case", case]).output()?;
+        anyhow::ensure!(out.status.success(), "engine case {case} failed: {}", String::from_utf8_lossy(&out.stderr));
+        let v: Value = serde_json::from_slice(&out.stdout)?;
+        println!(
+            "{:<12} {:>5} {:>7} {:>3} {:>5} {:>9.4} {:>7} {:>7} {:>13} {:>8.1}",
+            case,
+            v["kinds"].to_string(),
+            v["configurations"].to_string(),
+            format!("1-{}", v["k_max"]),
+            v["teaching_sets"].to_string(),
+            v["seconds"].as_f64().unwrap_or(0.0),
+            v["lps"].to_string(),
+            v["qps"].to_string(),
+            v["states_solved"].to_string(),
+            v["peak_rss_mb"].as_f64().unwrap_or(0.0)
+        );
+    }
+    Ok(())
+}
+
+/// Latencies by endpoint, in milliseconds.
+#[derive(Default)]
+struct Latencies(BTreeMap<&'static str, Vec<f64>>);
+
+impl Latencies {
+    fn add(&mut self, endpoint: &'static str, d: Duration) {
+        self.0.entry(endpoint).or_default().push(d.as_secs_f64() * 1000.0);
+    }
+    fn merge(&mut self, o: Latencies) {
+        for (k, mut v) in o.0 {
+            self.0.entry(k).or_default().append(&mut v);
+        }
+    }
+}
+
+fn pct(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() as f64 - 1.0) * p).round() as usize]
+}
+
+struct Bot {
+    http: reqwest::Client,
+    base: String,
+    token: String,
+    lat: Latencies,
+    acknowledged: Vec<(i64, u64, String)>,
+    /// Per round game: start, end, turns played.
+    windows: Vec<(Instant, Instant, usize)>,
+    errors: u64,
+}
+
+impl Bot {
+    async fn call(&mut self, endpoint: &'static str, method: reqwest::Method, path: &str, body: Option<Value>) -> anyhow::Result<Value> {
+        let mut rb = self.http.request(method, format!("{}{path}", self.base)).bearer_auth(&self.token);
+        if let Some(b) = body {
+            rb = rb.json(&b);
+        }
+        let t = Instant::now();
+        let r = rb.send().await?;
+        let status = r.status();
+        let text = r.text().await?;
+        self.lat.add(endpoint, t.elapsed());
+        if !status.is_success() {
+            self.errors += 1;
+            anyhow::bail!("{endpoint}: {status} {text}");
+        }
+        Ok(if text.is_empty() { Value::Null } else { serde_json::from_str(&text)? })
+    }
+
+    async fn play(&mut self, study: &Study, round: i64, prefix: &str, configuration: &str) -> anyhow::Result<()> {
+        let cfg = study.configuration(configuration).expect("configuration from the server");
+        let table = Solver::covering([&cfg.game]).solve(&cfg.weights, study.gamma, TIE_TOLERANCE);
+        let mut g = self.call("GET game", reqwest::Method::GET, &format!("{prefix}/game"), None).await?;
+        loop {
+            let counts: Vec<u8> = study.kinds.names().iter().map(|k| g["counts"][k].as_u64().unwrap_or(0) as u8).collect();
+            let s = State { counts: Counts(counts), steps_left: g["steps_left"].as_u64().unwrap_or(0) as u32 };
+            let action = study.kinds.action_name(table.policy(&s).expect("live state").human).to_string();
+            let turn = g["turn"].as_u64().unwrap_or(0);
+            let a = self.call("POST turn", reqwest::Method::POST, &format!("{prefix}/game/turns"), Some(json!({"turn": turn, "action": action, "decision_ms": 500}))).await?;
+            self.acknowledged.push((round, turn, action));
+            if a["done"] == true {
+                return Ok(());
+            }
+            g = json!({"counts": a["counts"], "steps_left": a["steps_left"], "turn": turn + 1});
+        }
+    }
+
+    /// The whole study. Each round's game starts behind `barrier` for every bot at once, and
+    /// its start and end are kept, so that turn throughput can be measured over games alone.
+    async fn whole_study(&mut self, study: &Study, barrier: &tokio::sync::Barrier, rounds: usize) -> anyhow::Result<()> {
+        let result = self.study_steps(study, barrier).await;
+        // A failed bot still passes the remaining barriers so that the others go on.
+        for _ in self.windows.len()..rounds {
+            barrier.wait().await;
+        }
+        result
+    }
+
+    async fn study_steps(&mut self, study: &Study, barrier: &tokio::sync::Barrier) -> anyhow::Result<()> {
+        use reqwest::Method;
+        self.call("GET me", Method::GET, "/api/v1/me", None).await?;
+        self.call("start game", Method::POST, "/api/v1/practice/game", None).await?;
+        self.play(study, -1, "/api/v1/practice", "practice").await?;
+        let me = self.call("GET me", Method::GET, "/api/v1/me", None).await?;
+        let rounds: Vec<String> = me["rounds"].as_array().into_iter().flatten().filter_map(|r| r["configuration"].as_str().map(String::from)).collect();
+        for (i, cfg) in rounds.iter().enumerate() {
+            let p = format!("/api/v1/rounds/{i}");
+            let t = self.call("GET teaching", Method::GET, &format!("{p}/teaching"), None).await?;
+            let n = t["demonstrations"].as_array().map_or(0, |d| d.len());
+            for j in 0..n {
+                self.call("POST viewed", Method::POST, &format!("{p}/teaching/viewed"), Some(json!({"demonstration": j}))).await?;
+            }
+            self.call("start game", Method::POST, &format!("{p}/game"), None).await?;
+            barrier.wait().await;
+            let start = Instant::now();
+            let before = self.acknowledged.len();
+            self.play(study, i as i64, &p, cfg).await?;
+            self.windows.push((start, Instant::now(), self.acknowledged.len() - before));
+            self.call("GET strategy", Method::GET, &format!("{p}/strategy"), None).await?;
+            self.call("POST strategy", Method::POST, &format!("{p}/strategy"), Some(json!({"choice": cfg}))).await?;
+        }
+        self.call("GET survey", Method::GET, "/api/v1/survey", None).await?;
+        let answers: serde_json::Map<String, Value> = study.survey.items.iter().map(|i| (i.id.clone(), json!(4))).collect();
+        self.call("POST survey", Method::POST, "/api/v1/survey", Some(json!({"answers": answers}))).await?;
+        self.call("POST complete", Method::POST, "/api/v1/complete", None).await?;
+        Ok(())
+    }
+}
+
+fn load(list: &str) -> anyhow::Result<()> {
+    let counts: Vec<usize> = list.split(',').map(|s| s.trim().parse()).collect::<Result<_, _>>()?;
+    let dir = std::env::temp_dir().join(format!("coteach-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let server_rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    let client_rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    println!("load: simulated participants over loopback, whole studies, server in-process (2 worker threads)");
+    println!("turns/s (games): turns of the round games over the time all N bots spent in them;");
+    println!("turns/s (study): every turn over the whole run, teaching and questions included.");
+    println!("{:>5} {:>7} {:>8} {:>15} {:>15} {:>10} {:>7} {:>7} {:>7} {:>6} {:>5}", "N", "turns", "wall_s", "turns/s(games)", "turns/s(study)", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost");
+    let mut detail = Vec::new();
+    for &n in &counts {
+        let db = dir.join(format!("load-{n}.db"));
+        let args = ServeArgs {
+            study: StudyArg { study: PathBuf::from("study.toml") },
+            bind: "127.0.0.1:0".into(),
+            db: db.clone(),
+            bundle: dir.join("teaching.json"),
+            admin_token: Some("bench-admin-token-0123456789".into()),
+            secure_cookies: false,
+            seed: Some(1),
+        };
+        let (state, addr, study) = server_rt.block_on(async {
+            let (state, _) = build_state(&args).await?;
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+            let addr = listener.local_addr()?;
+            let study = state.study.clone();
+            let app = crate::web::app(state.clone()).into_make_service_with_connect_info::<SocketAddr>();
+            tokio::spawn(async move { axum::serve(listener, app).await });
+            anyhow::Ok((state, addr, study))
+        })?;
+        let base = format!("http://{addr}");
+        let (wall, lat, acknowledged, errors, game_rate) = client_rt.block_on(async {
+            let http = reqwest::Client::builder().pool_max_idle_per_host(512).build()?;
+            let t = Instant::now();
+            let rounds = study.configurations.len();
+            let barrier = Arc::new(tokio::sync::Barrier::new(n));
+            let mut tasks = Vec::new();
+            for _ in 0..n {
+                let barrier = barrier.clone();
+                let http = http.clone();
+                let base = base.clone();
+                let study = study.clone();
+                tasks.push(tokio::spawn(async move {
+                    let r = http.post(format!("{base}/api/v1/participants")).json(&json!({"consent": true, "simulated": true})).send().await;
+                    let v: Value = match r {
+                        Ok(r) => r.json().await.unwrap_or(Value::Null),
+                        Err(_) => Value::Null,
+                    };
+                    let mut bot = Bot { http, base, token: v["token"].as_str().unwrap_or("").to_string(), lat: Latencies::default(), acknowledged: Vec::new(), windows: Vec::new(), errors: 0 };
+                    if bot.token.is_empty() {
+                        bot.errors += 1;
+                        for _ in 0..rounds {
+                            barrier.wait().await;
+                        }
+                    } else if bot.whole_study(&study, &barrier, rounds).await.is_err() && bot.errors == 0 {
+                        bot.errors += 1;
+                    }
+                    (v["participant_id"].as_str().unwrap_or("").to_string(), bot)
+                }));
+            }
+            let mut lat = Latencies::default();
+            let mut acknowledged = Vec::new();
+            let mut errors = 0;
+            let mut windows: Vec<Vec<(Instant, Instant, usize)>> = vec![Vec::new(); rounds];
+            for task in tasks {
+                let (code, bot) = task.await?;
+                errors += bot.errors;
+                lat.merge(bot.lat);
+                for (r, w) in bot.windows.iter().enumerate() {
+                    windows[r].push(*w);
+                }
+                acknowledged.push((code, bot.acknowledged));
+            }
+            // Round games: from the first start to the last end, summed over rounds.
+            let mut game_secs = 0.0;
+            let mut game_turns = 0;
+            for w in &windows {
+                if let (Some(a), Some(b)) = (w.iter().map(|x| x.0).min(), w.iter().map(|x| x.1).max()) {
+                    game_secs += (b - a).as_secs_f64();
+                    game_turns += w.iter().map(|x| x.2).sum::<usize>();
+                }
+            }
+            anyhow::Ok((t.elapsed().as_secs_f64(), lat, acknowledged, errors, game_turns as f64 / game_secs))
+        })?;
+        // Every acknowledged turn must be in the database, exactly as answered.
+        let stored = server_rt.block_on(async {
+            let turns = state.store.all_turns().await?;
+            let games = state.store.games().await?;
+            let participants = state.store.participants().await?;
+            anyhow::Ok((turns, games, participants))
+        })?;
+        let (turns, games, participants) = stored;
+        let mut lost = 0;
+        let mut n_turns = 0;
+        for (code, acks) in &acknowledged {
+            let pid = participants.iter().find(|p| &p.code == code).map(|p| p.id);
+            for (round, turn, action) in acks {
+                n_turns += 1;
+                let found = pid
+                    .and_then(|pid| games.iter().find(|g| g.participant_id == pid && g.round == *round))
+                    .is_some_and(|g| turns.iter().any(|t| t.game_id == g.id && t.turn == *turn as i64 && &t.human == action));
+                if !found {
+                    lost += 1;
+                }
+            }
+        }
+        let mut all: Vec<f64> = lat.0.values().flatten().cloned().collect();
+        all.sort_by(f64::total_cmp);
+        let mut turn_lat = lat.0.get("POST turn").cloned().unwrap_or_default();
+        turn_lat.sort_by(f64::total_cmp);
+        println!(
+            "{:>5} {:>7} {:>8.2} {:>15.0} {:>15.0} {:>10.0} {:>7.2} {:>7.2} {:>7.2} {:>6} {:>5}",
+            n,
+            n_turns,
+            wall,
+            game_rate,
+            n_turns as f64 / wall,
+            all.len() as f64 / wall,
+            pct(&all, 0.5),
+            pct(&all, 0.99),
+            all.last().cloned().unwrap_or(f64::NAN),
+            errors,
+            lost
+        );
+        for (endpoint, v) in &lat.0 {
+            let mut v = v.clone();
+            v.sort_by(f64::total_cmp);
+            detail.push(format!("{n:>5} {endpoint:<14} {:>7} {:>7.2} {:>7.2} {:>7.2}", v.len(), pct(&v, 0.5), pct(&v, 0.99), v.last().cloned().unwrap_or(f64::NAN)));
+        }
+        server_rt.block_on(state.store.close());
+        for ext in ["", "-wal", "-shm"] {
+            let _ = std::fs::remove_file(format!("{}{ext}", db.display()));
+        }
+    }
+    println!("\nper endpoint:\n{:>5} {:<14} {:>7} {:>7} {:>7} {:>7}", "N", "endpoint", "count", "p50_ms", "p99_ms", "max_ms");
+    for d in detail {
+        println!("{d}");
+    }
+    if let Some(mb) = peak_rss_mb() {
+        println!("\npeak RSS of the bench process (server + clients): {mb:.1} MB");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
