@@ -7,6 +7,7 @@ pub mod game;
 pub mod teaching;
 pub mod study;
 pub mod cli;
+pub mod export;
 pub mod store;
 pub mod web;
 

@@ -1,6 +1,7 @@
 //! The `coteach` command line: one binary, one subcommand per job.
 
 pub mod bench;
+pub mod export;
 pub mod serve;
 pub mod simulate;
 pub mod teach;
@@ -25,6 +26,10 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Print the benchmark figures of docs/benchmarks.md.
     Bench(bench::BenchArgs),
+    /// Write the CSV exports, the codebook and a zip from the database file.
+    Export(export::ExportArgs),
+    /// Copy a consistent snapshot of the database, also while the server runs.
+    Backup(export::BackupArgs),
 }
 
 /// The study file flag shared by every subcommand.
@@ -41,5 +46,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Serve(a) => serve::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Export(a) => export::export(a),
+        Command::Backup(a) => export::backup(a),
     }
 }

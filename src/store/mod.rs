@@ -649,3 +649,152 @@ impl WriteTx {
     }
 }
 
+
+/// Rows of the CSV exports, read a page at a time (keyset pagination) so that a large
+/// study never sits in memory. `simulated` is "exclude", "include" or "only".
+pub mod export_rows {
+    use super::*;
+
+    const SIMULATED: &str = "(?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1))";
+
+    #[derive(Debug, Clone, FromRow)]
+    pub struct ParticipantExport {
+        #[sqlx(flatten)]
+        pub p: ParticipantRow,
+        pub rounds_finished: i64,
+        pub mean_ratio: Option<f64>,
+        pub strategy_accuracy: Option<f64>,
+    }
+
+    #[derive(Debug, Clone, FromRow)]
+    pub struct RoundExport {
+        #[sqlx(flatten)]
+        pub g: GameRow,
+        pub code: String,
+        pub condition: String,
+        pub excluded: bool,
+        pub simulated: bool,
+        pub turns: i64,
+        pub strategy_choice: Option<String>,
+        pub strategy_correct: Option<bool>,
+    }
+
+    #[derive(Debug, Clone, FromRow)]
+    pub struct TurnExport {
+        #[sqlx(flatten)]
+        pub t: TurnRow,
+        pub round: i64,
+        pub configuration: String,
+        pub code: String,
+        pub condition: String,
+        pub excluded: bool,
+        pub simulated: bool,
+    }
+
+    #[derive(Debug, Clone, FromRow)]
+    pub struct SurveyExport {
+        pub participant_id: i64,
+        pub item_id: String,
+        pub value: i64,
+        pub answered_at: String,
+        pub code: String,
+        pub condition: String,
+        pub excluded: bool,
+        pub simulated: bool,
+    }
+
+    #[derive(Debug, Clone, FromRow)]
+    pub struct PlatformExport {
+        pub id: i64,
+        pub code: String,
+        pub prolific_pid: Option<String>,
+        pub study_id: Option<String>,
+        pub session_id: Option<String>,
+    }
+
+    impl Store {
+        pub async fn export_participants(&self, after: i64, simulated: &str, limit: i64) -> StoreResult<Vec<ParticipantExport>> {
+            // SQL needs a 'static string: the filter is spelled out in each query.
+            let _ = SIMULATED;
+            sqlx::query_as::<_, ParticipantExport>(
+                "SELECT p.*,
+                    (SELECT COUNT(*) FROM games g WHERE g.participant_id = p.id AND g.round >= 0 AND g.done = 1) AS rounds_finished,
+                    (SELECT AVG(g.performance_ratio) FROM games g WHERE g.participant_id = p.id AND g.round >= 0 AND g.done = 1) AS mean_ratio,
+                    (SELECT AVG(s.correct) FROM strategy_answers s WHERE s.participant_id = p.id) AS strategy_accuracy
+                 FROM participants p
+                 WHERE p.id > ?1 AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1))
+                 ORDER BY p.id LIMIT ?3",
+            )
+            .bind(after)
+            .bind(simulated)
+            .bind(limit)
+            .fetch_all(&self.read)
+            .await
+        }
+
+        pub async fn export_rounds(&self, after: i64, simulated: &str, limit: i64) -> StoreResult<Vec<RoundExport>> {
+            sqlx::query_as::<_, RoundExport>(
+                "SELECT g.*, p.code, p.condition, p.excluded, p.simulated,
+                    (SELECT COUNT(*) FROM turns t WHERE t.game_id = g.id) AS turns,
+                    s.choice AS strategy_choice, s.correct AS strategy_correct
+                 FROM games g JOIN participants p ON p.id = g.participant_id
+                 LEFT JOIN strategy_answers s ON s.participant_id = g.participant_id AND s.round = g.round
+                 WHERE g.id > ?1 AND g.round >= 0 AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1))
+                 ORDER BY g.id LIMIT ?3",
+            )
+            .bind(after)
+            .bind(simulated)
+            .bind(limit)
+            .fetch_all(&self.read)
+            .await
+        }
+
+        /// Turns after `(game, turn)` in (game, turn) order.
+        pub async fn export_turns(&self, after: (i64, i64), simulated: &str, limit: i64) -> StoreResult<Vec<TurnExport>> {
+            sqlx::query_as::<_, TurnExport>(
+                "SELECT t.*, g.round, g.configuration, p.code, p.condition, p.excluded, p.simulated
+                 FROM turns t JOIN games g ON g.id = t.game_id JOIN participants p ON p.id = g.participant_id
+                 WHERE (t.game_id > ?1 OR (t.game_id = ?4 AND t.turn > ?5)) AND g.round >= 0
+                   AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1))
+                 ORDER BY t.game_id, t.turn LIMIT ?3",
+            )
+            .bind(after.0)
+            .bind(simulated)
+            .bind(limit)
+            .bind(after.0)
+            .bind(after.1)
+            .fetch_all(&self.read)
+            .await
+        }
+
+        /// Survey answers after `(participant, item)`.
+        pub async fn export_survey(&self, after: (i64, &str), simulated: &str, limit: i64) -> StoreResult<Vec<SurveyExport>> {
+            sqlx::query_as::<_, SurveyExport>(
+                "SELECT a.participant_id, a.item_id, a.value, a.answered_at, p.code, p.condition, p.excluded, p.simulated
+                 FROM survey_answers a JOIN participants p ON p.id = a.participant_id
+                 WHERE (a.participant_id > ?1 OR (a.participant_id = ?4 AND a.item_id > ?5))
+                   AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1))
+                 ORDER BY a.participant_id, a.item_id LIMIT ?3",
+            )
+            .bind(after.0)
+            .bind(simulated)
+            .bind(limit)
+            .bind(after.0)
+            .bind(after.1)
+            .fetch_all(&self.read)
+            .await
+        }
+
+        pub async fn export_platform_ids(&self, after: i64, limit: i64) -> StoreResult<Vec<PlatformExport>> {
+            sqlx::query_as::<_, PlatformExport>(
+                "SELECT p.id, p.code, x.prolific_pid, x.study_id, x.session_id
+                 FROM platform_ids x JOIN participants p ON p.id = x.participant_id
+                 WHERE p.id > ? ORDER BY p.id LIMIT ?",
+            )
+            .bind(after)
+            .bind(limit)
+            .fetch_all(&self.read)
+            .await
+        }
+    }
+}

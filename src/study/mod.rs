@@ -1,8 +1,10 @@
 //! The study's own logic, as plain Rust: the study file, condition assignment, the round
 //! order, the stages a participant moves through, and the per-game measures.
 
+pub mod analysis;
 pub mod bundle;
 pub mod file;
+pub mod results;
 
 pub use file::{Condition, Configuration, DemographicKind, EXPLICIT, Study, StudyFileError, SurveyItem};
 

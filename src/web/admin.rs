@@ -1,19 +1,48 @@
-//! The experimenter's JSON side: the summary of enrolment, balance and results.
+//! The experimenter's JSON side and the CSV exports: summary, results with the tests of
+//! H1-H3, participant detail and exclusion, and streamed exports. The HTML dashboard is
+//! in `admin_pages`.
 
 use super::AppState;
 use super::auth::Admin;
-use super::error::ApiResult;
-use crate::store::minutes_ago;
+use super::error::{ApiError, ApiResult};
+use crate::export::{Exporter, Sink, Table, zip_files};
+use crate::game::{Counts, State as GameState};
+use crate::store::{ParticipantRow, minutes_ago};
 use crate::study::mean_se;
-use axum::extract::State;
-use axum::routing::get;
+use crate::study::results::{ParticipantResult, Results, SimulatedFilter, results};
+use axum::body::{Body, Bytes};
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
 use axum::{Json, Router};
+use serde::Deserialize;
 use serde_json::{Value, json};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
 
 pub fn router() -> Router<Arc<AppState>> {
-    Router::new().route("/api/v1/admin/summary", get(summary))
+    Router::new()
+        .route("/api/v1/admin/summary", get(summary))
+        .route("/api/v1/admin/results", get(results_api))
+        .route("/api/v1/admin/participants", get(participants_api))
+        .route("/api/v1/admin/participants/{code}", get(participant_api))
+        .route("/api/v1/admin/participants/{code}/exclusion", post(exclusion_api))
+        .route("/admin/export/{file}", get(export))
+}
+
+#[derive(Debug, Deserialize, Default)]
+pub struct FilterQuery {
+    pub simulated: Option<String>,
+    pub condition: Option<String>,
+    pub stage: Option<String>,
+    pub excluded: Option<String>,
+}
+
+impl FilterQuery {
+    pub fn simulated(&self) -> SimulatedFilter {
+        SimulatedFilter::parse(self.simulated.as_deref())
+    }
 }
 
 fn stat(values: &[f64]) -> Value {
@@ -23,9 +52,20 @@ fn stat(values: &[f64]) -> Value {
     }
 }
 
+/// A participant's status for enrolment: completed, active within the window, or abandoned.
+pub fn status(p: &ParticipantRow, since: &str) -> &'static str {
+    if p.completed_at.is_some() {
+        "completed"
+    } else if p.last_seen_at.as_str() >= since {
+        "active"
+    } else {
+        "abandoned"
+    }
+}
+
 /// Enrolment, balance and results by condition. Excluded participants are counted in
-/// enrolment but left out of every statistic.
-pub async fn summary_json(s: &AppState) -> ApiResult<Value> {
+/// enrolment but left out of every statistic; simulated ones as the filter says.
+pub async fn summary_json(s: &AppState, filter: SimulatedFilter) -> ApiResult<Value> {
     let participants = s.store.participants().await?;
     let games = s.store.games().await?;
     let strategies = s.store.strategy_answers().await?;
@@ -33,26 +73,23 @@ pub async fn summary_json(s: &AppState) -> ApiResult<Value> {
     let mut out = Vec::new();
     let mut counted = Vec::new();
     for c in &s.study.conditions {
-        let members: Vec<_> = participants.iter().filter(|p| p.condition == c.name).collect();
+        let all: Vec<&ParticipantRow> = participants.iter().filter(|p| p.condition == c.name).collect();
+        let members: Vec<&ParticipantRow> = all.iter().copied().filter(|p| filter.keeps(p.simulated)).collect();
         let mut by_stage: BTreeMap<&str, usize> = BTreeMap::new();
         for p in &members {
             *by_stage.entry(p.stage.as_str()).or_default() += 1;
         }
-        let completed = members.iter().filter(|p| p.completed_at.is_some()).count();
-        let active = members.iter().filter(|p| p.completed_at.is_none() && p.last_seen_at >= since).count();
-        let abandoned = members.len() - completed - active;
-        counted.push(completed + active);
+        let count = |st: &str| members.iter().filter(|p| status(p, &since) == st).count();
+        // Balance is what assignment sees: every participant, simulated or not.
+        counted.push(all.iter().filter(|p| status(p, &since) != "abandoned").count());
         let included: Vec<i64> = members.iter().filter(|p| !p.excluded).map(|p| p.id).collect();
-        // Performance per participant: the mean ratio over their finished rounds.
         let mut per_participant = Vec::new();
+        let mut accuracy = Vec::new();
         for id in &included {
             let ratios: Vec<f64> = games.iter().filter(|g| g.participant_id == *id && g.round >= 0).filter_map(|g| g.performance_ratio).collect();
             if !ratios.is_empty() {
                 per_participant.push(ratios.iter().sum::<f64>() / ratios.len() as f64);
             }
-        }
-        let mut accuracy = Vec::new();
-        for id in &included {
             let answers: Vec<f64> = strategies.iter().filter(|a| a.participant_id == *id).map(|a| a.correct as u8 as f64).collect();
             if !answers.is_empty() {
                 accuracy.push(answers.iter().sum::<f64>() / answers.len() as f64);
@@ -62,9 +99,9 @@ pub async fn summary_json(s: &AppState) -> ApiResult<Value> {
             "condition": c.name,
             "complexity": c.complexity,
             "total": members.len(),
-            "completed": completed,
-            "active": active,
-            "abandoned": abandoned,
+            "completed": count("completed"),
+            "active": count("active"),
+            "abandoned": count("abandoned"),
             "excluded": members.iter().filter(|p| p.excluded).count(),
             "simulated": members.iter().filter(|p| p.simulated).count(),
             "by_stage": by_stage,
@@ -73,14 +110,249 @@ pub async fn summary_json(s: &AppState) -> ApiResult<Value> {
         }));
     }
     let spread = counted.iter().max().unwrap_or(&0) - counted.iter().min().unwrap_or(&0);
+    let shown = participants.iter().filter(|p| filter.keeps(p.simulated)).count();
     Ok(json!({
         "study_hash": s.study.hash,
-        "participants": participants.len(),
+        "simulated": filter.as_str(),
+        "participants": shown,
         "conditions": out,
-        "balance": {"counted": counted, "spread": spread, "active_window_minutes": s.study.active_window_minutes},
+        "balance": {"conditions": s.study.conditions.iter().map(|c| c.name.clone()).collect::<Vec<_>>(), "counted": counted, "spread": spread, "active_window_minutes": s.study.active_window_minutes},
     }))
 }
 
-async fn summary(State(s): State<Arc<AppState>>, _: Admin) -> ApiResult<Json<Value>> {
-    Ok(Json(summary_json(&s).await?))
+async fn summary(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Value>> {
+    Ok(Json(summary_json(&s, q.simulated()).await?))
+}
+
+/// One analysis record per participant, from the stored rows.
+pub async fn participant_results(s: &AppState) -> ApiResult<Vec<ParticipantResult>> {
+    let participants = s.store.participants().await?;
+    let games = s.store.games().await?;
+    let strategies = s.store.strategy_answers().await?;
+    let answers = s.store.survey_answers().await?;
+    let mut by_id: HashMap<i64, ParticipantResult> = participants
+        .iter()
+        .map(|p| (p.id, ParticipantResult { condition: p.condition.clone(), excluded: p.excluded, simulated: p.simulated, ratios: vec![], strategy_correct: vec![], scales: BTreeMap::new() }))
+        .collect();
+    for g in games.iter().filter(|g| g.round >= 0) {
+        if let (Some(r), Some(p)) = (g.performance_ratio, by_id.get_mut(&g.participant_id)) {
+            r.is_finite().then(|| p.ratios.push(r));
+        }
+    }
+    for a in &strategies {
+        if let Some(p) = by_id.get_mut(&a.participant_id) {
+            p.strategy_correct.push(a.correct);
+        }
+    }
+    let mut sums: HashMap<(i64, String), (f64, f64)> = HashMap::new();
+    for a in &answers {
+        if let Some(item) = s.study.survey.items.iter().find(|i| i.id == a.item_id) {
+            let e = sums.entry((a.participant_id, item.scale.clone())).or_default();
+            e.0 += s.study.survey.scored(item, a.value) as f64;
+            e.1 += 1.0;
+        }
+    }
+    for ((pid, scale), (sum, n)) in sums {
+        if let Some(p) = by_id.get_mut(&pid) {
+            p.scales.insert(scale, sum / n);
+        }
+    }
+    let mut ids: Vec<i64> = by_id.keys().cloned().collect();
+    ids.sort();
+    Ok(ids.into_iter().filter_map(|i| by_id.remove(&i)).collect())
+}
+
+pub async fn study_results(s: &AppState, filter: SimulatedFilter) -> ApiResult<Results> {
+    Ok(results(&s.study, &participant_results(s).await?, filter))
+}
+
+async fn results_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Results>> {
+    Ok(Json(study_results(&s, q.simulated()).await?))
+}
+
+/// Participants with the list filters applied, newest first.
+pub async fn filtered_participants(s: &AppState, q: &FilterQuery) -> ApiResult<Vec<ParticipantRow>> {
+    let since = minutes_ago(s.study.active_window_minutes);
+    // The list shows everyone unless asked otherwise; statistics default to people only.
+    let filter = q.simulated.as_deref().map_or(SimulatedFilter::Include, |f| SimulatedFilter::parse(Some(f)));
+    let mut v: Vec<ParticipantRow> = s
+        .store
+        .participants()
+        .await?
+        .into_iter()
+        .filter(|p| filter.keeps(p.simulated))
+        .filter(|p| q.condition.as_deref().is_none_or(|c| c.is_empty() || p.condition == c))
+        .filter(|p| q.stage.as_deref().is_none_or(|st| st.is_empty() || p.stage == st || status(p, &since) == st))
+        .filter(|p| match q.excluded.as_deref() {
+            Some("only") => p.excluded,
+            Some("hide") => !p.excluded,
+            _ => true,
+        })
+        .collect();
+    v.reverse();
+    Ok(v)
+}
+
+async fn participants_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Value>> {
+    let since = minutes_ago(s.study.active_window_minutes);
+    let list = filtered_participants(&s, &q).await?;
+    Ok(Json(json!({"participants": list.iter().map(|p| json!({
+        "participant_id": p.code, "condition": p.condition, "stage": p.stage, "round": p.round, "status": status(p, &since),
+        "excluded": p.excluded, "exclusion_reason": p.exclusion_reason, "simulated": p.simulated,
+        "created_at": p.created_at, "completed_at": p.completed_at,
+    })).collect::<Vec<_>>()})))
+}
+
+/// Everything about one participant: games turn by turn beside the optimal joint action,
+/// the measures, the strategy answers and the questionnaire.
+pub async fn participant_detail(s: &AppState, code: &str) -> ApiResult<Value> {
+    let p = s.store.participant_by_code(code).await?.ok_or_else(|| ApiError::not_found("no such participant"))?;
+    let kinds = &s.study.kinds;
+    let mut games = Vec::new();
+    for g in s.store.games_of(p.id).await? {
+        let table = s.robots.get(&g.configuration);
+        let turns = s.store.turns(g.id).await?;
+        let rows: Vec<Value> = turns
+            .iter()
+            .map(|t| {
+                let counts: Vec<u8> = serde_json::from_str(&t.counts_before).unwrap_or_default();
+                let state = GameState { counts: Counts(counts.clone()), steps_left: t.steps_left_before as u32 };
+                let optimal = table.filter(|tab| tab.contains(&state)).and_then(|tab| tab.policy(&state).map(|a| (a, tab.q(&state, a))));
+                json!({
+                    "turn": t.turn,
+                    "counts": crate::study::bundle::counts_json(kinds, &counts),
+                    "steps_left": t.steps_left_before,
+                    "human": t.human, "robot": t.robot, "collision": t.collision,
+                    "reward": t.reward, "score": t.score,
+                    "optimal_human": optimal.map(|(a, _)| kinds.action_name(a.human).to_string()),
+                    "optimal_robot": optimal.map(|(a, _)| kinds.action_name(a.robot).to_string()),
+                    "optimal_value": optimal.map(|(_, q)| q),
+                    "decision_ms": t.decision_ms, "shown_at": t.shown_at, "received_at": t.received_at,
+                })
+            })
+            .collect();
+        games.push(json!({
+            "round": if g.round < 0 { Value::Null } else { Value::from(g.round) },
+            "practice": g.round < 0,
+            "configuration": g.configuration,
+            "score": g.score, "optimal_score": g.optimal_score, "performance_ratio": g.performance_ratio, "done": g.done,
+            "fluency": {"human_idle_share": g.human_idle_share, "robot_idle_share": g.robot_idle_share, "concurrent_share": g.concurrent_share, "collisions": g.collisions, "mean_decision_ms": g.mean_decision_ms},
+            "turns": rows,
+        }));
+    }
+    let strategy: Vec<Value> = s
+        .store
+        .strategy_answers_of(p.id)
+        .await?
+        .into_iter()
+        .map(|a| json!({"round": a.round, "configuration": a.configuration, "choice": a.choice, "correct": a.correct, "answered_at": a.answered_at}))
+        .collect();
+    let survey: Vec<Value> = s
+        .store
+        .survey_answers_of(p.id)
+        .await?
+        .into_iter()
+        .map(|a| {
+            let item = s.study.survey.items.iter().find(|i| i.id == a.item_id);
+            json!({"item": a.item_id, "scale": item.map(|i| i.scale.clone()), "text": item.map(|i| i.text.clone()), "reverse": item.map(|i| i.reverse),
+                   "raw": a.value, "scored": item.map(|i| s.study.survey.scored(i, a.value))})
+        })
+        .collect();
+    let since = minutes_ago(s.study.active_window_minutes);
+    Ok(json!({
+        "participant_id": p.code, "condition": p.condition, "stage": p.stage, "round": p.round, "status": status(&p, &since),
+        "rounds": super::participants::rounds_json(&p), "latin_row": p.latin_row,
+        "simulated": p.simulated, "excluded": p.excluded, "exclusion_reason": p.exclusion_reason,
+        "demographics": serde_json::from_str::<Value>(&p.demographics).unwrap_or_default(),
+        "created_at": p.created_at, "completed_at": p.completed_at, "completion_code": p.completion_code,
+        "games": games, "strategy": strategy, "survey": survey,
+    }))
+}
+
+async fn participant_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Path<String>) -> ApiResult<Json<Value>> {
+    Ok(Json(participant_detail(&s, &code).await?))
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Exclusion {
+    pub excluded: bool,
+    #[serde(default)]
+    pub reason: Option<String>,
+}
+
+pub async fn set_exclusion(s: &AppState, code: &str, e: &Exclusion) -> ApiResult<()> {
+    let p = s.store.participant_by_code(code).await?.ok_or_else(|| ApiError::not_found("no such participant"))?;
+    let reason = e.reason.as_deref().map(str::trim).filter(|r| !r.is_empty());
+    if e.excluded && reason.is_none() {
+        return Err(ApiError::invalid("reason_required", "say why the participant is excluded"));
+    }
+    if reason.is_some_and(|r| r.chars().count() > 500) {
+        return Err(ApiError::invalid("invalid_body", "the reason is at most 500 characters"));
+    }
+    s.store.set_excluded(p.id, e.excluded, if e.excluded { reason } else { None }).await?;
+    tracing::info!(participant = %p.code, excluded = e.excluded, "exclusion changed");
+    Ok(())
+}
+
+async fn exclusion_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
+    let e: Exclusion = super::json_body(&headers, &body)?;
+    set_exclusion(&s, &code, &e).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+pub const ZIP_NAME: &str = "coteach-export.zip";
+
+/// Streams one CSV (or the zip of all analysis tables) to the client.
+async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<String>, Query(q): Query<FilterQuery>) -> ApiResult<Response> {
+    let filter = q.simulated();
+    if file == ZIP_NAME {
+        let dir = std::env::temp_dir().join(format!("coteach-export-{}", super::auth::new_token()));
+        let exporter = Exporter { store: &s.store, study: &s.study, bundle: &s.bundle, robots: &s.robots, simulated: filter };
+        let files = exporter.write_dir(&dir, false).await.map_err(|e| ApiError::internal("export", e))?;
+        let zip_path = dir.join(ZIP_NAME);
+        zip_files(&files, &zip_path).map_err(|e| ApiError::internal("zip", e))?;
+        let f = tokio::fs::File::open(&zip_path).await.map_err(|e| ApiError::internal("zip", e))?;
+        // The open file stays readable after its directory entry is gone.
+        let _ = std::fs::remove_dir_all(&dir);
+        let body = Body::from_stream(tokio_util_io(f));
+        return Ok((
+            [(header::CONTENT_TYPE, "application/zip".to_string()), (header::CONTENT_DISPOSITION, format!("attachment; filename=\"{ZIP_NAME}\""))],
+            body,
+        )
+            .into_response());
+    }
+    let table = Table::parse(&file).ok_or_else(|| ApiError::not_found("no such export"))?;
+    let (tx, rx) = tokio::sync::mpsc::channel::<Result<Vec<u8>, std::io::Error>>(8);
+    let state = s.clone();
+    tokio::spawn(async move {
+        let exporter = Exporter { store: &state.store, study: &state.study, bundle: &state.bundle, robots: &state.robots, simulated: filter };
+        let mut sink = Sink::Channel(tx.clone());
+        if let Err(e) = exporter.write(table, &mut sink).await {
+            tracing::error!(error = %e, "export stopped");
+            let _ = tx.send(Err(std::io::Error::other("export failed"))).await;
+        }
+    });
+    let body = Body::from_stream(tokio_stream::wrappers::ReceiverStream::new(rx));
+    Ok((
+        [(header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()), (header::CONTENT_DISPOSITION, format!("attachment; filename=\"{}\"", table.file_name()))],
+        body,
+    )
+        .into_response())
+}
+
+/// A file as a stream of byte chunks.
+fn tokio_util_io(f: tokio::fs::File) -> impl futures::Stream<Item = Result<Vec<u8>, std::io::Error>> {
+    use tokio::io::AsyncReadExt;
+    futures::stream::unfold(f, |mut f| async move {
+        let mut buf = vec![0u8; 64 * 1024];
+        match f.read(&mut buf).await {
+            Ok(0) => None,
+            Ok(n) => {
+                buf.truncate(n);
+                Some((Ok(buf), f))
+            }
+            Err(e) => Some((Err(e), f)),
+        }
+    })
 }

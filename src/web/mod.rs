@@ -2,7 +2,9 @@
 //! Each module owns one resource and its `Router`; `app` merges them.
 
 pub mod admin;
+pub mod admin_pages;
 pub mod auth;
+pub mod charts;
 pub mod error;
 pub mod games;
 pub mod health;
@@ -96,6 +98,7 @@ pub fn app(state: Arc<AppState>) -> Router {
         .merge(games::router())
         .merge(questions::router())
         .merge(admin::router())
+        .merge(admin_pages::router())
         .merge(pages::router())
         .with_state(state)
         .layer(tower_http::limit::RequestBodyLimitLayer::new(64 * 1024))

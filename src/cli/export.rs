@@ -1,0 +1,81 @@
+//! `coteach export` and `coteach backup`: work on the database file, no server needed.
+
+use super::StudyArg;
+use super::serve::load_or_compute_bundle;
+use crate::export::{Exporter, zip_files};
+use crate::game::{Solver, TIE_TOLERANCE};
+use crate::store::Store;
+use crate::study::Study;
+use crate::study::results::SimulatedFilter;
+use anyhow::Context as _;
+use std::path::PathBuf;
+
+#[derive(Debug, clap::Args)]
+pub struct ExportArgs {
+    #[command(flatten)]
+    pub study: StudyArg,
+    #[arg(long, env = "COTEACH_DB", default_value = "./coteach.db")]
+    pub db: PathBuf,
+    #[arg(long, env = "COTEACH_BUNDLE", default_value = "./teaching.json")]
+    pub bundle: PathBuf,
+    /// Directory to write the CSV files, the codebook and the zip into.
+    #[arg(long, default_value = "./export")]
+    pub out: PathBuf,
+    /// Simulated participants: exclude (default), include or only.
+    #[arg(long, default_value = "exclude")]
+    pub simulated: String,
+    /// Also write the recruiting-platform ids (a separate, confidential file).
+    #[arg(long)]
+    pub platform_ids: bool,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct BackupArgs {
+    #[arg(long, env = "COTEACH_DB", default_value = "./coteach.db")]
+    pub db: PathBuf,
+    /// The copy to write (must not exist yet).
+    #[arg(long)]
+    pub to: PathBuf,
+}
+
+pub fn export(args: ExportArgs) -> anyhow::Result<()> {
+    crate::init_tracing();
+    anyhow::ensure!(args.db.exists(), "there is no database at {}", args.db.display());
+    let study = Study::from_path(&args.study.study)?;
+    let bundle = load_or_compute_bundle(&study, &args.bundle)?;
+    let robots = std::iter::once(&study.practice)
+        .chain(&study.configurations)
+        .map(|c| (c.name.clone(), Solver::covering([&c.game]).solve(&c.weights, study.gamma, TIE_TOLERANCE)))
+        .collect();
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    rt.block_on(async {
+        let store = Store::open(&args.db).await.with_context(|| format!("cannot open {}", args.db.display()))?;
+        let ex = Exporter { store: &store, study: &study, bundle: &bundle, robots: &robots, simulated: SimulatedFilter::parse(Some(&args.simulated)) };
+        let files = ex.write_dir(&args.out, args.platform_ids).await?;
+        let analysis: Vec<PathBuf> = files.iter().filter(|f| !f.to_string_lossy().contains("CONFIDENTIAL")).cloned().collect();
+        let zip = args.out.join(crate::web::admin::ZIP_NAME);
+        zip_files(&analysis, &zip)?;
+        for f in files.iter().chain([&zip]) {
+            println!("wrote {}", f.display());
+        }
+        store.close().await;
+        anyhow::Ok(())
+    })
+}
+
+pub fn backup(args: BackupArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.db.exists(), "there is no database at {}", args.db.display());
+    anyhow::ensure!(!args.to.exists(), "{} exists already; choose a new file", args.to.display());
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    rt.block_on(async {
+        let store = Store::open(&args.db).await?;
+        store.backup_to(&args.to).await?;
+        store.close().await;
+        let copy = Store::open(&args.to).await?;
+        let check = copy.integrity_check().await?;
+        copy.close().await;
+        anyhow::ensure!(check == "ok", "the copy failed its integrity check: {check}");
+        println!("backed up {} to {} (integrity_check: ok)", args.db.display(), args.to.display());
+        anyhow::Ok(())
+    })
+}

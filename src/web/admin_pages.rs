@@ -1,0 +1,573 @@
+//! The experimenter's pages: login, dashboard with the paper's figures, teaching sets,
+//! participants with replays, analysis. Server-rendered; charts are SVG drawn here.
+
+use super::AppState;
+use super::admin::{FilterQuery, Exclusion, participant_detail, set_exclusion, status, study_results, summary_json};
+use super::auth::{ADMIN_COOKIE, hash_token, is_admin};
+use super::charts::{Bar, Series, bars, lines};
+use super::error::{ApiError, ApiResult};
+use super::limits::ClientIp;
+use crate::store::minutes_ago;
+use crate::study::analysis::Descriptive;
+use crate::study::results::{Hypothesis, Results};
+use askama::Template;
+use askama_web::WebTemplate;
+use axum::extract::{Form, Path, Query, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Redirect, Response};
+use axum::routing::{get, post};
+use axum::Router;
+use serde::Deserialize;
+use serde_json::Value;
+use std::sync::Arc;
+use subtle::ConstantTimeEq;
+
+pub fn router() -> Router<Arc<AppState>> {
+    Router::new()
+        .route("/admin/login", get(login_page).post(login))
+        .route("/admin/logout", post(logout))
+        .route("/admin", get(dashboard))
+        .route("/admin/teaching", get(teaching))
+        .route("/admin/participants", get(participants))
+        .route("/admin/participants/{code}", get(participant))
+        .route("/admin/participants/{code}/exclusion", post(exclusion))
+        .route("/admin/analysis", get(analysis))
+}
+
+/// Pages for people send a stranger to the login page instead of answering 401.
+fn guard(headers: &HeaderMap, s: &AppState, here: &str) -> Result<(), Response> {
+    if is_admin(headers, s) {
+        Ok(())
+    } else {
+        let next: String = url_escape(here);
+        Err(Redirect::to(&format!("/admin/login?next={next}")).into_response())
+    }
+}
+
+fn url_escape(s: &str) -> String {
+    s.bytes()
+        .map(|b| match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'/' | b'-' | b'_' | b'.' => (b as char).to_string(),
+            _ => format!("%{b:02X}"),
+        })
+        .collect()
+}
+
+/// Only paths of the admin side are followed after login (no open redirect).
+fn safe_next(next: Option<&str>) -> String {
+    match next {
+        Some(n) if n.starts_with("/admin") && !n.starts_with("//") && !n.contains("://") && !n.contains('\\') => n.to_string(),
+        _ => "/admin".into(),
+    }
+}
+
+fn fmt(x: Option<f64>, digits: usize) -> String {
+    x.map(|v| format!("{v:.digits$}")).unwrap_or_else(|| "–".into())
+}
+
+#[derive(Template, WebTemplate)]
+#[template(path = "admin/login.html")]
+struct LoginPage {
+    title: String,
+    next: String,
+    error: Option<String>,
+}
+
+#[derive(Deserialize)]
+struct NextQuery {
+    next: Option<String>,
+}
+
+async fn login_page(State(s): State<Arc<AppState>>, Query(q): Query<NextQuery>) -> LoginPage {
+    LoginPage { title: s.study.title.clone(), next: safe_next(q.next.as_deref()), error: None }
+}
+
+#[derive(Deserialize)]
+struct LoginForm {
+    token: String,
+    next: Option<String>,
+}
+
+async fn login(State(s): State<Arc<AppState>>, ClientIp(ip): ClientIp, headers: HeaderMap, Form(f): Form<LoginForm>) -> Response {
+    let page = |error: &str, status: StatusCode| {
+        (status, LoginPage { title: s.study.title.clone(), next: safe_next(f.next.as_deref()), error: Some(error.into()) }).into_response()
+    };
+    if let Err(e) = super::same_origin(&headers) {
+        return e.into_response();
+    }
+    if ip.is_some_and(|ip| !s.limits.admin_login.allow(ip)) {
+        return page("Too many attempts. Wait a minute and try again.", StatusCode::TOO_MANY_REQUESTS);
+    }
+    let token = f.token.trim();
+    let ok: bool = hash_token(token).as_bytes().ct_eq(s.admin_token_hash.as_bytes()).into();
+    if !ok {
+        tracing::warn!("failed admin login");
+        return page("That is not the admin token.", StatusCode::UNAUTHORIZED);
+    }
+    let cookie = format!("{ADMIN_COOKIE}={token}; Path=/; HttpOnly; SameSite=Strict; Max-Age=43200{}", if s.secure_cookies { "; Secure" } else { "" });
+    ([(header::SET_COOKIE, cookie)], Redirect::to(&safe_next(f.next.as_deref()))).into_response()
+}
+
+async fn logout(headers: HeaderMap) -> Response {
+    if let Err(e) = super::same_origin(&headers) {
+        return e.into_response();
+    }
+    ([(header::SET_COOKIE, format!("{ADMIN_COOKIE}=; Path=/; HttpOnly; SameSite=Strict; Max-Age=0"))], Redirect::to("/admin/login")).into_response()
+}
+
+struct EnrolmentRow {
+    condition: String,
+    complexity: String,
+    total: u64,
+    active: u64,
+    completed: u64,
+    abandoned: u64,
+    excluded: u64,
+    simulated: u64,
+    stages: String,
+}
+
+struct FigureRow {
+    label: String,
+    n: usize,
+    mean: String,
+    se: String,
+}
+
+struct Figure {
+    svg: String,
+    rows: Vec<FigureRow>,
+}
+
+struct ParetoTable {
+    configuration: String,
+    svg: String,
+    rows: Vec<(u8, usize, usize, usize, usize, String)>,
+}
+
+#[derive(Template, WebTemplate)]
+#[template(path = "admin/dashboard.html")]
+struct DashboardPage {
+    title: String,
+    simulated: String,
+    enrolment: Vec<EnrolmentRow>,
+    balance_spread: u64,
+    active_window: u32,
+    figures: Vec<Figure>,
+    scale_figures: Vec<Figure>,
+    pareto: Vec<ParetoTable>,
+    n: usize,
+}
+
+fn figure(title: &str, y_label: &str, rows: Vec<(String, Descriptive)>, y_min: f64, y_max: f64) -> Figure {
+    let bars_data: Vec<Bar> = rows.iter().map(|(l, d)| Bar { label: l.clone(), mean: d.mean, se: d.se, n: d.n }).collect();
+    Figure {
+        svg: bars(title, y_label, &bars_data, y_min, y_max),
+        rows: rows.into_iter().map(|(label, d)| FigureRow { label, n: d.n, mean: fmt(d.mean, 3), se: fmt(d.se, 3) }).collect(),
+    }
+}
+
+fn figures(s: &AppState, r: &Results) -> (Vec<Figure>, Vec<Figure>) {
+    let main = vec![
+        figure("Fig. 4: performance ratio by condition (mean ± SE)", "team score / optimal", r.conditions.iter().map(|c| (c.condition.clone(), c.performance_ratio)).collect(), 0.0, 1.0),
+        figure("Fig. 5: strategy identification accuracy (mean ± SE)", "share correct", r.conditions.iter().map(|c| (c.condition.clone(), c.strategy_accuracy)).collect(), 0.0, 1.0),
+    ];
+    let scales = s
+        .study
+        .survey
+        .scales()
+        .iter()
+        .map(|scale| {
+            let rows = r.conditions.iter().map(|c| (c.condition.clone(), c.scales.iter().find(|(n, _)| n == scale).map(|x| x.1).unwrap_or(crate::study::analysis::describe(&[])))).collect();
+            figure(&format!("Fig. 6: {} (reverse items scored)", scale.replace('_', " ")), &format!("{}-{} scale", s.study.survey.min, s.study.survey.max), rows, s.study.survey.min as f64, s.study.survey.max as f64)
+        })
+        .collect();
+    (main, scales)
+}
+
+fn pareto(s: &AppState) -> Vec<ParetoTable> {
+    s.bundle
+        .configurations
+        .iter()
+        .map(|c| {
+            let series = vec![
+                Series { label: "teaching-set length".into(), points: c.pareto.iter().map(|p| (p.k as f64, p.length as f64)).collect() },
+                Series { label: "demonstrated steps".into(), points: c.pareto.iter().map(|p| (p.k as f64, p.steps as f64)).collect() },
+            ];
+            ParetoTable {
+                configuration: c.name.clone(),
+                svg: lines(&format!("Fig. 2: {}", c.name), "complexity k (objects per kind at most)", "count", &series),
+                rows: c.pareto.iter().map(|p| (p.k, p.length, p.steps, p.target, p.uncovered, format!("{:.3}", p.loss_max))).collect(),
+            }
+        })
+        .collect()
+}
+
+async fn dashboard(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q): Query<FilterQuery>) -> Result<Response, Response> {
+    guard(&headers, &s, "/admin")?;
+    let inner = async {
+        let filter = q.simulated();
+        let summary = summary_json(&s, filter).await?;
+        let r = study_results(&s, filter).await?;
+        let u = |v: &Value| v.as_u64().unwrap_or(0);
+        let enrolment = summary["conditions"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .map(|c| EnrolmentRow {
+                condition: c["condition"].as_str().unwrap_or("").into(),
+                complexity: c["complexity"].as_u64().map(|k| format!("k = {k}")).unwrap_or_else(|| "score sheet".into()),
+                total: u(&c["total"]),
+                active: u(&c["active"]),
+                completed: u(&c["completed"]),
+                abandoned: u(&c["abandoned"]),
+                excluded: u(&c["excluded"]),
+                simulated: u(&c["simulated"]),
+                stages: c["by_stage"].as_object().map(|m| m.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(" · ")).unwrap_or_default(),
+            })
+            .collect();
+        let (figures, scale_figures) = figures(&s, &r);
+        ApiResult::Ok(DashboardPage {
+            title: s.study.title.clone(),
+            simulated: filter.as_str().into(),
+            enrolment,
+            balance_spread: u(&summary["balance"]["spread"]),
+            active_window: s.study.active_window_minutes,
+            figures,
+            scale_figures,
+            pareto: pareto(&s),
+            n: r.n,
+        })
+    };
+    inner.await.map(IntoResponse::into_response).map_err(IntoResponse::into_response)
+}
+
+struct TeachingCell {
+    configuration: String,
+    condition: String,
+    k: u8,
+    demonstrations: usize,
+    steps: usize,
+    target: usize,
+    uncovered: usize,
+    greedy: usize,
+    added: usize,
+    exact: String,
+    loss_mean: String,
+    loss_max: String,
+    game_loss_max: String,
+    learner: String,
+    json: String,
+}
+
+#[derive(Template, WebTemplate)]
+#[template(path = "admin/teaching.html")]
+struct TeachingPage {
+    title: String,
+    kinds_json: String,
+    cells: Vec<TeachingCell>,
+    sheets: Vec<(String, String, String, String)>,
+}
+
+async fn teaching(State(s): State<Arc<AppState>>, headers: HeaderMap) -> Result<TeachingPage, Response> {
+    guard(&headers, &s, "/admin/teaching")?;
+    let mut cells = Vec::new();
+    for cfg in &s.study.configurations {
+        for cond in s.study.conditions.iter().filter(|c| !c.is_explicit()) {
+            let Some(k) = cond.complexity else { continue };
+            let Some(l) = s.bundle.level(&cfg.name, k) else { continue };
+            cells.push(TeachingCell {
+                configuration: cfg.name.clone(),
+                condition: cond.name.clone(),
+                k,
+                demonstrations: l.demonstrations.len(),
+                steps: l.demonstrated_steps,
+                target: l.target,
+                uncovered: l.uncovered,
+                greedy: l.greedy,
+                added: l.added,
+                exact: l.exact_minimum.map(|e| e.to_string()).unwrap_or_else(|| "not searched".into()),
+                loss_mean: format!("{:.4}", l.loss_mean),
+                loss_max: format!("{:.4}", l.loss_max),
+                game_loss_max: format!("{:.4}", l.game_loss_max),
+                learner: l.learner_weights.iter().map(|w| format!("{w:.3}")).collect::<Vec<_>>().join(", ") + if l.learner_lp_fallback { " (LP fallback)" } else { "" },
+                json: serde_json::to_string(&l.demonstrations).unwrap_or_default().replace("</", "<\\/"),
+            });
+        }
+    }
+    let kinds = &s.study.kinds;
+    let sheets = s
+        .study
+        .configurations
+        .iter()
+        .map(|c| {
+            let per = |f: &dyn Fn(usize) -> f64| kinds.names().iter().enumerate().map(|(i, k)| format!("{k} {}", f(i))).collect::<Vec<_>>().join(", ");
+            (c.name.clone(), per(&|i| c.weights.human(i)), per(&|i| c.weights.robot(i)), c.weights.step_cost().to_string())
+        })
+        .collect();
+    Ok(TeachingPage { title: s.study.title.clone(), kinds_json: serde_json::to_string(kinds.names()).unwrap_or_default(), cells, sheets })
+}
+
+struct ListRow {
+    code: String,
+    condition: String,
+    stage: String,
+    status: String,
+    excluded: bool,
+    reason: String,
+    simulated: bool,
+    created_at: String,
+}
+
+#[derive(Template, WebTemplate)]
+#[template(path = "admin/participants.html")]
+struct ParticipantsPage {
+    title: String,
+    rows: Vec<ListRow>,
+    conditions: Vec<String>,
+    condition: String,
+    stage: String,
+    excluded: String,
+    simulated: String,
+}
+
+async fn participants(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q): Query<FilterQuery>) -> Result<Response, Response> {
+    guard(&headers, &s, "/admin/participants")?;
+    let since = minutes_ago(s.study.active_window_minutes);
+    let list = super::admin::filtered_participants(&s, &q).await.map_err(IntoResponse::into_response)?;
+    let rows = list
+        .iter()
+        .map(|p| ListRow {
+            code: p.code.clone(),
+            condition: p.condition.clone(),
+            stage: if crate::study::Stage::parse(&p.stage).is_some_and(|st| st.has_round()) { format!("{} (round {})", p.stage, p.round) } else { p.stage.clone() },
+            status: status(p, &since).into(),
+            excluded: p.excluded,
+            reason: p.exclusion_reason.clone().unwrap_or_default(),
+            simulated: p.simulated,
+            created_at: p.created_at.clone(),
+        })
+        .collect();
+    Ok(ParticipantsPage {
+        title: s.study.title.clone(),
+        rows,
+        conditions: s.study.conditions.iter().map(|c| c.name.clone()).collect(),
+        condition: q.condition.clone().unwrap_or_default(),
+        stage: q.stage.clone().unwrap_or_default(),
+        excluded: q.excluded.clone().unwrap_or_default(),
+        simulated: q.simulated.clone().unwrap_or_else(|| "include".into()),
+    }
+    .into_response())
+}
+
+struct TurnView {
+    turn: i64,
+    counts: String,
+    steps_left: i64,
+    human: String,
+    robot: String,
+    optimal: String,
+    human_ok: bool,
+    collision: bool,
+    reward: String,
+    score: String,
+    decision: String,
+}
+
+struct GameView {
+    title: String,
+    score: String,
+    optimal: String,
+    ratio: String,
+    fluency: String,
+    turns: Vec<TurnView>,
+    replay_json: String,
+}
+
+#[derive(Template, WebTemplate)]
+#[template(path = "admin/participant.html")]
+struct ParticipantPage {
+    title: String,
+    kinds_json: String,
+    code: String,
+    condition: String,
+    stage: String,
+    status: String,
+    simulated: bool,
+    excluded: bool,
+    reason: String,
+    created_at: String,
+    completed_at: String,
+    demographics: String,
+    rounds: String,
+    games: Vec<GameView>,
+    strategy: Vec<(i64, String, String, bool)>,
+    survey: Vec<(String, String, String, i64, i64, bool)>,
+}
+
+async fn participant(State(s): State<Arc<AppState>>, headers: HeaderMap, Path(code): Path<String>) -> Result<Response, Response> {
+    guard(&headers, &s, &format!("/admin/participants/{code}"))?;
+    let d = participant_detail(&s, &code).await.map_err(IntoResponse::into_response)?;
+    let str_of = |v: &Value| v.as_str().unwrap_or("").to_string();
+    let num = |v: &Value| v.as_f64().map(|x| format!("{}", (x * 1000.0).round() / 1000.0)).unwrap_or_else(|| "–".into());
+    let games = d["games"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|g| {
+            let f = &g["fluency"];
+            let turns: Vec<TurnView> = g["turns"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .map(|t| {
+                    let counts = t["counts"].as_object().map(|m| m.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")).unwrap_or_default();
+                    TurnView {
+                        turn: t["turn"].as_i64().unwrap_or(0),
+                        counts,
+                        steps_left: t["steps_left"].as_i64().unwrap_or(0),
+                        human: str_of(&t["human"]),
+                        robot: str_of(&t["robot"]),
+                        optimal: format!("{} / {}", str_of(&t["optimal_human"]), str_of(&t["optimal_robot"])),
+                        human_ok: t["human"] == t["optimal_human"],
+                        collision: t["collision"] == true,
+                        reward: num(&t["reward"]),
+                        score: num(&t["score"]),
+                        decision: t["decision_ms"].as_f64().map(|m| format!("{:.0} ms", m)).unwrap_or_else(|| "–".into()),
+                    }
+                })
+                .collect();
+            // The replay uses the demonstration player: a game is a demonstration of what happened.
+            let replay = serde_json::json!([{
+                "counts": g["turns"][0]["counts"],
+                "horizon": g["turns"][0]["steps_left"],
+                "steps": g["turns"].as_array().into_iter().flatten().map(|t| serde_json::json!({
+                    "counts": t["counts"], "steps_left": t["steps_left"], "human": t["human"], "robot": t["robot"],
+                    "collision": t["collision"], "reward": t["reward"], "score": t["score"]})).collect::<Vec<_>>(),
+            }]);
+            GameView {
+                title: if g["practice"] == true { "Practice game".into() } else { format!("Round {}: {}", g["round"], str_of(&g["configuration"])) },
+                score: num(&g["score"]),
+                optimal: num(&g["optimal_score"]),
+                ratio: num(&g["performance_ratio"]),
+                fluency: format!(
+                    "human idle {} · robot idle {} · concurrent {} · collisions {} · mean decision {}",
+                    num(&f["human_idle_share"]),
+                    num(&f["robot_idle_share"]),
+                    num(&f["concurrent_share"]),
+                    f["collisions"].as_i64().map(|c| c.to_string()).unwrap_or_else(|| "–".into()),
+                    f["mean_decision_ms"].as_f64().map(|m| format!("{m:.0} ms")).unwrap_or_else(|| "–".into())
+                ),
+                turns,
+                replay_json: if g["turns"].as_array().is_some_and(|t| !t.is_empty()) { replay.to_string().replace("</", "<\\/") } else { String::new() },
+            }
+        })
+        .collect();
+    let strategy = d["strategy"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|a| (a["round"].as_i64().unwrap_or(0), str_of(&a["configuration"]), str_of(&a["choice"]), a["correct"] == true))
+        .collect();
+    let survey = d["survey"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|a| (str_of(&a["item"]), str_of(&a["scale"]), str_of(&a["text"]), a["raw"].as_i64().unwrap_or(0), a["scored"].as_i64().unwrap_or(0), a["reverse"] == true))
+        .collect();
+    Ok(ParticipantPage {
+        title: s.study.title.clone(),
+        kinds_json: serde_json::to_string(s.study.kinds.names()).unwrap_or_default(),
+        code: str_of(&d["participant_id"]),
+        condition: str_of(&d["condition"]),
+        stage: str_of(&d["stage"]),
+        status: str_of(&d["status"]),
+        simulated: d["simulated"] == true,
+        excluded: d["excluded"] == true,
+        reason: str_of(&d["exclusion_reason"]),
+        created_at: str_of(&d["created_at"]),
+        completed_at: str_of(&d["completed_at"]),
+        demographics: d["demographics"].as_object().map(|m| m.iter().map(|(k, v)| format!("{k}: {v}")).collect::<Vec<_>>().join(", ")).unwrap_or_default(),
+        rounds: d["rounds"].as_array().into_iter().flatten().map(|r| str_of(&r["configuration"])).collect::<Vec<_>>().join(" → "),
+        games,
+        strategy,
+        survey,
+    }
+    .into_response())
+}
+
+#[derive(Deserialize)]
+struct ExclusionForm {
+    excluded: Option<String>,
+    reason: Option<String>,
+}
+
+async fn exclusion(State(s): State<Arc<AppState>>, headers: HeaderMap, Path(code): Path<String>, Form(f): Form<ExclusionForm>) -> Response {
+    if !is_admin(&headers, &s) {
+        return ApiError::unauthorized("admin login required").into_response();
+    }
+    if let Err(e) = super::same_origin(&headers) {
+        return e.into_response();
+    }
+    let e = Exclusion { excluded: f.excluded.as_deref() == Some("1"), reason: f.reason };
+    match set_exclusion(&s, &code, &e).await {
+        Ok(()) => Redirect::to(&format!("/admin/participants/{}", url_escape(&code))).into_response(),
+        Err(e) => e.into_response(),
+    }
+}
+
+struct TestRow {
+    name: String,
+    statistic: String,
+    p: String,
+    effect: String,
+}
+
+struct HypothesisView {
+    id: String,
+    claim: String,
+    measure: String,
+    groups: Vec<FigureRow>,
+    tests: Vec<TestRow>,
+    exploratory: bool,
+}
+
+#[derive(Template, WebTemplate)]
+#[template(path = "admin/analysis.html")]
+struct AnalysisPage {
+    title: String,
+    simulated: String,
+    n: usize,
+    hypotheses: Vec<HypothesisView>,
+}
+
+fn p_value(p: f64) -> String {
+    if p < 0.001 { "< .001".into() } else { format!("{p:.3}") }
+}
+
+fn hypothesis_view(h: &Hypothesis) -> HypothesisView {
+    let mut tests = Vec::new();
+    if let Some(t) = &h.two_groups {
+        tests.push(TestRow { name: "Welch's t".into(), statistic: format!("t({:.1}) = {:.3}", t.welch_df, t.welch_t), p: p_value(t.welch_p), effect: format!("Hedges' g = {:.3}", t.hedges_g) });
+        tests.push(TestRow { name: "Mann-Whitney U".into(), statistic: format!("U = {:.1}", t.mann_whitney_u), p: p_value(t.mann_whitney_p), effect: format!("rank-biserial r = {:.3}", t.rank_biserial) });
+    }
+    if let Some(m) = &h.many_groups {
+        tests.push(TestRow { name: "one-way ANOVA".into(), statistic: format!("F({:.0}, {:.0}) = {:.3}", m.anova_df_between, m.anova_df_within, m.anova_f), p: p_value(m.anova_p), effect: format!("η² = {:.3}", m.eta_squared) });
+        tests.push(TestRow { name: "Kruskal-Wallis".into(), statistic: format!("H({:.0}) = {:.3}", m.kruskal_df, m.kruskal_h), p: p_value(m.kruskal_p), effect: format!("ε² = {:.3}", m.epsilon_squared) });
+    }
+    HypothesisView {
+        id: h.id.into(),
+        claim: h.claim.into(),
+        measure: h.measure.into(),
+        groups: h.groups.iter().map(|(l, d)| FigureRow { label: l.clone(), n: d.n, mean: fmt(d.mean, 3), se: fmt(d.se, 3) }).collect(),
+        tests,
+        exploratory: h.exploratory,
+    }
+}
+
+async fn analysis(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q): Query<FilterQuery>) -> Result<Response, Response> {
+    guard(&headers, &s, "/admin/analysis")?;
+    let filter = q.simulated();
+    let r = study_results(&s, filter).await.map_err(IntoResponse::into_response)?;
+    Ok(AnalysisPage { title: s.study.title.clone(), simulated: filter.as_str().into(), n: r.n, hypotheses: r.hypotheses.iter().map(hypothesis_view).collect() }.into_response())
+}

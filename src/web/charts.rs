@@ -1,0 +1,107 @@
+//! Small server-drawn SVG charts for the dashboard: bars with standard-error whiskers and
+//! line plots. Presentation attributes only (no style attributes: the CSP forbids them).
+
+use std::fmt::Write;
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+/// Colour-blind-safe (Okabe-Ito) series colours.
+pub const PALETTE: [&str; 6] = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00"];
+
+pub struct Bar {
+    pub label: String,
+    pub mean: Option<f64>,
+    pub se: Option<f64>,
+    pub n: usize,
+}
+
+/// A bar chart of means with +-1 SE whiskers on a fixed y range.
+pub fn bars(title: &str, y_label: &str, bars: &[Bar], y_min: f64, y_max: f64) -> String {
+    let (w, h, left, bottom, top) = (420.0, 260.0, 52.0, 44.0, 28.0);
+    let plot_h = h - bottom - top;
+    let plot_w = w - left - 12.0;
+    let y = |v: f64| top + plot_h * (1.0 - ((v - y_min) / (y_max - y_min)).clamp(0.0, 1.0));
+    let mut s = String::new();
+    let _ = write!(s, r#"<svg class="chart" viewBox="0 0 {w} {h}" role="img" aria-label="{}"><title>{}</title>"#, esc(title), esc(title));
+    let _ = write!(s, r##"<text x="{}" y="16" text-anchor="middle" font-size="13" font-weight="600" fill="#222">{}</text>"##, w / 2.0, esc(title));
+    for i in 0..=4 {
+        let v = y_min + (y_max - y_min) * i as f64 / 4.0;
+        let yy = y(v);
+        let _ = write!(s, r##"<line x1="{left}" x2="{}" y1="{yy:.1}" y2="{yy:.1}" stroke="#ddd"/><text x="{}" y="{:.1}" text-anchor="end" font-size="10" fill="#555">{}</text>"##, w - 12.0, left - 4.0, yy + 3.0, trim(v));
+    }
+    let _ = write!(s, r##"<text x="12" y="{}" font-size="10" fill="#555" transform="rotate(-90 12 {})" text-anchor="middle">{}</text>"##, top + plot_h / 2.0, top + plot_h / 2.0, esc(y_label));
+    let slot = plot_w / bars.len().max(1) as f64;
+    for (i, b) in bars.iter().enumerate() {
+        let cx = left + slot * (i as f64 + 0.5);
+        let bw = slot * 0.55;
+        if let Some(m) = b.mean {
+            let _ = write!(s, r#"<rect x="{:.1}" y="{:.1}" width="{bw:.1}" height="{:.1}" fill="{}"><title>{}: {:.3} (n = {})</title></rect>"#, cx - bw / 2.0, y(m), (y(y_min) - y(m)).max(0.0), PALETTE[i % PALETTE.len()], esc(&b.label), m, b.n);
+            if let Some(se) = b.se {
+                let (a, z) = (y(m - se), y(m + se));
+                let _ = write!(s, r##"<line x1="{cx:.1}" x2="{cx:.1}" y1="{a:.1}" y2="{z:.1}" stroke="#222" stroke-width="1.5"/><line x1="{:.1}" x2="{:.1}" y1="{a:.1}" y2="{a:.1}" stroke="#222"/><line x1="{:.1}" x2="{:.1}" y1="{z:.1}" y2="{z:.1}" stroke="#222"/>"##, cx - 6.0, cx + 6.0, cx - 6.0, cx + 6.0);
+            }
+        } else {
+            let _ = write!(s, r##"<text x="{cx:.1}" y="{:.1}" text-anchor="middle" font-size="10" fill="#777">no data</text>"##, y(y_min) - 6.0);
+        }
+        let _ = write!(s, r##"<text x="{cx:.1}" y="{:.1}" text-anchor="middle" font-size="11" fill="#222">{}</text><text x="{cx:.1}" y="{:.1}" text-anchor="middle" font-size="9" fill="#666">n = {}</text>"##, h - bottom + 16.0, esc(&b.label), h - bottom + 29.0, b.n);
+    }
+    s.push_str("</svg>");
+    s
+}
+
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A line plot with markers; one y axis, integer x ticks.
+pub fn lines(title: &str, x_label: &str, y_label: &str, series: &[Series]) -> String {
+    let (w, h, left, bottom, top) = (420.0, 260.0, 52.0, 58.0, 28.0);
+    let plot_h = h - bottom - top;
+    let plot_w = w - left - 16.0;
+    let xs: Vec<f64> = series.iter().flat_map(|s| s.points.iter().map(|p| p.0)).collect();
+    let ys: Vec<f64> = series.iter().flat_map(|s| s.points.iter().map(|p| p.1)).collect();
+    let (x0, x1) = (xs.iter().cloned().fold(f64::INFINITY, f64::min), xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
+    let y1 = ys.iter().cloned().fold(1.0, f64::max).ceil();
+    let (x0, x1) = if x0.is_finite() && x1 > x0 { (x0, x1) } else { (0.0, 1.0) };
+    let x = |v: f64| left + plot_w * (v - x0) / (x1 - x0);
+    let y = |v: f64| top + plot_h * (1.0 - v / y1);
+    let mut s = String::new();
+    let _ = write!(s, r#"<svg class="chart" viewBox="0 0 {w} {h}" role="img" aria-label="{}"><title>{}</title>"#, esc(title), esc(title));
+    let _ = write!(s, r##"<text x="{}" y="16" text-anchor="middle" font-size="13" font-weight="600" fill="#222">{}</text>"##, w / 2.0, esc(title));
+    for i in 0..=4 {
+        let v = y1 * i as f64 / 4.0;
+        let _ = write!(s, r##"<line x1="{left}" x2="{}" y1="{:.1}" y2="{:.1}" stroke="#ddd"/><text x="{}" y="{:.1}" text-anchor="end" font-size="10" fill="#555">{}</text>"##, w - 16.0, y(v), y(v), left - 4.0, y(v) + 3.0, trim(v));
+    }
+    let mut xv = x0;
+    while xv <= x1 + 1e-9 {
+        let _ = write!(s, r##"<text x="{:.1}" y="{:.1}" text-anchor="middle" font-size="10" fill="#555">{}</text>"##, x(xv), top + plot_h + 14.0, trim(xv));
+        xv += 1.0;
+    }
+    let _ = write!(s, r##"<text x="{:.1}" y="{:.1}" text-anchor="middle" font-size="10" fill="#555">{}</text>"##, left + plot_w / 2.0, top + plot_h + 28.0, esc(x_label));
+    let _ = write!(s, r##"<text x="12" y="{}" font-size="10" fill="#555" transform="rotate(-90 12 {})" text-anchor="middle">{}</text>"##, top + plot_h / 2.0, top + plot_h / 2.0, esc(y_label));
+    for (i, se) in series.iter().enumerate() {
+        let c = PALETTE[i % PALETTE.len()];
+        let pts: Vec<String> = se.points.iter().map(|p| format!("{:.1},{:.1}", x(p.0), y(p.1))).collect();
+        let dash = if i % 2 == 1 { r#" stroke-dasharray="5 3""# } else { "" };
+        let _ = write!(s, r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="2"{dash}/>"#, pts.join(" "));
+        for p in &se.points {
+            if i % 2 == 0 {
+                let _ = write!(s, r#"<circle cx="{:.1}" cy="{:.1}" r="3.5" fill="{c}"><title>{}: k = {}, {}</title></circle>"#, x(p.0), y(p.1), esc(&se.label), trim(p.0), trim(p.1));
+            } else {
+                let _ = write!(s, r#"<rect x="{:.1}" y="{:.1}" width="7" height="7" fill="{c}"><title>{}: k = {}, {}</title></rect>"#, x(p.0) - 3.5, y(p.1) - 3.5, esc(&se.label), trim(p.0), trim(p.1));
+            }
+        }
+        let lx = left + 8.0 + i as f64 * 150.0;
+        let _ = write!(s, r##"<line x1="{lx}" x2="{}" y1="{}" y2="{}" stroke="{c}" stroke-width="2"{dash}/><text x="{}" y="{}" font-size="10" fill="#222">{}</text>"##, lx + 18.0, h - 10.0, h - 10.0, lx + 22.0, h - 6.0, esc(&se.label));
+    }
+    s.push_str("</svg>");
+    s
+}
+
+fn trim(v: f64) -> String {
+    let r = (v * 100.0).round() / 100.0;
+    if r.fract() == 0.0 { format!("{}", r as i64) } else { format!("{r}") }
+}
