@@ -9,6 +9,7 @@ pub mod study;
 pub mod cli;
 pub mod store;
 pub mod web;
+pub mod simulate;
 
 /// Logs to standard error (standard output carries the start-up lines scripts read).
 pub fn init_tracing() {

@@ -1,0 +1,455 @@
+//! The HTTP side of the bots: each simulated participant goes through the JSON API exactly as
+//! SPEC section 4 describes (consent, practice, per round teaching -> viewed -> game ->
+//! strategy, questionnaire, completion), with `"simulated": true` at enrolment.
+//!
+//! The bots read the study file (it is the researcher's own) for what a participant is told
+//! (the practice's weights, the strategy sentences to map option texts to configurations,
+//! the kinds); the learners take what they learn only from the round's teaching material.
+//! The optimal bot, a test oracle, also uses the round's configuration name.
+
+use super::irl::{Demonstration, standard_normal};
+use super::learner::{Learned, PosteriorStats, Teaching, learn};
+use super::model::Graph;
+use super::player::{GameValues, SurveySignal, closest, survey_answers};
+use super::{BotKind, SimConfig};
+use crate::game::{Action, JointAction, Kinds, PolicyTable, Solver, State, TIE_TOLERANCE, legal_actions};
+use crate::study::{Study, SurveyItem};
+use anyhow::{Context as _, anyhow, bail};
+use futures::StreamExt;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::SeedableRng;
+use reqwest::{Method, StatusCode};
+use serde::Serialize;
+use serde_json::{Value, json};
+use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// One round as the bot lived it.
+#[derive(Debug, Clone, Serialize)]
+pub struct RoundOutcome {
+    pub index: usize,
+    pub configuration: String,
+    /// "demonstrations" or "score_sheet".
+    pub teaching: String,
+    pub demonstrations: usize,
+    pub human_actions: Vec<String>,
+    pub score: f64,
+    pub optimal_score: f64,
+    pub performance_ratio: f64,
+    /// The option id sent, and the configuration its text names.
+    pub choice: String,
+    pub chosen_configuration: String,
+    pub correct: bool,
+    pub posterior: Option<PosteriorStats>,
+}
+
+/// One simulated participant's whole run.
+#[derive(Debug, Clone, Serialize)]
+pub struct ParticipantOutcome {
+    pub index: usize,
+    pub participant_id: String,
+    pub condition: String,
+    pub bot: BotKind,
+    pub practice_ratio: f64,
+    pub rounds: Vec<RoundOutcome>,
+    pub survey: BTreeMap<String, i64>,
+    pub completion_code: String,
+    pub wall_ms: f64,
+}
+
+impl ParticipantOutcome {
+    pub fn mean_ratio(&self) -> f64 {
+        self.rounds.iter().map(|r| r.performance_ratio).sum::<f64>() / self.rounds.len().max(1) as f64
+    }
+    pub fn accuracy(&self) -> f64 {
+        self.rounds.iter().filter(|r| r.correct).count() as f64 / self.rounds.len().max(1) as f64
+    }
+}
+
+/// A finished run.
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    pub outcomes: Vec<ParticipantOutcome>,
+    pub enrol_time: Duration,
+    pub wall: Duration,
+}
+
+/// The API client with small, safe retries: a refused connection or a 429/503 (which change
+/// nothing on the server) is tried again with backoff; anything else is final.
+#[derive(Clone)]
+pub struct Api {
+    base: String,
+    http: reqwest::Client,
+}
+
+impl Api {
+    pub fn new(base: &str) -> anyhow::Result<Api> {
+        let http = reqwest::Client::builder().timeout(Duration::from_secs(60)).pool_max_idle_per_host(64).build()?;
+        Ok(Api { base: base.trim_end_matches('/').to_string(), http })
+    }
+
+    pub async fn call(&self, method: Method, path: &str, token: Option<&str>, body: Option<&Value>) -> anyhow::Result<(StatusCode, Value)> {
+        let url = format!("{}{path}", self.base);
+        let mut wait = Duration::from_millis(250);
+        for attempt in 0..8 {
+            let mut rb = self.http.request(method.clone(), &url);
+            if let Some(t) = token {
+                rb = rb.bearer_auth(t);
+            }
+            if let Some(b) = body {
+                rb = rb.json(b);
+            }
+            let last = attempt == 7;
+            match rb.send().await {
+                Ok(r) if !last && (r.status() == StatusCode::TOO_MANY_REQUESTS || r.status() == StatusCode::SERVICE_UNAVAILABLE) => {}
+                Ok(r) => {
+                    let st = r.status();
+                    let text = r.text().await.with_context(|| format!("{method} {path}: reading the answer"))?;
+                    let v = if text.is_empty() { Value::Null } else { serde_json::from_str(&text).unwrap_or(Value::String(text)) };
+                    return Ok((st, v));
+                }
+                Err(e) if !last && e.is_connect() => {}
+                Err(e) => return Err(anyhow!(e).context(format!("{method} {url}"))),
+            }
+            tokio::time::sleep(wait).await;
+            wait = (wait * 2).min(Duration::from_secs(32));
+        }
+        unreachable!("the last attempt returns")
+    }
+
+    /// A call that must answer `want`; otherwise an error naming the request and the answer.
+    pub async fn expect(&self, method: Method, path: &str, token: Option<&str>, body: Option<&Value>, want: StatusCode) -> anyhow::Result<Value> {
+        let (st, v) = self.call(method.clone(), path, token, body).await?;
+        if st != want {
+            bail!("{method} {path} answered {st} (expected {want}): {v}");
+        }
+        Ok(v)
+    }
+}
+
+/// What every bot of a run shares.
+struct Ctx {
+    api: Api,
+    study: Study,
+    config: SimConfig,
+    /// Strategy sentence -> configuration name and weights.
+    by_text: HashMap<String, (String, Vec<f64>)>,
+    /// `pi*` of every configuration and the practice over its game (the optimal bot).
+    optimal: HashMap<String, PolicyTable>,
+}
+
+struct Enrolled {
+    index: usize,
+    token: String,
+    participant_id: String,
+    condition: String,
+    rounds: Vec<String>,
+}
+
+/// Runs `config.participants` bots against the server at `base`.
+pub async fn run(base: &str, study: &Study, config: &SimConfig, progress: impl Fn(usize) + Send + Sync + 'static) -> anyhow::Result<RunReport> {
+    let started = Instant::now();
+    let api = Api::new(base)?;
+    let by_text = study.configurations.iter().map(|c| (c.strategy.clone(), (c.name.clone(), c.weights.as_slice().to_vec()))).collect();
+    let optimal = std::iter::once(&study.practice)
+        .chain(&study.configurations)
+        .map(|c| (c.name.clone(), Solver::covering([&c.game]).solve(&c.weights, study.gamma, TIE_TOLERANCE)))
+        .collect();
+    let ctx = Arc::new(Ctx { api, study: study.clone(), config: config.clone(), by_text, optimal });
+    // One after the other, in index order: a seeded server then assigns the same conditions.
+    let mut enrolled = Vec::with_capacity(config.participants);
+    for index in 0..config.participants {
+        enrolled.push(enrol(&ctx, index).await?);
+    }
+    let enrol_time = started.elapsed();
+    let progress = Arc::new(progress);
+    let done = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let results: Vec<anyhow::Result<ParticipantOutcome>> = futures::stream::iter(enrolled)
+        .map(|e| {
+            let ctx = ctx.clone();
+            let progress = progress.clone();
+            let done = done.clone();
+            async move {
+                let index = e.index;
+                let r = tokio::spawn(participant(ctx, e)).await.map_err(|j| anyhow!("participant {index}: task failed: {j}")).and_then(|r| r);
+                progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+                r
+            }
+        })
+        .buffer_unordered(config.concurrency.max(1))
+        .collect()
+        .await;
+    let mut outcomes = Vec::with_capacity(results.len());
+    let mut errors = Vec::new();
+    for r in results {
+        match r {
+            Ok(o) => outcomes.push(o),
+            Err(e) => errors.push(format!("{e:#}")),
+        }
+    }
+    if !errors.is_empty() {
+        bail!("{} of {} simulated participants failed; first: {}", errors.len(), config.participants, errors[0]);
+    }
+    outcomes.sort_by_key(|o| o.index);
+    Ok(RunReport { outcomes, enrol_time, wall: started.elapsed() })
+}
+
+async fn enrol(ctx: &Ctx, index: usize) -> anyhow::Result<Enrolled> {
+    let v = ctx
+        .api
+        .expect(Method::POST, "/api/v1/participants", None, Some(&json!({"consent": true, "simulated": true})), StatusCode::CREATED)
+        .await
+        .with_context(|| format!("enrolling simulated participant {index}"))?;
+    let text = |k: &str| v[k].as_str().map(str::to_string).ok_or_else(|| anyhow!("enrolment answer without {k}: {v}"));
+    let rounds = v["rounds"]
+        .as_array()
+        .ok_or_else(|| anyhow!("enrolment answer without rounds: {v}"))?
+        .iter()
+        .map(|r| r["configuration"].as_str().map(str::to_string).ok_or_else(|| anyhow!("round without configuration: {r}")))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    Ok(Enrolled { index, token: text("token")?, participant_id: text("participant_id")?, condition: text("condition")?, rounds })
+}
+
+/// The bot's generator: the run's seed, the participant's index as the stream.
+pub fn participant_rng(seed: u64, index: usize) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(index as u64);
+    rng
+}
+
+/// How the bot picks its action in a game.
+enum Mind<'a> {
+    Values(&'a GameValues),
+    Random,
+    Optimal(&'a PolicyTable),
+}
+
+fn parse_state(kinds: &Kinds, v: &Value) -> anyhow::Result<State> {
+    let obj = v["counts"].as_object().ok_or_else(|| anyhow!("state without counts: {v}"))?;
+    let pairs: Vec<(&str, i64)> = obj.iter().map(|(k, c)| (k.as_str(), c.as_i64().unwrap_or(-1))).collect();
+    let counts = kinds.counts_from_pairs(pairs)?;
+    let steps_left = v["steps_left"].as_u64().ok_or_else(|| anyhow!("state without steps_left: {v}"))? as u32;
+    Ok(State { counts, steps_left })
+}
+
+fn parse_action(kinds: &Kinds, v: &Value) -> anyhow::Result<Action> {
+    Ok(kinds.parse_action(v.as_str().ok_or_else(|| anyhow!("action is not a word: {v}"))?)?)
+}
+
+/// The teaching JSON turned into what the learner sees.
+pub fn parse_teaching(kinds: &Kinds, t: &Value) -> anyhow::Result<Teaching> {
+    match t["kind"].as_str() {
+        Some("demonstrations") => {
+            let mut demos = Vec::new();
+            for d in t["demonstrations"].as_array().ok_or_else(|| anyhow!("no demonstrations list: {t}"))? {
+                let mut steps = Vec::new();
+                for s in d["steps"].as_array().ok_or_else(|| anyhow!("demonstration without steps: {d}"))? {
+                    let state = parse_state(kinds, s)?;
+                    let a = JointAction { human: parse_action(kinds, &s["human"])?, robot: parse_action(kinds, &s["robot"])? };
+                    steps.push((state, a));
+                }
+                demos.push(Demonstration { steps });
+            }
+            Ok(Teaching::Demonstrations(demos))
+        }
+        Some("score_sheet") => {
+            let per = |agent: &str| -> anyhow::Result<Vec<f64>> {
+                kinds.names().iter().map(|k| t["rewards"][agent][k].as_f64().ok_or_else(|| anyhow!("score sheet without {agent}.{k}: {t}"))).collect()
+            };
+            let mut w = per("human")?;
+            w.extend(per("robot")?);
+            w.push(t["step_cost"].as_f64().ok_or_else(|| anyhow!("score sheet without step_cost: {t}"))?);
+            Ok(Teaching::ScoreSheet(w))
+        }
+        _ => bail!("unknown teaching material: {t}"),
+    }
+}
+
+/// Plays a started game to its end; returns the human actions and the last answer.
+async fn play(ctx: &Ctx, token: &str, prefix: &str, start: Value, mind: Mind<'_>, rng: &mut ChaCha8Rng) -> anyhow::Result<(Vec<String>, Value)> {
+    let kinds = &ctx.study.kinds;
+    let mut state = parse_state(kinds, &start)?;
+    let mut turn = start["turn"].as_u64().ok_or_else(|| anyhow!("game state without turn: {start}"))?;
+    let mut actions = Vec::new();
+    if start["done"] == true {
+        bail!("{prefix}: the game was over before the bot played");
+    }
+    loop {
+        let a = match &mind {
+            Mind::Values(v) => v.choose(&state, ctx.config.rationality, rng).ok_or_else(|| anyhow!("state {state:?} outside the learner's game"))?,
+            Mind::Random => {
+                let legal = legal_actions(&state);
+                legal[rng.random_range(0..legal.len())]
+            }
+            Mind::Optimal(t) => t.policy(&state).ok_or_else(|| anyhow!("no optimal action in {state:?}"))?.human,
+        };
+        let word = kinds.action_name(a).to_string();
+        // A lognormal decision time around the configured median: reported, not waited.
+        let ms = (ctx.config.decision_ms * (0.4 * standard_normal(rng)).exp()).round();
+        let body = json!({"turn": turn, "action": word, "decision_ms": ms});
+        let ans = ctx.api.expect(Method::POST, &format!("{prefix}/game/turns"), Some(token), Some(&body), StatusCode::OK).await?;
+        actions.push(word);
+        if ans["done"] == true {
+            return Ok((actions, ans));
+        }
+        state = parse_state(kinds, &ans)?;
+        turn = ans["turn"].as_u64().ok_or_else(|| anyhow!("turn answer without turn: {ans}"))? + 1;
+    }
+}
+
+fn ratio_of(ans: &Value) -> anyhow::Result<(f64, f64, f64)> {
+    let f = |k: &str| ans[k].as_f64().ok_or_else(|| anyhow!("the last turn's answer has no {k}: {ans}"));
+    Ok((f("score")?, f("optimal_score")?, f("performance_ratio")?))
+}
+
+async fn participant(ctx: Arc<Ctx>, e: Enrolled) -> anyhow::Result<ParticipantOutcome> {
+    let index = e.index;
+    run_participant(&ctx, e).await.with_context(|| format!("simulated participant {index}"))
+}
+
+async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOutcome> {
+    let started = Instant::now();
+    let api = &ctx.api;
+    let tok = Some(e.token.as_str());
+    let study = &ctx.study;
+    let k = study.kinds.len();
+    let gamma = study.gamma.value();
+    let bot = ctx.config.bot;
+    let mut rng = participant_rng(ctx.config.seed, e.index);
+
+    // Practice: told the practice's scores (the instructions), so learners play them.
+    let start = api.expect(Method::POST, "/api/v1/practice/game", tok, None, StatusCode::OK).await?;
+    let practice_values;
+    let mind = match bot {
+        BotKind::Learner => {
+            let s = parse_state(&study.kinds, &start)?;
+            practice_values = GameValues::from_weights(Graph::reachable(k, gamma, [s]), study.practice.weights.as_slice());
+            Mind::Values(&practice_values)
+        }
+        BotKind::Random => Mind::Random,
+        BotKind::Optimal => Mind::Optimal(&ctx.optimal[&study.practice.name]),
+    };
+    let (_, last) = play(ctx, &e.token, "/api/v1/practice", start, mind, &mut rng).await?;
+    let practice_ratio = ratio_of(&last)?.2;
+
+    let mut rounds = Vec::new();
+    let mut confidences = Vec::new();
+    for (i, configuration) in e.rounds.iter().enumerate() {
+        let prefix = format!("/api/v1/rounds/{i}");
+        let t = api.expect(Method::GET, &format!("{prefix}/teaching"), tok, None, StatusCode::OK).await?;
+        let teaching = parse_teaching(&study.kinds, &t)?;
+        let shown = match &teaching {
+            Teaching::Demonstrations(d) => d.len(),
+            Teaching::ScoreSheet(_) => 0,
+        };
+        for j in 0..shown {
+            api.expect(Method::POST, &format!("{prefix}/teaching/viewed"), tok, Some(&json!({"demonstration": j})), StatusCode::NO_CONTENT).await?;
+        }
+        let start = api.expect(Method::POST, &format!("{prefix}/game"), tok, None, StatusCode::OK).await?;
+        let learned: Option<Learned> = match bot {
+            BotKind::Learner => {
+                let s = parse_state(&study.kinds, &start)?;
+                let params = ctx.config.irl;
+                let mut sub = ChaCha8Rng::seed_from_u64(rng.random());
+                let teaching = teaching.clone();
+                Some(tokio::task::spawn_blocking(move || learn(&teaching, &s, k, gamma, &params, &mut sub)).await?)
+            }
+            _ => None,
+        };
+        let table = ctx.optimal.get(configuration).ok_or_else(|| anyhow!("round {i}: configuration {configuration:?} is not in the study file"))?;
+        let mind = match (&learned, bot) {
+            (Some(l), _) => Mind::Values(&l.values),
+            (None, BotKind::Optimal) => Mind::Optimal(table),
+            _ => Mind::Random,
+        };
+        let (human_actions, last) = play(ctx, &e.token, &prefix, start, mind, &mut rng).await?;
+        let (score, optimal_score, performance_ratio) = ratio_of(&last)?;
+
+        let opts = api.expect(Method::GET, &format!("{prefix}/strategy"), tok, None, StatusCode::OK).await?;
+        let mut options: Vec<(String, Vec<f64>)> = Vec::new();
+        let mut named: HashMap<String, String> = HashMap::new();
+        for o in opts["options"].as_array().ok_or_else(|| anyhow!("strategy question without options: {opts}"))? {
+            let id = o["id"].as_str().ok_or_else(|| anyhow!("option without id: {o}"))?.to_string();
+            let text = o["text"].as_str().ok_or_else(|| anyhow!("option without text: {o}"))?;
+            let (name, w) = ctx.by_text.get(text).ok_or_else(|| anyhow!("option text {text:?} is no strategy of the study file (is --study the server's?)"))?;
+            named.insert(id.clone(), name.clone());
+            options.push((id, w.clone()));
+        }
+        if options.is_empty() {
+            bail!("the strategy question has no options");
+        }
+        let choice = match (&learned, bot) {
+            (Some(l), _) => closest(&l.estimate, &options).to_string(),
+            (None, BotKind::Optimal) => {
+                let truth = study.configuration(configuration).expect("checked above").weights.as_slice();
+                closest(truth, &options).to_string()
+            }
+            _ => options[rng.random_range(0..options.len())].0.clone(),
+        };
+        api.expect(Method::POST, &format!("{prefix}/strategy"), tok, Some(&json!({"choice": choice})), StatusCode::NO_CONTENT).await?;
+        let chosen_configuration = named[&choice].clone();
+        if let Some(l) = &learned {
+            confidences.push(l.confidence);
+        } else if bot == BotKind::Optimal {
+            confidences.push(1.0);
+        }
+        rounds.push(RoundOutcome {
+            index: i,
+            configuration: configuration.clone(),
+            teaching: t["kind"].as_str().unwrap_or("").to_string(),
+            demonstrations: shown,
+            human_actions,
+            score,
+            optimal_score,
+            performance_ratio,
+            correct: &chosen_configuration == configuration,
+            choice,
+            chosen_configuration,
+            posterior: learned.as_ref().and_then(|l| l.posterior),
+        });
+    }
+
+    let sv = api.expect(Method::GET, "/api/v1/survey", tok, None, StatusCode::OK).await?;
+    let min = sv["min"].as_i64().ok_or_else(|| anyhow!("survey without min: {sv}"))?;
+    let max = sv["max"].as_i64().ok_or_else(|| anyhow!("survey without max: {sv}"))?;
+    let items: Vec<SurveyItem> = sv["items"]
+        .as_array()
+        .ok_or_else(|| anyhow!("survey without items: {sv}"))?
+        .iter()
+        .map(|i| SurveyItem {
+            id: i["id"].as_str().unwrap_or_default().to_string(),
+            scale: i["scale"].as_str().unwrap_or_default().to_string(),
+            text: i["text"].as_str().unwrap_or_default().to_string(),
+            reverse: i["reverse"].as_bool().unwrap_or(false),
+        })
+        .collect();
+    let signal = match bot {
+        BotKind::Random => SurveySignal::Random,
+        _ => {
+            let performance = rounds.iter().map(|r| r.performance_ratio).sum::<f64>() / rounds.len().max(1) as f64;
+            let confidence = confidences.iter().sum::<f64>() / confidences.len().max(1) as f64;
+            SurveySignal::Learner { confidence, performance }
+        }
+    };
+    let survey = survey_answers(&items, min, max, signal, &mut rng);
+    api.expect(Method::POST, "/api/v1/survey", tok, Some(&json!({"answers": survey})), StatusCode::NO_CONTENT).await?;
+    let done = api.expect(Method::POST, "/api/v1/complete", tok, None, StatusCode::OK).await?;
+    let completion_code = done["completion_code"].as_str().ok_or_else(|| anyhow!("completion without a code: {done}"))?.to_string();
+    let me = api.expect(Method::GET, "/api/v1/me", tok, None, StatusCode::OK).await?;
+    if me["stage"] != "done" {
+        bail!("after completion the participant is at {}, not done", me["stage"]);
+    }
+    Ok(ParticipantOutcome {
+        index: e.index,
+        participant_id: e.participant_id,
+        condition: e.condition,
+        bot,
+        practice_ratio,
+        rounds,
+        survey,
+        completion_code,
+        wall_ms: started.elapsed().as_secs_f64() * 1e3,
+    })
+}

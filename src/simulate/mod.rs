@@ -1,0 +1,84 @@
+//! Simulated participants (issue 7): bots that take part in the study through the real
+//! HTTP JSON API, so that the data they leave is exactly the data a person would leave, and a
+//! pilot prediction of the study's results from them.
+//!
+//! - [`model`]: a precomputed game graph for fast repeated backward induction.
+//! - [`irl`]: Bayesian IRL (Ramachandran and Amir, 2007), the demonstration learner.
+//! - [`learner`]: teaching material in, game values, weight estimate and confidence out.
+//! - [`player`]: softmax play, the strategy answer, the questionnaire rule.
+//! - [`stats`] and [`report`]: intervals, power analysis and the prediction table.
+//! - [`driver`]: the only module that speaks HTTP.
+//!
+//! Reproducibility: every choice a bot makes comes from a `ChaCha8Rng` seeded by the run's
+//! seed with the participant's index as its stream; participants are enrolled one after the
+//! other in index order (so a seeded server assigns the same conditions and option orders),
+//! then run concurrently.
+
+pub mod driver;
+pub mod irl;
+pub mod learner;
+pub mod model;
+pub mod player;
+pub mod report;
+pub mod stats;
+
+#[cfg(test)]
+mod tests;
+
+use std::fmt;
+use std::str::FromStr;
+
+/// Which kind of simulated participant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BotKind {
+    /// The demonstration learner (Bayesian IRL) in demonstration conditions, the score-sheet
+    /// learner in the explicit condition.
+    Learner,
+    /// Uniform random actions, strategy choices and answers.
+    Random,
+    /// Plays the human half of `pi*` of the true configuration and names it: a test oracle.
+    Optimal,
+}
+
+impl FromStr for BotKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "learner" => Ok(BotKind::Learner),
+            "random" => Ok(BotKind::Random),
+            "optimal" => Ok(BotKind::Optimal),
+            _ => Err(format!("unknown bot {s:?}: use learner, random or optimal")),
+        }
+    }
+}
+
+impl fmt::Display for BotKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            BotKind::Learner => "learner",
+            BotKind::Random => "random",
+            BotKind::Optimal => "optimal",
+        })
+    }
+}
+
+/// How a run's bots behave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimConfig {
+    pub participants: usize,
+    pub seed: u64,
+    pub concurrency: usize,
+    pub bot: BotKind,
+    /// Softmax rationality of the learners' play (unit-norm action values).
+    pub rationality: f64,
+    pub irl: irl::IrlParams,
+    /// Median of the reported (simulated, not waited) decision time, ms.
+    pub decision_ms: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig { participants: 40, seed: 1, concurrency: 16, bot: BotKind::Learner, rationality: 10.0, irl: irl::IrlParams::default(), decision_ms: 1500.0 }
+    }
+}

@@ -1,0 +1,148 @@
+//! The prediction table's statistics: t-based 95 % intervals of a mean, Cohen's d and the
+//! sample size of a two-sided two-sample t test at a given power (exact, through the
+//! noncentral t distribution, integrated numerically: statrs has no noncentral t).
+
+use statrs::distribution::{ContinuousCDF, Normal, StudentsT};
+use statrs::function::gamma::ln_gamma;
+
+/// Mean with a t-based confidence interval: `mean ± t(1 - alpha/2, n - 1) * sd / sqrt(n)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Interval {
+    pub n: usize,
+    pub mean: f64,
+    pub sd: f64,
+    /// `None` below two values.
+    pub ci: Option<(f64, f64)>,
+}
+
+pub fn mean_sd(values: &[f64]) -> (f64, f64) {
+    let n = values.len() as f64;
+    if values.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = values.iter().sum::<f64>() / n;
+    if values.len() < 2 {
+        return (mean, f64::NAN);
+    }
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, var.sqrt())
+}
+
+pub fn t_interval(values: &[f64], level: f64) -> Interval {
+    let (mean, sd) = mean_sd(values);
+    let n = values.len();
+    let ci = (n >= 2).then(|| {
+        let t = StudentsT::new(0.0, 1.0, (n - 1) as f64).expect("df >= 1").inverse_cdf(0.5 + level / 2.0);
+        let half = t * sd / (n as f64).sqrt();
+        (mean - half, mean + half)
+    });
+    Interval { n, mean, sd, ci }
+}
+
+/// Cohen's d with the pooled standard deviation; `None` when it is undefined (fewer than
+/// two values in a group, or no variance and no difference).
+pub fn cohens_d(a: &[f64], b: &[f64]) -> Option<f64> {
+    if a.len() < 2 || b.len() < 2 {
+        return None;
+    }
+    let (ma, sa) = mean_sd(a);
+    let (mb, sb) = mean_sd(b);
+    let (na, nb) = (a.len() as f64, b.len() as f64);
+    let pooled = (((na - 1.0) * sa * sa + (nb - 1.0) * sb * sb) / (na + nb - 2.0)).sqrt();
+    let diff = ma - mb;
+    if pooled > 0.0 {
+        Some(diff / pooled)
+    } else if diff != 0.0 {
+        Some(f64::INFINITY.copysign(diff))
+    } else {
+        None
+    }
+}
+
+/// Power of the two-sided two-sample t test with `n` per group at effect size `d`.
+pub fn power_two_sample(n: usize, d: f64, alpha: f64) -> f64 {
+    assert!(n >= 2);
+    if d.is_infinite() {
+        return 1.0;
+    }
+    let df = (2 * n - 2) as f64;
+    let delta = d.abs() * (n as f64 / 2.0).sqrt();
+    let tc = StudentsT::new(0.0, 1.0, df).expect("df >= 2").inverse_cdf(1.0 - alpha / 2.0);
+    let z = Normal::new(0.0, 1.0).expect("standard normal");
+    // The chi-square density in logs: statrs's own pdf overflows (x^(k/2-1)) for large k.
+    let ln_norm = (df / 2.0) * std::f64::consts::LN_2 + ln_gamma(df / 2.0);
+    let chi_pdf = |v: f64| ((df / 2.0 - 1.0) * v.ln() - v / 2.0 - ln_norm).exp();
+    // E_V[ P(|Z + delta| > tc sqrt(V/df)) ], V ~ chi^2(df): Simpson's rule over V.
+    let spread = 12.0 * (2.0 * df).sqrt();
+    let (lo, hi) = ((df - spread).max(0.0), df + spread + 20.0);
+    let m = 2000;
+    let h = (hi - lo) / m as f64;
+    let f = |v: f64| {
+        let dens = if v <= 0.0 { if df == 2.0 { 0.5 } else { 0.0 } } else { chi_pdf(v) };
+        let c = tc * (v / df).sqrt();
+        dens * (z.cdf(delta - c) + z.cdf(-delta - c))
+    };
+    let mut s = f(lo) + f(hi);
+    for i in 1..m {
+        s += f(lo + i as f64 * h) * if i % 2 == 1 { 4.0 } else { 2.0 };
+    }
+    (s * h / 3.0).clamp(0.0, 1.0)
+}
+
+/// The smallest `n` per group reaching `power`; `None` above `cap` (or for `d` = 0).
+pub fn n_per_group(d: f64, alpha: f64, power: f64, cap: usize) -> Option<usize> {
+    if d == 0.0 || d.is_nan() {
+        return None;
+    }
+    if power_two_sample(2, d, alpha) >= power {
+        return Some(2);
+    }
+    let mut hi = 4;
+    while power_two_sample(hi, d, alpha) < power {
+        if hi >= cap {
+            return None;
+        }
+        hi = (hi * 2).min(cap);
+    }
+    let mut lo = hi / 2; // power(lo) < target
+    while hi - lo > 1 {
+        let mid = (lo + hi) / 2;
+        if power_two_sample(mid, d, alpha) >= power { hi = mid } else { lo = mid }
+    }
+    Some(hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sample_sizes_match_the_textbook() {
+        // Cohen's tables (two-sided alpha .05, power .80): d = 0.5 -> 64, 0.8 -> 26, 0.2 -> 394.
+        assert_eq!(n_per_group(0.5, 0.05, 0.8, 100_000), Some(64));
+        assert_eq!(n_per_group(0.8, 0.05, 0.8, 100_000), Some(26));
+        assert_eq!(n_per_group(0.2, 0.05, 0.8, 100_000), Some(394));
+        assert_eq!(n_per_group(-0.5, 0.05, 0.8, 100_000), Some(64));
+        assert_eq!(n_per_group(0.0, 0.05, 0.8, 100_000), None);
+        let p = power_two_sample(64, 0.5, 0.05);
+        assert!((p - 0.8015).abs() < 0.002, "{p}");
+    }
+
+    #[test]
+    fn t_interval_of_known_values() {
+        let i = t_interval(&[1.0, 2.0, 3.0, 4.0, 5.0], 0.95);
+        assert_eq!(i.mean, 3.0);
+        let (lo, hi) = i.ci.unwrap();
+        // sd = 1.5811, t(0.975, 4) = 2.7764: half width 1.9632.
+        assert!((hi - 3.0 - 1.96324).abs() < 1e-4 && (3.0 - lo - 1.96324).abs() < 1e-4);
+        assert!(t_interval(&[1.0], 0.95).ci.is_none());
+    }
+
+    #[test]
+    fn cohens_d_pooled() {
+        let d = cohens_d(&[1.0, 2.0, 3.0], &[2.0, 3.0, 4.0]).unwrap();
+        assert!((d + 1.0).abs() < 1e-12);
+        assert_eq!(cohens_d(&[1.0, 1.0], &[1.0, 1.0]), None);
+        assert_eq!(cohens_d(&[1.0, 1.0], &[0.0, 0.0]), Some(f64::INFINITY));
+    }
+}

@@ -1,0 +1,157 @@
+use super::driver::parse_teaching;
+use super::irl::{IrlParams, cosine, posterior};
+use super::learner::{Teaching, learn};
+use super::model::Graph;
+use super::player::{GameValues, SurveySignal, closest, softmax_choice, survey_answers};
+use crate::game::{Action, Context, Gamma, Kinds, Solver, State, TIE_TOLERANCE, Weights, joint_actions};
+use crate::study::{Study, bundle};
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::SeedableRng;
+use serde_json::json;
+
+fn shipped() -> Study {
+    Study::from_path(&std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("study.toml")).expect("shipped study")
+}
+
+#[test]
+fn graph_values_and_q_match_the_solver() {
+    let kinds = Kinds::new(["duck", "lego"]).unwrap();
+    let ctx = Context::new(&kinds, vec![3, 3]).unwrap();
+    let short = Context::with_horizon(&kinds, vec![2, 4], 4).unwrap();
+    for w in [vec![3.0, 1.0, 1.0, 3.0, -1.0], vec![-0.7, 1.2, -2.5, -2.0, -1.1], vec![0.3, -0.2, 0.9, 0.1, 0.05]] {
+        for gamma in [1.0, 0.9] {
+            let table = Solver::covering([&ctx, &short]).solve(&Weights::new(&kinds, w.clone()).unwrap(), Gamma::new(gamma).unwrap(), TIE_TOLERANCE);
+            let g = Graph::reachable(2, gamma, [ctx.start(), short.start()]);
+            let v = g.values(&w);
+            let wx = g.padded(&w);
+            assert!(g.len() > 20);
+            for i in 0..g.len() {
+                let s = g.state(i);
+                assert!((v[i] - table.value(s)).abs() < 1e-12, "V at {s:?}");
+                let edges = g.edges(i);
+                assert_eq!(edges.len(), joint_actions(s).len());
+                for e in edges {
+                    assert!((g.q(&wx, &v, e) - table.q(s, e.joint)).abs() < 1e-12, "Q at {s:?} {:?}", e.joint);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn softmax_prefers_the_best_and_spreads_at_low_rationality() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let opts = [(Action::None, 0.0), (Action::Pick(0), 1.0), (Action::Pick(1), 0.5)];
+    let hits = (0..1000).filter(|_| softmax_choice(&opts, 50.0, &mut rng) == Action::Pick(0)).count();
+    assert_eq!(hits, 1000);
+    let hits = (0..3000).filter(|_| softmax_choice(&opts, 0.0, &mut rng) == Action::Pick(0)).count();
+    assert!((800..1200).contains(&hits), "{hits}");
+}
+
+#[test]
+fn score_sheet_learner_plays_optimally_when_fully_rational() {
+    let study = shipped();
+    for cfg in &study.configurations {
+        let table = Solver::covering([&cfg.game]).solve(&cfg.weights, study.gamma, TIE_TOLERANCE);
+        let l = learn(&Teaching::ScoreSheet(cfg.weights.as_slice().to_vec()), &cfg.game.start(), 2, 1.0, &IrlParams::default(), &mut ChaCha8Rng::seed_from_u64(1));
+        assert_eq!(l.confidence, 1.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let mut s = cfg.game.start();
+        let mut score = 0.0;
+        while let Some(best) = table.policy(&s) {
+            let h = l.values.choose(&s, 1e4, &mut rng).unwrap();
+            let a = crate::game::JointAction { human: h, robot: best.robot };
+            score += table.reward(&s, a);
+            s = crate::game::step(&s, a).next;
+        }
+        assert!((score - table.value(&cfg.game.start())).abs() < 1e-9, "{}: {score}", cfg.name);
+    }
+}
+
+#[test]
+fn the_sampler_is_seeded() {
+    let study = shipped();
+    let (b, _) = bundle::compute(&study, 2, |_, _| {});
+    let level = b.level("divide_by_kind", 2).unwrap();
+    let Teaching::Demonstrations(demos) = parse_teaching(&study.kinds, &json!({"kind": "demonstrations", "demonstrations": level.demonstrations})).unwrap() else {
+        panic!("demonstrations")
+    };
+    let p = IrlParams { samples: 400, burn_in: 200, ..IrlParams::default() };
+    let a = posterior(&demos, 2, 1.0, &p, &mut ChaCha8Rng::seed_from_u64(9));
+    let b2 = posterior(&demos, 2, 1.0, &p, &mut ChaCha8Rng::seed_from_u64(9));
+    assert_eq!(a.samples, b2.samples);
+    assert!(a.acceptance > 0.05 && a.acceptance < 0.95, "{}", a.acceptance);
+    for i in 0..a.len() {
+        assert!((super::irl::norm(a.sample(i)) - 1.0).abs() < 1e-9);
+    }
+}
+
+/// The demonstration learner, fed each configuration's teaching set at the study's
+/// complexities, names the configuration's strategy (closest in cosine) in most seeds.
+#[test]
+fn demonstration_learner_recovers_the_strategy() {
+    let study = shipped();
+    let (b, _) = bundle::compute(&study, study.k_max, |_, _| {});
+    let options: Vec<(String, Vec<f64>)> = study.configurations.iter().map(|c| (c.name.clone(), c.weights.as_slice().to_vec())).collect();
+    let seeds = 20u64;
+    let mut hits = 0;
+    let mut total = 0;
+    let mut per: Vec<String> = Vec::new();
+    for cfg in &study.configurations {
+        for cond in study.conditions.iter().filter_map(|c| c.complexity) {
+            let level = b.level(&cfg.name, cond).unwrap();
+            let teaching = parse_teaching(&study.kinds, &json!({"kind": "demonstrations", "demonstrations": level.demonstrations})).unwrap();
+            let mut h = 0;
+            for seed in 0..seeds {
+                let l = learn(&teaching, &cfg.game.start(), 2, 1.0, &IrlParams::default(), &mut ChaCha8Rng::seed_from_u64(seed));
+                if closest(&l.estimate, &options) == cfg.name {
+                    h += 1;
+                }
+                assert!(cosine(&l.estimate, &l.estimate) > 0.99);
+            }
+            per.push(format!("{} k={cond}: {h}/{seeds}", cfg.name));
+            hits += h;
+            total += seeds;
+        }
+    }
+    let rate = hits as f64 / total as f64;
+    eprintln!("strategy recovery {hits}/{total} = {rate:.3}; {}", per.join(", "));
+    assert!(rate >= RECOVERY_THRESHOLD, "recovery rate {rate:.3}: {}", per.join(", "));
+}
+
+/// Measured with the default parameters (beta 10, 1000 burn-in + 4000 samples): 240 of 240
+/// (4 configurations x k = 2, 3, 4 x 20 seeds). The bar leaves room for sampler changes.
+const RECOVERY_THRESHOLD: f64 = 0.9;
+
+#[test]
+fn survey_rule_is_in_range_and_reverses() {
+    let study = shipped();
+    let items = &study.survey.items;
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    for signal in [SurveySignal::Random, SurveySignal::Learner { confidence: 1.0, performance: 1.0 }, SurveySignal::Learner { confidence: 0.0, performance: 0.2 }] {
+        let a = survey_answers(items, 1, 7, signal, &mut rng);
+        assert_eq!(a.len(), items.len());
+        assert!(a.values().all(|v| (1..=7).contains(v)));
+    }
+    // A confident learner agrees with learning_1 and disagrees with its reverse, learning_2.
+    let mut l1 = 0;
+    let mut l2 = 0;
+    for _ in 0..200 {
+        let a = survey_answers(items, 1, 7, SurveySignal::Learner { confidence: 1.0, performance: 1.0 }, &mut rng);
+        l1 += a["learning_1"];
+        l2 += a["learning_2"];
+    }
+    assert!(l1 as f64 / 200.0 > 5.5 && (l2 as f64 / 200.0) < 2.5, "{l1} {l2}");
+}
+
+#[test]
+fn human_values_follow_the_believed_robot() {
+    // divide_by_kind on (1, 1): the optimal joint action is (duck, lego); the human's values
+    // are those with the robot on lego, so picking the duck is best.
+    let g = Graph::reachable(2, 1.0, [State { counts: crate::game::Counts(vec![1, 1]), steps_left: 2 }]);
+    let v = GameValues::from_weights(g, &[3.0, 1.0, 1.0, 3.0, -1.0]);
+    let hv = v.human_values(&State { counts: crate::game::Counts(vec![1, 1]), steps_left: 2 }).unwrap();
+    let best = hv.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+    assert_eq!(best.0, Action::Pick(0));
+    assert_eq!(hv.len(), 3);
+}

@@ -1,0 +1,178 @@
+//! `coteach simulate`: bots through the real API (issue 7).
+
+use crate::common::*;
+use coteach::cli::serve::build_state;
+use coteach::simulate::driver::{self, RunReport};
+use coteach::simulate::{BotKind, SimConfig};
+use coteach::study::Study;
+use reqwest::StatusCode;
+use sqlx::SqlitePool;
+use sqlx::sqlite::SqliteConnectOptions;
+use std::net::SocketAddr;
+
+/// A server as `spawn_app` starts it, but with a seeded study generator (condition ties and
+/// option orders), as `simulate` starts its own.
+struct Seeded {
+    base: String,
+    dir: tempfile::TempDir,
+    study: Study,
+    _server: tokio::task::JoinHandle<()>,
+}
+
+async fn seeded_app(seed: u64) -> Seeded {
+    let dir = tempfile::tempdir().unwrap();
+    let mut args = serve_args(dir.path());
+    args.seed = Some(seed);
+    let (state, _) = build_state(&args).await.unwrap();
+    let study = state.study.clone();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let server = tokio::spawn(async move {
+        axum::serve(listener, coteach::web::app(state).into_make_service_with_connect_info::<SocketAddr>()).await.unwrap();
+    });
+    Seeded { base: format!("http://{addr}"), dir, study, _server: server }
+}
+
+impl Seeded {
+    async fn db(&self) -> SqlitePool {
+        SqlitePool::connect_with(SqliteConnectOptions::new().filename(self.dir.path().join("study.db")).read_only(true)).await.unwrap()
+    }
+    async fn simulate(&self, config: &SimConfig) -> RunReport {
+        driver::run(&self.base, &self.study, config, |_| {}).await.unwrap()
+    }
+}
+
+fn config(bot: BotKind, participants: usize, seed: u64) -> SimConfig {
+    SimConfig { participants, seed, bot, concurrency: 8, ..SimConfig::default() }
+}
+
+/// Everything a participant chose, per participant in creation order.
+async fn stored_choices(db: &SqlitePool) -> Vec<String> {
+    sqlx::query_scalar::<_, String>(
+        "SELECT p.condition || '|' || p.round_order || '|' || p.simulated
+            || '|' || ifnull((SELECT group_concat(x, ',') FROM (SELECT g.round || ':' || t.turn || ':' || t.human || ':' || t.decision_ms AS x
+                 FROM games g JOIN turns t ON t.game_id = g.id WHERE g.participant_id = p.id ORDER BY g.round, t.turn)), '')
+            || '|' || ifnull((SELECT group_concat(x, ',') FROM (SELECT round || ':' || choice AS x FROM strategy_answers WHERE participant_id = p.id ORDER BY round)), '')
+            || '|' || ifnull((SELECT group_concat(x, ',') FROM (SELECT item_id || ':' || value AS x FROM survey_answers WHERE participant_id = p.id ORDER BY item_id)), '')
+         FROM participants p ORDER BY p.id",
+    )
+    .fetch_all(db)
+    .await
+    .unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn same_seed_same_data() {
+    let mut runs = Vec::new();
+    for _ in 0..2 {
+        let app = seeded_app(11).await;
+        let report = app.simulate(&config(BotKind::Learner, 12, 5)).await;
+        assert_eq!(report.outcomes.len(), 12);
+        let db = app.db().await;
+        let choices = stored_choices(&db).await;
+        assert_eq!(choices.len(), 12);
+        // Every demonstration shown was reported watched; the score sheet was fetched.
+        let views: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM demonstration_views").fetch_one(&db).await.unwrap();
+        let shown: usize = report.outcomes.iter().flat_map(|o| &o.rounds).map(|r| if r.teaching == "score_sheet" { 1 } else { r.demonstrations }).sum();
+        assert_eq!(views as usize, shown);
+        let simulated: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM participants WHERE simulated = 1 AND completed_at IS NOT NULL").fetch_one(&db).await.unwrap();
+        assert_eq!(simulated, 12);
+        runs.push(choices);
+        db.close().await;
+    }
+    assert_eq!(runs[0], runs[1], "the same seeds gave different data");
+    // And another bot seed changes the choices (on an equally seeded server).
+    let app = seeded_app(11).await;
+    app.simulate(&config(BotKind::Learner, 12, 6)).await;
+    let other = stored_choices(&app.db().await).await;
+    assert_ne!(other, runs[0]);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn optimal_bot_scores_ratio_one() {
+    let app = seeded_app(3).await;
+    let report = app.simulate(&config(BotKind::Optimal, 8, 1)).await;
+    assert!(report.outcomes.iter().all(|o| o.accuracy() == 1.0 && o.mean_ratio() == 1.0));
+    let db = app.db().await;
+    let games: Vec<(i64, bool, Option<f64>, f64, f64)> =
+        sqlx::query_as("SELECT round, done, performance_ratio, score, optimal_score FROM games").fetch_all(&db).await.unwrap();
+    assert_eq!(games.len(), 8 * 5, "a practice and four rounds each");
+    for (round, done, ratio, score, optimal) in games {
+        assert!(done);
+        assert_eq!(ratio, Some(1.0), "round {round}: {score} of {optimal}");
+    }
+    let wrong: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM strategy_answers WHERE correct = 0").fetch_one(&db).await.unwrap();
+    assert_eq!(wrong, 0);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn random_bot_data_pass_the_summary_and_exports() {
+    let app = seeded_app(8).await;
+    let report = app.simulate(&config(BotKind::Random, 12, 2)).await;
+    assert_eq!(report.outcomes.len(), 12);
+    let admin = Client { base: app.base.clone(), token: Some(ADMIN_TOKEN.into()), http: reqwest::Client::new() };
+    let (st, s) = admin.get("/api/v1/admin/summary").await;
+    assert_eq!(st, StatusCode::OK, "{s}");
+    assert_eq!(s["participants"], 12);
+    for c in s["conditions"].as_array().unwrap() {
+        assert_eq!(c["total"], 3, "{c}");
+        assert_eq!(c["completed"], 3, "{c}");
+        assert_eq!(c["simulated"], 3, "{c}");
+        assert_eq!(c["performance_ratio"]["n"], 3, "{c}");
+        assert_eq!(c["strategy_accuracy"]["n"], 3, "{c}");
+        let m = c["performance_ratio"]["mean"].as_f64().unwrap();
+        assert!(m.is_finite() && m <= 1.0 + 1e-12, "{c}");
+    }
+    // The summary's figures are those of the bots' own records.
+    let mine: f64 = report.outcomes.iter().map(|o| o.mean_ratio()).sum::<f64>() / 12.0;
+    let theirs: f64 = s["conditions"].as_array().unwrap().iter().map(|c| c["performance_ratio"]["mean"].as_f64().unwrap()).sum::<f64>() / 4.0;
+    assert!((mine - theirs).abs() < 1e-9, "{mine} vs {theirs}");
+    // The CSV exports, where the server has them, parse as rectangular tables with rows.
+    for name in ["participants", "rounds", "turns", "survey"] {
+        let r = reqwest::Client::new().get(format!("{}/admin/export/{name}.csv", app.base)).bearer_auth(ADMIN_TOKEN).send().await.unwrap();
+        if r.status() == StatusCode::NOT_FOUND {
+            eprintln!("no {name}.csv export on this server yet: skipped");
+            continue;
+        }
+        assert_eq!(r.status(), StatusCode::OK, "{name}.csv");
+        let text = r.text().await.unwrap();
+        let mut rd = csv::Reader::from_reader(text.as_bytes());
+        let width = rd.headers().unwrap().len();
+        let rows: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).collect();
+        assert!(!rows.is_empty(), "{name}.csv has no rows");
+        assert!(rows.iter().all(|r| r.len() == width), "{name}.csv is ragged");
+    }
+}
+
+/// The command itself, with its in-process server on a temporary database.
+#[test]
+fn the_command_runs_in_process_and_keeps_the_database() {
+    let dir = tempfile::tempdir().unwrap();
+    let keep = dir.path().join("kept.db");
+    let args = coteach::cli::simulate::SimulateArgs {
+        participants: 6,
+        seed: 3,
+        url: None,
+        study: coteach::cli::StudyArg { study: repo_file("study.toml") },
+        bundle: dir.path().join("no-bundle.json"),
+        keep_db: Some(keep.clone()),
+        bot: BotKind::Learner,
+        rationality: 10.0,
+        irl_beta: 10.0,
+        mcmc_samples: 1000,
+        burn_in: 300,
+        concurrency: 4,
+        bench: false,
+        out: Some(dir.path().join("out.jsonl")),
+    };
+    coteach::cli::simulate::run(args).unwrap();
+    let lines = std::fs::read_to_string(dir.path().join("out.jsonl")).unwrap();
+    assert_eq!(lines.lines().count(), 6);
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let db = SqlitePool::connect_with(SqliteConnectOptions::new().filename(&keep).read_only(true)).await.unwrap();
+        let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM participants WHERE simulated = 1 AND stage = 'done'").fetch_one(&db).await.unwrap();
+        assert_eq!(n, 6);
+    });
+    assert!(!dir.path().join("no-bundle.json").exists(), "the bundle path is never written");
+}
