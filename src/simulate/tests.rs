@@ -155,3 +155,44 @@ fn human_values_follow_the_believed_robot() {
     assert_eq!(best.0, Action::Pick(0));
     assert_eq!(hv.len(), 3);
 }
+
+/// The sampler targets the posterior: its mean agrees with self-normalised importance
+/// sampling from the uniform prior (a broad posterior, so the importance weights are usable).
+#[test]
+fn mcmc_mean_matches_importance_sampling() {
+    use super::irl::{Likelihood, standard_normal};
+    let study = shipped();
+    let (b, _) = bundle::compute(&study, 2, |_, _| {});
+    for name in ["robot_leads", "divide_by_kind"] {
+        let level = b.level(name, 2).unwrap();
+        let Teaching::Demonstrations(demos) = parse_teaching(&study.kinds, &json!({"kind": "demonstrations", "demonstrations": level.demonstrations})).unwrap() else {
+            panic!("demonstrations")
+        };
+        let params = IrlParams { beta: 2.0, burn_in: 2000, samples: 40_000, thin: 2, step: 0.3 };
+        let p = posterior(&demos, 2, 1.0, &params, &mut ChaCha8Rng::seed_from_u64(5));
+        let mut lik = Likelihood::new(&demos, 2, 1.0, 2.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let draws: Vec<(Vec<f64>, f64)> = (0..100_000)
+            .map(|_| {
+                let z: Vec<f64> = (0..5).map(|_| standard_normal(&mut rng)).collect();
+                let u = super::irl::normalised(&z).unwrap();
+                let l = lik.log_likelihood(&u);
+                (u, l)
+            })
+            .collect();
+        let max = draws.iter().map(|d| d.1).fold(f64::NEG_INFINITY, f64::max);
+        let wts: Vec<f64> = draws.iter().map(|d| (d.1 - max).exp()).collect();
+        let sum: f64 = wts.iter().sum();
+        let ess = sum * sum / wts.iter().map(|w| w * w).sum::<f64>();
+        assert!(ess > 2000.0, "{name}: importance sampling too degenerate to compare (ess {ess:.0})");
+        let mut mean = vec![0.0; 5];
+        for ((u, _), w) in draws.iter().zip(&wts) {
+            for (m, x) in mean.iter_mut().zip(u) {
+                *m += w * x / sum;
+            }
+        }
+        for (a, b) in p.mean.iter().zip(&mean) {
+            assert!((a - b).abs() < 0.03, "{name}: MCMC mean {:?} vs importance sampling {mean:?} (ess {ess:.0})", p.mean);
+        }
+    }
+}
