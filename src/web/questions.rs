@@ -16,6 +16,9 @@ use serde_json::{Map, Value, json};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
+/// The strategy question, as the API and the page ask it.
+pub const STRATEGY_QUESTION: &str = "Which strategy was the robot teaching you in this round?";
+
 pub fn router() -> Router<Arc<AppState>> {
     Router::new()
         .route("/api/v1/rounds/{round}/strategy", get(get_strategy).post(post_strategy))
@@ -33,7 +36,7 @@ async fn get_strategy(State(s): State<Arc<AppState>>, Participant(p): Participan
     let round = round_param(&round)?;
     require_stage(&p, Stage::Strategy, Some(round))?;
     let options: Vec<Value> = strategy_options(&s, &p).into_iter().map(|(id, text)| json!({"id": id, "text": text})).collect();
-    Ok(Json(json!({"round": round, "question": "Which strategy was the robot teaching you in this round?", "options": options})))
+    Ok(Json(json!({"round": round, "question": STRATEGY_QUESTION, "options": options})))
 }
 
 #[derive(Debug, Deserialize)]
@@ -46,26 +49,33 @@ async fn post_strategy(State(s): State<Arc<AppState>>, Participant(p): Participa
     let round = round_param(&round)?;
     require_stage(&p, Stage::Strategy, Some(round))?;
     let c: StrategyChoice = json_body(&headers, &body)?;
-    let options = strategy_options(&s, &p);
-    if !options.iter().any(|(id, _)| id == &c.choice) {
+    answer_strategy(&s, &p, round, &c.choice).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// Stores the strategy answer of a round (the stage already checked) and moves on.
+/// Shared by the JSON API and the participant's form.
+pub async fn answer_strategy(s: &AppState, p: &ParticipantRow, round: i64, choice: &str) -> ApiResult<()> {
+    let options = strategy_options(s, p);
+    if !options.iter().any(|(id, _)| id == choice) {
         return Err(ApiError::invalid("invalid_choice", "choice must be the id of one of the options"));
     }
-    let cfg = s.round_configuration(&p, round)?;
+    let cfg = s.round_configuration(p, round)?;
     let row = StrategyRow {
         participant_id: p.id,
         round,
         configuration: cfg.name.clone(),
-        choice: c.choice.clone(),
-        correct: c.choice == cfg.name,
+        choice: choice.to_string(),
+        correct: choice == cfg.name,
         option_order: serde_json::to_string(&options.iter().map(|o| &o.0).collect::<Vec<_>>()).expect("serialises"),
         answered_at: now(),
     };
-    let next = position(&p).next(p.rounds().len() as u32);
+    let next = position(p).next(p.rounds().len() as u32);
     let mut tx = s.store.begin().await?;
     tx.insert_strategy(&row).await?;
     tx.set_position(p.id, next.stage.as_str(), next.round as i64).await?;
     tx.commit().await?;
-    Ok(StatusCode::NO_CONTENT)
+    Ok(())
 }
 
 pub fn survey_json(s: &AppState) -> Value {

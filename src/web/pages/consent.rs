@@ -1,0 +1,155 @@
+//! The consent page: the study file's text, three checkboxes, optional demographics and the
+//! recruiting platform's ids in hidden fields; the form enrols the participant.
+
+use super::{PageMeta, cookie_participant, error_page, render, step_url};
+use crate::study::DemographicKind;
+use crate::web::AppState;
+use crate::web::auth::{PARTICIPANT_COOKIE, set_cookie};
+use crate::web::limits::ClientIp;
+use crate::web::participants::{Enrolment, enrol};
+use askama::Template;
+use axum::extract::{Form, Query, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Redirect, Response};
+use serde_json::{Map, Value};
+use std::collections::HashMap;
+use std::sync::Arc;
+
+pub struct DemographicField {
+    pub id: String,
+    pub label: String,
+    pub number: bool,
+    pub choices: Vec<(String, bool)>,
+    pub value: String,
+}
+
+#[derive(Template)]
+#[template(path = "participant/consent.html")]
+pub struct ConsentPage {
+    pub page: PageMeta,
+    pub paragraphs: Vec<String>,
+    pub minutes: u32,
+    pub prolific_pid: String,
+    pub study_id: String,
+    pub session_id: String,
+    pub demographics: Vec<DemographicField>,
+    pub adult: bool,
+    pub read: bool,
+    pub agree: bool,
+    pub error: Option<String>,
+}
+
+#[derive(Template)]
+#[template(path = "participant/declined.html")]
+pub struct DeclinedPage {
+    pub page: PageMeta,
+}
+
+/// Blank-line separated paragraphs; single line breaks inside a paragraph are spaces.
+pub fn paragraphs(text: &str) -> Vec<String> {
+    text.split("\n\n").map(|p| p.split_whitespace().collect::<Vec<_>>().join(" ")).filter(|p| !p.is_empty()).collect()
+}
+
+fn field<'a>(q: &'a HashMap<String, String>, names: &[&str]) -> &'a str {
+    names.iter().find_map(|n| q.get(*n)).map(String::as_str).unwrap_or("")
+}
+
+fn consent_page(state: &AppState, q: &HashMap<String, String>, error: Option<String>) -> ConsentPage {
+    let demographics = state
+        .study
+        .demographics
+        .iter()
+        .map(|d| {
+            let value = q.get(&format!("demo_{}", d.id)).cloned().unwrap_or_default();
+            let (number, choices) = match &d.kind {
+                DemographicKind::Number => (true, Vec::new()),
+                DemographicKind::Choice(c) => (false, c.iter().map(|c| (c.clone(), *c == value)).collect()),
+            };
+            DemographicField { id: d.id.clone(), label: d.label.clone(), number, choices, value }
+        })
+        .collect();
+    let on = |k: &str| q.get(k).is_some_and(|v| !v.is_empty());
+    ConsentPage {
+        page: PageMeta::new(state, None, "Information and consent"),
+        paragraphs: paragraphs(&state.study.consent),
+        minutes: state.study.estimated_minutes,
+        prolific_pid: field(q, &["PROLIFIC_PID", "prolific_pid"]).to_string(),
+        study_id: field(q, &["STUDY_ID", "study_id"]).to_string(),
+        session_id: field(q, &["SESSION_ID", "session_id"]).to_string(),
+        demographics,
+        adult: on("adult"),
+        read: on("read"),
+        agree: on("agree"),
+        error,
+    }
+}
+
+/// `GET /` and `GET /consent`: a participant who already has a session goes to their step.
+pub async fn page(State(state): State<Arc<AppState>>, headers: HeaderMap, Query(q): Query<HashMap<String, String>>) -> Response {
+    match cookie_participant(&state, &headers).await {
+        Ok(Some(p)) => match step_url(&state, &p).await {
+            Ok(url) => Redirect::to(&url).into_response(),
+            Err(e) => error_page(&state, e),
+        },
+        Ok(None) => render(StatusCode::OK, &consent_page(&state, &q, None)),
+        Err(e) => error_page(&state, e),
+    }
+}
+
+/// `POST /consent`: checks the origin and the three boxes, enrols, sets the session cookie.
+pub async fn submit(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, headers: HeaderMap, Form(fields): Form<Vec<(String, String)>>) -> Response {
+    if let Err(e) = crate::web::same_origin(&headers) {
+        return error_page(&state, e);
+    }
+    let q: HashMap<String, String> = fields.into_iter().collect();
+    let on = |k: &str| q.get(k).is_some_and(|v| !v.is_empty());
+    if !(on("adult") && on("read") && on("agree")) {
+        let t = consent_page(&state, &q, Some("To take part, please tick all three boxes. If you do not want to take part, choose “No, I do not want to take part”.".into()));
+        return render(StatusCode::UNPROCESSABLE_ENTITY, &t);
+    }
+    if let Some(ip) = ip {
+        if !state.limits.participant_creation.allow(ip) {
+            let t = consent_page(&state, &q, Some("Too many people started the study from this address in the last minute. Please wait a minute and try again.".into()));
+            return render(StatusCode::TOO_MANY_REQUESTS, &t);
+        }
+    }
+    let demographics: Map<String, Value> = state
+        .study
+        .demographics
+        .iter()
+        .filter_map(|d| {
+            let v = q.get(&format!("demo_{}", d.id))?.trim();
+            (!v.is_empty()).then(|| (d.id.clone(), Value::from(v)))
+        })
+        .collect();
+    let given = |k: &str| Some(q.get(k).cloned().unwrap_or_default()).filter(|s| !s.is_empty());
+    let e = Enrolment {
+        consent: Some(true),
+        prolific_pid: given("prolific_pid"),
+        study_id: given("study_id"),
+        session_id: given("session_id"),
+        demographics,
+        simulated: false,
+    };
+    match enrol(&state, &e).await {
+        Ok(done) => {
+            let cookie = set_cookie(PARTICIPANT_COOKIE, &done.token, state.secure_cookies, 30);
+            ([(header::SET_COOKIE, cookie)], Redirect::to("/study")).into_response()
+        }
+        Err(e) if e.status == StatusCode::UNPROCESSABLE_ENTITY => {
+            let msg = match e.message.split_once(": ") {
+                Some((id, _)) if state.study.demographics.iter().any(|d| d.id == id) => {
+                    let label = state.study.demographics.iter().find(|d| d.id == id).map(|d| d.label.clone()).unwrap_or_default();
+                    format!("Please check “{label}”: that answer is not possible. You may also leave it empty.")
+                }
+                _ => e.message.clone(),
+            };
+            render(StatusCode::UNPROCESSABLE_ENTITY, &consent_page(&state, &q, Some(msg)))
+        }
+        Err(e) => error_page(&state, e),
+    }
+}
+
+pub async fn declined(State(state): State<Arc<AppState>>) -> Response {
+    render(StatusCode::OK, &DeclinedPage { page: PageMeta::new(&state, None, "Thank you") })
+}

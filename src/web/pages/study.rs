@@ -1,0 +1,446 @@
+//! The pages of the study proper: instructions, practice, each round's teaching, game and
+//! strategy question, the questionnaire and the completion code.
+
+use super::{PageMeta, cookie_participant, error_page, participant_at, points, render, script_json, step_url, title_case};
+use crate::store::ParticipantRow;
+use crate::study::{Position, Stage};
+use crate::web::games::PRACTICE;
+use crate::web::questions::{STRATEGY_QUESTION, answer_strategy, check_answers, finish, store_survey, strategy_options};
+use crate::web::teaching::{SCORE_SHEET, material};
+use crate::web::{AppState, round_param, same_origin};
+use askama::Template;
+use axum::extract::{Form, Path, State};
+use axum::http::{HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Redirect, Response};
+use serde_json::{Map, Value, json};
+use std::sync::Arc;
+
+/// `GET /study`: to the page of the current step (or to the consent page).
+pub async fn home(State(state): State<Arc<AppState>>, headers: HeaderMap) -> Response {
+    match cookie_participant(&state, &headers).await {
+        Ok(Some(p)) => match step_url(&state, &p).await {
+            Ok(url) => Redirect::to(&url).into_response(),
+            Err(e) => error_page(&state, e),
+        },
+        Ok(None) => Redirect::to("/").into_response(),
+        Err(e) => error_page(&state, e),
+    }
+}
+
+fn in_round(stage: Stage, round: i64) -> impl Fn(Position) -> bool {
+    move |pos| pos.stage == stage && pos.round as i64 == round
+}
+
+fn kinds(state: &AppState) -> Vec<String> {
+    state.study.kinds.names().to_vec()
+}
+
+/// The figure of a kind in /static/img/figures.svg (as `CoteachTable.figureId` picks it).
+fn figure(state: &AppState, kind: &str) -> String {
+    match kind {
+        "duck" | "lego" => kind.to_string(),
+        _ => format!("kind{}", 2 + state.study.kinds.names().iter().position(|k| k == kind).unwrap_or(0) % 2),
+    }
+}
+
+fn rounds(p: &ParticipantRow) -> usize {
+    p.rounds().len()
+}
+
+fn is_explicit(state: &AppState, p: &ParticipantRow) -> bool {
+    state.study.condition(&p.condition).is_none_or(|c| c.is_explicit())
+}
+
+// ---------------------------------------------------------------- instructions
+
+pub const INSTRUCTION_SCREENS: u32 = 5;
+
+#[derive(Template)]
+#[template(path = "participant/instructions.html")]
+pub struct InstructionsPage {
+    pub page: PageMeta,
+    pub screen: u32,
+    pub screens: u32,
+    pub rounds: usize,
+    pub explicit: bool,
+    pub prev: Option<String>,
+    pub next: String,
+    pub next_label: String,
+}
+
+pub async fn instructions(State(state): State<Arc<AppState>>, headers: HeaderMap, Path(screen): Path<String>) -> Response {
+    let p = match participant_at(&state, &headers, |pos| pos.stage == Stage::Practice).await {
+        Ok(p) => p,
+        Err(r) => return r,
+    };
+    let screen = match screen.parse::<u32>() {
+        Ok(n) if (1..=INSTRUCTION_SCREENS).contains(&n) => n,
+        _ => return Redirect::to("/study/instructions/1").into_response(),
+    };
+    let last = screen == INSTRUCTION_SCREENS;
+    let t = InstructionsPage {
+        page: PageMeta::new(&state, Some(&p), format!("How the game works ({screen} of {INSTRUCTION_SCREENS})")),
+        screen,
+        screens: INSTRUCTION_SCREENS,
+        rounds: rounds(&p),
+        explicit: is_explicit(&state, &p),
+        prev: (screen > 1).then(|| format!("/study/instructions/{}", screen - 1)),
+        next: if last { "/study/practice".into() } else { format!("/study/instructions/{}", screen + 1) },
+        next_label: if last { "Start the practice game".into() } else { "Next".into() },
+    };
+    render(StatusCode::OK, &t)
+}
+
+// ---------------------------------------------------------------- score sheet
+
+pub struct SheetRow {
+    pub figure: String,
+    pub label: String,
+    pub human: String,
+    pub robot: String,
+}
+
+pub struct ScoreSheet {
+    pub rows: Vec<SheetRow>,
+    pub step_cost: String,
+}
+
+fn score_sheet(state: &AppState, material: &Value) -> Option<ScoreSheet> {
+    if material["kind"] != "score_sheet" {
+        return None;
+    }
+    let rows = kinds(state)
+        .into_iter()
+        .map(|k| SheetRow {
+            label: title_case(&k),
+            figure: figure(state, &k),
+            human: points(material["rewards"]["human"][&k].as_f64().unwrap_or(0.0)),
+            robot: points(material["rewards"]["robot"][&k].as_f64().unwrap_or(0.0)),
+        })
+        .collect();
+    Some(ScoreSheet { rows, step_cost: points(material["step_cost"].as_f64().unwrap_or(0.0)) })
+}
+
+// ---------------------------------------------------------------- teaching
+
+#[derive(Template)]
+#[template(path = "participant/teaching.html")]
+pub struct TeachingPage {
+    pub page: PageMeta,
+    pub round_number: i64,
+    pub rounds: usize,
+    pub sheet: Option<ScoreSheet>,
+    pub demonstrations: usize,
+    pub data: String,
+}
+
+pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Path(round): Path<String>) -> Response {
+    let Ok(round) = round_param(&round) else { return Redirect::to("/study").into_response() };
+    let p = match participant_at(&state, &headers, in_round(Stage::Teaching, round)).await {
+        Ok(p) => p,
+        Err(r) => return r,
+    };
+    let m = match material(&state, &p, round) {
+        Ok(m) => m,
+        Err(e) => return error_page(&state, e),
+    };
+    let sheet = score_sheet(&state, &m);
+    // Showing the score sheet is reading it, as the API's GET teaching records.
+    if sheet.is_some() {
+        let r: Result<(), crate::web::error::ApiError> = async {
+            let mut tx = state.store.begin().await?;
+            tx.record_view(p.id, round, SCORE_SHEET).await?;
+            tx.commit().await?;
+            Ok(())
+        }
+        .await;
+        if let Err(e) = r {
+            return error_page(&state, e);
+        }
+    }
+    let viewed = match state.store.views(p.id, round).await {
+        Ok(v) => v,
+        Err(e) => return error_page(&state, e.into()),
+    };
+    let demonstrations = m["demonstrations"].as_array().map_or(0, Vec::len);
+    let data = json!({
+        "round": round,
+        "rounds": rounds(&p),
+        "kinds": kinds(&state),
+        "kind": m["kind"],
+        "demonstrations": m.get("demonstrations").cloned().unwrap_or(json!([])),
+        "viewed": viewed.iter().filter(|&&v| v >= 0).collect::<Vec<_>>(),
+        "startApi": format!("/api/v1/rounds/{round}/game"),
+        "viewedApi": format!("/api/v1/rounds/{round}/teaching/viewed"),
+        "gameUrl": format!("/study/rounds/{round}/game"),
+    });
+    let title = if sheet.is_some() { "The score sheet" } else { "Watch the robot" };
+    let t = TeachingPage {
+        page: PageMeta::new(&state, Some(&p), format!("Round {}: {title}", round + 1)),
+        round_number: round + 1,
+        rounds: rounds(&p),
+        sheet,
+        demonstrations,
+        data: script_json(&data),
+    };
+    render(StatusCode::OK, &t)
+}
+
+// ---------------------------------------------------------------- games
+
+#[derive(Template)]
+#[template(path = "participant/game.html")]
+pub struct GamePage {
+    pub page: PageMeta,
+    pub practice: bool,
+    pub round_number: i64,
+    pub rounds: usize,
+    pub sheet: Option<ScoreSheet>,
+    /// (label, keyboard key, kind, figure)
+    pub kinds: Vec<(String, String, String, String)>,
+    pub data: String,
+}
+
+fn game_page(state: &AppState, p: &ParticipantRow, round: i64) -> Response {
+    let practice = round == PRACTICE;
+    let sheet = if practice {
+        None
+    } else {
+        match material(state, p, round) {
+            Ok(m) => score_sheet(state, &m),
+            Err(e) => return error_page(state, e),
+        }
+    };
+    let api = if practice { "/api/v1/practice/game".to_string() } else { format!("/api/v1/rounds/{round}/game") };
+    let data = json!({
+        "practice": practice,
+        "round": if practice { Value::Null } else { Value::from(round) },
+        "rounds": rounds(p),
+        "kinds": kinds(state),
+        "api": api,
+        "next": "/study",
+    });
+    // (kind, label, keyboard key): the first letter of the name, W is for waiting.
+    let kinds = kinds(state)
+        .into_iter()
+        .map(|k| {
+            let key = k.chars().next().unwrap_or('?').to_ascii_uppercase().to_string();
+            (title_case(&k), key, figure(state, &k), k)
+        })
+        .collect();
+    let title = if practice { "Practice game".to_string() } else { format!("Round {}: the game", round + 1) };
+    let t = GamePage {
+        page: PageMeta::new(state, Some(p), title),
+        practice,
+        round_number: round + 1,
+        rounds: rounds(p),
+        sheet,
+        kinds,
+        data: script_json(&data),
+    };
+    render(StatusCode::OK, &t)
+}
+
+pub async fn practice(State(state): State<Arc<AppState>>, headers: HeaderMap) -> Response {
+    match participant_at(&state, &headers, |pos| pos.stage == Stage::Practice).await {
+        Ok(p) => game_page(&state, &p, PRACTICE),
+        Err(r) => r,
+    }
+}
+
+pub async fn game(State(state): State<Arc<AppState>>, headers: HeaderMap, Path(round): Path<String>) -> Response {
+    let Ok(round) = round_param(&round) else { return Redirect::to("/study").into_response() };
+    match participant_at(&state, &headers, in_round(Stage::Game, round)).await {
+        Ok(p) => game_page(&state, &p, round),
+        Err(r) => r,
+    }
+}
+
+// ---------------------------------------------------------------- strategy
+
+#[derive(Template)]
+#[template(path = "participant/strategy.html")]
+pub struct StrategyPage {
+    pub page: PageMeta,
+    pub round: i64,
+    pub round_number: i64,
+    pub rounds: usize,
+    pub question: &'static str,
+    pub options: Vec<(String, String)>,
+    pub error: Option<String>,
+}
+
+fn strategy_page(state: &AppState, p: &ParticipantRow, round: i64, error: Option<String>) -> StrategyPage {
+    StrategyPage {
+        page: PageMeta::new(state, Some(p), format!("Round {}: your impression", round + 1)),
+        round,
+        round_number: round + 1,
+        rounds: rounds(p),
+        question: STRATEGY_QUESTION,
+        options: strategy_options(state, p),
+        error,
+    }
+}
+
+pub async fn strategy(State(state): State<Arc<AppState>>, headers: HeaderMap, Path(round): Path<String>) -> Response {
+    let Ok(round) = round_param(&round) else { return Redirect::to("/study").into_response() };
+    match participant_at(&state, &headers, in_round(Stage::Strategy, round)).await {
+        Ok(p) => render(StatusCode::OK, &strategy_page(&state, &p, round, None)),
+        Err(r) => r,
+    }
+}
+
+pub async fn strategy_submit(State(state): State<Arc<AppState>>, headers: HeaderMap, Path(round): Path<String>, Form(f): Form<Vec<(String, String)>>) -> Response {
+    let Ok(round) = round_param(&round) else { return Redirect::to("/study").into_response() };
+    let p = match participant_at(&state, &headers, in_round(Stage::Strategy, round)).await {
+        Ok(p) => p,
+        Err(r) => return r,
+    };
+    if let Err(e) = same_origin(&headers) {
+        return error_page(&state, e);
+    }
+    let Some(choice) = f.iter().find(|(k, _)| k == "choice").map(|(_, v)| v.clone()) else {
+        return render(StatusCode::UNPROCESSABLE_ENTITY, &strategy_page(&state, &p, round, Some("Please choose one of the answers.".into())));
+    };
+    match answer_strategy(&state, &p, round, &choice).await {
+        Ok(()) => Redirect::to("/study").into_response(),
+        Err(e) if e.status == StatusCode::UNPROCESSABLE_ENTITY => {
+            render(StatusCode::UNPROCESSABLE_ENTITY, &strategy_page(&state, &p, round, Some("Please choose one of the answers.".into())))
+        }
+        Err(e) => error_page(&state, e),
+    }
+}
+
+// ---------------------------------------------------------------- questionnaire
+
+pub struct SurveyChoice {
+    pub value: i64,
+    pub checked: bool,
+}
+
+pub struct SurveyQuestion {
+    pub id: String,
+    pub number: usize,
+    pub text: String,
+    pub choices: Vec<SurveyChoice>,
+    pub missing: bool,
+}
+
+pub struct SurveyGroup {
+    pub number: usize,
+    pub questions: Vec<SurveyQuestion>,
+}
+
+#[derive(Template)]
+#[template(path = "participant/survey.html")]
+pub struct SurveyPage {
+    pub page: PageMeta,
+    pub groups: Vec<SurveyGroup>,
+    pub group_count: usize,
+    pub item_count: usize,
+    pub min_label: String,
+    pub max_label: String,
+    pub storage_key: String,
+    pub error: Option<String>,
+}
+
+fn survey_page(state: &AppState, p: &ParticipantRow, given: Option<&Map<String, Value>>, error: Option<String>) -> SurveyPage {
+    let sv = &state.study.survey;
+    let mut groups: Vec<SurveyGroup> = Vec::new();
+    let mut number = 0;
+    for scale in sv.scales() {
+        let questions = sv
+            .items
+            .iter()
+            .filter(|i| i.scale == scale)
+            .map(|i| {
+                number += 1;
+                let value = given.and_then(|g| g.get(&i.id)).and_then(Value::as_i64);
+                SurveyQuestion {
+                    id: i.id.clone(),
+                    number,
+                    text: i.text.clone(),
+                    choices: (sv.min..=sv.max).map(|v| SurveyChoice { value: v, checked: value == Some(v) }).collect(),
+                    missing: given.is_some() && value.is_none(),
+                }
+            })
+            .collect();
+        groups.push(SurveyGroup { number: groups.len() + 1, questions });
+    }
+    SurveyPage {
+        page: PageMeta::new(state, Some(p), "Questionnaire"),
+        group_count: groups.len(),
+        groups,
+        item_count: sv.items.len(),
+        min_label: sv.min_label.clone(),
+        max_label: sv.max_label.clone(),
+        storage_key: format!("coteach-survey-{}", p.code),
+        error,
+    }
+}
+
+pub async fn survey(State(state): State<Arc<AppState>>, headers: HeaderMap) -> Response {
+    match participant_at(&state, &headers, |pos| pos.stage == Stage::Survey).await {
+        Ok(p) => render(StatusCode::OK, &survey_page(&state, &p, None, None)),
+        Err(r) => r,
+    }
+}
+
+pub async fn survey_submit(State(state): State<Arc<AppState>>, headers: HeaderMap, Form(f): Form<Vec<(String, String)>>) -> Response {
+    let p = match participant_at(&state, &headers, |pos| pos.stage == Stage::Survey).await {
+        Ok(p) => p,
+        Err(r) => return r,
+    };
+    if let Err(e) = same_origin(&headers) {
+        return error_page(&state, e);
+    }
+    let items = &state.study.survey.items;
+    let answers: Map<String, Value> = f
+        .into_iter()
+        .filter(|(k, _)| items.iter().any(|i| &i.id == k))
+        .filter_map(|(k, v)| v.trim().parse::<i64>().ok().map(|n| (k, Value::from(n))))
+        .collect();
+    match check_answers(&state, &answers) {
+        Ok(checked) => match store_survey(&state, &p, &checked).await {
+            Ok(()) => Redirect::to("/study").into_response(),
+            Err(e) => error_page(&state, e),
+        },
+        Err(_) => {
+            let missing = items.iter().filter(|i| !answers.get(&i.id).and_then(Value::as_i64).is_some_and(|v| (state.study.survey.min..=state.study.survey.max).contains(&v))).count();
+            let msg = format!("Please answer every statement: {missing} still without an answer (marked below).");
+            let valid: Map<String, Value> = answers.into_iter().filter(|(_, v)| v.as_i64().is_some_and(|v| (state.study.survey.min..=state.study.survey.max).contains(&v))).collect();
+            render(StatusCode::UNPROCESSABLE_ENTITY, &survey_page(&state, &p, Some(&valid), Some(msg)))
+        }
+    }
+}
+
+// ---------------------------------------------------------------- completion
+
+#[derive(Template)]
+#[template(path = "participant/complete.html")]
+pub struct CompletePage {
+    pub page: PageMeta,
+    pub code: String,
+    pub redirect_url: Option<String>,
+}
+
+/// Arriving here at the completion step completes the study; afterwards it shows the code.
+pub async fn complete(State(state): State<Arc<AppState>>, headers: HeaderMap) -> Response {
+    let p = match participant_at(&state, &headers, |pos| matches!(pos.stage, Stage::Completion | Stage::Done)).await {
+        Ok(p) => p,
+        Err(r) => return r,
+    };
+    let (code, redirect_url) = match (&p.completion_code, Stage::parse(&p.stage)) {
+        (Some(c), Some(Stage::Done)) => (c.clone(), state.study.completion_url.as_ref().map(|u| u.replace("{code}", c))),
+        _ => match finish(&state, &p).await {
+            Ok(v) => (v["completion_code"].as_str().unwrap_or_default().to_string(), v["redirect_url"].as_str().map(str::to_string)),
+            Err(e) => return error_page(&state, e),
+        },
+    };
+    let p = match state.store.participant_by_code(&p.code).await {
+        Ok(Some(p)) => p,
+        _ => p,
+    };
+    let t = CompletePage { page: PageMeta::new(&state, Some(&p), "Thank you!"), code, redirect_url };
+    render(StatusCode::OK, &t)
+}

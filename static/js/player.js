@@ -1,0 +1,568 @@
+/*
+ * CoteachTable: the drawn table of the clean-up game, the animation of one step, and the
+ * demonstration player. Plain JavaScript, no dependencies; the participant pages and the
+ * experimenters' replay both use it. Needs /static/img/figures.svg and /static/css/site.css.
+ *
+ *   const table = CoteachTable.createTable(element, {kinds: ["duck", "lego"]});
+ *     table.setup(initialCounts)      lays out the table for a game that starts with these counts
+ *     table.draw(state)               state = {counts: {duck: 2, ...}, trays: {human: [kind...], robot: [kind...]}}
+ *     table.animate(state, step, ms)  plays one step from `state`; step = {human, robot, collision, reward}
+ *                                     (actions are kind names or "none"); resolves true when it ran
+ *                                     to its end, false when cancelled; the caller then draws
+ *     table.cancel()                  stops a running animation
+ *     CoteachTable.apply(state, step) the state after a step (counts and trays)
+ *     CoteachTable.describe(step, kinds) one sentence: what both did and the points
+ *
+ *   const player = CoteachTable.mountPlayer(element, demonstrations, {
+ *       kinds,                 // kind names, in the study's order
+ *       viewed: [0],           // demonstrations already watched (shown as watched)
+ *       onFinished: j => {},   // called whenever demonstration j is played to its end
+ *       humanLabel: "You"});   // the name under the human figure
+ *     player.watched()  -> indices watched to the end (including `viewed`)
+ *     player.show(j)    switches to demonstration j
+ *     player.destroy()
+ *   Each demonstration is as the server sends it:
+ *     {counts: {duck: 2, lego: 1}, horizon: 3, steps: [{counts, steps_left, human, robot, collision, reward, score}]}
+ */
+(function (global) {
+  "use strict";
+
+  var SVG_NS = "http://www.w3.org/2000/svg";
+  var SPRITE = "/static/img/figures.svg";
+  var W = 600, H = 430;
+  var TABLE = { x: 10, y: 104, w: 580, h: 212 };
+  var AGENTS = {
+    robot: { fig: { x: 18, y: 6, s: 86 }, label: { x: 112, y: 60 }, home: { x: 62, y: 98 },
+      tray: { x: 322, y: 8, w: 268, h: 88 }, figId: "robot", handId: "gripper", arm: "#5d6b79" },
+    human: { fig: { x: 18, y: 334, s: 86 }, label: { x: 112, y: 388 }, home: { x: 62, y: 332 },
+      tray: { x: 322, y: 334, w: 268, h: 88 }, figId: "human", handId: "hand", arm: "#c98f68" }
+  };
+  var TRAY_ITEM = 30, TRAY_STEP = 32, TRAY_COLS = 8;
+
+  function el(name, attrs, parent) {
+    var e = document.createElementNS(SVG_NS, name);
+    if (attrs) for (var k in attrs) if (attrs[k] !== undefined && attrs[k] !== null) e.setAttribute(k, attrs[k]);
+    if (parent) parent.appendChild(e);
+    return e;
+  }
+  function html(name, attrs, parent, text) {
+    var e = document.createElement(name);
+    if (attrs) for (var k in attrs) if (attrs[k] !== undefined && attrs[k] !== null) e.setAttribute(k, attrs[k]);
+    if (text !== undefined) e.textContent = text;
+    if (parent) parent.appendChild(e);
+    return e;
+  }
+  function figureId(kind, kinds) {
+    if (kind === "duck" || kind === "lego") return kind;
+    return "kind" + (2 + (Math.max(0, kinds.indexOf(kind)) % 2));
+  }
+  function use(id, x, y, s, parent, cls) {
+    return el("use", { href: SPRITE + "#" + id, x: x, y: y, width: s, height: s, "class": cls }, parent);
+  }
+  function plural(kind, n) { return n === 1 ? kind : kind + "s"; }
+  function countText(kind, n) { return n + " " + plural(kind, n); }
+  function points(x) {
+    var r = Math.round(x * 100) / 100;
+    if (r > 0) return "+" + r;
+    if (r < 0) return "\u2212" + Math.abs(r);
+    return "0";
+  }
+  function pointsWords(x) {
+    var r = Math.round(x * 100) / 100;
+    var n = Math.abs(r);
+    return points(r) + (n === 1 ? " point" : " points");
+  }
+  function ease(t) { return t < 0.5 ? 2 * t * t : 1 - Math.pow(-2 * t + 2, 2) / 2; }
+  function lerp(a, b, t) { return a + (b - a) * t; }
+  function clamp01(t) { return t < 0 ? 0 : t > 1 ? 1 : t; }
+  function phase(t, a, b) { return clamp01((t - a) / (b - a)); }
+
+  function copyState(s) {
+    var counts = {};
+    for (var k in s.counts) counts[k] = s.counts[k];
+    return { counts: counts, trays: { human: s.trays.human.slice(), robot: s.trays.robot.slice() } };
+  }
+
+  /** The state after a step: chosen objects leave the table for the trays unless they collided. */
+  function apply(state, step) {
+    var next = copyState(state);
+    if (!step.collision) {
+      ["human", "robot"].forEach(function (who) {
+        var a = step[who];
+        if (a && a !== "none" && next.counts[a] > 0) {
+          next.counts[a] -= 1;
+          next.trays[who].push(a);
+        }
+      });
+    }
+    return next;
+  }
+
+  function describe(step, kinds, humanLabel) {
+    var you = humanLabel && humanLabel !== "You" ? humanLabel : "You";
+    var h = step.human, r = step.robot, txt;
+    if (step.collision) {
+      txt = you + " and the robot both reach for a " + h + " and bump: nobody picks.";
+    } else if (h === "none" && r === "none") {
+      txt = you + " and the robot both wait.";
+    } else if (h === "none") {
+      txt = you + (you === "You" ? " wait" : " waits") + "; the robot picks a " + r + ".";
+    } else if (r === "none") {
+      txt = you + " pick" + (you === "You" ? "" : "s") + " a " + h + "; the robot waits.";
+    } else {
+      txt = you + " pick" + (you === "You" ? "" : "s") + " a " + h + " and the robot picks a " + r + ".";
+    }
+    return txt + " " + pointsWords(step.reward) + ".";
+  }
+
+  // ------------------------------------------------------------------ the table
+
+  function createTable(host, opts) {
+    opts = opts || {};
+    var kinds = opts.kinds || [];
+    var labels = { human: opts.humanLabel || "You", robot: opts.robotLabel || "Robot" };
+    var svg = el("svg", { viewBox: "0 0 " + W + " " + H, "class": "table-svg", role: "img", focusable: "false" });
+    var title = el("title", null, svg);
+    var gBase = el("g", null, svg), gObjects = el("g", null, svg), gFx = el("g", { "class": "fx" }, svg);
+    host.appendChild(svg);
+    var slots = {};
+    var anim = null;
+
+    // The fixed scene: table, the two agents and their trays.
+    el("rect", { x: TABLE.x, y: TABLE.y, width: TABLE.w, height: TABLE.h, rx: 16, "class": "svg-table" }, gBase);
+    ["robot", "human"].forEach(function (who) {
+      var a = AGENTS[who];
+      use(a.figId, a.fig.x, a.fig.y, a.fig.s, gBase);
+      var t = el("text", { x: a.label.x, y: a.label.y, "class": "svg-label" }, gBase);
+      t.textContent = labels[who];
+      el("rect", { x: a.tray.x, y: a.tray.y, width: a.tray.w, height: a.tray.h, rx: 12, "class": "svg-tray" }, gBase);
+      var tl = el("text", { x: a.tray.x + 12, y: a.tray.y + 20, "class": "svg-tray-label" }, gBase);
+      tl.textContent = who === "robot" ? labels.robot + "\u2019s tray" : (labels.human === "You" ? "Your tray" : labels.human + "\u2019s tray");
+    });
+
+    function regionOf(k) {
+      var n = Math.max(1, kinds.length), w = TABLE.w / n;
+      return { x: TABLE.x + k * w, w: w };
+    }
+
+    /** Slot positions for each kind, from the game's starting counts (they do not move). */
+    function setup(initial) {
+      slots = {};
+      kinds.forEach(function (kind, k) {
+        var n = Math.max(1, initial[kind] || 0), reg = regionOf(k);
+        var size = 66, gap = 10, cols, rows;
+        for (;;) {
+          cols = Math.max(1, Math.min(n, Math.floor((reg.w - 16 + gap) / (size + gap))));
+          rows = Math.ceil(n / cols);
+          if (rows * (size + gap) - gap <= TABLE.h - 48 || size <= 30) break;
+          size -= 6;
+        }
+        var bw = cols * (size + gap) - gap, bh = rows * (size + gap) - gap;
+        var x0 = reg.x + (reg.w - bw) / 2, y0 = TABLE.y + 14 + (TABLE.h - 48 - bh) / 2;
+        var list = [];
+        for (var i = 0; i < n; i++) {
+          list.push({ x: x0 + (i % cols) * (size + gap), y: y0 + Math.floor(i / cols) * (size + gap), s: size });
+        }
+        slots[kind] = list;
+      });
+    }
+
+    function slot(kind, i) {
+      var list = slots[kind] || [];
+      if (i < list.length) return list[i];
+      var last = list[list.length - 1] || { x: TABLE.x + 20, y: TABLE.y + 20, s: 60 };
+      return { x: last.x, y: last.y, s: last.s };
+    }
+    function traySlot(who, i) {
+      var t = AGENTS[who].tray;
+      var perRow = TRAY_COLS, row = Math.floor(i / perRow), col = i % perRow;
+      return { x: t.x + 12 + col * TRAY_STEP, y: t.y + 26 + (row % 2) * TRAY_STEP, s: TRAY_ITEM };
+    }
+
+    function describeState(state) {
+      var onTable = kinds.map(function (k) { return countText(k, state.counts[k] || 0); }).join(", ");
+      function tray(who) {
+        if (!state.trays[who].length) return "empty";
+        return kinds.filter(function (k) { return state.trays[who].indexOf(k) >= 0; }).map(function (k) {
+          return countText(k, state.trays[who].filter(function (x) { return x === k; }).length);
+        }).join(", ");
+      }
+      return "On the table: " + onTable + ". " + (labels.human === "You" ? "Your" : labels.human + "\u2019s") + " tray: " + tray("human") + ". Robot\u2019s tray: " + tray("robot") + ".";
+    }
+
+    /** Draws a state; `hide` = {kind: index} leaves one object out (it is being animated). */
+    function draw(state, hide) {
+      while (gObjects.firstChild) gObjects.removeChild(gObjects.firstChild);
+      kinds.forEach(function (kind, k) {
+        var n = state.counts[kind] || 0;
+        for (var i = 0; i < n; i++) {
+          if (hide && hide[kind] === i) continue;
+          var p = slot(kind, i);
+          use(figureId(kind, kinds), p.x, p.y, p.s, gObjects, "obj obj-" + kind);
+        }
+        var reg = regionOf(k);
+        var lab = el("text", { x: reg.x + reg.w / 2, y: TABLE.y + TABLE.h - 14, "text-anchor": "middle", "class": "svg-count" }, gObjects);
+        lab.textContent = n === 0 ? "no " + plural(kind, 2) + " left" : countText(kind, n);
+      });
+      ["human", "robot"].forEach(function (who) {
+        state.trays[who].forEach(function (kind, i) {
+          var p = traySlot(who, i);
+          use(figureId(kind, kinds), p.x, p.y, p.s, gObjects, "tray-obj");
+        });
+      });
+      title.textContent = describeState(state);
+      svg.setAttribute("aria-label", describeState(state));
+    }
+
+    function clearFx() { while (gFx.firstChild) gFx.removeChild(gFx.firstChild); }
+
+    function cancel() {
+      if (anim) {
+        anim.cancelled = true;
+        if (anim.raf) cancelAnimationFrame(anim.raf);
+        var done = anim.resolve;
+        anim = null;
+        clearFx();
+        done(false);
+      }
+    }
+
+    function bubble(who, text) {
+      var a = AGENTS[who];
+      var g = el("g", { "class": "svg-wait" }, gFx);
+      var bx = 196, by = who === "robot" ? 30 : 356;
+      el("rect", { x: bx, y: by, width: 110, height: 40, rx: 20, "class": "svg-bubble" }, g);
+      use("wait", bx + 8, by + 6, 28, g);
+      var t = el("text", { x: bx + 40, y: by + 26, "class": "svg-bubble-text" }, g);
+      t.textContent = text;
+      return g;
+    }
+
+    /** Animates one step from `state`: both reach at once, then pick or bump. */
+    function animate(state, step, ms) {
+      cancel();
+      ms = Math.max(60, ms || 1200);
+      return new Promise(function (resolve) {
+        var me = { cancelled: false, resolve: resolve, raf: 0 };
+        anim = me;
+        clearFx();
+        var hide = {};
+        var movers = {};
+        ["human", "robot"].forEach(function (who) {
+          var kind = step[who];
+          if (!kind || kind === "none") return;
+          var idx = Math.max(0, (state.counts[kind] || 1) - 1);
+          var from = slot(kind, idx);
+          hide[kind] = idx;
+          movers[who] = { kind: kind, from: from, to: traySlot(who, state.trays[who].length) };
+        });
+        draw(state, hide);
+        // The picked objects (one, shared, in a collision) drawn on top so they can move.
+        var objs = {};
+        ["human", "robot"].forEach(function (who) {
+          var m = movers[who];
+          if (!m) return;
+          if (step.collision && who === "robot" && objs.human) { objs.robot = objs.human; return; }
+          objs[who] = use(figureId(m.kind, kinds), m.from.x, m.from.y, m.from.s, gFx, "obj moving");
+        });
+        var arms = {}, hands = {};
+        ["robot", "human"].forEach(function (who) {
+          var a = AGENTS[who];
+          arms[who] = el("line", { x1: a.home.x, y1: a.home.y, x2: a.home.x, y2: a.home.y, "class": "svg-arm " + who + "-arm" }, gFx);
+          hands[who] = use(a.handId, a.home.x - 20, a.home.y - 20, 40, gFx, "svg-hand");
+          if (!movers[who]) bubble(who, "waits");
+        });
+        var bump = null, reward = null;
+        var start = performance.now();
+
+        function handAt(who, x, y) {
+          arms[who].setAttribute("x2", x);
+          arms[who].setAttribute("y2", y);
+          hands[who].setAttribute("x", x - 20);
+          hands[who].setAttribute("y", y - 20);
+        }
+        function frame(now) {
+          if (me.cancelled) return;
+          var t = clamp01((now - start) / ms);
+          ["human", "robot"].forEach(function (who) {
+            var m = movers[who], a = AGENTS[who];
+            if (!m) return;
+            var cx = m.from.x + m.from.s / 2, cy = m.from.y + m.from.s / 2;
+            // In a collision each hand stops short of the object, on its own side.
+            if (step.collision) cy += (who === "robot" ? -m.from.s * 0.32 : m.from.s * 0.32);
+            var reach = ease(phase(t, 0, 0.42));
+            if (t <= 0.42) {
+              handAt(who, lerp(a.home.x, cx, reach), lerp(a.home.y, cy, reach));
+            } else if (step.collision) {
+              var back = ease(phase(t, 0.62, 0.95));
+              handAt(who, lerp(cx, a.home.x, back), lerp(cy, a.home.y, back));
+            } else {
+              var carry = ease(phase(t, 0.45, 0.92));
+              var tx = m.to.x + m.to.s / 2, ty = m.to.y + m.to.s / 2;
+              var hx = lerp(cx, tx, carry), hy = lerp(cy, ty, carry);
+              handAt(who, hx, hy);
+              var s = lerp(m.from.s, m.to.s, carry);
+              objs[who].setAttribute("x", hx - s / 2);
+              objs[who].setAttribute("y", hy - s / 2);
+              objs[who].setAttribute("width", s);
+              objs[who].setAttribute("height", s);
+              if (t > 0.92) {
+                var fade = 1 - phase(t, 0.92, 1);
+                hands[who].setAttribute("opacity", fade);
+                arms[who].setAttribute("opacity", fade);
+              }
+            }
+          });
+          if (step.collision && t > 0.42) {
+            var m = movers.human || movers.robot;
+            if (!bump) {
+              bump = use("bump", 0, 0, 10, gFx, "svg-bump");
+              var lab = el("text", { x: m.from.x + m.from.s / 2, y: m.from.y - 8, "text-anchor": "middle", "class": "svg-bump-text" }, gFx);
+              lab.textContent = "Bump!";
+            }
+            var pop = phase(t, 0.42, 0.55), size = m.from.s * (0.6 + 0.9 * (pop < 1 ? pop : 1 - 0.1 * Math.sin((t - 0.55) * 30)));
+            bump.setAttribute("x", m.from.x + m.from.s / 2 - size / 2);
+            bump.setAttribute("y", m.from.y + m.from.s / 2 - size / 2);
+            bump.setAttribute("width", size);
+            bump.setAttribute("height", size);
+            var shake = t < 0.8 ? Math.sin((t - 0.42) * 60) * 8 * (1 - phase(t, 0.42, 0.8)) : 0;
+            var o = objs.human || objs.robot;
+            o.setAttribute("transform", "rotate(" + shake + " " + (m.from.x + m.from.s / 2) + " " + (m.from.y + m.from.s / 2) + ")");
+          }
+          if (t > 0.45) {
+            if (!reward) {
+              reward = el("text", { x: TABLE.x + TABLE.w / 2, y: TABLE.y + 40, "text-anchor": "middle", "class": "svg-reward " + (step.reward < 0 ? "neg" : "pos") }, gFx);
+              reward.textContent = points(step.reward);
+            }
+            var rt = phase(t, 0.45, 1);
+            reward.setAttribute("y", TABLE.y + 46 - 18 * rt);
+            reward.setAttribute("opacity", rt < 0.75 ? 1 : 1 - (rt - 0.75) * 4);
+          }
+          if (t < 1) {
+            me.raf = requestAnimationFrame(frame);
+          } else {
+            anim = null;
+            clearFx();
+            draw(apply(state, step));
+            resolve(true);
+          }
+        }
+        me.raf = requestAnimationFrame(frame);
+      });
+    }
+
+    return { svg: svg, setup: setup, draw: draw, animate: animate, cancel: cancel, describeState: describeState };
+  }
+
+  // ------------------------------------------------------------------ the player
+
+  var SPEEDS = [0.5, 1, 2, 4];
+  var STEP_MS = 1500, GAP_MS = 450;
+
+  function loadSpeed() {
+    try { var s = parseFloat(global.localStorage.getItem("coteach-speed")); if (SPEEDS.indexOf(s) >= 0) return s; } catch (e) { /* storage off */ }
+    return 1;
+  }
+  function saveSpeed(s) { try { global.localStorage.setItem("coteach-speed", String(s)); } catch (e) { /* storage off */ } }
+
+  function statesOf(demo) {
+    var s = { counts: {}, trays: { human: [], robot: [] } };
+    for (var k in demo.counts) s.counts[k] = demo.counts[k];
+    var out = [{ state: s, score: 0, stepsLeft: demo.horizon }];
+    demo.steps.forEach(function (st) {
+      s = apply(s, st);
+      out.push({ state: s, score: st.score, stepsLeft: st.steps_left - 1 });
+    });
+    return out;
+  }
+
+  function mountPlayer(host, demos, opts) {
+    opts = opts || {};
+    var kinds = opts.kinds || Object.keys((demos[0] || {}).counts || {});
+    var humanLabel = opts.humanLabel || "You";
+    var watched = {};
+    (opts.viewed || []).forEach(function (j) { watched[j] = true; });
+    var d = 0, i = 0, playing = false, pending = null, token = 0, speed = opts.speed || loadSpeed();
+    var states = [];
+
+    host.innerHTML = "";
+    var root = html("div", { "class": "player card" }, host);
+    var head = html("div", { "class": "player-head" }, root);
+    var prevBtn = html("button", { type: "button", "class": "button small", "data-role": "prev-demo" }, head, "\u2039 Previous");
+    var titleWrap = html("div", { "class": "player-title-wrap" }, head);
+    var titleEl = html("h2", { "class": "player-title", "aria-live": "polite" }, titleWrap, "");
+    var badge = html("span", { "class": "badge" }, titleWrap, "");
+    var nextBtn = html("button", { type: "button", "class": "button small", "data-role": "next-demo" }, head, "Next \u203a");
+    var dots = html("ol", { "class": "player-dots", "aria-label": "Demonstrations" }, root);
+    var dotBtns = demos.map(function (_, j) {
+      var li = html("li", null, dots);
+      var b = html("button", { type: "button", "class": "dot", "data-demo": String(j) }, li, String(j + 1));
+      b.addEventListener("click", function () { show(j); });
+      return b;
+    });
+    var board = html("div", { "class": "scoreboard" }, root);
+    function stat(label) {
+      var s = html("div", { "class": "stat" }, board);
+      html("span", { "class": "stat-label" }, s, label);
+      s.appendChild(document.createTextNode(" "));
+      return html("span", { "class": "stat-value" }, s, "");
+    }
+    var scoreEl = stat("Team score"), stepsEl = stat("Steps left"), stepEl = stat("Step");
+    var tableHost = html("div", { "class": "table-host" }, root);
+    var table = createTable(tableHost, { kinds: kinds, humanLabel: humanLabel });
+    var caption = html("p", { "class": "player-caption", "aria-live": "polite" }, root, "");
+    var controls = html("div", { "class": "player-controls", role: "toolbar", "aria-label": "Playback" }, root);
+    var replayBtn = html("button", { type: "button", "class": "button", "data-role": "replay", title: "Watch from the start" }, controls, "\u21ba Replay");
+    var backBtn = html("button", { type: "button", "class": "button", "data-role": "back", title: "One step back" }, controls, "\u25c0 Step");
+    var playBtn = html("button", { type: "button", "class": "button primary play", "data-role": "play" }, controls, "\u25b6 Play");
+    var fwdBtn = html("button", { type: "button", "class": "button", "data-role": "forward", title: "One step forward" }, controls, "Step \u25b6");
+    var speedWrap = html("label", { "class": "speed" }, controls, "Speed ");
+    var speedSel = html("select", { "data-role": "speed" }, speedWrap);
+    SPEEDS.forEach(function (s) {
+      var o = html("option", { value: String(s) }, speedSel, s + "\u00d7");
+      if (s === speed) o.selected = true;
+    });
+
+    function demo() { return demos[d]; }
+    function n() { return demo().steps.length; }
+
+    function render() {
+      var st = states[i];
+      table.draw(st.state);
+      scoreEl.textContent = points(st.score).replace("+", "");
+      stepsEl.textContent = st.stepsLeft + " of " + demo().horizon;
+      stepEl.textContent = Math.min(i + (i < n() ? 1 : 0), n()) + " of " + n();
+      titleEl.textContent = "Demonstration " + (d + 1) + " of " + demos.length;
+      badge.textContent = watched[d] ? "\u2713 Watched" : "Not watched yet";
+      badge.className = "badge" + (watched[d] ? " ok" : "");
+      prevBtn.disabled = d === 0;
+      nextBtn.disabled = d === demos.length - 1;
+      nextBtn.classList.toggle("primary", i >= n() && d < demos.length - 1);
+      dotBtns.forEach(function (b, j) {
+        b.classList.toggle("on", j === d);
+        b.classList.toggle("ok", !!watched[j]);
+        b.setAttribute("aria-current", j === d ? "true" : "false");
+        b.setAttribute("aria-label", "Demonstration " + (j + 1) + (watched[j] ? ", watched" : ", not watched yet"));
+      });
+      playBtn.textContent = playing ? "\u275a\u275a Pause" : (i >= n() ? "\u21ba Play again" : "\u25b6 Play");
+      playBtn.setAttribute("aria-pressed", playing ? "true" : "false");
+      backBtn.disabled = i === 0 && pending === null;
+      fwdBtn.disabled = i >= n();
+      if (i === 0 && !playing && pending === null) {
+        caption.textContent = "Start: " + kinds.map(function (k) { return countText(k, demo().counts[k] || 0); }).join(" and ") + ", " + demo().horizon + " steps allowed. Press Play.";
+      } else if (i >= n() && pending === null) {
+        var end = kinds.every(function (k) { return (states[i].state.counts[k] || 0) === 0; }) ? "the table is clear" : "no steps are left";
+        caption.textContent = "End of demonstration " + (d + 1) + ": " + end + ". Team score " + points(states[i].score).replace("+", "") + "." + (d < demos.length - 1 ? " Go on to the next demonstration." : "");
+      }
+    }
+
+    function finished() {
+      var first = !watched[d];
+      watched[d] = true;
+      if (typeof opts.onFinished === "function") opts.onFinished(d, first);
+    }
+
+    function stop() {
+      token++;
+      playing = false;
+      table.cancel();
+    }
+
+    function runStep(my) {
+      pending = i + 1;
+      var step = demo().steps[i];
+      caption.textContent = "Step " + (i + 1) + " of " + n() + ": " + describe(step, kinds, humanLabel);
+      render();
+      return table.animate(states[i].state, step, STEP_MS / speed).then(function (ok) {
+        if (!ok || my !== token) return false;
+        i = pending;
+        pending = null;
+        var wasEnd = i >= n();
+        if (wasEnd) finished();
+        render();
+        if (!wasEnd) caption.textContent = "Step " + i + " of " + n() + ": " + describe(step, kinds, humanLabel);
+        return true;
+      });
+    }
+
+    function play() {
+      stop();
+      if (i >= n()) { i = 0; }
+      pending = null;
+      playing = true;
+      var my = token;
+      render();
+      (function loop() {
+        if (my !== token || !playing) return;
+        if (i >= n()) { playing = false; render(); return; }
+        runStep(my).then(function (ok) {
+          if (!ok || my !== token) return;
+          if (i >= n()) { playing = false; render(); return; }
+          setTimeout(loop, GAP_MS / speed);
+        });
+      })();
+    }
+
+    function pause() {
+      var had = pending;
+      stop();
+      pending = null;
+      render();
+      if (had !== null) caption.textContent = "Paused before step " + (i + 1) + " of " + n() + ".";
+    }
+
+    function forward() {
+      var had = pending;
+      stop();
+      if (had !== null) {
+        // Finish the step that was playing at once.
+        i = had;
+        pending = null;
+        if (i >= n()) finished();
+        render();
+        caption.textContent = "Step " + i + " of " + n() + ": " + describe(demo().steps[i - 1], kinds, humanLabel);
+        return;
+      }
+      if (i >= n()) return;
+      runStep(token).then(function () { render(); });
+    }
+
+    function back() {
+      stop();
+      pending = null;
+      i = Math.max(0, i - 1);
+      render();
+      if (i > 0) caption.textContent = "Step " + i + " of " + n() + ": " + describe(demo().steps[i - 1], kinds, humanLabel);
+    }
+
+    function show(j) {
+      if (j < 0 || j >= demos.length) return;
+      stop();
+      pending = null;
+      d = j;
+      i = 0;
+      states = statesOf(demo());
+      table.setup(demo().counts);
+      render();
+    }
+
+    playBtn.addEventListener("click", function () { if (playing) pause(); else play(); });
+    replayBtn.addEventListener("click", function () { i = 0; play(); });
+    fwdBtn.addEventListener("click", forward);
+    backBtn.addEventListener("click", back);
+    prevBtn.addEventListener("click", function () { show(d - 1); });
+    nextBtn.addEventListener("click", function () { show(d + 1); if (i === 0) play(); });
+    speedSel.addEventListener("change", function () { speed = parseFloat(speedSel.value) || 1; saveSpeed(speed); });
+
+    show(0);
+    return {
+      watched: function () { return Object.keys(watched).map(Number).sort(function (a, b) { return a - b; }); },
+      show: show,
+      play: play,
+      pause: pause,
+      destroy: function () { stop(); host.innerHTML = ""; }
+    };
+  }
+
+  global.CoteachTable = { createTable: createTable, mountPlayer: mountPlayer, apply: apply, describe: describe, points: points, figureId: figureId };
+})(window);
