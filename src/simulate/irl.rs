@@ -245,7 +245,7 @@ pub fn posterior(demos: &[Demonstration], kinds: usize, gamma: f64, params: &Irl
         if it < params.burn_in {
             acc_burn += accepted as usize;
             window += accepted as usize;
-            if (it + 1) % 50 == 0 {
+            if (it + 1).is_multiple_of(50) {
                 let rate = window as f64 / 50.0;
                 sigma = if rate > 0.3 { sigma * 1.25 } else { sigma / 1.25 };
                 sigma = sigma.clamp(0.005, 2.0);
@@ -253,7 +253,7 @@ pub fn posterior(demos: &[Demonstration], kinds: usize, gamma: f64, params: &Irl
             }
         } else {
             acc += accepted as usize;
-            if (it - params.burn_in) % thin == 0 {
+            if (it - params.burn_in).is_multiple_of(thin) {
                 samples.extend_from_slice(&w);
             }
         }

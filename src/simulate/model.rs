@@ -8,7 +8,7 @@
 //! how ties are broken, so `V` and `Q` agree with `Solver::solve` exactly (tested).
 
 use crate::game::{Action, JointAction, State, joint_actions, step};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 /// One joint action out of a state: the human and robot feature that fire (index `dim` is
 /// "no feature": an idle agent or a collision) and the successor's index.
@@ -36,22 +36,22 @@ pub struct Graph {
 impl Graph {
     /// The states reachable (by any joint actions) from `starts`.
     pub fn reachable(kinds: usize, gamma: f64, starts: impl IntoIterator<Item = State>) -> Graph {
-        let mut seen: HashMap<State, ()> = HashMap::new();
+        let mut seen: HashSet<State> = HashSet::new();
         let mut stack: Vec<State> = Vec::new();
         for s in starts {
-            if seen.insert(s.clone(), ()).is_none() {
+            if seen.insert(s.clone()) {
                 stack.push(s);
             }
         }
         while let Some(s) = stack.pop() {
             for a in joint_actions(&s) {
                 let n = step(&s, a).next;
-                if seen.insert(n.clone(), ()).is_none() {
+                if seen.insert(n.clone()) {
                     stack.push(n);
                 }
             }
         }
-        let mut states: Vec<State> = seen.into_keys().collect();
+        let mut states: Vec<State> = seen.into_iter().collect();
         // Steps left ascending: every successor comes before its predecessors.
         states.sort_by(|a, b| (a.steps_left, &a.counts).cmp(&(b.steps_left, &b.counts)));
         let index: HashMap<State, u32> = states.iter().enumerate().map(|(i, s)| (s.clone(), i as u32)).collect();
