@@ -111,7 +111,7 @@ async fn random_bot_data_pass_the_summary_and_exports() {
     let report = app.simulate(&config(BotKind::Random, 12, 2)).await;
     assert_eq!(report.outcomes.len(), 12);
     let admin = Client { base: app.base.clone(), token: Some(ADMIN_TOKEN.into()), http: reqwest::Client::new() };
-    let (st, s) = admin.get("/api/v1/admin/summary").await;
+    let (st, s) = admin.get("/api/v1/admin/summary?simulated=include").await;
     assert_eq!(st, StatusCode::OK, "{s}");
     assert_eq!(s["participants"], 12);
     for c in s["conditions"].as_array().unwrap() {
@@ -127,13 +127,9 @@ async fn random_bot_data_pass_the_summary_and_exports() {
     let mine: f64 = report.outcomes.iter().map(|o| o.mean_ratio()).sum::<f64>() / 12.0;
     let theirs: f64 = s["conditions"].as_array().unwrap().iter().map(|c| c["performance_ratio"]["mean"].as_f64().unwrap()).sum::<f64>() / 4.0;
     assert!((mine - theirs).abs() < 1e-9, "{mine} vs {theirs}");
-    // The CSV exports, where the server has them, parse as rectangular tables with rows.
+    // The CSV exports (bots are left out unless asked for) parse as rectangular tables with rows.
     for name in ["participants", "rounds", "turns", "survey"] {
-        let r = reqwest::Client::new().get(format!("{}/admin/export/{name}.csv", app.base)).bearer_auth(ADMIN_TOKEN).send().await.unwrap();
-        if r.status() == StatusCode::NOT_FOUND {
-            eprintln!("no {name}.csv export on this server yet: skipped");
-            continue;
-        }
+        let r = reqwest::Client::new().get(format!("{}/admin/export/{name}.csv?simulated=include", app.base)).bearer_auth(ADMIN_TOKEN).send().await.unwrap();
         assert_eq!(r.status(), StatusCode::OK, "{name}.csv");
         let text = r.text().await.unwrap();
         let mut rd = csv::Reader::from_reader(text.as_bytes());
