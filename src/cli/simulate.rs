@@ -27,7 +27,8 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// A running server (http://ADDR); without it a server is started in-process on a
-    /// temporary database.
+    /// temporary database, seeded with --seed. A running server's own COTEACH_SEED decides
+    /// its condition ties and option orders, so only a seeded, empty server repeats a run.
     #[arg(long)]
     pub url: Option<String>,
     #[command(flatten)]
@@ -188,6 +189,9 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.participants >= 1, "--participants must be at least 1");
     anyhow::ensure!(args.rationality.is_finite() && args.rationality >= 0.0, "--rationality must be a number >= 0");
     anyhow::ensure!(args.irl_beta.is_finite() && args.irl_beta >= 0.0, "--irl-beta must be a number >= 0");
+    if let Some(u) = &args.url {
+        anyhow::ensure!(u.starts_with("http://"), "--url must be an http:// address (simulate speaks plain HTTP, no TLS): got {u}");
+    }
     let study = Study::from_path(&args.study.study)?;
     let config = args.config();
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;

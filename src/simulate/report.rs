@@ -58,6 +58,24 @@ pub fn prediction_table(study: &Study, run: &RunReport, seed: u64) -> String {
         let acc: Vec<f64> = members.iter().map(|o| o.accuracy()).collect();
         let _ = writeln!(out, "{:<12} {:>4}  {:<26} {:<26}", name, members.len(), interval(&t_interval(&ratio, 0.95)), interval(&t_interval(&acc, 0.95)));
     }
+    // Which configurations are hard to teach: round-level means, configuration by condition.
+    let _ = write!(out, "{:<16}", "ratio by round");
+    for (name, _) in &groups {
+        let _ = write!(out, " {name:>9}");
+    }
+    out.push('\n');
+    for cfg in &study.configurations {
+        let _ = write!(out, "{:<16}", cfg.name);
+        for (_, members) in &groups {
+            let v: Vec<f64> = members.iter().flat_map(|o| &o.rounds).filter(|r| r.configuration == cfg.name).map(|r| r.performance_ratio).collect();
+            if v.is_empty() {
+                let _ = write!(out, " {:>9}", "-");
+            } else {
+                let _ = write!(out, " {:>9.3}", v.iter().sum::<f64>() / v.len() as f64);
+            }
+        }
+        out.push('\n');
+    }
     let first_demo = study.conditions.iter().find(|c| !c.is_explicit()).map(|c| c.name.clone());
     let explicit = study.conditions.iter().find(|c| c.is_explicit()).map(|c| c.name.clone());
     if let (Some(a), Some(b)) = (first_demo, explicit) {
