@@ -139,6 +139,7 @@
 
   function reveal(a) {
     var before = state;
+    said.textContent = sentence(a);
     table.animate(before, a, 1300).then(function () {
       state = CoteachTable.apply(before, a);
       // The server's counts are the truth.

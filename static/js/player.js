@@ -202,7 +202,7 @@
         }
         var reg = regionOf(k);
         var lab = el("text", { x: reg.x + reg.w / 2, y: TABLE.y + TABLE.h - 14, "text-anchor": "middle", "class": "svg-count" }, gObjects);
-        lab.textContent = n === 0 ? "no " + plural(kind, 2) + " left" : countText(kind, n);
+        lab.textContent = n === 0 ? "no " + plural(kind, 2) : countText(kind, n);
       });
       ["human", "robot"].forEach(function (who) {
         state.trays[who].forEach(function (kind, i) {
@@ -316,11 +316,12 @@
           if (step.collision && t > 0.42) {
             var m = movers.human || movers.robot;
             if (!bump) {
-              bump = use("bump", 0, 0, 10, gFx, "svg-bump");
+              bump = use("bump", 0, 0, 10, null, "svg-bump");
+              gFx.insertBefore(bump, gFx.firstChild);
               var lab = el("text", { x: m.from.x + m.from.s / 2, y: m.from.y - 8, "text-anchor": "middle", "class": "svg-bump-text" }, gFx);
               lab.textContent = "Bump!";
             }
-            var pop = phase(t, 0.42, 0.55), size = m.from.s * (0.6 + 0.9 * (pop < 1 ? pop : 1 - 0.1 * Math.sin((t - 0.55) * 30)));
+            var pop = phase(t, 0.42, 0.55), size = m.from.s * (0.8 + 0.9 * (pop < 1 ? pop : 1 - 0.08 * Math.sin((t - 0.55) * 30)));
             bump.setAttribute("x", m.from.x + m.from.s / 2 - size / 2);
             bump.setAttribute("y", m.from.y + m.from.s / 2 - size / 2);
             bump.setAttribute("width", size);
@@ -388,11 +389,13 @@
     host.innerHTML = "";
     var root = html("div", { "class": "player card" }, host);
     var head = html("div", { "class": "player-head" }, root);
-    var prevBtn = html("button", { type: "button", "class": "button small", "data-role": "prev-demo" }, head, "\u2039 Previous");
+    var prevBtn = html("button", { type: "button", "class": "button small", "data-role": "prev-demo", "aria-label": "Previous demonstration" }, head);
+    prevBtn.innerHTML = '\u2039<span class="lbl"> Previous</span>';
     var titleWrap = html("div", { "class": "player-title-wrap" }, head);
     var titleEl = html("h2", { "class": "player-title", "aria-live": "polite" }, titleWrap, "");
     var badge = html("span", { "class": "badge" }, titleWrap, "");
-    var nextBtn = html("button", { type: "button", "class": "button small", "data-role": "next-demo" }, head, "Next \u203a");
+    var nextBtn = html("button", { type: "button", "class": "button small", "data-role": "next-demo", "aria-label": "Next demonstration" }, head);
+    nextBtn.innerHTML = '<span class="lbl">Next </span>\u203a';
     var dots = html("ol", { "class": "player-dots", "aria-label": "Demonstrations" }, root);
     var dotBtns = demos.map(function (_, j) {
       var li = html("li", null, dots);

@@ -5,4 +5,5 @@ mod errors;
 mod flow;
 mod restart;
 mod admin;
+mod pages;
 mod simulate;
