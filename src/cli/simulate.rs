@@ -36,7 +36,8 @@ pub struct SimulateArgs {
     /// The teaching bundle the in-process server uses when it fits the study (never written).
     #[arg(long, env = "COTEACH_BUNDLE", default_value = "./teaching.json")]
     pub bundle: PathBuf,
-    /// Keep the in-process server's database at this path (it must not exist yet).
+    /// Keep the in-process server's database at this path (it must not exist yet); serve it
+    /// with COTEACH_ADMIN_TOKEN set to see the bots in the dashboard.
     #[arg(long)]
     pub keep_db: Option<PathBuf>,
     /// Which bots: learner (Bayesian IRL / score sheet), random or optimal.
