@@ -100,10 +100,52 @@ pub fn app(state: Arc<AppState>) -> Router {
         .merge(admin::router())
         .merge(admin_pages::router())
         .merge(pages::router())
+        .fallback(not_found)
         .with_state(state)
-        .layer(tower_http::limit::RequestBodyLimitLayer::new(64 * 1024))
+        .layer(axum::middleware::from_fn(json_errors))
+        .layer(tower_http::limit::RequestBodyLimitLayer::new(BODY_LIMIT))
+        .layer(tower_http::timeout::TimeoutLayer::with_status_code(axum::http::StatusCode::REQUEST_TIMEOUT, std::time::Duration::from_secs(30)))
         .layer(axum::middleware::map_response(security_headers))
-        .layer(tower_http::trace::TraceLayer::new_for_http())
+        // Spans name the method and the path only: query strings carry platform ids.
+        .layer(tower_http::trace::TraceLayer::new_for_http().make_span_with(|r: &axum::http::Request<axum::body::Body>| {
+            tracing::debug_span!("request", method = %r.method(), path = %r.uri().path())
+        }))
+}
+
+/// Requests carry small JSON bodies; anything larger is refused (413).
+pub const BODY_LIMIT: usize = 64 * 1024;
+
+async fn not_found(uri: axum::http::Uri) -> axum::response::Response {
+    use axum::response::IntoResponse;
+    if uri.path().starts_with("/api/") || uri.path().starts_with("/admin/export/") {
+        ApiError::not_found("no such endpoint").into_response()
+    } else {
+        (axum::http::StatusCode::NOT_FOUND, axum::response::Html("<!doctype html><meta charset=\"utf-8\"><title>Not found</title><p>This page does not exist. <a href=\"/study\">Back to the study</a></p>")).into_response()
+    }
+}
+
+/// API clients always get SPEC's JSON error body, also for refusals made by the framework
+/// (a body over the limit, a wrong method, a timeout) rather than by a handler.
+async fn json_errors(req: axum::extract::Request, next: axum::middleware::Next) -> axum::response::Response {
+    use axum::http::{StatusCode, header};
+    use axum::response::IntoResponse;
+    let api = req.uri().path().starts_with("/api/") || req.uri().path().starts_with("/admin/export/");
+    let r = next.run(req).await;
+    let status = r.status();
+    let is_json = r.headers().get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).is_some_and(|v| v.starts_with("application/json"));
+    if !api || is_json || !(status.is_client_error() || status.is_server_error()) {
+        return r;
+    }
+    let (code, message) = match status {
+        StatusCode::PAYLOAD_TOO_LARGE => ("payload_too_large", format!("request bodies are at most {} bytes", BODY_LIMIT)),
+        StatusCode::METHOD_NOT_ALLOWED => ("method_not_allowed", "this endpoint does not take that method".to_string()),
+        StatusCode::UNSUPPORTED_MEDIA_TYPE => ("unsupported_media_type", "send the body as Content-Type: application/json".to_string()),
+        StatusCode::REQUEST_TIMEOUT => ("timeout", "the request took too long".to_string()),
+        StatusCode::NOT_FOUND => ("not_found", "no such endpoint".to_string()),
+        s if s.is_server_error() => ("internal", "something went wrong on the server; please try again".to_string()),
+        _ => ("bad_request", "the request could not be understood".to_string()),
+    };
+    ApiError::new(status, code, message).into_response()
 }
 
 /// No inline scripts or styles anywhere: every script and stylesheet is a file under
