@@ -1,7 +1,6 @@
 //! `coteach bench`: the figures behind docs/benchmarks.md. Engine cases run each in a child
 //! process so that each one's peak memory is its own.
 
-use crate::cli::StudyArg;
 use crate::cli::serve::{ServeArgs, build_state};
 use crate::game::{Counts, Solver, State, TIE_TOLERANCE};
 use crate::study::{Study, bundle};
@@ -265,13 +264,8 @@ fn load(list: &str) -> anyhow::Result<()> {
     for &n in &counts {
         let db = dir.join(format!("load-{n}.db"));
         let args = ServeArgs {
-            study: StudyArg { study: PathBuf::from("study.toml") },
-            bind: "127.0.0.1:0".into(),
-            db: db.clone(),
-            bundle: dir.join("teaching.json"),
-            admin_token: Some("bench-admin-token-0123456789".into()),
-            secure_cookies: false,
             seed: Some(1),
+            ..ServeArgs::local(PathBuf::from("study.toml"), db.clone(), dir.join("teaching.json"), "bench-admin-token-0123456789".into())
         };
         let (state, addr, study) = server_rt.block_on(async {
             let (state, _) = build_state(&args).await?;

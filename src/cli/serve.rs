@@ -32,6 +32,30 @@ pub struct ServeArgs {
     /// Seed for condition tie-breaks and strategy-option orders (reproducible pilots and bots).
     #[arg(long, env = "COTEACH_SEED")]
     pub seed: Option<u64>,
+    /// Milliseconds a request waits for a database lock held by another process (then 503).
+    #[arg(long, env = "COTEACH_BUSY_TIMEOUT_MS", default_value_t = 5000)]
+    pub busy_timeout_ms: u64,
+    /// Cap on the database size in 4 KiB pages (beyond it, writes answer 503).
+    #[arg(long, env = "COTEACH_MAX_PAGES")]
+    pub max_pages: Option<u64>,
+}
+
+impl ServeArgs {
+    /// A server on a free loopback port over the given files, with the default knobs: what
+    /// tests, benchmarks and `simulate` start in-process.
+    pub fn local(study: PathBuf, db: PathBuf, bundle: PathBuf, admin_token: String) -> Self {
+        ServeArgs {
+            study: StudyArg { study },
+            bind: "127.0.0.1:0".into(),
+            db,
+            bundle,
+            admin_token: Some(admin_token),
+            secure_cookies: false,
+            seed: None,
+            busy_timeout_ms: 5000,
+            max_pages: None,
+        }
+    }
 }
 
 /// The teaching bundle for the study: the file when it fits, else computed and written.
@@ -81,7 +105,8 @@ pub async fn build_state(args: &ServeArgs) -> anyhow::Result<(Arc<AppState>, Opt
     if let Some(dir) = args.db.parent().filter(|d| !d.as_os_str().is_empty()) {
         anyhow::ensure!(dir.is_dir(), "the database directory {} does not exist", dir.display());
     }
-    let store = Store::open(&args.db).await.with_context(|| format!("cannot open the database {}", args.db.display()))?;
+    let opts = crate::store::StoreOptions { busy_timeout: std::time::Duration::from_millis(args.busy_timeout_ms), max_pages: args.max_pages };
+    let store = Store::open_with(&args.db, &opts).await.with_context(|| format!("cannot open the database {}", args.db.display()))?;
     let (hash, printed) = admin_token_hash(&store, args.admin_token.clone()).await?;
     Ok((Arc::new(AppState::new(study, bundle, store, hash, args.secure_cookies, args.seed)), printed))
 }

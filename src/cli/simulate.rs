@@ -110,15 +110,7 @@ async fn start_local(args: &SimulateArgs) -> anyhow::Result<Local> {
         }
         None => dir.join("study.db"),
     };
-    let serve = ServeArgs {
-        study: args.study.clone(),
-        bind: "127.0.0.1:0".into(),
-        db,
-        bundle,
-        admin_token: Some(crate::web::auth::new_token()),
-        secure_cookies: false,
-        seed: Some(args.seed),
-    };
+    let serve = ServeArgs { seed: Some(args.seed), ..ServeArgs::local(args.study.study.clone(), db, bundle, crate::web::auth::new_token()) };
     let (state, _) = build_state(&serve).await?;
     let store = state.store.clone();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;

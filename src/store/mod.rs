@@ -9,6 +9,21 @@ use std::time::Duration;
 
 pub type StoreResult<T> = Result<T, sqlx::Error>;
 
+/// Knobs of the database connection.
+#[derive(Debug, Clone)]
+pub struct StoreOptions {
+    /// How long a statement waits for a lock held by another process before failing.
+    pub busy_timeout: Duration,
+    /// Caps the database at this many pages (4 KiB each): a full database answers 503.
+    pub max_pages: Option<u64>,
+}
+
+impl Default for StoreOptions {
+    fn default() -> Self {
+        StoreOptions { busy_timeout: Duration::from_secs(5), max_pages: None }
+    }
+}
+
 /// Two pools over one file: a single writer (so writes never contend and assignment is
 /// serialised) and several readers (WAL lets them read while the writer writes).
 #[derive(Clone, Debug)]
@@ -200,7 +215,11 @@ pub fn minutes_ago(m: u32) -> String {
 impl Store {
     /// Opens (creating when missing) the database file and applies the migrations.
     pub async fn open(path: &Path) -> StoreResult<Store> {
-        let opts = SqliteConnectOptions::new()
+        Self::open_with(path, &StoreOptions::default()).await
+    }
+
+    pub async fn open_with(path: &Path, o: &StoreOptions) -> StoreResult<Store> {
+        let mut opts = SqliteConnectOptions::new()
             .filename(path)
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
@@ -208,7 +227,10 @@ impl Store {
             // power cut may lose the last commits. See docs/reliability.md.
             .synchronous(SqliteSynchronous::Normal)
             .foreign_keys(true)
-            .busy_timeout(Duration::from_secs(5));
+            .busy_timeout(o.busy_timeout);
+        if let Some(pages) = o.max_pages {
+            opts = opts.pragma("max_page_count", pages.to_string());
+        }
         let write = SqlitePoolOptions::new().max_connections(1).connect_with(opts.clone()).await?;
         sqlx::migrate!("./migrations").run(&write).await?;
         let read = SqlitePoolOptions::new().max_connections(4).connect_with(opts.read_only(true)).await?;
@@ -536,16 +558,20 @@ impl WriteTx {
         sqlx::query("UPDATE participants SET last_seen_at = ? WHERE id = ?").bind(now()).bind(participant_id).execute(&mut *self.0).await.map(|_| ())
     }
 
-    pub async fn complete(&mut self, participant_id: i64, code: &str) -> StoreResult<()> {
+    /// Issues the completion code; `false` when the participant was no longer at the
+    /// completion step (a simultaneous request completed them first).
+    pub async fn complete(&mut self, participant_id: i64, code: &str) -> StoreResult<bool> {
         let now = now();
-        sqlx::query("UPDATE participants SET stage = 'done', round = 0, completion_code = ?, completed_at = ?, last_seen_at = ? WHERE id = ?")
-            .bind(code)
-            .bind(&now)
-            .bind(&now)
-            .bind(participant_id)
-            .execute(&mut *self.0)
-            .await
-            .map(|_| ())
+        let r = sqlx::query(
+            "UPDATE participants SET stage = 'done', round = 0, completion_code = ?, completed_at = ?, last_seen_at = ? WHERE id = ? AND stage = 'completion'",
+        )
+        .bind(code)
+        .bind(&now)
+        .bind(&now)
+        .bind(participant_id)
+        .execute(&mut *self.0)
+        .await?;
+        Ok(r.rows_affected() == 1)
     }
 
     pub async fn record_view(&mut self, participant_id: i64, round: i64, demonstration: i64) -> StoreResult<()> {

@@ -102,9 +102,10 @@ pub fn app(state: Arc<AppState>) -> Router {
         .merge(pages::router())
         .fallback(not_found)
         .with_state(state)
-        .layer(axum::middleware::from_fn(json_errors))
         .layer(tower_http::limit::RequestBodyLimitLayer::new(BODY_LIMIT))
         .layer(tower_http::timeout::TimeoutLayer::with_status_code(axum::http::StatusCode::REQUEST_TIMEOUT, std::time::Duration::from_secs(30)))
+        // Outside the limit and the timeout, so that their refusals get the JSON body too.
+        .layer(axum::middleware::from_fn(json_errors))
         .layer(axum::middleware::map_response(security_headers))
         // Spans name the method and the path only: query strings carry platform ids.
         .layer(tower_http::trace::TraceLayer::new_for_http().make_span_with(|r: &axum::http::Request<axum::body::Body>| {

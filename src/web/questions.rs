@@ -150,7 +150,9 @@ pub async fn finish(s: &AppState, p: &ParticipantRow) -> ApiResult<Value> {
     require_stage(p, Stage::Completion, None)?;
     let code = completion_code();
     let mut tx = s.store.begin().await?;
-    tx.complete(p.id, &code).await?;
+    if !tx.complete(p.id, &code).await? {
+        return Err(ApiError::wrong_stage("the study is already complete"));
+    }
     tx.commit().await?;
     let mut v = json!({"completion_code": code});
     if let Some(u) = &s.study.completion_url {

@@ -1,6 +1,5 @@
 //! `spawn_app()`: the study server in-process on a free port with a fresh temp database.
 
-use coteach::cli::StudyArg;
 use coteach::cli::serve::{ServeArgs, build_state};
 use coteach::game::{Counts, Solver, State, TIE_TOLERANCE};
 use coteach::study::Study;
@@ -25,15 +24,7 @@ pub fn repo_file(name: &str) -> PathBuf {
 }
 
 pub fn serve_args(dir: &std::path::Path) -> ServeArgs {
-    ServeArgs {
-        study: StudyArg { study: repo_file("study.toml") },
-        bind: "127.0.0.1:0".into(),
-        db: dir.join("study.db"),
-        bundle: dir.join("teaching.json"),
-        admin_token: Some(ADMIN_TOKEN.into()),
-        secure_cookies: false,
-        seed: None,
-    }
+    ServeArgs::local(repo_file("study.toml"), dir.join("study.db"), dir.join("teaching.json"), ADMIN_TOKEN.into())
 }
 
 pub async fn spawn_app() -> TestApp {

@@ -7,3 +7,5 @@ mod restart;
 mod admin;
 mod pages;
 mod simulate;
+mod hostile;
+mod reliability;
