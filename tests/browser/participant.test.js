@@ -67,6 +67,18 @@ async function shot(page, name) {
   await page.setViewportSize(original);
 }
 
+/** What the game page shows, for failure messages. */
+async function gameState(page) {
+  return page.evaluate(() => JSON.stringify({
+    url: location.pathname,
+    said: document.getElementById("robot-said").textContent,
+    steps: document.getElementById("steps-left").textContent,
+    score: document.getElementById("score").textContent,
+    retry: document.getElementById("retry").hidden ? null : document.getElementById("retry-message").textContent,
+    enabled: Array.from(document.querySelectorAll(".choice:not([disabled])")).map((b) => b.dataset.action),
+  })).catch((e) => String(e));
+}
+
 /** Plays the game on the page with clicks until it ends; returns the number of moves. */
 async function playGame(page, { prefer = [] } = {}) {
   await page.waitForSelector(".choice:not([disabled])");
@@ -84,7 +96,7 @@ async function playGame(page, { prefer = [] } = {}) {
       const over = !document.getElementById("game-over").hidden;
       const ready = document.querySelector(".choice:not([disabled])");
       return over || (ready && document.getElementById("steps-left").textContent !== b);
-    }, before, { timeout: 20000 });
+    }, before, { timeout: 20000 }).catch(async (e) => { throw new Error(`${e.message}\n${await gameState(page)}`); });
     assert.ok(moves < 50, "the game does not end");
   }
   return moves;
@@ -191,7 +203,8 @@ async function runParticipant(page, base, label, { screenshots, testRetry, testR
     if (testResume && i === 1) {
       // One move, then a reload: the game continues where it was.
       await page.click('.choice[data-action="lego"]');
-      await page.waitForFunction(() => document.getElementById("steps-left").textContent.startsWith("5 "), null, { timeout: 20000 });
+      await page.waitForFunction(() => document.getElementById("steps-left").textContent.startsWith("5 "), null, { timeout: 20000 })
+        .catch(async (e) => { throw new Error(`${e.message}\n${await gameState(page)}`); });
       const score = await page.textContent("#score");
       await page.reload();
       await page.waitForSelector(".choice:not([disabled])");

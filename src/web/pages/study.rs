@@ -103,6 +103,8 @@ pub struct SheetRow {
 pub struct ScoreSheet {
     pub rows: Vec<SheetRow>,
     pub step_cost: String,
+    /// Worked steps: (what happens, the sum written out).
+    pub examples: Vec<(String, String)>,
 }
 
 fn score_sheet(state: &AppState, material: &Value) -> Option<ScoreSheet> {
@@ -118,7 +120,25 @@ fn score_sheet(state: &AppState, material: &Value) -> Option<ScoreSheet> {
             robot: points(material["rewards"]["robot"][&k].as_f64().unwrap_or(0.0)),
         })
         .collect();
-    Some(ScoreSheet { rows, step_cost: points(material["step_cost"].as_f64().unwrap_or(0.0)) })
+    let names = kinds(state);
+    let value = |who: &str, k: &str| material["rewards"][who][k].as_f64().unwrap_or(0.0);
+    let cost = material["step_cost"].as_f64().unwrap_or(0.0);
+    let sum = |parts: &[f64]| {
+        let total: f64 = parts.iter().sum();
+        let written = parts.iter().map(|&x| points(x)).collect::<Vec<_>>().join(" ");
+        if parts.len() > 1 { format!("{written} = {}", points(total)) } else { points(total) }
+    };
+    let mut examples = Vec::new();
+    if names.len() >= 2 {
+        let (a, b) = (&names[0], &names[1]);
+        examples.push((format!("You pick a {a}, the robot picks a {b}"), sum(&[value("human", a), value("robot", b), cost])));
+        examples.push((format!("You pick a {b}, the robot picks a {a}"), sum(&[value("human", b), value("robot", a), cost])));
+        examples.push((format!("You wait, the robot picks a {a}"), sum(&[value("robot", a), cost])));
+    }
+    if let Some(a) = names.first() {
+        examples.push((format!("You both reach for a {a}: a collision"), sum(&[cost])));
+    }
+    Some(ScoreSheet { rows, step_cost: points(cost), examples })
 }
 
 // ---------------------------------------------------------------- teaching
