@@ -347,3 +347,50 @@ async fn static_files_are_served() {
     let body = http().get(format!("{}/static/js/player.js", app.base)).send().await.unwrap().text().await.unwrap();
     assert!(body.contains("mountPlayer") && body.contains("createTable"));
 }
+
+#[tokio::test]
+async fn completion_sends_back_to_the_platform_when_a_url_is_configured() {
+    // The shipped study with a completion URL: the same server, another study file.
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(repo_file("study.toml")).unwrap();
+    assert!(text.contains("completion_url = \"\""));
+    let text = text.replace("completion_url = \"\"", "completion_url = \"https://app.prolific.example/submissions/complete?cc={code}\"");
+    let study_path = dir.path().join("study.toml");
+    std::fs::write(&study_path, text).unwrap();
+    let mut args = serve_args(dir.path());
+    args.study.study = study_path;
+    let (state, _) = coteach::cli::serve::build_state(&args).await.unwrap();
+    let study = state.study.clone();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    tokio::spawn(async move {
+        axum::serve(listener, coteach::web::app(state).into_make_service_with_connect_info::<std::net::SocketAddr>()).await.unwrap();
+    });
+    let base = format!("http://{addr}");
+    let c = Client { base: base.clone(), token: None, http: reqwest::Client::new() };
+    let (_, v) = c.post("/api/v1/participants", json!({"consent": true})).await;
+    let token = v["token"].as_str().unwrap().to_string();
+    let c = Client { token: Some(token.clone()), ..c };
+    // Through the API up to the completion step.
+    finish_practice(&c, &study).await;
+    let (_, me) = c.get("/api/v1/me").await;
+    for r in me["rounds"].as_array().unwrap() {
+        let i = r["index"].as_u64().unwrap() as usize;
+        let cfg = r["configuration"].as_str().unwrap();
+        watch_teaching(&c, i).await;
+        c.post_empty(&format!("/api/v1/rounds/{i}/game")).await;
+        play_game(&c, &study, &format!("/api/v1/rounds/{i}"), cfg, Play::Greedy).await;
+        c.post(&format!("/api/v1/rounds/{i}/strategy"), json!({"choice": cfg})).await;
+    }
+    let (st, _) = c.post("/api/v1/survey", json!({"answers": all_answers(&study, 3)})).await;
+    assert_eq!(st, StatusCode::NO_CONTENT);
+    let page = http().get(format!("{base}/study/complete")).header("cookie", format!("coteach_session={token}")).send().await.unwrap();
+    assert_eq!(page.status(), StatusCode::OK);
+    let body = page.text().await.unwrap();
+    let (_, me) = c.get("/api/v1/me").await;
+    let code = me["completion_code"].as_str().unwrap();
+    let url = format!("https://app.prolific.example/submissions/complete?cc={code}");
+    assert!(body.contains(&format!("href=\"{url}\"")), "{body}");
+    assert!(body.contains("id=\"redirect-link\"") && body.contains("/static/js/complete.js"));
+    assert!(body.contains(code));
+}

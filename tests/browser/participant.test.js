@@ -59,10 +59,13 @@ function sql(db, query, params = []) {
 
 async function shot(page, name) {
   const original = page.viewportSize();
-  for (const width of [1280, 390]) {
-    await page.setViewportSize({ width, height: width === 1280 ? 900 : 844 });
+  for (const width of [1280, 390, 360]) {
+    await page.setViewportSize({ width, height: width === 1280 ? 900 : 780 });
     await page.waitForTimeout(60);
-    await page.screenshot({ path: path.join(SHOTS, `${name}-${width}.png`), fullPage: true });
+    // Nothing sticks out sideways, down to the narrowest phones.
+    const wide = await page.evaluate(() => document.documentElement.scrollWidth);
+    assert.ok(wide <= width, `${name}: the page is ${wide} px wide at ${width} px`);
+    if (width !== 360) await page.screenshot({ path: path.join(SHOTS, `${name}-${width}.png`), fullPage: true });
   }
   await page.setViewportSize(original);
 }
