@@ -125,6 +125,10 @@
     var title = el("title", null, svg);
     var gBase = el("g", null, svg), gObjects = el("g", null, svg), gFx = el("g", { "class": "fx" }, svg);
     host.appendChild(svg);
+    // Letters are sized in the drawing's units; a narrow drawing gets larger ones (CSS).
+    function fit() { svg.classList.toggle("narrow", svg.getBoundingClientRect().width < 480); }
+    if (global.ResizeObserver) new ResizeObserver(fit).observe(svg);
+    fit();
     var slots = {};
     var anim = null;
 
@@ -557,6 +561,12 @@
     nextBtn.addEventListener("click", function () { show(d + 1); if (i === 0) play(); });
     speedSel.addEventListener("change", function () { speed = parseFloat(speedSel.value) || 1; saveSpeed(speed); });
 
+    if (demos.length === 1) {
+      // One demonstration: nothing to navigate between.
+      prevBtn.hidden = true;
+      nextBtn.hidden = true;
+      dots.hidden = true;
+    }
     show(0);
     return {
       watched: function () { return Object.keys(watched).map(Number).sort(function (a, b) { return a - b; }); },

@@ -109,9 +109,11 @@ async function watchDemonstrations(page) {
   await page.selectOption('[data-role="speed"]', "4");
   const count = await page.locator(".dot").count();
   for (let j = 0; j < count; j++) {
-    await page.click(`.dot[data-demo="${j}"]`);
+    // With one demonstration there is nothing to choose between (the dots are hidden).
+    if (count > 1) await page.click(`.dot[data-demo="${j}"]`);
+    assert.equal(await page.textContent(".player-title"), `Demonstration ${j + 1} of ${count}`);
     await page.click('[data-role="play"]');
-    await page.waitForSelector(`.dot[data-demo="${j}"].ok`, { timeout: 60000 });
+    await page.waitForSelector(`.dot[data-demo="${j}"].ok`, { state: "attached", timeout: 60000 });
   }
   await page.waitForSelector("#continue:not([disabled])", { timeout: 10000 });
   return count;
