@@ -272,9 +272,9 @@
         var arms = {}, hands = {};
         ["robot", "human"].forEach(function (who) {
           var a = AGENTS[who];
+          if (!movers[who]) { bubble(who, "waits"); return; }
           arms[who] = el("line", { x1: a.home.x, y1: a.home.y, x2: a.home.x, y2: a.home.y, "class": "svg-arm " + who + "-arm" }, gFx);
           hands[who] = use(a.handId, a.home.x - 20, a.home.y - 20, 40, gFx, "svg-hand");
-          if (!movers[who]) bubble(who, "waits");
         });
         var bump = null, reward = null;
         var start = performance.now();

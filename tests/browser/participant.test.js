@@ -105,7 +105,15 @@ async function playGame(page, { prefer = [] } = {}) {
   return moves;
 }
 
-async function watchDemonstrations(page) {
+async function watchDemonstrations(page, { screenshot = null } = {}) {
+  if (screenshot) {
+    // One picture in the middle of a step: both reaching at once.
+    await page.selectOption('[data-role="speed"]', "0.5");
+    await page.click('[data-role="play"]');
+    await page.waitForTimeout(1600);
+    await page.screenshot({ path: path.join(SHOTS, `${screenshot}-1280.png`) });
+    await page.click('[data-role="play"]');
+  }
   await page.selectOption('[data-role="speed"]', "4");
   const count = await page.locator(".dot").count();
   for (let j = 0; j < count; j++) {
@@ -189,7 +197,7 @@ async function runParticipant(page, base, label, { screenshots, testRetry, testR
       assert.ok(await page.isDisabled("#continue"), "Continue waits for the demonstrations");
       await page.waitForSelector(".table-svg");
       if (screenshots && i === 0) await shot(page, tag("04-teaching-start"));
-      const n = await watchDemonstrations(page);
+      const n = await watchDemonstrations(page, { screenshot: screenshots && i === 0 ? tag("04-teaching-playing") : null });
       assert.ok(n >= 1);
       if (screenshots) await shot(page, tag(`04-teaching-round${i}`));
       if (i === 0) {
