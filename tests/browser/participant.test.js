@@ -303,6 +303,20 @@ test("participants go from consent to completion in the browser", { timeout: 290
     // The one failed request is the aborted move of the retry test.
     assert.deepEqual(explicit.errors.filter((m) => !/ERR_FAILED/.test(m)), []);
 
+    // Without JavaScript: the forms work; the game says that it needs JavaScript.
+    {
+      const ctx = await browser.newContext({ javaScriptEnabled: false });
+      const page = await ctx.newPage();
+      await page.goto(base + "/");
+      for (const n of ["adult", "read", "agree"]) await page.check(`input[name="${n}"]`);
+      await Promise.all([page.waitForURL(/\/study\/instructions\/1$/), page.click("#agree-button")]);
+      await page.click("#next");
+      await page.waitForURL(/\/study\/instructions\/2$/);
+      await page.goto(base + "/study/practice");
+      assert.match(await page.textContent("noscript"), /needs JavaScript/);
+      await ctx.close();
+    }
+
     // The database afterwards.
     const db = path.join(dir, "study.db");
     for (const [who, e, done] of [["demo", demo, a], ["explicit", explicit, b]]) {
