@@ -39,7 +39,11 @@
     });
   }
 
-  if (cfg.kind === "demonstrations") {
+  if (cfg.kind === "demonstrations" && total === 0) {
+    // Nothing to watch (a study whose teaching set is empty): straight on to the game.
+    cont.disabled = false;
+    hint.textContent = "";
+  } else if (cfg.kind === "demonstrations") {
     CoteachTable.mountPlayer(document.getElementById("player"), cfg.demonstrations, {
       kinds: cfg.kinds,
       viewed: cfg.viewed,

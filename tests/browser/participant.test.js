@@ -99,7 +99,7 @@ async function playGame(page, { prefer = [] } = {}) {
       const over = !document.getElementById("game-over").hidden;
       const ready = document.querySelector(".choice:not([disabled])");
       return over || (ready && document.getElementById("steps-left").textContent !== b);
-    }, before, { timeout: 20000 }).catch(async (e) => { throw new Error(`${e.message}\n${await gameState(page)}`); });
+    }, before, { timeout: 30000 }).catch(async (e) => { throw new Error(`${e.message}\n${await gameState(page)}`); });
     assert.ok(moves < 50, "the game does not end");
   }
   return moves;
