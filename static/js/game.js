@@ -4,6 +4,7 @@
 (function () {
   "use strict";
   var cfg = Coteach.data("game-data");
+  var REDUCED_MOTION = window.matchMedia && window.matchMedia("(prefers-reduced-motion: reduce)").matches;
   var kinds = cfg.kinds;
   var buttons = Array.prototype.slice.call(document.querySelectorAll(".choice"));
   var said = document.getElementById("robot-said");
@@ -140,7 +141,7 @@
   function reveal(a) {
     var before = state;
     said.textContent = sentence(a);
-    table.animate(before, a, 1300).then(function () {
+    table.animate(before, a, REDUCED_MOTION ? 500 : 1300).then(function () {
       state = CoteachTable.apply(before, a);
       // The server's counts are the truth.
       kinds.forEach(function (k) { state.counts[k] = a.counts[k]; });

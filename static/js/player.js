@@ -366,7 +366,8 @@
 
   function loadSpeed() {
     try { var s = parseFloat(global.localStorage.getItem("coteach-speed")); if (SPEEDS.indexOf(s) >= 0) return s; } catch (e) { /* storage off */ }
-    return 1;
+    // People who asked their system for less motion start faster (the animation is shorter).
+    return global.matchMedia && global.matchMedia("(prefers-reduced-motion: reduce)").matches ? 2 : 1;
   }
   function saveSpeed(s) { try { global.localStorage.setItem("coteach-speed", String(s)); } catch (e) { /* storage off */ } }
 
@@ -439,7 +440,9 @@
       scoreEl.textContent = points(st.score).replace("+", "");
       stepsEl.textContent = st.stepsLeft + " of " + demo().horizon;
       stepEl.textContent = Math.min(i + (i < n() ? 1 : 0), n()) + " of " + n();
-      titleEl.textContent = "Demonstration " + (d + 1) + " of " + demos.length;
+      // Only real changes, so that screen readers do not repeat the title.
+      var title = "Demonstration " + (d + 1) + " of " + demos.length;
+      if (titleEl.textContent !== title) titleEl.textContent = title;
       badge.textContent = watched[d] ? "\u2713 Watched" : "Not watched yet";
       badge.className = "badge" + (watched[d] ? " ok" : "");
       prevBtn.disabled = d === 0;
