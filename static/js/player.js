@@ -125,6 +125,10 @@
     var title = el("title", null, svg);
     var gBase = el("g", null, svg), gObjects = el("g", null, svg), gFx = el("g", { "class": "fx" }, svg);
     host.appendChild(svg);
+    // Letters are sized in the drawing's units; a narrow drawing gets larger ones (CSS).
+    function fit() { svg.classList.toggle("narrow", svg.getBoundingClientRect().width < 480); }
+    if (global.ResizeObserver) new ResizeObserver(fit).observe(svg);
+    fit();
     var slots = {};
     var anim = null;
 
@@ -268,9 +272,9 @@
         var arms = {}, hands = {};
         ["robot", "human"].forEach(function (who) {
           var a = AGENTS[who];
+          if (!movers[who]) { bubble(who, "waits"); return; }
           arms[who] = el("line", { x1: a.home.x, y1: a.home.y, x2: a.home.x, y2: a.home.y, "class": "svg-arm " + who + "-arm" }, gFx);
           hands[who] = use(a.handId, a.home.x - 20, a.home.y - 20, 40, gFx, "svg-hand");
-          if (!movers[who]) bubble(who, "waits");
         });
         var bump = null, reward = null;
         var start = performance.now();
@@ -362,7 +366,8 @@
 
   function loadSpeed() {
     try { var s = parseFloat(global.localStorage.getItem("coteach-speed")); if (SPEEDS.indexOf(s) >= 0) return s; } catch (e) { /* storage off */ }
-    return 1;
+    // People who asked their system for less motion start faster (the animation is shorter).
+    return global.matchMedia && global.matchMedia("(prefers-reduced-motion: reduce)").matches ? 2 : 1;
   }
   function saveSpeed(s) { try { global.localStorage.setItem("coteach-speed", String(s)); } catch (e) { /* storage off */ } }
 
@@ -435,7 +440,9 @@
       scoreEl.textContent = points(st.score).replace("+", "");
       stepsEl.textContent = st.stepsLeft + " of " + demo().horizon;
       stepEl.textContent = Math.min(i + (i < n() ? 1 : 0), n()) + " of " + n();
-      titleEl.textContent = "Demonstration " + (d + 1) + " of " + demos.length;
+      // Only real changes, so that screen readers do not repeat the title.
+      var title = "Demonstration " + (d + 1) + " of " + demos.length;
+      if (titleEl.textContent !== title) titleEl.textContent = title;
       badge.textContent = watched[d] ? "\u2713 Watched" : "Not watched yet";
       badge.className = "badge" + (watched[d] ? " ok" : "");
       prevBtn.disabled = d === 0;
@@ -557,6 +564,12 @@
     nextBtn.addEventListener("click", function () { show(d + 1); if (i === 0) play(); });
     speedSel.addEventListener("change", function () { speed = parseFloat(speedSel.value) || 1; saveSpeed(speed); });
 
+    if (demos.length === 1) {
+      // One demonstration: nothing to navigate between.
+      prevBtn.hidden = true;
+      nextBtn.hidden = true;
+      dots.hidden = true;
+    }
     show(0);
     return {
       watched: function () { return Object.keys(watched).map(Number).sort(function (a, b) { return a - b; }); },

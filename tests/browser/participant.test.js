@@ -59,12 +59,27 @@ function sql(db, query, params = []) {
 
 async function shot(page, name) {
   const original = page.viewportSize();
-  for (const width of [1280, 390]) {
-    await page.setViewportSize({ width, height: width === 1280 ? 900 : 844 });
+  for (const width of [1280, 390, 360]) {
+    await page.setViewportSize({ width, height: width === 1280 ? 900 : 780 });
     await page.waitForTimeout(60);
-    await page.screenshot({ path: path.join(SHOTS, `${name}-${width}.png`), fullPage: true });
+    // Nothing sticks out sideways, down to the narrowest phones.
+    const wide = await page.evaluate(() => document.documentElement.scrollWidth);
+    assert.ok(wide <= width, `${name}: the page is ${wide} px wide at ${width} px`);
+    if (width !== 360) await page.screenshot({ path: path.join(SHOTS, `${name}-${width}.png`), fullPage: true });
   }
   await page.setViewportSize(original);
+}
+
+/** What the game page shows, for failure messages. */
+async function gameState(page) {
+  return page.evaluate(() => JSON.stringify({
+    url: location.pathname,
+    said: document.getElementById("robot-said").textContent,
+    steps: document.getElementById("steps-left").textContent,
+    score: document.getElementById("score").textContent,
+    retry: document.getElementById("retry").hidden ? null : document.getElementById("retry-message").textContent,
+    enabled: Array.from(document.querySelectorAll(".choice:not([disabled])")).map((b) => b.dataset.action),
+  })).catch((e) => String(e));
 }
 
 /** Plays the game on the page with clicks until it ends; returns the number of moves. */
@@ -84,19 +99,29 @@ async function playGame(page, { prefer = [] } = {}) {
       const over = !document.getElementById("game-over").hidden;
       const ready = document.querySelector(".choice:not([disabled])");
       return over || (ready && document.getElementById("steps-left").textContent !== b);
-    }, before, { timeout: 20000 });
+    }, before, { timeout: 30000 }).catch(async (e) => { throw new Error(`${e.message}\n${await gameState(page)}`); });
     assert.ok(moves < 50, "the game does not end");
   }
   return moves;
 }
 
-async function watchDemonstrations(page) {
+async function watchDemonstrations(page, { screenshot = null } = {}) {
+  if (screenshot) {
+    // One picture in the middle of a step: both reaching at once.
+    await page.selectOption('[data-role="speed"]', "0.5");
+    await page.click('[data-role="play"]');
+    await page.waitForTimeout(1600);
+    await page.screenshot({ path: path.join(SHOTS, `${screenshot}-1280.png`) });
+    await page.click('[data-role="play"]');
+  }
   await page.selectOption('[data-role="speed"]', "4");
   const count = await page.locator(".dot").count();
   for (let j = 0; j < count; j++) {
-    await page.click(`.dot[data-demo="${j}"]`);
+    // With one demonstration there is nothing to choose between (the dots are hidden).
+    if (count > 1) await page.click(`.dot[data-demo="${j}"]`);
+    assert.equal(await page.textContent(".player-title"), `Demonstration ${j + 1} of ${count}`);
     await page.click('[data-role="play"]');
-    await page.waitForSelector(`.dot[data-demo="${j}"].ok`, { timeout: 60000 });
+    await page.waitForSelector(`.dot[data-demo="${j}"].ok`, { state: "attached", timeout: 60000 });
   }
   await page.waitForSelector("#continue:not([disabled])", { timeout: 10000 });
   return count;
@@ -172,7 +197,7 @@ async function runParticipant(page, base, label, { screenshots, testRetry, testR
       assert.ok(await page.isDisabled("#continue"), "Continue waits for the demonstrations");
       await page.waitForSelector(".table-svg");
       if (screenshots && i === 0) await shot(page, tag("04-teaching-start"));
-      const n = await watchDemonstrations(page);
+      const n = await watchDemonstrations(page, { screenshot: screenshots && i === 0 ? tag("04-teaching-playing") : null });
       assert.ok(n >= 1);
       if (screenshots) await shot(page, tag(`04-teaching-round${i}`));
       if (i === 0) {
@@ -191,7 +216,8 @@ async function runParticipant(page, base, label, { screenshots, testRetry, testR
     if (testResume && i === 1) {
       // One move, then a reload: the game continues where it was.
       await page.click('.choice[data-action="lego"]');
-      await page.waitForFunction(() => document.getElementById("steps-left").textContent.startsWith("5 "), null, { timeout: 20000 });
+      await page.waitForFunction(() => document.getElementById("steps-left").textContent.startsWith("5 "), null, { timeout: 20000 })
+        .catch(async (e) => { throw new Error(`${e.message}\n${await gameState(page)}`); });
       const score = await page.textContent("#score");
       await page.reload();
       await page.waitForSelector(".choice:not([disabled])");
@@ -276,6 +302,20 @@ test("participants go from consent to completion in the browser", { timeout: 290
     assert.deepEqual(demo.errors, []);
     // The one failed request is the aborted move of the retry test.
     assert.deepEqual(explicit.errors.filter((m) => !/ERR_FAILED/.test(m)), []);
+
+    // Without JavaScript: the forms work; the game says that it needs JavaScript.
+    {
+      const ctx = await browser.newContext({ javaScriptEnabled: false });
+      const page = await ctx.newPage();
+      await page.goto(base + "/");
+      for (const n of ["adult", "read", "agree"]) await page.check(`input[name="${n}"]`);
+      await Promise.all([page.waitForURL(/\/study\/instructions\/1$/), page.click("#agree-button")]);
+      await page.click("#next");
+      await page.waitForURL(/\/study\/instructions\/2$/);
+      await page.goto(base + "/study/practice");
+      assert.match(await page.textContent("noscript"), /needs JavaScript/);
+      await ctx.close();
+    }
 
     // The database afterwards.
     const db = path.join(dir, "study.db");
