@@ -26,6 +26,10 @@ pub enum BenchWhat {
         /// Comma-separated participant counts.
         #[arg(long, default_value = "1,16,64,256")]
         participants: String,
+        /// Mean pause in ms before each request (exponential), as a person deciding; 0 is a
+        /// closed loop that sends the next request as soon as the answer arrives.
+        #[arg(long, default_value_t = 0)]
+        think_ms: u64,
     },
     /// One engine case (used by `bench engine`, one child process per case).
     #[command(hide = true)]
@@ -36,10 +40,12 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     match args.what {
         None => {
             engine()?;
-            load("1,16,64,256")
+            load("1,16,64,256", 0)?;
+            load("500", 0)?;
+            load("500", 100)
         }
         Some(BenchWhat::Engine) => engine(),
-        Some(BenchWhat::Load { participants }) => load(&participants),
+        Some(BenchWhat::Load { participants, think_ms }) => load(&participants, think_ms),
         Some(BenchWhat::EngineCase { name }) => engine_case(&name),
     }
 }
@@ -170,10 +176,18 @@ struct Bot {
     /// Per round game: start, end, turns played.
     windows: Vec<(Instant, Instant, usize)>,
     errors: u64,
+    think_ms: u64,
+    rng: rand_chacha::ChaCha8Rng,
 }
 
 impl Bot {
     async fn call(&mut self, endpoint: &'static str, method: reqwest::Method, path: &str, body: Option<Value>) -> anyhow::Result<Value> {
+        if self.think_ms > 0 {
+            use rand::Rng;
+            // Exponential pauses: participants act independently of each other.
+            let u: f64 = self.rng.random_range(1e-9..1.0);
+            tokio::time::sleep(Duration::from_secs_f64(-u.ln() * self.think_ms as f64 / 1000.0)).await;
+        }
         let mut rb = self.http.request(method, format!("{}{path}", self.base)).bearer_auth(&self.token);
         if let Some(b) = body {
             rb = rb.json(&b);
@@ -250,13 +264,13 @@ impl Bot {
     }
 }
 
-fn load(list: &str) -> anyhow::Result<()> {
+fn load(list: &str, think_ms: u64) -> anyhow::Result<()> {
     let counts: Vec<usize> = list.split(',').map(|s| s.trim().parse()).collect::<Result<_, _>>()?;
     let dir = std::env::temp_dir().join(format!("coteach-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let server_rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     let client_rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
-    println!("load: simulated participants over loopback, whole studies, server in-process (2 worker threads)");
+    println!("load: simulated participants over loopback, whole studies, server in-process (2 worker threads), think time {think_ms} ms");
     println!("turns/s (games): turns of the round games over the time all N bots spent in them;");
     println!("turns/s (study): every turn over the whole run, teaching and questions included.");
     println!("{:>5} {:>7} {:>8} {:>15} {:>15} {:>10} {:>7} {:>7} {:>7} {:>6} {:>5}", "N", "turns", "wall_s", "turns/s(games)", "turns/s(study)", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost");
@@ -283,7 +297,7 @@ fn load(list: &str) -> anyhow::Result<()> {
             let rounds = study.configurations.len();
             let barrier = Arc::new(tokio::sync::Barrier::new(n));
             let mut tasks = Vec::new();
-            for _ in 0..n {
+            for i in 0..n {
                 let barrier = barrier.clone();
                 let http = http.clone();
                 let base = base.clone();
@@ -294,7 +308,10 @@ fn load(list: &str) -> anyhow::Result<()> {
                         Ok(r) => r.json().await.unwrap_or(Value::Null),
                         Err(_) => Value::Null,
                     };
-                    let mut bot = Bot { http, base, token: v["token"].as_str().unwrap_or("").to_string(), lat: Latencies::default(), acknowledged: Vec::new(), windows: Vec::new(), errors: 0 };
+                    let mut bot = Bot { http, base, token: v["token"].as_str().unwrap_or("").to_string(), lat: Latencies::default(), acknowledged: Vec::new(), windows: Vec::new(), errors: 0, think_ms, rng: {
+                        use rand_chacha::rand_core::SeedableRng;
+                        rand_chacha::ChaCha8Rng::seed_from_u64(i as u64)
+                    } };
                     if bot.token.is_empty() {
                         bot.errors += 1;
                         for _ in 0..rounds {
