@@ -28,9 +28,14 @@ pub fn serve_args(dir: &std::path::Path) -> ServeArgs {
 }
 
 pub async fn spawn_app() -> TestApp {
+    spawn_app_with(|_| {}).await
+}
+
+/// `spawn_app` with some settings changed (a seed, Secure cookies, ...).
+pub async fn spawn_app_with(edit: impl FnOnce(&mut ServeArgs)) -> TestApp {
     let dir = tempfile::tempdir().unwrap();
-    // The shipped bundle computation is quick; each test gets its own.
-    let args = serve_args(dir.path());
+    let mut args = serve_args(dir.path());
+    edit(&mut args);
     let (state, _) = build_state(&args).await.unwrap();
     let study = state.study.clone();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
@@ -165,8 +170,8 @@ pub fn all_answers(study: &Study, value: i64) -> Value {
     Value::Object(study.survey.items.iter().map(|i| (i.id.clone(), json!(value))).collect())
 }
 
-/// Runs a participant through the whole study with the given play; returns the /me at the end.
-pub async fn run_participant(c: &Client, study: &Study, play: Play) -> Value {
+/// Runs a participant from the practice to the completion step (survey answered).
+pub async fn run_to_completion_step(c: &Client, study: &Study, play: Play) {
     finish_practice(c, study).await;
     let (_, me) = c.get("/api/v1/me").await;
     for r in me["rounds"].as_array().unwrap() {
@@ -185,6 +190,11 @@ pub async fn run_participant(c: &Client, study: &Study, play: Play) -> Value {
     assert_eq!(st, StatusCode::OK);
     let (st, v) = c.post("/api/v1/survey", json!({"answers": all_answers(study, 5)})).await;
     assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
+}
+
+/// Runs a participant through the whole study with the given play; returns the /me at the end.
+pub async fn run_participant(c: &Client, study: &Study, play: Play) -> Value {
+    run_to_completion_step(c, study, play).await;
     let (st, done) = c.post_empty("/api/v1/complete").await;
     assert_eq!(st, StatusCode::OK, "{done}");
     assert_eq!(done["completion_code"].as_str().unwrap().len(), 8);

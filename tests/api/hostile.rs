@@ -154,13 +154,8 @@ async fn security_headers_and_cookies() {
     let cookie = r.headers()["set-cookie"].to_str().unwrap().to_string();
     assert!(cookie.contains("HttpOnly") && cookie.contains("SameSite=Lax") && !cookie.contains("Secure"), "{cookie}");
     // Behind HTTPS the cookies are Secure.
-    let dir = tempfile::tempdir().unwrap();
-    let args = coteach::cli::serve::ServeArgs { secure_cookies: true, ..serve_args(dir.path()) };
-    let (state, _) = coteach::cli::serve::build_state(&args).await.unwrap();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    tokio::spawn(async move { axum::serve(listener, coteach::web::app(state)).await.unwrap() });
-    let r = http.post(format!("http://{addr}/api/v1/participants")).json(&json!({"consent": true})).send().await.unwrap();
+    let secure = spawn_app_with(|a| a.secure_cookies = true).await;
+    let r = http.post(format!("{}/api/v1/participants", secure.base)).json(&json!({"consent": true})).send().await.unwrap();
     assert!(r.headers()["set-cookie"].to_str().unwrap().contains("; Secure"));
 }
 
@@ -332,17 +327,7 @@ fn turn_requests_property() {
 async fn simultaneous_completions_issue_one_code() {
     let app = spawn_app().await;
     let (c, _) = app.enrol().await;
-    finish_practice(&c, &app.study).await;
-    let (_, me) = c.get("/api/v1/me").await;
-    for r in me["rounds"].as_array().unwrap() {
-        let i = r["index"].as_u64().unwrap() as usize;
-        let cfg = r["configuration"].as_str().unwrap();
-        watch_teaching(&c, i).await;
-        c.post_empty(&format!("/api/v1/rounds/{i}/game")).await;
-        play_game(&c, &app.study, &format!("/api/v1/rounds/{i}"), cfg, Play::Optimal).await;
-        c.post(&format!("/api/v1/rounds/{i}/strategy"), json!({"choice": cfg})).await;
-    }
-    c.post("/api/v1/survey", json!({"answers": all_answers(&app.study, 3)})).await;
+    run_to_completion_step(&c, &app.study, Play::Optimal).await;
     let tasks: Vec<_> = (0..8).map(|_| {
         let c = c.clone();
         tokio::spawn(async move { c.post_empty("/api/v1/complete").await })

@@ -357,33 +357,12 @@ async fn completion_sends_back_to_the_platform_when_a_url_is_configured() {
     let text = text.replace("completion_url = \"\"", "completion_url = \"https://app.prolific.example/submissions/complete?cc={code}\"");
     let study_path = dir.path().join("study.toml");
     std::fs::write(&study_path, text).unwrap();
-    let mut args = serve_args(dir.path());
-    args.study.study = study_path;
-    let (state, _) = coteach::cli::serve::build_state(&args).await.unwrap();
-    let study = state.study.clone();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    tokio::spawn(async move {
-        axum::serve(listener, coteach::web::app(state).into_make_service_with_connect_info::<std::net::SocketAddr>()).await.unwrap();
-    });
-    let base = format!("http://{addr}");
-    let c = Client { base: base.clone(), token: None, http: reqwest::Client::new() };
-    let (_, v) = c.post("/api/v1/participants", json!({"consent": true})).await;
-    let token = v["token"].as_str().unwrap().to_string();
-    let c = Client { token: Some(token.clone()), ..c };
+    let app = spawn_app_with(|a| a.study.study = study_path).await;
+    let (study, base) = (app.study.clone(), app.base.clone());
+    let (c, _) = app.enrol().await;
+    let token = c.token.clone().unwrap();
     // Through the API up to the completion step.
-    finish_practice(&c, &study).await;
-    let (_, me) = c.get("/api/v1/me").await;
-    for r in me["rounds"].as_array().unwrap() {
-        let i = r["index"].as_u64().unwrap() as usize;
-        let cfg = r["configuration"].as_str().unwrap();
-        watch_teaching(&c, i).await;
-        c.post_empty(&format!("/api/v1/rounds/{i}/game")).await;
-        play_game(&c, &study, &format!("/api/v1/rounds/{i}"), cfg, Play::Greedy).await;
-        c.post(&format!("/api/v1/rounds/{i}/strategy"), json!({"choice": cfg})).await;
-    }
-    let (st, _) = c.post("/api/v1/survey", json!({"answers": all_answers(&study, 3)})).await;
-    assert_eq!(st, StatusCode::NO_CONTENT);
+    run_to_completion_step(&c, &study, Play::Greedy).await;
     let page = http().get(format!("{base}/study/complete")).header("cookie", format!("coteach_session={token}")).send().await.unwrap();
     assert_eq!(page.status(), StatusCode::OK);
     let body = page.text().await.unwrap();

@@ -1,42 +1,28 @@
 //! `coteach simulate`: bots through the real API (issue 7).
 
 use crate::common::*;
-use coteach::cli::serve::build_state;
 use coteach::simulate::driver::{self, RunReport};
 use coteach::simulate::{BotKind, SimConfig};
-use coteach::study::Study;
 use reqwest::StatusCode;
 use sqlx::SqlitePool;
 use sqlx::sqlite::SqliteConnectOptions;
-use std::net::SocketAddr;
 
 /// A server as `spawn_app` starts it, but with a seeded study generator (condition ties and
 /// option orders), as `simulate` starts its own.
-struct Seeded {
-    base: String,
-    dir: tempfile::TempDir,
-    study: Study,
-    _server: tokio::task::JoinHandle<()>,
-}
+struct Seeded(TestApp);
 
 async fn seeded_app(seed: u64) -> Seeded {
-    let dir = tempfile::tempdir().unwrap();
-    let mut args = serve_args(dir.path());
-    args.seed = Some(seed);
-    let (state, _) = build_state(&args).await.unwrap();
-    let study = state.study.clone();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    let server = tokio::spawn(async move {
-        axum::serve(listener, coteach::web::app(state).into_make_service_with_connect_info::<SocketAddr>()).await.unwrap();
-    });
-    Seeded { base: format!("http://{addr}"), dir, study, _server: server }
+    Seeded(spawn_app_with(|a| a.seed = Some(seed)).await)
+}
+
+impl std::ops::Deref for Seeded {
+    type Target = TestApp;
+    fn deref(&self) -> &TestApp {
+        &self.0
+    }
 }
 
 impl Seeded {
-    async fn db(&self) -> SqlitePool {
-        SqlitePool::connect_with(SqliteConnectOptions::new().filename(self.dir.path().join("study.db")).read_only(true)).await.unwrap()
-    }
     async fn simulate(&self, config: &SimConfig) -> RunReport {
         driver::run(&self.base, &self.study, config, |_| {}).await.unwrap()
     }
