@@ -48,8 +48,8 @@ pub fn run(args: TeachArgs) -> anyhow::Result<()> {
 
 pub fn table(b: &bundle::Bundle) -> String {
     let mut out = format!(
-        "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9} {:>8} {:>5}  {}\n",
-        "configuration", "k", "target", "uncovered", "greedy", "added", "demos", "steps", "loss_mean", "loss_max", "exact", "contexts shown"
+        "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9} {:>8} {:>5} {:>3}  {}\n",
+        "configuration", "k", "target", "uncovered", "greedy", "added", "demos", "steps", "loss_mean", "loss_max", "exact", "gap", "contexts shown"
     );
     for c in &b.configurations {
         for l in &c.levels {
@@ -59,7 +59,7 @@ pub fn table(b: &bundle::Bundle) -> String {
                 .map(|d| format!("({})", d.counts.values().map(|v| v.to_string()).collect::<Vec<_>>().join(",")))
                 .collect();
             out += &format!(
-                "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9.4} {:>8.4} {:>5}  {}\n",
+                "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9.4} {:>8.4} {:>5} {:>3}  {}\n",
                 c.name,
                 l.k,
                 l.target,
@@ -71,6 +71,8 @@ pub fn table(b: &bundle::Bundle) -> String {
                 l.loss_mean,
                 l.loss_max,
                 l.exact_minimum.map(|e| e.to_string()).unwrap_or_else(|| "-".into()),
+                // The greedy cover's excess over the exact minimum cover.
+                l.exact_minimum.map(|e| (l.greedy - e).to_string()).unwrap_or_else(|| "-".into()),
                 shown.join(" ")
             );
         }

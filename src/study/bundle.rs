@@ -193,3 +193,36 @@ impl Bundle {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn same_study_same_bundle_byte_for_byte() {
+        let study = Study::parse(include_str!("../../study.toml")).unwrap();
+        let (a, _) = compute(&study, study.k_max, |_, _| {});
+        let (b, _) = compute(&study, study.k_max, |_, _| {});
+        assert_eq!(a.to_json(), b.to_json());
+        assert!(a.fits(&study).is_ok());
+        // The JSON reads back to the same bundle, and names counts by kind.
+        let back: Bundle = serde_json::from_str(&a.to_json()).unwrap();
+        assert_eq!(back, a);
+        let first = &a.configurations[0].levels[0].demonstrations[0];
+        assert_eq!(first.counts.keys().collect::<Vec<_>>(), ["duck", "lego"]);
+        assert_eq!(first.steps[0].robot, "lego");
+        // Another study file (one changed byte) no longer fits.
+        let other = Study::parse(&include_str!("../../study.toml").replacen("Cleaning up", "Clearing up", 1)).unwrap();
+        assert!(a.fits(&other).unwrap_err().contains("study hash"));
+    }
+
+    #[test]
+    fn pareto_front_of_the_shipped_study() {
+        let study = Study::parse(include_str!("../../study.toml")).unwrap();
+        let (b, _) = compute(&study, 4, |_, _| {});
+        let lengths = |name: &str| b.configurations.iter().find(|c| c.name == name).unwrap().pareto.iter().map(|p| (p.k, p.length, p.steps)).collect::<Vec<_>>();
+        assert_eq!(lengths("divide_by_kind"), [(1, 3, 3), (2, 3, 6), (3, 3, 9), (4, 3, 12)]);
+        assert_eq!(lengths("robot_leads"), [(1, 2, 2), (2, 1, 2), (3, 1, 3), (4, 1, 4)]);
+        assert_eq!(lengths("human_solo"), [(1, 1, 2), (2, 1, 4), (3, 1, 6), (4, 1, 8)]);
+    }
+}
