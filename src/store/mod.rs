@@ -126,14 +126,6 @@ pub struct SurveyRow {
     pub answered_at: String,
 }
 
-#[derive(Debug, Clone, FromRow, Serialize)]
-pub struct PlatformRow {
-    pub participant_id: i64,
-    pub prolific_pid: Option<String>,
-    pub study_id: Option<String>,
-    pub session_id: Option<String>,
-}
-
 #[derive(Debug, FromRow)]
 struct TurnContextRow {
     #[sqlx(flatten)]
@@ -334,11 +326,7 @@ impl Store {
     }
 
     pub async fn game(&self, participant_id: i64, round: i64) -> StoreResult<Option<GameRow>> {
-        sqlx::query_as::<_, GameRow>("SELECT * FROM games WHERE participant_id = ? AND round = ?")
-            .bind(participant_id)
-            .bind(round)
-            .fetch_optional(&self.read)
-            .await
+        game_query(participant_id, round).fetch_optional(&self.read).await
     }
 
     pub async fn games(&self) -> StoreResult<Vec<GameRow>> {
@@ -353,7 +341,7 @@ impl Store {
     }
 
     pub async fn turns(&self, game_id: i64) -> StoreResult<Vec<TurnRow>> {
-        sqlx::query_as::<_, TurnRow>("SELECT * FROM turns WHERE game_id = ? ORDER BY turn").bind(game_id).fetch_all(&self.read).await
+        turns_query(game_id).fetch_all(&self.read).await
     }
 
     pub async fn all_turns(&self) -> StoreResult<Vec<TurnRow>> {
@@ -361,11 +349,7 @@ impl Store {
     }
 
     pub async fn views(&self, participant_id: i64, round: i64) -> StoreResult<Vec<i64>> {
-        sqlx::query_scalar("SELECT demonstration FROM demonstration_views WHERE participant_id = ? AND round = ? ORDER BY demonstration")
-            .bind(participant_id)
-            .bind(round)
-            .fetch_all(&self.read)
-            .await
+        views_query(participant_id, round).fetch_all(&self.read).await
     }
 
     pub async fn strategy_answers(&self) -> StoreResult<Vec<StrategyRow>> {
@@ -388,10 +372,6 @@ impl Store {
             .bind(participant_id)
             .fetch_all(&self.read)
             .await
-    }
-
-    pub async fn platform_ids(&self) -> StoreResult<Vec<PlatformRow>> {
-        sqlx::query_as::<_, PlatformRow>("SELECT * FROM platform_ids ORDER BY participant_id").fetch_all(&self.read).await
     }
 
     pub async fn set_excluded(&self, participant_id: i64, excluded: bool, reason: Option<&str>) -> StoreResult<bool> {
@@ -428,6 +408,21 @@ impl Store {
     pub async fn integrity_check(&self) -> StoreResult<String> {
         sqlx::query_scalar("PRAGMA integrity_check").fetch_one(&self.read).await
     }
+}
+
+// Queries that both the readers and a write transaction run.
+type QueryAs<T> = sqlx::query::QueryAs<'static, Sqlite, T, sqlx::sqlite::SqliteArguments>;
+
+fn game_query(participant_id: i64, round: i64) -> QueryAs<GameRow> {
+    sqlx::query_as::<_, GameRow>("SELECT * FROM games WHERE participant_id = ? AND round = ?").bind(participant_id).bind(round)
+}
+
+fn turns_query(game_id: i64) -> QueryAs<TurnRow> {
+    sqlx::query_as::<_, TurnRow>("SELECT * FROM turns WHERE game_id = ? ORDER BY turn").bind(game_id)
+}
+
+fn views_query(participant_id: i64, round: i64) -> sqlx::query::QueryScalar<'static, Sqlite, i64, sqlx::sqlite::SqliteArguments> {
+    sqlx::query_scalar("SELECT demonstration FROM demonstration_views WHERE participant_id = ? AND round = ? ORDER BY demonstration").bind(participant_id).bind(round)
 }
 
 /// The turn's insert was refused because it is not the game's next turn.
@@ -586,19 +581,11 @@ impl WriteTx {
     }
 
     pub async fn views(&mut self, participant_id: i64, round: i64) -> StoreResult<Vec<i64>> {
-        sqlx::query_scalar("SELECT demonstration FROM demonstration_views WHERE participant_id = ? AND round = ? ORDER BY demonstration")
-            .bind(participant_id)
-            .bind(round)
-            .fetch_all(&mut *self.0)
-            .await
+        views_query(participant_id, round).fetch_all(&mut *self.0).await
     }
 
     pub async fn game(&mut self, participant_id: i64, round: i64) -> StoreResult<Option<GameRow>> {
-        sqlx::query_as::<_, GameRow>("SELECT * FROM games WHERE participant_id = ? AND round = ?")
-            .bind(participant_id)
-            .bind(round)
-            .fetch_optional(&mut *self.0)
-            .await
+        game_query(participant_id, round).fetch_optional(&mut *self.0).await
     }
 
     pub async fn insert_game(&mut self, participant_id: i64, round: i64, configuration: &str, counts: &str, steps_left: i64, optimal: f64) -> StoreResult<()> {
@@ -619,12 +606,8 @@ impl WriteTx {
         .map(|_| ())
     }
 
-    pub async fn turn(&mut self, game_id: i64, turn: i64) -> StoreResult<Option<TurnRow>> {
-        sqlx::query_as::<_, TurnRow>("SELECT * FROM turns WHERE game_id = ? AND turn = ?").bind(game_id).bind(turn).fetch_optional(&mut *self.0).await
-    }
-
     pub async fn turns(&mut self, game_id: i64) -> StoreResult<Vec<TurnRow>> {
-        sqlx::query_as::<_, TurnRow>("SELECT * FROM turns WHERE game_id = ? ORDER BY turn").bind(game_id).fetch_all(&mut *self.0).await
+        turns_query(game_id).fetch_all(&mut *self.0).await
     }
 
     /// Stores the turn; the `turn_advances_game` trigger moves the game to the state after it.
