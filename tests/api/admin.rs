@@ -174,6 +174,15 @@ async fn results_exclusion_and_exports_match_the_database() {
         }
     }
     assert_eq!(r["n"], 7, "the excluded participant is left out");
+    // The dashboard's figure tables show the same numbers.
+    let html = reqwest::Client::new().get(format!("{}/admin", app.base)).bearer_auth(ADMIN_TOKEN).send().await.unwrap().text().await.unwrap();
+    for c in r["conditions"].as_array().unwrap() {
+        if let Some(m) = c["performance_ratio"]["mean"].as_f64() {
+            let cell = format!("<td>{}</td><td>{}</td><td>{:.3}</td>", c["condition"].as_str().unwrap(), c["performance_ratio"]["n"], m);
+            assert!(html.contains(&cell), "dashboard lacks {cell}");
+        }
+    }
+    assert!(html.contains("<svg class=\"chart\""), "figures drawn as SVG");
     let h1 = &r["hypotheses"][0];
     assert_eq!(h1["id"], "H1");
     assert_eq!(h1["exploratory"], true);
