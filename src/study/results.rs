@@ -9,6 +9,8 @@ use std::collections::BTreeMap;
 /// What the analysis needs of one participant.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ParticipantResult {
+    /// The participant's storage id (ties the record to its row).
+    pub id: i64,
     pub condition: String,
     pub excluded: bool,
     pub simulated: bool,

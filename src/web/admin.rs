@@ -67,8 +67,7 @@ pub fn status(p: &ParticipantRow, since: &str) -> &'static str {
 /// enrolment but left out of every statistic; simulated ones as the filter says.
 pub async fn summary_json(s: &AppState, filter: SimulatedFilter) -> ApiResult<Value> {
     let participants = s.store.participants().await?;
-    let games = s.store.games().await?;
-    let strategies = s.store.strategy_answers().await?;
+    let records = participant_results(s).await?;
     let since = minutes_ago(s.study.active_window_minutes);
     let mut out = Vec::new();
     let mut counted = Vec::new();
@@ -82,19 +81,10 @@ pub async fn summary_json(s: &AppState, filter: SimulatedFilter) -> ApiResult<Va
         let count = |st: &str| members.iter().filter(|p| status(p, &since) == st).count();
         // Balance is what assignment sees: every participant, simulated or not.
         counted.push(all.iter().filter(|p| status(p, &since) != "abandoned").count());
-        let included: Vec<i64> = members.iter().filter(|p| !p.excluded).map(|p| p.id).collect();
-        let mut per_participant = Vec::new();
-        let mut accuracy = Vec::new();
-        for id in &included {
-            let ratios: Vec<f64> = games.iter().filter(|g| g.participant_id == *id && g.round >= 0).filter_map(|g| g.performance_ratio).collect();
-            if !ratios.is_empty() {
-                per_participant.push(ratios.iter().sum::<f64>() / ratios.len() as f64);
-            }
-            let answers: Vec<f64> = strategies.iter().filter(|a| a.participant_id == *id).map(|a| a.correct as u8 as f64).collect();
-            if !answers.is_empty() {
-                accuracy.push(answers.iter().sum::<f64>() / answers.len() as f64);
-            }
-        }
+        let included: Vec<&ParticipantResult> =
+            records.iter().filter(|r| r.condition == c.name && !r.excluded && filter.keeps(r.simulated)).collect();
+        let per_participant: Vec<f64> = included.iter().filter_map(|r| r.mean_ratio()).collect();
+        let accuracy: Vec<f64> = included.iter().filter_map(|r| r.accuracy()).collect();
         out.push(json!({
             "condition": c.name,
             "complexity": c.complexity,
@@ -132,7 +122,7 @@ pub async fn participant_results(s: &AppState) -> ApiResult<Vec<ParticipantResul
     let answers = s.store.survey_answers().await?;
     let mut by_id: HashMap<i64, ParticipantResult> = participants
         .iter()
-        .map(|p| (p.id, ParticipantResult { condition: p.condition.clone(), excluded: p.excluded, simulated: p.simulated, ratios: vec![], strategy_correct: vec![], scales: BTreeMap::new() }))
+        .map(|p| (p.id, ParticipantResult { id: p.id, condition: p.condition.clone(), excluded: p.excluded, simulated: p.simulated, ratios: vec![], strategy_correct: vec![], scales: BTreeMap::new() }))
         .collect();
     for g in games.iter().filter(|g| g.round >= 0) {
         if let (Some(r), Some(p)) = (g.performance_ratio, by_id.get_mut(&g.participant_id)) {
