@@ -156,26 +156,6 @@ pub struct NewParticipant {
     pub session_id: Option<String>,
 }
 
-/// A played turn, ready to be stored with the game's new state.
-#[derive(Debug, Clone)]
-pub struct NewTurn {
-    pub game_id: i64,
-    pub turn: i64,
-    pub counts_before: String,
-    pub steps_left_before: i64,
-    pub human: String,
-    pub robot: String,
-    pub collision: bool,
-    pub reward: f64,
-    pub score: f64,
-    pub shown_at: String,
-    pub received_at: String,
-    pub decision_ms: Option<f64>,
-    pub answer: String,
-    pub counts_after: String,
-    pub steps_left_after: i64,
-}
-
 /// The measures stored when a game ends.
 #[derive(Debug, Clone, Copy)]
 pub struct GameEnd {
@@ -387,8 +367,8 @@ impl Store {
     /// Stores a turn that does not end its game, outside any transaction: the statement and
     /// its triggers commit atomically on their own. `Ok(false)`: the turn was not the game's
     /// next (a concurrent copy of the same request got there first).
-    pub async fn record_turn(&self, t: &NewTurn) -> StoreResult<bool> {
-        match insert_turn_query(t, false).execute(&self.write).await {
+    pub async fn record_turn(&self, t: &TurnRow) -> StoreResult<bool> {
+        match insert_turn_query(t).execute(&self.write).await {
             Ok(_) => Ok(true),
             Err(e) if is_stale_turn(&e) => Ok(false),
             Err(e) => Err(e),
@@ -433,7 +413,7 @@ pub fn is_stale_turn(e: &sqlx::Error) -> bool {
     }
 }
 
-fn insert_turn_query(t: &NewTurn, done: bool) -> sqlx::query::Query<'_, Sqlite, sqlx::sqlite::SqliteArguments> {
+fn insert_turn_query(t: &TurnRow) -> sqlx::query::Query<'_, Sqlite, sqlx::sqlite::SqliteArguments> {
     sqlx::query(
         "INSERT INTO turns (game_id, turn, counts_before, steps_left_before, human, robot, collision, reward, score, shown_at, received_at, decision_ms, answer, counts_after, steps_left_after, done_after)
          VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -453,7 +433,7 @@ fn insert_turn_query(t: &NewTurn, done: bool) -> sqlx::query::Query<'_, Sqlite, 
     .bind(&t.answer)
     .bind(&t.counts_after)
     .bind(t.steps_left_after)
-    .bind(done)
+    .bind(t.done_after)
 }
 
 /// One write transaction. Dropping it without `commit` rolls everything back.
@@ -611,8 +591,8 @@ impl WriteTx {
     }
 
     /// Stores the turn; the `turn_advances_game` trigger moves the game to the state after it.
-    pub async fn insert_turn(&mut self, t: &NewTurn, done: bool) -> StoreResult<()> {
-        insert_turn_query(t, done).execute(&mut *self.0).await.map(|_| ())
+    pub async fn insert_turn(&mut self, t: &TurnRow) -> StoreResult<()> {
+        insert_turn_query(t).execute(&mut *self.0).await.map(|_| ())
     }
 
     pub async fn finish_game(&mut self, game_id: i64, end: &GameEnd) -> StoreResult<()> {

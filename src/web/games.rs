@@ -6,7 +6,7 @@ use super::error::{ApiError, ApiResult};
 use super::teaching::SCORE_SHEET;
 use super::{AppState, json_body, position, require_stage, round_param};
 use crate::game::{Counts, JointAction, State as GameState, check_action, step};
-use crate::store::{GameEnd, GameRow, NewTurn, ParticipantRow, TurnRow, WriteTx, is_stale_turn, now};
+use crate::store::{GameEnd, GameRow, ParticipantRow, TurnRow, WriteTx, is_stale_turn, now};
 use crate::study::{Stage, TurnRecord, fluency, performance_ratio};
 use axum::body::Bytes;
 use axum::extract::{Path, State};
@@ -218,7 +218,7 @@ async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: 
         answer["optimal_score"] = json!(g.optimal_score);
         answer["performance_ratio"] = json!(performance_ratio(score, g.optimal_score));
     }
-    let new_turn = NewTurn {
+    let new_turn = TurnRow {
         game_id: g.id,
         turn,
         counts_before: g.counts.clone(),
@@ -234,6 +234,7 @@ async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: 
         answer: answer.to_string(),
         counts_after: serde_json::to_string(&out.next.counts.0).expect("counts serialise"),
         steps_left_after: out.next.steps_left as i64,
+        done_after: done,
     };
     if !done {
         // Most turns: one statement, its triggers advance the game, committed on its own.
@@ -244,7 +245,7 @@ async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: 
     }
     // The last turn also stores the game's measures and moves the participant on.
     let mut tx = s.store.begin().await?;
-    match tx.insert_turn(&new_turn, true).await {
+    match tx.insert_turn(&new_turn).await {
         Ok(()) => {}
         Err(e) if is_stale_turn(&e) => {
             drop(tx);
