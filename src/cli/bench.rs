@@ -94,6 +94,15 @@ fn four_kinds() -> String {
         .replace("{ duck = 2, lego = 2, cup = 2 }", "{ duck = 2, lego = 2, cup = 2, ball = 1 }")
 }
 
+/// Issue 17's case: equal weights for different agents and kinds, so demonstrations show
+/// tied optimal actions and the learner needs its soft margin.
+fn four_kinds_ties() -> String {
+    four_kinds()
+        .replace("\"bench: four kinds\"", "\"bench: four kinds with ties\"")
+        .replace("[3, 1, 2, 1, 1, 3, 1, 2, -1]", "[3, -1, 1, 2, -1, 2, 1, 1, -1]")
+        .replace("[-2, -2, -2, -2, 2, 2, 2, 2, -0.5]", "[2, 2, 1, 1, 1, 1, 2, 2, -1]")
+}
+
 fn peak_rss_mb() -> Option<f64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     let kb: f64 = s.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()?;
@@ -105,17 +114,21 @@ fn engine_case(name: &str) -> anyhow::Result<()> {
         "shipped" => (Study::parse(include_str!("../../study.toml"))?, 4),
         "three-kinds" => (Study::parse(THREE_KINDS)?, 4),
         "four-kinds" => (Study::parse(&four_kinds())?, 3),
+        "four-kinds-ties" => (Study::parse(&four_kinds_ties())?, 3),
         other => anyhow::bail!("unknown engine case {other}"),
     };
     let t = Instant::now();
-    let (b, effort) = bundle::compute(&study, k_max, |_, _| {});
+    let (b, effort) = bundle::compute(&study, k_max, |_, _| {})?;
     let secs = t.elapsed().as_secs_f64();
     let sets: usize = b.configurations.iter().map(|c| c.levels.len()).sum();
     println!(
         "{}",
         json!({"case": name, "kinds": study.kinds.len(), "configurations": study.configurations.len(), "k_max": k_max,
                "teaching_sets": sets, "seconds": secs, "lps": effort.lps, "qps": effort.qps,
-               "states_solved": effort.states_solved, "peak_rss_mb": peak_rss_mb()})
+               "states_solved": effort.states_solved, "lp_failures": effort.lp_failures,
+               "slack_levels": b.configurations.iter().flat_map(|c| &c.levels).filter(|l| l.learner_slack > 0.0).count(),
+               "max_loss": b.configurations.iter().flat_map(|c| &c.levels).map(|l| l.loss_max.max(l.game_loss_max)).fold(0.0, f64::max),
+               "peak_rss_mb": peak_rss_mb()})
     );
     Ok(())
 }
@@ -123,13 +136,16 @@ fn engine_case(name: &str) -> anyhow::Result<()> {
 fn engine() -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
     println!("teaching engine (release build, one process per case)");
-    println!("{:<12} {:>5} {:>7} {:>3} {:>5} {:>9} {:>7} {:>7} {:>13} {:>8}", "case", "kinds", "configs", "k", "sets", "wall_s", "LPs", "QPs", "states_solved", "peak_MB");
-    for case in ["shipped", "three-kinds", "four-kinds"] {
+    println!(
+        "{:<15} {:>5} {:>7} {:>3} {:>5} {:>9} {:>7} {:>7} {:>13} {:>7} {:>5} {:>8} {:>8}",
+        "case", "kinds", "configs", "k", "sets", "wall_s", "LPs", "QPs", "states_solved", "LP_fail", "slack", "max_loss", "peak_MB"
+    );
+    for case in ["shipped", "three-kinds", "four-kinds", "four-kinds-ties"] {
         let out = std::process::Command::new(&exe).args(["bench", "engine-case", case]).output()?;
         anyhow::ensure!(out.status.success(), "engine case {case} failed: {}", String::from_utf8_lossy(&out.stderr));
         let v: Value = serde_json::from_slice(&out.stdout)?;
         println!(
-            "{:<12} {:>5} {:>7} {:>3} {:>5} {:>9.4} {:>7} {:>7} {:>13} {:>8.1}",
+            "{:<15} {:>5} {:>7} {:>3} {:>5} {:>9.4} {:>7} {:>7} {:>13} {:>7} {:>5} {:>8.4} {:>8.1}",
             case,
             v["kinds"].to_string(),
             v["configurations"].to_string(),
@@ -139,6 +155,9 @@ fn engine() -> anyhow::Result<()> {
             v["lps"].to_string(),
             v["qps"].to_string(),
             v["states_solved"].to_string(),
+            v["lp_failures"].to_string(),
+            v["slack_levels"].to_string(),
+            v["max_loss"].as_f64().unwrap_or(f64::NAN),
             v["peak_rss_mb"].as_f64().unwrap_or(0.0)
         );
     }

@@ -74,7 +74,7 @@ pub fn load_or_compute_bundle(study: &Study, path: &Path) -> anyhow::Result<Bund
         Err(_) => format!("there is no teaching bundle at {}", path.display()),
     };
     tracing::warn!("{reason}; computing it now");
-    let (b, _) = bundle::compute(study, study.k_max, |_, _| {});
+    let (b, _) = bundle::compute(study, study.k_max, |_, _| {})?;
     if let Err(e) = std::fs::write(path, b.to_json()) {
         tracing::warn!(error = %e, "could not write the teaching bundle; serving the computed one from memory");
     }
@@ -102,6 +102,9 @@ async fn admin_token_hash(store: &Store, given: Option<String>) -> anyhow::Resul
 pub async fn build_state(args: &ServeArgs) -> anyhow::Result<(Arc<AppState>, Option<String>)> {
     let study = Study::from_path(&args.study.study)?;
     let bundle = load_or_compute_bundle(&study, &args.bundle)?;
+    for loss in bundle::check_teaching_loss(&study, &bundle)? {
+        tracing::warn!("teaching loss accepted by the study file: {loss}");
+    }
     if let Some(dir) = args.db.parent().filter(|d| !d.as_os_str().is_empty()) {
         anyhow::ensure!(dir.is_dir(), "the database directory {} does not exist", dir.display());
     }

@@ -128,12 +128,12 @@ async fn start_local(args: &SimulateArgs) -> anyhow::Result<Local> {
 }
 
 /// The study's bundle for the posterior benchmark: the file when it fits, else computed.
-fn bench_bundle(study: &Study, path: &Path) -> Bundle {
-    std::fs::read_to_string(path)
-        .ok()
-        .and_then(|t| serde_json::from_str::<Bundle>(&t).ok())
-        .filter(|b| b.fits(study).is_ok())
-        .unwrap_or_else(|| bundle::compute(study, study.k_max, |_, _| {}).0)
+fn bench_bundle(study: &Study, path: &Path) -> anyhow::Result<Bundle> {
+    let stored = std::fs::read_to_string(path).ok().and_then(|t| serde_json::from_str::<Bundle>(&t).ok()).filter(|b| b.fits(study).is_ok());
+    match stored {
+        Some(b) => Ok(b),
+        None => Ok(bundle::compute(study, study.k_max, |_, _| {})?.0),
+    }
 }
 
 /// Posteriors on their own: every configuration at every demonstration condition's
@@ -221,7 +221,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     print!("{}", report::prediction_table(&study, &run, config.seed));
     print!("{}", report::timing(&run));
     if args.bench {
-        let b = bench_bundle(&study, &args.bundle);
+        let b = bench_bundle(&study, &args.bundle)?;
         let started = Instant::now();
         print!("{}", posterior_bench(&study, &b, &config.irl, 10));
         println!("(benchmark took {:.2} s)", started.elapsed().as_secs_f64());

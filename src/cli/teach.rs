@@ -26,18 +26,28 @@ pub fn run(args: TeachArgs) -> anyhow::Result<()> {
     let total = (study.configurations.len() * k_max as usize) as u64;
     let bar = if std::io::stderr().is_terminal() && !args.json { ProgressBar::new(total) } else { ProgressBar::hidden() };
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} teaching sets {elapsed}").expect("valid template"));
-    let (bundle, _) = bundle::compute(&study, k_max, |done, _| bar.set_position(done as u64));
+    let computed = bundle::compute(&study, k_max, |done, _| bar.set_position(done as u64));
     bar.finish_and_clear();
+    let (bundle, _) = computed?;
     let json = bundle.to_json();
-    // A bundle for a lower k_max than the study needs would be refused by the server anyway.
-    if k_max >= study.k_max {
-        std::fs::write(&args.bundle, &json)?;
-    }
     if args.json {
         print!("{json}");
     } else {
         print!("{}", table(&bundle));
-        if k_max >= study.k_max {
+    }
+    // The report is printed either way; a lossy teaching set stops here, before a bundle
+    // the server would refuse is written.
+    let accepted = bundle::check_teaching_loss(&study, &bundle)?;
+    for loss in &accepted {
+        eprintln!("warning: {loss}{}", if loss.shown { " (accepted by accept_teaching_loss = true)" } else { "" });
+    }
+    // A bundle for a lower k_max than the study needs would be refused by the server anyway.
+    let written = k_max >= study.k_max;
+    if written {
+        std::fs::write(&args.bundle, &json)?;
+    }
+    if !args.json {
+        if written {
             println!("teaching bundle written to {}", args.bundle.display());
         } else {
             println!("teaching bundle not written: --k-max {k_max} is below the study's k_max {}", study.k_max);
@@ -48,8 +58,8 @@ pub fn run(args: TeachArgs) -> anyhow::Result<()> {
 
 pub fn table(b: &bundle::Bundle) -> String {
     let mut out = format!(
-        "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9} {:>8} {:>5} {:>3}  {}\n",
-        "configuration", "k", "target", "uncovered", "greedy", "added", "demos", "steps", "loss_mean", "loss_max", "exact", "gap", "contexts shown"
+        "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9} {:>8} {:>9} {:>7} {:>5} {:>3}  {}\n",
+        "configuration", "k", "target", "uncovered", "greedy", "added", "demos", "steps", "loss_mean", "loss_max", "game_loss", "slack", "exact", "gap", "contexts shown"
     );
     for c in &b.configurations {
         for l in &c.levels {
@@ -59,7 +69,7 @@ pub fn table(b: &bundle::Bundle) -> String {
                 .map(|d| format!("({})", d.counts.values().map(|v| v.to_string()).collect::<Vec<_>>().join(",")))
                 .collect();
             out += &format!(
-                "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9.4} {:>8.4} {:>5} {:>3}  {}\n",
+                "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9.4} {:>8.4} {:>9.4} {:>7.3} {:>5} {:>3}  {}\n",
                 c.name,
                 l.k,
                 l.target,
@@ -70,6 +80,8 @@ pub fn table(b: &bundle::Bundle) -> String {
                 l.demonstrated_steps,
                 l.loss_mean,
                 l.loss_max,
+                l.game_loss_max,
+                l.learner_slack,
                 l.exact_minimum.map(|e| e.to_string()).unwrap_or_else(|| "-".into()),
                 // The greedy cover's excess over the exact minimum cover.
                 l.exact_minimum.map(|e| (l.greedy - e).to_string()).unwrap_or_else(|| "-".into()),

@@ -71,7 +71,7 @@ fn score_sheet_learner_plays_optimally_when_fully_rational() {
 #[test]
 fn the_sampler_is_seeded() {
     let study = shipped();
-    let (b, _) = bundle::compute(&study, 2, |_, _| {});
+    let (b, _) = bundle::compute(&study, 2, |_, _| {}).unwrap();
     let level = b.level("divide_by_kind", 2).unwrap();
     let Teaching::Demonstrations(demos) = parse_teaching(&study.kinds, &json!({"kind": "demonstrations", "demonstrations": level.demonstrations})).unwrap() else {
         panic!("demonstrations")
@@ -91,7 +91,7 @@ fn the_sampler_is_seeded() {
 #[test]
 fn demonstration_learner_recovers_the_strategy() {
     let study = shipped();
-    let (b, _) = bundle::compute(&study, study.k_max, |_, _| {});
+    let (b, _) = bundle::compute(&study, study.k_max, |_, _| {}).unwrap();
     let options: Vec<(String, Vec<f64>)> = study.configurations.iter().map(|c| (c.name.clone(), c.weights.as_slice().to_vec())).collect();
     let seeds = 20u64;
     let mut hits = 0;
@@ -162,7 +162,7 @@ fn human_values_follow_the_believed_robot() {
 fn mcmc_mean_matches_importance_sampling() {
     use super::irl::{Likelihood, standard_normal};
     let study = shipped();
-    let (b, _) = bundle::compute(&study, 2, |_, _| {});
+    let (b, _) = bundle::compute(&study, 2, |_, _| {}).unwrap();
     for name in ["robot_leads", "divide_by_kind"] {
         let level = b.level(name, 2).unwrap();
         let Teaching::Demonstrations(demos) = parse_teaching(&study.kinds, &json!({"kind": "demonstrations", "demonstrations": level.demonstrations})).unwrap() else {

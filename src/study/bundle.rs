@@ -4,12 +4,18 @@
 
 use super::file::{Configuration, Study};
 use crate::game::{Context, Kinds, RolloutStep};
+use crate::teaching::optim::SolverFailure;
 use crate::teaching::{Effort, TeachingProblem, TeachingSet, teach};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
+/// The rules a bundle was computed by: a bundle of other rules is recomputed even for the
+/// same study file (here: SPEC 2.5's soft-margin learner replaced the hard margin).
+pub const ENGINE: &str = "scot-soft-margin-1";
+
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Bundle {
+    pub engine: String,
     pub study_hash: String,
     pub configurations: Vec<ConfigurationTeaching>,
 }
@@ -38,7 +44,8 @@ pub struct Level {
     pub greedy_loss_mean: f64,
     pub greedy_loss_max: f64,
     pub learner_weights: Vec<f64>,
-    pub learner_lp_fallback: bool,
+    /// The soft-margin learner's total slack: 0 where a hard margin exists.
+    pub learner_slack: f64,
     pub demonstrated_steps: usize,
     pub demonstrations: Vec<DemonstrationJson>,
 }
@@ -119,7 +126,7 @@ fn level(kinds: &Kinds, t: &TeachingSet) -> Level {
         greedy_loss_mean: clean(t.greedy_loss.mean),
         greedy_loss_max: clean(t.greedy_loss.max),
         learner_weights: t.learner.weights.iter().map(|&w| clean(w)).collect(),
-        learner_lp_fallback: t.learner.lp_fallback,
+        learner_slack: clean(t.learner.slack),
         demonstrated_steps: t.demonstrated_steps(),
         demonstrations: t.demonstrations.iter().map(|d| demonstration_json(kinds, &d.context, &d.steps)).collect(),
     }
@@ -133,9 +140,18 @@ pub fn demonstration_json(kinds: &Kinds, context: &Context, steps: &[RolloutStep
     }
 }
 
+/// A teaching set the engine could not compute: its learner's QP failed with every method.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("no teaching set for configuration {configuration} at k = {k}: {source}")]
+pub struct TeachingFailure {
+    pub configuration: String,
+    pub k: u8,
+    pub source: SolverFailure,
+}
+
 /// Computes every configuration at every complexity `1..=k_max`. `progress(done, total)` is
 /// called after each teaching set.
-pub fn compute(study: &Study, k_max: u8, mut progress: impl FnMut(usize, usize)) -> (Bundle, Effort) {
+pub fn compute(study: &Study, k_max: u8, mut progress: impl FnMut(usize, usize)) -> Result<(Bundle, Effort), TeachingFailure> {
     let total = study.configurations.len() * k_max as usize;
     let mut done = 0;
     let mut effort = Effort::default();
@@ -144,7 +160,7 @@ pub fn compute(study: &Study, k_max: u8, mut progress: impl FnMut(usize, usize))
         let problem = problem_for(study, cfg);
         let mut levels = Vec::new();
         for k in 1..=k_max {
-            let t = teach(&problem, k);
+            let t = teach(&problem, k).map_err(|source| TeachingFailure { configuration: cfg.name.clone(), k, source })?;
             effort += t.effort;
             levels.push(level(&study.kinds, &t));
             done += 1;
@@ -163,7 +179,69 @@ pub fn compute(study: &Study, k_max: u8, mut progress: impl FnMut(usize, usize))
             .collect();
         configurations.push(ConfigurationTeaching { name: cfg.name.clone(), weights: cfg.weights.as_slice().to_vec(), levels, pareto });
     }
-    (Bundle { study_hash: study.hash.clone(), configurations }, effort)
+    Ok((Bundle { engine: ENGINE.into(), study_hash: study.hash.clone(), configurations }, effort))
+}
+
+/// A teaching set whose learner still loses reward: SPEC 2.6 makes it an error.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TeachingLoss {
+    pub configuration: String,
+    pub k: u8,
+    pub loss_max: f64,
+    pub game_loss_max: f64,
+    /// Whether a condition of the study shows this teaching set to participants.
+    pub shown: bool,
+}
+
+impl std::fmt::Display for TeachingLoss {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "configuration {} at k = {}: the learner taught by the final set loses up to {} over C({}) and {} on the game context",
+            self.configuration, self.k, self.loss_max, self.k, self.game_loss_max
+        )?;
+        if !self.shown {
+            write!(f, " (no condition shows this complexity)")?;
+        }
+        Ok(())
+    }
+}
+
+/// The study's losses were not accepted: what `teach` and `serve` stop on.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "{} teaching set(s) shown to participants do not teach the reward (loss above epsilon = {epsilon}):\n  {}\nChange the configuration, or set `accept_teaching_loss = true` under [study] to run the study with them anyway.",
+    losses.len(),
+    losses.iter().map(|l| l.to_string()).collect::<Vec<_>>().join("\n  ")
+)]
+pub struct LossRefused {
+    pub epsilon: f64,
+    pub losses: Vec<TeachingLoss>,
+}
+
+/// Checks the loss of every teaching set in the bundle against the study's epsilon. A lossy
+/// set that a condition shows is an error unless the study accepts it; every lossy set
+/// (accepted, or of a complexity no condition shows) comes back as a warning.
+pub fn check_teaching_loss(study: &Study, bundle: &Bundle) -> Result<Vec<TeachingLoss>, LossRefused> {
+    let shown: Vec<u8> = study.conditions.iter().filter_map(|c| c.complexity).collect();
+    let losses: Vec<TeachingLoss> = bundle
+        .configurations
+        .iter()
+        .flat_map(|c| c.levels.iter().map(move |l| (c, l)))
+        .filter(|(_, l)| l.loss_max > study.epsilon || l.game_loss_max > study.epsilon)
+        .map(|(c, l)| TeachingLoss {
+            configuration: c.name.clone(),
+            k: l.k,
+            loss_max: l.loss_max,
+            game_loss_max: l.game_loss_max,
+            shown: shown.contains(&l.k),
+        })
+        .collect();
+    let refused: Vec<TeachingLoss> = losses.iter().filter(|l| l.shown).cloned().collect();
+    if !refused.is_empty() && !study.accept_teaching_loss {
+        return Err(LossRefused { epsilon: study.epsilon, losses: refused });
+    }
+    Ok(losses)
 }
 
 impl Bundle {
@@ -178,6 +256,9 @@ impl Bundle {
     /// A bundle fits a study when it was computed from the same file and has every teaching
     /// set the study's conditions need.
     pub fn fits(&self, study: &Study) -> Result<(), String> {
+        if self.engine != ENGINE {
+            return Err(format!("it was computed by the engine {:?}, this server is {ENGINE:?}", self.engine));
+        }
         if self.study_hash != study.hash {
             return Err(format!("it was computed for study hash {}, the study file has {}", self.study_hash, study.hash));
         }
@@ -201,8 +282,8 @@ mod tests {
     #[test]
     fn same_study_same_bundle_byte_for_byte() {
         let study = Study::parse(include_str!("../../study.toml")).unwrap();
-        let (a, _) = compute(&study, study.k_max, |_, _| {});
-        let (b, _) = compute(&study, study.k_max, |_, _| {});
+        let (a, _) = compute(&study, study.k_max, |_, _| {}).unwrap();
+        let (b, _) = compute(&study, study.k_max, |_, _| {}).unwrap();
         assert_eq!(a.to_json(), b.to_json());
         assert!(a.fits(&study).is_ok());
         // The JSON reads back to the same bundle, and names counts by kind.
@@ -219,10 +300,114 @@ mod tests {
     #[test]
     fn pareto_front_of_the_shipped_study() {
         let study = Study::parse(include_str!("../../study.toml")).unwrap();
-        let (b, _) = compute(&study, 4, |_, _| {});
+        let (b, _) = compute(&study, 4, |_, _| {}).unwrap();
         let lengths = |name: &str| b.configurations.iter().find(|c| c.name == name).unwrap().pareto.iter().map(|p| (p.k, p.length, p.steps)).collect::<Vec<_>>();
         assert_eq!(lengths("divide_by_kind"), [(1, 3, 3), (2, 3, 6), (3, 3, 9), (4, 3, 12)]);
         assert_eq!(lengths("robot_leads"), [(1, 2, 2), (2, 1, 2), (3, 1, 3), (4, 1, 4)]);
         assert_eq!(lengths("human_solo"), [(1, 1, 2), (2, 1, 4), (3, 1, 6), (4, 1, 8)]);
+    }
+}
+
+#[cfg(test)]
+mod loss_tests {
+    use super::*;
+    use crate::game::Weights;
+    use proptest::prelude::*;
+
+    const FOUR_KINDS: &str = r#"
+[study]
+title = "four kinds"
+kinds = ["duck", "lego", "cup", "ball"]
+k_max = 2
+consent = "test"
+[conditions]
+easy = 1
+medium = 2
+[practice]
+name = "practice"
+weights = [1, 1, 1, 1, 1, 1, 1, 1, -0.5]
+game = { duck = 1, lego = 1, cup = 1, ball = 1 }
+strategy = "anything"
+[[configurations]]
+name = "four"
+weights = [3, -1, 1, 2, -1, 2, 1, 1, -1.0]
+strategy = "A mix."
+game = { duck = 2, lego = 2, cup = 2, ball = 2 }
+[survey]
+min = 1
+max = 7
+[[survey.items]]
+id = "a"
+scale = "s"
+text = "t"
+"#;
+
+    fn study_with(w: Vec<f64>, accept: bool) -> Study {
+        let mut study = Study::parse(FOUR_KINDS).unwrap();
+        // Set directly: the file's check that the game score is positive is not the point.
+        study.configurations[0].weights = Weights::new(&study.kinds, w).unwrap();
+        study.accept_teaching_loss = accept;
+        study
+    }
+
+    fn lossy(l: &Level, epsilon: f64) -> bool {
+        l.loss_max > epsilon || l.game_loss_max > epsilon
+    }
+
+    #[test]
+    fn a_lossy_teaching_set_is_refused_with_its_configuration_k_and_loss() {
+        // Found by search: the learner of the k = 1 set loses 1.0 on one context of C(1).
+        let study = study_with(vec![3., 1., -2., 2., 1., 1., -2., 2., -1.], false);
+        let (b, _) = compute(&study, 2, |_, _| {}).unwrap();
+        let l = b.level("four", 1).unwrap();
+        assert_eq!(l.loss_max, 1.0);
+        let refused = check_teaching_loss(&study, &b).unwrap_err();
+        assert_eq!(refused.losses.len(), 1);
+        let text = refused.to_string();
+        assert!(text.contains("configuration four at k = 1") && text.contains("loses up to 1 over C(1)"), "{text}");
+        assert!(text.contains("accept_teaching_loss = true"), "{text}");
+        // Accepted by the study file: the same loss comes back as a warning.
+        let accepted = study_with(vec![3., 1., -2., 2., 1., 1., -2., 2., -1.], true);
+        let warnings = check_teaching_loss(&accepted, &b).unwrap();
+        assert_eq!(warnings, refused.losses);
+        // Issue 17's configuration has none.
+        let clean = study_with(vec![3., -1., 1., 2., -1., 2., 1., 1., -1.], false);
+        let (b, _) = compute(&clean, 2, |_, _| {}).unwrap();
+        assert_eq!(check_teaching_loss(&clean, &b).unwrap(), vec![]);
+    }
+
+    #[test]
+    fn a_lossy_level_that_no_condition_shows_is_a_warning_only() {
+        let mut study = study_with(vec![3., 1., -2., 2., 1., 1., -2., 2., -1.], false);
+        study.conditions.retain(|c| c.complexity != Some(1));
+        let (b, _) = compute(&study, 2, |_, _| {}).unwrap();
+        let warnings = check_teaching_loss(&study, &b).unwrap();
+        assert_eq!(warnings.iter().map(|w| (w.k, w.shown)).collect::<Vec<_>>(), [(1, false)]);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+        /// Weights drawn from a few values, so equal entries (ties) are frequent: every final
+        /// set either loses nothing or is named in the refusal; none is lossy and silent.
+        #[test]
+        fn four_kinds_with_ties_are_never_silently_lossy(w in proptest::collection::vec(
+            prop::sample::select(vec![-2.0, -1.0, -0.5, 0.0, 1.0, 2.0, 3.0]), 9)) {
+            let study = study_with(w.clone(), false);
+            let (b, _) = compute(&study, 2, |_, _| {}).unwrap();
+            let levels = &b.configurations[0].levels;
+            let expected: Vec<u8> = levels.iter().filter(|l| lossy(l, study.epsilon)).map(|l| l.k).collect();
+            match check_teaching_loss(&study, &b) {
+                Ok(warnings) => prop_assert!(expected.is_empty() && warnings.is_empty(), "{w:?}: {expected:?} lossy but accepted"),
+                Err(refused) => {
+                    let named: Vec<u8> = refused.losses.iter().map(|l| l.k).collect();
+                    prop_assert_eq!(named, expected, "{:?}", w);
+                }
+            }
+            for l in levels {
+                prop_assert!(l.learner_slack >= 0.0);
+                let n: f64 = l.learner_weights.iter().map(|x| x * x).sum::<f64>().sqrt();
+                prop_assert!(n == 0.0 || (n - 1.0).abs() < 1e-6, "w_hat is a unit vector or 0: {}", n);
+            }
+        }
     }
 }

@@ -46,6 +46,8 @@ struct RawHeader {
     #[serde(default = "default_minutes")]
     estimated_minutes: i64,
     consent: Spanned<String>,
+    #[serde(default)]
+    accept_teaching_loss: bool,
 }
 
 fn one() -> Spanned<f64> {
@@ -182,6 +184,9 @@ pub struct Study {
     pub gamma: Gamma,
     pub epsilon: f64,
     pub k_max: u8,
+    /// Serve teaching sets whose learner loses more than `epsilon` (shown as a warning)
+    /// instead of refusing the study.
+    pub accept_teaching_loss: bool,
     pub active_window_minutes: u32,
     pub completion_url: Option<String>,
     pub estimated_minutes: u32,
@@ -336,6 +341,7 @@ impl Study {
             gamma,
             epsilon,
             k_max: k_max as u8,
+            accept_teaching_loss: h.accept_teaching_loss,
             active_window_minutes: window as u32,
             completion_url,
             estimated_minutes: h.estimated_minutes.clamp(1, 1000) as u32,

@@ -16,8 +16,8 @@ const SAME_CONSTRAINT: f64 = 1e-6;
 const REDUNDANT_AT: f64 = -1e-7;
 /// Tie window for the learner's policy: its weights come from a numerical solver.
 pub const LEARNER_TIE_TOLERANCE: f64 = 1e-6;
-/// A margin at or below this means no weight vector meets every constraint strictly.
-const NO_MARGIN: f64 = 1e-9;
+/// A learner direction shorter than this is solver noise around `w = 0`.
+const ZERO_LEARNER: f64 = 1e-9;
 /// Past this many subsets the exact minimum cover is not searched.
 const EXACT_SEARCH_LIMIT: u64 = 20_000_000;
 
@@ -39,6 +39,8 @@ pub struct Effort {
     pub lps: u64,
     pub qps: u64,
     pub states_solved: u64,
+    /// Redundancy LPs that failed with both methods; SPEC keeps those constraints.
+    pub lp_failures: u64,
 }
 
 impl std::ops::AddAssign for Effort {
@@ -46,16 +48,18 @@ impl std::ops::AddAssign for Effort {
         self.lps += o.lps;
         self.qps += o.qps;
         self.states_solved += o.states_solved;
+        self.lp_failures += o.lp_failures;
     }
 }
 
 /// What the learner of Eq. 1 and 2 inferred from a set of demonstrations.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Learner {
-    /// Unit vector `w_hat`.
+    /// Unit vector `w_hat`, or 0 when the constraints cancel out.
     pub weights: Vec<f64>,
-    /// True when no weight vector met every constraint strictly and the LP answer was used.
-    pub lp_fallback: bool,
+    /// Total slack of the soft margin: 0 where a hard margin exists, positive when the
+    /// demonstrations show tied optimal actions that no `w` separates strictly.
+    pub slack: f64,
 }
 
 /// Policy loss of a learner over a family of contexts.
@@ -181,11 +185,12 @@ fn target_constraints(table: &PolicyTable, states: &[State], effort: &mut Effort
         let others: Vec<&[f64]> =
             (0..all.len()).filter(|&j| j != i && kept[j]).map(|j| all[j].as_slice()).collect();
         effort.lps += 1;
-        // A solver failure keeps the constraint: dropping information is the worse mistake.
-        if let Some(min) = optim::min_over_cone(&all[i], &others) {
-            if min >= REDUNDANT_AT {
-                kept[i] = false;
-            }
+        // A failure of both methods keeps the constraint (SPEC 2.1): a larger target can
+        // only cost a demonstration, never a wrong learner, and the count is reported.
+        match optim::min_over_cone(&all[i], &others) {
+            Ok(min) if min >= REDUNDANT_AT => kept[i] = false,
+            Ok(_) => {}
+            Err(_) => effort.lp_failures += 1,
         }
     }
     all.into_iter().zip(kept).filter_map(|(d, k)| k.then_some(d)).collect()
@@ -202,28 +207,23 @@ fn demonstration_constraints(table: &PolicyTable, steps: &[RolloutStep]) -> Vec<
     out
 }
 
-/// The learner of Eq. 1: the max-margin direction of the demonstrations' constraints.
-pub fn learn(constraints: &[Vec<f64>], dim: usize, effort: &mut Effort) -> Learner {
+/// The learner of Eq. 1 and SPEC 2.5: the soft-margin maximum-margin direction of the
+/// demonstrations' constraints.
+pub fn learn(constraints: &[Vec<f64>], dim: usize, effort: &mut Effort) -> Result<Learner, optim::SolverFailure> {
     effort.qps += 1;
-    effort.lps += 1;
-    let margin = optim::max_margin_lp(constraints, dim);
-    let strict = margin.as_ref().is_some_and(|(r, _)| *r > NO_MARGIN);
-    let qp = if strict { optim::min_norm_qp(constraints, dim) } else { None };
-    let (raw, lp_fallback) = match qp {
-        Some(w) => (w, false),
-        None => (margin.map(|(_, w)| w).unwrap_or_else(|| vec![0.0; dim]), true),
-    };
-    let n = optim::norm(&raw);
-    let weights = if n > 0.0 { raw.iter().map(|x| x / n).collect() } else { raw };
-    Learner { weights, lp_fallback }
+    let optim::SoftMargin { w, slack } = optim::soft_margin_qp(constraints, dim)?;
+    let n = optim::norm(&w);
+    let weights = if n > ZERO_LEARNER { w.iter().map(|x| x / n).collect() } else { vec![0.0; dim] };
+    Ok(Learner { weights, slack })
 }
 
 fn count_key(c: &Context) -> (u32, &[u8]) {
     (c.counts.total(), &c.counts.0)
 }
 
-/// Solves and verifies the teaching problem for complexity `k`.
-pub fn teach(problem: &TeachingProblem, k: u8) -> TeachingSet {
+/// Solves and verifies the teaching problem for complexity `k`. A learner whose QP no
+/// method could solve is an error, never a quietly different `w_hat`.
+pub fn teach(problem: &TeachingProblem, k: u8) -> Result<TeachingSet, optim::SolverFailure> {
     let mut effort = Effort::default();
     let dim = problem.kinds.feature_dim();
     let contexts = contexts_of_complexity(&problem.kinds, k);
@@ -265,7 +265,7 @@ pub fn teach(problem: &TeachingProblem, k: u8) -> TeachingSet {
 
     let evaluate = |set: &[usize], effort: &mut Effort| {
         let cons: Vec<Vec<f64>> = set.iter().flat_map(|&i| demo_constraints[i].iter().cloned()).collect();
-        let learner = learn(&cons, dim, effort);
+        let learner = learn(&cons, dim, effort)?;
         let w_hat = Weights::with_dim(dim, learner.weights.clone()).expect("learner keeps dimension");
         let hat = solver.solve(&w_hat, problem.gamma, LEARNER_TIE_TOLERANCE);
         effort.states_solved += solver.state_count() as u64;
@@ -275,10 +275,10 @@ pub fn teach(problem: &TeachingProblem, k: u8) -> TeachingSet {
         };
         let loss = figures(contexts.iter().map(loss_of));
         let game = figures(problem.game_contexts.iter().map(loss_of));
-        (learner, loss, game)
+        Ok::<_, optim::SolverFailure>((learner, loss, game))
     };
 
-    let (mut learner, mut loss, mut game_loss) = evaluate(&chosen, &mut effort);
+    let (mut learner, mut loss, mut game_loss) = evaluate(&chosen, &mut effort)?;
     let greedy_loss = loss;
     // Completion to Loss <= epsilon: plain SCOT can leave uncoverable constraints untaught.
     let mut added = 0;
@@ -290,7 +290,7 @@ pub fn teach(problem: &TeachingProblem, k: u8) -> TeachingSet {
             }
             let mut trial = chosen.clone();
             trial.push(i);
-            let (l, lf, gf) = evaluate(&trial, &mut effort);
+            let (l, lf, gf) = evaluate(&trial, &mut effort)?;
             let better = match &best {
                 None => true,
                 Some((bi, _, bl, _)) => {
@@ -327,7 +327,7 @@ pub fn teach(problem: &TeachingProblem, k: u8) -> TeachingSet {
         .map(|&i| Demonstration { context: contexts[i].clone(), steps: rollouts[i].clone() })
         .collect();
 
-    TeachingSet {
+    Ok(TeachingSet {
         k,
         target: target.len(),
         uncovered: uncovered.len(),
@@ -340,7 +340,7 @@ pub fn teach(problem: &TeachingProblem, k: u8) -> TeachingSet {
         game_loss,
         demonstrations,
         effort,
-    }
+    })
 }
 
 fn figures(losses: impl Iterator<Item = f64>) -> LossFigures {

@@ -1,17 +1,35 @@
-//! The two small optimisation problems of teaching: the redundancy / margin LPs (good_lp
-//! with the pure-Rust microlp) and the learner's max-margin QP (clarabel), polished
-//! to the exact solution on its active set so results do not depend on solver noise.
+//! The two small optimisation problems of teaching: the redundancy LP of the BEC target
+//! (good_lp with the pure-Rust microlp, clarabel as the second method) and the learner's
+//! soft-margin QP (clarabel on the primal, then on the dual), polished to
+//! the exact solution on its active set so results do not depend on solver noise.
+//!
+//! A solver that does not report "solved" never yields a number: each problem is retried
+//! with another scaling or method, and failing that the caller gets a `SolverFailure`.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
 use good_lp::{Expression, Solution, SolverModel, Variable, constraint, microlp, variable, variables};
+
+/// The price of one unit of slack in the learner's objective (SPEC 2.5).
+pub const SLACK_PENALTY: f64 = 1000.0;
+
+/// The learner's QP failed with every method; the text says how each one failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("the learner's soft-margin QP failed with every method ({0})")]
+pub struct SolverFailure(pub String);
 
 fn linear(coeffs: &[f64], vars: &[Variable]) -> Expression {
     coeffs.iter().zip(vars).map(|(c, v)| *c * *v).sum()
 }
 
-/// `min target . w` s.t. `others_j . w >= 0`, `-1 <= w <= 1`. `None` when the solver fails.
-pub fn min_over_cone(target: &[f64], others: &[&[f64]]) -> Option<f64> {
+/// `min target . w` s.t. `others_j . w >= 0`, `-1 <= w <= 1`: microlp, then clarabel.
+/// The feasible set always holds `w = 0` and is bounded, so a failure is the solvers'.
+pub fn min_over_cone(target: &[f64], others: &[&[f64]]) -> Result<f64, String> {
+    min_over_cone_microlp(target, others)
+        .or_else(|e1| min_over_cone_clarabel(target, others).map_err(|e2| format!("microlp: {e1}; clarabel: {e2}")))
+}
+
+fn min_over_cone_microlp(target: &[f64], others: &[&[f64]]) -> Result<f64, String> {
     let mut vars = variables!();
     let w: Vec<Variable> = (0..target.len()).map(|_| vars.add(variable().min(-1.0).max(1.0))).collect();
     let objective = linear(target, &w);
@@ -19,93 +37,227 @@ pub fn min_over_cone(target: &[f64], others: &[&[f64]]) -> Option<f64> {
     for d in others {
         model = model.with(constraint!(linear(d, &w) >= 0.0));
     }
-    let sol = model.solve().ok()?;
-    Some(sol.eval(&objective))
+    let sol = model.solve().map_err(|e| e.to_string())?;
+    Ok(sol.eval(&objective))
 }
 
-/// `max r` s.t. `d . w >= r` for every `d`, `-1 <= w <= 1`: the best margin any bounded
-/// weight vector reaches, and that vector.
-pub fn max_margin_lp(constraints: &[Vec<f64>], dim: usize) -> Option<(f64, Vec<f64>)> {
-    let mut vars = variables!();
-    let w: Vec<Variable> = (0..dim).map(|_| vars.add(variable().min(-1.0).max(1.0))).collect();
-    let r = vars.add(variable().min(-2.0 * dim as f64).max(2.0 * dim as f64));
-    let mut model = vars.maximise(r).using(microlp);
-    for d in constraints {
-        model = model.with(constraint!(linear(d, &w) - r >= 0.0));
-    }
-    let sol = model.solve().ok()?;
-    Some((sol.value(r), w.iter().map(|v| sol.value(*v)).collect()))
-}
-
-/// `argmin |w|^2` s.t. `d . w >= 1` for every `d`. `None` when infeasible or the solver fails.
-pub fn min_norm_qp(constraints: &[Vec<f64>], dim: usize) -> Option<Vec<f64>> {
-    if constraints.is_empty() {
-        return Some(vec![0.0; dim]);
-    }
-    let m = constraints.len();
-    let p = CscMatrix::identity(dim);
-    let q = vec![0.0; dim];
-    // Clarabel's form is A x + s = b, s >= 0; here A = -D and b = -1.
-    let mut colptr = Vec::with_capacity(dim + 1);
+/// Columns of a dense matrix given by rows, as clarabel's compressed sparse columns.
+fn csc(rows: &[Vec<f64>], ncols: usize) -> CscMatrix<f64> {
+    let mut colptr = Vec::with_capacity(ncols + 1);
     let mut rowval = Vec::new();
     let mut nzval = Vec::new();
     colptr.push(0);
-    for j in 0..dim {
-        for (i, d) in constraints.iter().enumerate() {
-            if d[j] != 0.0 {
+    for j in 0..ncols {
+        for (i, r) in rows.iter().enumerate() {
+            if r[j] != 0.0 {
                 rowval.push(i);
-                nzval.push(-d[j]);
+                nzval.push(r[j]);
             }
         }
         colptr.push(rowval.len());
     }
-    let a = CscMatrix::new(m, dim, colptr, rowval, nzval);
-    let b = vec![-1.0; m];
-    let cones = [NonnegativeConeT(m)];
-    let settings = DefaultSettingsBuilder::default()
+    CscMatrix::new(rows.len(), ncols, colptr, rowval, nzval)
+}
+
+fn settings(equilibrate: bool) -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
         .verbose(false)
         .tol_gap_abs(1e-10)
         .tol_gap_rel(1e-10)
         .tol_feas(1e-10)
+        .max_iter(400)
+        .equilibrate_enable(equilibrate)
         .build()
-        .ok()?;
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).ok()?;
-    solver.solve();
-    match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-        _ => return None,
-    }
-    let approx = solver.solution.x.clone();
-    Some(polish(constraints, &approx).unwrap_or(approx))
+        .expect("valid clarabel settings")
 }
 
-/// The exact minimum-norm point on the constraints active at `approx`: `w = A^T (A A^T)^-1 1`.
-/// Accepted only when it is feasible and agrees with the interior-point answer.
+/// Runs clarabel and returns `x` only when it reports the problem solved.
+fn clarabel_solve(p: &CscMatrix<f64>, q: &[f64], a: &CscMatrix<f64>, b: &[f64], equilibrate: bool) -> Result<Vec<f64>, String> {
+    let cones = [NonnegativeConeT(b.len())];
+    let mut solver = DefaultSolver::new(p, q, a, b, &cones, settings(equilibrate)).map_err(|e| format!("{e:?}"))?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved => Ok(solver.solution.x.clone()),
+        other => Err(format!("{other:?}")),
+    }
+}
+
+fn min_over_cone_clarabel(target: &[f64], others: &[&[f64]]) -> Result<f64, String> {
+    let n = target.len();
+    // Rows: -d_j . w <= 0, then w <= 1 and -w <= 1.
+    let mut rows: Vec<Vec<f64>> = others.iter().map(|d| d.iter().map(|x| -x).collect()).collect();
+    for sign in [1.0, -1.0] {
+        for i in 0..n {
+            let mut r = vec![0.0; n];
+            r[i] = sign;
+            rows.push(r);
+        }
+    }
+    let mut b = vec![0.0; others.len()];
+    b.extend(std::iter::repeat_n(1.0, 2 * n));
+    let p = CscMatrix::zeros((n, n));
+    let mut last = String::new();
+    for equilibrate in [true, false] {
+        match clarabel_solve(&p, target, &csc(&rows, n), &b, equilibrate) {
+            Ok(x) => return Ok(crate::game::dot(target, &x)),
+            Err(e) => last = e,
+        }
+    }
+    Err(last)
+}
+
+/// The learner's weights before normalisation, with its total slack.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SoftMargin {
+    pub w: Vec<f64>,
+    /// `sum_i max(0, 1 - d_i . w)`: 0 where a hard margin exists.
+    pub slack: f64,
+}
+
+/// `argmin |w|^2 + SLACK_PENALTY * sum xi` s.t. `d_i . w >= 1 - xi_i`, `xi >= 0` (SPEC 2.5).
+/// Unique in `w` and always feasible. Clarabel on the primal (as posed, rescaled, without
+/// equilibration), then on the dual; each answer is polished on its active set.
+pub fn soft_margin_qp(constraints: &[Vec<f64>], dim: usize) -> Result<SoftMargin, SolverFailure> {
+    if constraints.is_empty() {
+        return Ok(SoftMargin { w: vec![0.0; dim], slack: 0.0 });
+    }
+    let mut failures = Vec::new();
+    for (scale, equilibrate) in [(1.0, true), (1.0 / SLACK_PENALTY, true), (1.0, false)] {
+        match soft_margin_clarabel(constraints, dim, scale, equilibrate) {
+            Ok(w) => return Ok(finish(constraints, w)),
+            Err(e) => failures.push(format!("clarabel (objective x {scale}, equilibration {equilibrate}): {e}")),
+        }
+    }
+    match soft_margin_dual_clarabel(constraints, dim) {
+        Ok(w) => Ok(finish(constraints, w)),
+        Err(e) => {
+            failures.push(format!("clarabel on the dual: {e}"));
+            Err(SolverFailure(failures.join("; ")))
+        }
+    }
+}
+
+fn finish(constraints: &[Vec<f64>], approx: Vec<f64>) -> SoftMargin {
+    let w = polish(constraints, &approx).unwrap_or(approx);
+    let slack = constraints.iter().map(|d| (1.0 - crate::game::dot(d, &w)).max(0.0)).sum::<f64>();
+    // Below the polish tolerance a slack is solver noise, not a contradiction.
+    SoftMargin { slack: if slack < 1e-7 { 0.0 } else { slack }, w }
+}
+
+/// Variables `(w, xi)`; the objective times `scale` (same minimiser, other conditioning).
+fn soft_margin_clarabel(constraints: &[Vec<f64>], dim: usize, scale: f64, equilibrate: bool) -> Result<Vec<f64>, String> {
+    let m = constraints.len();
+    let n = dim + m;
+    // Clarabel minimises x'Px/2 + q'x: P = 2 I on w, 0 on xi.
+    let p = {
+        let colptr: Vec<usize> = (0..=n).map(|j| j.min(dim)).collect();
+        CscMatrix::new(n, n, colptr, (0..dim).collect(), vec![2.0 * scale; dim])
+    };
+    let mut q = vec![0.0; dim];
+    q.extend(std::iter::repeat_n(SLACK_PENALTY * scale, m));
+    // A x + s = b, s >= 0: -d.w - xi <= -1, then -xi <= 0.
+    let mut rows = Vec::with_capacity(2 * m);
+    for (i, d) in constraints.iter().enumerate() {
+        let mut r: Vec<f64> = d.iter().map(|x| -x).collect();
+        r.resize(n, 0.0);
+        r[dim + i] = -1.0;
+        rows.push(r);
+    }
+    for i in 0..m {
+        let mut r = vec![0.0; n];
+        r[dim + i] = -1.0;
+        rows.push(r);
+    }
+    let mut b = vec![-1.0; m];
+    b.extend(std::iter::repeat_n(0.0, m));
+    let x = clarabel_solve(&p, &q, &csc(&rows, n), &b, equilibrate)?;
+    Ok(x[..dim].to_vec())
+}
+
+/// The dual `min l'Gl - 2 sum l`, `0 <= l <= SLACK_PENALTY / 2`, `G_ij = d_i . d_j`, as
+/// its own clarabel problem (other variables, other conditioning); `w = sum l_i d_i`.
+fn soft_margin_dual_clarabel(constraints: &[Vec<f64>], dim: usize) -> Result<Vec<f64>, String> {
+    let m = constraints.len();
+    // Clarabel takes the upper triangle of P.
+    let mut colptr = vec![0];
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    for j in 0..m {
+        for i in 0..=j {
+            let g = crate::game::dot(&constraints[i], &constraints[j]);
+            if g != 0.0 {
+                rowval.push(i);
+                nzval.push(2.0 * g);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    let p = CscMatrix::new(m, m, colptr, rowval, nzval);
+    let q = vec![-2.0; m];
+    let mut rows = Vec::with_capacity(2 * m);
+    for sign in [-1.0, 1.0] {
+        for i in 0..m {
+            let mut r = vec![0.0; m];
+            r[i] = sign;
+            rows.push(r);
+        }
+    }
+    let mut b = vec![0.0; m];
+    b.extend(std::iter::repeat_n(SLACK_PENALTY / 2.0, m));
+    let lambda = clarabel_solve(&p, &q, &csc(&rows, m), &b, true)?;
+    let mut w = vec![0.0; dim];
+    for (l, d) in lambda.iter().zip(constraints) {
+        for (wk, dk) in w.iter_mut().zip(d) {
+            *wk += l * dk;
+        }
+    }
+    Ok(w)
+}
+
+/// The exact optimum on the active set seen at `approx`. Constraints with `d.w = 1` (set A)
+/// carry free multipliers, those with slack (set B) carry the bound `SLACK_PENALTY / 2`:
+/// `w = sum_A l_a d_a + (C/2) sum_B d_b` with `d_a . w = 1` on A. Accepted only when it
+/// satisfies every optimality condition and agrees with the solver's answer.
 fn polish(constraints: &[Vec<f64>], approx: &[f64]) -> Option<Vec<f64>> {
-    let active: Vec<&Vec<f64>> =
-        constraints.iter().filter(|d| crate::game::dot(d, approx) - 1.0 < 1e-5).collect();
-    if active.is_empty() {
-        return None;
+    use crate::game::dot;
+    let cap = SLACK_PENALTY / 2.0;
+    let margin: Vec<f64> = constraints.iter().map(|d| dot(d, approx)).collect();
+    let active: Vec<&Vec<f64>> = constraints.iter().zip(&margin).filter(|(_, m)| (*m - 1.0).abs() < 1e-5).map(|(d, _)| d).collect();
+    let bound: Vec<&Vec<f64>> = constraints.iter().zip(&margin).filter(|(_, m)| **m < 1.0 - 1e-5).map(|(d, _)| d).collect();
+    let dim = approx.len();
+    let mut base = vec![0.0; dim];
+    for d in &bound {
+        for k in 0..dim {
+            base[k] += cap * d[k];
+        }
     }
     let n = active.len();
-    let mut gram = vec![vec![0.0; n + 1]; n];
-    for i in 0..n {
-        for j in 0..n {
-            gram[i][j] = crate::game::dot(active[i], active[j]);
+    let lambda = if n == 0 {
+        Vec::new()
+    } else {
+        let mut gram = vec![vec![0.0; n + 1]; n];
+        for i in 0..n {
+            for j in 0..n {
+                gram[i][j] = dot(active[i], active[j]);
+            }
+            gram[i][n] = 1.0 - dot(active[i], &base);
         }
-        gram[i][n] = 1.0;
-    }
-    let lambda = solve_consistent(gram)?;
-    let dim = approx.len();
-    let mut w = vec![0.0; dim];
+        solve_consistent(gram)?
+    };
+    let mut w = base;
     for (l, d) in lambda.iter().zip(&active) {
         for k in 0..dim {
             w[k] += l * d[k];
         }
     }
-    let feasible = constraints.iter().all(|d| crate::game::dot(d, &w) >= 1.0 - 1e-9);
+    let tol = 1e-9;
+    let multipliers_ok = lambda.iter().all(|&l| (-tol..=cap + tol).contains(&l));
+    let margins_ok = constraints.iter().zip(&margin).all(|(d, &m0)| {
+        let m = dot(d, &w);
+        if m0 < 1.0 - 1e-5 { m <= 1.0 + tol } else { m >= 1.0 - tol }
+    });
     let close = w.iter().zip(approx).all(|(a, b)| (a - b).abs() < 1e-4);
-    (feasible && close).then_some(w)
+    (multipliers_ok && margins_ok && close).then_some(w)
 }
 
 /// Gaussian elimination with partial pivoting on an augmented matrix; dependent rows (a
@@ -158,37 +310,84 @@ pub fn norm(v: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn close(a: &[f64], b: &[f64], tol: f64) -> bool {
+        a.iter().zip(b).all(|(x, y)| (x - y).abs() < tol)
+    }
 
     #[test]
     fn min_norm_point_of_two_halfspaces() {
-        // d1 = (1, 0), d2 = (0, 1): the minimum-norm point with d.w >= 1 is (1, 1).
-        let w = min_norm_qp(&[vec![1.0, 0.0], vec![0.0, 1.0]], 2).unwrap();
-        assert!((w[0] - 1.0).abs() < 1e-12 && (w[1] - 1.0).abs() < 1e-12, "{w:?}");
+        // d1 = (1, 0), d2 = (0, 1): the minimum-norm point with d.w >= 1 is (1, 1), no slack.
+        let s = soft_margin_qp(&[vec![1.0, 0.0], vec![0.0, 1.0]], 2).unwrap();
+        assert!(close(&s.w, &[1.0, 1.0], 1e-12), "{s:?}");
+        assert_eq!(s.slack, 0.0);
     }
 
     #[test]
-    fn min_norm_ignores_slack_constraint() {
-        // 0.5 w0 >= 1 forces w0 >= 2; then (1,1)/sqrt2 . (2, 0) = 1.41 >= 1 is slack.
+    fn a_constraint_with_room_to_spare_does_not_move_the_optimum() {
+        // 0.5 w0 >= 1 forces w0 >= 2; then (1,1)/sqrt2 . (2, 0) = 1.41 >= 1 has room to spare.
         let s = 0.5f64.sqrt();
-        let w = min_norm_qp(&[vec![s, s], vec![0.5, 0.0]], 2).unwrap();
-        assert!((w[0] - 2.0).abs() < 1e-12 && w[1].abs() < 1e-12, "{w:?}");
+        let m = soft_margin_qp(&[vec![s, s], vec![0.5, 0.0]], 2).unwrap();
+        assert!(close(&m.w, &[2.0, 0.0], 1e-12), "{m:?}");
     }
 
     #[test]
-    fn infeasible_qp_is_none_and_lp_margin_is_zero() {
-        let c = vec![vec![1.0, 0.0], vec![-1.0, 0.0]];
-        assert!(min_norm_qp(&c, 2).is_none());
-        let (r, _) = max_margin_lp(&c, 2).unwrap();
-        assert!(r.abs() < 1e-9);
+    fn contradicting_constraints_cancel_with_slack_instead_of_failing() {
+        // d and -d: no w meets both; the soft margin pays 1 + 1 of slack at w = 0.
+        let m = soft_margin_qp(&[vec![1.0, 0.0], vec![-1.0, 0.0]], 2).unwrap();
+        assert!(m.w.iter().all(|x| x.abs() < 1e-12), "{m:?}");
+        assert!((m.slack - 2.0).abs() < 1e-9, "{m:?}");
+        // A tie beside a strict constraint: the strict direction survives, the tie is 0.
+        let m = soft_margin_qp(&[vec![1.0, 0.0], vec![-1.0, 0.0], vec![0.0, 1.0]], 2).unwrap();
+        assert!(close(&m.w, &[0.0, 1.0], 1e-12), "{m:?}");
+        assert!((m.slack - 2.0).abs() < 1e-9);
     }
 
     #[test]
-    fn redundant_constraint_detected() {
+    fn both_methods_agree_on_random_problems_with_ties() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for case in 0..60 {
+            let dim = rng.random_range(2..=9);
+            let m = rng.random_range(1..=25);
+            let mut cons: Vec<Vec<f64>> = (0..m)
+                .map(|_| {
+                    let v: Vec<f64> = (0..dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    let n = norm(&v);
+                    v.iter().map(|x| x / n).collect()
+                })
+                .collect();
+            // Ties on purpose: the negation of some constraints.
+            if case % 2 == 0 {
+                let neg: Vec<f64> = cons[0].iter().map(|x| -x).collect();
+                cons.push(neg);
+            }
+            let a = soft_margin_qp(&cons, dim).unwrap();
+            let b = finish(&cons, soft_margin_dual_clarabel(&cons, dim).unwrap_or_else(|e| panic!("case {case}: {e}")));
+            assert!(close(&a.w, &b.w, 1e-6), "case {case}: {a:?} vs {b:?}");
+            assert!((a.slack - b.slack).abs() < 1e-5, "case {case}: {a:?} vs {b:?}");
+            // The objective is no worse than at w = 0 (slack m there).
+            let objective = |s: &SoftMargin| crate::game::dot(&s.w, &s.w) + SLACK_PENALTY * s.slack;
+            assert!(objective(&a) <= SLACK_PENALTY * cons.len() as f64 + 1e-9);
+        }
+    }
+
+    #[test]
+    fn redundant_constraint_detected_by_both_lp_methods() {
         // With w1 >= 0 and w2 >= 0, w1 + w2 >= 0 follows: its minimum is 0.
         let a = [1.0, 0.0];
         let b = [0.0, 1.0];
         let c = [1.0, 1.0];
         assert!(min_over_cone(&c, &[&a, &b]).unwrap() >= -1e-7);
         assert!(min_over_cone(&a, &[&c]).unwrap() < -0.5);
+        assert!(min_over_cone_clarabel(&c, &[&a, &b]).unwrap() >= -1e-7);
+        assert!((min_over_cone_clarabel(&a, &[&c]).unwrap() - min_over_cone_microlp(&a, &[&c]).unwrap()).abs() < 1e-7);
+    }
+
+    #[test]
+    fn a_problem_no_method_solves_is_an_error_naming_each_attempt() {
+        let e = soft_margin_qp(&[vec![f64::NAN, 1.0], vec![0.0, 1.0]], 2).unwrap_err();
+        let text = e.to_string();
+        assert!(text.contains("objective x 1") && text.contains("objective x 0.001") && text.contains("the dual"), "{text}");
     }
 }

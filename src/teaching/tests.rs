@@ -29,12 +29,12 @@ fn shipped_study_reproduces_spec_figures() {
         let p = problem(&w);
         for (i, (demos, target, uncovered)) in levels.into_iter().enumerate() {
             let k = i as u8 + 1;
-            let t = teach(&p, k);
+            let t = teach(&p, k).unwrap();
             assert_eq!((t.demonstrations.len(), t.target, t.uncovered), (demos, target, uncovered), "{name} k={k}");
             assert_eq!((t.greedy, t.added), (demos, 0), "{name} k={k}");
             assert_eq!((t.loss.max, t.loss.mean, t.game_loss.max), (0.0, 0.0, 0.0), "{name} k={k}");
             assert_eq!(t.exact_minimum, Some(demos), "{name} k={k}: greedy is optimal here");
-            assert!(!t.learner.lp_fallback);
+            assert_eq!(t.learner.slack, 0.0, "{name} k={k}: a hard margin exists");
         }
     }
 }
@@ -42,9 +42,9 @@ fn shipped_study_reproduces_spec_figures() {
 #[test]
 fn divide_by_kind_shows_simple_to_complex() {
     let p = problem(&[3., 1., 1., 3., -1.]);
-    assert_eq!(shown(&teach(&p, 1)), vec![vec![0, 1], vec![1, 0], vec![1, 1]]);
-    assert_eq!(shown(&teach(&p, 4)), vec![vec![0, 4], vec![4, 0], vec![3, 4]]);
-    let t = teach(&p, 1);
+    assert_eq!(shown(&teach(&p, 1).unwrap()), vec![vec![0, 1], vec![1, 0], vec![1, 1]]);
+    assert_eq!(shown(&teach(&p, 4).unwrap()), vec![vec![0, 4], vec![4, 0], vec![3, 4]]);
+    let t = teach(&p, 1).unwrap();
     let first = &t.demonstrations[0].steps;
     assert_eq!(first.len(), 1);
     assert_eq!(first[0].reward, 2.0);
@@ -54,7 +54,7 @@ fn divide_by_kind_shows_simple_to_complex() {
 #[test]
 fn completion_example_from_spec() {
     let p = problem(&[-0.7, 1.2, -2.5, -2.0, -1.1]);
-    let t = teach(&p, 3);
+    let t = teach(&p, 3).unwrap();
     assert_eq!(t.greedy, 1);
     assert_eq!(t.added, 1);
     assert_eq!((t.target, t.uncovered), (5, 4));
@@ -91,21 +91,22 @@ fn reachable_states_are_sorted_and_non_terminal() {
 #[test]
 fn learner_recovers_direction_from_full_constraints() {
     let mut e = Effort::default();
-    let l = learn(&[vec![1.0, 0.0, 0.0], vec![0.0, 1.0, 0.0]], 3, &mut e);
+    let l = learn(&[vec![1.0, 0.0, 0.0], vec![0.0, 1.0, 0.0]], 3, &mut e).unwrap();
     let s = 0.5f64.sqrt();
     assert!((l.weights[0] - s).abs() < 1e-9 && (l.weights[1] - s).abs() < 1e-9 && l.weights[2].abs() < 1e-9);
-    assert!(!l.lp_fallback);
-    // Contradicting constraints: no strict margin, the LP answer is used and said so.
-    let l = learn(&[vec![1.0, 0.0], vec![-1.0, 0.0]], 2, &mut e);
-    assert!(l.lp_fallback);
+    assert_eq!(l.slack, 0.0);
+    // Contradicting constraints: the soft margin gives w = 0 with slack, never a guess.
+    let l = learn(&[vec![1.0, 0.0], vec![-1.0, 0.0]], 2, &mut e).unwrap();
+    assert_eq!(l.weights, vec![0.0, 0.0]);
+    assert!((l.slack - 2.0).abs() < 1e-9);
     assert_eq!(e.qps, 2);
 }
 
 #[test]
 fn teaching_is_deterministic() {
     let p = problem(&[-1., 1., 3., 2., -1.]);
-    let a = teach(&p, 3);
-    let b = teach(&p, 3);
+    let a = teach(&p, 3).unwrap();
+    let b = teach(&p, 3).unwrap();
     assert_eq!(a.demonstrations, b.demonstrations);
     assert_eq!(a.learner, b.learner);
 }
@@ -115,4 +116,34 @@ fn exact_minimum_beats_greedy_on_a_crafted_cover() {
     // Universe {0..5}: greedy takes the big middle set first and needs 3; two suffice.
     let sets: Vec<BTreeSet<usize>> = vec![[0, 1, 2].into(), [3, 4, 5].into(), [1, 2, 3, 4].into(), [0].into(), [5].into()];
     assert_eq!(exact_minimum_cover(&sets, &BTreeSet::new(), 6, 3), Some(2));
+}
+
+fn four_kind_problem(w: &[f64]) -> TeachingProblem {
+    let kinds = Kinds::new(["duck", "lego", "cup", "ball"]).unwrap();
+    TeachingProblem {
+        weights: Weights::new(&kinds, w.to_vec()).unwrap(),
+        game_contexts: vec![Context::new(&kinds, vec![2, 2, 2, 2]).unwrap()],
+        kinds,
+        gamma: Gamma::default(),
+        epsilon: 1e-6,
+    }
+}
+
+/// Issue 17's configuration: equal weights for different agents and kinds make the
+/// demonstrations show tied optimal actions, which no hard margin can take.
+#[test]
+fn four_kinds_with_tied_actions_teach_without_loss() {
+    let p = four_kind_problem(&[3., -1., 1., 2., -1., 2., 1., 1., -1.]);
+    let t = teach(&p, 1).unwrap();
+    assert_eq!((t.greedy, t.added, t.target, t.uncovered), (4, 0, 12, 6));
+    assert_eq!(shown(&t), vec![vec![0, 1, 1, 0], vec![1, 0, 0, 1], vec![0, 1, 1, 1], vec![1, 0, 1, 1]]);
+    assert_eq!((t.loss.max, t.loss.mean, t.game_loss.max), (0.0, 0.0, 0.0));
+    assert_eq!(t.learner.slack, 0.0);
+    let t = teach(&p, 2).unwrap();
+    assert_eq!((t.greedy, t.added, t.target, t.uncovered), (3, 0, 12, 6));
+    assert_eq!(shown(&t), vec![vec![0, 2, 2, 1], vec![2, 0, 1, 2], vec![2, 0, 2, 2]]);
+    assert_eq!((t.loss.max, t.loss.mean, t.game_loss.max), (0.0, 0.0, 0.0));
+    // The tie is in the demonstrations: two constraints that cancel, paid for with slack.
+    assert!((t.learner.slack - 2.0).abs() < 1e-9, "{}", t.learner.slack);
+    assert!((optim::norm(&t.learner.weights) - 1.0).abs() < 1e-12);
 }

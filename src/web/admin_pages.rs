@@ -267,6 +267,8 @@ struct TeachingPage {
     kinds_json: String,
     cells: Vec<TeachingCell>,
     sheets: Vec<(String, String, String, String)>,
+    /// Teaching sets that lose reward, served only because the study file accepts it.
+    loss_warnings: Vec<String>,
 }
 
 async fn teaching(State(s): State<Arc<AppState>>, headers: HeaderMap) -> Result<TeachingPage, Response> {
@@ -290,7 +292,8 @@ async fn teaching(State(s): State<Arc<AppState>>, headers: HeaderMap) -> Result<
                 loss_mean: format!("{:.4}", l.loss_mean),
                 loss_max: format!("{:.4}", l.loss_max),
                 game_loss_max: format!("{:.4}", l.game_loss_max),
-                learner: l.learner_weights.iter().map(|w| format!("{w:.3}")).collect::<Vec<_>>().join(", ") + if l.learner_lp_fallback { " (LP fallback)" } else { "" },
+                learner: l.learner_weights.iter().map(|w| format!("{w:.3}")).collect::<Vec<_>>().join(", ")
+                    + &if l.learner_slack > 0.0 { format!(" (soft margin, slack {:.3})", l.learner_slack) } else { String::new() },
                 json: serde_json::to_string(&l.demonstrations).unwrap_or_default().replace("</", "<\\/"),
             });
         }
@@ -305,7 +308,9 @@ async fn teaching(State(s): State<Arc<AppState>>, headers: HeaderMap) -> Result<
             (c.name.clone(), per(&|i| c.weights.human(i)), per(&|i| c.weights.robot(i)), c.weights.step_cost().to_string())
         })
         .collect();
-    Ok(TeachingPage { title: s.study.title.clone(), kinds_json: serde_json::to_string(kinds.names()).unwrap_or_default(), cells, sheets })
+    // The server started, so every loss left here was accepted by the study file.
+    let loss_warnings = crate::study::bundle::check_teaching_loss(&s.study, &s.bundle).unwrap_or_else(|e| e.losses).iter().map(|l| l.to_string()).collect();
+    Ok(TeachingPage { title: s.study.title.clone(), kinds_json: serde_json::to_string(kinds.names()).unwrap_or_default(), cells, sheets, loss_warnings })
 }
 
 struct ListRow {
