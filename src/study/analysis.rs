@@ -1,6 +1,8 @@
-//! The statistics of the paper's hypotheses, on plain numbers: descriptive figures by
-//! condition, Welch's t, Mann-Whitney U, one-way ANOVA and Kruskal-Wallis with effect
-//! sizes. Distributions come from statrs.
+//! The statistics of the paper's hypotheses, on plain numbers: descriptive figures with
+//! 95% t intervals, the hypotheses as one-sided tests in their stated direction (Welch's t,
+//! a Welch-type planned contrast) with Holm's adjustment, and as robustness checks
+//! Mann-Whitney U, one-way ANOVA and Kruskal-Wallis with effect sizes. Distributions come
+//! from statrs.
 
 use serde::Serialize;
 use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor, Normal, StudentsT};
@@ -15,19 +17,102 @@ pub struct Descriptive {
     pub sd: Option<f64>,
     pub se: Option<f64>,
     pub median: Option<f64>,
+    /// 95% confidence interval of the mean (t with n - 1 degrees of freedom).
+    pub ci_low: Option<f64>,
+    pub ci_high: Option<f64>,
+}
+
+/// Two values closer than this are tied: participant means summed in different orders
+/// differ in the last bits, and a rank test must not split them.
+pub const TIE_TOLERANCE: f64 = 1e-9;
+
+/// The two-sided 95% quantile of Student's t.
+fn t975(df: f64) -> Option<f64> {
+    Some(StudentsT::new(0.0, 1.0, df).ok()?.inverse_cdf(0.975))
 }
 
 pub fn describe(v: &[f64]) -> Descriptive {
     let n = v.len();
     if n == 0 {
-        return Descriptive { n, mean: None, sd: None, se: None, median: None };
+        return Descriptive { n, mean: None, sd: None, se: None, median: None, ci_low: None, ci_high: None };
     }
     let mean = v.iter().sum::<f64>() / n as f64;
     let sd = (n > 1).then(|| (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n as f64 - 1.0)).sqrt());
     let mut s = v.to_vec();
     s.sort_by(f64::total_cmp);
     let median = if n % 2 == 1 { s[n / 2] } else { (s[n / 2 - 1] + s[n / 2]) / 2.0 };
-    Descriptive { n, mean: Some(mean), sd, se: sd.map(|d| d / (n as f64).sqrt()), median: Some(median) }
+    let se = sd.map(|d| d / (n as f64).sqrt());
+    let half = se.and_then(|se| Some(se * t975(n as f64 - 1.0)?));
+    Descriptive { n, mean: Some(mean), sd, se, median: Some(median), ci_low: half.map(|h| mean - h), ci_high: half.map(|h| mean + h) }
+}
+
+/// A hypothesis "the first is larger" tested one-sided, with the estimate and its 95%
+/// two-sided interval so that a reader sees the size and the sign of the effect.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DirectionalTest {
+    /// The estimated difference (first minus second, or the contrast).
+    pub estimate: f64,
+    pub ci_low: f64,
+    pub ci_high: f64,
+    pub t: f64,
+    pub df: f64,
+    /// One-sided p of "the estimate is positive".
+    pub p_one_sided: f64,
+    /// Holm-adjusted over the study's primary hypotheses; set by `holm`.
+    pub p_holm: Option<f64>,
+    /// Whether the estimate has the predicted sign.
+    pub as_predicted: bool,
+}
+
+/// A Welch-type test of the contrast `sum c_i mean_i > 0` over independent groups, with
+/// Satterthwaite degrees of freedom. Two groups with c = (1, -1) is Welch's t-test.
+pub fn contrast(groups: &[&[f64]], c: &[f64]) -> Option<DirectionalTest> {
+    if groups.len() != c.len() || groups.iter().any(|g| g.len() < 2) {
+        return None;
+    }
+    let mut estimate = 0.0;
+    let mut var = 0.0;
+    let mut df_den = 0.0;
+    for (g, &ci) in groups.iter().zip(c) {
+        let d = describe(g);
+        let n = d.n as f64;
+        let v = ci * ci * d.sd? * d.sd? / n;
+        estimate += ci * d.mean?;
+        var += v;
+        df_den += v * v / (n - 1.0);
+    }
+    if !(var > 0.0) {
+        return None;
+    }
+    let se = var.sqrt();
+    let df = var * var / df_den;
+    let t = estimate / se;
+    let dist = StudentsT::new(0.0, 1.0, df).ok()?;
+    let half = se * dist.inverse_cdf(0.975);
+    Some(DirectionalTest {
+        estimate,
+        ci_low: estimate - half,
+        ci_high: estimate + half,
+        t,
+        df,
+        p_one_sided: (1.0 - dist.cdf(t)).clamp(0.0, 1.0),
+        p_holm: None,
+        as_predicted: estimate > 0.0,
+    })
+}
+
+/// Holm's step-down adjustment of a family of p values, in the given order.
+pub fn holm(p: &[f64]) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..p.len()).collect();
+    order.sort_by(|&a, &b| p[a].total_cmp(&p[b]).then(a.cmp(&b)));
+    let m = p.len();
+    let mut adjusted = vec![0.0; m];
+    let mut running: f64 = 0.0;
+    for (rank, &i) in order.iter().enumerate() {
+        running = running.max(((m - rank) as f64 * p[i]).min(1.0));
+        adjusted[i] = running;
+    }
+    adjusted
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -159,7 +244,7 @@ fn rank(v: &[f64]) -> (Vec<f64>, f64) {
     let mut i = 0;
     while i < idx.len() {
         let mut j = i;
-        while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
+        while j + 1 < idx.len() && (v[idx[j + 1]] - v[idx[i]]).abs() <= TIE_TOLERANCE {
             j += 1;
         }
         let r = (i + j) as f64 / 2.0 + 1.0;
@@ -221,5 +306,63 @@ mod tests {
         assert!(close(d.sd.unwrap(), 2.138089935, 1e-8));
         assert_eq!(d.median, Some(4.5));
         assert!(two_groups(&[1.0], &[2.0, 3.0]).is_none());
+    }
+
+    // scipy: ttest_ind(a, b, equal_var=False, alternative="greater") and its
+    // confidence_interval(0.95); t.interval(0.95, n - 1, mean, sem).
+    #[test]
+    fn one_sided_welch_and_intervals_match_scipy() {
+        let a = [0.9, 0.85, 0.95, 0.7, 0.88, 0.92];
+        let b = [0.8, 0.75, 0.9, 0.6, 0.7];
+        let t = contrast(&[&a, &b], &[1.0, -1.0]).unwrap();
+        assert!(close(t.t, 1.8914774426061367, 1e-12), "{t:?}");
+        assert!(close(t.df, 7.606518269682567, 1e-9), "{t:?}");
+        assert!(close(t.p_one_sided, 0.048555365585995075, 1e-9), "{t:?}");
+        assert!(close(t.ci_low, -0.026859029959239666, 1e-9) && close(t.ci_high, 0.26019236329257306, 1e-9), "{t:?}");
+        assert!(t.as_predicted);
+        // The other way round: same size, opposite sign, labelled so.
+        let r = contrast(&[&b, &a], &[1.0, -1.0]).unwrap();
+        assert!(!r.as_predicted && close(r.p_one_sided, 1.0 - 0.048555365585995075, 1e-9));
+        let d = describe(&a);
+        assert!(close(d.ci_low.unwrap(), 0.7738247221041903, 1e-9) && close(d.ci_high.unwrap(), 0.9595086112291431, 1e-9), "{d:?}");
+        assert_eq!(describe(&[1.0]).ci_low, None);
+    }
+
+    /// The planned contrast of H2 by hand: L = m1 - (m2 + m3) / 2, Var = sum c^2 s^2 / n,
+    /// Satterthwaite df = Var^2 / sum (c^2 s^2 / n)^2 / (n - 1).
+    #[test]
+    fn planned_contrast_by_hand() {
+        let g1 = [0.9, 1.0, 0.95, 0.85];
+        let g2 = [0.8, 0.9, 0.7];
+        let g3 = [0.6, 0.75, 0.8, 0.7, 0.65];
+        let t = contrast(&[&g1, &g2, &g3], &[1.0, -0.5, -0.5]).unwrap();
+        let (m1, m2, m3) = (0.925, 0.8, 0.7);
+        let v = [0.004166666666666667 / 4.0, 0.25 * 0.01 / 3.0, 0.25 * 0.00625 / 5.0];
+        let var: f64 = v.iter().sum();
+        let df = var * var / (v[0] * v[0] / 3.0 + v[1] * v[1] / 2.0 + v[2] * v[2] / 4.0);
+        assert!(close(t.estimate, m1 - (m2 + m3) / 2.0, 1e-12), "{t:?}");
+        assert!(close(t.t, (m1 - (m2 + m3) / 2.0) / var.sqrt(), 1e-9), "{t:?}");
+        assert!(close(t.df, df, 1e-9), "{t:?}");
+    }
+
+    // statsmodels: multipletests(p, method="holm").
+    #[test]
+    fn holm_matches_statsmodels() {
+        let a = holm(&[0.01, 0.04, 0.03]);
+        assert!(a.iter().zip([0.03, 0.06, 0.06]).all(|(x, y)| close(*x, y, 1e-12)), "{a:?}");
+        let b = holm(&[0.2, 0.01, 0.6]);
+        assert!(b.iter().zip([0.4, 0.03, 0.6]).all(|(x, y)| close(*x, y, 1e-12)), "{b:?}");
+    }
+
+    /// Means that differ only by summation order are ties, as scipy sees the exact values.
+    #[test]
+    fn rank_ties_within_tolerance() {
+        let third = (0.1 + 0.2 + 0.3) / 3.0;
+        let other = (0.3 + 0.2 + 0.1) / 3.0;
+        assert_ne!(third, other, "the two sums really differ in the last bit");
+        let noisy = two_groups(&[third, 0.5, 0.9], &[other, 0.1, 0.3]).unwrap();
+        let exact = two_groups(&[0.2, 0.5, 0.9], &[0.2, 0.1, 0.3]).unwrap();
+        assert_eq!(noisy.mann_whitney_u, exact.mann_whitney_u);
+        assert!(close(noisy.mann_whitney_p, exact.mann_whitney_p, 1e-12));
     }
 }

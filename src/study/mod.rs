@@ -4,6 +4,7 @@
 pub mod analysis;
 pub mod bundle;
 pub mod file;
+pub mod mixed;
 pub mod results;
 
 pub use file::{Condition, Configuration, DemographicKind, EXPLICIT, Study, StudyFileError, SurveyItem};

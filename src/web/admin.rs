@@ -9,7 +9,7 @@ use crate::export::{Exporter, Sink, Table, zip_files};
 use crate::game::{Counts, State as GameState};
 use crate::store::{ParticipantRow, minutes_ago};
 use crate::study::mean_se;
-use crate::study::results::{ParticipantResult, Results, SimulatedFilter, results};
+use crate::study::results::{ParticipantResult, Results, RoundResult, SimulatedFilter, results};
 use axum::body::{Body, Bytes};
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
@@ -120,13 +120,31 @@ pub async fn participant_results(s: &AppState) -> ApiResult<Vec<ParticipantResul
     let games = s.store.games().await?;
     let strategies = s.store.strategy_answers().await?;
     let answers = s.store.survey_answers().await?;
+    let since = minutes_ago(s.study.active_window_minutes);
     let mut by_id: HashMap<i64, ParticipantResult> = participants
         .iter()
-        .map(|p| (p.id, ParticipantResult { id: p.id, condition: p.condition.clone(), excluded: p.excluded, simulated: p.simulated, ratios: vec![], strategy_correct: vec![], scales: BTreeMap::new() }))
+        .map(|p| {
+            let record = ParticipantResult {
+                id: p.id,
+                code: p.code.clone(),
+                condition: p.condition.clone(),
+                excluded: p.excluded,
+                simulated: p.simulated,
+                stage: p.stage.clone(),
+                round: p.round,
+                active: status(p, &since) == "active",
+                rounds: vec![],
+                strategy_correct: vec![],
+                scales: BTreeMap::new(),
+            };
+            (p.id, record)
+        })
         .collect();
     for g in games.iter().filter(|g| g.round >= 0) {
         if let (Some(r), Some(p)) = (g.performance_ratio, by_id.get_mut(&g.participant_id)) {
-            r.is_finite().then(|| p.ratios.push(r));
+            if r.is_finite() {
+                p.rounds.push(RoundResult { position: g.round as usize, configuration: g.configuration.clone(), performance_ratio: r });
+            }
         }
     }
     for a in &strategies {

@@ -9,7 +9,7 @@ use super::error::{ApiError, ApiResult};
 use super::limits::ClientIp;
 use crate::store::minutes_ago;
 use crate::study::analysis::Descriptive;
-use crate::study::results::{Hypothesis, Results};
+use crate::study::results::{AttritionRow, Hypothesis, PartialParticipant, Results};
 use askama::Template;
 use askama_web::WebTemplate;
 use axum::extract::{Form, Path, Query, State};
@@ -132,6 +132,17 @@ struct FigureRow {
     n: usize,
     mean: String,
     se: String,
+    ci: String,
+}
+
+impl FigureRow {
+    fn of(label: String, d: &Descriptive) -> Self {
+        let ci = match (d.ci_low, d.ci_high) {
+            (Some(l), Some(h)) => format!("[{l:.3}, {h:.3}]"),
+            _ => "–".into(),
+        };
+        FigureRow { label, n: d.n, mean: fmt(d.mean, 3), se: fmt(d.se, 3), ci }
+    }
 }
 
 struct Figure {
@@ -160,17 +171,14 @@ struct DashboardPage {
 }
 
 fn figure(title: &str, y_label: &str, rows: Vec<(String, Descriptive)>, y_min: f64, y_max: f64) -> Figure {
-    let bars_data: Vec<Bar> = rows.iter().map(|(l, d)| Bar { label: l.clone(), mean: d.mean, se: d.se, n: d.n }).collect();
-    Figure {
-        svg: bars(title, y_label, &bars_data, y_min, y_max),
-        rows: rows.into_iter().map(|(label, d)| FigureRow { label, n: d.n, mean: fmt(d.mean, 3), se: fmt(d.se, 3) }).collect(),
-    }
+    let bars_data: Vec<Bar> = rows.iter().map(|(l, d)| Bar { label: l.clone(), mean: d.mean, ci: d.ci_low.zip(d.ci_high), n: d.n }).collect();
+    Figure { svg: bars(title, y_label, &bars_data, y_min, y_max), rows: rows.iter().map(|(label, d)| FigureRow::of(label.clone(), d)).collect() }
 }
 
 fn figures(s: &AppState, r: &Results) -> (Vec<Figure>, Vec<Figure>) {
     let main = vec![
-        figure("Fig. 4: performance ratio by condition (mean ± SE)", "team score / optimal", r.conditions.iter().map(|c| (c.condition.clone(), c.performance_ratio)).collect(), 0.0, 1.0),
-        figure("Fig. 5: strategy identification accuracy (mean ± SE)", "share correct", r.conditions.iter().map(|c| (c.condition.clone(), c.strategy_accuracy)).collect(), 0.0, 1.0),
+        figure("Fig. 4: performance ratio by condition (mean, 95% CI)", "team score / optimal", r.conditions.iter().map(|c| (c.condition.clone(), c.performance_ratio)).collect(), 0.0, 1.0),
+        figure("Fig. 5: strategy identification accuracy (mean, 95% CI)", "share correct", r.conditions.iter().map(|c| (c.condition.clone(), c.strategy_accuracy)).collect(), 0.0, 1.0),
     ];
     let scales = s
         .study
@@ -533,8 +541,31 @@ struct HypothesisView {
     claim: String,
     measure: String,
     groups: Vec<FigureRow>,
+    /// The one-sided test in the hypothesis's direction, then the robustness checks.
+    primary: Option<PrimaryRow>,
     tests: Vec<TestRow>,
     exploratory: bool,
+}
+
+struct PrimaryRow {
+    test: String,
+    estimate: String,
+    statistic: String,
+    p: String,
+    p_holm: String,
+    verdict: String,
+    as_predicted: bool,
+}
+
+struct ModelView {
+    formula: String,
+    observations: usize,
+    participants: usize,
+    fixed: Vec<(String, String, String, String, String, String)>,
+    tau2: String,
+    sigma2: String,
+    icc: String,
+    reml: String,
 }
 
 #[derive(Template, WebTemplate)]
@@ -544,6 +575,10 @@ struct AnalysisPage {
     simulated: String,
     n: usize,
     hypotheses: Vec<HypothesisView>,
+    model: Option<ModelView>,
+    stopping_stages: Vec<String>,
+    attrition: Vec<AttritionRow>,
+    partial: Vec<PartialParticipant>,
 }
 
 fn p_value(p: f64) -> String {
@@ -553,18 +588,28 @@ fn p_value(p: f64) -> String {
 fn hypothesis_view(h: &Hypothesis) -> HypothesisView {
     let mut tests = Vec::new();
     if let Some(t) = &h.two_groups {
-        tests.push(TestRow { name: "Welch's t".into(), statistic: format!("t({:.1}) = {:.3}", t.welch_df, t.welch_t), p: p_value(t.welch_p), effect: format!("Hedges' g = {:.3}", t.hedges_g) });
+        tests.push(TestRow { name: "Welch's t (two-sided)".into(), statistic: format!("t({:.1}) = {:.3}", t.welch_df, t.welch_t), p: p_value(t.welch_p), effect: format!("Hedges' g = {:.3}", t.hedges_g) });
         tests.push(TestRow { name: "Mann-Whitney U".into(), statistic: format!("U = {:.1}", t.mann_whitney_u), p: p_value(t.mann_whitney_p), effect: format!("rank-biserial r = {:.3}", t.rank_biserial) });
     }
     if let Some(m) = &h.many_groups {
         tests.push(TestRow { name: "one-way ANOVA".into(), statistic: format!("F({:.0}, {:.0}) = {:.3}", m.anova_df_between, m.anova_df_within, m.anova_f), p: p_value(m.anova_p), effect: format!("η² = {:.3}", m.eta_squared) });
         tests.push(TestRow { name: "Kruskal-Wallis".into(), statistic: format!("H({:.0}) = {:.3}", m.kruskal_df, m.kruskal_h), p: p_value(m.kruskal_p), effect: format!("ε² = {:.3}", m.epsilon_squared) });
     }
+    let primary = h.primary.map(|t| PrimaryRow {
+        test: h.test.into(),
+        estimate: format!("{:.3} [{:.3}, {:.3}]", t.estimate, t.ci_low, t.ci_high),
+        statistic: format!("t({:.1}) = {:.3}", t.df, t.t),
+        p: p_value(t.p_one_sided),
+        p_holm: t.p_holm.map(p_value).unwrap_or_else(|| "–".into()),
+        verdict: h.verdict().into(),
+        as_predicted: t.as_predicted,
+    });
     HypothesisView {
         id: h.id.into(),
         claim: h.claim.into(),
         measure: h.measure.into(),
-        groups: h.groups.iter().map(|(l, d)| FigureRow { label: l.clone(), n: d.n, mean: fmt(d.mean, 3), se: fmt(d.se, 3) }).collect(),
+        groups: h.groups.iter().map(|(l, d)| FigureRow::of(l.clone(), d)).collect(),
+        primary,
         tests,
         exploratory: h.exploratory,
     }
@@ -574,5 +619,30 @@ async fn analysis(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q): 
     guard(&headers, &s, "/admin/analysis")?;
     let filter = q.simulated();
     let r = study_results(&s, filter).await.map_err(IntoResponse::into_response)?;
-    Ok(AnalysisPage { title: s.study.title.clone(), simulated: filter.as_str().into(), n: r.n, hypotheses: r.hypotheses.iter().map(hypothesis_view).collect() }.into_response())
+    let model = r.model.as_ref().map(|m| ModelView {
+        formula: m.formula.clone(),
+        observations: m.n_observations,
+        participants: m.n_groups,
+        fixed: m
+            .fixed
+            .iter()
+            .map(|f| (f.term.clone(), format!("{:.4}", f.estimate), format!("{:.4}", f.se), format!("{:.3}", f.z), p_value(f.p), format!("[{:.4}, {:.4}]", f.ci_low, f.ci_high)))
+            .collect(),
+        tau2: format!("{:.5}", m.tau2),
+        sigma2: format!("{:.5}", m.sigma2),
+        icc: format!("{:.3}", m.icc),
+        reml: format!("{:.3}", m.reml_criterion),
+    });
+    let stopping_stages = r.attrition.first().map(|a| a.stopped.iter().map(|(s, _)| s.clone()).collect()).unwrap_or_default();
+    Ok(AnalysisPage {
+        title: s.study.title.clone(),
+        simulated: filter.as_str().into(),
+        n: r.n,
+        hypotheses: r.hypotheses.iter().map(hypothesis_view).collect(),
+        model,
+        stopping_stages,
+        attrition: r.attrition.clone(),
+        partial: r.partial.clone(),
+    }
+    .into_response())
 }

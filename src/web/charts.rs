@@ -1,4 +1,4 @@
-//! Small server-drawn SVG charts for the dashboard: bars with standard-error whiskers and
+//! Small server-drawn SVG charts for the dashboard: bars with 95% confidence whiskers and
 //! line plots. Presentation attributes only (no style attributes: the CSP forbids them).
 
 use std::fmt::Write;
@@ -13,11 +13,12 @@ pub const PALETTE: [&str; 6] = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56
 pub struct Bar {
     pub label: String,
     pub mean: Option<f64>,
-    pub se: Option<f64>,
+    /// The 95% confidence interval of the mean, drawn as a whisker.
+    pub ci: Option<(f64, f64)>,
     pub n: usize,
 }
 
-/// A bar chart of means with +-1 SE whiskers on a fixed y range.
+/// A bar chart of means with 95% confidence whiskers on a fixed y range.
 pub fn bars(title: &str, y_label: &str, bars: &[Bar], y_min: f64, y_max: f64) -> String {
     let (w, h, left, bottom, top) = (420.0, 260.0, 52.0, 44.0, 28.0);
     let plot_h = h - bottom - top;
@@ -38,8 +39,8 @@ pub fn bars(title: &str, y_label: &str, bars: &[Bar], y_min: f64, y_max: f64) ->
         let bw = slot * 0.55;
         if let Some(m) = b.mean {
             let _ = write!(s, r#"<rect x="{:.1}" y="{:.1}" width="{bw:.1}" height="{:.1}" fill="{}"><title>{}: {:.3} (n = {})</title></rect>"#, cx - bw / 2.0, y(m), (y(y_min) - y(m)).max(0.0), PALETTE[i % PALETTE.len()], esc(&b.label), m, b.n);
-            if let Some(se) = b.se {
-                let (a, z) = (y(m - se), y(m + se));
+            if let Some((low, high)) = b.ci {
+                let (a, z) = (y(low), y(high));
                 let _ = write!(s, r##"<line x1="{cx:.1}" x2="{cx:.1}" y1="{a:.1}" y2="{z:.1}" stroke="#222" stroke-width="1.5"/><line x1="{:.1}" x2="{:.1}" y1="{a:.1}" y2="{a:.1}" stroke="#222"/><line x1="{:.1}" x2="{:.1}" y1="{z:.1}" y2="{z:.1}" stroke="#222"/>"##, cx - 6.0, cx + 6.0, cx - 6.0, cx + 6.0);
             }
         } else {

@@ -1,0 +1,279 @@
+//! The primary model of the study: a linear mixed model with a random intercept per
+//! participant, fitted by REML, on plain numbers. `ratio ~ condition + configuration +
+//! position + (1 | participant)` is one use; the fit takes any fixed-effects design.
+//!
+//! With one random intercept the covariance of a participant's rows is
+//! `sigma^2 (I + theta J)`, whose inverse and determinant have closed forms, so REML is a
+//! one-dimensional optimisation over `theta = tau^2 / sigma^2` (as lme4 profiles it).
+//! Fixed effects come with Wald standard errors, z, two-sided p and 95% intervals, as
+//! statsmodels' `MixedLM` reports them.
+
+use serde::Serialize;
+use statrs::distribution::{ContinuousCDF, Normal};
+
+/// One observation: its participant (group), its design row and its response.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    pub group: i64,
+    pub x: Vec<f64>,
+    pub y: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FixedEffect {
+    pub term: String,
+    pub estimate: f64,
+    pub se: f64,
+    pub z: f64,
+    pub p: f64,
+    pub ci_low: f64,
+    pub ci_high: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MixedFit {
+    pub formula: String,
+    pub n_observations: usize,
+    pub n_groups: usize,
+    pub fixed: Vec<FixedEffect>,
+    /// Variance of the participant intercepts.
+    pub tau2: f64,
+    /// Residual variance.
+    pub sigma2: f64,
+    /// Intraclass correlation `tau2 / (tau2 + sigma2)`.
+    pub icc: f64,
+    /// The REML criterion `-2 log L_R` at the optimum (lme4's "REML criterion at convergence").
+    pub reml_criterion: f64,
+}
+
+/// Sufficient statistics of one participant's rows.
+struct Group {
+    n: f64,
+    xtx: Vec<Vec<f64>>,
+    xty: Vec<f64>,
+    yty: f64,
+    sx: Vec<f64>,
+    sy: f64,
+}
+
+/// `X'WX`, `X'Wy`, `y'Wy` for `W = blockdiag(I - theta/(1 + n theta) J)` and `sum log(1 + n theta)`.
+fn weighted(groups: &[Group], p: usize, theta: f64) -> (Vec<Vec<f64>>, Vec<f64>, f64, f64) {
+    let mut a = vec![vec![0.0; p]; p];
+    let mut b = vec![0.0; p];
+    let mut c = 0.0;
+    let mut logdet = 0.0;
+    for g in groups {
+        let f = theta / (1.0 + g.n * theta);
+        for i in 0..p {
+            for j in 0..p {
+                a[i][j] += g.xtx[i][j] - f * g.sx[i] * g.sx[j];
+            }
+            b[i] += g.xty[i] - f * g.sx[i] * g.sy;
+        }
+        c += g.yty - f * g.sy * g.sy;
+        logdet += (1.0 + g.n * theta).ln();
+    }
+    (a, b, c, logdet)
+}
+
+/// Cholesky factor of a symmetric positive definite matrix; `None` when it is not.
+fn cholesky(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
+    let n = a.len();
+    let mut l = vec![vec![0.0; n]; n];
+    for i in 0..n {
+        for j in 0..=i {
+            let s: f64 = a[i][j] - (0..j).map(|k| l[i][k] * l[j][k]).sum::<f64>();
+            if i == j {
+                if s <= 1e-12 * a[i][i].abs().max(1.0) {
+                    return None;
+                }
+                l[i][i] = s.sqrt();
+            } else {
+                l[i][j] = s / l[j][j];
+            }
+        }
+    }
+    Some(l)
+}
+
+fn cholesky_solve(l: &[Vec<f64>], b: &[f64]) -> Vec<f64> {
+    let n = b.len();
+    let mut z = vec![0.0; n];
+    for i in 0..n {
+        z[i] = (b[i] - (0..i).map(|k| l[i][k] * z[k]).sum::<f64>()) / l[i][i];
+    }
+    let mut x = vec![0.0; n];
+    for i in (0..n).rev() {
+        x[i] = (z[i] - (i + 1..n).map(|k| l[k][i] * x[k]).sum::<f64>()) / l[i][i];
+    }
+    x
+}
+
+struct Profile {
+    criterion: f64,
+    beta: Vec<f64>,
+    sigma2: f64,
+    chol: Vec<Vec<f64>>,
+}
+
+fn profile(groups: &[Group], p: usize, n_obs: usize, theta: f64) -> Option<Profile> {
+    let (a, b, c, logdet_v) = weighted(groups, p, theta);
+    let chol = cholesky(&a)?;
+    let beta = cholesky_solve(&chol, &b);
+    let rss = c - beta.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>();
+    let dof = (n_obs - p) as f64;
+    let sigma2 = rss / dof;
+    if !(sigma2 > 0.0) {
+        return None;
+    }
+    let logdet_a: f64 = 2.0 * chol.iter().enumerate().map(|(i, r)| r[i].ln()).sum::<f64>();
+    let criterion = dof * (2.0 * std::f64::consts::PI * sigma2).ln() + dof + logdet_v + logdet_a;
+    Some(Profile { criterion, beta, sigma2, chol })
+}
+
+/// Fits the model by REML. `terms` names the columns of every `x`. `None` when the design
+/// is rank-deficient, there are no residual degrees of freedom, or the data have no variance.
+pub fn fit(formula: &str, terms: &[String], data: &[Observation]) -> Option<MixedFit> {
+    let p = terms.len();
+    let n_obs = data.len();
+    if p == 0 || n_obs <= p || data.iter().any(|o| o.x.len() != p) {
+        return None;
+    }
+    let mut by_group: std::collections::BTreeMap<i64, Group> = std::collections::BTreeMap::new();
+    for o in data {
+        let g = by_group.entry(o.group).or_insert_with(|| Group { n: 0.0, xtx: vec![vec![0.0; p]; p], xty: vec![0.0; p], yty: 0.0, sx: vec![0.0; p], sy: 0.0 });
+        g.n += 1.0;
+        for i in 0..p {
+            for j in 0..p {
+                g.xtx[i][j] += o.x[i] * o.x[j];
+            }
+            g.xty[i] += o.x[i] * o.y;
+            g.sx[i] += o.x[i];
+        }
+        g.yty += o.y * o.y;
+        g.sy += o.y;
+    }
+    let groups: Vec<Group> = by_group.into_values().collect();
+    let at = |log_theta: f64| profile(&groups, p, n_obs, log_theta.exp());
+    // A coarse grid over log(theta), then golden-section refinement around its best point;
+    // theta = 0 (no participant variance) is the boundary lme4 also allows.
+    let grid: Vec<f64> = (0..=60).map(|i| -15.0 + 0.5 * i as f64).collect();
+    let mut best: Option<(f64, f64)> = None;
+    for &lt in &grid {
+        if let Some(pr) = at(lt) {
+            if best.is_none_or(|(_, c)| pr.criterion < c) {
+                best = Some((lt, pr.criterion));
+            }
+        }
+    }
+    let boundary = profile(&groups, p, n_obs, 0.0)?;
+    let (mut lo, mut hi) = {
+        let (lt, _) = best?;
+        (lt - 0.5, lt + 0.5)
+    };
+    let phi = (5f64.sqrt() - 1.0) / 2.0;
+    let crit = |lt: f64| at(lt).map_or(f64::INFINITY, |p| p.criterion);
+    let (mut x1, mut x2) = (hi - phi * (hi - lo), lo + phi * (hi - lo));
+    let (mut f1, mut f2) = (crit(x1), crit(x2));
+    while hi - lo > 1e-10 {
+        if f1 < f2 {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - phi * (hi - lo);
+            f1 = crit(x1);
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + phi * (hi - lo);
+            f2 = crit(x2);
+        }
+    }
+    let interior_theta = ((lo + hi) / 2.0).exp();
+    let interior = profile(&groups, p, n_obs, interior_theta)?;
+    let (theta, pr) = if boundary.criterion <= interior.criterion { (0.0, boundary) } else { (interior_theta, interior) };
+
+    let normal = Normal::new(0.0, 1.0).ok()?;
+    let z975 = normal.inverse_cdf(0.975);
+    let fixed = (0..p)
+        .map(|i| {
+            let mut e = vec![0.0; p];
+            e[i] = 1.0;
+            let var = pr.sigma2 * cholesky_solve(&pr.chol, &e)[i];
+            let se = var.sqrt();
+            let est = pr.beta[i];
+            let z = est / se;
+            FixedEffect {
+                term: terms[i].clone(),
+                estimate: est,
+                se,
+                z,
+                p: (2.0 * (1.0 - normal.cdf(z.abs()))).clamp(0.0, 1.0),
+                ci_low: est - z975 * se,
+                ci_high: est + z975 * se,
+            }
+        })
+        .collect();
+    let tau2 = theta * pr.sigma2;
+    Some(MixedFit {
+        formula: formula.into(),
+        n_observations: n_obs,
+        n_groups: groups.len(),
+        fixed,
+        tau2,
+        sigma2: pr.sigma2,
+        icc: tau2 / (tau2 + pr.sigma2),
+        reml_criterion: pr.criterion,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Treatment-coded design of a small two-factor data set with a random intercept.
+    fn example() -> (Vec<String>, Vec<Observation>) {
+        // group, condition (0/1), position (0..3), y
+        let rows: [(i64, f64, [f64; 4]); 8] = [
+            (1, 0.0, [0.62, 0.70, 0.55, 0.81]),
+            (2, 0.0, [0.91, 0.88, 0.95, 0.99]),
+            (3, 0.0, [0.40, 0.52, 0.47, 0.60]),
+            (4, 0.0, [0.75, 0.69, 0.80, 0.77]),
+            (5, 1.0, [0.85, 0.93, 0.90, 1.00]),
+            (6, 1.0, [0.66, 0.74, 0.70, 0.83]),
+            (7, 1.0, [0.97, 0.95, 1.00, 0.98]),
+            (8, 1.0, [0.58, 0.71, 0.69, 0.75]),
+        ];
+        let terms = vec!["(Intercept)".into(), "treated".into(), "position".into()];
+        let data = rows
+            .iter()
+            .flat_map(|(g, c, ys)| ys.iter().enumerate().map(move |(i, &y)| Observation { group: *g, x: vec![1.0, *c, i as f64], y }))
+            .collect();
+        (terms, data)
+    }
+
+    #[test]
+    fn reml_fit_matches_lme4_and_statsmodels() {
+        let (terms, data) = example();
+        let f = fit("y ~ treated + position + (1 | g)", &terms, &data).unwrap();
+        // lme4 1.1-31 lmer(REML = TRUE): fixef, sqrt(diag(vcov)), VarCorr, REMLcrit.
+        let lme4 = [(0.6585625, 0.0821953309320), (0.114375, 0.1148884197747), (0.036375, 0.0083372771432)];
+        for (fe, (est, se)) in f.fixed.iter().zip(lme4) {
+            assert!((fe.estimate - est).abs() < 1e-9, "{fe:?}");
+            assert!((fe.se - se).abs() < 1e-9, "{fe:?}");
+            assert!((fe.ci_low - (est - 1.959963984540054 * fe.se)).abs() < 1e-9);
+        }
+        assert!((f.tau2 - 0.0257035960950).abs() < 1e-9, "{f:?}");
+        assert!((f.sigma2 - 0.0027804076065).abs() < 1e-10, "{f:?}");
+        assert!((f.reml_criterion - -57.3150135816).abs() < 1e-8, "{f:?}");
+        // statsmodels 0.14 MixedLM(reml=True) stops its optimiser earlier: within 1e-5.
+        for (fe, se) in f.fixed.iter().zip([0.08219303, 0.11488511, 0.00833734]) {
+            assert!((fe.se - se).abs() < 1e-5, "{fe:?}");
+        }
+        assert!((-f.reml_criterion / 2.0 - 28.65750678452958).abs() < 1e-5, "{f:?}");
+        assert!((f.icc - f.tau2 / (f.tau2 + f.sigma2)).abs() < 1e-15);
+        assert_eq!((f.n_observations, f.n_groups), (32, 8));
+        assert!(fit("y ~ treated", &terms[..1], &data[..1]).is_none(), "no residual degrees of freedom");
+    }
+}
