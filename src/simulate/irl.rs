@@ -132,44 +132,61 @@ fn random_unit(dim: usize, rng: &mut impl Rng) -> Vec<f64> {
     }
 }
 
+/// One demonstration's part in the likelihood: the rationality the learner attributes to it
+/// and the weight each of its steps carries (1 for the ideal learner, who counts every step
+/// as independent evidence).
+#[derive(Debug, Clone, Copy)]
+pub struct Evidence<'a> {
+    pub demonstration: &'a Demonstration,
+    pub beta: f64,
+    pub step_weight: f64,
+}
+
 /// The demonstrations turned into likelihood terms over a precomputed graph: per distinct
-/// demonstrated state, the times each of its joint actions was shown.
+/// demonstrated state and rationality, the weight each of its joint actions was shown with.
 pub struct Likelihood {
     graph: Graph,
-    beta: f64,
-    /// (state index, [(edge offset within the state, times shown)])
-    terms: Vec<(usize, Vec<(usize, f64)>)>,
+    /// (state index, beta, [(edge offset within the state, weight)])
+    terms: Vec<(usize, f64, Vec<(usize, f64)>)>,
     steps: usize,
     values: Vec<f64>,
     scratch: Vec<f64>,
 }
 
 impl Likelihood {
+    /// Every step of every demonstration, Boltzmann-rational with the same `beta`.
     pub fn new(demos: &[Demonstration], kinds: usize, gamma: f64, beta: f64) -> Likelihood {
-        let starts: Vec<State> = demos.iter().flat_map(|d| d.steps.iter().map(|(s, _)| s.clone())).collect();
+        let parts: Vec<Evidence> = demos.iter().map(|d| Evidence { demonstration: d, beta, step_weight: 1.0 }).collect();
+        Likelihood::weighted(&parts, kinds, gamma)
+    }
+
+    pub fn weighted(parts: &[Evidence], kinds: usize, gamma: f64) -> Likelihood {
+        let starts: Vec<State> = parts.iter().flat_map(|p| p.demonstration.steps.iter().map(|(s, _)| s.clone())).collect();
         let graph = Graph::reachable(kinds, gamma, starts);
-        let mut terms: Vec<(usize, Vec<(usize, f64)>)> = Vec::new();
+        let mut terms: Vec<(usize, f64, Vec<(usize, f64)>)> = Vec::new();
         let mut steps = 0;
-        for (s, a) in demos.iter().flat_map(|d| &d.steps) {
-            let i = graph.state_index(s).expect("demonstrated states are in the graph");
-            let Some(off) = graph.edges(i).iter().position(|e| e.joint == *a) else {
-                continue; // an impossible demonstrated action carries no information here
-            };
-            steps += 1;
-            let slot = match terms.iter().position(|t| t.0 == i) {
-                Some(p) => p,
-                None => {
-                    terms.push((i, Vec::new()));
-                    terms.len() - 1
+        for p in parts {
+            for (s, a) in &p.demonstration.steps {
+                let i = graph.state_index(s).expect("demonstrated states are in the graph");
+                let Some(off) = graph.edges(i).iter().position(|e| e.joint == *a) else {
+                    continue; // an impossible demonstrated action carries no information here
+                };
+                steps += 1;
+                let slot = match terms.iter().position(|t| t.0 == i && t.1 == p.beta) {
+                    Some(q) => q,
+                    None => {
+                        terms.push((i, p.beta, Vec::new()));
+                        terms.len() - 1
+                    }
+                };
+                match terms[slot].2.iter_mut().find(|(o, _)| *o == off) {
+                    Some(t) => t.1 += p.step_weight,
+                    None => terms[slot].2.push((off, p.step_weight)),
                 }
-            };
-            match terms[slot].1.iter_mut().find(|(o, _)| *o == off) {
-                Some(t) => t.1 += 1.0,
-                None => terms[slot].1.push((off, 1.0)),
             }
         }
         let n = graph.len();
-        Likelihood { graph, beta, terms, steps, values: vec![0.0; n], scratch: Vec::with_capacity(16) }
+        Likelihood { graph, terms, steps, values: vec![0.0; n], scratch: Vec::with_capacity(16) }
     }
 
     pub fn graph(&self) -> &Graph {
@@ -185,11 +202,11 @@ impl Likelihood {
         let wx = self.graph.padded(w);
         self.graph.values_into(&wx, &mut self.values);
         let mut total = 0.0;
-        for (i, shown) in &self.terms {
+        for (i, beta, shown) in &self.terms {
             self.scratch.clear();
             let mut max = f64::NEG_INFINITY;
             for e in self.graph.edges(*i) {
-                let q = self.beta * self.graph.q(&wx, &self.values, e);
+                let q = beta * self.graph.q(&wx, &self.values, e);
                 max = max.max(q);
                 self.scratch.push(q);
             }
@@ -205,8 +222,20 @@ impl Likelihood {
 /// Samples the posterior over unit weight vectors given the demonstrations.
 pub fn posterior(demos: &[Demonstration], kinds: usize, gamma: f64, params: &IrlParams, rng: &mut ChaCha8Rng) -> Posterior {
     let started = Instant::now();
+    let lik = Likelihood::new(demos, kinds, gamma, params.beta);
+    sample(lik, kinds, params, started, rng)
+}
+
+/// Samples the posterior of a likelihood built by the caller (`params.beta` is not used: the
+/// rationalities are in the likelihood's terms).
+pub fn posterior_of(parts: &[Evidence], kinds: usize, gamma: f64, params: &IrlParams, rng: &mut ChaCha8Rng) -> Posterior {
+    let started = Instant::now();
+    let lik = Likelihood::weighted(parts, kinds, gamma);
+    sample(lik, kinds, params, started, rng)
+}
+
+fn sample(mut lik: Likelihood, kinds: usize, params: &IrlParams, started: Instant, rng: &mut ChaCha8Rng) -> Posterior {
     let dim = 2 * kinds + 1;
-    let mut lik = Likelihood::new(demos, kinds, gamma, params.beta);
     // Start at the likeliest of a few prior draws: burn-in then has less to do.
     let mut w = random_unit(dim, rng);
     let mut ll = lik.log_likelihood(&w);

@@ -59,14 +59,38 @@ pub fn cohens_d(a: &[f64], b: &[f64]) -> Option<f64> {
     }
 }
 
+/// Welch's 95 % (or `level`) interval of `mean(a) - mean(b)`; `None` below two values a group
+/// or without variance.
+pub fn welch_difference(a: &[f64], b: &[f64], level: f64) -> Option<(f64, f64, f64)> {
+    if a.len() < 2 || b.len() < 2 {
+        return None;
+    }
+    let (ma, sa) = mean_sd(a);
+    let (mb, sb) = mean_sd(b);
+    let (va, vb) = (sa * sa / a.len() as f64, sb * sb / b.len() as f64);
+    let diff = ma - mb;
+    if va + vb == 0.0 {
+        return Some((diff, diff, diff));
+    }
+    let df = (va + vb).powi(2) / (va * va / (a.len() - 1) as f64 + vb * vb / (b.len() - 1) as f64);
+    let t = StudentsT::new(0.0, 1.0, df).expect("df > 0").inverse_cdf(0.5 + level / 2.0);
+    let half = t * (va + vb).sqrt();
+    Some((diff, diff - half, diff + half))
+}
+
 /// Power of the two-sided two-sample t test with `n` per group at effect size `d`.
 pub fn power_two_sample(n: usize, d: f64, alpha: f64) -> f64 {
-    assert!(n >= 2);
+    power_unequal(n, n, d, alpha)
+}
+
+/// Power of the two-sided two-sample t test with groups of `n1` and `n2` at effect size `d`.
+pub fn power_unequal(n1: usize, n2: usize, d: f64, alpha: f64) -> f64 {
+    assert!(n1 >= 1 && n2 >= 1 && n1 + n2 >= 4);
     if d.is_infinite() {
         return 1.0;
     }
-    let df = (2 * n - 2) as f64;
-    let delta = d.abs() * (n as f64 / 2.0).sqrt();
+    let df = (n1 + n2 - 2) as f64;
+    let delta = d.abs() * ((n1 * n2) as f64 / (n1 + n2) as f64).sqrt();
     let tc = StudentsT::new(0.0, 1.0, df).expect("df >= 2").inverse_cdf(1.0 - alpha / 2.0);
     let z = Normal::new(0.0, 1.0).expect("standard normal");
     // The chi-square density in logs: statrs's own pdf overflows (x^(k/2-1)) for large k.
@@ -91,14 +115,22 @@ pub fn power_two_sample(n: usize, d: f64, alpha: f64) -> f64 {
 
 /// The smallest `n` per group reaching `power`; `None` above `cap` (or for `d` = 0).
 pub fn n_per_group(d: f64, alpha: f64, power: f64, cap: usize) -> Option<usize> {
+    n_per_condition(d, 1, alpha, power, cap)
+}
+
+/// The smallest `n` per condition reaching `power` when one group pools `pooled` conditions
+/// (`pooled * n` participants) and the other is one condition (`n`); `None` above `cap`.
+pub fn n_per_condition(d: f64, pooled: usize, alpha: f64, power: f64, cap: usize) -> Option<usize> {
     if d == 0.0 || d.is_nan() {
         return None;
     }
-    if power_two_sample(2, d, alpha) >= power {
+    let pooled = pooled.max(1);
+    let power_at = |n: usize| power_unequal(pooled * n, n, d, alpha);
+    if power_at(2) >= power {
         return Some(2);
     }
     let mut hi = 4;
-    while power_two_sample(hi, d, alpha) < power {
+    while power_at(hi) < power {
         if hi >= cap {
             return None;
         }
@@ -107,7 +139,7 @@ pub fn n_per_group(d: f64, alpha: f64, power: f64, cap: usize) -> Option<usize> 
     let mut lo = hi / 2; // power(lo) < target
     while hi - lo > 1 {
         let mid = (lo + hi) / 2;
-        if power_two_sample(mid, d, alpha) >= power { hi = mid } else { lo = mid }
+        if power_at(mid) >= power { hi = mid } else { lo = mid }
     }
     Some(hi)
 }
@@ -126,6 +158,24 @@ mod tests {
         assert_eq!(n_per_group(0.0, 0.05, 0.8, 100_000), None);
         let p = power_two_sample(64, 0.5, 0.05);
         assert!((p - 0.8015).abs() < 0.002, "{p}");
+    }
+
+    #[test]
+    fn pooled_groups_need_fewer_per_condition() {
+        // Three conditions pooled against one: the noncentrality is d sqrt(3n/4) instead of
+        // d sqrt(n/2), so about 2/3 of the equal-groups n (64 at d = 0.5) per condition.
+        let n = n_per_condition(0.5, 3, 0.05, 0.8, 100_000).unwrap();
+        assert!((41..=44).contains(&n), "{n}");
+        assert!((power_unequal(64, 64, 0.5, 0.05) - power_two_sample(64, 0.5, 0.05)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn welch_interval_of_known_values() {
+        // Equal sizes and variances: Welch's df = 2n - 2 = 4, t(0.975, 4) = 2.7764, se = 1.
+        let (d, lo, hi) = welch_difference(&[3.0, 4.0, 5.0], &[1.0, 2.0, 3.0], 0.95).unwrap();
+        assert_eq!(d, 2.0);
+        assert!((hi - 2.0 - 2.7764 * (2.0f64 / 3.0).sqrt()).abs() < 1e-3 && (2.0 - lo - (hi - 2.0)).abs() < 1e-12, "{lo} {hi}");
+        assert!(welch_difference(&[1.0], &[1.0, 2.0], 0.95).is_none());
     }
 
     #[test]
