@@ -8,9 +8,9 @@
 //! The optimal bot, a test oracle, also uses the round's configuration name.
 
 use super::irl::{Demonstration, standard_normal};
-use super::learner::{Learned, PosteriorStats, Teaching, learn};
+use super::learner::{Learned, LearnerModel, PosteriorStats, Teaching, learn};
 use super::model::Graph;
-use super::player::{GameValues, SurveySignal, closest, survey_answers};
+use super::player::{GameValues, PolicyOption, SurveySignal, closest, closest_policy, survey_answers};
 use super::{BotKind, SimConfig};
 use crate::game::{Action, JointAction, Kinds, PolicyTable, Solver, State, TIE_TOLERANCE, legal_actions};
 use crate::study::{Study, SurveyItem};
@@ -43,6 +43,8 @@ pub struct RoundOutcome {
     pub chosen_configuration: String,
     pub correct: bool,
     pub posterior: Option<PosteriorStats>,
+    /// Share of the turns whose robot move was the one the learner expected (learners only).
+    pub predicted_robot: Option<f64>,
 }
 
 /// One simulated participant's whole run.
@@ -138,6 +140,9 @@ struct Ctx {
     by_text: HashMap<String, (String, Vec<f64>)>,
     /// `pi*` of every configuration and the practice over its game (the optimal bot).
     optimal: HashMap<String, PolicyTable>,
+    /// `pi*` of each configuration (second) over the game of each round's configuration
+    /// (first): what a belief-based strategy answer compares its policy with.
+    policies: HashMap<(String, String), PolicyTable>,
 }
 
 struct Enrolled {
@@ -157,7 +162,14 @@ pub async fn run(base: &str, study: &Study, config: &SimConfig, progress: impl F
         .chain(&study.configurations)
         .map(|c| (c.name.clone(), Solver::covering([&c.game]).solve(&c.weights, study.gamma, TIE_TOLERANCE)))
         .collect();
-    let ctx = Arc::new(Ctx { api, study: study.clone(), config: config.clone(), by_text, optimal });
+    let policies = study
+        .configurations
+        .iter()
+        .flat_map(|round| {
+            study.configurations.iter().map(move |c| ((round.name.clone(), c.name.clone()), Solver::covering([&round.game]).solve(&c.weights, study.gamma, TIE_TOLERANCE)))
+        })
+        .collect();
+    let ctx = Arc::new(Ctx { api, study: study.clone(), config: config.clone(), by_text, optimal, policies });
     // One after the other, in index order: a seeded server then assigns the same conditions.
     let mut enrolled = Vec::with_capacity(config.participants);
     for index in 0..config.participants {
@@ -267,12 +279,14 @@ pub fn parse_teaching(kinds: &Kinds, t: &Value) -> anyhow::Result<Teaching> {
     }
 }
 
-/// Plays a started game to its end; returns the human actions and the last answer.
-async fn play(ctx: &Ctx, token: &str, prefix: &str, start: Value, mind: Mind<'_>, rng: &mut ChaCha8Rng) -> anyhow::Result<(Vec<String>, Value)> {
+/// Plays a started game to its end; returns the human actions, the last answer and, for a
+/// learner, the share of turns whose robot move it expected.
+async fn play(ctx: &Ctx, token: &str, prefix: &str, start: Value, mind: Mind<'_>, rng: &mut ChaCha8Rng) -> anyhow::Result<(Vec<String>, Value, Option<f64>)> {
     let kinds = &ctx.study.kinds;
     let mut state = parse_state(kinds, &start)?;
     let mut turn = start["turn"].as_u64().ok_or_else(|| anyhow!("game state without turn: {start}"))?;
     let mut actions = Vec::new();
+    let (mut expected_right, mut turns) = (0usize, 0usize);
     if start["done"] == true {
         bail!("{prefix}: the game was over before the bot played");
     }
@@ -285,14 +299,23 @@ async fn play(ctx: &Ctx, token: &str, prefix: &str, start: Value, mind: Mind<'_>
             }
             Mind::Optimal(t) => t.policy(&state).ok_or_else(|| anyhow!("no optimal action in {state:?}"))?.human,
         };
+        let expected_robot = match &mind {
+            Mind::Values(v) => v.believed(&state).map(|j| j.robot),
+            _ => None,
+        };
         let word = kinds.action_name(a).to_string();
         // A lognormal decision time around the configured median: reported, not waited.
         let ms = (ctx.config.decision_ms * (0.4 * standard_normal(rng)).exp()).round();
         let body = json!({"turn": turn, "action": word, "decision_ms": ms});
         let ans = ctx.api.expect(Method::POST, &format!("{prefix}/game/turns"), Some(token), Some(&body), StatusCode::OK).await?;
         actions.push(word);
+        turns += 1;
+        if let Some(e) = expected_robot {
+            expected_right += (parse_action(kinds, &ans["robot"])? == e) as usize;
+        }
         if ans["done"] == true {
-            return Ok((actions, ans));
+            let predicted = matches!(mind, Mind::Values(_)).then(|| expected_right as f64 / turns as f64);
+            return Ok((actions, ans, predicted));
         }
         state = parse_state(kinds, &ans)?;
         turn = ans["turn"].as_u64().ok_or_else(|| anyhow!("turn answer without turn: {ans}"))? + 1;
@@ -331,7 +354,7 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
         BotKind::Random => Mind::Random,
         BotKind::Optimal => Mind::Optimal(&ctx.optimal[&study.practice.name]),
     };
-    let (_, last) = play(ctx, &e.token, "/api/v1/practice", start, mind, &mut rng).await?;
+    let (_, last, _) = play(ctx, &e.token, "/api/v1/practice", start, mind, &mut rng).await?;
     let practice_ratio = ratio_of(&last)?.2;
 
     let mut rounds = Vec::new();
@@ -352,9 +375,10 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
             BotKind::Learner => {
                 let s = parse_state(&study.kinds, &start)?;
                 let params = ctx.config.irl;
+                let model = ctx.config.model;
                 let mut sub = ChaCha8Rng::seed_from_u64(rng.random());
                 let teaching = teaching.clone();
-                Some(tokio::task::spawn_blocking(move || learn(&teaching, &s, k, gamma, &params, &mut sub)).await?)
+                Some(tokio::task::spawn_blocking(move || learn(&teaching, &s, k, gamma, &params, &model, &mut sub)).await?)
             }
             _ => None,
         };
@@ -364,7 +388,7 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
             (None, BotKind::Optimal) => Mind::Optimal(table),
             _ => Mind::Random,
         };
-        let (human_actions, last) = play(ctx, &e.token, &prefix, start, mind, &mut rng).await?;
+        let (human_actions, last, predicted_robot) = play(ctx, &e.token, &prefix, start, mind, &mut rng).await?;
         let (score, optimal_score, performance_ratio) = ratio_of(&last)?;
 
         let opts = api.expect(Method::GET, &format!("{prefix}/strategy"), tok, None, StatusCode::OK).await?;
@@ -381,6 +405,13 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
             bail!("the strategy question has no options");
         }
         let choice = match (&learned, bot) {
+            (Some(l), _) if matches!(ctx.config.model, LearnerModel::Bounded(_)) => {
+                let weighed: Vec<PolicyOption> = options
+                    .iter()
+                    .map(|(id, w)| PolicyOption { id, weights: w, policy: &ctx.policies[&(configuration.clone(), named[id].clone())] })
+                    .collect();
+                closest_policy(&l.values, &l.estimate, &weighed).to_string()
+            }
             (Some(l), _) => closest(&l.estimate, &options).to_string(),
             (None, BotKind::Optimal) => {
                 let truth = study.configuration(configuration).expect("checked above").weights.as_slice();
@@ -391,7 +422,11 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
         api.expect(Method::POST, &format!("{prefix}/strategy"), tok, Some(&json!({"choice": choice})), StatusCode::NO_CONTENT).await?;
         let chosen_configuration = named[&choice].clone();
         if let Some(l) = &learned {
-            confidences.push(l.confidence);
+            // A bounded learner's confidence also reflects how often the robot surprised it.
+            confidences.push(match (ctx.config.model, predicted_robot) {
+                (LearnerModel::Bounded(_), Some(p)) => l.confidence * p,
+                _ => l.confidence,
+            });
         } else if bot == BotKind::Optimal {
             confidences.push(1.0);
         }
@@ -408,6 +443,7 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
             choice,
             chosen_configuration,
             posterior: learned.as_ref().and_then(|l| l.posterior),
+            predicted_robot,
         });
     }
 

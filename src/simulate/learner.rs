@@ -3,11 +3,30 @@
 //! estimate of the weights (for the strategy question) and a confidence (for the
 //! questionnaire). No HTTP here; the driver parses the API's JSON into these types.
 
-use super::irl::{Demonstration, IrlParams, Posterior, normalised, posterior};
+use super::bounded::{Bounds, evidence, plan_values};
+use super::irl::{Demonstration, IrlParams, Posterior, normalised, posterior, posterior_of};
 use super::model::Graph;
 use super::player::GameValues;
 use crate::game::State;
 use rand_chacha::ChaCha8Rng;
+
+/// Which mind the learner bots have.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LearnerModel {
+    /// Every demonstrated step is evidence at the same rationality, every demonstration is
+    /// remembered, the score sheet is planned exactly, the strategy is named by cosine: the
+    /// learner of issue 7, an upper bound.
+    Ideal,
+    /// The learners of [`super::bounded`].
+    Bounded(Bounds),
+}
+
+impl Default for LearnerModel {
+    fn default() -> Self {
+        LearnerModel::Bounded(Bounds::default())
+    }
+}
 
 /// What a round's teaching showed.
 #[derive(Debug, Clone, PartialEq)]
@@ -53,17 +72,24 @@ pub struct Learned {
 }
 
 /// Learns from the teaching material and prepares values over the game that starts at `start`.
-pub fn learn(teaching: &Teaching, start: &State, kinds: usize, gamma: f64, params: &IrlParams, rng: &mut ChaCha8Rng) -> Learned {
+pub fn learn(teaching: &Teaching, start: &State, kinds: usize, gamma: f64, params: &IrlParams, model: &LearnerModel, rng: &mut ChaCha8Rng) -> Learned {
     let graph = Graph::reachable(kinds, gamma, [start.clone()]);
     match teaching {
         Teaching::ScoreSheet(w) => Learned {
-            values: GameValues::from_weights(graph, w),
+            values: match model {
+                LearnerModel::Bounded(Bounds { plan_depth: Some(d), .. }) => plan_values(graph, w, *d),
+                _ => GameValues::from_weights(graph, w),
+            },
             estimate: normalised(w).unwrap_or_else(|| w.clone()),
+            // The weights are read, not inferred: no uncertainty about them to report.
             confidence: 1.0,
             posterior: None,
         },
         Teaching::Demonstrations(demos) => {
-            let p = posterior(demos, kinds, gamma, params, rng);
+            let p = match model {
+                LearnerModel::Ideal => posterior(demos, kinds, gamma, params, rng),
+                LearnerModel::Bounded(b) => posterior_of(&evidence(demos, params.beta, b), kinds, gamma, params, rng),
+            };
             Learned {
                 values: GameValues::from_posterior(graph, &p),
                 estimate: p.mean_direction(),

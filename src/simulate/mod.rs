@@ -4,6 +4,7 @@
 //!
 //! - [`model`]: a precomputed game graph for fast repeated backward induction.
 //! - [`irl`]: Bayesian IRL (Ramachandran and Amir, 2007), the demonstration learner.
+//! - [`bounded`]: the bounded learners (complexity noise, memory, limited-depth planning).
 //! - [`learner`]: teaching material in, game values, weight estimate and confidence out.
 //! - [`player`]: softmax play, the strategy answer, the questionnaire rule.
 //! - [`stats`] and [`report`]: intervals, power analysis and the prediction table.
@@ -14,6 +15,7 @@
 //! other in index order (so a seeded server assigns the same conditions and option orders),
 //! then run concurrently.
 
+pub mod bounded;
 pub mod driver;
 pub mod irl;
 pub mod learner;
@@ -73,12 +75,13 @@ pub struct SimConfig {
     /// Softmax rationality of the learners' play (unit-norm action values).
     pub rationality: f64,
     pub irl: irl::IrlParams,
+    pub model: learner::LearnerModel,
     /// Median of the reported (simulated, not waited) decision time, ms.
     pub decision_ms: f64,
 }
 
 impl Default for SimConfig {
     fn default() -> Self {
-        SimConfig { participants: 40, seed: 1, concurrency: 16, bot: BotKind::Learner, rationality: 10.0, irl: irl::IrlParams::default(), decision_ms: 1500.0 }
+        SimConfig { participants: 40, seed: 1, concurrency: 16, bot: BotKind::Learner, rationality: 10.0, irl: irl::IrlParams::default(), model: learner::LearnerModel::default(), decision_ms: 1500.0 }
     }
 }

@@ -94,6 +94,10 @@ impl Graph {
         self.dim
     }
 
+    pub fn gamma(&self) -> f64 {
+        self.gamma
+    }
+
     pub fn edge_count(&self) -> usize {
         self.edges.len()
     }
@@ -178,6 +182,11 @@ impl Graph {
 /// ties to the larger immediate reward, then fewer idle agents, then the first in order, as
 /// SPEC's tie rule). Returns `(human action, value)` for each legal human action, in order.
 pub fn human_values(edges: &[Edge], q_joint: &[f64], reward: &[f64]) -> Vec<(Action, f64)> {
+    believed_and_human_values(edges, q_joint, reward).1
+}
+
+/// [`human_values`] and the joint action the human believes optimal.
+pub fn believed_and_human_values(edges: &[Edge], q_joint: &[f64], reward: &[f64]) -> (JointAction, Vec<(Action, f64)>) {
     let tol = 1e-9;
     let mut best = 0usize;
     for i in 1..edges.len() {
@@ -198,5 +207,5 @@ pub fn human_values(edges: &[Edge], q_joint: &[f64], reward: &[f64]) -> Vec<(Act
         }
     }
     let robot = edges[best].joint.robot;
-    edges.iter().zip(q_joint).filter(|(e, _)| e.joint.robot == robot).map(|(e, &q)| (e.joint.human, q)).collect()
+    (edges[best].joint, edges.iter().zip(q_joint).filter(|(e, _)| e.joint.robot == robot).map(|(e, &q)| (e.joint.human, q)).collect())
 }

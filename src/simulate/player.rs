@@ -11,8 +11,12 @@
 //! over a belief about the robot would be the other reading; the argmax is what a person who
 //! "got the strategy" does, and it is what the robot actually plays when the estimate is right.)
 //!
-//! **Strategy question.** The configuration (option) whose weights are closest in cosine to
-//! the learner's estimate: the posterior mean direction or the score sheet's weights.
+//! **Strategy question.** The ideal learner names the configuration (option) whose weights are
+//! closest in cosine to its estimate (the posterior mean direction or the score sheet's
+//! weights). A bounded learner answers from the policy it believes in: the option whose
+//! configuration's optimal joint policy agrees with its believed joint action in the most
+//! states of the round's game ([`closest_policy`]), so that a planner who misreads the robot
+//! can name the wrong strategy although it read the right weights.
 //!
 //! **Questionnaire** (`survey_answers`): each item gets a latent level in 0..1, mapped to the
 //! scale, plus normal noise (sd 0.8 points on a 7-point scale), rounded and clamped; reverse
@@ -23,18 +27,20 @@
 //! The random bot answers uniformly.
 
 use super::irl::{Posterior, cosine, normalised, standard_normal};
-use super::model::{Graph, human_values};
-use crate::game::{Action, State};
+use super::model::{Graph, believed_and_human_values};
+use crate::game::{Action, JointAction, PolicyTable, State};
 use crate::study::SurveyItem;
 use rand::Rng;
 use std::collections::BTreeMap;
 
-/// Joint action values over one game's states, and the immediate rewards, per edge.
+/// What a learner holds about one game: per state, its own actions' values and the joint
+/// action it believes will happen (its policy, for the strategy answer and for predicting
+/// the robot).
 #[derive(Debug, Clone)]
 pub struct GameValues {
     pub graph: Graph,
-    q: Vec<f64>,
-    reward: Vec<f64>,
+    human: Vec<Vec<(Action, f64)>>,
+    believed: Vec<Option<JointAction>>,
 }
 
 impl GameValues {
@@ -52,35 +58,86 @@ impl GameValues {
         Self::build(graph, &mean, &values)
     }
 
+    /// Values a caller computed otherwise (the limited-depth planner).
+    pub fn from_parts(graph: Graph, human: Vec<Vec<(Action, f64)>>, believed: Vec<Option<JointAction>>) -> GameValues {
+        assert!(human.len() == graph.len() && believed.len() == graph.len(), "one entry per state");
+        GameValues { graph, human, believed }
+    }
+
     fn build(graph: Graph, w: &[f64], values: &[f64]) -> GameValues {
         let wx = graph.padded(w);
-        let mut q = Vec::with_capacity(graph.edge_count());
-        let mut reward = Vec::with_capacity(graph.edge_count());
+        let mut human = Vec::with_capacity(graph.len());
+        let mut believed = Vec::with_capacity(graph.len());
         for i in 0..graph.len() {
-            for e in graph.edges(i) {
-                reward.push(graph.reward(&wx, e));
-                q.push(graph.q(&wx, values, e));
+            let edges = graph.edges(i);
+            if edges.is_empty() {
+                human.push(Vec::new());
+                believed.push(None);
+                continue;
             }
+            let reward: Vec<f64> = edges.iter().map(|e| graph.reward(&wx, e)).collect();
+            let q: Vec<f64> = edges.iter().map(|e| graph.q(&wx, values, e)).collect();
+            let (joint, hv) = believed_and_human_values(edges, &q, &reward);
+            human.push(hv);
+            believed.push(Some(joint));
         }
-        GameValues { graph, q, reward }
+        GameValues { graph, human, believed }
     }
 
     /// The human's own action values in `s` (see the module text).
     pub fn human_values(&self, s: &State) -> Option<Vec<(Action, f64)>> {
-        let i = self.graph.state_index(s)?;
-        let edges = self.graph.edges(i);
-        if edges.is_empty() {
-            return None;
-        }
-        let r = self.graph.edge_range(i);
-        Some(human_values(edges, &self.q[r.clone()], &self.reward[r]))
+        let hv = &self.human[self.graph.state_index(s)?];
+        (!hv.is_empty()).then(|| hv.clone())
+    }
+
+    /// The joint action the learner believes will be played in `s`.
+    pub fn believed(&self, s: &State) -> Option<JointAction> {
+        self.believed[self.graph.state_index(s)?]
     }
 
     /// A softmax choice of the human's action.
     pub fn choose(&self, s: &State, rationality: f64, rng: &mut impl Rng) -> Option<Action> {
-        let hv = self.human_values(s)?;
-        Some(softmax_choice(&hv, rationality, rng))
+        let hv = &self.human[self.graph.state_index(s)?];
+        (!hv.is_empty()).then(|| softmax_choice(hv, rationality, rng))
     }
+
+    /// Share of the game's non-terminal states where `table`'s joint action is the one this
+    /// learner believes in.
+    pub fn agreement(&self, table: &PolicyTable) -> f64 {
+        let (mut same, mut all) = (0usize, 0usize);
+        for i in 0..self.graph.len() {
+            let Some(mine) = self.believed[i] else { continue };
+            all += 1;
+            same += (table.policy(self.graph.state(i)) == Some(mine)) as usize;
+        }
+        if all == 0 { 0.0 } else { same as f64 / all as f64 }
+    }
+}
+
+/// One option of the strategy question as a belief-based learner weighs it: its id, its
+/// configuration's weights and that configuration's `pi*` over the round's game.
+pub struct PolicyOption<'a> {
+    pub id: &'a str,
+    pub weights: &'a [f64],
+    pub policy: &'a PolicyTable,
+}
+
+/// The option whose configuration's optimal joint policy agrees with the learner's believed
+/// policy in the most states of the round's game; ties to the weights closest in cosine to
+/// `estimate`, then the first.
+pub fn closest_policy<'a>(values: &GameValues, estimate: &[f64], options: &[PolicyOption<'a>]) -> &'a str {
+    let mut best: Option<(usize, f64, f64)> = None;
+    for (i, o) in options.iter().enumerate() {
+        let (share, cos) = (values.agreement(o.policy), cosine(estimate, o.weights));
+        let better = match best {
+            None => true,
+            Some((_, bs, bc)) => share > bs + 1e-12 || (share > bs - 1e-12 && cos > bc + 1e-12),
+        };
+        if better {
+            best = Some((i, share, cos));
+        }
+    }
+    options[best.expect("at least one option").0].id
 }
 
 /// Draws from `P(a) ∝ exp(beta * value(a))`.

@@ -1,6 +1,6 @@
 use super::driver::parse_teaching;
 use super::irl::{IrlParams, cosine, posterior};
-use super::learner::{Teaching, learn};
+use super::learner::{LearnerModel, Teaching, learn};
 use super::model::Graph;
 use super::player::{GameValues, SurveySignal, closest, softmax_choice, survey_answers};
 use crate::game::{Action, Context, Gamma, Kinds, Solver, State, TIE_TOLERANCE, Weights, joint_actions};
@@ -53,7 +53,7 @@ fn score_sheet_learner_plays_optimally_when_fully_rational() {
     let study = shipped();
     for cfg in &study.configurations {
         let table = Solver::covering([&cfg.game]).solve(&cfg.weights, study.gamma, TIE_TOLERANCE);
-        let l = learn(&Teaching::ScoreSheet(cfg.weights.as_slice().to_vec()), &cfg.game.start(), 2, 1.0, &IrlParams::default(), &mut ChaCha8Rng::seed_from_u64(1));
+        let l = learn(&Teaching::ScoreSheet(cfg.weights.as_slice().to_vec()), &cfg.game.start(), 2, 1.0, &IrlParams::default(), &LearnerModel::Ideal, &mut ChaCha8Rng::seed_from_u64(1));
         assert_eq!(l.confidence, 1.0);
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let mut s = cfg.game.start();
@@ -103,7 +103,7 @@ fn demonstration_learner_recovers_the_strategy() {
             let teaching = parse_teaching(&study.kinds, &json!({"kind": "demonstrations", "demonstrations": level.demonstrations})).unwrap();
             let mut h = 0;
             for seed in 0..seeds {
-                let l = learn(&teaching, &cfg.game.start(), 2, 1.0, &IrlParams::default(), &mut ChaCha8Rng::seed_from_u64(seed));
+                let l = learn(&teaching, &cfg.game.start(), 2, 1.0, &IrlParams::default(), &LearnerModel::Ideal, &mut ChaCha8Rng::seed_from_u64(seed));
                 if closest(&l.estimate, &options) == cfg.name {
                     h += 1;
                 }
