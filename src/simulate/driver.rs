@@ -410,7 +410,8 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
                     .iter()
                     .map(|(id, w)| PolicyOption { id, weights: w, policy: &ctx.policies[&(configuration.clone(), named[id].clone())] })
                     .collect();
-                closest_policy(&l.values, &l.estimate, &weighed).to_string()
+                let start = study.configuration(configuration).expect("checked above").game.start();
+                closest_policy(&l.values, &start, &l.estimate, &weighed).to_string()
             }
             (Some(l), _) => closest(&l.estimate, &options).to_string(),
             (None, BotKind::Optimal) => {

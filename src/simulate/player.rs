@@ -14,8 +14,8 @@
 //! **Strategy question.** The ideal learner names the configuration (option) whose weights are
 //! closest in cosine to its estimate (the posterior mean direction or the score sheet's
 //! weights). A bounded learner answers from the policy it believes in: the option whose
-//! configuration's optimal joint policy agrees with its believed joint action in the most
-//! states of the round's game ([`closest_policy`]), so that a planner who misreads the robot
+//! configuration's optimal joint policy agrees best with its believed joint actions, along
+//! the game it expects and then over every state ([`closest_policy`]), so that a planner who misreads the robot
 //! can name the wrong strategy although it read the right weights.
 //!
 //! **Questionnaire** (`survey_answers`): each item gets a latent level in 0..1, mapped to the
@@ -101,6 +101,19 @@ impl GameValues {
         (!hv.is_empty()).then(|| softmax_choice(hv, rationality, rng))
     }
 
+    /// Share of the steps of the game the learner expects (its believed joint actions rolled
+    /// out from `start`) where `table` has the same joint action.
+    pub fn agreement_on_path(&self, table: &PolicyTable, start: &State) -> f64 {
+        let (mut same, mut all) = (0usize, 0usize);
+        let mut s = start.clone();
+        while let Some(mine) = self.believed(&s) {
+            all += 1;
+            same += (table.policy(&s) == Some(mine)) as usize;
+            s = crate::game::step(&s, mine).next;
+        }
+        if all == 0 { 0.0 } else { same as f64 / all as f64 }
+    }
+
     /// Share of the game's non-terminal states where `table`'s joint action is the one this
     /// learner believes in.
     pub fn agreement(&self, table: &PolicyTable) -> f64 {
@@ -122,19 +135,34 @@ pub struct PolicyOption<'a> {
     pub policy: &'a PolicyTable,
 }
 
-/// The option whose configuration's optimal joint policy agrees with the learner's believed
-/// policy in the most states of the round's game; ties to the weights closest in cosine to
-/// `estimate`, then the first.
-pub fn closest_policy<'a>(values: &GameValues, estimate: &[f64], options: &[PolicyOption<'a>]) -> &'a str {
-    let mut best: Option<(usize, f64, f64)> = None;
+/// The option whose configuration's optimal joint policy agrees best with the learner's
+/// believed policy: first along the game the learner expects from `start` (a strategy is
+/// about the play that unfolds, and off that path most states are short of time, where
+/// strategies look alike), then over every state of the game, then by the weights closest
+/// in cosine to `estimate`, then the first.
+pub fn closest_policy<'a>(values: &GameValues, start: &State, estimate: &[f64], options: &[PolicyOption<'a>]) -> &'a str {
+    let key = |o: &PolicyOption| [values.agreement_on_path(o.policy, start), values.agreement(o.policy), cosine(estimate, o.weights)];
+    let mut best: Option<(usize, [f64; 3])> = None;
     for (i, o) in options.iter().enumerate() {
-        let (share, cos) = (values.agreement(o.policy), cosine(estimate, o.weights));
-        let better = match best {
+        let k = key(o);
+        let better = match &best {
             None => true,
-            Some((_, bs, bc)) => share > bs + 1e-12 || (share > bs - 1e-12 && cos > bc + 1e-12),
+            Some((_, b)) => {
+                let mut r = false;
+                for j in 0..3 {
+                    if k[j] > b[j] + 1e-12 {
+                        r = true;
+                        break;
+                    }
+                    if k[j] < b[j] - 1e-12 {
+                        break;
+                    }
+                }
+                r
+            }
         };
         if better {
-            best = Some((i, share, cos));
+            best = Some((i, k));
         }
     }
     options[best.expect("at least one option").0].id

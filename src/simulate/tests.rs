@@ -196,3 +196,166 @@ fn mcmc_mean_matches_importance_sampling() {
         }
     }
 }
+
+mod bounded_learners {
+    use super::super::bounded::{Bounds, evidence, level0_robot, plan_values};
+    use super::super::irl::{Demonstration, IrlParams, posterior, posterior_of};
+    use super::super::learner::{LearnerModel, Teaching, learn};
+    use super::super::model::Graph;
+    use super::super::player::{GameValues, PolicyOption, closest_policy};
+    use super::shipped;
+    use crate::game::{Action, Context, Gamma, Kinds, Solver, State, TIE_TOLERANCE, Weights};
+    use rand_chacha::ChaCha8Rng;
+    use rand_chacha::rand_core::SeedableRng;
+
+    fn demo(w: &[f64], counts: Vec<u8>) -> Demonstration {
+        let kinds = Kinds::new(["duck", "lego"]).unwrap();
+        let ctx = Context::new(&kinds, counts).unwrap();
+        let table = Solver::covering([&ctx]).solve(&Weights::new(&kinds, w.to_vec()).unwrap(), Gamma::default(), TIE_TOLERANCE);
+        Demonstration { steps: table.rollout(&ctx).into_iter().map(|s| (s.state, s.action)).collect() }
+    }
+
+    fn concentration(demos: &[Demonstration], model: Option<Bounds>, seed: u64) -> f64 {
+        let params = IrlParams { samples: 8000, ..IrlParams::default() };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        match model {
+            Some(b) => posterior_of(&evidence(demos, params.beta, &b), 2, 1.0, &params, &mut rng).concentration(),
+            None => posterior(demos, 2, 1.0, &params, &mut rng).concentration(),
+        }
+    }
+
+    /// Demonstrations of the same behaviour on ever larger tables: (n, n), (n, 0), (0, n) and
+    /// (n, 2n) for n = 1..4, each the full rollout of the configuration's `pi*`.
+    fn chains(w: &[f64]) -> Vec<Vec<Demonstration>> {
+        [[1u8, 1], [1, 0], [0, 1], [1, 2]].iter().map(|c| (1..=4u8).map(|n| demo(w, vec![c[0] * n, c[1] * n])).collect()).collect()
+    }
+
+    #[test]
+    fn a_longer_demonstration_never_makes_the_complexity_noise_learner_more_certain() {
+        let study = shipped();
+        // MCMC error of a concentration at 8000 samples, measured: under 0.005.
+        let tol = 0.005;
+        for cfg in &study.configurations {
+            for chain in chains(cfg.weights.as_slice()) {
+                let shown: Vec<usize> = chain.iter().map(|d| d.steps.len()).collect();
+                for noise in [0.0, 0.25, 1.0] {
+                    let b = Bounds { complexity_noise: noise, memory: None, plan_depth: None };
+                    let c: Vec<f64> = chain.iter().map(|d| concentration(std::slice::from_ref(d), Some(b), 1)).collect();
+                    for i in 1..c.len() {
+                        assert!(c[i] <= c[i - 1] + tol, "{} noise {noise}: steps {shown:?}, concentrations {c:?}", cfg.name);
+                    }
+                    if noise > 0.0 {
+                        assert!(c[3] < c[0] - 0.01, "{} noise {noise}: the largest table should be weaker evidence: {c:?}", cfg.name);
+                    }
+                }
+                // The ideal learner counts every step: the same chain makes it more certain,
+                // so the property above is the model's, not the chain's.
+                let ideal: Vec<f64> = chain.iter().map(|d| concentration(std::slice::from_ref(d), None, 1)).collect();
+                assert!(ideal[3] > ideal[0] + 0.05, "{}: {ideal:?}", cfg.name);
+            }
+        }
+    }
+
+    #[test]
+    fn rationality_falls_with_the_objects_on_the_table() {
+        use super::super::bounded::demonstration_beta;
+        assert_eq!(demonstration_beta(10.0, 0.25, 1), 10.0);
+        assert_eq!(demonstration_beta(10.0, 0.25, 5), 5.0);
+        assert_eq!(demonstration_beta(10.0, 0.0, 8), 10.0);
+        let d = [demo(&[3.0, 1.0, 1.0, 3.0, -1.0], vec![2, 2])];
+        let e = evidence(&d, 10.0, &Bounds { complexity_noise: 0.5, memory: None, plan_depth: None });
+        assert_eq!(e.len(), 1);
+        assert_eq!(e[0].beta, 10.0 / 2.5);
+        assert_eq!(e[0].step_weight, 1.0 / d[0].steps.len() as f64);
+    }
+
+    #[test]
+    fn memory_of_one_forgets_the_first_of_two_demonstrations() {
+        let w = [3.0, 1.0, 1.0, 3.0, -1.0];
+        let (first, second) = (demo(&w, vec![0, 2]), demo(&w, vec![2, 0]));
+        let params = IrlParams { samples: 1000, burn_in: 300, ..IrlParams::default() };
+        let run = |demos: &[Demonstration], memory: Option<usize>| {
+            let b = Bounds { complexity_noise: 0.25, memory, plan_depth: None };
+            posterior_of(&evidence(demos, params.beta, &b), 2, 1.0, &params, &mut ChaCha8Rng::seed_from_u64(4))
+        };
+        let both = [first.clone(), second.clone()];
+        let forgetful = run(&both, Some(1));
+        // Exactly the posterior of the second demonstration alone: the first left no trace.
+        assert_eq!(forgetful.samples, run(std::slice::from_ref(&second), Some(1)).samples);
+        assert_eq!(forgetful.steps, second.steps.len());
+        // With room for both, the first one counts.
+        let remembering = run(&both, Some(2));
+        assert_ne!(remembering.samples, forgetful.samples);
+        assert_eq!(remembering.steps, first.steps.len() + second.steps.len());
+        // What the first demonstration teaches (the robot takes legos: weight 3 of the robot's
+        // lego) is only known with it.
+        assert!(remembering.mean[3] > forgetful.mean[3] + 0.1, "{:?} vs {:?}", remembering.mean, forgetful.mean);
+    }
+
+    /// A score sheet where the human should clean up alone (its rewards are three times the
+    /// robot's and time is plentiful), on the shipped 3 + 3 game.
+    fn human_alone() -> Vec<f64> {
+        vec![3.0, 3.0, 1.0, 1.0, -0.1]
+    }
+
+    #[test]
+    fn depth_one_planning_names_a_configuration_wrong_that_exact_planning_names_right() {
+        let study = shipped();
+        let game = study.configuration("human_solo").unwrap().game.clone();
+        let options: Vec<(String, Vec<f64>, crate::game::PolicyTable)> = study
+            .configurations
+            .iter()
+            .map(|c| (c.name.clone(), c.weights.as_slice().to_vec(), Solver::covering([&game]).solve(&c.weights, study.gamma, TIE_TOLERANCE)))
+            .collect();
+        let weighed: Vec<PolicyOption> = options.iter().map(|(id, w, t)| PolicyOption { id, weights: w, policy: t }).collect();
+        let sheet = Teaching::ScoreSheet(human_alone());
+        let answer = |depth: Option<u32>| {
+            let model = LearnerModel::Bounded(Bounds { plan_depth: depth, ..Bounds::default() });
+            let l = learn(&sheet, &game.start(), 2, 1.0, &IrlParams::default(), &model, &mut ChaCha8Rng::seed_from_u64(1));
+            closest_policy(&l.values, &game.start(), &l.estimate, &weighed).to_string()
+        };
+        // Exact planning sees that the robot should wait: the human_solo strategy.
+        assert_eq!(answer(None), "human_solo");
+        // Depth 1 expects the robot to take the ducks (its best item on the sheet), so it
+        // takes legos beside it and believes in the robot_leads strategy.
+        assert_eq!(answer(Some(1)), "robot_leads");
+        let kinds = study.kinds.clone();
+        let s = game.start();
+        assert_eq!(level0_robot(&human_alone(), &s), kinds.parse_action("duck").unwrap());
+        let v = plan_values(Graph::reachable(2, 1.0, [s.clone()]), &human_alone(), 1);
+        assert_eq!(v.believed(&s).unwrap().human, kinds.parse_action("lego").unwrap());
+    }
+
+    #[test]
+    fn deeper_planning_against_the_level0_robot_reaches_the_exact_plan_where_it_agrees() {
+        // divide_by_kind: the level-0 robot (legos, its best item) is what pi* has it do while
+        // legos remain, so every depth plays the human half of pi* on the game's optimal path.
+        let study = shipped();
+        let cfg = study.configuration("divide_by_kind").unwrap();
+        let table = Solver::covering([&cfg.game]).solve(&cfg.weights, study.gamma, TIE_TOLERANCE);
+        for depth in 1..=6 {
+            let v = plan_values(Graph::reachable(2, 1.0, [cfg.game.start()]), cfg.weights.as_slice(), depth);
+            let mut s = cfg.game.start();
+            while let Some(best) = table.policy(&s) {
+                assert_eq!(v.believed(&s).unwrap().human, best.human, "depth {depth} at {s:?}");
+                s = crate::game::step(&s, best).next;
+            }
+        }
+        // Off that path (no legos left) the level-0 robot reaches for a duck; the human waits
+        // although pi* has it take the duck: limited planning's mistake.
+        let off = State { counts: crate::game::Counts(vec![2, 0]), steps_left: 2 };
+        let v = plan_values(Graph::reachable(2, 1.0, [off.clone()]), cfg.weights.as_slice(), 2);
+        assert_eq!(v.believed(&off).unwrap().human, Action::None);
+        assert_eq!(table.policy(&off).unwrap().human, Action::Pick(0));
+    }
+
+    #[test]
+    fn believed_policy_of_known_weights_is_pi_star() {
+        let study = shipped();
+        for cfg in &study.configurations {
+            let table = Solver::covering([&cfg.game]).solve(&cfg.weights, study.gamma, TIE_TOLERANCE);
+            let v = GameValues::from_weights(Graph::reachable(2, 1.0, [cfg.game.start()]), cfg.weights.as_slice());
+            assert_eq!(v.agreement(&table), 1.0, "{}", cfg.name);
+        }
+    }
+}
