@@ -5,7 +5,9 @@
 use super::StudyArg;
 use super::serve::{ServeArgs, build_state};
 use crate::simulate::driver::{self, RunReport};
+use crate::simulate::bounded::Bounds;
 use crate::simulate::irl::{IrlParams, posterior};
+use crate::simulate::learner::LearnerModel;
 use crate::simulate::{BotKind, SimConfig, report};
 use crate::study::Study;
 use crate::study::bundle::{self, Bundle};
@@ -55,6 +57,34 @@ pub struct SimulateArgs {
     /// MCMC burn-in steps, per posterior.
     #[arg(long, default_value_t = 1000)]
     pub burn_in: usize,
+    /// Which learner mind: bounded (the models below) or ideal (exact Bayesian IRL over every
+    /// step, exact planning on the score sheet, strategy named by cosine: an upper bound).
+    #[arg(long, default_value = "bounded")]
+    pub learner: LearnerKind,
+    /// Complexity noise lambda: a demonstration starting with N objects is taken as
+    /// Boltzmann-rational with beta / (1 + lambda (N - 1)) (bounded learner).
+    #[arg(long, default_value_t = 0.25)]
+    pub complexity_noise: f64,
+    /// Demonstrations remembered per round, the last ones shown: a number or "all" (bounded learner).
+    #[arg(long, default_value = "3")]
+    pub memory: Limit,
+    /// Lookahead of the score-sheet learner against a robot assumed to take its best item on
+    /// the sheet: a number of steps or "exact" (solve the joint game) (bounded learner).
+    #[arg(long, default_value = "2")]
+    pub plan_depth: Limit,
+    /// Run a grid of bounded-learner parameters, --participants at each grid point, each on a
+    /// fresh in-process server seeded alike, and print the sensitivity table.
+    #[arg(long)]
+    pub sweep: bool,
+    /// Complexity-noise values of the sweep.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.25,0.5")]
+    pub sweep_noise: Vec<f64>,
+    /// Memory values of the sweep.
+    #[arg(long, value_delimiter = ',', default_value = "1,3")]
+    pub sweep_memory: Vec<Limit>,
+    /// Planning depths of the sweep.
+    #[arg(long, value_delimiter = ',', default_value = "1,2")]
+    pub sweep_depth: Vec<Limit>,
     /// Participants running at the same time.
     #[arg(long, default_value_t = 16)]
     pub concurrency: usize,
@@ -66,7 +96,91 @@ pub struct SimulateArgs {
     pub out: Option<PathBuf>,
 }
 
+/// `ideal` or `bounded`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LearnerKind {
+    Bounded,
+    Ideal,
+}
+
+impl std::str::FromStr for LearnerKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "bounded" => Ok(LearnerKind::Bounded),
+            "ideal" => Ok(LearnerKind::Ideal),
+            _ => Err(format!("unknown learner {s:?}: use bounded or ideal")),
+        }
+    }
+}
+
+/// A count, or no limit ("all", "exact").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limit(pub Option<u32>);
+
+impl std::str::FromStr for Limit {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "all" | "exact" => Ok(Limit(None)),
+            _ => match s.parse::<u32>() {
+                Ok(n) if n >= 1 => Ok(Limit(Some(n))),
+                _ => Err(format!("{s:?}: use a whole number of at least 1, \"all\" or \"exact\"")),
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for Limit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0 {
+            Some(n) => write!(f, "{n}"),
+            None => f.write_str("none"),
+        }
+    }
+}
+
+fn bounds(noise: f64, memory: Limit, depth: Limit) -> Bounds {
+    Bounds { complexity_noise: noise, memory: memory.0.map(|m| m as usize), plan_depth: depth.0 }
+}
+
+/// How a run's learner is described in its output.
+pub fn describe(model: &LearnerModel) -> String {
+    match model {
+        LearnerModel::Ideal => "ideal learner (Bayesian IRL over every step, exact planning)".into(),
+        LearnerModel::Bounded(b) => format!(
+            "bounded learner: complexity noise {:.2}, memory {}, plan depth {}",
+            b.complexity_noise,
+            b.memory.map(|m| m.to_string()).unwrap_or_else(|| "all".into()),
+            b.plan_depth.map(|d| d.to_string()).unwrap_or_else(|| "exact".into())
+        ),
+    }
+}
+
+/// A grid point in the sweep table's width.
+pub fn short_label(b: &Bounds) -> String {
+    format!(
+        "noise {:.2} memory {:<3} depth {}",
+        b.complexity_noise,
+        b.memory.map(|m| m.to_string()).unwrap_or_else(|| "all".into()),
+        b.plan_depth.map(|d| d.to_string()).unwrap_or_else(|| "exact".into())
+    )
+}
+
 impl SimulateArgs {
+    /// The sweep's grid, noise outermost, depth innermost.
+    pub fn grid(&self) -> Vec<Bounds> {
+        let mut g = Vec::new();
+        for &n in &self.sweep_noise {
+            for &m in &self.sweep_memory {
+                for &d in &self.sweep_depth {
+                    g.push(bounds(n, m, d));
+                }
+            }
+        }
+        g
+    }
+
     pub fn config(&self) -> SimConfig {
         SimConfig {
             participants: self.participants,
@@ -75,6 +189,10 @@ impl SimulateArgs {
             bot: self.bot,
             rationality: self.rationality,
             irl: IrlParams { beta: self.irl_beta, samples: self.mcmc_samples, burn_in: self.burn_in, ..IrlParams::default() },
+            model: match self.learner {
+                LearnerKind::Ideal => LearnerModel::Ideal,
+                LearnerKind::Bounded => LearnerModel::Bounded(bounds(self.complexity_noise, self.memory, self.plan_depth)),
+            },
             ..SimConfig::default()
         }
     }
@@ -175,49 +293,105 @@ pub fn posterior_bench(study: &Study, b: &Bundle, params: &IrlParams, reps: u64)
     )
 }
 
+/// One run through the server of `--url` or a fresh in-process one; the run and where it ran.
+async fn run_once(args: &SimulateArgs, study: &Study, config: &SimConfig, bar: &ProgressBar) -> anyhow::Result<(RunReport, String)> {
+    let local = match &args.url {
+        Some(_) => None,
+        None => Some(start_local(args).await?),
+    };
+    let base = args.url.clone().unwrap_or_else(|| local.as_ref().expect("local server").base.clone());
+    let b2 = bar.clone();
+    let offset = bar.position();
+    let result = driver::run(&base, study, config, move |done| b2.set_position(offset + done as u64)).await;
+    let where_ = match local {
+        Some(l) => {
+            l.stop.send(()).ok();
+            l.task.await.ok();
+            l.store.close().await;
+            std::fs::remove_dir_all(&l.dir).ok();
+            match &args.keep_db {
+                Some(p) => format!("in-process server, database kept at {}", p.display()),
+                None => "in-process server on a temporary database (removed)".to_string(),
+            }
+        }
+        None => format!("server {base}"),
+    };
+    Ok((result?, where_))
+}
+
+fn progress_bar(total: usize) -> ProgressBar {
+    let bar = if std::io::stderr().is_terminal() { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
+    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} simulated participants {elapsed}").expect("valid template"));
+    bar
+}
+
+fn check(args: &SimulateArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.participants >= 1, "--participants must be at least 1");
+    anyhow::ensure!(args.rationality.is_finite() && args.rationality >= 0.0, "--rationality must be a number >= 0");
+    anyhow::ensure!(args.irl_beta.is_finite() && args.irl_beta >= 0.0, "--irl-beta must be a number >= 0");
+    let noises = std::iter::once(&args.complexity_noise).chain(&args.sweep_noise);
+    for n in noises {
+        anyhow::ensure!(n.is_finite() && *n >= 0.0, "complexity noise must be a number >= 0, got {n}");
+    }
+    if args.sweep {
+        anyhow::ensure!(args.keep_db.is_none(), "--keep-db keeps one database; a sweep runs one server per grid point");
+        anyhow::ensure!(args.out.is_none(), "--out writes one run; a sweep has one run per grid point");
+        anyhow::ensure!(args.bot == BotKind::Learner && args.learner == LearnerKind::Bounded, "--sweep varies the bounded learner's parameters: use it with the default --bot learner --learner bounded");
+        anyhow::ensure!(!args.grid().is_empty(), "the sweep's grid is empty");
+    }
+    if let Some(u) = &args.url {
+        anyhow::ensure!(u.starts_with("http://"), "--url must be an http:// address (simulate speaks plain HTTP, no TLS): got {u}");
+    }
+    Ok(())
+}
+
+/// The sweep: every grid point on its own run, the same seed at each (so on in-process
+/// servers every point gets the same conditions, round orders and bot seeds, and the
+/// differences between points come from the parameters). Returns the table and the runs.
+pub fn sweep(args: &SimulateArgs) -> anyhow::Result<(String, Vec<(Bounds, RunReport)>)> {
+    check(args)?;
+    let study = Study::from_path(&args.study.study)?;
+    let grid = args.grid();
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let bar = progress_bar(grid.len() * args.participants);
+    let mut runs = Vec::with_capacity(grid.len());
+    for b in &grid {
+        let config = SimConfig { model: LearnerModel::Bounded(*b), ..args.config() };
+        let (run, _) = rt.block_on(run_once(args, &study, &config, &bar))?;
+        runs.push((*b, run));
+    }
+    bar.finish_and_clear();
+    let points: Vec<report::SweepPoint> = runs.iter().map(|(b, run)| report::SweepPoint { label: short_label(b), run }).collect();
+    let table = report::sweep_table(&study, &points, args.seed);
+    Ok((table, runs))
+}
+
 pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     if std::env::var_os("COTEACH_LOG").is_some() {
         crate::init_tracing();
     }
-    anyhow::ensure!(args.participants >= 1, "--participants must be at least 1");
-    anyhow::ensure!(args.rationality.is_finite() && args.rationality >= 0.0, "--rationality must be a number >= 0");
-    anyhow::ensure!(args.irl_beta.is_finite() && args.irl_beta >= 0.0, "--irl-beta must be a number >= 0");
-    if let Some(u) = &args.url {
-        anyhow::ensure!(u.starts_with("http://"), "--url must be an http:// address (simulate speaks plain HTTP, no TLS): got {u}");
+    check(&args)?;
+    if args.sweep {
+        let started = Instant::now();
+        let (table, runs) = sweep(&args)?;
+        print!("{table}");
+        let n: usize = runs.iter().map(|r| r.1.outcomes.len()).sum();
+        println!("wall time: {} grid points, {n} simulated participants in {:.2} s", runs.len(), started.elapsed().as_secs_f64());
+        return Ok(());
     }
     let study = Study::from_path(&args.study.study)?;
     let config = args.config();
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
-    let (run, where_) = rt.block_on(async {
-        let local = match &args.url {
-            Some(_) => None,
-            None => Some(start_local(&args).await?),
-        };
-        let base = args.url.clone().unwrap_or_else(|| local.as_ref().expect("local server").base.clone());
-        let bar = if std::io::stderr().is_terminal() { ProgressBar::new(args.participants as u64) } else { ProgressBar::hidden() };
-        bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} simulated participants {elapsed}").expect("valid template"));
-        let b2 = bar.clone();
-        let result = driver::run(&base, &study, &config, move |done| b2.set_position(done as u64)).await;
-        bar.finish_and_clear();
-        let where_ = match local {
-            Some(l) => {
-                l.stop.send(()).ok();
-                l.task.await.ok();
-                l.store.close().await;
-                std::fs::remove_dir_all(&l.dir).ok();
-                match &args.keep_db {
-                    Some(p) => format!("in-process server, database kept at {}", p.display()),
-                    None => "in-process server on a temporary database (removed)".to_string(),
-                }
-            }
-            None => format!("server {base}"),
-        };
-        anyhow::Ok((result?, where_))
-    })?;
+    let bar = progress_bar(args.participants);
+    let (run, where_) = rt.block_on(run_once(&args, &study, &config, &bar))?;
+    bar.finish_and_clear();
     if let Some(path) = &args.out {
         write_outcomes(path, &run)?;
     }
     println!("{} simulated participants ({} bots) through {where_}", run.outcomes.len(), config.bot);
+    if config.bot == BotKind::Learner {
+        println!("{}", describe(&config.model));
+    }
     print!("{}", report::prediction_table(&study, &run, config.seed));
     print!("{}", report::timing(&run));
     if args.bench {

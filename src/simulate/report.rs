@@ -1,7 +1,7 @@
 //! The prediction table `simulate` ends with, and the posterior figures.
 
 use super::driver::{ParticipantOutcome, RunReport};
-use super::stats::{Interval, cohens_d, n_per_group, t_interval};
+use super::stats::{Interval, cohens_d, n_per_condition, n_per_group, t_interval, welch_difference};
 use crate::study::Study;
 use std::fmt::Write as _;
 
@@ -86,6 +86,11 @@ pub fn prediction_table(study: &Study, run: &RunReport, seed: u64) -> String {
         out += &power_line("performance ratio", &a, &get(&a, ParticipantOutcome::mean_ratio), &b, &get(&b, ParticipantOutcome::mean_ratio));
         out += &power_line("strategy accuracy", &a, &get(&a, ParticipantOutcome::accuracy), &b, &get(&b, ParticipantOutcome::accuracy));
     }
+    let [h1, h2, h3] = hypotheses(study, &run.outcomes);
+    let _ = writeln!(out, "hypotheses (sign: + as hypothesised, - opposite, ? interval includes 0; difference with its 95 % Welch interval; n per condition for 80 % power):");
+    let _ = writeln!(out, "  H1 demonstrations > explicit, performance ratio: {}", prediction_cell(&h1));
+    let _ = writeln!(out, "  H2 easy > medium and > hard, performance ratio:  {}", prediction_cell(&h2));
+    let _ = writeln!(out, "  H3 demonstrations > explicit, learning scale:    {}", prediction_cell(&h3));
     out
 }
 
@@ -129,5 +134,147 @@ pub fn timing(run: &RunReport) -> String {
         run.enrol_time.as_secs_f64(),
         n as f64 / run.wall.as_secs_f64().max(1e-9)
     );
+    out
+}
+
+/// A participant's score on the `learning` scale (reverse items turned), the scale the
+/// dashboard's H3 test uses; `None` when the study has no such items.
+pub fn learning_score(study: &Study, o: &ParticipantOutcome) -> Option<f64> {
+    let scored: Vec<f64> = study
+        .survey
+        .items
+        .iter()
+        .filter(|i| i.scale == "learning")
+        .filter_map(|i| o.survey.get(&i.id).map(|&raw| study.survey.scored(i, raw) as f64))
+        .collect();
+    (!scored.is_empty()).then(|| scored.iter().sum::<f64>() / scored.len() as f64)
+}
+
+/// One hypothesis as a run predicts it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// `+`: the hypothesis' direction, its 95 % Welch interval excluding 0; `-`: the opposite
+    /// direction, excluding 0; `?`: the interval includes 0; `n/a`: not computable.
+    pub sign: &'static str,
+    /// The smallest difference of the comparisons (H2 has two), with its interval.
+    pub difference: Option<(f64, f64, f64)>,
+    /// Participants per condition for 80 % power (two-sided, alpha 0.05) at the observed effect.
+    pub per_condition: Option<usize>,
+}
+
+fn sign_of(diff: Option<(f64, f64, f64)>) -> &'static str {
+    match diff {
+        None => "n/a",
+        Some((_, lo, _)) if lo > 0.0 => "+",
+        Some((_, _, hi)) if hi < 0.0 => "-",
+        Some(_) => "?",
+    }
+}
+
+/// `a` (pooling `pooled` conditions) against `b` (one condition).
+fn compare(a: &[f64], b: &[f64], pooled: usize) -> Prediction {
+    let difference = welch_difference(a, b, 0.95);
+    let per_condition = cohens_d(a, b).and_then(|d| if d.is_infinite() { Some(2) } else { n_per_condition(d, pooled, 0.05, 0.8, 1_000_000) });
+    Prediction { sign: sign_of(difference), difference, per_condition }
+}
+
+/// H1 (demonstrations > explicit, performance ratio), H2 (the easiest demonstration condition >
+/// each other demonstration condition, performance ratio; both comparisons must agree, and the
+/// participants needed are those of the harder one) and H3 (demonstrations > explicit,
+/// learning scale).
+pub fn hypotheses(study: &Study, outcomes: &[ParticipantOutcome]) -> [Prediction; 3] {
+    let mut demo: Vec<&crate::study::Condition> = study.conditions.iter().filter(|c| !c.is_explicit()).collect();
+    demo.sort_by_key(|c| c.complexity);
+    let explicit = study.conditions.iter().find(|c| c.is_explicit());
+    let of = |names: &[&str], f: &dyn Fn(&ParticipantOutcome) -> Option<f64>| -> Vec<f64> {
+        outcomes.iter().filter(|o| names.contains(&o.condition.as_str())).filter_map(f).collect()
+    };
+    let demo_names: Vec<&str> = demo.iter().map(|c| c.name.as_str()).collect();
+    let ratio = |o: &ParticipantOutcome| Some(o.mean_ratio());
+    let learning = |o: &ParticipantOutcome| learning_score(study, o);
+    let na = Prediction { sign: "n/a", difference: None, per_condition: None };
+    let (h1, h3) = match explicit {
+        Some(e) => {
+            let ex = [e.name.as_str()];
+            (compare(&of(&demo_names, &ratio), &of(&ex, &ratio), demo.len()), compare(&of(&demo_names, &learning), &of(&ex, &learning), demo.len()))
+        }
+        None => (na.clone(), na.clone()),
+    };
+    let h2 = match demo.split_first() {
+        Some((easy, rest)) if !rest.is_empty() => {
+            let e = of(&[easy.name.as_str()], &ratio);
+            let parts: Vec<Prediction> = rest.iter().map(|c| compare(&e, &of(&[c.name.as_str()], &ratio), 1)).collect();
+            let signs: Vec<&str> = parts.iter().map(|p| p.sign).collect();
+            let sign = if signs.iter().all(|s| *s == "+") {
+                "+"
+            } else if signs.iter().all(|s| *s == "-") {
+                "-"
+            } else if signs.contains(&"n/a") {
+                "n/a"
+            } else {
+                "?"
+            };
+            let difference = parts.iter().filter_map(|p| p.difference).min_by(|a, b| a.0.total_cmp(&b.0));
+            let per_condition = if parts.iter().all(|p| p.per_condition.is_some()) { parts.iter().filter_map(|p| p.per_condition).max() } else { None };
+            Prediction { sign, difference, per_condition }
+        }
+        _ => na,
+    };
+    [h1, h2, h3]
+}
+
+fn prediction_cell(p: &Prediction) -> String {
+    let n = match p.per_condition {
+        Some(n) => n.to_string(),
+        None if p.difference.is_some() => ">1e6".into(),
+        None => "-".into(),
+    };
+    match p.difference {
+        Some((d, lo, hi)) => format!("{:<3} {:+.3} [{:+.3}, {:+.3}] n={n}", p.sign, d, lo, hi),
+        None => format!("{:<3} n={n}", p.sign),
+    }
+}
+
+/// One grid point of a sweep: its parameters and its run.
+pub struct SweepPoint<'a> {
+    pub label: String,
+    pub run: &'a RunReport,
+}
+
+/// The sensitivity table: per grid point the condition means with 95 % intervals (performance
+/// ratio, strategy accuracy, learning scale), then one line per grid point with the predicted
+/// sign of each hypothesis, the difference with its Welch interval and the participants per
+/// condition for 80 % power. No timing: the same seed prints the same table.
+pub fn sweep_table(study: &Study, points: &[SweepPoint], seed: u64) -> String {
+    let mut out = String::new();
+    let n = points.first().map(|p| p.run.outcomes.len()).unwrap_or(0);
+    let _ = writeln!(out, "sensitivity sweep: {} grid points x {n} simulated participants (seed {seed}, the same at every point)", points.len());
+    let _ = writeln!(out, "per participant: mean over the rounds; 95 % intervals: t-based");
+    for (i, p) in points.iter().enumerate() {
+        let _ = writeln!(out, "[{}] {}", i + 1, p.label);
+        let _ = writeln!(out, "  {:<10} {:>4}  {:<24} {:<24} {:<24}", "condition", "n", "performance ratio", "strategy accuracy", "learning scale");
+        for (name, members) in by_condition(study, &p.run.outcomes) {
+            let ratio: Vec<f64> = members.iter().map(|o| o.mean_ratio()).collect();
+            let acc: Vec<f64> = members.iter().map(|o| o.accuracy()).collect();
+            let learning: Vec<f64> = members.iter().filter_map(|o| learning_score(study, o)).collect();
+            let _ = writeln!(
+                out,
+                "  {:<10} {:>4}  {:<24} {:<24} {:<24}",
+                name,
+                members.len(),
+                interval(&t_interval(&ratio, 0.95)),
+                interval(&t_interval(&acc, 0.95)),
+                interval(&t_interval(&learning, 0.95))
+            );
+        }
+    }
+    let _ = writeln!(out, "hypotheses (sign: + as hypothesised, - opposite, ? interval includes 0; difference with its 95 % Welch interval; n = participants per condition for 80 % power, alpha 0.05 two-sided, at the observed effect):");
+    let _ = writeln!(out, "  H1 demonstrations > explicit, performance; H2 easy > medium and > hard, performance (n: the larger of the two tests);");
+    let _ = writeln!(out, "  H3 demonstrations > explicit, learning scale (the explicit learner's confidence: the share of robot moves it foresaw, its weights being read, not inferred)");
+    let _ = writeln!(out, "  {:<3} {:<32} {:<36} {:<36} {:<36}", "#", "grid point", "H1", "H2", "H3");
+    for (i, p) in points.iter().enumerate() {
+        let [h1, h2, h3] = hypotheses(study, &p.run.outcomes);
+        let _ = writeln!(out, "  {:<3} {:<32} {:<36} {:<36} {:<36}", i + 1, p.label, prediction_cell(&h1), prediction_cell(&h2), prediction_cell(&h3));
+    }
     out
 }

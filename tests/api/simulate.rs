@@ -139,6 +139,14 @@ fn the_command_runs_in_process_and_keeps_the_database() {
         bundle: dir.path().join("no-bundle.json"),
         keep_db: Some(keep.clone()),
         bot: BotKind::Learner,
+        learner: coteach::cli::simulate::LearnerKind::Bounded,
+        complexity_noise: 0.25,
+        memory: "3".parse().unwrap(),
+        plan_depth: "2".parse().unwrap(),
+        sweep: false,
+        sweep_noise: vec![0.0],
+        sweep_memory: vec!["all".parse().unwrap()],
+        sweep_depth: vec!["exact".parse().unwrap()],
         rationality: 10.0,
         irl_beta: 10.0,
         mcmc_samples: 1000,
@@ -157,4 +165,85 @@ fn the_command_runs_in_process_and_keeps_the_database() {
         assert_eq!(n, 6);
     });
     assert!(!dir.path().join("no-bundle.json").exists(), "the bundle path is never written");
+}
+
+fn simulate_args(extra: &[&str]) -> coteach::cli::simulate::SimulateArgs {
+    use clap::Parser;
+    let study = repo_file("study.toml");
+    let mut argv = vec!["coteach".to_string(), "simulate".into(), "--study".into(), study.display().to_string(), "--bundle".into(), "/nonexistent/teaching.json".into()];
+    argv.extend(extra.iter().map(|s| s.to_string()));
+    match coteach::cli::Cli::try_parse_from(argv).unwrap().command {
+        coteach::cli::Command::Simulate(a) => a,
+        other => panic!("parsed as {other:?}"),
+    }
+}
+
+/// The sweep on a small grid, each point's bots through the real HTTP API of a fresh
+/// in-process server: twice with the same seed (the same table), and the grid's structure
+/// visible in the bots' own records.
+#[test]
+fn sweep_through_the_api_repeats_and_varies_only_what_its_parameters_touch() {
+    use coteach::simulate::report::hypotheses;
+    let args = simulate_args(&[
+        "--sweep", "--participants", "8", "--seed", "4", "--mcmc-samples", "600", "--burn-in", "200", "--concurrency", "4",
+        "--sweep-noise", "0,0.5", "--sweep-memory", "all", "--sweep-depth", "1,exact",
+    ]);
+    let (table, runs) = coteach::cli::simulate::sweep(&args).unwrap();
+    let (again, _) = coteach::cli::simulate::sweep(&args).unwrap();
+    assert_eq!(table, again, "the same seed printed another table");
+    assert_eq!(runs.len(), 4);
+    let study = coteach::study::Study::from_path(&repo_file("study.toml")).unwrap();
+    for (b, run) in &runs {
+        assert_eq!(run.outcomes.len(), 8, "{b:?}");
+        for c in ["easy", "medium", "hard", "explicit"] {
+            assert_eq!(run.outcomes.iter().filter(|o| o.condition == c).count(), 2, "{b:?} {c}");
+        }
+        assert!(run.outcomes.iter().all(|o| o.rounds.len() == 4 && !o.completion_code.is_empty()));
+    }
+    // Grid order: noise outer, depth inner.
+    assert_eq!((runs[0].0.complexity_noise, runs[0].0.plan_depth, runs[1].0.plan_depth, runs[2].0.complexity_noise), (0.0, Some(1), None, 0.5));
+    let played = |run: &RunReport, explicit: bool| -> Vec<(String, Vec<Vec<String>>, Vec<String>)> {
+        run.outcomes
+            .iter()
+            .filter(|o| (o.condition == "explicit") == explicit)
+            .map(|o| (o.condition.clone(), o.rounds.iter().map(|r| r.human_actions.clone()).collect(), o.rounds.iter().map(|r| r.choice.clone()).collect()))
+            .collect()
+    };
+    // Complexity noise touches only the demonstration learners: every explicit participant
+    // plays and answers alike at noise 0 and 0.5 (the same seeds), the demonstration ones not.
+    assert_eq!(played(&runs[0].1, true), played(&runs[2].1, true));
+    assert_ne!(played(&runs[0].1, false), played(&runs[2].1, false));
+    // Planning depth touches only the score-sheet learners.
+    assert_eq!(played(&runs[0].1, false), played(&runs[1].1, false));
+    // The table shows each point's condition means as computed from the bots' records, and
+    // one hypothesis line per point.
+    for (i, (_, run)) in runs.iter().enumerate() {
+        let easy: Vec<f64> = run.outcomes.iter().filter(|o| o.condition == "easy").map(|o| o.mean_ratio()).collect();
+        let mean = easy.iter().sum::<f64>() / easy.len() as f64;
+        let block = table.split(&format!("[{}] ", i + 1)).nth(1).unwrap();
+        let easy_line = block.lines().find(|l| l.trim_start().starts_with("easy")).unwrap();
+        assert!(easy_line.contains(&format!("{mean:.3} [")), "point {}: {easy_line} vs {mean:.3}", i + 1);
+        let [h1, h2, h3] = hypotheses(&study, &run.outcomes);
+        for h in [&h1, &h2, &h3] {
+            assert!(["+", "-", "?", "n/a"].contains(&h.sign));
+        }
+        let demo: Vec<f64> = run.outcomes.iter().filter(|o| o.condition != "explicit").map(|o| o.mean_ratio()).collect();
+        let expl: Vec<f64> = run.outcomes.iter().filter(|o| o.condition == "explicit").map(|o| o.mean_ratio()).collect();
+        let diff = demo.iter().sum::<f64>() / demo.len() as f64 - expl.iter().sum::<f64>() / expl.len() as f64;
+        assert!((h1.difference.unwrap().0 - diff).abs() < 1e-12, "H1 difference of point {}", i + 1);
+    }
+    assert_eq!(table.lines().filter(|l| l.contains("noise 0.") && l.contains(" n=")).count(), 4, "{table}");
+}
+
+#[test]
+fn sweep_refuses_what_it_cannot_do() {
+    for extra in [&["--sweep", "--keep-db", "/tmp/x.db"][..], &["--sweep", "--learner", "ideal"], &["--sweep", "--sweep-noise=-1"]] {
+        let args = simulate_args(extra);
+        assert!(coteach::cli::simulate::sweep(&args).is_err(), "{extra:?}");
+    }
+    let parsed = {
+        use clap::Parser;
+        coteach::cli::Cli::try_parse_from(["coteach", "simulate", "--memory", "0"])
+    };
+    assert!(parsed.is_err(), "memory 0 remembers nothing");
 }
