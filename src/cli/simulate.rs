@@ -72,6 +72,11 @@ pub struct SimulateArgs {
     /// the sheet: a number of steps or "exact" (solve the joint game) (bounded learner).
     #[arg(long, default_value = "2")]
     pub plan_depth: Limit,
+    /// How a demonstration's steps weigh in the bounded learner's likelihood: "mean" (one
+    /// episode per demonstration, its steps weigh 1/length) or "sum" (every step fully, as the
+    /// ideal learner).
+    #[arg(long, default_value = "mean")]
+    pub evidence: Evidence,
     /// Run a grid of bounded-learner parameters, --participants at each grid point, each on a
     /// fresh in-process server seeded alike, and print the sensitivity table.
     #[arg(long)]
@@ -114,6 +119,24 @@ impl std::str::FromStr for LearnerKind {
     }
 }
 
+/// `mean` or `sum`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Evidence {
+    Mean,
+    Sum,
+}
+
+impl std::str::FromStr for Evidence {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "mean" => Ok(Evidence::Mean),
+            "sum" => Ok(Evidence::Sum),
+            _ => Err(format!("unknown evidence rule {s:?}: use mean or sum")),
+        }
+    }
+}
+
 /// A count, or no limit ("all", "exact").
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Limit(pub Option<u32>);
@@ -140,8 +163,8 @@ impl std::fmt::Display for Limit {
     }
 }
 
-fn bounds(noise: f64, memory: Limit, depth: Limit) -> Bounds {
-    Bounds { complexity_noise: noise, memory: memory.0.map(|m| m as usize), plan_depth: depth.0 }
+fn bounds(noise: f64, memory: Limit, depth: Limit, evidence: Evidence) -> Bounds {
+    Bounds { complexity_noise: noise, memory: memory.0.map(|m| m as usize), plan_depth: depth.0, episodic: evidence == Evidence::Mean }
 }
 
 /// How a run's learner is described in its output.
@@ -149,8 +172,9 @@ pub fn describe(model: &LearnerModel) -> String {
     match model {
         LearnerModel::Ideal => "ideal learner (Bayesian IRL over every step, exact planning)".into(),
         LearnerModel::Bounded(b) => format!(
-            "bounded learner: complexity noise {:.2}, memory {}, plan depth {}",
+            "bounded learner: complexity noise {:.2}, evidence per demonstration: {}, memory {}, plan depth {}",
             b.complexity_noise,
+            if b.episodic { "mean of its steps" } else { "sum of its steps" },
             b.memory.map(|m| m.to_string()).unwrap_or_else(|| "all".into()),
             b.plan_depth.map(|d| d.to_string()).unwrap_or_else(|| "exact".into())
         ),
@@ -174,7 +198,7 @@ impl SimulateArgs {
         for &n in &self.sweep_noise {
             for &m in &self.sweep_memory {
                 for &d in &self.sweep_depth {
-                    g.push(bounds(n, m, d));
+                    g.push(bounds(n, m, d, self.evidence));
                 }
             }
         }
@@ -191,7 +215,7 @@ impl SimulateArgs {
             irl: IrlParams { beta: self.irl_beta, samples: self.mcmc_samples, burn_in: self.burn_in, ..IrlParams::default() },
             model: match self.learner {
                 LearnerKind::Ideal => LearnerModel::Ideal,
-                LearnerKind::Bounded => LearnerModel::Bounded(bounds(self.complexity_noise, self.memory, self.plan_depth)),
+                LearnerKind::Bounded => LearnerModel::Bounded(bounds(self.complexity_noise, self.memory, self.plan_depth, self.evidence)),
             },
             ..SimConfig::default()
         }
@@ -362,7 +386,8 @@ pub fn sweep(args: &SimulateArgs) -> anyhow::Result<(String, Vec<(Bounds, RunRep
     }
     bar.finish_and_clear();
     let points: Vec<report::SweepPoint> = runs.iter().map(|(b, run)| report::SweepPoint { label: short_label(b), run }).collect();
-    let table = report::sweep_table(&study, &points, args.seed);
+    let rule = if args.evidence == Evidence::Mean { "the mean of its steps (--evidence mean)" } else { "the sum of its steps (--evidence sum)" };
+    let table = format!("{}at every point a demonstration's evidence is {rule}; rationality {} (play), {} (IRL)\n", report::sweep_table(&study, &points, args.seed), args.rationality, args.irl_beta);
     Ok((table, runs))
 }
 

@@ -32,6 +32,9 @@ pub struct Bounds {
     /// Lookahead of the score-sheet learner against the level-0 partner; `None`: the exact
     /// joint solution (the ideal planner).
     pub plan_depth: Option<u32>,
+    /// One episode per demonstration (its steps weigh `1 / L_d`); `false`: every step counts
+    /// fully, as for the ideal learner.
+    pub episodic: bool,
 }
 
 impl Default for Bounds {
@@ -40,7 +43,7 @@ impl Default for Bounds {
     /// end of the three to five chunks of working memory), and one step of lookahead beyond
     /// the current move.
     fn default() -> Self {
-        Bounds { complexity_noise: 0.25, memory: Some(3), plan_depth: Some(2) }
+        Bounds { complexity_noise: 0.25, memory: Some(3), plan_depth: Some(2), episodic: true }
     }
 }
 
@@ -59,7 +62,7 @@ pub fn evidence<'a>(demos: &'a [Demonstration], beta: f64, b: &Bounds) -> Vec<Ev
         .map(|d| Evidence {
             demonstration: d,
             beta: demonstration_beta(beta, b.complexity_noise, d.steps[0].0.counts.total()),
-            step_weight: 1.0 / d.steps.len() as f64,
+            step_weight: if b.episodic { 1.0 / d.steps.len() as f64 } else { 1.0 },
         })
         .collect()
 }

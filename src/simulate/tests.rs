@@ -239,7 +239,7 @@ mod bounded_learners {
             for chain in chains(cfg.weights.as_slice()) {
                 let shown: Vec<usize> = chain.iter().map(|d| d.steps.len()).collect();
                 for noise in [0.0, 0.25, 1.0] {
-                    let b = Bounds { complexity_noise: noise, memory: None, plan_depth: None };
+                    let b = Bounds { complexity_noise: noise, memory: None, plan_depth: None, episodic: true };
                     let c: Vec<f64> = chain.iter().map(|d| concentration(std::slice::from_ref(d), Some(b), 1)).collect();
                     for i in 1..c.len() {
                         assert!(c[i] <= c[i - 1] + tol, "{} noise {noise}: steps {shown:?}, concentrations {c:?}", cfg.name);
@@ -263,10 +263,26 @@ mod bounded_learners {
         assert_eq!(demonstration_beta(10.0, 0.25, 5), 5.0);
         assert_eq!(demonstration_beta(10.0, 0.0, 8), 10.0);
         let d = [demo(&[3.0, 1.0, 1.0, 3.0, -1.0], vec![2, 2])];
-        let e = evidence(&d, 10.0, &Bounds { complexity_noise: 0.5, memory: None, plan_depth: None });
+        let e = evidence(&d, 10.0, &Bounds { complexity_noise: 0.5, memory: None, plan_depth: None, episodic: true });
         assert_eq!(e.len(), 1);
         assert_eq!(e[0].beta, 10.0 / 2.5);
         assert_eq!(e[0].step_weight, 1.0 / d[0].steps.len() as f64);
+    }
+
+    #[test]
+    fn without_its_bounds_the_demonstration_learner_is_the_ideal_one() {
+        let w = [-1.0, 1.0, 3.0, 2.0, -1.0];
+        let demos = [demo(&w, vec![1, 2]), demo(&w, vec![2, 3])];
+        let params = IrlParams { samples: 1000, burn_in: 300, ..IrlParams::default() };
+        let open = Bounds { complexity_noise: 0.0, memory: None, plan_depth: None, episodic: false };
+        let a = posterior_of(&evidence(&demos, params.beta, &open), 2, 1.0, &params, &mut ChaCha8Rng::seed_from_u64(8));
+        let b = posterior(&demos, 2, 1.0, &params, &mut ChaCha8Rng::seed_from_u64(8));
+        assert_eq!(a.samples, b.samples);
+        // Each bound on its own moves the posterior away from the ideal one.
+        for bound in [Bounds { complexity_noise: 0.25, ..open }, Bounds { memory: Some(1), ..open }, Bounds { episodic: true, ..open }] {
+            let c = posterior_of(&evidence(&demos, params.beta, &bound), 2, 1.0, &params, &mut ChaCha8Rng::seed_from_u64(8));
+            assert_ne!(c.samples, b.samples, "{bound:?}");
+        }
     }
 
     #[test]
@@ -275,7 +291,7 @@ mod bounded_learners {
         let (first, second) = (demo(&w, vec![0, 2]), demo(&w, vec![2, 0]));
         let params = IrlParams { samples: 1000, burn_in: 300, ..IrlParams::default() };
         let run = |demos: &[Demonstration], memory: Option<usize>| {
-            let b = Bounds { complexity_noise: 0.25, memory, plan_depth: None };
+            let b = Bounds { complexity_noise: 0.25, memory, plan_depth: None, episodic: true };
             posterior_of(&evidence(demos, params.beta, &b), 2, 1.0, &params, &mut ChaCha8Rng::seed_from_u64(4))
         };
         let both = [first.clone(), second.clone()];

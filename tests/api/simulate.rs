@@ -143,6 +143,7 @@ fn the_command_runs_in_process_and_keeps_the_database() {
         complexity_noise: 0.25,
         memory: "3".parse().unwrap(),
         plan_depth: "2".parse().unwrap(),
+        evidence: coteach::cli::simulate::Evidence::Mean,
         sweep: false,
         sweep_noise: vec![0.0],
         sweep_memory: vec!["all".parse().unwrap()],
