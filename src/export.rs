@@ -444,6 +444,12 @@ impl Exporter<'_> {
             self.write(t, &mut sink).await?;
             out.push(path);
         }
+        // The scripts that reproduce the analysis page from these files travel with them.
+        for (name, text) in crate::study::scripts::ANALYSIS_SCRIPTS {
+            let path = dir.join(name);
+            std::fs::write(&path, text)?;
+            out.push(path);
+        }
         Ok(out)
     }
 }

@@ -6,6 +6,7 @@ pub mod bundle;
 pub mod file;
 pub mod mixed;
 pub mod results;
+pub mod scripts;
 
 pub use file::{Condition, Configuration, DemographicKind, EXPLICIT, Study, StudyFileError, SurveyItem};
 

@@ -275,14 +275,18 @@ fn dummies(levels: &[String], value: &str) -> Vec<f64> {
 }
 
 /// The primary model on every finished round of the completers. References: `explicit`
-/// (the control), the study's first configuration, the first position; levels without
-/// data are left out so that the design stays of full rank.
+/// (the control; the other conditions follow by complexity), the configuration first in
+/// byte order of its name, the first position; levels without data are left out so that
+/// the design stays of full rank.
 pub fn ratio_model(study: &Study, completers: &[&ParticipantResult]) -> Option<MixedFit> {
     let present = |name: &str| completers.iter().any(|p| p.condition == name && !p.rounds.is_empty());
     let mut conditions: Vec<String> = study.conditions.iter().filter(|c| c.is_explicit() && present(&c.name)).map(|c| c.name.clone()).collect();
     conditions.extend(study.conditions.iter().filter(|c| !c.is_explicit() && present(&c.name)).map(|c| c.name.clone()));
-    let configurations: Vec<String> =
+    // Byte order of the names, as R (method = "radix") and pandas sort them, so that the
+    // analysis scripts shipped with the exports pick the same reference level.
+    let mut configurations: Vec<String> =
         study.configurations.iter().map(|c| c.name.clone()).filter(|n| completers.iter().any(|p| p.rounds.iter().any(|r| &r.configuration == n))).collect();
+    configurations.sort();
     let max_position = completers.iter().flat_map(|p| p.rounds.iter().map(|r| r.position)).max()?;
     let positions: Vec<String> =
         (0..=max_position).filter(|i| completers.iter().any(|p| p.rounds.iter().any(|r| r.position == *i))).map(|i| (i + 1).to_string()).collect();
@@ -391,8 +395,8 @@ mod tests {
                 "conditioneasy",
                 "conditionmedium",
                 "conditionhard",
-                "configurationrobot_leads",
                 "configurationhuman_solo",
+                "configurationrobot_leads",
                 "configurationrobot_solo",
                 "position2",
                 "position3",

@@ -330,6 +330,10 @@ async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<Strin
         )
             .into_response());
     }
+    if let Some((name, text)) = crate::study::scripts::ANALYSIS_SCRIPTS.iter().find(|(n, _)| *n == file) {
+        let disposition = format!("attachment; filename=\"{name}\"");
+        return Ok(([(header::CONTENT_TYPE, "text/plain; charset=utf-8".to_string()), (header::CONTENT_DISPOSITION, disposition)], *text).into_response());
+    }
     let table = Table::parse(&file).ok_or_else(|| ApiError::not_found("no such export"))?;
     let (tx, rx) = tokio::sync::mpsc::channel::<Result<Vec<u8>, std::io::Error>>(8);
     let state = s.clone();

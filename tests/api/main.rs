@@ -11,3 +11,4 @@ mod hostile;
 mod reliability;
 mod teaching_loss;
 mod analysis;
+mod scripts;

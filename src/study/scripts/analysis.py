@@ -1,0 +1,295 @@
+#!/usr/bin/env python3
+"""The analysis of a coteach study, from its exported CSV files.
+
+Prints what the server's analysis page shows: the descriptive table by condition with 95%
+intervals, H1-H3 one-sided in the paper's direction with Holm's adjustment, the robustness
+checks (Welch, Mann-Whitney U, ANOVA, Kruskal-Wallis) and the primary linear mixed model
+    performance_ratio ~ condition + configuration + position + (1 | participant)
+fitted by REML. The unit of H1-H3 is the participant; only completers (participants who
+finished every round and the questionnaire, stage `completion` or `done`) and no excluded
+participant count, as on the server.
+
+    python3 analysis.py EXPORT_DIR [--simulated exclude|include|only] [--json]
+
+Needs pandas, scipy and statsmodels (pip install pandas statsmodels).
+"""
+import argparse
+import json
+import math
+import sys
+import warnings
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+import statsmodels.formula.api as smf
+
+FINISHED = {"completion", "done"}
+# Participant means summed in different orders differ in the last bits: values this close
+# are one tie, as the server ranks them.
+TIE = 1e-9
+
+
+def read(directory, name):
+    return pd.read_csv(f"{directory}/{name}", dtype=str, keep_default_na=False)
+
+
+def num(s):
+    return pd.to_numeric(s.replace("NA", np.nan))
+
+
+def describe(v):
+    v = np.asarray(v, dtype=float)
+    n = len(v)
+    out = {"n": n, "mean": None, "sd": None, "se": None, "median": None, "ci_low": None, "ci_high": None}
+    if n == 0:
+        return out
+    out["mean"] = float(v.mean())
+    out["median"] = float(np.median(v))
+    if n > 1:
+        sd = float(v.std(ddof=1))
+        se = sd / math.sqrt(n)
+        half = se * stats.t.ppf(0.975, n - 1)
+        out.update(sd=sd, se=se, ci_low=out["mean"] - half, ci_high=out["mean"] + half)
+    return out
+
+
+def contrast(groups, c):
+    """Welch-type test of sum c_i mean_i > 0 with Satterthwaite df; one-sided p."""
+    if len(groups) != len(c) or any(len(g) < 2 for g in groups):
+        return None
+    est = var = den = 0.0
+    for g, ci in zip(groups, c):
+        g = np.asarray(g, dtype=float)
+        v = ci * ci * g.var(ddof=1) / len(g)
+        est += ci * g.mean()
+        var += v
+        den += v * v / (len(g) - 1)
+    if not var > 0:
+        return None
+    se = math.sqrt(var)
+    df = var * var / den
+    t = est / se
+    half = se * stats.t.ppf(0.975, df)
+    return {"estimate": est, "ci_low": est - half, "ci_high": est + half, "t": t, "df": df,
+            "p_one_sided": float(min(max(stats.t.sf(t, df), 0.0), 1.0)), "p_holm": None, "as_predicted": bool(est > 0)}
+
+
+def holm(p):
+    order = sorted(range(len(p)), key=lambda i: (p[i], i))
+    adjusted, running = [0.0] * len(p), 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (len(p) - rank) * p[i]))
+        adjusted[i] = running
+    return adjusted
+
+
+def snap_ties(values):
+    """Each value replaced by the first of its tie group (sorted, within TIE of it)."""
+    v = np.asarray(values, dtype=float)
+    out = v.copy()
+    order = np.argsort(v, kind="stable")
+    i = 0
+    while i < len(order):
+        j = i
+        while j + 1 < len(order) and abs(v[order[j + 1]] - v[order[i]]) <= TIE:
+            j += 1
+        out[order[i:j + 1]] = v[order[i]]
+        i = j + 1
+    return out
+
+
+def two_groups(a, b):
+    if len(a) < 2 or len(b) < 2:
+        return None
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    na, nb = len(a), len(b)
+    va, vb = a.var(ddof=1) / na, b.var(ddof=1) / nb
+    if va + vb > 0:
+        t = (a.mean() - b.mean()) / math.sqrt(va + vb)
+        df = (va + vb) ** 2 / (va * va / (na - 1) + vb * vb / (nb - 1))
+        p = 2 * stats.t.sf(abs(t), df)
+    else:
+        t, df, p = 0.0, na + nb - 2.0, 1.0 if a.mean() == b.mean() else 0.0
+    pooled = math.sqrt(((na - 1) * a.var(ddof=1) + (nb - 1) * b.var(ddof=1)) / (na + nb - 2))
+    d = (a.mean() - b.mean()) / pooled if pooled > 0 else 0.0
+    snapped = snap_ties(np.concatenate([a, b]))
+    sa, sb = snapped[:na], snapped[na:]
+    if np.ptp(snapped) > 0:
+        mw = stats.mannwhitneyu(sa, sb, alternative="two-sided", method="asymptotic", use_continuity=True)
+        u, mwp = float(mw.statistic), float(mw.pvalue)
+    else:
+        u, mwp = na * nb / 2.0, 1.0
+    return {"welch_t": t, "welch_df": df, "welch_p": float(min(max(p, 0), 1)), "hedges_g": d * (1 - 3 / (4 * (na + nb) - 9)),
+            "mann_whitney_u": u, "mann_whitney_p": min(max(mwp, 0.0), 1.0), "rank_biserial": 2 * u / (na * nb) - 1}
+
+
+def many_groups(groups):
+    if len(groups) < 2 or any(len(g) == 0 for g in groups):
+        return None
+    groups = [np.asarray(g, dtype=float) for g in groups]
+    allv = np.concatenate(groups)
+    n, k = len(allv), len(groups)
+    if n <= k:
+        return None
+    grand = allv.mean()
+    ssb = sum(len(g) * (g.mean() - grand) ** 2 for g in groups)
+    ssw = sum(((g - g.mean()) ** 2).sum() for g in groups)
+    if ssw > 0:
+        f = (ssb / (k - 1)) / (ssw / (n - k))
+        p = stats.f.sf(f, k - 1, n - k)
+    else:
+        f, p = (math.inf, 0.0) if ssb > 0 else (0.0, 1.0)
+    snapped = snap_ties(allv)
+    parts = np.split(snapped, np.cumsum([len(g) for g in groups])[:-1])
+    if np.ptp(snapped) > 0:
+        h, kp = stats.kruskal(*parts)
+    else:
+        h, kp = 0.0, 1.0
+    return {"anova_f": f, "anova_df_between": k - 1.0, "anova_df_within": n - float(k), "anova_p": float(min(max(p, 0), 1)),
+            "eta_squared": ssb / (ssb + ssw) if ssb + ssw > 0 else 0.0, "kruskal_h": float(h), "kruskal_df": k - 1.0,
+            "kruskal_p": float(min(max(kp, 0), 1)), "epsilon_squared": float(h) / (n - 1)}
+
+
+def mixed_model(rounds, conditions):
+    """REML fit; references: explicit (then the conditions by complexity), the configuration
+    first in byte order of its name, the first position, as on the server."""
+    d = rounds.dropna(subset=["ratio"]).copy()
+    present = [c for c in conditions if (d["condition"] == c).any()]
+    levels = {
+        "condition": [c for c in present if c == "explicit"] + [c for c in present if c != "explicit"],
+        "configuration": sorted(d["configuration"].unique()),
+        "position": sorted(d["position"].unique()),
+    }
+    # patsy takes a pandas Categorical's first category as the reference level.
+    for column, cats in levels.items():
+        d[column] = pd.Categorical(d[column], categories=cats)
+    formula = "ratio ~ condition + configuration + position"
+    fit = None
+    for method in (["lbfgs"], ["powell"]):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                fit = smf.mixedlm(formula, d, groups=d["participant"]).fit(reml=True, method=method)
+            break
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+    if fit is not None and float(fit.cov_re.values[0][0]) > 1e-8 * float(fit.scale):
+        params, bse = fit.fe_params, fit.bse_fe
+        tau2, sigma2 = float(fit.cov_re.values[0][0]), float(fit.scale)
+    else:
+        # No participant variance: REML's optimum is on the boundary tau2 = 0, where the
+        # model is ordinary least squares (lme4 reports the same); statsmodels' MixedLM
+        # fails or stops short there.
+        ols = smf.ols(formula, d).fit()
+        params, bse = ols.params, ols.bse
+        tau2, sigma2 = 0.0, float(ols.scale)
+    z975 = stats.norm.ppf(0.975)
+    fixed = []
+    for name, e, s in zip(params.index, params.values, bse.values):
+        # "condition[T.easy]" is the server's "conditioneasy".
+        term = "(Intercept)" if name == "Intercept" else name.replace("[T.", "").rstrip("]")
+        fixed.append({"term": term, "estimate": float(e), "se": float(s), "z": float(e / s), "p": float(2 * stats.norm.sf(abs(e / s))),
+                      "ci_low": float(e - z975 * s), "ci_high": float(e + z975 * s)})
+    return {"n_observations": int(len(d)), "n_groups": int(d["participant"].nunique()), "fixed": fixed,
+            "tau2": tau2, "sigma2": sigma2, "icc": tau2 / (tau2 + sigma2)}
+
+
+def analyse(directory, simulated):
+    people = read(directory, "participants.csv")
+    rounds = read(directory, "rounds.csv")
+    survey = read(directory, "survey.csv")
+    keep = (people["excluded"] == "FALSE") & (people["stage"].isin(FINISHED))
+    if simulated == "exclude":
+        keep &= people["simulated"] == "FALSE"
+    elif simulated == "only":
+        keep &= people["simulated"] == "TRUE"
+    completers = people[keep]
+    codes = set(completers["participant"])
+    rounds = rounds[rounds["participant"].isin(codes)].copy()
+    rounds["ratio"] = num(rounds["performance_ratio"])
+    rounds["position"] = num(rounds["round"]).astype(int) + 1
+    complexity = rounds.assign(k=num(rounds["complexity"])).groupby("condition")["k"].first()
+    conditions = sorted([c for c in complexity.index if not np.isnan(complexity[c])], key=lambda c: (complexity[c], c))
+    conditions += [c for c in complexity.index if np.isnan(complexity[c])]
+
+    per = pd.DataFrame({"participant": completers["participant"].values, "condition": completers["condition"].values})
+    ratio = rounds.dropna(subset=["ratio"]).groupby("participant")["ratio"].mean()
+    answered = rounds[rounds["strategy_correct"] != "NA"]
+    accuracy = answered.groupby("participant")["strategy_correct"].apply(lambda s: (s == "TRUE").mean())
+    survey = survey[survey["participant"].isin(codes)].copy()
+    survey["scored"] = num(survey["scored"])
+    scale_means = survey.groupby(["participant", "scale"])["scored"].mean().unstack()
+    per = per.join(ratio.rename("ratio"), on="participant").join(accuracy.rename("accuracy"), on="participant").join(scale_means, on="participant")
+    scales = list(dict.fromkeys(survey["scale"]))
+
+    def values(cond, column):
+        rows = per[per["condition"].isin(cond)] if isinstance(cond, list) else per[per["condition"] == cond]
+        return rows[column].dropna().values if column in rows else np.array([])
+
+    out = {"n": int(len(per)), "conditions": []}
+    for c in conditions:
+        out["conditions"].append({"condition": c, "performance_ratio": describe(values(c, "ratio")),
+                                  "strategy_accuracy": describe(values(c, "accuracy")),
+                                  "scales": {s: describe(values(c, s)) for s in scales}})
+    demos = [c for c in conditions if c != "explicit"]
+
+    def demo_vs_explicit(hid, column):
+        a, b = values(demos, column), values("explicit", column)
+        return {"id": hid, "groups": [describe(a), describe(b)], "primary": contrast([a, b], [1.0, -1.0]),
+                "two_groups": two_groups(a, b), "many_groups": None}
+
+    h2_groups = [values(c, "ratio") for c in demos]
+    weights = [1.0] + [-1.0 / (len(demos) - 1)] * (len(demos) - 1) if len(demos) >= 2 else []
+    h2 = {"id": "H2", "groups": [describe(g) for g in h2_groups], "primary": contrast(h2_groups, weights) if len(demos) >= 2 else None,
+          "two_groups": None, "many_groups": many_groups(h2_groups)}
+    hypotheses = [demo_vs_explicit("H1", "ratio"), h2, demo_vs_explicit("H3", "learning")]
+    tested = [h for h in hypotheses if h["primary"]]
+    for h, p in zip(tested, holm([h["primary"]["p_one_sided"] for h in tested])):
+        h["primary"]["p_holm"] = p
+    out["hypotheses"] = hypotheses
+    out["model"] = mixed_model(rounds, conditions)
+    return out
+
+
+def fmt(x, digits=3):
+    return "NA" if x is None else f"{x:.{digits}f}"
+
+
+def report(r):
+    print(f"Completers: n = {r['n']}\n")
+    print(f"{'condition':<12} {'n':>4} {'mean':>7} {'95% CI':>18}   performance ratio")
+    for c in r["conditions"]:
+        d = c["performance_ratio"]
+        print(f"{c['condition']:<12} {d['n']:>4} {fmt(d['mean']):>7} [{fmt(d['ci_low'])}, {fmt(d['ci_high'])}]")
+    print()
+    for h in r["hypotheses"]:
+        p = h["primary"]
+        if p is None:
+            print(f"{h['id']}: not enough data")
+            continue
+        verdict = "opposite to the prediction" if not p["as_predicted"] else ("supported" if p["p_holm"] < 0.05 else "not significant")
+        print(f"{h['id']}: estimate {p['estimate']:.3f} [{p['ci_low']:.3f}, {p['ci_high']:.3f}], t({p['df']:.1f}) = {p['t']:.3f}, "
+              f"one-sided p = {p['p_one_sided']:.4f}, Holm p = {p['p_holm']:.4f}: {verdict}")
+    m = r["model"]
+    print(f"\nMixed model (REML), {m['n_observations']} rounds of {m['n_groups']} participants, ICC = {m['icc']:.3f}")
+    for f in m["fixed"]:
+        print(f"  {f['term']:<28} {f['estimate']:>8.4f} (SE {f['se']:.4f}) [{f['ci_low']:.4f}, {f['ci_high']:.4f}]")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("directory")
+    ap.add_argument("--simulated", choices=["exclude", "include", "only"], default="exclude")
+    ap.add_argument("--json", action="store_true", help="print the results as JSON")
+    a = ap.parse_args()
+    r = analyse(a.directory, a.simulated)
+    if a.json:
+        json.dump(r, sys.stdout, indent=1, default=float)
+        print()
+    else:
+        report(r)
+
+
+if __name__ == "__main__":
+    main()
