@@ -7,7 +7,9 @@ use sqlx::{FromRow, Sqlite, Transaction};
 use std::path::Path;
 use std::time::Duration;
 
-pub type StoreResult<T> = Result<T, sqlx::Error>;
+mod error;
+
+pub use error::{StoreError, StoreResult};
 
 /// Knobs of the database connection.
 #[derive(Debug, Clone)]
@@ -188,6 +190,7 @@ impl Store {
     /// Opens (creating when missing) the database file and applies the migrations.
     pub async fn open(path: &Path) -> StoreResult<Store> {
         Self::open_with(path, &StoreOptions::default()).await
+        .map_err(StoreError::from)
     }
 
     pub async fn open_with(path: &Path, o: &StoreOptions) -> StoreResult<Store> {
@@ -215,7 +218,7 @@ impl Store {
     }
 
     pub async fn ping(&self) -> StoreResult<()> {
-        sqlx::query("SELECT 1").execute(&self.read).await.map(|_| ())
+        sqlx::query("SELECT 1").execute(&self.read).await.map(|_| ()).map_err(StoreError::from)
     }
 
     pub async fn begin(&self) -> StoreResult<WriteTx> {
@@ -224,6 +227,7 @@ impl Store {
 
     pub async fn setting(&self, key: &str) -> StoreResult<Option<String>> {
         sqlx::query_scalar("SELECT value FROM settings WHERE key = ?").bind(key).fetch_optional(&self.read).await
+        .map_err(StoreError::from)
     }
 
     pub async fn set_setting(&self, key: &str, value: &str) -> StoreResult<()> {
@@ -233,6 +237,7 @@ impl Store {
             .execute(&self.write)
             .await
             .map(|_| ())
+            .map_err(StoreError::from)
     }
 
     pub async fn participant_by_token(&self, token_hash: &str) -> StoreResult<Option<ParticipantRow>> {
@@ -242,6 +247,7 @@ impl Store {
         .bind(token_hash)
         .fetch_optional(&self.read)
         .await
+        .map_err(StoreError::from)
     }
 
     /// The participant of a token and their game of one round, in one query: the turn
@@ -295,6 +301,7 @@ impl Store {
         .bind(code)
         .fetch_optional(&self.read)
         .await
+        .map_err(StoreError::from)
     }
 
     pub async fn participants(&self) -> StoreResult<Vec<ParticipantRow>> {
@@ -303,14 +310,17 @@ impl Store {
         )
         .fetch_all(&self.read)
         .await
+        .map_err(StoreError::from)
     }
 
     pub async fn game(&self, participant_id: i64, round: i64) -> StoreResult<Option<GameRow>> {
         game_query(participant_id, round).fetch_optional(&self.read).await
+        .map_err(StoreError::from)
     }
 
     pub async fn games(&self) -> StoreResult<Vec<GameRow>> {
         sqlx::query_as::<_, GameRow>("SELECT * FROM games ORDER BY participant_id, round").fetch_all(&self.read).await
+        .map_err(StoreError::from)
     }
 
     pub async fn games_of(&self, participant_id: i64) -> StoreResult<Vec<GameRow>> {
@@ -318,22 +328,27 @@ impl Store {
             .bind(participant_id)
             .fetch_all(&self.read)
             .await
+        .map_err(StoreError::from)
     }
 
     pub async fn turns(&self, game_id: i64) -> StoreResult<Vec<TurnRow>> {
         turns_query(game_id).fetch_all(&self.read).await
+        .map_err(StoreError::from)
     }
 
     pub async fn all_turns(&self) -> StoreResult<Vec<TurnRow>> {
         sqlx::query_as::<_, TurnRow>("SELECT * FROM turns ORDER BY game_id, turn").fetch_all(&self.read).await
+        .map_err(StoreError::from)
     }
 
     pub async fn views(&self, participant_id: i64, round: i64) -> StoreResult<Vec<i64>> {
         views_query(participant_id, round).fetch_all(&self.read).await
+        .map_err(StoreError::from)
     }
 
     pub async fn strategy_answers(&self) -> StoreResult<Vec<StrategyRow>> {
         sqlx::query_as::<_, StrategyRow>("SELECT * FROM strategy_answers ORDER BY participant_id, round").fetch_all(&self.read).await
+        .map_err(StoreError::from)
     }
 
     pub async fn strategy_answers_of(&self, participant_id: i64) -> StoreResult<Vec<StrategyRow>> {
@@ -341,10 +356,12 @@ impl Store {
             .bind(participant_id)
             .fetch_all(&self.read)
             .await
+        .map_err(StoreError::from)
     }
 
     pub async fn survey_answers(&self) -> StoreResult<Vec<SurveyRow>> {
         sqlx::query_as::<_, SurveyRow>("SELECT * FROM survey_answers ORDER BY participant_id, item_id").fetch_all(&self.read).await
+        .map_err(StoreError::from)
     }
 
     pub async fn survey_answers_of(&self, participant_id: i64) -> StoreResult<Vec<SurveyRow>> {
@@ -352,6 +369,7 @@ impl Store {
             .bind(participant_id)
             .fetch_all(&self.read)
             .await
+        .map_err(StoreError::from)
     }
 
     pub async fn set_excluded(&self, participant_id: i64, excluded: bool, reason: Option<&str>) -> StoreResult<bool> {
@@ -368,25 +386,27 @@ impl Store {
     /// its triggers commit atomically on their own. `Ok(false)`: the turn was not the game's
     /// next (a concurrent copy of the same request got there first).
     pub async fn record_turn(&self, t: &TurnRow) -> StoreResult<bool> {
-        match insert_turn_query(t).execute(&self.write).await {
+        match insert_turn_query(t).execute(&self.write).await.map_err(|e| StoreError::from(e).of_turn()) {
             Ok(_) => Ok(true),
-            Err(e) if is_stale_turn(&e) => Ok(false),
+            Err(StoreError::StaleTurn) => Ok(false),
             Err(e) => Err(e),
         }
     }
 
     pub async fn turn(&self, game_id: i64, turn: i64) -> StoreResult<Option<TurnRow>> {
         sqlx::query_as::<_, TurnRow>("SELECT * FROM turns WHERE game_id = ? AND turn = ?").bind(game_id).bind(turn).fetch_optional(&self.read).await
+        .map_err(StoreError::from)
     }
 
     /// Copies a consistent snapshot of the database to `dest` (SQLite's VACUUM INTO), safe
     /// while the server writes.
     pub async fn backup_to(&self, dest: &Path) -> StoreResult<()> {
-        sqlx::query("VACUUM INTO ?").bind(dest.to_string_lossy().to_string()).execute(&self.write).await.map(|_| ())
+        sqlx::query("VACUUM INTO ?").bind(dest.to_string_lossy().to_string()).execute(&self.write).await.map(|_| ()).map_err(StoreError::from)
     }
 
     pub async fn integrity_check(&self) -> StoreResult<String> {
         sqlx::query_scalar("PRAGMA integrity_check").fetch_one(&self.read).await
+        .map_err(StoreError::from)
     }
 }
 
@@ -403,14 +423,6 @@ fn turns_query(game_id: i64) -> QueryAs<TurnRow> {
 
 fn views_query(participant_id: i64, round: i64) -> sqlx::query::QueryScalar<'static, Sqlite, i64, sqlx::sqlite::SqliteArguments> {
     sqlx::query_scalar("SELECT demonstration FROM demonstration_views WHERE participant_id = ? AND round = ? ORDER BY demonstration").bind(participant_id).bind(round)
-}
-
-/// The turn's insert was refused because it is not the game's next turn.
-pub fn is_stale_turn(e: &sqlx::Error) -> bool {
-    match e {
-        sqlx::Error::Database(d) => d.message().contains("stale turn") || d.is_unique_violation(),
-        _ => false,
-    }
 }
 
 fn insert_turn_query(t: &TurnRow) -> sqlx::query::Query<'_, Sqlite, sqlx::sqlite::SqliteArguments> {
@@ -442,6 +454,7 @@ pub struct WriteTx(Transaction<'static, Sqlite>);
 impl WriteTx {
     pub async fn commit(self) -> StoreResult<()> {
         self.0.commit().await
+        .map_err(StoreError::from)
     }
 
     pub async fn participant_by_prolific(&mut self, pid: &str) -> StoreResult<Option<ParticipantRow>> {
@@ -451,6 +464,7 @@ impl WriteTx {
         .bind(pid)
         .fetch_optional(&mut *self.0)
         .await
+        .map_err(StoreError::from)
     }
 
     pub async fn participant(&mut self, id: i64) -> StoreResult<ParticipantRow> {
@@ -460,6 +474,7 @@ impl WriteTx {
         .bind(id)
         .fetch_one(&mut *self.0)
         .await
+        .map_err(StoreError::from)
     }
 
     /// Participants per condition that count for balance: completed, or seen since `since`.
@@ -476,6 +491,7 @@ impl WriteTx {
     /// Everyone ever assigned to a condition: drives the Latin-square row.
     pub async fn assigned_to(&mut self, condition: &str) -> StoreResult<i64> {
         sqlx::query_scalar("SELECT COUNT(*) FROM participants WHERE condition = ?").bind(condition).fetch_one(&mut *self.0).await
+        .map_err(StoreError::from)
     }
 
     pub async fn insert_participant(&mut self, p: &NewParticipant, condition: &str, latin_row: i64) -> StoreResult<i64> {
@@ -516,6 +532,7 @@ impl WriteTx {
             .execute(&mut *self.0)
             .await
             .map(|_| ())
+            .map_err(StoreError::from)
     }
 
     pub async fn set_position(&mut self, participant_id: i64, stage: &str, round: i64) -> StoreResult<()> {
@@ -527,10 +544,11 @@ impl WriteTx {
             .execute(&mut *self.0)
             .await
             .map(|_| ())
+            .map_err(StoreError::from)
     }
 
     pub async fn touch(&mut self, participant_id: i64) -> StoreResult<()> {
-        sqlx::query("UPDATE participants SET last_seen_at = ? WHERE id = ?").bind(now()).bind(participant_id).execute(&mut *self.0).await.map(|_| ())
+        sqlx::query("UPDATE participants SET last_seen_at = ? WHERE id = ?").bind(now()).bind(participant_id).execute(&mut *self.0).await.map(|_| ()).map_err(StoreError::from)
     }
 
     /// Issues the completion code; `false` when the participant was no longer at the
@@ -558,14 +576,17 @@ impl WriteTx {
             .execute(&mut *self.0)
             .await
             .map(|_| ())
+            .map_err(StoreError::from)
     }
 
     pub async fn views(&mut self, participant_id: i64, round: i64) -> StoreResult<Vec<i64>> {
         views_query(participant_id, round).fetch_all(&mut *self.0).await
+        .map_err(StoreError::from)
     }
 
     pub async fn game(&mut self, participant_id: i64, round: i64) -> StoreResult<Option<GameRow>> {
         game_query(participant_id, round).fetch_optional(&mut *self.0).await
+        .map_err(StoreError::from)
     }
 
     pub async fn insert_game(&mut self, participant_id: i64, round: i64, configuration: &str, counts: &str, steps_left: i64, optimal: f64) -> StoreResult<()> {
@@ -584,15 +605,18 @@ impl WriteTx {
         .execute(&mut *self.0)
         .await
         .map(|_| ())
+        .map_err(StoreError::from)
     }
 
     pub async fn turns(&mut self, game_id: i64) -> StoreResult<Vec<TurnRow>> {
         turns_query(game_id).fetch_all(&mut *self.0).await
+        .map_err(StoreError::from)
     }
 
     /// Stores the turn; the `turn_advances_game` trigger moves the game to the state after it.
+    /// `StoreError::StaleTurn` when it is not the game's next turn.
     pub async fn insert_turn(&mut self, t: &TurnRow) -> StoreResult<()> {
-        insert_turn_query(t).execute(&mut *self.0).await.map(|_| ())
+        insert_turn_query(t).execute(&mut *self.0).await.map(|_| ()).map_err(|e| StoreError::from(e).of_turn())
     }
 
     pub async fn finish_game(&mut self, game_id: i64, end: &GameEnd) -> StoreResult<()> {
@@ -610,6 +634,7 @@ impl WriteTx {
         .execute(&mut *self.0)
         .await
         .map(|_| ())
+        .map_err(StoreError::from)
     }
 
     pub async fn insert_strategy(&mut self, r: &StrategyRow) -> StoreResult<()> {
@@ -624,6 +649,7 @@ impl WriteTx {
             .execute(&mut *self.0)
             .await
             .map(|_| ())
+            .map_err(StoreError::from)
     }
 
     pub async fn insert_survey_answer(&mut self, participant_id: i64, item_id: &str, value: i64) -> StoreResult<()> {
@@ -635,6 +661,7 @@ impl WriteTx {
             .execute(&mut *self.0)
             .await
             .map(|_| ())
+            .map_err(StoreError::from)
     }
 }
 
@@ -719,6 +746,7 @@ pub mod export_rows {
             .bind(limit)
             .fetch_all(&self.read)
             .await
+            .map_err(StoreError::from)
         }
 
         pub async fn export_rounds(&self, after: i64, simulated: &str, limit: i64) -> StoreResult<Vec<RoundExport>> {
@@ -736,6 +764,7 @@ pub mod export_rows {
             .bind(limit)
             .fetch_all(&self.read)
             .await
+            .map_err(StoreError::from)
         }
 
         /// Turns after `(game, turn)` in (game, turn) order.
@@ -754,6 +783,7 @@ pub mod export_rows {
             .bind(after.1)
             .fetch_all(&self.read)
             .await
+            .map_err(StoreError::from)
         }
 
         /// Survey answers after `(participant, item)`.
@@ -772,6 +802,7 @@ pub mod export_rows {
             .bind(after.1)
             .fetch_all(&self.read)
             .await
+            .map_err(StoreError::from)
         }
 
         pub async fn export_platform_ids(&self, after: i64, limit: i64) -> StoreResult<Vec<PlatformExport>> {
@@ -784,6 +815,7 @@ pub mod export_rows {
             .bind(limit)
             .fetch_all(&self.read)
             .await
+            .map_err(StoreError::from)
         }
     }
 }

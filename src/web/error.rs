@@ -5,19 +5,25 @@ use axum::Json;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde_json::json;
+use crate::store::StoreError;
+
+/// Seconds a client is asked to wait before sending a refused request again.
+pub const RETRY_AFTER_SECONDS: u32 = 1;
 
 #[derive(Debug)]
 pub struct ApiError {
     pub status: StatusCode,
     pub code: &'static str,
     pub message: String,
+    /// Sent as `Retry-After` when the refusal is temporary.
+    pub retry_after: Option<u32>,
 }
 
 pub type ApiResult<T> = Result<T, ApiError>;
 
 impl ApiError {
     pub fn new(status: StatusCode, code: &'static str, message: impl Into<String>) -> Self {
-        ApiError { status, code, message: message.into() }
+        ApiError { status, code, message: message.into(), retry_after: None }
     }
     pub fn wrong_stage(message: impl Into<String>) -> Self {
         Self::new(StatusCode::CONFLICT, "wrong_stage", message)
@@ -46,27 +52,33 @@ impl ApiError {
     }
 }
 
-impl From<sqlx::Error> for ApiError {
-    fn from(e: sqlx::Error) -> Self {
-        // A locked, full or read-only database is a temporary refusal, not a bug.
-        let unavailable = match &e {
-            sqlx::Error::Database(d) => {
-                let m = d.message().to_ascii_lowercase();
-                m.contains("locked") || m.contains("busy") || m.contains("full") || m.contains("readonly") || m.contains("read-only") || m.contains("disk i/o")
+impl From<StoreError> for ApiError {
+    fn from(e: StoreError) -> Self {
+        match e {
+            // Busy, locked, full or read-only: a temporary refusal, not a bug.
+            e @ (StoreError::Unavailable(_) | StoreError::Full(_)) => {
+                tracing::error!(err = %e, "database unavailable");
+                let mut a = Self::new(StatusCode::SERVICE_UNAVAILABLE, "unavailable", "the study database is temporarily unavailable; please retry in a moment");
+                a.retry_after = Some(RETRY_AFTER_SECONDS);
+                a
             }
-            sqlx::Error::PoolTimedOut | sqlx::Error::PoolClosed | sqlx::Error::Io(_) => true,
-            _ => false,
-        };
-        if unavailable {
-            tracing::error!(err = %e, "database unavailable");
-            return Self::new(StatusCode::SERVICE_UNAVAILABLE, "unavailable", "the study database is temporarily unavailable; please retry in a moment");
+            e @ StoreError::Conflict(_) => {
+                tracing::warn!(err = %e, "write refused by a constraint");
+                Self::new(StatusCode::CONFLICT, "conflict", "this was stored already by another request")
+            }
+            StoreError::StaleTurn => Self::wrong_turn("this turn was played already"),
+            StoreError::NotFound => Self::not_found("no such record"),
+            e => Self::internal("database", e),
         }
-        Self::internal("database", e)
     }
 }
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        (self.status, Json(json!({"error": {"code": self.code, "message": self.message}}))).into_response()
+        let mut r = (self.status, Json(json!({"error": {"code": self.code, "message": self.message}}))).into_response();
+        if let Some(s) = self.retry_after {
+            r.headers_mut().insert(axum::http::header::RETRY_AFTER, s.into());
+        }
+        r
     }
 }

@@ -6,7 +6,7 @@ use super::error::{ApiError, ApiResult};
 use super::teaching::SCORE_SHEET;
 use super::{AppState, json_body, position, require_stage, round_param};
 use crate::game::{Counts, JointAction, State as GameState, check_action, step};
-use crate::store::{GameEnd, GameRow, ParticipantRow, TurnRow, WriteTx, is_stale_turn, now};
+use crate::store::{GameEnd, GameRow, ParticipantRow, TurnRow, StoreError, WriteTx, now};
 use crate::study::{Stage, TurnRecord, fluency, performance_ratio};
 use axum::body::Bytes;
 use axum::extract::{Path, State};
@@ -247,7 +247,7 @@ async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: 
     let mut tx = s.store.begin().await?;
     match tx.insert_turn(&new_turn).await {
         Ok(()) => {}
-        Err(e) if is_stale_turn(&e) => {
+        Err(StoreError::StaleTurn) => {
             drop(tx);
             return replay(s, &g, turn, &req.action, None).await;
         }

@@ -290,6 +290,9 @@ async fn a_locked_database_answers_503_and_recovers() {
     let (st, e) = anon.post("/api/v1/participants", json!({"consent": true})).await;
     assert_eq!(st, StatusCode::SERVICE_UNAVAILABLE, "{e}");
     assert_eq!(e["error"]["code"], "unavailable");
+    let again = reqwest::Client::new().post(format!("{}/api/v1/participants", server.base)).json(&json!({"consent": true})).send().await.unwrap();
+    assert_eq!(again.status(), StatusCode::SERVICE_UNAVAILABLE);
+    assert!(again.headers().contains_key(reqwest::header::RETRY_AFTER), "a temporary refusal says when to try again");
     locker.kill().unwrap();
     locker.wait().unwrap();
     let (st, _) = anon.post("/api/v1/participants", json!({"consent": true})).await;
