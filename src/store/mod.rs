@@ -535,16 +535,20 @@ impl WriteTx {
             .map_err(StoreError::from)
     }
 
-    pub async fn set_position(&mut self, participant_id: i64, stage: &str, round: i64) -> StoreResult<()> {
-        sqlx::query("UPDATE participants SET stage = ?, round = ?, last_seen_at = ? WHERE id = ?")
-            .bind(stage)
-            .bind(round)
+    /// Moves the participant on from the step `from` (stage, round) to `to`, only if they
+    /// are still at `from`: `false` when a simultaneous request moved them first, so that
+    /// each step is answered once whatever arrives twice.
+    pub async fn move_on(&mut self, participant_id: i64, from: (&str, i64), to: (&str, i64)) -> StoreResult<bool> {
+        let r = sqlx::query("UPDATE participants SET stage = ?, round = ?, last_seen_at = ? WHERE id = ? AND stage = ? AND round = ?")
+            .bind(to.0)
+            .bind(to.1)
             .bind(now())
             .bind(participant_id)
+            .bind(from.0)
+            .bind(from.1)
             .execute(&mut *self.0)
-            .await
-            .map(|_| ())
-            .map_err(StoreError::from)
+            .await?;
+        Ok(r.rows_affected() == 1)
     }
 
     pub async fn touch(&mut self, participant_id: i64) -> StoreResult<()> {

@@ -125,7 +125,15 @@ async fn start_round(State(s): State<Arc<AppState>>, Participant(p): Participant
     if tx.game(p.id, round).await?.is_none() {
         create_game(&s, &mut tx, &p, round).await?;
     }
-    tx.set_position(p.id, Stage::Game.as_str(), round).await?;
+    if !tx.move_on(p.id, (&p.stage, p.round), (Stage::Game.as_str(), round)).await? {
+        // A simultaneous start got there first: the game it opened is the answer to both.
+        let now = tx.participant(p.id).await?;
+        drop(tx);
+        return match require_stage(&now, Stage::Game, Some(round)) {
+            Ok(()) => load_state(&s, &now, Slot { round }).await,
+            Err(_) => Err(ApiError::wrong_stage("the participant moved on while the game was being opened")),
+        };
+    }
     tx.commit().await?;
     load_state(&s, &p, Slot { round }).await
 }
@@ -269,7 +277,9 @@ async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: 
     };
     tx.finish_game(g.id, &end).await?;
     let next = position(p).next(p.rounds().len() as u32);
-    tx.set_position(p.id, next.stage.as_str(), next.round as i64).await?;
+    if !tx.move_on(p.id, (&p.stage, p.round), (next.stage.as_str(), next.round as i64)).await? {
+        return Err(ApiError::wrong_stage("the participant moved on while the last turn was being stored"));
+    }
     tx.commit().await?;
     Ok(Json(answer))
 }

@@ -72,8 +72,11 @@ pub async fn answer_strategy(s: &AppState, p: &ParticipantRow, round: i64, choic
     };
     let next = position(p).next(p.rounds().len() as u32);
     let mut tx = s.store.begin().await?;
+    // The step moves on first: of two simultaneous answers, the second finds it gone.
+    if !tx.move_on(p.id, (&p.stage, p.round), (next.stage.as_str(), next.round as i64)).await? {
+        return Err(ApiError::wrong_stage("this round's strategy question was answered already"));
+    }
     tx.insert_strategy(&row).await?;
-    tx.set_position(p.id, next.stage.as_str(), next.round as i64).await?;
     tx.commit().await?;
     Ok(())
 }
@@ -124,10 +127,12 @@ pub fn check_answers(s: &AppState, a: &Map<String, Value>) -> ApiResult<BTreeMap
 
 pub async fn store_survey(s: &AppState, p: &ParticipantRow, answers: &BTreeMap<String, i64>) -> ApiResult<()> {
     let mut tx = s.store.begin().await?;
+    if !tx.move_on(p.id, (&p.stage, p.round), (Stage::Completion.as_str(), 0)).await? {
+        return Err(ApiError::wrong_stage("the questionnaire was answered already"));
+    }
     for (k, v) in answers {
         tx.insert_survey_answer(p.id, k, *v).await?;
     }
-    tx.set_position(p.id, Stage::Completion.as_str(), 0).await?;
     tx.commit().await?;
     Ok(())
 }

@@ -9,3 +9,4 @@ mod pages;
 mod simulate;
 mod hostile;
 mod reliability;
+mod twice;
