@@ -10,6 +10,7 @@ pub mod cli;
 pub mod export;
 pub mod store;
 pub mod web;
+pub mod startup;
 pub mod simulate;
 
 /// Logs to standard error (standard output carries the start-up lines scripts read).

@@ -1,12 +1,11 @@
 //! `coteach bench`: the figures behind docs/benchmarks.md. Engine cases run each in a child
 //! process so that each one's peak memory is its own.
 
-use crate::cli::serve::{ServeArgs, build_state};
+use crate::startup::{Application, Config};
 use crate::game::{Counts, Solver, State, TIE_TOLERANCE};
 use crate::study::{Study, bundle};
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
-use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -277,17 +276,15 @@ fn load(list: &str, think_ms: u64) -> anyhow::Result<()> {
     let mut detail = Vec::new();
     for &n in &counts {
         let db = dir.join(format!("load-{n}.db"));
-        let args = ServeArgs {
+        let config = Config {
             seed: Some(1),
-            ..ServeArgs::local(PathBuf::from("study.toml"), db.clone(), dir.join("teaching.json"), "bench-admin-token-0123456789".into())
+            ..Config::local(PathBuf::from("study.toml"), db.clone(), dir.join("teaching.json"), "bench-admin-token-0123456789".into())
         };
         let (state, addr, study) = server_rt.block_on(async {
-            let (state, _) = build_state(&args).await?;
-            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-            let addr = listener.local_addr()?;
+            let application = Application::build(config).await?;
+            let (state, addr) = (application.state(), application.address());
             let study = state.study.clone();
-            let app = crate::web::app(state.clone()).into_make_service_with_connect_info::<SocketAddr>();
-            tokio::spawn(async move { axum::serve(listener, app).await });
+            tokio::spawn(application.run_until_stopped(std::future::pending()));
             anyhow::Ok((state, addr, study))
         })?;
         let base = format!("http://{addr}");

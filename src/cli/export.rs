@@ -1,7 +1,7 @@
 //! `coteach export` and `coteach backup`: work on the database file, no server needed.
 
 use super::StudyArg;
-use super::serve::load_or_compute_bundle;
+use crate::startup::load_or_compute_bundle;
 use crate::export::{Exporter, zip_files};
 use crate::game::{Solver, TIE_TOLERANCE};
 use crate::store::Store;

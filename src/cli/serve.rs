@@ -1,14 +1,7 @@
 use super::StudyArg;
-use crate::store::Store;
-use crate::study::Study;
-use crate::study::bundle::{self, Bundle};
-use crate::web::auth::{hash_token, new_token};
-use crate::web::{AppState, app};
-use anyhow::Context as _;
+use crate::startup::{Application, Config};
 use std::io::Write;
-use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::path::PathBuf;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct ServeArgs {
@@ -41,97 +34,37 @@ pub struct ServeArgs {
 }
 
 impl ServeArgs {
-    /// A server on a free loopback port over the given files, with the default knobs: what
-    /// tests, benchmarks and `simulate` start in-process.
-    pub fn local(study: PathBuf, db: PathBuf, bundle: PathBuf, admin_token: String) -> Self {
-        ServeArgs {
-            study: StudyArg { study },
-            bind: "127.0.0.1:0".into(),
-            db,
-            bundle,
-            admin_token: Some(admin_token),
-            secure_cookies: false,
-            seed: None,
-            busy_timeout_ms: 5000,
-            max_pages: None,
+    pub fn config(&self) -> Config {
+        Config {
+            study: self.study.study.clone(),
+            bind: self.bind.clone(),
+            db: self.db.clone(),
+            bundle: self.bundle.clone(),
+            admin_token: self.admin_token.clone(),
+            secure_cookies: self.secure_cookies,
+            seed: self.seed,
+            busy_timeout_ms: self.busy_timeout_ms,
+            max_pages: self.max_pages,
         }
     }
-}
-
-/// The teaching bundle for the study: the file when it fits, else computed and written.
-pub fn load_or_compute_bundle(study: &Study, path: &Path) -> anyhow::Result<Bundle> {
-    let reason = match std::fs::read_to_string(path) {
-        Ok(text) => match serde_json::from_str::<Bundle>(&text) {
-            Ok(b) => match b.fits(study) {
-                Ok(()) => {
-                    tracing::info!(path = %path.display(), "teaching bundle loaded");
-                    return Ok(b);
-                }
-                Err(why) => format!("the teaching bundle {} does not fit the study file: {why}", path.display()),
-            },
-            Err(e) => format!("the teaching bundle {} cannot be read ({e})", path.display()),
-        },
-        Err(_) => format!("there is no teaching bundle at {}", path.display()),
-    };
-    tracing::warn!("{reason}; computing it now");
-    let (b, _) = bundle::compute(study, study.k_max, |_, _| {});
-    if let Err(e) = std::fs::write(path, b.to_json()) {
-        tracing::warn!(error = %e, "could not write the teaching bundle; serving the computed one from memory");
-    }
-    Ok(b)
-}
-
-/// The admin token hash: from the flag or environment, else the stored one, else a new token
-/// that is printed once.
-async fn admin_token_hash(store: &Store, given: Option<String>) -> anyhow::Result<(String, Option<String>)> {
-    if let Some(t) = given.filter(|t| !t.is_empty()) {
-        anyhow::ensure!(t.len() >= 16, "COTEACH_ADMIN_TOKEN must be at least 16 characters");
-        let h = hash_token(&t);
-        store.set_setting("admin_token_hash", &h).await?;
-        return Ok((h, None));
-    }
-    if let Some(h) = store.setting("admin_token_hash").await? {
-        return Ok((h, None));
-    }
-    let t = new_token();
-    let h = hash_token(&t);
-    store.set_setting("admin_token_hash", &h).await?;
-    Ok((h, Some(t)))
-}
-
-pub async fn build_state(args: &ServeArgs) -> anyhow::Result<(Arc<AppState>, Option<String>)> {
-    let study = Study::from_path(&args.study.study)?;
-    let bundle = load_or_compute_bundle(&study, &args.bundle)?;
-    if let Some(dir) = args.db.parent().filter(|d| !d.as_os_str().is_empty()) {
-        anyhow::ensure!(dir.is_dir(), "the database directory {} does not exist", dir.display());
-    }
-    let opts = crate::store::StoreOptions { busy_timeout: std::time::Duration::from_millis(args.busy_timeout_ms), max_pages: args.max_pages };
-    let store = Store::open_with(&args.db, &opts).await.with_context(|| format!("cannot open the database {}", args.db.display()))?;
-    let (hash, printed) = admin_token_hash(&store, args.admin_token.clone()).await?;
-    Ok((Arc::new(AppState::new(study, bundle, store, hash, args.secure_cookies, args.seed)), printed))
 }
 
 pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     crate::init_tracing();
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     rt.block_on(async move {
-        let (state, new_token) = build_state(&args).await?;
-        let listener = tokio::net::TcpListener::bind(&args.bind).await.with_context(|| format!("cannot listen on {}", args.bind))?;
-        let addr = listener.local_addr()?;
+        let application = Application::build(args.config()).await?;
+        let addr = application.address();
         // Scripts wait for this exact first line.
         println!("listening on http://{addr}");
         println!("participants: http://{addr}/");
         println!("admin:        http://{addr}/admin (log in with the admin token)");
-        match &new_token {
+        match application.new_admin_token() {
             Some(t) => println!("admin token:  {t}   (shown once; stored hashed. Set COTEACH_ADMIN_TOKEN to choose your own.)"),
             None => println!("admin token:  as printed at first start, or COTEACH_ADMIN_TOKEN"),
         }
         std::io::stdout().flush().ok();
-        let store = state.store.clone();
-        axum::serve(listener, app(state).into_make_service_with_connect_info::<SocketAddr>())
-            .with_graceful_shutdown(shutdown_signal())
-            .await?;
-        store.close().await;
+        application.run_until_stopped(shutdown_signal()).await?;
         tracing::info!("server stopped");
         Ok(())
     })

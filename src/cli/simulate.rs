@@ -3,7 +3,7 @@
 //! of the study's results. See `crate::simulate` for the bots.
 
 use super::StudyArg;
-use super::serve::{ServeArgs, build_state};
+use crate::startup::{Application, Config};
 use crate::simulate::driver::{self, RunReport};
 use crate::simulate::irl::{IrlParams, posterior};
 use crate::simulate::{BotKind, SimConfig, report};
@@ -14,7 +14,6 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
 use std::io::IsTerminal;
-use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -110,20 +109,14 @@ async fn start_local(args: &SimulateArgs) -> anyhow::Result<Local> {
         }
         None => dir.join("study.db"),
     };
-    let serve = ServeArgs { seed: Some(args.seed), ..ServeArgs::local(args.study.study.clone(), db, bundle, crate::web::auth::new_token()) };
-    let (state, _) = build_state(&serve).await?;
-    let store = state.store.clone();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-    let addr = listener.local_addr()?;
+    let config = Config { seed: Some(args.seed), ..Config::local(args.study.study.clone(), db, bundle, crate::web::auth::new_token()) };
+    let application = Application::build(config).await?;
+    let store = application.state().store.clone();
+    let addr = application.address();
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let task = tokio::spawn(async move {
-        axum::serve(listener, crate::web::app(state).into_make_service_with_connect_info::<SocketAddr>())
-            .with_graceful_shutdown(async move {
-                stopped.await.ok();
-            })
-            .await?;
-        Ok(())
-    });
+    let task = tokio::spawn(application.run_until_stopped(async move {
+        stopped.await.ok();
+    }));
     Ok(Local { base: format!("http://{addr}"), dir, stop, task, store })
 }
 

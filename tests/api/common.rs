@@ -1,12 +1,11 @@
 //! `spawn_app()`: the study server in-process on a free port with a fresh temp database.
 
-use coteach::cli::serve::{ServeArgs, build_state};
+use coteach::startup::{Application, Config};
 use coteach::game::{Counts, Solver, State, TIE_TOLERANCE};
 use coteach::study::Study;
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 use sqlx::sqlite::{SqliteConnectOptions, SqlitePool};
-use std::net::SocketAddr;
 use std::path::PathBuf;
 
 pub const ADMIN_TOKEN: &str = "test-admin-token-0123456789";
@@ -23,8 +22,8 @@ pub fn repo_file(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(name)
 }
 
-pub fn serve_args(dir: &std::path::Path) -> ServeArgs {
-    ServeArgs::local(repo_file("study.toml"), dir.join("study.db"), dir.join("teaching.json"), ADMIN_TOKEN.into())
+pub fn config(dir: &std::path::Path) -> Config {
+    Config::local(repo_file("study.toml"), dir.join("study.db"), dir.join("teaching.json"), ADMIN_TOKEN.into())
 }
 
 pub async fn spawn_app() -> TestApp {
@@ -32,16 +31,15 @@ pub async fn spawn_app() -> TestApp {
 }
 
 /// `spawn_app` with some settings changed (a seed, Secure cookies, ...).
-pub async fn spawn_app_with(edit: impl FnOnce(&mut ServeArgs)) -> TestApp {
+pub async fn spawn_app_with(edit: impl FnOnce(&mut Config)) -> TestApp {
     let dir = tempfile::tempdir().unwrap();
-    let mut args = serve_args(dir.path());
-    edit(&mut args);
-    let (state, _) = build_state(&args).await.unwrap();
-    let study = state.study.clone();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
+    let mut config = config(dir.path());
+    edit(&mut config);
+    let application = Application::build(config).await.unwrap();
+    let study = application.state().study.clone();
+    let addr = application.address();
     let server = tokio::spawn(async move {
-        axum::serve(listener, coteach::web::app(state).into_make_service_with_connect_info::<SocketAddr>()).await.unwrap();
+        application.run_until_stopped(std::future::pending()).await.unwrap();
     });
     TestApp { base: format!("http://{addr}"), dir, http: reqwest::Client::new(), study, _server: server }
 }

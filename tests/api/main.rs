@@ -10,3 +10,4 @@ mod simulate;
 mod hostile;
 mod reliability;
 mod twice;
+mod oneshot;

@@ -357,7 +357,7 @@ async fn completion_sends_back_to_the_platform_when_a_url_is_configured() {
     let text = text.replace("completion_url = \"\"", "completion_url = \"https://app.prolific.example/submissions/complete?cc={code}\"");
     let study_path = dir.path().join("study.toml");
     std::fs::write(&study_path, text).unwrap();
-    let app = spawn_app_with(|a| a.study.study = study_path).await;
+    let app = spawn_app_with(|a| a.study = study_path).await;
     let (study, base) = (app.study.clone(), app.base.clone());
     let (c, _) = app.enrol().await;
     let token = c.token.clone().unwrap();

@@ -131,23 +131,20 @@ async fn random_bot_data_pass_the_summary_and_exports() {
 fn the_command_runs_in_process_and_keeps_the_database() {
     let dir = tempfile::tempdir().unwrap();
     let keep = dir.path().join("kept.db");
-    let args = coteach::cli::simulate::SimulateArgs {
-        participants: 6,
-        seed: 3,
-        url: None,
-        study: coteach::cli::StudyArg { study: repo_file("study.toml") },
-        bundle: dir.path().join("no-bundle.json"),
-        keep_db: Some(keep.clone()),
-        bot: BotKind::Learner,
-        rationality: 10.0,
-        irl_beta: 10.0,
-        mcmc_samples: 1000,
-        burn_in: 300,
-        concurrency: 4,
-        bench: false,
-        out: Some(dir.path().join("out.jsonl")),
-    };
-    coteach::cli::simulate::run(args).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_coteach"))
+        .args(["simulate", "--participants", "6", "--seed", "3", "--bot", "learner", "--rationality", "10", "--irl-beta", "10"])
+        .args(["--mcmc-samples", "1000", "--burn-in", "300", "--concurrency", "4"])
+        .arg("--study")
+        .arg(repo_file("study.toml"))
+        .arg("--bundle")
+        .arg(dir.path().join("no-bundle.json"))
+        .arg("--keep-db")
+        .arg(&keep)
+        .arg("--out")
+        .arg(dir.path().join("out.jsonl"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let lines = std::fs::read_to_string(dir.path().join("out.jsonl")).unwrap();
     assert_eq!(lines.lines().count(), 6);
     let rt = tokio::runtime::Runtime::new().unwrap();

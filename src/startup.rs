@@ -1,0 +1,139 @@
+//! Start-up in one place: the study file, the teaching bundle, the database and the admin
+//! token become the server's state, and a listener serves it. The `serve` command, the
+//! tests, `simulate` and `bench` all start the server through `Application::build`.
+
+use crate::store::{Store, StoreOptions};
+use crate::study::Study;
+use crate::study::bundle::{self, Bundle};
+use crate::web::auth::{hash_token, new_token};
+use crate::web::{AppState, app};
+use anyhow::Context as _;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// What the server is started with (the `serve` flags, or a test's choices).
+#[derive(Debug, Clone)]
+pub struct Config {
+    pub study: PathBuf,
+    /// Address to listen on; port 0 picks a free port.
+    pub bind: String,
+    pub db: PathBuf,
+    pub bundle: PathBuf,
+    /// When `None`, the stored hash is used, or a new token is made and printed once.
+    pub admin_token: Option<String>,
+    pub secure_cookies: bool,
+    pub seed: Option<u64>,
+    pub busy_timeout_ms: u64,
+    pub max_pages: Option<u64>,
+}
+
+impl Config {
+    /// A server on a free loopback port over the given files, with the default knobs: what
+    /// tests, benchmarks and `simulate` start in-process.
+    pub fn local(study: PathBuf, db: PathBuf, bundle: PathBuf, admin_token: String) -> Self {
+        Config {
+            study,
+            bind: "127.0.0.1:0".into(),
+            db,
+            bundle,
+            admin_token: Some(admin_token),
+            secure_cookies: false,
+            seed: None,
+            busy_timeout_ms: 5000,
+            max_pages: None,
+        }
+    }
+}
+
+/// The teaching bundle for the study: the file when it fits, else computed and written.
+pub fn load_or_compute_bundle(study: &Study, path: &Path) -> anyhow::Result<Bundle> {
+    let reason = match std::fs::read_to_string(path) {
+        Ok(text) => match serde_json::from_str::<Bundle>(&text) {
+            Ok(b) => match b.fits(study) {
+                Ok(()) => {
+                    tracing::info!(path = %path.display(), "teaching bundle loaded");
+                    return Ok(b);
+                }
+                Err(why) => format!("the teaching bundle {} does not fit the study file: {why}", path.display()),
+            },
+            Err(e) => format!("the teaching bundle {} cannot be read ({e})", path.display()),
+        },
+        Err(_) => format!("there is no teaching bundle at {}", path.display()),
+    };
+    tracing::warn!("{reason}; computing it now");
+    let (b, _) = bundle::compute(study, study.k_max, |_, _| {});
+    if let Err(e) = std::fs::write(path, b.to_json()) {
+        tracing::warn!(error = %e, "could not write the teaching bundle; serving the computed one from memory");
+    }
+    Ok(b)
+}
+
+/// The admin token hash: from the flag or environment, else the stored one, else a new token
+/// that is printed once.
+async fn admin_token_hash(store: &Store, given: Option<String>) -> anyhow::Result<(String, Option<String>)> {
+    if let Some(t) = given.filter(|t| !t.is_empty()) {
+        anyhow::ensure!(t.len() >= 16, "COTEACH_ADMIN_TOKEN must be at least 16 characters");
+        let h = hash_token(&t);
+        store.set_setting("admin_token_hash", &h).await?;
+        return Ok((h, None));
+    }
+    if let Some(h) = store.setting("admin_token_hash").await? {
+        return Ok((h, None));
+    }
+    let t = new_token();
+    let h = hash_token(&t);
+    store.set_setting("admin_token_hash", &h).await?;
+    Ok((h, Some(t)))
+}
+
+/// The server's state, and the admin token when one was made now (to be printed once).
+pub async fn build_state(config: &Config) -> anyhow::Result<(Arc<AppState>, Option<String>)> {
+    let study = Study::from_path(&config.study)?;
+    let bundle = load_or_compute_bundle(&study, &config.bundle)?;
+    if let Some(dir) = config.db.parent().filter(|d| !d.as_os_str().is_empty()) {
+        anyhow::ensure!(dir.is_dir(), "the database directory {} does not exist", dir.display());
+    }
+    let opts = StoreOptions { busy_timeout: std::time::Duration::from_millis(config.busy_timeout_ms), max_pages: config.max_pages };
+    let store = Store::open_with(&config.db, &opts).await.with_context(|| format!("cannot open the database {}", config.db.display()))?;
+    let (hash, printed) = admin_token_hash(&store, config.admin_token.clone()).await?;
+    Ok((Arc::new(AppState::new(study, bundle, store, hash, config.secure_cookies, config.seed)), printed))
+}
+
+/// A built server: its state and a bound listener, not yet serving.
+pub struct Application {
+    listener: tokio::net::TcpListener,
+    address: SocketAddr,
+    state: Arc<AppState>,
+    new_admin_token: Option<String>,
+}
+
+impl Application {
+    pub async fn build(config: Config) -> anyhow::Result<Application> {
+        let (state, new_admin_token) = build_state(&config).await?;
+        let listener = tokio::net::TcpListener::bind(&config.bind).await.with_context(|| format!("cannot listen on {}", config.bind))?;
+        let address = listener.local_addr()?;
+        Ok(Application { listener, address, state, new_admin_token })
+    }
+
+    pub fn address(&self) -> SocketAddr {
+        self.address
+    }
+
+    pub fn state(&self) -> Arc<AppState> {
+        self.state.clone()
+    }
+
+    /// The admin token made at this start, when none was given or stored.
+    pub fn new_admin_token(&self) -> Option<&str> {
+        self.new_admin_token.as_deref()
+    }
+
+    /// Serves until `shutdown` completes, then closes the database.
+    pub async fn run_until_stopped(self, shutdown: impl Future<Output = ()> + Send + 'static) -> anyhow::Result<()> {
+        let store = self.state.store.clone();
+        axum::serve(self.listener, app(self.state).into_make_service_with_connect_info::<SocketAddr>()).with_graceful_shutdown(shutdown).await?;
+        store.close().await;
+        Ok(())
+    }
+}
