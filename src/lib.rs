@@ -9,6 +9,7 @@ pub mod study;
 pub mod cli;
 pub mod export;
 pub mod store;
+pub mod api;
 pub mod web;
 pub mod startup;
 pub mod simulate;

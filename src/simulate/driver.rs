@@ -13,6 +13,7 @@ use super::model::Graph;
 use super::player::{GameValues, SurveySignal, closest, survey_answers};
 use super::{BotKind, SimConfig};
 use crate::game::{Action, JointAction, Kinds, PolicyTable, Solver, State, TIE_TOLERANCE, legal_actions};
+use crate::api;
 use crate::study::{Study, SurveyItem};
 use anyhow::{Context as _, anyhow, bail};
 use futures::StreamExt;
@@ -127,6 +128,12 @@ impl Api {
         }
         Ok(v)
     }
+
+    /// `expect`, the answer read as the API's wire type `T`.
+    pub async fn expect_as<T: serde::de::DeserializeOwned>(&self, method: Method, path: &str, token: Option<&str>, body: Option<&Value>, want: StatusCode) -> anyhow::Result<T> {
+        let v = self.expect(method.clone(), path, token, body, want).await?;
+        serde_json::from_value(v.clone()).with_context(|| format!("{method} {path}: unexpected answer {v}"))
+    }
 }
 
 /// What every bot of a run shares.
@@ -197,19 +204,13 @@ pub async fn run(base: &str, study: &Study, config: &SimConfig, progress: impl F
 }
 
 async fn enrol(ctx: &Ctx, index: usize) -> anyhow::Result<Enrolled> {
-    let v = ctx
+    let v: api::Enrolled = ctx
         .api
-        .expect(Method::POST, "/api/v1/participants", None, Some(&json!({"consent": true, "simulated": true})), StatusCode::CREATED)
+        .expect_as(Method::POST, "/api/v1/participants", None, Some(&json!({"consent": true, "simulated": true})), StatusCode::CREATED)
         .await
         .with_context(|| format!("enrolling simulated participant {index}"))?;
-    let text = |k: &str| v[k].as_str().map(str::to_string).ok_or_else(|| anyhow!("enrolment answer without {k}: {v}"));
-    let rounds = v["rounds"]
-        .as_array()
-        .ok_or_else(|| anyhow!("enrolment answer without rounds: {v}"))?
-        .iter()
-        .map(|r| r["configuration"].as_str().map(str::to_string).ok_or_else(|| anyhow!("round without configuration: {r}")))
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    Ok(Enrolled { index, token: text("token")?, participant_id: text("participant_id")?, condition: text("condition")?, rounds })
+    let rounds = v.rounds.into_iter().map(|r| r.configuration).collect();
+    Ok(Enrolled { index, token: v.token, participant_id: v.participant_id, condition: v.condition, rounds })
 }
 
 /// The bot's generator: the run's seed, the participant's index as the stream.
@@ -268,12 +269,12 @@ pub fn parse_teaching(kinds: &Kinds, t: &Value) -> anyhow::Result<Teaching> {
 }
 
 /// Plays a started game to its end; returns the human actions and the last answer.
-async fn play(ctx: &Ctx, token: &str, prefix: &str, start: Value, mind: Mind<'_>, rng: &mut ChaCha8Rng) -> anyhow::Result<(Vec<String>, Value)> {
+async fn play(ctx: &Ctx, token: &str, prefix: &str, start: api::GameState, mind: Mind<'_>, rng: &mut ChaCha8Rng) -> anyhow::Result<(Vec<String>, api::TurnAnswer)> {
     let kinds = &ctx.study.kinds;
-    let mut state = parse_state(kinds, &start)?;
-    let mut turn = start["turn"].as_u64().ok_or_else(|| anyhow!("game state without turn: {start}"))?;
+    let mut state = State { counts: counts_of(kinds, &start.counts)?, steps_left: start.steps_left as u32 };
+    let mut turn = start.turn;
     let mut actions = Vec::new();
-    if start["done"] == true {
+    if start.done {
         bail!("{prefix}: the game was over before the bot played");
     }
     loop {
@@ -289,19 +290,23 @@ async fn play(ctx: &Ctx, token: &str, prefix: &str, start: Value, mind: Mind<'_>
         // A lognormal decision time around the configured median: reported, not waited.
         let ms = (ctx.config.decision_ms * (0.4 * standard_normal(rng)).exp()).round();
         let body = json!({"turn": turn, "action": word, "decision_ms": ms});
-        let ans = ctx.api.expect(Method::POST, &format!("{prefix}/game/turns"), Some(token), Some(&body), StatusCode::OK).await?;
+        let ans: api::TurnAnswer = ctx.api.expect_as(Method::POST, &format!("{prefix}/game/turns"), Some(token), Some(&body), StatusCode::OK).await?;
         actions.push(word);
-        if ans["done"] == true {
+        if ans.done {
             return Ok((actions, ans));
         }
-        state = parse_state(kinds, &ans)?;
-        turn = ans["turn"].as_u64().ok_or_else(|| anyhow!("turn answer without turn: {ans}"))? + 1;
+        state = State { counts: counts_of(kinds, &ans.counts)?, steps_left: ans.steps_left };
+        turn = ans.turn + 1;
     }
 }
 
-fn ratio_of(ans: &Value) -> anyhow::Result<(f64, f64, f64)> {
-    let f = |k: &str| ans[k].as_f64().ok_or_else(|| anyhow!("the last turn's answer has no {k}: {ans}"));
-    Ok((f("score")?, f("optimal_score")?, f("performance_ratio")?))
+fn counts_of(kinds: &Kinds, counts: &api::PerKind<u8>) -> anyhow::Result<crate::game::Counts> {
+    Ok(kinds.counts_from_pairs(counts.iter().map(|(k, &c)| (k, i64::from(c))))?)
+}
+
+fn ratio_of(ans: &api::TurnAnswer) -> anyhow::Result<(f64, f64, f64)> {
+    let missing = || anyhow!("the last turn's answer has no optimal_score or performance_ratio: {ans:?}");
+    Ok((ans.score, ans.optimal_score.ok_or_else(missing)?, ans.performance_ratio.ok_or_else(missing)?))
 }
 
 async fn participant(ctx: Arc<Ctx>, e: Enrolled) -> anyhow::Result<ParticipantOutcome> {
@@ -320,11 +325,11 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
     let mut rng = participant_rng(ctx.config.seed, e.index);
 
     // Practice: told the practice's scores (the instructions), so learners play them.
-    let start = api.expect(Method::POST, "/api/v1/practice/game", tok, None, StatusCode::OK).await?;
+    let start: api::GameState = api.expect_as(Method::POST, "/api/v1/practice/game", tok, None, StatusCode::OK).await?;
     let practice_values;
     let mind = match bot {
         BotKind::Learner => {
-            let s = parse_state(&study.kinds, &start)?;
+            let s = State { counts: counts_of(&study.kinds, &start.counts)?, steps_left: start.steps_left as u32 };
             practice_values = GameValues::from_weights(Graph::reachable(k, gamma, [s]), study.practice.weights.as_slice());
             Mind::Values(&practice_values)
         }
@@ -347,10 +352,10 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
         for j in 0..shown {
             api.expect(Method::POST, &format!("{prefix}/teaching/viewed"), tok, Some(&json!({"demonstration": j})), StatusCode::NO_CONTENT).await?;
         }
-        let start = api.expect(Method::POST, &format!("{prefix}/game"), tok, None, StatusCode::OK).await?;
+        let start: api::GameState = api.expect_as(Method::POST, &format!("{prefix}/game"), tok, None, StatusCode::OK).await?;
         let learned: Option<Learned> = match bot {
             BotKind::Learner => {
-                let s = parse_state(&study.kinds, &start)?;
+                let s = State { counts: counts_of(&study.kinds, &start.counts)?, steps_left: start.steps_left as u32 };
                 let params = ctx.config.irl;
                 let mut sub = ChaCha8Rng::seed_from_u64(rng.random());
                 let teaching = teaching.clone();

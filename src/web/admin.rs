@@ -16,14 +16,15 @@ use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
+use crate::api::{Balance, ConditionSummary, Exclusion, Fluency, GameDetail, ParticipantDetail, ParticipantEntry, ParticipantList, PerKind, Stat, StrategyDetail, Summary, SurveyDetail, TurnDetail};
 use serde::Deserialize;
-use serde_json::{Value, json};
+use serde_json::Value;
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
 
 pub fn router() -> Router<Arc<AppState>> {
     Router::new()
-        .route("/api/v1/admin/summary", get(summary))
+        .route("/api/v1/admin/summary", get(summary_api))
         .route("/api/v1/admin/results", get(results_api))
         .route("/api/v1/admin/participants", get(participants_api))
         .route("/api/v1/admin/participants/{code}", get(participant_api))
@@ -45,10 +46,10 @@ impl FilterQuery {
     }
 }
 
-fn stat(values: &[f64]) -> Value {
+fn stat(values: &[f64]) -> Stat {
     match mean_se(values) {
-        Some((m, se)) => json!({"n": values.len(), "mean": m, "se": se}),
-        None => json!({"n": 0, "mean": null, "se": null}),
+        Some((m, se)) => Stat { n: values.len(), mean: Some(m), se },
+        None => Stat { n: 0, mean: None, se: None },
     }
 }
 
@@ -65,7 +66,7 @@ pub fn status(p: &ParticipantRow, since: &str) -> &'static str {
 
 /// Enrolment, balance and results by condition. Excluded participants are counted in
 /// enrolment but left out of every statistic; simulated ones as the filter says.
-pub async fn summary_json(s: &AppState, filter: SimulatedFilter) -> ApiResult<Value> {
+pub async fn summary(s: &AppState, filter: SimulatedFilter) -> ApiResult<Summary> {
     let participants = s.store.participants().await?;
     let records = participant_results(s).await?;
     let since = minutes_ago(s.study.active_window_minutes);
@@ -74,9 +75,9 @@ pub async fn summary_json(s: &AppState, filter: SimulatedFilter) -> ApiResult<Va
     for c in &s.study.conditions {
         let all: Vec<&ParticipantRow> = participants.iter().filter(|p| p.condition == c.name).collect();
         let members: Vec<&ParticipantRow> = all.iter().copied().filter(|p| filter.keeps(p.simulated)).collect();
-        let mut by_stage: BTreeMap<&str, usize> = BTreeMap::new();
+        let mut by_stage: BTreeMap<String, usize> = BTreeMap::new();
         for p in &members {
-            *by_stage.entry(p.stage.as_str()).or_default() += 1;
+            *by_stage.entry(p.stage.clone()).or_default() += 1;
         }
         let count = |st: &str| members.iter().filter(|p| status(p, &since) == st).count();
         // Balance is what assignment sees: every participant, simulated or not.
@@ -85,33 +86,33 @@ pub async fn summary_json(s: &AppState, filter: SimulatedFilter) -> ApiResult<Va
             records.iter().filter(|r| r.condition == c.name && !r.excluded && filter.keeps(r.simulated)).collect();
         let per_participant: Vec<f64> = included.iter().filter_map(|r| r.mean_ratio()).collect();
         let accuracy: Vec<f64> = included.iter().filter_map(|r| r.accuracy()).collect();
-        out.push(json!({
-            "condition": c.name,
-            "complexity": c.complexity,
-            "total": members.len(),
-            "completed": count("completed"),
-            "active": count("active"),
-            "abandoned": count("abandoned"),
-            "excluded": members.iter().filter(|p| p.excluded).count(),
-            "simulated": members.iter().filter(|p| p.simulated).count(),
-            "by_stage": by_stage,
-            "performance_ratio": stat(&per_participant),
-            "strategy_accuracy": stat(&accuracy),
-        }));
+        out.push(ConditionSummary {
+            condition: c.name.clone(),
+            complexity: c.complexity,
+            total: members.len(),
+            completed: count("completed"),
+            active: count("active"),
+            abandoned: count("abandoned"),
+            excluded: members.iter().filter(|p| p.excluded).count(),
+            simulated: members.iter().filter(|p| p.simulated).count(),
+            by_stage,
+            performance_ratio: stat(&per_participant),
+            strategy_accuracy: stat(&accuracy),
+        });
     }
     let spread = counted.iter().max().unwrap_or(&0) - counted.iter().min().unwrap_or(&0);
     let shown = participants.iter().filter(|p| filter.keeps(p.simulated)).count();
-    Ok(json!({
-        "study_hash": s.study.hash,
-        "simulated": filter.as_str(),
-        "participants": shown,
-        "conditions": out,
-        "balance": {"conditions": s.study.conditions.iter().map(|c| c.name.clone()).collect::<Vec<_>>(), "counted": counted, "spread": spread, "active_window_minutes": s.study.active_window_minutes},
-    }))
+    Ok(Summary {
+        study_hash: s.study.hash.clone(),
+        simulated: filter.as_str().to_string(),
+        participants: shown,
+        conditions: out,
+        balance: Balance { conditions: s.study.conditions.iter().map(|c| c.name.clone()).collect(), counted, spread, active_window_minutes: s.study.active_window_minutes },
+    })
 }
 
-async fn summary(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Value>> {
-    Ok(Json(summary_json(&s, q.simulated()).await?))
+async fn summary_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Summary>> {
+    Ok(Json(summary(&s, q.simulated()).await?))
 }
 
 /// One analysis record per participant, from the stored rows.
@@ -183,92 +184,120 @@ pub async fn filtered_participants(s: &AppState, q: &FilterQuery) -> ApiResult<V
     Ok(v)
 }
 
-async fn participants_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Value>> {
+async fn participants_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<ParticipantList>> {
     let since = minutes_ago(s.study.active_window_minutes);
     let list = filtered_participants(&s, &q).await?;
-    Ok(Json(json!({"participants": list.iter().map(|p| json!({
-        "participant_id": p.code, "condition": p.condition, "stage": p.stage, "round": p.round, "status": status(p, &since),
-        "excluded": p.excluded, "exclusion_reason": p.exclusion_reason, "simulated": p.simulated,
-        "created_at": p.created_at, "completed_at": p.completed_at,
-    })).collect::<Vec<_>>()})))
+    let participants = list
+        .into_iter()
+        .map(|p| ParticipantEntry {
+            status: status(&p, &since).to_string(),
+            participant_id: p.code,
+            condition: p.condition,
+            stage: p.stage,
+            round: p.round,
+            excluded: p.excluded,
+            exclusion_reason: p.exclusion_reason,
+            simulated: p.simulated,
+            created_at: p.created_at,
+            completed_at: p.completed_at,
+        })
+        .collect();
+    Ok(Json(ParticipantList { participants }))
 }
 
 /// Everything about one participant: games turn by turn beside the optimal joint action,
 /// the measures, the strategy answers and the questionnaire.
-pub async fn participant_detail(s: &AppState, code: &str) -> ApiResult<Value> {
+pub async fn participant_detail(s: &AppState, code: &str) -> ApiResult<ParticipantDetail> {
     let p = s.store.participant_by_code(code).await?.ok_or_else(|| ApiError::not_found("no such participant"))?;
     let kinds = &s.study.kinds;
     let mut games = Vec::new();
     for g in s.store.games_of(p.id).await? {
         let table = s.robots.get(&g.configuration);
         let turns = s.store.turns(g.id).await?;
-        let rows: Vec<Value> = turns
-            .iter()
+        let rows = turns
+            .into_iter()
             .map(|t| {
                 let counts: Vec<u8> = serde_json::from_str(&t.counts_before).unwrap_or_default();
                 let state = GameState { counts: Counts(counts.clone()), steps_left: t.steps_left_before as u32 };
                 let optimal = table.filter(|tab| tab.contains(&state)).and_then(|tab| tab.policy(&state).map(|a| (a, tab.q(&state, a))));
-                json!({
-                    "turn": t.turn,
-                    "counts": crate::study::bundle::counts_json(kinds, &counts),
-                    "steps_left": t.steps_left_before,
-                    "human": t.human, "robot": t.robot, "collision": t.collision,
-                    "reward": t.reward, "score": t.score,
-                    "optimal_human": optimal.map(|(a, _)| kinds.action_name(a.human).to_string()),
-                    "optimal_robot": optimal.map(|(a, _)| kinds.action_name(a.robot).to_string()),
-                    "optimal_value": optimal.map(|(_, q)| q),
-                    "decision_ms": t.decision_ms, "shown_at": t.shown_at, "received_at": t.received_at,
-                })
+                TurnDetail {
+                    turn: t.turn,
+                    counts: PerKind::new(kinds.names(), counts),
+                    steps_left: t.steps_left_before,
+                    human: t.human,
+                    robot: t.robot,
+                    collision: t.collision,
+                    reward: t.reward,
+                    score: t.score,
+                    optimal_human: optimal.map(|(a, _)| kinds.action_name(a.human).to_string()),
+                    optimal_robot: optimal.map(|(a, _)| kinds.action_name(a.robot).to_string()),
+                    optimal_value: optimal.map(|(_, q)| q),
+                    decision_ms: t.decision_ms,
+                    shown_at: t.shown_at,
+                    received_at: t.received_at,
+                }
             })
             .collect();
-        games.push(json!({
-            "round": if g.round < 0 { Value::Null } else { Value::from(g.round) },
-            "practice": g.round < 0,
-            "configuration": g.configuration,
-            "score": g.score, "optimal_score": g.optimal_score, "performance_ratio": g.performance_ratio, "done": g.done,
-            "fluency": {"human_idle_share": g.human_idle_share, "robot_idle_share": g.robot_idle_share, "concurrent_share": g.concurrent_share, "collisions": g.collisions, "mean_decision_ms": g.mean_decision_ms},
-            "turns": rows,
-        }));
+        games.push(GameDetail {
+            round: (g.round >= 0).then_some(g.round),
+            practice: g.round < 0,
+            configuration: g.configuration,
+            score: g.score,
+            optimal_score: g.optimal_score,
+            performance_ratio: g.performance_ratio,
+            done: g.done,
+            fluency: Fluency { human_idle_share: g.human_idle_share, robot_idle_share: g.robot_idle_share, concurrent_share: g.concurrent_share, collisions: g.collisions, mean_decision_ms: g.mean_decision_ms },
+            turns: rows,
+        });
     }
-    let strategy: Vec<Value> = s
+    let strategy = s
         .store
         .strategy_answers_of(p.id)
         .await?
         .into_iter()
-        .map(|a| json!({"round": a.round, "configuration": a.configuration, "choice": a.choice, "correct": a.correct, "answered_at": a.answered_at}))
+        .map(|a| StrategyDetail { round: a.round, configuration: a.configuration, choice: a.choice, correct: a.correct, answered_at: a.answered_at })
         .collect();
-    let survey: Vec<Value> = s
+    let survey = s
         .store
         .survey_answers_of(p.id)
         .await?
         .into_iter()
         .map(|a| {
             let item = s.study.survey.items.iter().find(|i| i.id == a.item_id);
-            json!({"item": a.item_id, "scale": item.map(|i| i.scale.clone()), "text": item.map(|i| i.text.clone()), "reverse": item.map(|i| i.reverse),
-                   "raw": a.value, "scored": item.map(|i| s.study.survey.scored(i, a.value))})
+            SurveyDetail {
+                scale: item.map(|i| i.scale.clone()),
+                text: item.map(|i| i.text.clone()),
+                reverse: item.map(|i| i.reverse),
+                scored: item.map(|i| s.study.survey.scored(i, a.value)),
+                item: a.item_id,
+                raw: a.value,
+            }
         })
         .collect();
     let since = minutes_ago(s.study.active_window_minutes);
-    Ok(json!({
-        "participant_id": p.code, "condition": p.condition, "stage": p.stage, "round": p.round, "status": status(&p, &since),
-        "rounds": super::participants::rounds_json(&p), "latin_row": p.latin_row,
-        "simulated": p.simulated, "excluded": p.excluded, "exclusion_reason": p.exclusion_reason,
-        "demographics": serde_json::from_str::<Value>(&p.demographics).unwrap_or_default(),
-        "created_at": p.created_at, "completed_at": p.completed_at, "completion_code": p.completion_code,
-        "games": games, "strategy": strategy, "survey": survey,
-    }))
+    Ok(ParticipantDetail {
+        status: status(&p, &since).to_string(),
+        rounds: super::participants::rounds(&p),
+        demographics: serde_json::from_str::<Value>(&p.demographics).unwrap_or_default(),
+        participant_id: p.code,
+        condition: p.condition,
+        stage: p.stage,
+        round: p.round,
+        latin_row: p.latin_row,
+        simulated: p.simulated,
+        excluded: p.excluded,
+        exclusion_reason: p.exclusion_reason,
+        created_at: p.created_at,
+        completed_at: p.completed_at,
+        completion_code: p.completion_code,
+        games,
+        strategy,
+        survey,
+    })
 }
 
-async fn participant_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Path<String>) -> ApiResult<Json<Value>> {
+async fn participant_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Path<String>) -> ApiResult<Json<ParticipantDetail>> {
     Ok(Json(participant_detail(&s, &code).await?))
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Exclusion {
-    pub excluded: bool,
-    #[serde(default)]
-    pub reason: Option<String>,
 }
 
 pub async fn set_exclusion(s: &AppState, code: &str, e: &Exclusion) -> ApiResult<()> {

@@ -2,7 +2,9 @@
 //! participants with replays, analysis. Server-rendered; charts are SVG drawn here.
 
 use super::AppState;
-use super::admin::{FilterQuery, Exclusion, participant_detail, set_exclusion, status, study_results, summary_json};
+use super::admin::{FilterQuery, participant_detail, set_exclusion, status, study_results, summary};
+use crate::api::{Exclusion, TurnDetail};
+use crate::study::bundle::{DemonstrationJson, StepJson};
 use super::auth::{ADMIN_COOKIE, hash_token, is_admin};
 use super::charts::{Bar, Series, bars, lines};
 use super::error::{ApiError, ApiResult};
@@ -207,23 +209,21 @@ async fn dashboard(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q):
     guard(&headers, &s, "/admin")?;
     let inner = async {
         let filter = q.simulated();
-        let summary = summary_json(&s, filter).await?;
+        let summary = summary(&s, filter).await?;
         let r = study_results(&s, filter).await?;
-        let u = |v: &Value| v.as_u64().unwrap_or(0);
-        let enrolment = summary["conditions"]
-            .as_array()
-            .into_iter()
-            .flatten()
+        let enrolment = summary
+            .conditions
+            .iter()
             .map(|c| EnrolmentRow {
-                condition: c["condition"].as_str().unwrap_or("").into(),
-                complexity: c["complexity"].as_u64().map(|k| format!("k = {k}")).unwrap_or_else(|| "score sheet".into()),
-                total: u(&c["total"]),
-                active: u(&c["active"]),
-                completed: u(&c["completed"]),
-                abandoned: u(&c["abandoned"]),
-                excluded: u(&c["excluded"]),
-                simulated: u(&c["simulated"]),
-                stages: c["by_stage"].as_object().map(|m| m.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(" · ")).unwrap_or_default(),
+                condition: c.condition.clone(),
+                complexity: c.complexity.map(|k| format!("k = {k}")).unwrap_or_else(|| "score sheet".into()),
+                total: c.total as u64,
+                active: c.active as u64,
+                completed: c.completed as u64,
+                abandoned: c.abandoned as u64,
+                excluded: c.excluded as u64,
+                simulated: c.simulated as u64,
+                stages: c.by_stage.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(" · "),
             })
             .collect();
         let (figures, scale_figures) = figures(&s, &r);
@@ -231,7 +231,7 @@ async fn dashboard(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q):
             title: s.study.title.clone(),
             simulated: filter.as_str().into(),
             enrolment,
-            balance_spread: u(&summary["balance"]["spread"]),
+            balance_spread: summary.balance.spread as u64,
             active_window: s.study.active_window_minutes,
             figures,
             scale_figures,
@@ -408,87 +408,81 @@ struct ParticipantPage {
 async fn participant(State(s): State<Arc<AppState>>, headers: HeaderMap, Path(code): Path<String>) -> Result<Response, Response> {
     guard(&headers, &s, &format!("/admin/participants/{code}"))?;
     let d = participant_detail(&s, &code).await.map_err(IntoResponse::into_response)?;
-    let str_of = |v: &Value| v.as_str().unwrap_or("").to_string();
-    let num = |v: &Value| v.as_f64().map(|x| format!("{}", (x * 1000.0).round() / 1000.0)).unwrap_or_else(|| "–".into());
-    let games = d["games"]
-        .as_array()
-        .into_iter()
-        .flatten()
+    let num = |v: Option<f64>| v.map(|x| format!("{}", (x * 1000.0).round() / 1000.0)).unwrap_or_else(|| "–".into());
+    let games = d
+        .games
+        .iter()
         .map(|g| {
-            let f = &g["fluency"];
-            let turns: Vec<TurnView> = g["turns"]
-                .as_array()
-                .into_iter()
-                .flatten()
-                .map(|t| {
-                    let counts = t["counts"].as_object().map(|m| m.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")).unwrap_or_default();
-                    TurnView {
-                        turn: t["turn"].as_i64().unwrap_or(0),
-                        counts,
-                        steps_left: t["steps_left"].as_i64().unwrap_or(0),
-                        human: str_of(&t["human"]),
-                        robot: str_of(&t["robot"]),
-                        optimal: format!("{} / {}", str_of(&t["optimal_human"]), str_of(&t["optimal_robot"])),
-                        human_ok: t["human"] == t["optimal_human"],
-                        collision: t["collision"] == true,
-                        reward: num(&t["reward"]),
-                        score: num(&t["score"]),
-                        decision: t["decision_ms"].as_f64().map(|m| format!("{:.0} ms", m)).unwrap_or_else(|| "–".into()),
-                    }
+            let f = &g.fluency;
+            let counts_of = |t: &TurnDetail| t.counts.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ");
+            let turns: Vec<TurnView> = g
+                .turns
+                .iter()
+                .map(|t| TurnView {
+                    turn: t.turn,
+                    counts: counts_of(t),
+                    steps_left: t.steps_left,
+                    human: t.human.clone(),
+                    robot: t.robot.clone(),
+                    optimal: format!("{} / {}", t.optimal_human.as_deref().unwrap_or(""), t.optimal_robot.as_deref().unwrap_or("")),
+                    human_ok: Some(&t.human) == t.optimal_human.as_ref(),
+                    collision: t.collision,
+                    reward: num(Some(t.reward)),
+                    score: num(Some(t.score)),
+                    decision: t.decision_ms.map(|m| format!("{:.0} ms", m)).unwrap_or_else(|| "–".into()),
                 })
                 .collect();
             // The replay uses the demonstration player: a game is a demonstration of what happened.
-            let replay = serde_json::json!([{
-                "counts": g["turns"][0]["counts"],
-                "horizon": g["turns"][0]["steps_left"],
-                "steps": g["turns"].as_array().into_iter().flatten().map(|t| serde_json::json!({
-                    "counts": t["counts"], "steps_left": t["steps_left"], "human": t["human"], "robot": t["robot"],
-                    "collision": t["collision"], "reward": t["reward"], "score": t["score"]})).collect::<Vec<_>>(),
-            }]);
+            let per_kind = |t: &TurnDetail| t.counts.iter().map(|(k, v)| (k.to_string(), Value::from(*v))).collect();
+            let replay = g.turns.first().map(|first| {
+                vec![DemonstrationJson {
+                    counts: per_kind(first),
+                    horizon: first.steps_left as u32,
+                    steps: g
+                        .turns
+                        .iter()
+                        .map(|t| StepJson { counts: per_kind(t), steps_left: t.steps_left as u32, human: t.human.clone(), robot: t.robot.clone(), collision: t.collision, reward: t.reward, score: t.score })
+                        .collect(),
+                }]
+            });
             GameView {
-                title: if g["practice"] == true { "Practice game".into() } else { format!("Round {}: {}", g["round"], str_of(&g["configuration"])) },
-                score: num(&g["score"]),
-                optimal: num(&g["optimal_score"]),
-                ratio: num(&g["performance_ratio"]),
+                title: if g.practice { "Practice game".into() } else { format!("Round {}: {}", g.round.unwrap_or(0), g.configuration) },
+                score: num(Some(g.score)),
+                optimal: num(Some(g.optimal_score)),
+                ratio: num(g.performance_ratio),
                 fluency: format!(
                     "human idle {} · robot idle {} · concurrent {} · collisions {} · mean decision {}",
-                    num(&f["human_idle_share"]),
-                    num(&f["robot_idle_share"]),
-                    num(&f["concurrent_share"]),
-                    f["collisions"].as_i64().map(|c| c.to_string()).unwrap_or_else(|| "–".into()),
-                    f["mean_decision_ms"].as_f64().map(|m| format!("{m:.0} ms")).unwrap_or_else(|| "–".into())
+                    num(f.human_idle_share),
+                    num(f.robot_idle_share),
+                    num(f.concurrent_share),
+                    f.collisions.map(|c| c.to_string()).unwrap_or_else(|| "–".into()),
+                    f.mean_decision_ms.map(|m| format!("{m:.0} ms")).unwrap_or_else(|| "–".into())
                 ),
                 turns,
-                replay_json: if g["turns"].as_array().is_some_and(|t| !t.is_empty()) { replay.to_string().replace("</", "<\\/") } else { String::new() },
+                replay_json: replay.map(|r| serde_json::to_string(&r).unwrap_or_default().replace("</", "<\\/")).unwrap_or_default(),
             }
         })
         .collect();
-    let strategy = d["strategy"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .map(|a| (a["round"].as_i64().unwrap_or(0), str_of(&a["configuration"]), str_of(&a["choice"]), a["correct"] == true))
-        .collect();
-    let survey = d["survey"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .map(|a| (str_of(&a["item"]), str_of(&a["scale"]), str_of(&a["text"]), a["raw"].as_i64().unwrap_or(0), a["scored"].as_i64().unwrap_or(0), a["reverse"] == true))
+    let strategy = d.strategy.iter().map(|a| (a.round, a.configuration.clone(), a.choice.clone(), a.correct)).collect();
+    let survey = d
+        .survey
+        .iter()
+        .map(|a| (a.item.clone(), a.scale.clone().unwrap_or_default(), a.text.clone().unwrap_or_default(), a.raw, a.scored.unwrap_or(0), a.reverse == Some(true)))
         .collect();
     Ok(ParticipantPage {
         title: s.study.title.clone(),
         kinds_json: serde_json::to_string(s.study.kinds.names()).unwrap_or_default(),
-        code: str_of(&d["participant_id"]),
-        condition: str_of(&d["condition"]),
-        stage: str_of(&d["stage"]),
-        status: str_of(&d["status"]),
-        simulated: d["simulated"] == true,
-        excluded: d["excluded"] == true,
-        reason: str_of(&d["exclusion_reason"]),
-        created_at: str_of(&d["created_at"]),
-        completed_at: str_of(&d["completed_at"]),
-        demographics: d["demographics"].as_object().map(|m| m.iter().map(|(k, v)| format!("{k}: {v}")).collect::<Vec<_>>().join(", ")).unwrap_or_default(),
-        rounds: d["rounds"].as_array().into_iter().flatten().map(|r| str_of(&r["configuration"])).collect::<Vec<_>>().join(" → "),
+        code: d.participant_id.clone(),
+        condition: d.condition.clone(),
+        stage: d.stage.clone(),
+        status: d.status.clone(),
+        simulated: d.simulated,
+        excluded: d.excluded,
+        reason: d.exclusion_reason.clone().unwrap_or_default(),
+        created_at: d.created_at.clone(),
+        completed_at: d.completed_at.clone().unwrap_or_default(),
+        demographics: d.demographics.as_object().map(|m| m.iter().map(|(k, v)| format!("{k}: {v}")).collect::<Vec<_>>().join(", ")).unwrap_or_default(),
+        rounds: d.rounds.iter().map(|r| r.configuration.clone()).collect::<Vec<_>>().join(" → "),
         games,
         strategy,
         survey,

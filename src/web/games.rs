@@ -13,8 +13,7 @@ use axum::extract::{Path, State};
 use axum::http::HeaderMap;
 use axum::routing::post;
 use axum::{Json, Router};
-use serde::Deserialize;
-use serde_json::{Value, json};
+use crate::api::{GameState as GameAnswer, PerKind, TurnAnswer, TurnRequest};
 use std::sync::Arc;
 
 /// The practice game's round number in storage.
@@ -44,41 +43,39 @@ impl Slot {
     }
 }
 
-fn round_value(round: i64) -> Value {
-    if round == PRACTICE { Value::Null } else { Value::from(round) }
+/// A stored turn's answer, as it was sent.
+fn stored_answer(t: &TurnRow) -> ApiResult<TurnAnswer> {
+    serde_json::from_str(&t.answer).map_err(|e| ApiError::internal("stored answer", e))
 }
 
-pub fn game_json(state: &AppState, g: &GameRow, history: &[TurnRow]) -> Value {
-    let mut v = json!({
-        "round": round_value(g.round),
-        "configuration": g.configuration,
-        "counts": crate::study::bundle::counts_json(&state.study.kinds, &g.counts()),
-        "steps_left": g.steps_left,
-        "turn": g.turn,
-        "score": g.score,
-        "done": g.done,
-        "history": history.iter().map(|t| serde_json::from_str::<Value>(&t.answer).unwrap_or(Value::Null)).collect::<Vec<_>>(),
-    });
-    if g.done {
-        v["optimal_score"] = json!(g.optimal_score);
-        v["performance_ratio"] = json!(performance_ratio(g.score, g.optimal_score));
-    }
-    v
+pub fn game_answer(state: &AppState, g: &GameRow, history: &[TurnRow]) -> ApiResult<GameAnswer> {
+    Ok(GameAnswer {
+        round: (g.round != PRACTICE).then_some(g.round),
+        configuration: g.configuration.clone(),
+        counts: PerKind::new(state.study.kinds.names(), g.counts()),
+        steps_left: g.steps_left,
+        turn: g.turn,
+        score: g.score,
+        done: g.done,
+        history: history.iter().map(stored_answer).collect::<ApiResult<_>>()?,
+        optimal_score: g.done.then_some(g.optimal_score),
+        performance_ratio: g.done.then(|| performance_ratio(g.score, g.optimal_score)),
+    })
 }
 
-async fn load_state(state: &AppState, p: &ParticipantRow, slot: Slot) -> ApiResult<Json<Value>> {
+async fn load_state(state: &AppState, p: &ParticipantRow, slot: Slot) -> ApiResult<Json<GameAnswer>> {
     let Some(g) = state.store.game(p.id, slot.round).await? else {
         return Err(ApiError::wrong_stage("this game has not started"));
     };
     let history = state.store.turns(g.id).await?;
-    Ok(Json(game_json(state, &g, &history)))
+    Ok(Json(game_answer(state, &g, &history)?))
 }
 
-async fn get_practice(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Value>> {
+async fn get_practice(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<GameAnswer>> {
     load_state(&s, &p, Slot { round: PRACTICE }).await
 }
 
-async fn get_round(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<Value>> {
+async fn get_round(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<GameAnswer>> {
     let round = round_param(&round)?;
     load_state(&s, &p, Slot { round }).await
 }
@@ -91,7 +88,7 @@ async fn create_game(state: &AppState, tx: &mut WriteTx, p: &ParticipantRow, rou
     Ok(())
 }
 
-async fn start_practice(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Value>> {
+async fn start_practice(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<GameAnswer>> {
     require_stage(&p, Stage::Practice, None)?;
     let mut tx = s.store.begin().await?;
     if tx.game(p.id, PRACTICE).await?.is_none() {
@@ -103,7 +100,7 @@ async fn start_practice(State(s): State<Arc<AppState>>, Participant(p): Particip
 }
 
 /// Opens the round's game once its teaching is done; calling it again returns the game.
-async fn start_round(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<Value>> {
+async fn start_round(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<GameAnswer>> {
     let round = round_param(&round)?;
     if require_stage(&p, Stage::Game, Some(round)).is_ok() {
         return load_state(&s, &p, Slot { round }).await;
@@ -138,19 +135,11 @@ async fn start_round(State(s): State<Arc<AppState>>, Participant(p): Participant
     load_state(&s, &p, Slot { round }).await
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct TurnRequest {
-    turn: u32,
-    action: String,
-    decision_ms: Option<f64>,
-}
-
-async fn turn_practice(State(s): State<Arc<AppState>>, Token(token): Token, headers: HeaderMap, body: Bytes) -> ApiResult<Json<Value>> {
+async fn turn_practice(State(s): State<Arc<AppState>>, Token(token): Token, headers: HeaderMap, body: Bytes) -> ApiResult<Json<TurnAnswer>> {
     play(&s, &token, Slot { round: PRACTICE }, &headers, &body).await
 }
 
-async fn turn_round(State(s): State<Arc<AppState>>, Token(token): Token, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<Json<Value>> {
+async fn turn_round(State(s): State<Arc<AppState>>, Token(token): Token, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<Json<TurnAnswer>> {
     let round = round_param(&round)?;
     play(&s, &token, Slot { round }, &headers, &body).await
 }
@@ -167,7 +156,7 @@ fn just_finished(p: &ParticipantRow, slot: Slot) -> bool {
 }
 
 /// SPEC's order of checks: stage, body, turn number, legality.
-async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: &[u8]) -> ApiResult<Json<Value>> {
+async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: &[u8]) -> ApiResult<Json<TurnAnswer>> {
     // The participant and the game in one read: this is the hot path.
     let (p, game) = s.store.turn_context(&hash_token(token), slot.round).await?.ok_or_else(|| ApiError::unauthorized("unknown participant token"))?;
     let p = &p;
@@ -211,21 +200,19 @@ async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: 
     let reward = robot_table.reward(&before, a);
     let score = g.score + reward;
     let done = out.next.is_terminal();
-    let mut answer = json!({
-        "turn": turn,
-        "human": kinds.action_name(human),
-        "robot": kinds.action_name(robot),
-        "collision": out.collision,
-        "reward": reward,
-        "score": score,
-        "counts": crate::study::bundle::counts_json(kinds, &out.next.counts.0),
-        "steps_left": out.next.steps_left,
-        "done": done,
-    });
-    if done {
-        answer["optimal_score"] = json!(g.optimal_score);
-        answer["performance_ratio"] = json!(performance_ratio(score, g.optimal_score));
-    }
+    let answer = TurnAnswer {
+        turn,
+        human: kinds.action_name(human).to_string(),
+        robot: kinds.action_name(robot).to_string(),
+        collision: out.collision,
+        reward,
+        score,
+        counts: PerKind::new(kinds.names(), out.next.counts.0.iter().copied()),
+        steps_left: out.next.steps_left,
+        done,
+        optimal_score: done.then_some(g.optimal_score),
+        performance_ratio: done.then(|| performance_ratio(score, g.optimal_score)),
+    };
     let new_turn = TurnRow {
         game_id: g.id,
         turn,
@@ -239,7 +226,7 @@ async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: 
         shown_at: g.state_shown_at.clone(),
         received_at,
         decision_ms: req.decision_ms,
-        answer: answer.to_string(),
+        answer: serde_json::to_string(&answer).map_err(|e| ApiError::internal("turn answer", e))?,
         counts_after: serde_json::to_string(&out.next.counts.0).expect("counts serialise"),
         steps_left_after: out.next.steps_left as i64,
         done_after: done,
@@ -285,12 +272,12 @@ async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: 
 }
 
 /// A turn sent again: the stored answer when it is the same move, else a refusal.
-async fn replay(s: &AppState, g: &GameRow, turn: i64, action: &str, stage_error: Option<ApiError>) -> ApiResult<Json<Value>> {
+async fn replay(s: &AppState, g: &GameRow, turn: i64, action: &str, stage_error: Option<ApiError>) -> ApiResult<Json<TurnAnswer>> {
     let Some(last) = s.store.turn(g.id, turn).await? else {
         return Err(ApiError::wrong_turn(format!("turn {turn} is not the next turn")));
     };
     if last.human == action {
-        return Ok(Json(serde_json::from_str(&last.answer).map_err(|e| ApiError::internal("stored answer", e))?));
+        return Ok(Json(stored_answer(&last)?));
     }
     if let Some(e) = stage_error {
         return Err(e);

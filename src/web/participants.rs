@@ -13,25 +13,12 @@ use axum::routing::{get, post};
 use axum::{Json, Router};
 use axum::body::Bytes;
 use rand::Rng;
-use serde::Deserialize;
-use serde_json::{Map, Value, json};
+use crate::api::{Enrolled as EnrolledAnswer, Enrolment, Me, RoundRef};
+use serde_json::{Map, Value};
 use std::sync::Arc;
 
 pub fn router() -> Router<Arc<AppState>> {
     Router::new().route("/api/v1/participants", post(create)).route("/api/v1/me", get(me))
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Enrolment {
-    pub consent: Option<bool>,
-    pub prolific_pid: Option<String>,
-    pub study_id: Option<String>,
-    pub session_id: Option<String>,
-    #[serde(default)]
-    pub demographics: Map<String, Value>,
-    #[serde(default)]
-    pub simulated: bool,
 }
 
 fn platform_id(field: &str, v: &Option<String>) -> ApiResult<Option<String>> {
@@ -136,8 +123,8 @@ fn participant_code() -> String {
     format!("P{s}")
 }
 
-pub fn rounds_json(p: &ParticipantRow) -> Value {
-    Value::Array(p.rounds().iter().enumerate().map(|(i, c)| json!({"index": i, "configuration": c})).collect())
+pub fn rounds(p: &ParticipantRow) -> Vec<RoundRef> {
+    p.rounds().into_iter().enumerate().map(|(index, configuration)| RoundRef { index, configuration }).collect()
 }
 
 async fn create(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, headers: HeaderMap, body: Bytes) -> ApiResult<Response> {
@@ -149,37 +136,26 @@ async fn create(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, head
     let e: Enrolment = json_body(&headers, &body)?;
     let done = enrol(&state, &e).await?;
     let p = &done.participant;
-    let body = json!({
-        "participant_id": p.code,
-        "token": done.token,
-        "condition": p.condition,
-        "rounds": rounds_json(p),
-    });
+    let body = EnrolledAnswer { participant_id: p.code.clone(), token: done.token.clone(), condition: p.condition.clone(), rounds: rounds(p) };
     let status = if done.created { StatusCode::CREATED } else { StatusCode::OK };
     let cookie = set_cookie(PARTICIPANT_COOKIE, &done.token, state.secure_cookies, 30);
     Ok((status, [(header::SET_COOKIE, cookie)], Json(body)).into_response())
 }
 
-pub fn me_json(state: &AppState, p: &ParticipantRow) -> Value {
+pub fn me_of(state: &AppState, p: &ParticipantRow) -> Me {
     let pos = position(p);
-    let rounds = p.rounds().len() as u32;
-    let mut v = json!({
-        "participant_id": p.code,
-        "condition": p.condition,
-        "stage": pos.stage.as_str(),
-        "round": if pos.stage.has_round() { Value::from(pos.round) } else { Value::Null },
-        "rounds": rounds_json(p),
-        "progress": pos.progress(rounds),
-    });
-    if let Some(c) = &p.completion_code {
-        v["completion_code"] = Value::from(c.clone());
-        if let Some(u) = &state.study.completion_url {
-            v["redirect_url"] = Value::from(u.replace("{code}", c));
-        }
+    Me {
+        participant_id: p.code.clone(),
+        condition: p.condition.clone(),
+        stage: pos.stage.as_str().to_string(),
+        round: pos.stage.has_round().then_some(pos.round),
+        rounds: rounds(p),
+        progress: pos.progress(p.rounds().len() as u32),
+        completion_code: p.completion_code.clone(),
+        redirect_url: p.completion_code.as_ref().and_then(|c| state.study.completion_url.as_ref().map(|u| u.replace("{code}", c))),
     }
-    v
 }
 
-async fn me(State(state): State<Arc<AppState>>, Participant(p): Participant) -> Json<Value> {
-    Json(me_json(&state, &p))
+async fn me(State(state): State<Arc<AppState>>, Participant(p): Participant) -> Json<Me> {
+    Json(me_of(&state, &p))
 }

@@ -11,8 +11,8 @@ use axum::http::{HeaderMap, StatusCode};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use rand::Rng;
-use serde::Deserialize;
-use serde_json::{Map, Value, json};
+use crate::api::{Completion, StrategyChoice, StrategyOption, StrategyQuestion, Survey, SurveyAnswers, SurveyItem};
+use serde_json::{Map, Value};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
@@ -32,17 +32,11 @@ pub fn strategy_options(state: &AppState, p: &ParticipantRow) -> Vec<(String, St
     shuffled_options(cfgs.len(), p.option_seed as u64).into_iter().map(|i| (cfgs[i].name.clone(), cfgs[i].strategy.clone())).collect()
 }
 
-async fn get_strategy(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<Value>> {
+async fn get_strategy(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<StrategyQuestion>> {
     let round = round_param(&round)?;
     require_stage(&p, Stage::Strategy, Some(round))?;
-    let options: Vec<Value> = strategy_options(&s, &p).into_iter().map(|(id, text)| json!({"id": id, "text": text})).collect();
-    Ok(Json(json!({"round": round, "question": STRATEGY_QUESTION, "options": options})))
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct StrategyChoice {
-    choice: String,
+    let options = strategy_options(&s, &p).into_iter().map(|(id, text)| StrategyOption { id, text }).collect();
+    Ok(Json(StrategyQuestion { round, question: STRATEGY_QUESTION.into(), options }))
 }
 
 async fn post_strategy(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
@@ -81,26 +75,20 @@ pub async fn answer_strategy(s: &AppState, p: &ParticipantRow, round: i64, choic
     Ok(())
 }
 
-pub fn survey_json(s: &AppState) -> Value {
+pub fn survey(s: &AppState) -> Survey {
     let sv = &s.study.survey;
-    json!({
-        "min": sv.min,
-        "max": sv.max,
-        "min_label": sv.min_label,
-        "max_label": sv.max_label,
-        "items": sv.items,
-    })
+    Survey {
+        min: sv.min,
+        max: sv.max,
+        min_label: sv.min_label.clone(),
+        max_label: sv.max_label.clone(),
+        items: sv.items.iter().map(|i| SurveyItem { id: i.id.clone(), scale: i.scale.clone(), text: i.text.clone(), reverse: i.reverse }).collect(),
+    }
 }
 
-async fn get_survey(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Value>> {
+async fn get_survey(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Survey>> {
     require_stage(&p, Stage::Survey, None)?;
-    Ok(Json(survey_json(&s)))
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SurveyAnswers {
-    pub answers: Map<String, Value>,
+    Ok(Json(survey(&s)))
 }
 
 /// Every item answered once with an integer in range, and nothing else.
@@ -151,7 +139,7 @@ fn completion_code() -> String {
     (0..8).map(|_| ALPHABET[rng.random_range(0..ALPHABET.len())] as char).collect()
 }
 
-pub async fn finish(s: &AppState, p: &ParticipantRow) -> ApiResult<Value> {
+pub async fn finish(s: &AppState, p: &ParticipantRow) -> ApiResult<Completion> {
     require_stage(p, Stage::Completion, None)?;
     let code = completion_code();
     let mut tx = s.store.begin().await?;
@@ -159,13 +147,10 @@ pub async fn finish(s: &AppState, p: &ParticipantRow) -> ApiResult<Value> {
         return Err(ApiError::wrong_stage("the study is already complete"));
     }
     tx.commit().await?;
-    let mut v = json!({"completion_code": code});
-    if let Some(u) = &s.study.completion_url {
-        v["redirect_url"] = Value::from(u.replace("{code}", &code));
-    }
-    Ok(v)
+    let redirect_url = s.study.completion_url.as_ref().map(|u| u.replace("{code}", &code));
+    Ok(Completion { completion_code: code, redirect_url })
 }
 
-async fn complete(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Value>> {
+async fn complete(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Completion>> {
     Ok(Json(finish(&s, &p).await?))
 }

@@ -10,8 +10,7 @@ use axum::extract::{Path, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::routing::{get, post};
 use axum::{Json, Router};
-use serde::Deserialize;
-use serde_json::{Map, Value, json};
+use crate::api::{PerKind, Rewards, TeachingMaterial, Viewed};
 use std::sync::Arc;
 
 /// The score sheet's marker in `demonstration_views`.
@@ -23,51 +22,38 @@ pub fn router() -> Router<Arc<AppState>> {
         .route("/api/v1/rounds/{round}/teaching/viewed", post(viewed))
 }
 
-pub fn score_sheet(study: &Study, cfg: &Configuration) -> Value {
-    let per_agent = |f: &dyn Fn(usize) -> f64| -> Map<String, Value> {
-        study.kinds.names().iter().enumerate().map(|(i, k)| (k.clone(), json!(f(i)))).collect()
-    };
-    json!({
-        "kind": "score_sheet",
-        "configuration": cfg.name,
-        "rewards": {"human": per_agent(&|i| cfg.weights.human(i)), "robot": per_agent(&|i| cfg.weights.robot(i))},
-        "step_cost": cfg.weights.step_cost(),
-    })
+pub fn score_sheet(study: &Study, cfg: &Configuration) -> TeachingMaterial {
+    let names = study.kinds.names();
+    let per_agent = |f: &dyn Fn(usize) -> f64| PerKind::new(names, (0..names.len()).map(f));
+    TeachingMaterial::ScoreSheet {
+        configuration: cfg.name.clone(),
+        rewards: Rewards { human: per_agent(&|i| cfg.weights.human(i)), robot: per_agent(&|i| cfg.weights.robot(i)) },
+        step_cost: cfg.weights.step_cost(),
+    }
 }
 
 /// The teaching material of a round, as the API and the pages show it.
-pub fn material(state: &AppState, p: &crate::store::ParticipantRow, round: i64) -> ApiResult<Value> {
+pub fn material(state: &AppState, p: &crate::store::ParticipantRow, round: i64) -> ApiResult<TeachingMaterial> {
     let cfg = state.round_configuration(p, round)?;
     Ok(match state.teaching_level(p, cfg) {
-        Some(level) => json!({
-            "kind": "demonstrations",
-            "configuration": cfg.name,
-            "k": level.k,
-            "demonstrations": level.demonstrations,
-        }),
+        Some(level) => TeachingMaterial::Demonstrations { configuration: cfg.name.clone(), k: level.k, demonstrations: level.demonstrations.clone() },
         None => score_sheet(&state.study, cfg),
     })
 }
 
-async fn teaching(State(state): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<Value>> {
+async fn teaching(State(state): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<TeachingMaterial>> {
     let round = round_param(&round)?;
     // The score sheet stays visible during the game; demonstrations may be reviewed then too.
     if require_stage(&p, Stage::Teaching, Some(round)).is_err() {
         require_stage(&p, Stage::Game, Some(round))?;
     }
     let body = material(&state, &p, round)?;
-    if body["kind"] == "score_sheet" && position(&p).stage == Stage::Teaching {
+    if matches!(body, TeachingMaterial::ScoreSheet { .. }) && position(&p).stage == Stage::Teaching {
         let mut tx = state.store.begin().await?;
         tx.record_view(p.id, round, SCORE_SHEET).await?;
         tx.commit().await?;
     }
     Ok(Json(body))
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Viewed {
-    demonstration: i64,
 }
 
 async fn viewed(State(state): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {

@@ -1,6 +1,7 @@
 //! `spawn_app()`: the study server in-process on a free port with a fresh temp database.
 
 use coteach::startup::{Application, Config};
+use coteach::api;
 use coteach::game::{Counts, Solver, State, TIE_TOLERANCE};
 use coteach::study::Study;
 use reqwest::StatusCode;
@@ -62,7 +63,8 @@ impl TestApp {
         let c = self.client(None);
         let (st, v) = c.post("/api/v1/participants", json!({"consent": true})).await;
         assert_eq!(st, StatusCode::CREATED, "{v}");
-        (self.client(Some(v["token"].as_str().unwrap())), v)
+        let enrolled: api::Enrolled = wire(&v);
+        (self.client(Some(&enrolled.token)), v)
     }
 }
 
@@ -71,6 +73,11 @@ pub struct Client {
     pub base: String,
     pub token: Option<String>,
     pub http: reqwest::Client,
+}
+
+/// An answer read as the API's wire type: a field renamed on either side fails here.
+pub fn wire<T: serde::de::DeserializeOwned>(v: &Value) -> T {
+    serde_json::from_value(v.clone()).unwrap_or_else(|e| panic!("{e}: {v}"))
 }
 
 async fn read(r: reqwest::Response) -> (StatusCode, Value) {
@@ -112,16 +119,16 @@ pub enum Play {
     Idle,
 }
 
-pub fn choose(study: &Study, configuration: &str, game: &Value, play: Play) -> String {
+pub fn choose(study: &Study, configuration: &str, counts: &api::PerKind<u8>, steps_left: u32, play: Play) -> String {
     let kinds = &study.kinds;
-    let counts: Vec<u8> = kinds.names().iter().map(|k| game["counts"][k].as_u64().unwrap() as u8).collect();
+    let counts: Vec<u8> = kinds.names().iter().map(|k| *counts.get(k).unwrap()).collect();
     match play {
         Play::Idle => "none".into(),
         Play::Greedy => kinds.names().iter().zip(&counts).find(|(_, c)| **c > 0).map(|(k, _)| k.clone()).unwrap(),
         Play::Optimal => {
             let cfg = study.configuration(configuration).unwrap();
             let table = Solver::covering([&cfg.game]).solve(&cfg.weights, study.gamma, TIE_TOLERANCE);
-            let s = State { counts: Counts(counts), steps_left: game["steps_left"].as_u64().unwrap() as u32 };
+            let s = State { counts: Counts(counts), steps_left };
             kinds.action_name(table.policy(&s).unwrap().human).to_string()
         }
     }
@@ -129,18 +136,20 @@ pub fn choose(study: &Study, configuration: &str, game: &Value, play: Play) -> S
 
 /// Plays a started game to its end; returns the last answer.
 pub async fn play_game(c: &Client, study: &Study, prefix: &str, configuration: &str, play: Play) -> Value {
-    let (st, mut g) = c.get(&format!("{prefix}/game")).await;
+    let (st, g) = c.get(&format!("{prefix}/game")).await;
     assert_eq!(st, StatusCode::OK, "{g}");
+    let g: api::GameState = wire(&g);
+    let (mut counts, mut steps_left, mut turn) = (g.counts, g.steps_left as u32, g.turn as u64);
     loop {
-        let action = choose(study, configuration, &g, play);
-        let turn = g["turn"].as_u64().unwrap();
+        let action = choose(study, configuration, &counts, steps_left, play);
         let (st, a) = c.post(&format!("{prefix}/game/turns"), json!({"turn": turn, "action": action, "decision_ms": 800})).await;
         assert_eq!(st, StatusCode::OK, "{a}");
         assert_eq!(a["turn"], turn);
-        if a["done"] == true {
+        let answer: api::TurnAnswer = wire(&a);
+        if answer.done {
             return a;
         }
-        g = json!({"counts": a["counts"], "steps_left": a["steps_left"], "turn": turn + 1});
+        (counts, steps_left, turn) = (answer.counts, answer.steps_left, turn + 1);
     }
 }
 
@@ -149,7 +158,7 @@ pub async fn watch_teaching(c: &Client, round: usize) -> Value {
     let (st, t) = c.get(&format!("/api/v1/rounds/{round}/teaching")).await;
     assert_eq!(st, StatusCode::OK, "{t}");
     if t["kind"] == "demonstrations" {
-        for j in 0..t["demonstrations"].as_array().unwrap().len() {
+        for j in 0..wire::<api::TeachingMaterial>(&t).demonstrations().len() {
             let (st, v) = c.post(&format!("/api/v1/rounds/{round}/teaching/viewed"), json!({"demonstration": j})).await;
             assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
         }
@@ -195,8 +204,9 @@ pub async fn run_participant(c: &Client, study: &Study, play: Play) -> Value {
     run_to_completion_step(c, study, play).await;
     let (st, done) = c.post_empty("/api/v1/complete").await;
     assert_eq!(st, StatusCode::OK, "{done}");
-    assert_eq!(done["completion_code"].as_str().unwrap().len(), 8);
+    assert_eq!(wire::<api::Completion>(&done).completion_code.len(), 8);
     let (_, me) = c.get("/api/v1/me").await;
+    let _: api::Me = wire(&me);
     assert_eq!(me["stage"], "done");
     assert_eq!(me["completion_code"], done["completion_code"]);
     me

@@ -22,7 +22,6 @@ use axum::Router;
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{Html, IntoResponse, Redirect, Response};
 use axum::routing::get;
-use serde_json::Value;
 use std::sync::Arc;
 
 pub fn router() -> Router<Arc<AppState>> {
@@ -153,8 +152,8 @@ pub async fn participant_at(state: &AppState, headers: &HeaderMap, here: impl Fn
 }
 
 /// JSON for a `<script type="application/json">` block: nothing in it can close the element.
-pub fn script_json(v: &Value) -> String {
-    v.to_string().replace('<', "\\u003c").replace('>', "\\u003e").replace('&', "\\u0026")
+pub fn script_json<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string(v).unwrap_or_default().replace('<', "\\u003c").replace('>', "\\u003e").replace('&', "\\u0026")
 }
 
 /// Points as a person reads them: "+3", "−1", "0", "−0.5".
@@ -193,9 +192,9 @@ mod tests {
 
     #[test]
     fn script_json_cannot_close_the_script() {
-        let v = serde_json::json!({"t": "</script><b>&"});
+        let v: std::collections::BTreeMap<&str, &str> = [("t", "</script><b>&")].into();
         let s = script_json(&v);
         assert!(!s.contains('<') && !s.contains('>') && !s.contains('&'));
-        assert_eq!(serde_json::from_str::<Value>(&s).unwrap(), v);
+        assert_eq!(serde_json::from_str::<std::collections::BTreeMap<String, String>>(&s).unwrap()["t"], v["t"]);
     }
 }

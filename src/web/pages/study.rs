@@ -12,7 +12,10 @@ use askama::Template;
 use axum::extract::{Form, Path, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Redirect, Response};
-use serde_json::{Map, Value, json};
+use crate::api::{Completion, TeachingMaterial};
+use crate::study::bundle::DemonstrationJson;
+use serde::Serialize;
+use serde_json::{Map, Value};
 use std::sync::Arc;
 
 /// `GET /study`: to the page of the current step (or to the consent page).
@@ -107,22 +110,18 @@ pub struct ScoreSheet {
     pub examples: Vec<(String, String)>,
 }
 
-fn score_sheet(state: &AppState, material: &Value) -> Option<ScoreSheet> {
-    if material["kind"] != "score_sheet" {
-        return None;
-    }
+fn score_sheet(state: &AppState, material: &TeachingMaterial) -> Option<ScoreSheet> {
+    let TeachingMaterial::ScoreSheet { rewards, step_cost, .. } = material else { return None };
+    let value = |who: &str, k: &str| {
+        let per_kind = if who == "human" { &rewards.human } else { &rewards.robot };
+        per_kind.get(k).copied().unwrap_or(0.0)
+    };
     let rows = kinds(state)
         .into_iter()
-        .map(|k| SheetRow {
-            label: title_case(&k),
-            figure: figure(state, &k),
-            human: points(material["rewards"]["human"][&k].as_f64().unwrap_or(0.0)),
-            robot: points(material["rewards"]["robot"][&k].as_f64().unwrap_or(0.0)),
-        })
+        .map(|k| SheetRow { label: title_case(&k), figure: figure(state, &k), human: points(value("human", &k)), robot: points(value("robot", &k)) })
         .collect();
     let names = kinds(state);
-    let value = |who: &str, k: &str| material["rewards"][who][k].as_f64().unwrap_or(0.0);
-    let cost = material["step_cost"].as_f64().unwrap_or(0.0);
+    let cost = *step_cost;
     let sum = |parts: &[f64]| {
         let total: f64 = parts.iter().sum();
         let written = parts.iter().map(|&x| points(x)).collect::<Vec<_>>().join(" ");
@@ -154,6 +153,21 @@ pub struct TeachingPage {
     pub data: String,
 }
 
+/// What the teaching page's script reads from its data block.
+#[derive(Serialize)]
+#[serde(rename_all = "camelCase")]
+struct TeachingData<'a> {
+    round: i64,
+    rounds: usize,
+    kinds: Vec<String>,
+    kind: &'static str,
+    demonstrations: &'a [DemonstrationJson],
+    viewed: Vec<i64>,
+    start_api: String,
+    viewed_api: String,
+    game_url: String,
+}
+
 pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Path(round): Path<String>) -> Response {
     let Ok(round) = round_param(&round) else { return Redirect::to("/study").into_response() };
     let p = match participant_at(&state, &headers, in_round(Stage::Teaching, round)).await {
@@ -182,18 +196,18 @@ pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Pa
         Ok(v) => v,
         Err(e) => return error_page(&state, e.into()),
     };
-    let demonstrations = m["demonstrations"].as_array().map_or(0, Vec::len);
-    let data = json!({
-        "round": round,
-        "rounds": rounds(&p),
-        "kinds": kinds(&state),
-        "kind": m["kind"],
-        "demonstrations": m.get("demonstrations").cloned().unwrap_or(json!([])),
-        "viewed": viewed.iter().filter(|&&v| v >= 0).collect::<Vec<_>>(),
-        "startApi": format!("/api/v1/rounds/{round}/game"),
-        "viewedApi": format!("/api/v1/rounds/{round}/teaching/viewed"),
-        "gameUrl": format!("/study/rounds/{round}/game"),
-    });
+    let demonstrations = m.demonstrations().len();
+    let data = TeachingData {
+        round,
+        rounds: rounds(&p),
+        kinds: kinds(&state),
+        kind: m.kind(),
+        demonstrations: m.demonstrations(),
+        viewed: viewed.iter().copied().filter(|&v| v >= 0).collect(),
+        start_api: format!("/api/v1/rounds/{round}/game"),
+        viewed_api: format!("/api/v1/rounds/{round}/teaching/viewed"),
+        game_url: format!("/study/rounds/{round}/game"),
+    };
     let title = if sheet.is_some() { "The score sheet" } else { "Watch the robot" };
     let t = TeachingPage {
         page: PageMeta::new(&state, Some(&p), format!("Round {}: {title}", round + 1)),
@@ -221,6 +235,17 @@ pub struct GamePage {
     pub data: String,
 }
 
+/// What the game page's script reads from its data block.
+#[derive(Serialize)]
+struct GameData {
+    practice: bool,
+    round: Option<i64>,
+    rounds: usize,
+    kinds: Vec<String>,
+    api: String,
+    next: &'static str,
+}
+
 fn game_page(state: &AppState, p: &ParticipantRow, round: i64) -> Response {
     let practice = round == PRACTICE;
     let sheet = if practice {
@@ -232,14 +257,7 @@ fn game_page(state: &AppState, p: &ParticipantRow, round: i64) -> Response {
         }
     };
     let api = if practice { "/api/v1/practice/game".to_string() } else { format!("/api/v1/rounds/{round}/game") };
-    let data = json!({
-        "practice": practice,
-        "round": if practice { Value::Null } else { Value::from(round) },
-        "rounds": rounds(p),
-        "kinds": kinds(state),
-        "api": api,
-        "next": "/study",
-    });
+    let data = GameData { practice, round: (!practice).then_some(round), rounds: rounds(p), kinds: kinds(state), api, next: "/study" };
     // (kind, label, keyboard key): the first letter of the name, W is for waiting.
     let kinds = kinds(state)
         .into_iter()
@@ -453,7 +471,7 @@ pub async fn complete(State(state): State<Arc<AppState>>, headers: HeaderMap) ->
     let (code, redirect_url) = match (&p.completion_code, Stage::parse(&p.stage)) {
         (Some(c), Some(Stage::Done)) => (c.clone(), state.study.completion_url.as_ref().map(|u| u.replace("{code}", c))),
         _ => match finish(&state, &p).await {
-            Ok(v) => (v["completion_code"].as_str().unwrap_or_default().to_string(), v["redirect_url"].as_str().map(str::to_string)),
+            Ok(Completion { completion_code, redirect_url }) => (completion_code, redirect_url),
             Err(e) => return error_page(&state, e),
         },
     };

@@ -1,0 +1,420 @@
+//! The JSON API's wire types (SPEC section 4): every request body and every answer, with
+//! the field names and shapes clients rely on. The server serializes them, the pages read
+//! their fields, and the simulated participants and the HTTP tests deserialize them, so a
+//! renamed field breaks the build instead of showing 0 or "".
+
+use crate::study::bundle::DemonstrationJson;
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+use std::collections::BTreeMap;
+
+mod per_kind;
+pub use per_kind::PerKind;
+
+// ---------------------------------------------------------------- errors and health
+
+/// `{"error": {"code", "message"}}`: every refusal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ErrorBody {
+    pub error: ErrorDetail,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ErrorDetail {
+    pub code: String,
+    pub message: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Health {
+    pub status: String,
+    pub study_hash: String,
+}
+
+// ---------------------------------------------------------------- enrolment
+
+/// `POST /api/v1/participants`.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Enrolment {
+    pub consent: Option<bool>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub prolific_pid: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub study_id: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub session_id: Option<String>,
+    /// Answers as the consent form sent them (numbers or strings); checked against the study.
+    #[serde(default, skip_serializing_if = "Map::is_empty")]
+    pub demographics: Map<String, Value>,
+    #[serde(default)]
+    pub simulated: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RoundRef {
+    pub index: usize,
+    pub configuration: String,
+}
+
+/// The answer to enrolment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Enrolled {
+    pub participant_id: String,
+    pub token: String,
+    pub condition: String,
+    pub rounds: Vec<RoundRef>,
+}
+
+/// `GET /api/v1/me`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Me {
+    pub participant_id: String,
+    pub condition: String,
+    pub stage: String,
+    /// `null` outside the rounds.
+    pub round: Option<u32>,
+    pub rounds: Vec<RoundRef>,
+    pub progress: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub completion_code: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub redirect_url: Option<String>,
+}
+
+// ---------------------------------------------------------------- teaching
+
+/// `GET /api/v1/rounds/{i}/teaching`: what the participant's condition shows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum TeachingMaterial {
+    Demonstrations { configuration: String, k: u8, demonstrations: Vec<DemonstrationJson> },
+    ScoreSheet { configuration: String, rewards: Rewards, step_cost: f64 },
+}
+
+impl TeachingMaterial {
+    pub fn demonstrations(&self) -> &[DemonstrationJson] {
+        match self {
+            TeachingMaterial::Demonstrations { demonstrations, .. } => demonstrations,
+            TeachingMaterial::ScoreSheet { .. } => &[],
+        }
+    }
+
+    /// The `kind` tag, as the pages' scripts read it.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            TeachingMaterial::Demonstrations { .. } => "demonstrations",
+            TeachingMaterial::ScoreSheet { .. } => "score_sheet",
+        }
+    }
+}
+
+/// Points per kind picked, for each agent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rewards {
+    pub human: PerKind<f64>,
+    pub robot: PerKind<f64>,
+}
+
+/// `POST /api/v1/rounds/{i}/teaching/viewed`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Viewed {
+    pub demonstration: i64,
+}
+
+// ---------------------------------------------------------------- games
+
+/// A game as `GET`/`POST .../game` answer it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GameState {
+    /// `null` for the practice game.
+    pub round: Option<i64>,
+    pub configuration: String,
+    pub counts: PerKind<u8>,
+    pub steps_left: i64,
+    /// Turns played so far: the index of the next turn.
+    pub turn: i64,
+    pub score: f64,
+    pub done: bool,
+    pub history: Vec<TurnAnswer>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub optimal_score: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub performance_ratio: Option<f64>,
+}
+
+/// `POST .../game/turns`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TurnRequest {
+    pub turn: u32,
+    pub action: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decision_ms: Option<f64>,
+}
+
+/// The answer to a turn (stored, and sent again for a resent turn).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TurnAnswer {
+    /// The index of the turn just played.
+    pub turn: i64,
+    pub human: String,
+    pub robot: String,
+    pub collision: bool,
+    pub reward: f64,
+    pub score: f64,
+    pub counts: PerKind<u8>,
+    pub steps_left: u32,
+    pub done: bool,
+    /// With `performance_ratio`, only on the game's last turn.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub optimal_score: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub performance_ratio: Option<f64>,
+}
+
+// ---------------------------------------------------------------- questions
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StrategyOption {
+    pub id: String,
+    pub text: String,
+}
+
+/// `GET /api/v1/rounds/{i}/strategy`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StrategyQuestion {
+    pub round: i64,
+    pub question: String,
+    pub options: Vec<StrategyOption>,
+}
+
+/// `POST /api/v1/rounds/{i}/strategy`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StrategyChoice {
+    pub choice: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SurveyItem {
+    pub id: String,
+    pub scale: String,
+    pub text: String,
+    pub reverse: bool,
+}
+
+/// `GET /api/v1/survey`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Survey {
+    pub min: i64,
+    pub max: i64,
+    pub min_label: String,
+    pub max_label: String,
+    pub items: Vec<SurveyItem>,
+}
+
+/// `POST /api/v1/survey`: item id to answer. Values stay JSON so that a wrong type is
+/// refused with the item's name rather than as a malformed body.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SurveyAnswers {
+    pub answers: Map<String, Value>,
+}
+
+/// `POST /api/v1/complete`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Completion {
+    pub completion_code: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub redirect_url: Option<String>,
+}
+
+// ---------------------------------------------------------------- admin
+
+/// Mean and standard error of a measure over participants.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stat {
+    pub n: usize,
+    pub mean: Option<f64>,
+    pub se: Option<f64>,
+}
+
+/// `GET /api/v1/admin/summary`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub study_hash: String,
+    pub simulated: String,
+    pub participants: usize,
+    pub conditions: Vec<ConditionSummary>,
+    pub balance: Balance,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConditionSummary {
+    pub condition: String,
+    /// `null` in the explicit condition.
+    pub complexity: Option<u8>,
+    pub total: usize,
+    pub completed: usize,
+    pub active: usize,
+    pub abandoned: usize,
+    pub excluded: usize,
+    pub simulated: usize,
+    pub by_stage: BTreeMap<String, usize>,
+    pub performance_ratio: Stat,
+    pub strategy_accuracy: Stat,
+}
+
+/// What assignment balances: every participant, simulated or not.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Balance {
+    pub conditions: Vec<String>,
+    pub counted: Vec<usize>,
+    pub spread: usize,
+    pub active_window_minutes: u32,
+}
+
+/// `GET /api/v1/admin/participants`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParticipantList {
+    pub participants: Vec<ParticipantEntry>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParticipantEntry {
+    pub participant_id: String,
+    pub condition: String,
+    pub stage: String,
+    pub round: i64,
+    pub status: String,
+    pub excluded: bool,
+    pub exclusion_reason: Option<String>,
+    pub simulated: bool,
+    pub created_at: String,
+    pub completed_at: Option<String>,
+}
+
+/// `GET /api/v1/admin/participants/{code}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParticipantDetail {
+    pub participant_id: String,
+    pub condition: String,
+    pub stage: String,
+    pub round: i64,
+    pub status: String,
+    pub rounds: Vec<RoundRef>,
+    pub latin_row: i64,
+    pub simulated: bool,
+    pub excluded: bool,
+    pub exclusion_reason: Option<String>,
+    /// As stored: the study file decides the answers' names and types.
+    pub demographics: Value,
+    pub created_at: String,
+    pub completed_at: Option<String>,
+    pub completion_code: Option<String>,
+    pub games: Vec<GameDetail>,
+    pub strategy: Vec<StrategyDetail>,
+    pub survey: Vec<SurveyDetail>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GameDetail {
+    /// `null` for the practice game.
+    pub round: Option<i64>,
+    pub practice: bool,
+    pub configuration: String,
+    pub score: f64,
+    pub optimal_score: f64,
+    pub performance_ratio: Option<f64>,
+    pub done: bool,
+    pub fluency: Fluency,
+    pub turns: Vec<TurnDetail>,
+}
+
+/// Hoffman's turn-based fluency measures; `null` until the game ends.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Fluency {
+    pub human_idle_share: Option<f64>,
+    pub robot_idle_share: Option<f64>,
+    pub concurrent_share: Option<f64>,
+    pub collisions: Option<i64>,
+    pub mean_decision_ms: Option<f64>,
+}
+
+/// A played turn beside the optimal joint action of the state before it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TurnDetail {
+    pub turn: i64,
+    pub counts: PerKind<u8>,
+    pub steps_left: i64,
+    pub human: String,
+    pub robot: String,
+    pub collision: bool,
+    pub reward: f64,
+    pub score: f64,
+    pub optimal_human: Option<String>,
+    pub optimal_robot: Option<String>,
+    pub optimal_value: Option<f64>,
+    pub decision_ms: Option<f64>,
+    pub shown_at: String,
+    pub received_at: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StrategyDetail {
+    pub round: i64,
+    pub configuration: String,
+    pub choice: String,
+    pub correct: bool,
+    pub answered_at: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SurveyDetail {
+    pub item: String,
+    /// `null` for an item no longer in the study file.
+    pub scale: Option<String>,
+    pub text: Option<String>,
+    pub reverse: Option<bool>,
+    pub raw: i64,
+    pub scored: Option<i64>,
+}
+
+/// `POST /api/v1/admin/participants/{code}/exclusion`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Exclusion {
+    pub excluded: bool,
+    #[serde(default)]
+    pub reason: Option<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn teaching_material_carries_its_kind_and_kinds_keep_the_study_order() {
+        let names = ["lego".to_string(), "duck".to_string()];
+        let sheet = TeachingMaterial::ScoreSheet {
+            configuration: "c".into(),
+            rewards: Rewards { human: PerKind::new(&names, [3.0, 1.0]), robot: PerKind::new(&names, [1.0, 3.0]) },
+            step_cost: -1.0,
+        };
+        let text = serde_json::to_string(&sheet).unwrap();
+        assert_eq!(text, r#"{"kind":"score_sheet","configuration":"c","rewards":{"human":{"lego":3.0,"duck":1.0},"robot":{"lego":1.0,"duck":3.0}},"step_cost":-1.0}"#);
+        assert_eq!(serde_json::from_str::<TeachingMaterial>(&text).unwrap(), sheet);
+    }
+
+    #[test]
+    fn a_turn_answer_names_the_end_only_on_the_last_turn() {
+        let mut a = TurnAnswer { turn: 0, human: "duck".into(), robot: "none".into(), collision: false, reward: 2.0, score: 2.0, counts: PerKind::default(), steps_left: 1, done: false, optimal_score: None, performance_ratio: None };
+        assert!(!serde_json::to_string(&a).unwrap().contains("optimal_score"));
+        a.optimal_score = Some(2.0);
+        a.performance_ratio = Some(1.0);
+        let text = serde_json::to_string(&a).unwrap();
+        assert_eq!(serde_json::from_str::<TurnAnswer>(&text).unwrap(), a);
+    }
+}
