@@ -9,7 +9,9 @@ pub mod study;
 pub mod cli;
 pub mod export;
 pub mod store;
+pub mod api;
 pub mod web;
+pub mod startup;
 pub mod simulate;
 
 /// Logs to standard error (standard output carries the start-up lines scripts read).

@@ -6,15 +6,14 @@ use super::error::{ApiError, ApiResult};
 use super::teaching::SCORE_SHEET;
 use super::{AppState, json_body, position, require_stage, round_param};
 use crate::game::{Counts, JointAction, State as GameState, check_action, step};
-use crate::store::{GameEnd, GameRow, ParticipantRow, TurnRow, WriteTx, is_stale_turn, now};
+use crate::store::{GameEnd, GameRow, ParticipantRow, TurnRow, StoreError, WriteTx, now};
 use crate::study::{Stage, TurnRecord, fluency, performance_ratio};
 use axum::body::Bytes;
 use axum::extract::{Path, State};
 use axum::http::HeaderMap;
 use axum::routing::post;
 use axum::{Json, Router};
-use serde::Deserialize;
-use serde_json::{Value, json};
+use crate::api::{GameState as GameAnswer, PerKind, TurnAnswer, TurnRequest};
 use std::sync::Arc;
 
 /// The practice game's round number in storage.
@@ -44,41 +43,39 @@ impl Slot {
     }
 }
 
-fn round_value(round: i64) -> Value {
-    if round == PRACTICE { Value::Null } else { Value::from(round) }
+/// A stored turn's answer, as it was sent.
+fn stored_answer(t: &TurnRow) -> ApiResult<TurnAnswer> {
+    serde_json::from_str(&t.answer).map_err(|e| ApiError::internal("stored answer", e))
 }
 
-pub fn game_json(state: &AppState, g: &GameRow, history: &[TurnRow]) -> Value {
-    let mut v = json!({
-        "round": round_value(g.round),
-        "configuration": g.configuration,
-        "counts": crate::study::bundle::counts_json(&state.study.kinds, &g.counts()),
-        "steps_left": g.steps_left,
-        "turn": g.turn,
-        "score": g.score,
-        "done": g.done,
-        "history": history.iter().map(|t| serde_json::from_str::<Value>(&t.answer).unwrap_or(Value::Null)).collect::<Vec<_>>(),
-    });
-    if g.done {
-        v["optimal_score"] = json!(g.optimal_score);
-        v["performance_ratio"] = json!(performance_ratio(g.score, g.optimal_score));
-    }
-    v
+pub fn game_answer(state: &AppState, g: &GameRow, history: &[TurnRow]) -> ApiResult<GameAnswer> {
+    Ok(GameAnswer {
+        round: (g.round != PRACTICE).then_some(g.round),
+        configuration: g.configuration.clone(),
+        counts: PerKind::new(state.study.kinds.names(), g.counts()),
+        steps_left: g.steps_left,
+        turn: g.turn,
+        score: g.score,
+        done: g.done,
+        history: history.iter().map(stored_answer).collect::<ApiResult<_>>()?,
+        optimal_score: g.done.then_some(g.optimal_score),
+        performance_ratio: g.done.then(|| performance_ratio(g.score, g.optimal_score)),
+    })
 }
 
-async fn load_state(state: &AppState, p: &ParticipantRow, slot: Slot) -> ApiResult<Json<Value>> {
+async fn load_state(state: &AppState, p: &ParticipantRow, slot: Slot) -> ApiResult<Json<GameAnswer>> {
     let Some(g) = state.store.game(p.id, slot.round).await? else {
         return Err(ApiError::wrong_stage("this game has not started"));
     };
     let history = state.store.turns(g.id).await?;
-    Ok(Json(game_json(state, &g, &history)))
+    Ok(Json(game_answer(state, &g, &history)?))
 }
 
-async fn get_practice(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Value>> {
+async fn get_practice(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<GameAnswer>> {
     load_state(&s, &p, Slot { round: PRACTICE }).await
 }
 
-async fn get_round(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<Value>> {
+async fn get_round(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<GameAnswer>> {
     let round = round_param(&round)?;
     load_state(&s, &p, Slot { round }).await
 }
@@ -91,7 +88,7 @@ async fn create_game(state: &AppState, tx: &mut WriteTx, p: &ParticipantRow, rou
     Ok(())
 }
 
-async fn start_practice(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Value>> {
+async fn start_practice(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<GameAnswer>> {
     require_stage(&p, Stage::Practice, None)?;
     let mut tx = s.store.begin().await?;
     if tx.game(p.id, PRACTICE).await?.is_none() {
@@ -103,7 +100,7 @@ async fn start_practice(State(s): State<Arc<AppState>>, Participant(p): Particip
 }
 
 /// Opens the round's game once its teaching is done; calling it again returns the game.
-async fn start_round(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<Value>> {
+async fn start_round(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<GameAnswer>> {
     let round = round_param(&round)?;
     if require_stage(&p, Stage::Game, Some(round)).is_ok() {
         return load_state(&s, &p, Slot { round }).await;
@@ -125,24 +122,24 @@ async fn start_round(State(s): State<Arc<AppState>>, Participant(p): Participant
     if tx.game(p.id, round).await?.is_none() {
         create_game(&s, &mut tx, &p, round).await?;
     }
-    tx.set_position(p.id, Stage::Game.as_str(), round).await?;
+    if !tx.move_on(p.id, (&p.stage, p.round), (Stage::Game.as_str(), round)).await? {
+        // A simultaneous start got there first: the game it opened is the answer to both.
+        let now = tx.participant(p.id).await?;
+        drop(tx);
+        return match require_stage(&now, Stage::Game, Some(round)) {
+            Ok(()) => load_state(&s, &now, Slot { round }).await,
+            Err(_) => Err(ApiError::wrong_stage("the participant moved on while the game was being opened")),
+        };
+    }
     tx.commit().await?;
     load_state(&s, &p, Slot { round }).await
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct TurnRequest {
-    turn: u32,
-    action: String,
-    decision_ms: Option<f64>,
-}
-
-async fn turn_practice(State(s): State<Arc<AppState>>, Token(token): Token, headers: HeaderMap, body: Bytes) -> ApiResult<Json<Value>> {
+async fn turn_practice(State(s): State<Arc<AppState>>, Token(token): Token, headers: HeaderMap, body: Bytes) -> ApiResult<Json<TurnAnswer>> {
     play(&s, &token, Slot { round: PRACTICE }, &headers, &body).await
 }
 
-async fn turn_round(State(s): State<Arc<AppState>>, Token(token): Token, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<Json<Value>> {
+async fn turn_round(State(s): State<Arc<AppState>>, Token(token): Token, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<Json<TurnAnswer>> {
     let round = round_param(&round)?;
     play(&s, &token, Slot { round }, &headers, &body).await
 }
@@ -159,7 +156,7 @@ fn just_finished(p: &ParticipantRow, slot: Slot) -> bool {
 }
 
 /// SPEC's order of checks: stage, body, turn number, legality.
-async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: &[u8]) -> ApiResult<Json<Value>> {
+async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: &[u8]) -> ApiResult<Json<TurnAnswer>> {
     // The participant and the game in one read: this is the hot path.
     let (p, game) = s.store.turn_context(&hash_token(token), slot.round).await?.ok_or_else(|| ApiError::unauthorized("unknown participant token"))?;
     let p = &p;
@@ -203,21 +200,19 @@ async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: 
     let reward = robot_table.reward(&before, a);
     let score = g.score + reward;
     let done = out.next.is_terminal();
-    let mut answer = json!({
-        "turn": turn,
-        "human": kinds.action_name(human),
-        "robot": kinds.action_name(robot),
-        "collision": out.collision,
-        "reward": reward,
-        "score": score,
-        "counts": crate::study::bundle::counts_json(kinds, &out.next.counts.0),
-        "steps_left": out.next.steps_left,
-        "done": done,
-    });
-    if done {
-        answer["optimal_score"] = json!(g.optimal_score);
-        answer["performance_ratio"] = json!(performance_ratio(score, g.optimal_score));
-    }
+    let answer = TurnAnswer {
+        turn,
+        human: kinds.action_name(human).to_string(),
+        robot: kinds.action_name(robot).to_string(),
+        collision: out.collision,
+        reward,
+        score,
+        counts: PerKind::new(kinds.names(), out.next.counts.0.iter().copied()),
+        steps_left: out.next.steps_left,
+        done,
+        optimal_score: done.then_some(g.optimal_score),
+        performance_ratio: done.then(|| performance_ratio(score, g.optimal_score)),
+    };
     let new_turn = TurnRow {
         game_id: g.id,
         turn,
@@ -231,7 +226,7 @@ async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: 
         shown_at: g.state_shown_at.clone(),
         received_at,
         decision_ms: req.decision_ms,
-        answer: answer.to_string(),
+        answer: serde_json::to_string(&answer).map_err(|e| ApiError::internal("turn answer", e))?,
         counts_after: serde_json::to_string(&out.next.counts.0).expect("counts serialise"),
         steps_left_after: out.next.steps_left as i64,
         done_after: done,
@@ -247,7 +242,7 @@ async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: 
     let mut tx = s.store.begin().await?;
     match tx.insert_turn(&new_turn).await {
         Ok(()) => {}
-        Err(e) if is_stale_turn(&e) => {
+        Err(StoreError::StaleTurn) => {
             drop(tx);
             return replay(s, &g, turn, &req.action, None).await;
         }
@@ -269,18 +264,20 @@ async fn play(s: &AppState, token: &str, slot: Slot, headers: &HeaderMap, body: 
     };
     tx.finish_game(g.id, &end).await?;
     let next = position(p).next(p.rounds().len() as u32);
-    tx.set_position(p.id, next.stage.as_str(), next.round as i64).await?;
+    if !tx.move_on(p.id, (&p.stage, p.round), (next.stage.as_str(), next.round as i64)).await? {
+        return Err(ApiError::wrong_stage("the participant moved on while the last turn was being stored"));
+    }
     tx.commit().await?;
     Ok(Json(answer))
 }
 
 /// A turn sent again: the stored answer when it is the same move, else a refusal.
-async fn replay(s: &AppState, g: &GameRow, turn: i64, action: &str, stage_error: Option<ApiError>) -> ApiResult<Json<Value>> {
+async fn replay(s: &AppState, g: &GameRow, turn: i64, action: &str, stage_error: Option<ApiError>) -> ApiResult<Json<TurnAnswer>> {
     let Some(last) = s.store.turn(g.id, turn).await? else {
         return Err(ApiError::wrong_turn(format!("turn {turn} is not the next turn")));
     };
     if last.human == action {
-        return Ok(Json(serde_json::from_str(&last.answer).map_err(|e| ApiError::internal("stored answer", e))?));
+        return Ok(Json(stored_answer(&last)?));
     }
     if let Some(e) = stage_error {
         return Err(e);

@@ -12,3 +12,5 @@ mod reliability;
 mod teaching_loss;
 mod analysis;
 mod scripts;
+mod twice;
+mod oneshot;
