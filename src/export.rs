@@ -13,6 +13,9 @@ use std::collections::HashMap;
 
 const PAGE: i64 = 500;
 
+/// The zip of every analysis table and the codebook.
+pub const ZIP_NAME: &str = "coteach-export.zip";
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Table {
     Participants,

@@ -1,7 +1,9 @@
 //! coteach: a study server for human-robot machine-teaching studies.
 //!
 //! `game` and `teaching` are pure computation; `study` holds the study file and the plain
-//! study logic; `store` is the only place with SQL; `web` turns HTTP into calls of these.
+//! study logic; `store` is the only place with SQL; `app` holds the study's use cases over
+//! them, answering with the wire types of `api`; `web` turns HTTP and the pages into calls
+//! of the use cases; `startup` builds and starts the server.
 
 pub mod game;
 pub mod teaching;
@@ -10,6 +12,7 @@ pub mod cli;
 pub mod export;
 pub mod store;
 pub mod api;
+pub mod app;
 pub mod web;
 pub mod startup;
 pub mod simulate;

@@ -53,7 +53,7 @@ pub fn export(args: ExportArgs) -> anyhow::Result<()> {
         let ex = Exporter { store: &store, study: &study, bundle: &bundle, robots: &robots, simulated: SimulatedFilter::parse(Some(&args.simulated)) };
         let files = ex.write_dir(&args.out, args.platform_ids).await?;
         let analysis: Vec<PathBuf> = files.iter().filter(|f| !f.to_string_lossy().contains("CONFIDENTIAL")).cloned().collect();
-        let zip = args.out.join(crate::web::admin::ZIP_NAME);
+        let zip = args.out.join(crate::export::ZIP_NAME);
         zip_files(&analysis, &zip)?;
         for f in files.iter().chain([&zip]) {
             println!("wrote {}", f.display());

@@ -5,6 +5,7 @@ pub mod analysis;
 pub mod bundle;
 pub mod file;
 pub mod results;
+pub mod turn;
 
 pub use file::{Condition, Configuration, DemographicKind, EXPLICIT, Study, StudyFileError, SurveyItem};
 

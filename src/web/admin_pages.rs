@@ -2,7 +2,7 @@
 //! participants with replays, analysis. Server-rendered; charts are SVG drawn here.
 
 use super::AppState;
-use super::admin::{FilterQuery, participant_detail, set_exclusion, status, study_results, summary};
+use crate::app::admin::{FilterQuery, filtered_participants, participant_detail, set_exclusion, status, study_results, summary};
 use crate::api::{Exclusion, TurnDetail};
 use crate::study::bundle::{DemonstrationJson, StepJson};
 use super::auth::{ADMIN_COOKIE, hash_token, is_admin};
@@ -334,7 +334,7 @@ struct ParticipantsPage {
 async fn participants(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q): Query<FilterQuery>) -> Result<Response, Response> {
     guard(&headers, &s, "/admin/participants")?;
     let since = minutes_ago(s.study.active_window_minutes);
-    let list = super::admin::filtered_participants(&s, &q).await.map_err(IntoResponse::into_response)?;
+    let list = filtered_participants(&s, &q).await.map_err(|e| ApiError::from(e).into_response())?;
     let rows = list
         .iter()
         .map(|p| ListRow {
@@ -407,7 +407,7 @@ struct ParticipantPage {
 
 async fn participant(State(s): State<Arc<AppState>>, headers: HeaderMap, Path(code): Path<String>) -> Result<Response, Response> {
     guard(&headers, &s, &format!("/admin/participants/{code}"))?;
-    let d = participant_detail(&s, &code).await.map_err(IntoResponse::into_response)?;
+    let d = participant_detail(&s, &code).await.map_err(|e| ApiError::from(e).into_response())?;
     let num = |v: Option<f64>| v.map(|x| format!("{}", (x * 1000.0).round() / 1000.0)).unwrap_or_else(|| "–".into());
     let games = d
         .games
@@ -506,7 +506,7 @@ async fn exclusion(State(s): State<Arc<AppState>>, headers: HeaderMap, Path(code
     let e = Exclusion { excluded: f.excluded.as_deref() == Some("1"), reason: f.reason };
     match set_exclusion(&s, &code, &e).await {
         Ok(()) => Redirect::to(&format!("/admin/participants/{}", url_escape(&code))).into_response(),
-        Err(e) => e.into_response(),
+        Err(e) => ApiError::from(e).into_response(),
     }
 }
 
@@ -562,6 +562,6 @@ fn hypothesis_view(h: &Hypothesis) -> HypothesisView {
 async fn analysis(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q): Query<FilterQuery>) -> Result<Response, Response> {
     guard(&headers, &s, "/admin/analysis")?;
     let filter = q.simulated();
-    let r = study_results(&s, filter).await.map_err(IntoResponse::into_response)?;
+    let r = study_results(&s, filter).await.map_err(|e| ApiError::from(e).into_response())?;
     Ok(AnalysisPage { title: s.study.title.clone(), simulated: filter.as_str().into(), n: r.n, hypotheses: r.hypotheses.iter().map(hypothesis_view).collect() }.into_response())
 }

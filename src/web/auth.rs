@@ -6,25 +6,13 @@ use super::error::ApiError;
 use crate::store::ParticipantRow;
 use axum::extract::FromRequestParts;
 use axum::http::{HeaderMap, header, request::Parts};
-use base64::Engine;
-use rand::RngCore;
-use sha2::{Digest, Sha256};
 use std::sync::Arc;
 use subtle::ConstantTimeEq;
 
 pub const PARTICIPANT_COOKIE: &str = "coteach_session";
 pub const ADMIN_COOKIE: &str = "coteach_admin";
 
-/// 256 random bits, URL-safe.
-pub fn new_token() -> String {
-    let mut b = [0u8; 32];
-    rand::rng().fill_bytes(&mut b);
-    base64::engine::general_purpose::URL_SAFE_NO_PAD.encode(b)
-}
-
-pub fn hash_token(token: &str) -> String {
-    hex::encode(Sha256::digest(token.as_bytes()))
-}
+pub use crate::app::tokens::{hash_token, new_token};
 
 pub fn cookie(headers: &HeaderMap, name: &str) -> Option<String> {
     headers.get_all(header::COOKIE).iter().filter_map(|v| v.to_str().ok()).flat_map(|v| v.split(';')).find_map(|kv| {

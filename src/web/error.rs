@@ -4,6 +4,7 @@
 use axum::Json;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
+use crate::app::AppError;
 use crate::store::StoreError;
 
 /// Seconds a client is asked to wait before sending a refused request again.
@@ -68,6 +69,22 @@ impl From<StoreError> for ApiError {
             StoreError::StaleTurn => Self::wrong_turn("this turn was played already"),
             StoreError::NotFound => Self::not_found("no such record"),
             e => Self::internal("database", e),
+        }
+    }
+}
+
+impl From<AppError> for ApiError {
+    fn from(e: AppError) -> Self {
+        match e {
+            AppError::WrongStage(m) => Self::wrong_stage(m),
+            AppError::WrongTurn(m) => Self::wrong_turn(m),
+            AppError::Invalid { code, message, .. } => Self::invalid(code, message),
+            AppError::NotJson(m) => Self::new(StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type", m),
+            AppError::NotFound(m) => Self::not_found(m),
+            AppError::UnknownParticipant => Self::unauthorized("unknown participant token"),
+            AppError::Store(e) => e.into(),
+            // Logged where it was made.
+            AppError::Internal => Self::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", "something went wrong on the server; please try again"),
         }
     }
 }

@@ -14,80 +14,36 @@ pub mod participants;
 pub mod questions;
 pub mod teaching;
 
-use crate::game::{PolicyTable, Solver, TIE_TOLERANCE};
-use crate::store::{ParticipantRow, Store};
-use crate::study::bundle::{Bundle, Level};
-use crate::study::{Configuration, Position, Stage, Study, balanced_latin_square};
+use crate::app::{AppError, AppResult, Context};
+use crate::store::Store;
+use crate::study::Study;
+use crate::study::bundle::Bundle;
 use axum::Router;
 use error::ApiError;
-use std::collections::HashMap;
 use std::sync::Arc;
 
-/// Everything a request handler may need, built once at start-up.
+pub use crate::app::{position, require_stage};
+
+/// The use cases' context and what only HTTP needs, built once at start-up.
 pub struct AppState {
-    pub study: Study,
-    pub bundle: Bundle,
-    /// `pi*` of each configuration (and the practice) over its game context: the robot.
-    pub robots: HashMap<String, PolicyTable>,
-    pub store: Store,
+    pub app: Context,
     pub admin_token_hash: String,
-    pub latin_square: Vec<Vec<usize>>,
     pub secure_cookies: bool,
     pub limits: limits::RateLimits,
-    /// Drives assignment ties and option orders: seeded for reproducible pilots and bots,
-    /// from the OS otherwise. Tokens never come from it.
-    pub study_rng: std::sync::Mutex<rand_chacha::ChaCha8Rng>,
 }
 
 impl AppState {
     pub fn new(study: Study, bundle: Bundle, store: Store, admin_token_hash: String, secure_cookies: bool, seed: Option<u64>) -> Self {
-        use rand_chacha::rand_core::SeedableRng;
-        let robots = std::iter::once(&study.practice)
-            .chain(&study.configurations)
-            .map(|c| (c.name.clone(), Solver::covering([&c.game]).solve(&c.weights, study.gamma, TIE_TOLERANCE)))
-            .collect();
-        let latin_square = balanced_latin_square(study.configurations.len());
-        let study_rng = std::sync::Mutex::new(match seed {
-            Some(s) => rand_chacha::ChaCha8Rng::seed_from_u64(s),
-            None => rand_chacha::ChaCha8Rng::from_os_rng(),
-        });
-        AppState { study, bundle, robots, store, admin_token_hash, latin_square, secure_cookies, limits: limits::RateLimits::default(), study_rng }
-    }
-
-    /// The configuration a participant plays in round `round`.
-    pub fn round_configuration(&self, p: &ParticipantRow, round: i64) -> Result<&Configuration, ApiError> {
-        let names = p.rounds();
-        let name = usize::try_from(round)
-            .ok()
-            .and_then(|r| names.get(r))
-            .ok_or_else(|| ApiError::not_found(format!("there is no round {round}; rounds are 0 to {}", names.len().saturating_sub(1))))?;
-        self.study.configuration(name).ok_or_else(|| ApiError::internal("round configuration", format!("configuration {name} missing from study")))
-    }
-
-    /// The teaching set a participant sees in a round, or `None` in the explicit condition.
-    pub fn teaching_level(&self, p: &ParticipantRow, cfg: &Configuration) -> Option<&Level> {
-        let k = self.study.condition(&p.condition)?.complexity?;
-        self.bundle.level(&cfg.name, k)
+        AppState { app: Context::new(study, bundle, store, seed), admin_token_hash, secure_cookies, limits: limits::RateLimits::default() }
     }
 }
 
-pub fn position(p: &ParticipantRow) -> Position {
-    Position { stage: Stage::parse(&p.stage).unwrap_or(Stage::Practice), round: p.round.max(0) as u32 }
-}
-
-/// A request for a step other than the current one is refused before its body is read.
-pub fn require_stage(p: &ParticipantRow, stage: Stage, round: Option<i64>) -> Result<(), ApiError> {
-    let here = position(p);
-    let round_ok = round.is_none_or(|r| r == here.round as i64);
-    if here.stage == stage && round_ok {
-        return Ok(());
+// Handlers hand the state to the use cases as their context.
+impl std::ops::Deref for AppState {
+    type Target = Context;
+    fn deref(&self) -> &Context {
+        &self.app
     }
-    let at = if here.stage.has_round() { format!("{} of round {}", here.stage.as_str(), here.round) } else { here.stage.as_str().to_string() };
-    let want = match round {
-        Some(r) => format!("{} of round {r}", stage.as_str()),
-        None => stage.as_str().to_string(),
-    };
-    Err(ApiError::wrong_stage(format!("this is the {want} step, but the participant is at {at}")))
 }
 
 pub fn app(state: Arc<AppState>) -> Router {
@@ -187,13 +143,13 @@ pub fn same_origin(headers: &axum::http::HeaderMap) -> Result<(), ApiError> {
 
 /// Parses a JSON body into `T`, refusing other content types (415) and malformed or
 /// ill-typed JSON (422) with a JSON error that says what was wrong.
-pub fn json_body<T: serde::de::DeserializeOwned>(headers: &axum::http::HeaderMap, body: &[u8]) -> Result<T, ApiError> {
+pub fn json_body<T: serde::de::DeserializeOwned>(headers: &axum::http::HeaderMap, body: &[u8]) -> AppResult<T> {
     let ct = headers.get(axum::http::header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).unwrap_or("");
     let is_json = ct.split(';').next().is_some_and(|m| m.trim().eq_ignore_ascii_case("application/json"));
     if !is_json {
-        return Err(ApiError::new(axum::http::StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type", "send the body as Content-Type: application/json"));
+        return Err(AppError::NotJson("send the body as Content-Type: application/json".into()));
     }
-    serde_json::from_slice(body).map_err(|e| ApiError::invalid("invalid_body", format!("the request body is not valid: {e}")))
+    serde_json::from_slice(body).map_err(|e| AppError::invalid("invalid_body", format!("the request body is not valid: {e}")))
 }
 
 /// A round number from the path; anything but a small non-negative integer is no round.

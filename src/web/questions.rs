@@ -1,23 +1,16 @@
 //! After each game the strategy question; at the end the questionnaire and completion.
 
 use super::auth::Participant;
-use super::error::{ApiError, ApiResult};
-use super::{AppState, json_body, position, require_stage, round_param};
-use crate::store::{ParticipantRow, StrategyRow, now};
-use crate::study::{Stage, shuffled_options};
+use super::error::ApiResult;
+use super::{AppState, json_body, round_param};
+use crate::api::{Completion, StrategyQuestion, Survey};
+use crate::app::questions;
 use axum::body::Bytes;
 use axum::extract::{Path, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::routing::{get, post};
 use axum::{Json, Router};
-use rand::Rng;
-use crate::api::{Completion, StrategyChoice, StrategyOption, StrategyQuestion, Survey, SurveyAnswers, SurveyItem};
-use serde_json::{Map, Value};
-use std::collections::BTreeMap;
 use std::sync::Arc;
-
-/// The strategy question, as the API and the page ask it.
-pub const STRATEGY_QUESTION: &str = "Which strategy was the robot teaching you in this round?";
 
 pub fn router() -> Router<Arc<AppState>> {
     Router::new()
@@ -26,131 +19,24 @@ pub fn router() -> Router<Arc<AppState>> {
         .route("/api/v1/complete", post(complete))
 }
 
-/// The configurations' sentences in this participant's order (same order on every reload).
-pub fn strategy_options(state: &AppState, p: &ParticipantRow) -> Vec<(String, String)> {
-    let cfgs = &state.study.configurations;
-    shuffled_options(cfgs.len(), p.option_seed as u64).into_iter().map(|i| (cfgs[i].name.clone(), cfgs[i].strategy.clone())).collect()
-}
-
 async fn get_strategy(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<StrategyQuestion>> {
-    let round = round_param(&round)?;
-    require_stage(&p, Stage::Strategy, Some(round))?;
-    let options = strategy_options(&s, &p).into_iter().map(|(id, text)| StrategyOption { id, text }).collect();
-    Ok(Json(StrategyQuestion { round, question: STRATEGY_QUESTION.into(), options }))
+    Ok(Json(questions::strategy_question(&s, &p, round_param(&round)?).await?))
 }
 
 async fn post_strategy(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
-    let round = round_param(&round)?;
-    require_stage(&p, Stage::Strategy, Some(round))?;
-    let c: StrategyChoice = json_body(&headers, &body)?;
-    answer_strategy(&s, &p, round, &c.choice).await?;
+    questions::post_strategy(&s, &p, round_param(&round)?, || json_body(&headers, &body)).await?;
     Ok(StatusCode::NO_CONTENT)
-}
-
-/// Stores the strategy answer of a round (the stage already checked) and moves on.
-/// Shared by the JSON API and the participant's form.
-pub async fn answer_strategy(s: &AppState, p: &ParticipantRow, round: i64, choice: &str) -> ApiResult<()> {
-    let options = strategy_options(s, p);
-    if !options.iter().any(|(id, _)| id == choice) {
-        return Err(ApiError::invalid("invalid_choice", "choice must be the id of one of the options"));
-    }
-    let cfg = s.round_configuration(p, round)?;
-    let row = StrategyRow {
-        participant_id: p.id,
-        round,
-        configuration: cfg.name.clone(),
-        choice: choice.to_string(),
-        correct: choice == cfg.name,
-        option_order: serde_json::to_string(&options.iter().map(|o| &o.0).collect::<Vec<_>>()).expect("serialises"),
-        answered_at: now(),
-    };
-    let next = position(p).next(p.rounds().len() as u32);
-    let mut tx = s.store.begin().await?;
-    // The step moves on first: of two simultaneous answers, the second finds it gone.
-    if !tx.move_on(p.id, (&p.stage, p.round), (next.stage.as_str(), next.round as i64)).await? {
-        return Err(ApiError::wrong_stage("this round's strategy question was answered already"));
-    }
-    tx.insert_strategy(&row).await?;
-    tx.commit().await?;
-    Ok(())
-}
-
-pub fn survey(s: &AppState) -> Survey {
-    let sv = &s.study.survey;
-    Survey {
-        min: sv.min,
-        max: sv.max,
-        min_label: sv.min_label.clone(),
-        max_label: sv.max_label.clone(),
-        items: sv.items.iter().map(|i| SurveyItem { id: i.id.clone(), scale: i.scale.clone(), text: i.text.clone(), reverse: i.reverse }).collect(),
-    }
 }
 
 async fn get_survey(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Survey>> {
-    require_stage(&p, Stage::Survey, None)?;
-    Ok(Json(survey(&s)))
-}
-
-/// Every item answered once with an integer in range, and nothing else.
-pub fn check_answers(s: &AppState, a: &Map<String, Value>) -> ApiResult<BTreeMap<String, i64>> {
-    let sv = &s.study.survey;
-    let mut out = BTreeMap::new();
-    for (k, v) in a {
-        if !sv.items.iter().any(|i| &i.id == k) {
-            return Err(ApiError::invalid("invalid_answers", format!("unknown item {k:?}")));
-        }
-        match v.as_i64() {
-            Some(x) if (sv.min..=sv.max).contains(&x) => {
-                out.insert(k.clone(), x);
-            }
-            _ => return Err(ApiError::invalid("invalid_answers", format!("{k}: answer with a whole number from {} to {}", sv.min, sv.max))),
-        }
-    }
-    let missing: Vec<&str> = sv.items.iter().filter(|i| !out.contains_key(&i.id)).map(|i| i.id.as_str()).collect();
-    if !missing.is_empty() {
-        return Err(ApiError::invalid("invalid_answers", format!("every item needs an answer; missing: {}", missing.join(", "))));
-    }
-    Ok(out)
-}
-
-pub async fn store_survey(s: &AppState, p: &ParticipantRow, answers: &BTreeMap<String, i64>) -> ApiResult<()> {
-    let mut tx = s.store.begin().await?;
-    if !tx.move_on(p.id, (&p.stage, p.round), (Stage::Completion.as_str(), 0)).await? {
-        return Err(ApiError::wrong_stage("the questionnaire was answered already"));
-    }
-    for (k, v) in answers {
-        tx.insert_survey_answer(p.id, k, *v).await?;
-    }
-    tx.commit().await?;
-    Ok(())
+    Ok(Json(questions::questionnaire(&s, &p)?))
 }
 
 async fn post_survey(State(s): State<Arc<AppState>>, Participant(p): Participant, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
-    require_stage(&p, Stage::Survey, None)?;
-    let a: SurveyAnswers = json_body(&headers, &body)?;
-    let answers = check_answers(&s, &a.answers)?;
-    store_survey(&s, &p, &answers).await?;
+    questions::post_survey(&s, &p, || json_body(&headers, &body)).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
-fn completion_code() -> String {
-    const ALPHABET: &[u8] = b"ABCDEFGHJKLMNPQRSTUVWXYZ23456789";
-    let mut rng = rand::rng();
-    (0..8).map(|_| ALPHABET[rng.random_range(0..ALPHABET.len())] as char).collect()
-}
-
-pub async fn finish(s: &AppState, p: &ParticipantRow) -> ApiResult<Completion> {
-    require_stage(p, Stage::Completion, None)?;
-    let code = completion_code();
-    let mut tx = s.store.begin().await?;
-    if !tx.complete(p.id, &code).await? {
-        return Err(ApiError::wrong_stage("the study is already complete"));
-    }
-    tx.commit().await?;
-    let redirect_url = s.study.completion_url.as_ref().map(|u| u.replace("{code}", &code));
-    Ok(Completion { completion_code: code, redirect_url })
-}
-
 async fn complete(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Completion>> {
-    Ok(Json(finish(&s, &p).await?))
+    Ok(Json(questions::finish(&s, &p).await?))
 }

@@ -7,7 +7,8 @@ use crate::web::AppState;
 use crate::web::auth::{PARTICIPANT_COOKIE, set_cookie};
 use crate::web::limits::ClientIp;
 use crate::api::Enrolment;
-use crate::web::participants::enrol;
+use crate::app::AppError;
+use crate::app::enrolment::enrol;
 use askama::Template;
 use axum::extract::{Form, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
@@ -137,13 +138,10 @@ pub async fn submit(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, 
             let cookie = set_cookie(PARTICIPANT_COOKIE, &done.token, state.secure_cookies, 30);
             ([(header::SET_COOKIE, cookie)], Redirect::to("/study")).into_response()
         }
-        Err(e) if e.status == StatusCode::UNPROCESSABLE_ENTITY => {
-            let msg = match e.message.split_once(": ") {
-                Some((id, _)) if state.study.demographics.iter().any(|d| d.id == id) => {
-                    let label = state.study.demographics.iter().find(|d| d.id == id).map(|d| d.label.clone()).unwrap_or_default();
-                    format!("Please check “{label}”: that answer is not possible. You may also leave it empty.")
-                }
-                _ => e.message.clone(),
+        Err(AppError::Invalid { message, field, .. }) => {
+            let msg = match field.and_then(|id| state.study.demographics.iter().find(|d| d.id == id)) {
+                Some(d) => format!("Please check “{}”: that answer is not possible. You may also leave it empty.", d.label),
+                None => message,
             };
             render(StatusCode::UNPROCESSABLE_ENTITY, &consent_page(&state, &q, Some(msg)))
         }

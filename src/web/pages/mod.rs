@@ -13,7 +13,7 @@ mod study;
 use super::AppState;
 use super::auth::{PARTICIPANT_COOKIE, cookie, hash_token};
 use super::error::ApiError;
-use super::games::PRACTICE;
+use crate::app::games::PRACTICE;
 use super::position;
 use crate::store::ParticipantRow;
 use crate::study::{Position, Stage};
@@ -100,7 +100,8 @@ pub struct ErrorPage {
 }
 
 /// An API error as a page for people.
-pub fn error_page(state: &AppState, e: ApiError) -> Response {
+pub fn error_page(state: &AppState, e: impl Into<ApiError>) -> Response {
+    let e: ApiError = e.into();
     let heading = if e.status.is_server_error() { "Something went wrong" } else { "This page is not available" };
     let t = ErrorPage { page: PageMeta::new(state, None, heading), heading: heading.into(), message: e.message };
     render(e.status, &t)

@@ -4,9 +4,10 @@
 use super::{PageMeta, cookie_participant, error_page, participant_at, points, render, script_json, step_url, title_case};
 use crate::store::ParticipantRow;
 use crate::study::{Position, Stage};
-use crate::web::games::PRACTICE;
-use crate::web::questions::{STRATEGY_QUESTION, answer_strategy, check_answers, finish, store_survey, strategy_options};
-use crate::web::teaching::{SCORE_SHEET, material};
+use crate::app::games::PRACTICE;
+use crate::app::AppError;
+use crate::app::questions::{STRATEGY_QUESTION, answer_strategy, check_answers, finish, store_survey, strategy_options};
+use crate::app::teaching::{material, read_teaching};
 use crate::web::{AppState, round_param, same_origin};
 use askama::Template;
 use axum::extract::{Form, Path, State};
@@ -174,27 +175,15 @@ pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Pa
         Ok(p) => p,
         Err(r) => return r,
     };
-    let m = match material(&state, &p, round) {
+    // Showing the score sheet is reading it, as the API's GET teaching records.
+    let m = match read_teaching(&state, &p, round).await {
         Ok(m) => m,
         Err(e) => return error_page(&state, e),
     };
     let sheet = score_sheet(&state, &m);
-    // Showing the score sheet is reading it, as the API's GET teaching records.
-    if sheet.is_some() {
-        let r: Result<(), crate::web::error::ApiError> = async {
-            let mut tx = state.store.begin().await?;
-            tx.record_view(p.id, round, SCORE_SHEET).await?;
-            tx.commit().await?;
-            Ok(())
-        }
-        .await;
-        if let Err(e) = r {
-            return error_page(&state, e);
-        }
-    }
     let viewed = match state.store.views(p.id, round).await {
         Ok(v) => v,
-        Err(e) => return error_page(&state, e.into()),
+        Err(e) => return error_page(&state, e),
     };
     let demonstrations = m.demonstrations().len();
     let data = TeachingData {
@@ -342,7 +331,7 @@ pub async fn strategy_submit(State(state): State<Arc<AppState>>, headers: Header
     };
     match answer_strategy(&state, &p, round, &choice).await {
         Ok(()) => Redirect::to("/study").into_response(),
-        Err(e) if e.status == StatusCode::UNPROCESSABLE_ENTITY => {
+        Err(AppError::Invalid { .. }) => {
             render(StatusCode::UNPROCESSABLE_ENTITY, &strategy_page(&state, &p, round, Some("Please choose one of the answers.".into())))
         }
         Err(e) => error_page(&state, e),

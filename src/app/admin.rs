@@ -1,0 +1,286 @@
+//! The experimenter's use cases: summary, results with the tests of H1-H3, the participant
+//! list and detail, and exclusion.
+
+use super::enrolment::rounds;
+use super::{AppError, AppResult, Context};
+use crate::api::{Balance, ConditionSummary, Exclusion, Fluency, GameDetail, ParticipantDetail, ParticipantEntry, ParticipantList, PerKind, Stat, StrategyDetail, Summary, SurveyDetail, TurnDetail};
+use crate::game::{Counts, State as GameState};
+use crate::store::{ParticipantRow, minutes_ago};
+use crate::study::mean_se;
+use crate::study::results::{ParticipantResult, Results, SimulatedFilter, results};
+use serde::Deserialize;
+use serde_json::Value;
+use std::collections::{BTreeMap, HashMap};
+
+#[derive(Debug, Deserialize, Default)]
+pub struct FilterQuery {
+    pub simulated: Option<String>,
+    pub condition: Option<String>,
+    pub stage: Option<String>,
+    pub excluded: Option<String>,
+}
+
+impl FilterQuery {
+    pub fn simulated(&self) -> SimulatedFilter {
+        SimulatedFilter::parse(self.simulated.as_deref())
+    }
+}
+
+fn stat(values: &[f64]) -> Stat {
+    match mean_se(values) {
+        Some((m, se)) => Stat { n: values.len(), mean: Some(m), se },
+        None => Stat { n: 0, mean: None, se: None },
+    }
+}
+
+/// A participant's status for enrolment: completed, active within the window, or abandoned.
+pub fn status(p: &ParticipantRow, since: &str) -> &'static str {
+    if p.completed_at.is_some() {
+        "completed"
+    } else if p.last_seen_at.as_str() >= since {
+        "active"
+    } else {
+        "abandoned"
+    }
+}
+
+/// Enrolment, balance and results by condition. Excluded participants are counted in
+/// enrolment but left out of every statistic; simulated ones as the filter says.
+pub async fn summary(s: &Context, filter: SimulatedFilter) -> AppResult<Summary> {
+    let participants = s.store.participants().await?;
+    let records = participant_results(s).await?;
+    let since = minutes_ago(s.study.active_window_minutes);
+    let mut out = Vec::new();
+    let mut counted = Vec::new();
+    for c in &s.study.conditions {
+        let all: Vec<&ParticipantRow> = participants.iter().filter(|p| p.condition == c.name).collect();
+        let members: Vec<&ParticipantRow> = all.iter().copied().filter(|p| filter.keeps(p.simulated)).collect();
+        let mut by_stage: BTreeMap<String, usize> = BTreeMap::new();
+        for p in &members {
+            *by_stage.entry(p.stage.clone()).or_default() += 1;
+        }
+        let count = |st: &str| members.iter().filter(|p| status(p, &since) == st).count();
+        // Balance is what assignment sees: every participant, simulated or not.
+        counted.push(all.iter().filter(|p| status(p, &since) != "abandoned").count());
+        let included: Vec<&ParticipantResult> =
+            records.iter().filter(|r| r.condition == c.name && !r.excluded && filter.keeps(r.simulated)).collect();
+        let per_participant: Vec<f64> = included.iter().filter_map(|r| r.mean_ratio()).collect();
+        let accuracy: Vec<f64> = included.iter().filter_map(|r| r.accuracy()).collect();
+        out.push(ConditionSummary {
+            condition: c.name.clone(),
+            complexity: c.complexity,
+            total: members.len(),
+            completed: count("completed"),
+            active: count("active"),
+            abandoned: count("abandoned"),
+            excluded: members.iter().filter(|p| p.excluded).count(),
+            simulated: members.iter().filter(|p| p.simulated).count(),
+            by_stage,
+            performance_ratio: stat(&per_participant),
+            strategy_accuracy: stat(&accuracy),
+        });
+    }
+    let spread = counted.iter().max().unwrap_or(&0) - counted.iter().min().unwrap_or(&0);
+    let shown = participants.iter().filter(|p| filter.keeps(p.simulated)).count();
+    Ok(Summary {
+        study_hash: s.study.hash.clone(),
+        simulated: filter.as_str().to_string(),
+        participants: shown,
+        conditions: out,
+        balance: Balance { conditions: s.study.conditions.iter().map(|c| c.name.clone()).collect(), counted, spread, active_window_minutes: s.study.active_window_minutes },
+    })
+}
+
+/// One analysis record per participant, from the stored rows.
+pub async fn participant_results(s: &Context) -> AppResult<Vec<ParticipantResult>> {
+    let participants = s.store.participants().await?;
+    let games = s.store.games().await?;
+    let strategies = s.store.strategy_answers().await?;
+    let answers = s.store.survey_answers().await?;
+    let mut by_id: HashMap<i64, ParticipantResult> = participants
+        .iter()
+        .map(|p| (p.id, ParticipantResult { id: p.id, condition: p.condition.clone(), excluded: p.excluded, simulated: p.simulated, ratios: vec![], strategy_correct: vec![], scales: BTreeMap::new() }))
+        .collect();
+    for g in games.iter().filter(|g| g.round >= 0) {
+        if let (Some(r), Some(p)) = (g.performance_ratio, by_id.get_mut(&g.participant_id)) {
+            r.is_finite().then(|| p.ratios.push(r));
+        }
+    }
+    for a in &strategies {
+        if let Some(p) = by_id.get_mut(&a.participant_id) {
+            p.strategy_correct.push(a.correct);
+        }
+    }
+    let mut sums: HashMap<(i64, String), (f64, f64)> = HashMap::new();
+    for a in &answers {
+        if let Some(item) = s.study.survey.items.iter().find(|i| i.id == a.item_id) {
+            let e = sums.entry((a.participant_id, item.scale.clone())).or_default();
+            e.0 += s.study.survey.scored(item, a.value) as f64;
+            e.1 += 1.0;
+        }
+    }
+    for ((pid, scale), (sum, n)) in sums {
+        if let Some(p) = by_id.get_mut(&pid) {
+            p.scales.insert(scale, sum / n);
+        }
+    }
+    let mut ids: Vec<i64> = by_id.keys().cloned().collect();
+    ids.sort();
+    Ok(ids.into_iter().filter_map(|i| by_id.remove(&i)).collect())
+}
+
+pub async fn study_results(s: &Context, filter: SimulatedFilter) -> AppResult<Results> {
+    Ok(results(&s.study, &participant_results(s).await?, filter))
+}
+
+/// Participants with the list filters applied, newest first.
+pub async fn filtered_participants(s: &Context, q: &FilterQuery) -> AppResult<Vec<ParticipantRow>> {
+    let since = minutes_ago(s.study.active_window_minutes);
+    // The list shows everyone unless asked otherwise; statistics default to people only.
+    let filter = q.simulated.as_deref().map_or(SimulatedFilter::Include, |f| SimulatedFilter::parse(Some(f)));
+    let mut v: Vec<ParticipantRow> = s
+        .store
+        .participants()
+        .await?
+        .into_iter()
+        .filter(|p| filter.keeps(p.simulated))
+        .filter(|p| q.condition.as_deref().is_none_or(|c| c.is_empty() || p.condition == c))
+        .filter(|p| q.stage.as_deref().is_none_or(|st| st.is_empty() || p.stage == st || status(p, &since) == st))
+        .filter(|p| match q.excluded.as_deref() {
+            Some("only") => p.excluded,
+            Some("hide") => !p.excluded,
+            _ => true,
+        })
+        .collect();
+    v.reverse();
+    Ok(v)
+}
+
+/// Everything about one participant: games turn by turn beside the optimal joint action,
+/// the measures, the strategy answers and the questionnaire.
+pub async fn participant_detail(s: &Context, code: &str) -> AppResult<ParticipantDetail> {
+    let p = s.store.participant_by_code(code).await?.ok_or_else(|| AppError::not_found("no such participant"))?;
+    let kinds = &s.study.kinds;
+    let mut games = Vec::new();
+    for g in s.store.games_of(p.id).await? {
+        let table = s.robots.get(&g.configuration);
+        let turns = s.store.turns(g.id).await?;
+        let rows = turns
+            .into_iter()
+            .map(|t| {
+                let counts: Vec<u8> = serde_json::from_str(&t.counts_before).unwrap_or_default();
+                let state = GameState { counts: Counts(counts.clone()), steps_left: t.steps_left_before as u32 };
+                let optimal = table.filter(|tab| tab.contains(&state)).and_then(|tab| tab.policy(&state).map(|a| (a, tab.q(&state, a))));
+                TurnDetail {
+                    turn: t.turn,
+                    counts: PerKind::new(kinds.names(), counts),
+                    steps_left: t.steps_left_before,
+                    human: t.human,
+                    robot: t.robot,
+                    collision: t.collision,
+                    reward: t.reward,
+                    score: t.score,
+                    optimal_human: optimal.map(|(a, _)| kinds.action_name(a.human).to_string()),
+                    optimal_robot: optimal.map(|(a, _)| kinds.action_name(a.robot).to_string()),
+                    optimal_value: optimal.map(|(_, q)| q),
+                    decision_ms: t.decision_ms,
+                    shown_at: t.shown_at,
+                    received_at: t.received_at,
+                }
+            })
+            .collect();
+        games.push(GameDetail {
+            round: (g.round >= 0).then_some(g.round),
+            practice: g.round < 0,
+            configuration: g.configuration,
+            score: g.score,
+            optimal_score: g.optimal_score,
+            performance_ratio: g.performance_ratio,
+            done: g.done,
+            fluency: Fluency { human_idle_share: g.human_idle_share, robot_idle_share: g.robot_idle_share, concurrent_share: g.concurrent_share, collisions: g.collisions, mean_decision_ms: g.mean_decision_ms },
+            turns: rows,
+        });
+    }
+    let strategy = s
+        .store
+        .strategy_answers_of(p.id)
+        .await?
+        .into_iter()
+        .map(|a| StrategyDetail { round: a.round, configuration: a.configuration, choice: a.choice, correct: a.correct, answered_at: a.answered_at })
+        .collect();
+    let survey = s
+        .store
+        .survey_answers_of(p.id)
+        .await?
+        .into_iter()
+        .map(|a| {
+            let item = s.study.survey.items.iter().find(|i| i.id == a.item_id);
+            SurveyDetail {
+                scale: item.map(|i| i.scale.clone()),
+                text: item.map(|i| i.text.clone()),
+                reverse: item.map(|i| i.reverse),
+                scored: item.map(|i| s.study.survey.scored(i, a.value)),
+                item: a.item_id,
+                raw: a.value,
+            }
+        })
+        .collect();
+    let since = minutes_ago(s.study.active_window_minutes);
+    Ok(ParticipantDetail {
+        status: status(&p, &since).to_string(),
+        rounds: rounds(&p),
+        demographics: serde_json::from_str::<Value>(&p.demographics).unwrap_or_default(),
+        participant_id: p.code,
+        condition: p.condition,
+        stage: p.stage,
+        round: p.round,
+        latin_row: p.latin_row,
+        simulated: p.simulated,
+        excluded: p.excluded,
+        exclusion_reason: p.exclusion_reason,
+        created_at: p.created_at,
+        completed_at: p.completed_at,
+        completion_code: p.completion_code,
+        games,
+        strategy,
+        survey,
+    })
+}
+
+pub async fn set_exclusion(s: &Context, code: &str, e: &Exclusion) -> AppResult<()> {
+    let p = s.store.participant_by_code(code).await?.ok_or_else(|| AppError::not_found("no such participant"))?;
+    let reason = e.reason.as_deref().map(str::trim).filter(|r| !r.is_empty());
+    if e.excluded && reason.is_none() {
+        return Err(AppError::invalid("reason_required", "say why the participant is excluded"));
+    }
+    if reason.is_some_and(|r| r.chars().count() > 500) {
+        return Err(AppError::invalid("invalid_body", "the reason is at most 500 characters"));
+    }
+    s.store.set_excluded(p.id, e.excluded, if e.excluded { reason } else { None }).await?;
+    tracing::info!(participant = %p.code, excluded = e.excluded, "exclusion changed");
+    Ok(())
+}
+
+
+
+/// The participant list as the API answers it.
+pub async fn participant_list(s: &Context, q: &FilterQuery) -> AppResult<ParticipantList> {
+    let since = minutes_ago(s.study.active_window_minutes);
+    let list = filtered_participants(s, q).await?;
+    let participants = list
+        .into_iter()
+        .map(|p| ParticipantEntry {
+            status: status(&p, &since).to_string(),
+            participant_id: p.code,
+            condition: p.condition,
+            stage: p.stage,
+            round: p.round,
+            excluded: p.excluded,
+            exclusion_reason: p.exclusion_reason,
+            simulated: p.simulated,
+            created_at: p.created_at,
+            completed_at: p.completed_at,
+        })
+        .collect();
+    Ok(ParticipantList { participants })
+}

@@ -1,0 +1,130 @@
+//! Enrolment (consent, condition assignment, round order) and the participant's own view.
+
+use super::tokens::{hash_token, new_token};
+use super::{AppError, AppResult, Context, position};
+use crate::api::{Enrolment, Me, RoundRef};
+use crate::store::{NewParticipant, ParticipantRow, minutes_ago};
+use crate::study::{DemographicKind, assign_condition};
+use rand::Rng;
+use serde_json::{Map, Value};
+
+fn platform_id(field: &str, v: &Option<String>) -> AppResult<Option<String>> {
+    match v.as_deref().map(str::trim) {
+        None | Some("") => Ok(None),
+        Some(s) if s.len() <= 64 && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') => Ok(Some(s.to_string())),
+        Some(_) => Err(AppError::invalid("invalid_body", format!("{field} must be at most 64 letters, digits, '_' or '-'"))),
+    }
+}
+
+fn demographics(state: &Context, given: &Map<String, Value>) -> AppResult<String> {
+    let mut out = Map::new();
+    for (k, v) in given {
+        let Some(d) = state.study.demographics.iter().find(|d| &d.id == k) else {
+            return Err(AppError::invalid("invalid_body", format!("unknown demographic {k:?}")));
+        };
+        if v.is_null() || v.as_str() == Some("") {
+            continue;
+        }
+        let ok = match &d.kind {
+            DemographicKind::Number => v.as_i64().or_else(|| v.as_str().and_then(|s| s.trim().parse().ok())).filter(|n| (0..=150).contains(n)).map(Value::from),
+            DemographicKind::Choice(c) => v.as_str().filter(|s| c.iter().any(|x| x == s)).map(Value::from),
+        };
+        match ok {
+            Some(v) => {
+                out.insert(k.clone(), v);
+            }
+            None => return Err(AppError::Invalid { code: "invalid_body", message: format!("{k}: not an allowed answer"), field: Some(k.clone()) }),
+        }
+    }
+    Ok(Value::Object(out).to_string())
+}
+
+/// The outcome of enrolment: who, with which token, and whether they were new.
+pub struct Enrolled {
+    pub participant: ParticipantRow,
+    pub token: String,
+    pub created: bool,
+}
+
+/// Consent, then either the returning participant of a platform id or a new one assigned
+/// to the least-filled condition, inside one write transaction so that simultaneous
+/// arrivals see each other.
+pub async fn enrol(state: &Context, e: &Enrolment) -> AppResult<Enrolled> {
+    if e.consent != Some(true) {
+        return Err(AppError::invalid("consent_required", "taking part needs consent: send \"consent\": true"));
+    }
+    let prolific_pid = platform_id("prolific_pid", &e.prolific_pid)?;
+    let study_id = platform_id("study_id", &e.study_id)?;
+    let session_id = platform_id("session_id", &e.session_id)?;
+    let demographics = demographics(state, &e.demographics)?;
+    let token = new_token();
+    let token_hash = hash_token(&token);
+
+    let mut tx = state.store.begin().await?;
+    if let Some(pid) = &prolific_pid {
+        if let Some(p) = tx.participant_by_prolific(pid).await? {
+            tx.insert_session(p.id, &token_hash).await?;
+            tx.touch(p.id).await?;
+            tx.commit().await?;
+            return Ok(Enrolled { participant: p, token, created: false });
+        }
+    }
+    let counts = tx.balance_counts(&minutes_ago(state.study.active_window_minutes)).await?;
+    let per_condition: Vec<u64> = state
+        .study
+        .conditions
+        .iter()
+        .map(|c| counts.iter().find(|(n, _)| n == &c.name).map_or(0, |(_, k)| *k as u64))
+        .collect();
+    let (chosen, option_seed) = {
+        let mut rng = state.study_rng.lock().expect("study rng");
+        (assign_condition(&per_condition, &mut *rng), rng.random::<i64>())
+    };
+    let condition = &state.study.conditions[chosen].name;
+    // Rows of the Latin square go to a condition's participants in turn.
+    let latin_row = tx.assigned_to(condition).await? as usize % state.latin_square.len();
+    let round_order = state.latin_square[latin_row].iter().map(|&i| state.study.configurations[i].name.clone()).collect();
+    let new = NewParticipant {
+        code: participant_code(),
+        token_hash,
+        round_order,
+        option_seed,
+        demographics,
+        simulated: e.simulated,
+        prolific_pid,
+        study_id,
+        session_id,
+    };
+    let id = tx.insert_participant(&new, condition, latin_row as i64).await?;
+    let participant = tx.participant(id).await?;
+    tx.commit().await?;
+    tracing::info!(participant = %participant.code, condition = %participant.condition, "participant enrolled");
+    Ok(Enrolled { participant, token, created: true })
+}
+
+/// A random code for exports and the admin side: never the platform id.
+fn participant_code() -> String {
+    const ALPHABET: &[u8] = b"ABCDEFGHJKLMNPQRSTUVWXYZ23456789";
+    let mut rng = rand::rng();
+    let s: String = (0..10).map(|_| ALPHABET[rng.random_range(0..ALPHABET.len())] as char).collect();
+    format!("P{s}")
+}
+
+pub fn rounds(p: &ParticipantRow) -> Vec<RoundRef> {
+    p.rounds().into_iter().enumerate().map(|(index, configuration)| RoundRef { index, configuration }).collect()
+}
+
+pub fn me_of(state: &Context, p: &ParticipantRow) -> Me {
+    let pos = position(p);
+    Me {
+        participant_id: p.code.clone(),
+        condition: p.condition.clone(),
+        stage: pos.stage.as_str().to_string(),
+        round: pos.stage.has_round().then_some(pos.round),
+        rounds: rounds(p),
+        progress: pos.progress(p.rounds().len() as u32),
+        completion_code: p.completion_code.clone(),
+        redirect_url: p.completion_code.as_ref().and_then(|c| state.study.completion_url.as_ref().map(|u| u.replace("{code}", c))),
+    }
+}
+

@@ -1,0 +1,256 @@
+//! The interactive game, server-authoritative: the human's move comes in, the robot's reply
+//! is `pi*` of the state alone, and the turn is stored in one transaction with the game.
+
+use super::teaching::SCORE_SHEET;
+use super::{AppError, AppResult, Context, position, require_stage};
+use crate::api::{GameState as GameAnswer, PerKind, TurnAnswer, TurnRequest};
+use crate::game::{Counts, State as GameState, check_action};
+use crate::store::{GameEnd, GameRow, ParticipantRow, StoreError, TurnRow, WriteTx, now};
+use crate::study::turn::turn as play_one;
+use crate::study::{Stage, TurnRecord, fluency, performance_ratio};
+
+/// The practice game's round number in storage.
+pub const PRACTICE: i64 = -1;
+
+/// Which game a request is about, and the stage that plays it.
+#[derive(Clone, Copy)]
+struct Slot {
+    round: i64,
+}
+
+impl Slot {
+    fn stage(self) -> (Stage, Option<i64>) {
+        if self.round == PRACTICE { (Stage::Practice, None) } else { (Stage::Game, Some(self.round)) }
+    }
+    fn require(self, p: &ParticipantRow) -> AppResult<()> {
+        let (stage, round) = self.stage();
+        require_stage(p, stage, round)
+    }
+}
+
+/// A stored turn's answer, as it was sent.
+fn stored_answer(t: &TurnRow) -> AppResult<TurnAnswer> {
+    serde_json::from_str(&t.answer).map_err(|e| AppError::internal("stored answer", e))
+}
+
+pub fn game_answer(state: &Context, g: &GameRow, history: &[TurnRow]) -> AppResult<GameAnswer> {
+    Ok(GameAnswer {
+        round: (g.round != PRACTICE).then_some(g.round),
+        configuration: g.configuration.clone(),
+        counts: PerKind::new(state.study.kinds.names(), g.counts()),
+        steps_left: g.steps_left,
+        turn: g.turn,
+        score: g.score,
+        done: g.done,
+        history: history.iter().map(stored_answer).collect::<AppResult<_>>()?,
+        optimal_score: g.done.then_some(g.optimal_score),
+        performance_ratio: g.done.then(|| performance_ratio(g.score, g.optimal_score)),
+    })
+}
+
+async fn load_state(state: &Context, p: &ParticipantRow, slot: Slot) -> AppResult<GameAnswer> {
+    let Some(g) = state.store.game(p.id, slot.round).await? else {
+        return Err(AppError::wrong_stage("this game has not started"));
+    };
+    let history = state.store.turns(g.id).await?;
+    game_answer(state, &g, &history)
+}
+
+/// The game of a round (or the practice, `PRACTICE`) as it stands.
+pub async fn game(state: &Context, p: &ParticipantRow, round: i64) -> AppResult<GameAnswer> {
+    load_state(state, p, Slot { round }).await
+}
+
+async fn create_game(state: &Context, tx: &mut WriteTx, p: &ParticipantRow, round: i64) -> AppResult<()> {
+    let cfg = if round == PRACTICE { &state.study.practice } else { state.round_configuration(p, round)? };
+    let optimal = state.robots[&cfg.name].value(&cfg.game.start());
+    let counts = serde_json::to_string(&cfg.game.counts.0).expect("counts serialise");
+    tx.insert_game(p.id, round, &cfg.name, &counts, cfg.game.horizon as i64, optimal).await?;
+    Ok(())
+}
+
+/// Opens the practice game (once; calling it again returns the game).
+pub async fn start_practice(s: &Context, p: &ParticipantRow) -> AppResult<GameAnswer> {
+    require_stage(p, Stage::Practice, None)?;
+    let mut tx = s.store.begin().await?;
+    if tx.game(p.id, PRACTICE).await?.is_none() {
+        create_game(s, &mut tx, p, PRACTICE).await?;
+    }
+    tx.touch(p.id).await?;
+    tx.commit().await?;
+    load_state(s, p, Slot { round: PRACTICE }).await
+}
+
+/// Opens the round's game once its teaching is done; calling it again returns the game.
+pub async fn start_round(s: &Context, p: &ParticipantRow, round: i64) -> AppResult<GameAnswer> {
+    if require_stage(p, Stage::Game, Some(round)).is_ok() {
+        return load_state(s, p, Slot { round }).await;
+    }
+    require_stage(p, Stage::Teaching, Some(round))?;
+    let cfg = s.round_configuration(p, round)?;
+    let mut tx = s.store.begin().await?;
+    let views = tx.views(p.id, round).await?;
+    match s.teaching_level(p, cfg) {
+        Some(level) => {
+            let missing: Vec<String> = (0..level.demonstrations.len() as i64).filter(|d| !views.contains(d)).map(|d| d.to_string()).collect();
+            if !missing.is_empty() {
+                return Err(AppError::wrong_stage(format!("watch every demonstration first; not yet watched: {}", missing.join(", "))));
+            }
+        }
+        None if !views.contains(&SCORE_SHEET) => return Err(AppError::wrong_stage("read the score sheet first (GET the round's teaching)")),
+        None => {}
+    }
+    if tx.game(p.id, round).await?.is_none() {
+        create_game(s, &mut tx, p, round).await?;
+    }
+    if !tx.move_on(p.id, (&p.stage, p.round), (Stage::Game.as_str(), round)).await? {
+        // A simultaneous start got there first: the game it opened is the answer to both.
+        let now = tx.participant(p.id).await?;
+        drop(tx);
+        return match require_stage(&now, Stage::Game, Some(round)) {
+            Ok(()) => load_state(s, &now, Slot { round }).await,
+            Err(_) => Err(AppError::wrong_stage("the participant moved on while the game was being opened")),
+        };
+    }
+    tx.commit().await?;
+    load_state(s, p, Slot { round }).await
+}
+
+/// True when the participant has just finished this slot's game, so only a resent last turn
+/// (whose answer may have been lost) can still be answered.
+fn just_finished(p: &ParticipantRow, slot: Slot) -> bool {
+    let here = position(p);
+    if slot.round == PRACTICE {
+        here.stage == Stage::Teaching && here.round == 0
+    } else {
+        here.stage == Stage::Strategy && here.round as i64 == slot.round
+    }
+}
+
+/// Plays a turn of the game of `round` (or the practice) for the participant of a token.
+/// SPEC's order of checks: stage, body (read only then), turn number, legality.
+pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce() -> AppResult<TurnRequest>) -> AppResult<TurnAnswer> {
+    let slot = Slot { round };
+    // The participant and the game in one read: this is the hot path.
+    let (p, game) = s.store.turn_context(token_hash, slot.round).await?.ok_or(AppError::UnknownParticipant)?;
+    let p = &p;
+    // After the last turn the stage has moved on; only that turn resent is still answered.
+    let stage_error = match slot.require(p) {
+        Ok(()) => None,
+        Err(e) if !just_finished(p, slot) => return Err(e),
+        Err(e) => Some(e),
+    };
+    let req = body()?;
+    let kinds = &s.study.kinds;
+    let human = kinds
+        .parse_action(&req.action)
+        .map_err(|_| AppError::invalid("invalid_action", format!("action must be \"none\" or one of {}", kinds.names().join(", "))))?;
+    if let Some(ms) = req.decision_ms {
+        if !(ms.is_finite() && (0.0..=3_600_000.0).contains(&ms)) {
+            return Err(AppError::invalid("invalid_body", "decision_ms must be a number of milliseconds between 0 and 3600000"));
+        }
+    }
+    let received_at = now();
+    let Some(g) = game else {
+        return Err(AppError::wrong_stage("start the game first (POST the game)"));
+    };
+    let turn = req.turn as i64;
+    if turn + 1 == g.turn {
+        return replay(s, &g, turn, &req.action, stage_error).await;
+    }
+    if let Some(e) = stage_error {
+        return Err(e);
+    }
+    if g.done || turn != g.turn {
+        let expect = if g.done { "the game is over".to_string() } else { format!("the next turn is {}", g.turn) };
+        return Err(AppError::wrong_turn(format!("turn {turn} cannot be played: {expect}")));
+    }
+    let before = GameState { counts: Counts(g.counts()), steps_left: g.steps_left as u32 };
+    check_action(kinds, &before, "you", human).map_err(|e| AppError::invalid("illegal_action", e.to_string()))?;
+    let out = play_one(&before, human, &s.robots[&g.configuration]).ok_or_else(|| AppError::internal("robot", "no robot action in a live state"))?;
+    let (robot, reward, done) = (out.robot, out.reward, out.done);
+    let score = g.score + reward;
+    let answer = TurnAnswer {
+        turn,
+        human: kinds.action_name(human).to_string(),
+        robot: kinds.action_name(robot).to_string(),
+        collision: out.collision,
+        reward,
+        score,
+        counts: PerKind::new(kinds.names(), out.next.counts.0.iter().copied()),
+        steps_left: out.next.steps_left,
+        done,
+        optimal_score: done.then_some(g.optimal_score),
+        performance_ratio: done.then(|| performance_ratio(score, g.optimal_score)),
+    };
+    let new_turn = TurnRow {
+        game_id: g.id,
+        turn,
+        counts_before: g.counts.clone(),
+        steps_left_before: g.steps_left,
+        human: req.action.clone(),
+        robot: kinds.action_name(robot).to_string(),
+        collision: out.collision,
+        reward,
+        score,
+        shown_at: g.state_shown_at.clone(),
+        received_at,
+        decision_ms: req.decision_ms,
+        answer: serde_json::to_string(&answer).map_err(|e| AppError::internal("turn answer", e))?,
+        counts_after: serde_json::to_string(&out.next.counts.0).expect("counts serialise"),
+        steps_left_after: out.next.steps_left as i64,
+        done_after: done,
+    };
+    if !done {
+        // Most turns: one statement, its triggers advance the game, committed on its own.
+        if !s.store.record_turn(&new_turn).await? {
+            return replay(s, &g, turn, &req.action, None).await;
+        }
+        return Ok(answer);
+    }
+    // The last turn also stores the game's measures and moves the participant on.
+    let mut tx = s.store.begin().await?;
+    match tx.insert_turn(&new_turn).await {
+        Ok(()) => {}
+        Err(StoreError::StaleTurn) => {
+            drop(tx);
+            return replay(s, &g, turn, &req.action, None).await;
+        }
+        Err(e) => return Err(e.into()),
+    }
+    let turns = tx.turns(g.id).await?;
+    let records: Vec<TurnRecord> = turns
+        .iter()
+        .map(|t| TurnRecord { human_idle: t.human == "none", robot_idle: t.robot == "none", collision: t.collision, decision_ms: t.decision_ms })
+        .collect();
+    let f = fluency(&records);
+    let end = GameEnd {
+        performance_ratio: performance_ratio(score, g.optimal_score),
+        human_idle_share: f.human_idle_share,
+        robot_idle_share: f.robot_idle_share,
+        concurrent_share: f.concurrent_share,
+        collisions: f.collisions as i64,
+        mean_decision_ms: f.mean_decision_ms,
+    };
+    tx.finish_game(g.id, &end).await?;
+    let next = position(p).next(p.rounds().len() as u32);
+    if !tx.move_on(p.id, (&p.stage, p.round), (next.stage.as_str(), next.round as i64)).await? {
+        return Err(AppError::wrong_stage("the participant moved on while the last turn was being stored"));
+    }
+    tx.commit().await?;
+    Ok(answer)
+}
+
+/// A turn sent again: the stored answer when it is the same move, else a refusal.
+async fn replay(s: &Context, g: &GameRow, turn: i64, action: &str, stage_error: Option<AppError>) -> AppResult<TurnAnswer> {
+    let Some(last) = s.store.turn(g.id, turn).await? else {
+        return Err(AppError::wrong_turn(format!("turn {turn} is not the next turn")));
+    };
+    if last.human == action {
+        return stored_answer(&last);
+    }
+    if let Some(e) = stage_error {
+        return Err(e);
+    }
+    Err(AppError::wrong_turn(format!("turn {turn} was already played with {:?}; the next turn is {}", last.human, turn + 1)))
+}

@@ -1,0 +1,130 @@
+//! The study's use cases: enrolment, teaching, games, questions, completion and the
+//! experimenter's summary, results and exclusions. Each takes the study's context and a
+//! participant (or a code) and returns a wire type of `api` or a refusal; HTTP handlers
+//! and HTML pages both call them, so a page and the JSON API cannot drift apart.
+
+pub mod admin;
+pub mod enrolment;
+pub mod games;
+pub mod questions;
+pub mod teaching;
+pub mod tokens;
+
+use crate::game::{PolicyTable, Solver, TIE_TOLERANCE};
+use crate::store::{ParticipantRow, Store, StoreError};
+use crate::study::bundle::{Bundle, Level};
+use crate::study::{Configuration, Position, Stage, Study, balanced_latin_square};
+use std::collections::HashMap;
+
+/// What the use cases work with, built once at start-up.
+pub struct Context {
+    pub study: Study,
+    pub bundle: Bundle,
+    /// `pi*` of each configuration (and the practice) over its game context: the robot.
+    pub robots: HashMap<String, PolicyTable>,
+    pub store: Store,
+    pub latin_square: Vec<Vec<usize>>,
+    /// Drives assignment ties and option orders: seeded for reproducible pilots and bots,
+    /// from the OS otherwise. Tokens never come from it.
+    pub study_rng: std::sync::Mutex<rand_chacha::ChaCha8Rng>,
+}
+
+impl Context {
+    pub fn new(study: Study, bundle: Bundle, store: Store, seed: Option<u64>) -> Self {
+        use rand_chacha::rand_core::SeedableRng;
+        let robots = std::iter::once(&study.practice)
+            .chain(&study.configurations)
+            .map(|c| (c.name.clone(), Solver::covering([&c.game]).solve(&c.weights, study.gamma, TIE_TOLERANCE)))
+            .collect();
+        let latin_square = balanced_latin_square(study.configurations.len());
+        let study_rng = std::sync::Mutex::new(match seed {
+            Some(s) => rand_chacha::ChaCha8Rng::seed_from_u64(s),
+            None => rand_chacha::ChaCha8Rng::from_os_rng(),
+        });
+        Context { study, bundle, robots, store, latin_square, study_rng }
+    }
+
+    /// The configuration a participant plays in round `round`.
+    pub fn round_configuration(&self, p: &ParticipantRow, round: i64) -> AppResult<&Configuration> {
+        let names = p.rounds();
+        let name = usize::try_from(round)
+            .ok()
+            .and_then(|r| names.get(r))
+            .ok_or_else(|| AppError::not_found(format!("there is no round {round}; rounds are 0 to {}", names.len().saturating_sub(1))))?;
+        self.study.configuration(name).ok_or_else(|| AppError::internal("round configuration", format!("configuration {name} missing from study")))
+    }
+
+    /// The teaching set a participant sees in a round, or `None` in the explicit condition.
+    pub fn teaching_level(&self, p: &ParticipantRow, cfg: &Configuration) -> Option<&Level> {
+        let k = self.study.condition(&p.condition)?.complexity?;
+        self.bundle.level(&cfg.name, k)
+    }
+}
+
+/// Why a use case refused, in the study's terms; the web turns it into a status and code.
+#[derive(Debug, thiserror::Error)]
+pub enum AppError {
+    /// The request is for another step than the participant's current one.
+    #[error("{0}")]
+    WrongStage(String),
+    /// A turn number that is neither the next turn nor the last one played.
+    #[error("{0}")]
+    WrongTurn(String),
+    /// The request's content is not an allowed answer; `field` names the study file's
+    /// question (a demographic) it is about, when it is about one.
+    #[error("{message}")]
+    Invalid { code: &'static str, message: String, field: Option<String> },
+    /// A body that is not JSON at all.
+    #[error("{0}")]
+    NotJson(String),
+    #[error("{0}")]
+    NotFound(String),
+    /// No participant holds the token.
+    #[error("unknown participant token")]
+    UnknownParticipant,
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    /// A bug or broken data; logged where it is made, answered without its cause.
+    #[error("internal error")]
+    Internal,
+}
+
+pub type AppResult<T> = Result<T, AppError>;
+
+impl AppError {
+    pub fn wrong_stage(message: impl Into<String>) -> Self {
+        AppError::WrongStage(message.into())
+    }
+    pub fn wrong_turn(message: impl Into<String>) -> Self {
+        AppError::WrongTurn(message.into())
+    }
+    pub fn invalid(code: &'static str, message: impl Into<String>) -> Self {
+        AppError::Invalid { code, message: message.into(), field: None }
+    }
+    pub fn not_found(message: impl Into<String>) -> Self {
+        AppError::NotFound(message.into())
+    }
+    pub fn internal(context: &str, err: impl std::fmt::Display) -> Self {
+        tracing::error!(%err, "internal error: {context}");
+        AppError::Internal
+    }
+}
+
+pub fn position(p: &ParticipantRow) -> Position {
+    Position { stage: Stage::parse(&p.stage).unwrap_or(Stage::Practice), round: p.round.max(0) as u32 }
+}
+
+/// A request for a step other than the current one is refused before its body is read.
+pub fn require_stage(p: &ParticipantRow, stage: Stage, round: Option<i64>) -> AppResult<()> {
+    let here = position(p);
+    let round_ok = round.is_none_or(|r| r == here.round as i64);
+    if here.stage == stage && round_ok {
+        return Ok(());
+    }
+    let at = if here.stage.has_round() { format!("{} of round {}", here.stage.as_str(), here.round) } else { here.stage.as_str().to_string() };
+    let want = match round {
+        Some(r) => format!("{} of round {r}", stage.as_str()),
+        None => stage.as_str().to_string(),
+    };
+    Err(AppError::wrong_stage(format!("this is the {want} step, but the participant is at {at}")))
+}

@@ -1,0 +1,138 @@
+//! After each game the strategy question; at the end the questionnaire and completion.
+
+use super::{AppError, AppResult, Context, position, require_stage};
+use crate::api::{Completion, StrategyChoice, StrategyOption, StrategyQuestion, Survey, SurveyAnswers, SurveyItem};
+use crate::store::{ParticipantRow, StrategyRow, now};
+use crate::study::{Stage, shuffled_options};
+use rand::Rng;
+use serde_json::{Map, Value};
+use std::collections::BTreeMap;
+
+/// The strategy question, as the API and the page ask it.
+pub const STRATEGY_QUESTION: &str = "Which strategy was the robot teaching you in this round?";
+
+/// The configurations' sentences in this participant's order (same order on every reload).
+pub fn strategy_options(state: &Context, p: &ParticipantRow) -> Vec<(String, String)> {
+    let cfgs = &state.study.configurations;
+    shuffled_options(cfgs.len(), p.option_seed as u64).into_iter().map(|i| (cfgs[i].name.clone(), cfgs[i].strategy.clone())).collect()
+}
+
+/// Stores the strategy answer of a round (the stage already checked) and moves on.
+/// Shared by the JSON API and the participant's form.
+pub async fn answer_strategy(s: &Context, p: &ParticipantRow, round: i64, choice: &str) -> AppResult<()> {
+    let options = strategy_options(s, p);
+    if !options.iter().any(|(id, _)| id == choice) {
+        return Err(AppError::invalid("invalid_choice", "choice must be the id of one of the options"));
+    }
+    let cfg = s.round_configuration(p, round)?;
+    let row = StrategyRow {
+        participant_id: p.id,
+        round,
+        configuration: cfg.name.clone(),
+        choice: choice.to_string(),
+        correct: choice == cfg.name,
+        option_order: serde_json::to_string(&options.iter().map(|o| &o.0).collect::<Vec<_>>()).expect("serialises"),
+        answered_at: now(),
+    };
+    let next = position(p).next(p.rounds().len() as u32);
+    let mut tx = s.store.begin().await?;
+    // The step moves on first: of two simultaneous answers, the second finds it gone.
+    if !tx.move_on(p.id, (&p.stage, p.round), (next.stage.as_str(), next.round as i64)).await? {
+        return Err(AppError::wrong_stage("this round's strategy question was answered already"));
+    }
+    tx.insert_strategy(&row).await?;
+    tx.commit().await?;
+    Ok(())
+}
+
+pub fn survey(s: &Context) -> Survey {
+    let sv = &s.study.survey;
+    Survey {
+        min: sv.min,
+        max: sv.max,
+        min_label: sv.min_label.clone(),
+        max_label: sv.max_label.clone(),
+        items: sv.items.iter().map(|i| SurveyItem { id: i.id.clone(), scale: i.scale.clone(), text: i.text.clone(), reverse: i.reverse }).collect(),
+    }
+}
+
+/// Every item answered once with an integer in range, and nothing else.
+pub fn check_answers(s: &Context, a: &Map<String, Value>) -> AppResult<BTreeMap<String, i64>> {
+    let sv = &s.study.survey;
+    let mut out = BTreeMap::new();
+    for (k, v) in a {
+        if !sv.items.iter().any(|i| &i.id == k) {
+            return Err(AppError::invalid("invalid_answers", format!("unknown item {k:?}")));
+        }
+        match v.as_i64() {
+            Some(x) if (sv.min..=sv.max).contains(&x) => {
+                out.insert(k.clone(), x);
+            }
+            _ => return Err(AppError::invalid("invalid_answers", format!("{k}: answer with a whole number from {} to {}", sv.min, sv.max))),
+        }
+    }
+    let missing: Vec<&str> = sv.items.iter().filter(|i| !out.contains_key(&i.id)).map(|i| i.id.as_str()).collect();
+    if !missing.is_empty() {
+        return Err(AppError::invalid("invalid_answers", format!("every item needs an answer; missing: {}", missing.join(", "))));
+    }
+    Ok(out)
+}
+
+pub async fn store_survey(s: &Context, p: &ParticipantRow, answers: &BTreeMap<String, i64>) -> AppResult<()> {
+    let mut tx = s.store.begin().await?;
+    if !tx.move_on(p.id, (&p.stage, p.round), (Stage::Completion.as_str(), 0)).await? {
+        return Err(AppError::wrong_stage("the questionnaire was answered already"));
+    }
+    for (k, v) in answers {
+        tx.insert_survey_answer(p.id, k, *v).await?;
+    }
+    tx.commit().await?;
+    Ok(())
+}
+
+fn completion_code() -> String {
+    const ALPHABET: &[u8] = b"ABCDEFGHJKLMNPQRSTUVWXYZ23456789";
+    let mut rng = rand::rng();
+    (0..8).map(|_| ALPHABET[rng.random_range(0..ALPHABET.len())] as char).collect()
+}
+
+pub async fn finish(s: &Context, p: &ParticipantRow) -> AppResult<Completion> {
+    require_stage(p, Stage::Completion, None)?;
+    let code = completion_code();
+    let mut tx = s.store.begin().await?;
+    if !tx.complete(p.id, &code).await? {
+        return Err(AppError::wrong_stage("the study is already complete"));
+    }
+    tx.commit().await?;
+    let redirect_url = s.study.completion_url.as_ref().map(|u| u.replace("{code}", &code));
+    Ok(Completion { completion_code: code, redirect_url })
+}
+
+
+/// The strategy question of the round the participant just played.
+pub async fn strategy_question(s: &Context, p: &ParticipantRow, round: i64) -> AppResult<StrategyQuestion> {
+    require_stage(p, Stage::Strategy, Some(round))?;
+    let options = strategy_options(s, p).into_iter().map(|(id, text)| StrategyOption { id, text }).collect();
+    Ok(StrategyQuestion { round, question: STRATEGY_QUESTION.into(), options })
+}
+
+/// The JSON API's strategy answer: the stage, then the body.
+pub async fn post_strategy(s: &Context, p: &ParticipantRow, round: i64, body: impl FnOnce() -> AppResult<StrategyChoice>) -> AppResult<()> {
+    require_stage(p, Stage::Strategy, Some(round))?;
+    let c = body()?;
+    answer_strategy(s, p, round, &c.choice).await
+}
+
+/// The questionnaire, at its step.
+pub fn questionnaire(s: &Context, p: &ParticipantRow) -> AppResult<Survey> {
+    require_stage(p, Stage::Survey, None)?;
+    Ok(survey(s))
+}
+
+/// The JSON API's questionnaire answers: the stage, then the body, then every item.
+pub async fn post_survey(s: &Context, p: &ParticipantRow, body: impl FnOnce() -> AppResult<SurveyAnswers>) -> AppResult<()> {
+    require_stage(p, Stage::Survey, None)?;
+    let a = body()?;
+    let answers = check_answers(s, &a.answers)?;
+    store_survey(s, p, &answers).await
+}
