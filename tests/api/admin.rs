@@ -4,7 +4,7 @@ use crate::common::*;
 use reqwest::StatusCode;
 
 #[tokio::test]
-async fn summary_counts_and_performance() {
+async fn the_summary_counts_participants_and_their_performance() {
     let app = spawn_app().await;
     let mut done = Vec::new();
     for i in 0..5 {
@@ -285,10 +285,12 @@ async fn the_export_command_writes_the_same_files() {
     for name in ["participants.csv", "rounds.csv", "turns.csv", "survey.csv", "codebook.csv"] {
         let file = std::fs::read_to_string(out.join(name)).unwrap();
         let served = http.get(format!("{}/admin/export/{name}", app.base)).bearer_auth(ADMIN_TOKEN).send().await.unwrap().text().await.unwrap();
-        // Status and last-seen columns may differ by a few ms; compare all but those.
-        let strip = |t: &str| t.lines().map(|l| l.len()).collect::<Vec<_>>();
-        assert_eq!(strip(&file).len(), strip(&served).len(), "{name}");
+        // Nothing happened between the two exports, so every cell is the same.
+        assert_eq!(file.lines().count(), served.lines().count(), "{name}");
         assert_eq!(file.lines().next(), served.lines().next(), "{name} header");
+        for (i, (a, b)) in file.lines().zip(served.lines()).enumerate() {
+            assert_eq!(a, b, "{name} line {}", i + 1);
+        }
     }
     assert!(out.join("coteach-export.zip").exists());
 }

@@ -8,7 +8,7 @@ const CONFLICT: StatusCode = StatusCode::CONFLICT;
 const INVALID: StatusCode = StatusCode::UNPROCESSABLE_ENTITY;
 
 #[tokio::test]
-async fn enrolment_refusals() {
+async fn enrolment_without_consent_or_with_a_bad_body_is_refused() {
     let app = spawn_app().await;
     let anon = app.client(None);
     let before = snapshot(&app).await;
@@ -61,7 +61,7 @@ async fn steps_out_of_order_are_wrong_stage() {
 }
 
 #[tokio::test]
-async fn turn_refusals_in_spec_order() {
+async fn turns_are_refused_in_spec_order() {
     let app = spawn_app().await;
     let (c, _) = app.enrol().await;
     c.post_empty("/api/v1/practice/game").await;
@@ -91,7 +91,7 @@ async fn turn_refusals_in_spec_order() {
 }
 
 #[tokio::test]
-async fn teaching_strategy_and_survey_refusals() {
+async fn teaching_strategy_and_survey_refuse_what_is_not_allowed() {
     let app = spawn_app().await;
     // Find a demonstration-condition participant.
     let c = loop {

@@ -6,7 +6,7 @@ use serde_json::json;
 use std::collections::BTreeMap;
 
 #[tokio::test]
-async fn a_full_run_in_every_condition() {
+async fn a_full_run_works_in_every_condition() {
     let app = spawn_app().await;
     let mut conditions = Vec::new();
     for _ in 0..4 {
@@ -109,7 +109,8 @@ async fn bad_play_scores_below_optimal() {
     assert_eq!(ratios.len(), 4);
     assert!(ratios.iter().all(|r| r.2 <= 1.0 + 1e-12));
     assert!(ratios.iter().any(|r| r.2 < 0.99), "{ratios:?}");
-    // An idle human in human_solo leaves everything to a robot that only waits.
+    // An idle human scores below optimal in round 0, whichever configuration the Latin
+    // square puts first: no configuration is won by waiting.
     let (c, v) = app.enrol().await;
     finish_practice(&c, &app.study).await;
     let rounds = v["rounds"].as_array().unwrap();
@@ -121,7 +122,7 @@ async fn bad_play_scores_below_optimal() {
 }
 
 #[tokio::test]
-async fn duplicate_and_out_of_order_turns() {
+async fn duplicate_and_out_of_order_turns_are_answered_as_spec_says() {
     let app = spawn_app().await;
     let (c, _) = app.enrol().await;
     c.post_empty("/api/v1/practice/game").await;

@@ -132,7 +132,7 @@ async fn path_traversal_on_static_files_finds_nothing() {
 }
 
 #[tokio::test]
-async fn security_headers_and_cookies() {
+async fn answers_carry_security_headers_and_safe_cookies() {
     let app = spawn_app().await;
     let http = reqwest::Client::new();
     for path in ["/", "/api/v1/me", "/healthz", "/static/css/site.css", "/admin/login"] {
@@ -286,10 +286,10 @@ fn turn_body() -> impl Strategy<Value = Value> {
         })
 }
 
-/// Random turn requests through the router: never a 5xx; a refusal changes nothing; an
+/// Random turn requests over HTTP: never a 5xx; a refusal changes nothing; an
 /// accepted turn is the next turn and is stored once.
 #[test]
-fn turn_requests_property() {
+fn random_turn_requests_never_fail_and_refusals_change_nothing() {
     let rt = tokio::runtime::Runtime::new().unwrap();
     let app = rt.block_on(spawn_app());
     let (c, _) = rt.block_on(app.enrol());
@@ -316,7 +316,8 @@ fn turn_requests_property() {
                     StatusCode::CONFLICT | StatusCode::UNPROCESSABLE_ENTITY => assert_eq!(before, after, "{body} -> {st} {v} changed rows"),
                     other => panic!("{body} -> unexpected {other} {v}"),
                 }
-                // Keep the game going: once over, start the same property on a new participant.
+                // Once the practice game is over, every further turn is a refusal, and the arms
+                // above check that refusals change nothing.
             });
             Ok(())
         })

@@ -31,7 +31,7 @@ fn is_refusal((st, headers, v): (StatusCode, axum::http::HeaderMap, Value), stat
 }
 
 #[tokio::test]
-async fn refusals_of_the_router_without_a_socket() {
+async fn the_router_refuses_without_a_socket() {
     let dir = tempfile::tempdir().unwrap();
     let app = router(dir.path()).await;
     is_refusal(send(&app, Method::GET, "/api/v1/nothing-here", None, Body::empty()).await, StatusCode::NOT_FOUND, "not_found");

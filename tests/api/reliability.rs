@@ -336,7 +336,7 @@ async fn a_full_database_answers_503_and_keeps_what_it_had() {
 }
 
 #[tokio::test]
-async fn backup_while_the_server_writes() {
+async fn a_backup_taken_while_the_server_writes_is_consistent() {
     let app = spawn_app().await;
     let (c, _) = app.enrol().await;
     let writer = {

@@ -97,7 +97,7 @@ async fn every_state_change_sent_twice_at_once_succeeds_once() {
         assert_eq!(games, rounds + 1, "{code}: practice and one game a round");
         assert_eq!(strategy, rounds, "{code}");
         assert_eq!(survey as usize, app.study.survey.items.len(), "{code}");
-        // As in a_full_run_in_every_condition: one row per demonstration, or per score sheet.
+        // As in a_full_run_works_in_every_condition: one row per demonstration, or per score sheet.
         assert_eq!(views, if condition == "explicit" { 4 } else { 6 }, "{code} ({condition})");
     }
     let off: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM games g WHERE g.turn != (SELECT COUNT(*) FROM turns t WHERE t.game_id = g.id)").fetch_one(&db).await.unwrap();
