@@ -7,6 +7,7 @@ pub mod file;
 pub mod mixed;
 pub mod results;
 pub mod scripts;
+pub mod turn;
 
 pub use file::{Condition, Configuration, DemographicKind, EXPLICIT, Study, StudyFileError, SurveyItem};
 
