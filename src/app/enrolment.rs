@@ -128,3 +128,13 @@ pub fn me_of(state: &Context, p: &ParticipantRow) -> Me {
     }
 }
 
+
+/// The participant holding a token (given as its hash), if any.
+pub async fn participant_of_token(state: &Context, token_hash: &str) -> AppResult<Option<ParticipantRow>> {
+    Ok(state.store.participant_by_token(token_hash).await?)
+}
+
+/// The participant as stored now (after a use case moved them on).
+pub async fn participant_now(state: &Context, p: &ParticipantRow) -> AppResult<ParticipantRow> {
+    state.store.participant_by_code(&p.code).await?.ok_or_else(|| AppError::not_found("no such participant"))
+}

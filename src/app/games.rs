@@ -254,3 +254,8 @@ async fn replay(s: &Context, g: &GameRow, turn: i64, action: &str, stage_error: 
     }
     Err(AppError::wrong_turn(format!("turn {turn} was already played with {:?}; the next turn is {}", last.human, turn + 1)))
 }
+
+/// Whether the participant has opened the practice game (the instructions come before it).
+pub async fn practice_started(s: &Context, p: &ParticipantRow) -> AppResult<bool> {
+    Ok(s.store.game(p.id, PRACTICE).await?.is_some())
+}

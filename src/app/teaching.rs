@@ -61,3 +61,8 @@ pub async fn record_viewed(state: &Context, p: &ParticipantRow, round: i64, body
     tx.commit().await?;
     Ok(())
 }
+
+/// The demonstrations of a round the participant watched to their end.
+pub async fn watched(state: &Context, p: &ParticipantRow, round: i64) -> AppResult<Vec<i64>> {
+    Ok(state.store.views(p.id, round).await?.into_iter().filter(|&v| v != SCORE_SHEET).collect())
+}

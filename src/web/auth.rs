@@ -65,7 +65,7 @@ impl FromRequestParts<Arc<AppState>> for Participant {
 
     async fn from_request_parts(parts: &mut Parts, state: &Arc<AppState>) -> Result<Self, Self::Rejection> {
         let token = participant_token(parts)?;
-        match state.store.participant_by_token(&hash_token(&token)).await? {
+        match crate::app::enrolment::participant_of_token(state, &hash_token(&token)).await? {
             Some(p) => Ok(Participant(p)),
             None => Err(ApiError::unauthorized("unknown participant token")),
         }

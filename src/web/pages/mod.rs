@@ -13,7 +13,6 @@ mod study;
 use super::AppState;
 use super::auth::{PARTICIPANT_COOKIE, cookie, hash_token};
 use super::error::ApiError;
-use crate::app::games::PRACTICE;
 use super::position;
 use crate::store::ParticipantRow;
 use crate::study::{Position, Stage};
@@ -113,7 +112,7 @@ pub async fn cookie_participant(state: &AppState, headers: &HeaderMap) -> Result
     if token.is_empty() || token.len() > 128 {
         return Ok(None);
     }
-    Ok(state.store.participant_by_token(&hash_token(&token)).await?)
+    Ok(crate::app::enrolment::participant_of_token(state, &hash_token(&token)).await?)
 }
 
 /// The page of the participant's current step.
@@ -121,7 +120,7 @@ pub async fn step_url(state: &AppState, p: &ParticipantRow) -> Result<String, Ap
     let pos = position(p);
     Ok(match pos.stage {
         Stage::Practice => {
-            if state.store.game(p.id, PRACTICE).await?.is_some() {
+            if crate::app::games::practice_started(state, p).await? {
                 "/study/practice".into()
             } else {
                 "/study/instructions/1".into()

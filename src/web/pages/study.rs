@@ -181,7 +181,7 @@ pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Pa
         Err(e) => return error_page(&state, e),
     };
     let sheet = score_sheet(&state, &m);
-    let viewed = match state.store.views(p.id, round).await {
+    let viewed = match crate::app::teaching::watched(&state, &p, round).await {
         Ok(v) => v,
         Err(e) => return error_page(&state, e),
     };
@@ -192,7 +192,7 @@ pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Pa
         kinds: kinds(&state),
         kind: m.kind(),
         demonstrations: m.demonstrations(),
-        viewed: viewed.iter().copied().filter(|&v| v >= 0).collect(),
+        viewed,
         start_api: format!("/api/v1/rounds/{round}/game"),
         viewed_api: format!("/api/v1/rounds/{round}/teaching/viewed"),
         game_url: format!("/study/rounds/{round}/game"),
@@ -464,8 +464,8 @@ pub async fn complete(State(state): State<Arc<AppState>>, headers: HeaderMap) ->
             Err(e) => return error_page(&state, e),
         },
     };
-    let p = match state.store.participant_by_code(&p.code).await {
-        Ok(Some(p)) => p,
+    let p = match crate::app::enrolment::participant_now(&state, &p).await {
+        Ok(p) => p,
         _ => p,
     };
     let t = CompletePage { page: PageMeta::new(&state, Some(&p), "Thank you!"), code, redirect_url };
