@@ -1,0 +1,20 @@
+//! `codebook.csv`: one row per column of every other table, from the tables' own columns.
+
+use super::{Column, Exporter, Sink, Table, rows_to_csv, text};
+
+pub(super) const COLUMNS: &[Column] = &[
+    Column("file", "string", "export file"),
+    Column("column", "string", "column name"),
+    Column("type", "factor", "string, factor, integer, number, logical (TRUE/FALSE) or datetime (ISO-8601 UTC); NA marks a missing value"),
+    Column("description", "string", "what the column holds"),
+];
+
+pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
+    let mut rows = Vec::new();
+    for t in [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::PlatformIds] {
+        for (name, ty, description) in ex.columns(t) {
+            rows.push(vec![t.file_name().to_string(), name, ty.to_string(), text(&description)]);
+        }
+    }
+    sink.send(rows_to_csv(rows)?).await
+}

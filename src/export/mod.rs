@@ -1,0 +1,221 @@
+//! The CSV exports: long, tidy tables with one header row, ISO-8601 UTC times, `NA` for
+//! missing values, TRUE/FALSE for logicals, a random participant code instead of platform
+//! ids, and text cells a spreadsheet would run as a formula neutralised. Each table is
+//! written a page of rows at a time into a `Sink`, so neither the server nor the `export`
+//! command holds a whole table in memory.
+
+mod codebook;
+mod participants;
+mod platform_ids;
+mod rounds;
+mod survey;
+mod turns;
+
+use crate::game::PolicyTable;
+use crate::store::{Store, StoreResult};
+use crate::study::Study;
+use crate::study::bundle::Bundle;
+use crate::study::results::SimulatedFilter;
+use std::collections::HashMap;
+
+const PAGE: i64 = 500;
+
+/// The zip of every analysis table and the codebook.
+pub const ZIP_NAME: &str = "coteach-export.zip";
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Table {
+    Participants,
+    Rounds,
+    Turns,
+    Survey,
+    Codebook,
+    PlatformIds,
+}
+
+impl Table {
+    /// The analysis tables and the codebook, as the zip holds them.
+    pub const ANALYSIS: [Table; 5] = [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::Codebook];
+
+    pub fn file_name(self) -> &'static str {
+        match self {
+            Table::Participants => "participants.csv",
+            Table::Rounds => "rounds.csv",
+            Table::Turns => "turns.csv",
+            Table::Survey => "survey.csv",
+            Table::Codebook => "codebook.csv",
+            Table::PlatformIds => "platform_ids_CONFIDENTIAL.csv",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<Table> {
+        [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::Codebook, Table::PlatformIds]
+            .into_iter()
+            .find(|t| t.file_name() == name || t.file_name().trim_end_matches(".csv") == name.trim_end_matches(".csv"))
+    }
+}
+
+/// Where CSV bytes go: an HTTP body channel or a file.
+pub enum Sink {
+    Channel(tokio::sync::mpsc::Sender<Result<Vec<u8>, std::io::Error>>),
+    File(std::fs::File),
+}
+
+impl Sink {
+    async fn send(&mut self, bytes: Vec<u8>) -> anyhow::Result<()> {
+        match self {
+            Sink::Channel(tx) => tx.send(Ok(bytes)).await.map_err(|_| anyhow::anyhow!("the client went away")),
+            Sink::File(f) => {
+                use std::io::Write;
+                f.write_all(&bytes)?;
+                Ok(())
+            }
+        }
+    }
+}
+
+/// One column: name, type, description (the codebook is made from these).
+pub(super) struct Column(&'static str, &'static str, &'static str);
+
+/// A table's columns as the header and the codebook name them.
+fn fixed(cols: &[Column]) -> Vec<(String, &'static str, String)> {
+    cols.iter().map(|c| (c.0.to_string(), c.1, c.2.to_string())).collect()
+}
+
+/// A text cell a spreadsheet would evaluate gets a leading apostrophe.
+pub fn neutralise(s: &str) -> String {
+    match s.chars().next() {
+        Some('=' | '+' | '-' | '@' | '\t' | '\r' | '|' | '%') => format!("'{s}"),
+        _ => s.to_string(),
+    }
+}
+
+fn text(s: &str) -> String {
+    neutralise(s)
+}
+fn opt_text(s: &Option<String>) -> String {
+    s.as_deref().map(neutralise).unwrap_or_else(|| "NA".into())
+}
+fn num(x: f64) -> String {
+    if x.is_finite() { format!("{}", (x * 1e9).round() / 1e9) } else { "NA".into() }
+}
+fn opt_num(x: Option<f64>) -> String {
+    x.map(num).unwrap_or_else(|| "NA".into())
+}
+fn logical(b: bool) -> String {
+    if b { "TRUE".into() } else { "FALSE".into() }
+}
+
+pub struct Exporter<'a> {
+    pub store: &'a Store,
+    pub study: &'a Study,
+    pub bundle: &'a Bundle,
+    pub robots: &'a HashMap<String, PolicyTable>,
+    pub simulated: SimulatedFilter,
+}
+
+fn rows_to_csv(rows: Vec<Vec<String>>) -> anyhow::Result<Vec<u8>> {
+    let mut w = csv::WriterBuilder::new().from_writer(Vec::new());
+    for r in rows {
+        w.write_record(&r)?;
+    }
+    Ok(w.into_inner().map_err(|e| anyhow::anyhow!("csv: {e}"))?)
+}
+
+/// The one keyset pager of every table: `fetch` returns the rows after a key, `key` gives a
+/// row's key, `row` its cells; each page goes to the sink as it comes, so no table is held
+/// in memory whole.
+async fn keyset<R, K: Clone, Page: Future<Output = StoreResult<Vec<R>>>>(
+    sink: &mut Sink,
+    mut after: K,
+    mut fetch: impl FnMut(K) -> Page,
+    key: impl Fn(&R) -> K,
+    row: impl Fn(&R) -> Vec<String>,
+) -> anyhow::Result<()> {
+    loop {
+        let page = fetch(after.clone()).await?;
+        let Some(last) = page.last() else { return Ok(()) };
+        after = key(last);
+        sink.send(rows_to_csv(page.iter().map(&row).collect())?).await?;
+    }
+}
+
+impl Exporter<'_> {
+    /// The header of a table, as its codebook rows name it.
+    pub fn columns(&self, table: Table) -> Vec<(String, &'static str, String)> {
+        match table {
+            Table::Participants => participants::columns(self.study),
+            Table::Rounds => fixed(rounds::COLUMNS),
+            Table::Turns => turns::columns(self.study),
+            Table::Survey => fixed(survey::COLUMNS),
+            Table::Codebook => fixed(codebook::COLUMNS),
+            Table::PlatformIds => fixed(platform_ids::COLUMNS),
+        }
+    }
+
+    pub async fn write(&self, table: Table, sink: &mut Sink) -> anyhow::Result<()> {
+        let header: Vec<String> = self.columns(table).into_iter().map(|c| c.0).collect();
+        sink.send(rows_to_csv(vec![header])?).await?;
+        match table {
+            Table::Participants => participants::write(self, sink).await,
+            Table::Rounds => rounds::write(self, sink).await,
+            Table::Turns => turns::write(self, sink).await,
+            Table::Survey => survey::write(self, sink).await,
+            Table::Codebook => codebook::write(self, sink).await,
+            Table::PlatformIds => platform_ids::write(self, sink).await,
+        }
+    }
+
+    /// Writes every analysis table and the codebook into `dir`; returns the paths.
+    pub async fn write_dir(&self, dir: &std::path::Path, with_platform_ids: bool) -> anyhow::Result<Vec<std::path::PathBuf>> {
+        std::fs::create_dir_all(dir)?;
+        let mut tables = Table::ANALYSIS.to_vec();
+        if with_platform_ids {
+            tables.push(Table::PlatformIds);
+        }
+        let mut out = Vec::new();
+        for t in tables {
+            let path = dir.join(t.file_name());
+            let mut sink = Sink::File(std::fs::File::create(&path)?);
+            self.write(t, &mut sink).await?;
+            out.push(path);
+        }
+        // The scripts that reproduce the analysis page from these files travel with them.
+        for (name, text) in crate::study::scripts::ANALYSIS_SCRIPTS {
+            let path = dir.join(name);
+            std::fs::write(&path, text)?;
+            out.push(path);
+        }
+        Ok(out)
+    }
+}
+
+/// Zips the files into `zip_path` (deflate).
+pub fn zip_files(files: &[std::path::PathBuf], zip_path: &std::path::Path) -> anyhow::Result<()> {
+    let f = std::fs::File::create(zip_path)?;
+    let mut z = zip::ZipWriter::new(f);
+    let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    for path in files {
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file.csv");
+        z.start_file(name, opts)?;
+        let mut src = std::fs::File::open(path)?;
+        std::io::copy(&mut src, &mut z)?;
+    }
+    z.finish()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn formulas_are_neutralised() {
+        assert_eq!(neutralise("=HYPERLINK(\"x\")"), "'=HYPERLINK(\"x\")");
+        assert_eq!(neutralise("+1"), "'+1");
+        assert_eq!(neutralise("@SUM(A1)"), "'@SUM(A1)");
+        assert_eq!(neutralise("duck"), "duck");
+        assert_eq!(num(-1.0), "-1");
+        assert_eq!(num(0.1 + 0.2), "0.3");
+    }
+}

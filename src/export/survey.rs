@@ -1,0 +1,45 @@
+//! `survey.csv`: one row per participant and questionnaire item, raw and scored.
+
+use super::{Column, Exporter, PAGE, Sink, keyset, logical, text};
+use crate::store::export_rows::SurveyExport;
+
+pub(super) const COLUMNS: &[Column] = &[
+    Column("participant", "string", "random participant code"),
+    Column("condition", "factor", "between-subjects condition"),
+    Column("excluded", "logical", "participant excluded by the experimenter"),
+    Column("simulated", "logical", "simulated participant"),
+    Column("item", "factor", "questionnaire item id (study file)"),
+    Column("scale", "factor", "scale the item belongs to"),
+    Column("reverse", "logical", "reverse-scored item"),
+    Column("raw", "integer", "answer as given, on the study file's scale (default 1-7)"),
+    Column("scored", "integer", "answer scored so that higher means more of the scale (min + max - raw for reverse items)"),
+    Column("answered_at", "datetime", "answer stored (ISO-8601, UTC)"),
+];
+
+pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
+    let sim = ex.simulated.as_str();
+    keyset(
+        sink,
+        (0, String::new()),
+        |after: (i64, String)| async move { ex.store.export_survey((after.0, &after.1), sim, PAGE).await },
+        |a| (a.participant_id, a.item_id.clone()),
+        |a| row(ex, a),
+    )
+    .await
+}
+
+fn row(ex: &Exporter<'_>, a: &SurveyExport) -> Vec<String> {
+    let item = ex.study.survey.items.iter().find(|i| i.id == a.item_id);
+    vec![
+        text(&a.code),
+        text(&a.condition),
+        logical(a.excluded),
+        logical(a.simulated),
+        text(&a.item_id),
+        item.map(|i| text(&i.scale)).unwrap_or_else(|| "NA".into()),
+        item.map(|i| logical(i.reverse)).unwrap_or_else(|| "NA".into()),
+        a.value.to_string(),
+        item.map(|i| ex.study.survey.scored(i, a.value).to_string()).unwrap_or_else(|| "NA".into()),
+        text(&a.answered_at),
+    ]
+}

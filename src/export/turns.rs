@@ -1,0 +1,85 @@
+//! `turns.csv`: one row per participant, round and turn, with the counts before the turn
+//! (a column per kind) and the optimal human action there.
+
+use super::{Column, Exporter, PAGE, Sink, keyset, logical, num, opt_num, text};
+use crate::game::{Counts, State};
+use crate::store::export_rows::TurnExport;
+use crate::study::Study;
+
+const COLUMNS_HEAD: &[Column] = &[
+    Column("participant", "string", "random participant code"),
+    Column("condition", "factor", "between-subjects condition"),
+    Column("excluded", "logical", "participant excluded by the experimenter"),
+    Column("simulated", "logical", "simulated participant"),
+    Column("round", "integer", "round index (0-based); practice turns are not in this table"),
+    Column("configuration", "factor", "reward configuration of the round"),
+    Column("turn", "integer", "turn index within the game (0-based)"),
+];
+
+const COLUMNS_TAIL: &[Column] = &[
+    Column("steps_left_before", "integer", "steps of the horizon left before the turn"),
+    Column("human", "factor", "the participant's action: none or a kind"),
+    Column("robot", "factor", "the robot's action (its part of the optimal joint policy for the state)"),
+    Column("optimal_human", "factor", "the human's part of the optimal joint action in the state before the turn"),
+    Column("human_optimal", "logical", "human equals optimal_human"),
+    Column("collision", "logical", "both chose the same kind, so nobody picked"),
+    Column("reward", "number", "reward of the turn under the round's configuration"),
+    Column("score", "number", "team score after the turn"),
+    Column("shown_at", "datetime", "server time the state before the turn was shown (ISO-8601, UTC)"),
+    Column("received_at", "datetime", "server time the action arrived (ISO-8601, UTC)"),
+    Column("server_ms", "number", "received_at - shown_at in milliseconds"),
+    Column("decision_ms", "number", "decision time reported by the client, milliseconds; NA when not reported"),
+];
+
+/// The fixed head, a `<kind>_before` column per kind, then the fixed tail.
+pub(super) fn columns(study: &Study) -> Vec<(String, &'static str, String)> {
+    let mut v = super::fixed(COLUMNS_HEAD);
+    for k in study.kinds.names() {
+        v.push((format!("{k}_before"), "integer", format!("{k} objects on the table before the turn")));
+    }
+    v.extend(super::fixed(COLUMNS_TAIL));
+    v
+}
+
+pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
+    let sim = ex.simulated.as_str();
+    keyset(sink, (0, -1), |after| ex.store.export_turns(after, sim, PAGE), |r| (r.t.game_id, r.t.turn), |r| row(ex, r)).await
+}
+
+fn millis_between(a: &str, b: &str) -> Option<f64> {
+    use time::format_description::well_known::Rfc3339;
+    let a = time::OffsetDateTime::parse(a, &Rfc3339).ok()?;
+    let b = time::OffsetDateTime::parse(b, &Rfc3339).ok()?;
+    Some((b - a).as_seconds_f64() * 1000.0)
+}
+
+fn row(ex: &Exporter<'_>, r: &TurnExport) -> Vec<String> {
+    let t = &r.t;
+    let counts: Vec<u8> = serde_json::from_str(&t.counts_before).unwrap_or_default();
+    let state = State { counts: Counts(counts.clone()), steps_left: t.steps_left_before as u32 };
+    let optimal = ex
+        .robots
+        .get(&r.configuration)
+        .filter(|tab| tab.contains(&state))
+        .and_then(|tab| tab.policy(&state))
+        .map(|a| ex.study.kinds.action_name(a.human).to_string());
+    let mut row = vec![text(&r.code), text(&r.condition), logical(r.excluded), logical(r.simulated), r.round.to_string(), text(&r.configuration), t.turn.to_string()];
+    for i in 0..ex.study.kinds.len() {
+        row.push(counts.get(i).map(|c| c.to_string()).unwrap_or_else(|| "NA".into()));
+    }
+    row.extend([
+        t.steps_left_before.to_string(),
+        text(&t.human),
+        text(&t.robot),
+        optimal.clone().unwrap_or_else(|| "NA".into()),
+        optimal.map(|o| logical(o == t.human)).unwrap_or_else(|| "NA".into()),
+        logical(t.collision),
+        num(t.reward),
+        num(t.score),
+        text(&t.shown_at),
+        text(&t.received_at),
+        opt_num(millis_between(&t.shown_at, &t.received_at)),
+        opt_num(t.decision_ms),
+    ]);
+    row
+}
