@@ -97,8 +97,8 @@ async fn login(State(s): State<Arc<AppState>>, ClientIp(ip): ClientIp, headers: 
     if let Err(e) = super::same_origin(&headers) {
         return e.into_response();
     }
-    if ip.is_some_and(|ip| !s.limits.admin_login.allow(ip)) {
-        return page("Too many attempts. Wait a minute and try again.", StatusCode::TOO_MANY_REQUESTS);
+    if let Some(Err(wait)) = ip.map(|ip| s.limits.admin_login.allow(ip)) {
+        return super::pages::with_retry_after(page("Too many attempts. Wait a minute and try again.", StatusCode::TOO_MANY_REQUESTS), wait);
     }
     let token = f.token.trim();
     let ok: bool = hash_token(token).as_bytes().ct_eq(s.admin_token_hash.as_bytes()).into();

@@ -43,8 +43,10 @@ impl ApiError {
     pub fn not_found(message: impl Into<String>) -> Self {
         Self::new(StatusCode::NOT_FOUND, "not_found", message)
     }
-    pub fn too_many(message: impl Into<String>) -> Self {
-        Self::new(StatusCode::TOO_MANY_REQUESTS, "rate_limited", message)
+    pub fn too_many(message: impl Into<String>, retry_after: u32) -> Self {
+        let mut a = Self::new(StatusCode::TOO_MANY_REQUESTS, "rate_limited", message);
+        a.retry_after = Some(retry_after);
+        a
     }
     pub fn internal(context: &str, err: impl std::fmt::Display) -> Self {
         tracing::error!(%err, "internal error: {context}");

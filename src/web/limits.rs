@@ -15,8 +15,9 @@ impl Window {
         Window { per_minute, hits: Mutex::new(HashMap::new()) }
     }
 
-    /// True when the address may go on; counts the attempt.
-    pub fn allow(&self, ip: IpAddr) -> bool {
+    /// `Ok` when the address may go on, else the whole seconds until its window ends (what
+    /// `Retry-After` says); counts the attempt.
+    pub fn allow(&self, ip: IpAddr) -> Result<(), u32> {
         let now = Instant::now();
         let mut hits = self.hits.lock().expect("rate-limit lock");
         if hits.len() > 100_000 {
@@ -27,7 +28,12 @@ impl Window {
             *e = (now, 0);
         }
         e.1 += 1;
-        e.1 <= self.per_minute
+        if e.1 <= self.per_minute {
+            Ok(())
+        } else {
+            let left = Duration::from_secs(60).saturating_sub(now.duration_since(e.0));
+            Err((left.as_secs_f64().ceil() as u32).max(1))
+        }
     }
 }
 
@@ -51,5 +57,23 @@ impl<S: Send + Sync> axum::extract::FromRequestParts<S> for ClientIp {
 
     async fn from_request_parts(parts: &mut axum::http::request::Parts, _: &S) -> Result<Self, Self::Rejection> {
         Ok(ClientIp(parts.extensions.get::<axum::extract::ConnectInfo<std::net::SocketAddr>>().map(|c| c.0.ip())))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn past_the_limit_an_address_waits_for_the_end_of_its_window_and_others_do_not() {
+        let w = Window::new(3);
+        let a: IpAddr = "10.0.0.1".parse().unwrap();
+        let b: IpAddr = "10.0.0.2".parse().unwrap();
+        for _ in 0..3 {
+            assert_eq!(w.allow(a), Ok(()));
+        }
+        let wait = w.allow(a).unwrap_err();
+        assert!((59..=60).contains(&wait), "{wait}");
+        assert_eq!(w.allow(b), Ok(()));
     }
 }

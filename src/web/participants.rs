@@ -20,8 +20,8 @@ pub fn router() -> Router<Arc<AppState>> {
 
 async fn create(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, headers: HeaderMap, body: Bytes) -> ApiResult<Response> {
     if let Some(ip) = ip {
-        if !state.limits.participant_creation.allow(ip) {
-            return Err(ApiError::too_many("too many new participants from this address; wait a minute"));
+        if let Err(wait) = state.limits.participant_creation.allow(ip) {
+            return Err(ApiError::too_many("too many new participants from this address; wait a minute", wait));
         }
     }
     let e: Enrolment = json_body(&headers, &body)?;

@@ -167,6 +167,11 @@ async fn admin_login_is_rate_limited() {
     for _ in 0..12 {
         let r = http.post(format!("{}/admin/login", app.base)).header("origin", &app.base).form(&[("token", "guess")]).send().await.unwrap();
         statuses.push(r.status().as_u16());
+        if r.status() == StatusCode::TOO_MANY_REQUESTS {
+            // The refusal says when the window ends.
+            let wait: u32 = r.headers()["retry-after"].to_str().unwrap().parse().unwrap();
+            assert!((1..=60).contains(&wait), "Retry-After {wait}");
+        }
     }
     assert_eq!(&statuses[..10], &[401; 10]);
     assert_eq!(&statuses[10..], &[429, 429], "{statuses:?}");

@@ -110,9 +110,9 @@ pub async fn submit(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, 
         return render(StatusCode::UNPROCESSABLE_ENTITY, &t);
     }
     if let Some(ip) = ip {
-        if !state.limits.participant_creation.allow(ip) {
+        if let Err(wait) = state.limits.participant_creation.allow(ip) {
             let t = consent_page(&state, &q, Some("Too many people started the study from this address in the last minute. Please wait a minute and try again.".into()));
-            return render(StatusCode::TOO_MANY_REQUESTS, &t);
+            return super::with_retry_after(render(StatusCode::TOO_MANY_REQUESTS, &t), wait);
         }
     }
     let demographics: Map<String, Value> = state

@@ -79,6 +79,12 @@ pub fn step_label(pos: Position, rounds: u32) -> String {
     }
 }
 
+/// A refusal page that tells the browser (and any script) when to try again.
+pub fn with_retry_after(mut r: Response, seconds: u32) -> Response {
+    r.headers_mut().insert(axum::http::header::RETRY_AFTER, seconds.into());
+    r
+}
+
 /// Renders a template with a status; a template error is logged and answered with a plain page.
 pub fn render<T: Template>(status: StatusCode, t: &T) -> Response {
     match t.render() {
