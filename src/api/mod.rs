@@ -27,8 +27,13 @@ pub struct ErrorDetail {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Health {
+    /// `ok` only when reads and writes both work; else `unavailable` (with status 503).
     pub status: String,
     pub study_hash: String,
+    /// `ok` or `failing`.
+    pub reads: String,
+    /// `ok`, `unavailable` (locked or busy past the busy timeout, read-only), `full` or `failing`.
+    pub writes: String,
 }
 
 // ---------------------------------------------------------------- enrolment

@@ -230,6 +230,19 @@ impl Store {
         .map_err(StoreError::from)
     }
 
+    /// Whether a write can commit now: one small write through the writer, then whether the
+    /// file has room left under its page cap (an in-place update can succeed on a full file).
+    /// `Ok(false)`: the write went through but the file is full.
+    pub async fn write_probe(&self) -> StoreResult<bool> {
+        let at = time::OffsetDateTime::now_utc().unix_timestamp_nanos().to_string();
+        self.set_setting("health_probe", &at).await?;
+        let (count, max): (i64, i64) = sqlx::query_as("SELECT (SELECT page_count FROM pragma_page_count()), (SELECT max_page_count FROM pragma_max_page_count())")
+            .fetch_one(&self.write)
+            .await
+            .map_err(StoreError::from)?;
+        Ok(count < max)
+    }
+
     pub async fn set_setting(&self, key: &str, value: &str) -> StoreResult<()> {
         sqlx::query("INSERT INTO settings (key, value) VALUES (?, ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value")
             .bind(key)

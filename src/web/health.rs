@@ -1,16 +1,59 @@
+//! `/healthz`: honest about writes. A study server that can read but not commit is not
+//! healthy; the answer says which part fails. The write probe runs at most once a second,
+//! so a health checker cannot load the writer.
+
 use super::AppState;
-use super::error::ApiResult;
+use crate::api::Health;
+use crate::store::StoreError;
 use axum::extract::State;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
-use crate::api::Health;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 pub fn router() -> Router<Arc<AppState>> {
     Router::new().route("/healthz", get(healthz))
 }
 
-async fn healthz(State(s): State<Arc<AppState>>) -> ApiResult<Json<Health>> {
-    s.store.ping().await?;
-    Ok(Json(Health { status: "ok".into(), study_hash: s.study.hash.clone() }))
+/// The last write probe's time and verdict.
+#[derive(Default)]
+pub struct WriteProbe(Mutex<Option<(Instant, &'static str)>>);
+
+const PROBE_EVERY: Duration = Duration::from_secs(1);
+
+impl WriteProbe {
+    async fn verdict(&self, s: &AppState) -> &'static str {
+        if let Some((at, v)) = *self.0.lock().expect("probe lock") {
+            if at.elapsed() < PROBE_EVERY {
+                return v;
+            }
+        }
+        let v = match s.store.write_probe().await {
+            Ok(true) => "ok",
+            Ok(false) => "full",
+            Err(StoreError::Unavailable(_)) => "unavailable",
+            Err(StoreError::Full(_)) => "full",
+            Err(e) => {
+                tracing::error!(err = %e, "health write probe failed");
+                "failing"
+            }
+        };
+        *self.0.lock().expect("probe lock") = Some((Instant::now(), v));
+        v
+    }
+}
+
+async fn healthz(State(s): State<Arc<AppState>>) -> Response {
+    let reads = if s.store.ping().await.is_ok() { "ok" } else { "failing" };
+    let writes = s.health.verdict(&s).await;
+    let healthy = reads == "ok" && writes == "ok";
+    let body = Health { status: if healthy { "ok" } else { "unavailable" }.into(), study_hash: s.study.hash.clone(), reads: reads.into(), writes: writes.into() };
+    let status = if healthy { StatusCode::OK } else { StatusCode::SERVICE_UNAVAILABLE };
+    let mut r = (status, Json(body)).into_response();
+    if !healthy {
+        r.headers_mut().insert(axum::http::header::RETRY_AFTER, super::error::RETRY_AFTER_SECONDS.into());
+    }
+    r
 }

@@ -30,11 +30,12 @@ pub struct AppState {
     pub admin_token_hash: String,
     pub secure_cookies: bool,
     pub limits: limits::RateLimits,
+    pub health: health::WriteProbe,
 }
 
 impl AppState {
     pub fn new(study: Study, bundle: Bundle, store: Store, admin_token_hash: String, secure_cookies: bool, seed: Option<u64>) -> Self {
-        AppState { app: Context::new(study, bundle, store, seed), admin_token_hash, secure_cookies, limits: limits::RateLimits::default() }
+        AppState { app: Context::new(study, bundle, store, seed), admin_token_hash, secure_cookies, limits: limits::RateLimits::default(), health: health::WriteProbe::default() }
     }
 }
 

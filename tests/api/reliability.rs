@@ -293,10 +293,25 @@ async fn a_locked_database_answers_503_and_recovers() {
     let again = reqwest::Client::new().post(format!("{}/api/v1/participants", server.base)).json(&json!({"consent": true})).send().await.unwrap();
     assert_eq!(again.status(), StatusCode::SERVICE_UNAVAILABLE);
     assert!(again.headers().contains_key(reqwest::header::RETRY_AFTER), "a temporary refusal says when to try again");
+    // Health is honest: reads work, writes do not.
+    let (st, h) = anon.get("/healthz").await;
+    assert_eq!((st, h["status"].as_str(), h["reads"].as_str(), h["writes"].as_str()), (StatusCode::SERVICE_UNAVAILABLE, Some("unavailable"), Some("ok"), Some("unavailable")), "{h}");
     locker.kill().unwrap();
     locker.wait().unwrap();
     let (st, _) = anon.post("/api/v1/participants", json!({"consent": true})).await;
     assert_eq!(st, StatusCode::CREATED, "works again once the lock is gone");
+    // The probe runs at most once a second: ask until its next run sees the lock gone.
+    let mut healthy = false;
+    for _ in 0..30 {
+        let (st, h) = anon.get("/healthz").await;
+        if st == StatusCode::OK {
+            assert_eq!((h["status"].as_str(), h["writes"].as_str()), (Some("ok"), Some("ok")), "{h}");
+            healthy = true;
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+    assert!(healthy, "health recovers with the database");
     let db = SqlitePool::connect_with(SqliteConnectOptions::new().filename(dir.path().join("study.db")).read_only(true)).await.unwrap();
     let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM participants").fetch_one(&db).await.unwrap();
     assert_eq!(n, 2, "the refused arrival left nothing behind");
@@ -326,6 +341,8 @@ async fn a_full_database_answers_503_and_keeps_what_it_had() {
     assert_eq!(st, StatusCode::SERVICE_UNAVAILABLE, "{e}");
     assert_eq!(e["error"]["code"], "unavailable");
     assert!(created > 0);
+    let (st, h) = anon.get("/healthz").await;
+    assert_eq!((st, h["writes"].as_str()), (StatusCode::SERVICE_UNAVAILABLE, Some("full")), "{h}");
     let db = SqlitePool::connect_with(SqliteConnectOptions::new().filename(dir.path().join("study.db")).read_only(true)).await.unwrap();
     let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM participants").fetch_one(&db).await.unwrap();
     assert_eq!(n, created, "every acknowledged participant is there, nothing half-written");
