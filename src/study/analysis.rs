@@ -138,15 +138,10 @@ pub fn two_groups(a: &[f64], b: &[f64]) -> Option<TwoGroupTest> {
     }
     let (ma, mb, sa, sb) = (da.mean?, db.mean?, da.sd?, db.sd?);
     let (na, nb) = (da.n as f64, db.n as f64);
-    let va = sa * sa / na;
-    let vb = sb * sb / nb;
-    let (welch_t, welch_df, welch_p) = if va + vb > 0.0 {
-        let t = (ma - mb) / (va + vb).sqrt();
-        let df = (va + vb).powi(2) / (va * va / (na - 1.0) + vb * vb / (nb - 1.0));
-        let p = 2.0 * (1.0 - StudentsT::new(0.0, 1.0, df).ok()?.cdf(t.abs()));
-        (t, df, p)
-    } else {
-        (0.0, na + nb - 2.0, if ma == mb { 1.0 } else { 0.0 })
+    // Welch's t is the two-group case of the contrast; here tested two-sided.
+    let (welch_t, welch_df, welch_p) = match contrast(&[a, b], &[1.0, -1.0]) {
+        Some(c) => (c.t, c.df, 2.0 * (1.0 - StudentsT::new(0.0, 1.0, c.df).ok()?.cdf(c.t.abs()))),
+        None => (0.0, na + nb - 2.0, if ma == mb { 1.0 } else { 0.0 }),
     };
     let pooled = (((na - 1.0) * sa * sa + (nb - 1.0) * sb * sb) / (na + nb - 2.0)).sqrt();
     let d = if pooled > 0.0 { (ma - mb) / pooled } else { 0.0 };
