@@ -24,7 +24,8 @@ pub struct ExportArgs {
     /// Simulated participants: exclude (default), include or only.
     #[arg(long, default_value = "exclude")]
     pub simulated: String,
-    /// Also write the recruiting-platform ids (a separate, confidential file).
+    /// Also write the recruiting platform's files (platform ids, approvals, bonuses) into
+    /// OUT/confidential/, apart from the analysis files and never into the zip.
     #[arg(long)]
     pub platform_ids: bool,
 }
@@ -52,11 +53,13 @@ pub fn export(args: ExportArgs) -> anyhow::Result<()> {
         let store = Store::open(&args.db).await.with_context(|| format!("cannot open {}", args.db.display()))?;
         let ex = Exporter { store: &store, study: &study, bundle: &bundle, robots: &robots, simulated: SimulatedFilter::parse(Some(&args.simulated)) };
         let files = ex.write_dir(&args.out, args.platform_ids).await?;
-        let analysis: Vec<PathBuf> = files.iter().filter(|f| !f.to_string_lossy().contains("CONFIDENTIAL")).cloned().collect();
         let zip = args.out.join(crate::export::ZIP_NAME);
-        zip_files(&analysis, &zip)?;
-        for f in files.iter().chain([&zip]) {
+        zip_files(&files.analysis, &zip)?;
+        for f in files.analysis.iter().chain([&zip]) {
             println!("wrote {}", f.display());
+        }
+        for f in &files.confidential {
+            println!("wrote {} (CONFIDENTIAL: platform ids, for paying participants only)", f.display());
         }
         store.close().await;
         anyhow::Ok(())

@@ -5,10 +5,14 @@
 //! command holds a whole table in memory.
 
 mod codebook;
+pub mod datapackage;
+mod items;
 mod participants;
 mod platform_ids;
+mod platform_pay;
 mod rounds;
 mod survey;
+mod teaching_views;
 mod turns;
 
 use crate::game::PolicyTable;
@@ -20,8 +24,12 @@ use std::collections::HashMap;
 
 const PAGE: i64 = 500;
 
-/// The zip of every analysis table and the codebook.
+/// The zip of every analysis table, the codebook, the data package and the scripts.
 pub const ZIP_NAME: &str = "coteach-export.zip";
+
+/// The folder `coteach export --platform-ids` writes the platform's files into, apart from
+/// the analysis files (and never into the zip).
+pub const CONFIDENTIAL_DIR: &str = "confidential";
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Table {
@@ -29,13 +37,35 @@ pub enum Table {
     Rounds,
     Turns,
     Survey,
+    Items,
+    TeachingViews,
     Codebook,
     PlatformIds,
+    ProlificApprovals,
+    ProlificBonuses,
 }
 
 impl Table {
     /// The analysis tables and the codebook, as the zip holds them.
-    pub const ANALYSIS: [Table; 5] = [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::Codebook];
+    pub const ANALYSIS: [Table; 7] = [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::Items, Table::TeachingViews, Table::Codebook];
+
+    /// What paying participants on the platform needs: confidential, never beside the
+    /// analysis files.
+    pub const CONFIDENTIAL: [Table; 3] = [Table::PlatformIds, Table::ProlificApprovals, Table::ProlificBonuses];
+
+    /// Every table the codebook describes, itself included.
+    pub const DOCUMENTED: [Table; 10] = [
+        Table::Participants,
+        Table::Rounds,
+        Table::Turns,
+        Table::Survey,
+        Table::Items,
+        Table::TeachingViews,
+        Table::Codebook,
+        Table::PlatformIds,
+        Table::ProlificApprovals,
+        Table::ProlificBonuses,
+    ];
 
     pub fn file_name(self) -> &'static str {
         match self {
@@ -43,14 +73,28 @@ impl Table {
             Table::Rounds => "rounds.csv",
             Table::Turns => "turns.csv",
             Table::Survey => "survey.csv",
+            Table::Items => "items.csv",
+            Table::TeachingViews => "teaching_views.csv",
             Table::Codebook => "codebook.csv",
             Table::PlatformIds => "platform_ids_CONFIDENTIAL.csv",
+            Table::ProlificApprovals => "prolific_approvals.csv",
+            Table::ProlificBonuses => "prolific_bonuses.csv",
         }
     }
 
+    pub fn is_confidential(self) -> bool {
+        Table::CONFIDENTIAL.contains(&self)
+    }
+
+    /// Prolific's bulk-bonus box takes bare `id,amount` lines.
+    fn has_header(self) -> bool {
+        self != Table::ProlificBonuses
+    }
+
     pub fn parse(name: &str) -> Option<Table> {
-        [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::Codebook, Table::PlatformIds]
+        Table::ANALYSIS
             .into_iter()
+            .chain(Table::CONFIDENTIAL)
             .find(|t| t.file_name() == name || t.file_name().trim_end_matches(".csv") == name.trim_end_matches(".csv"))
     }
 }
@@ -102,6 +146,13 @@ fn num(x: f64) -> String {
 fn opt_num(x: Option<f64>) -> String {
     x.map(num).unwrap_or_else(|| "NA".into())
 }
+/// Milliseconds from one stored time to another; None when either does not parse.
+fn millis_between(a: &str, b: &str) -> Option<f64> {
+    use time::format_description::well_known::Rfc3339;
+    let a = time::OffsetDateTime::parse(a, &Rfc3339).ok()?;
+    let b = time::OffsetDateTime::parse(b, &Rfc3339).ok()?;
+    Some((b - a).as_seconds_f64() * 1000.0)
+}
 fn logical(b: bool) -> String {
     if b { "TRUE".into() } else { "FALSE".into() }
 }
@@ -148,46 +199,76 @@ impl Exporter<'_> {
             Table::Rounds => fixed(rounds::COLUMNS),
             Table::Turns => turns::columns(self.study),
             Table::Survey => fixed(survey::COLUMNS),
+            Table::Items => fixed(items::COLUMNS),
+            Table::TeachingViews => fixed(teaching_views::COLUMNS),
             Table::Codebook => fixed(codebook::COLUMNS),
             Table::PlatformIds => fixed(platform_ids::COLUMNS),
+            Table::ProlificApprovals => fixed(platform_pay::APPROVAL_COLUMNS),
+            Table::ProlificBonuses => fixed(platform_pay::BONUS_COLUMNS),
         }
     }
 
     pub async fn write(&self, table: Table, sink: &mut Sink) -> anyhow::Result<()> {
-        let header: Vec<String> = self.columns(table).into_iter().map(|c| c.0).collect();
-        sink.send(rows_to_csv(vec![header])?).await?;
+        if table.has_header() {
+            let header: Vec<String> = self.columns(table).into_iter().map(|c| c.0).collect();
+            sink.send(rows_to_csv(vec![header])?).await?;
+        }
         match table {
             Table::Participants => participants::write(self, sink).await,
             Table::Rounds => rounds::write(self, sink).await,
             Table::Turns => turns::write(self, sink).await,
             Table::Survey => survey::write(self, sink).await,
+            Table::Items => items::write(self, sink).await,
+            Table::TeachingViews => teaching_views::write(self, sink).await,
             Table::Codebook => codebook::write(self, sink).await,
             Table::PlatformIds => platform_ids::write(self, sink).await,
+            Table::ProlificApprovals => platform_pay::write_approvals(self, sink).await,
+            Table::ProlificBonuses => platform_pay::write_bonuses(self, sink).await,
         }
     }
 
-    /// Writes every analysis table and the codebook into `dir`; returns the paths.
-    pub async fn write_dir(&self, dir: &std::path::Path, with_platform_ids: bool) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    /// Writes every analysis table, the codebook, the data package and the analysis scripts
+    /// into `dir` and returns their paths: what the zip holds. With `confidential`, the
+    /// platform's files go into `dir/confidential/`, returned apart.
+    pub async fn write_dir(&self, dir: &std::path::Path, confidential: bool) -> anyhow::Result<Written> {
         std::fs::create_dir_all(dir)?;
-        let mut tables = Table::ANALYSIS.to_vec();
-        if with_platform_ids {
-            tables.push(Table::PlatformIds);
+        let mut written = Written::default();
+        for t in Table::ANALYSIS {
+            written.analysis.push(self.write_file(t, dir).await?);
         }
-        let mut out = Vec::new();
-        for t in tables {
-            let path = dir.join(t.file_name());
-            let mut sink = Sink::File(std::fs::File::create(&path)?);
-            self.write(t, &mut sink).await?;
-            out.push(path);
-        }
+        let package = dir.join(datapackage::FILE_NAME);
+        std::fs::write(&package, serde_json::to_vec_pretty(&self.data_package())?)?;
+        written.analysis.push(package);
         // The scripts that reproduce the analysis page from these files travel with them.
         for (name, text) in crate::study::scripts::ANALYSIS_SCRIPTS {
             let path = dir.join(name);
             std::fs::write(&path, text)?;
-            out.push(path);
+            written.analysis.push(path);
         }
-        Ok(out)
+        if confidential {
+            let dir = dir.join(CONFIDENTIAL_DIR);
+            std::fs::create_dir_all(&dir)?;
+            for t in Table::CONFIDENTIAL {
+                written.confidential.push(self.write_file(t, &dir).await?);
+            }
+        }
+        Ok(written)
     }
+
+    async fn write_file(&self, table: Table, dir: &std::path::Path) -> anyhow::Result<std::path::PathBuf> {
+        let path = dir.join(table.file_name());
+        let mut sink = Sink::File(std::fs::File::create(&path)?);
+        self.write(table, &mut sink).await?;
+        Ok(path)
+    }
+}
+
+/// The files an export wrote: the analysis files (the zip's content) and, apart, the
+/// confidential ones.
+#[derive(Debug, Default)]
+pub struct Written {
+    pub analysis: Vec<std::path::PathBuf>,
+    pub confidential: Vec<std::path::PathBuf>,
 }
 
 /// Zips the files into `zip_path` (deflate).

@@ -1,6 +1,6 @@
-//! `rounds.csv`: one row per participant and round game (the practice is left out).
+//! `rounds.csv`: one row per participant and game: the round games and, flagged, the practice.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, num, opt_num, opt_text, text};
+use super::{Column, Exporter, PAGE, Sink, keyset, logical, num, opt_num, opt_text, text, millis_between};
 use crate::store::export_rows::RoundExport;
 
 pub(super) const COLUMNS: &[Column] = &[
@@ -8,8 +8,9 @@ pub(super) const COLUMNS: &[Column] = &[
     Column("condition", "factor", "between-subjects condition"),
     Column("excluded", "logical", "participant excluded by the experimenter"),
     Column("simulated", "logical", "simulated participant"),
-    Column("round", "integer", "round index (0-based); the practice game is not in this table"),
-    Column("configuration", "factor", "reward configuration of the round (within-subjects)"),
+    Column("practice", "logical", "TRUE for the practice game, which teaches the controls before the rounds; the analysis leaves it out"),
+    Column("round", "integer", "round index (0-based); NA for the practice game"),
+    Column("configuration", "factor", "reward configuration of the round (within-subjects); the practice configuration for the practice game"),
     Column("complexity", "integer", "objects per kind at most in the demonstrations shown; NA in the explicit condition"),
     Column("demonstrations", "integer", "demonstrations shown before the game; 0 in the explicit condition"),
     Column("demonstrated_steps", "integer", "steps in those demonstrations"),
@@ -24,6 +25,9 @@ pub(super) const COLUMNS: &[Column] = &[
     Column("mean_decision_ms", "number", "mean client-reported decision time per turn, milliseconds; NA when not reported"),
     Column("strategy_choice", "factor", "configuration whose strategy sentence the participant chose; NA before answering"),
     Column("strategy_correct", "logical", "strategy_choice is the round's configuration"),
+    Column("strategy_options", "string", "the configurations whose strategy sentences were offered, in the order shown, separated by |; NA before answering"),
+    Column("strategy_answered_at", "datetime", "strategy answer stored (ISO-8601, UTC); NA before answering"),
+    Column("strategy_answer_ms", "number", "strategy_answered_at - finished_at in milliseconds: from the end of the game to the strategy answer"),
     Column("started_at", "datetime", "game started (ISO-8601, UTC)"),
     Column("finished_at", "datetime", "game finished (ISO-8601, UTC); NA when unfinished"),
 ];
@@ -36,15 +40,22 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
 fn row(ex: &Exporter<'_>, r: &RoundExport) -> Vec<String> {
     let g = &r.g;
     let k = ex.study.condition(&r.condition).and_then(|c| c.complexity);
-    let level = k.and_then(|k| ex.bundle.level(&g.configuration, k));
+    let practice = g.round < 0;
+    let level = k.filter(|_| !practice).and_then(|k| ex.bundle.level(&g.configuration, k));
+    let options = r.strategy_option_order.as_deref().map(|o| serde_json::from_str::<Vec<String>>(o).unwrap_or_default().join("|"));
+    let answer_ms = match (&g.finished_at, &r.strategy_answered_at) {
+        (Some(a), Some(b)) => millis_between(a, b),
+        _ => None,
+    };
     vec![
         text(&r.code),
         text(&r.condition),
         logical(r.excluded),
         logical(r.simulated),
-        g.round.to_string(),
+        logical(practice),
+        if practice { "NA".into() } else { g.round.to_string() },
         text(&g.configuration),
-        k.map(|k| k.to_string()).unwrap_or_else(|| "NA".into()),
+        k.filter(|_| !practice).map(|k| k.to_string()).unwrap_or_else(|| "NA".into()),
         level.map_or(0, |l| l.demonstrations.len()).to_string(),
         level.map_or(0, |l| l.demonstrated_steps).to_string(),
         num(g.score),
@@ -58,6 +69,9 @@ fn row(ex: &Exporter<'_>, r: &RoundExport) -> Vec<String> {
         opt_num(g.mean_decision_ms),
         opt_text(&r.strategy_choice),
         r.strategy_correct.map(logical).unwrap_or_else(|| "NA".into()),
+        opt_text(&options),
+        opt_text(&r.strategy_answered_at),
+        opt_num(answer_ms),
         text(&g.started_at),
         opt_text(&g.finished_at),
     ]

@@ -1,7 +1,7 @@
 //! `turns.csv`: one row per participant, round and turn, with the counts before the turn
 //! (a column per kind) and the optimal human action there.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, num, opt_num, text};
+use super::{Column, Exporter, PAGE, Sink, keyset, logical, millis_between, num, opt_num, text};
 use crate::game::{Counts, State};
 use crate::store::export_rows::TurnExport;
 use crate::study::Study;
@@ -11,8 +11,9 @@ const COLUMNS_HEAD: &[Column] = &[
     Column("condition", "factor", "between-subjects condition"),
     Column("excluded", "logical", "participant excluded by the experimenter"),
     Column("simulated", "logical", "simulated participant"),
-    Column("round", "integer", "round index (0-based); practice turns are not in this table"),
-    Column("configuration", "factor", "reward configuration of the round"),
+    Column("practice", "logical", "TRUE for a turn of the practice game; the analysis leaves them out"),
+    Column("round", "integer", "round index (0-based); NA for the practice game"),
+    Column("configuration", "factor", "reward configuration of the round; the practice configuration for the practice game"),
     Column("turn", "integer", "turn index within the game (0-based)"),
 ];
 
@@ -46,13 +47,6 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
     keyset(sink, (0, -1), |after| ex.store.export_turns(after, sim, PAGE), |r| (r.t.game_id, r.t.turn), |r| row(ex, r)).await
 }
 
-fn millis_between(a: &str, b: &str) -> Option<f64> {
-    use time::format_description::well_known::Rfc3339;
-    let a = time::OffsetDateTime::parse(a, &Rfc3339).ok()?;
-    let b = time::OffsetDateTime::parse(b, &Rfc3339).ok()?;
-    Some((b - a).as_seconds_f64() * 1000.0)
-}
-
 fn row(ex: &Exporter<'_>, r: &TurnExport) -> Vec<String> {
     let t = &r.t;
     let counts: Vec<u8> = serde_json::from_str(&t.counts_before).unwrap_or_default();
@@ -63,7 +57,9 @@ fn row(ex: &Exporter<'_>, r: &TurnExport) -> Vec<String> {
         .filter(|tab| tab.contains(&state))
         .and_then(|tab| tab.policy(&state))
         .map(|a| ex.study.kinds.action_name(a.human).to_string());
-    let mut row = vec![text(&r.code), text(&r.condition), logical(r.excluded), logical(r.simulated), r.round.to_string(), text(&r.configuration), t.turn.to_string()];
+    let practice = r.round < 0;
+    let round = if practice { "NA".into() } else { r.round.to_string() };
+    let mut row = vec![text(&r.code), text(&r.condition), logical(r.excluded), logical(r.simulated), logical(practice), round, text(&r.configuration), t.turn.to_string()];
     for i in 0..ex.study.kinds.len() {
         row.push(counts.get(i).map(|c| c.to_string()).unwrap_or_else(|| "NA".into()));
     }

@@ -710,6 +710,8 @@ pub mod export_rows {
         pub turns: i64,
         pub strategy_choice: Option<String>,
         pub strategy_correct: Option<bool>,
+        pub strategy_option_order: Option<String>,
+        pub strategy_answered_at: Option<String>,
     }
 
     #[derive(Debug, Clone, FromRow)]
@@ -734,6 +736,31 @@ pub mod export_rows {
         pub condition: String,
         pub excluded: bool,
         pub simulated: bool,
+    }
+
+    /// A demonstration (or the score sheet) marked as watched, with the round it taught.
+    #[derive(Debug, Clone, FromRow)]
+    pub struct ViewExport {
+        pub participant_id: i64,
+        pub round: i64,
+        pub demonstration: i64,
+        pub viewed_at: String,
+        pub code: String,
+        pub condition: String,
+        pub excluded: bool,
+        pub simulated: bool,
+        pub round_order: String,
+    }
+
+    /// A participant who finished, as the platform must hear of them to pay.
+    #[derive(Debug, Clone, FromRow)]
+    pub struct FinishedExport {
+        pub id: i64,
+        pub prolific_pid: String,
+        pub excluded: bool,
+        pub exclusion_reason: Option<String>,
+        pub completion_code: Option<String>,
+        pub mean_ratio: Option<f64>,
     }
 
     #[derive(Debug, Clone, FromRow)]
@@ -770,10 +797,11 @@ pub mod export_rows {
             sqlx::query_as::<_, RoundExport>(
                 "SELECT g.*, p.code, p.condition, p.excluded, p.simulated,
                     (SELECT COUNT(*) FROM turns t WHERE t.game_id = g.id) AS turns,
-                    s.choice AS strategy_choice, s.correct AS strategy_correct
+                    s.choice AS strategy_choice, s.correct AS strategy_correct,
+                    s.option_order AS strategy_option_order, s.answered_at AS strategy_answered_at
                  FROM games g JOIN participants p ON p.id = g.participant_id
                  LEFT JOIN strategy_answers s ON s.participant_id = g.participant_id AND s.round = g.round
-                 WHERE g.id > ?1 AND g.round >= 0 AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1))
+                 WHERE g.id > ?1 AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1))
                  ORDER BY g.id LIMIT ?3",
             )
             .bind(after)
@@ -789,7 +817,7 @@ pub mod export_rows {
             sqlx::query_as::<_, TurnExport>(
                 "SELECT t.*, g.round, g.configuration, p.code, p.condition, p.excluded, p.simulated
                  FROM turns t JOIN games g ON g.id = t.game_id JOIN participants p ON p.id = g.participant_id
-                 WHERE (t.game_id > ?1 OR (t.game_id = ?4 AND t.turn > ?5)) AND g.round >= 0
+                 WHERE (t.game_id > ?1 OR (t.game_id = ?4 AND t.turn > ?5))
                    AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1))
                  ORDER BY t.game_id, t.turn LIMIT ?3",
             )
@@ -817,6 +845,41 @@ pub mod export_rows {
             .bind(limit)
             .bind(after.0)
             .bind(after.1)
+            .fetch_all(&self.read)
+            .await
+            .map_err(StoreError::from)
+        }
+
+        /// Teaching views after `(participant, round, demonstration)`.
+        pub async fn export_views(&self, after: (i64, i64, i64), simulated: &str, limit: i64) -> StoreResult<Vec<ViewExport>> {
+            sqlx::query_as::<_, ViewExport>(
+                "SELECT v.participant_id, v.round, v.demonstration, v.viewed_at, p.code, p.condition, p.excluded, p.simulated, p.round_order
+                 FROM demonstration_views v JOIN participants p ON p.id = v.participant_id
+                 WHERE (v.participant_id, v.round, v.demonstration) > (?1, ?4, ?5)
+                   AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1))
+                 ORDER BY v.participant_id, v.round, v.demonstration LIMIT ?3",
+            )
+            .bind(after.0)
+            .bind(simulated)
+            .bind(limit)
+            .bind(after.1)
+            .bind(after.2)
+            .fetch_all(&self.read)
+            .await
+            .map_err(StoreError::from)
+        }
+
+        /// Finished participants who came with a platform id, after participant `after`.
+        pub async fn export_finished_on_platform(&self, after: i64, limit: i64) -> StoreResult<Vec<FinishedExport>> {
+            sqlx::query_as::<_, FinishedExport>(
+                "SELECT p.id, x.prolific_pid, p.excluded, p.exclusion_reason, p.completion_code,
+                    (SELECT AVG(g.performance_ratio) FROM games g WHERE g.participant_id = p.id AND g.round >= 0 AND g.done = 1) AS mean_ratio
+                 FROM platform_ids x JOIN participants p ON p.id = x.participant_id
+                 WHERE p.id > ? AND p.completed_at IS NOT NULL AND x.prolific_pid IS NOT NULL
+                 ORDER BY p.id LIMIT ?",
+            )
+            .bind(after)
+            .bind(limit)
             .fetch_all(&self.read)
             .await
             .map_err(StoreError::from)

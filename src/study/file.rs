@@ -48,6 +48,14 @@ struct RawHeader {
     consent: Spanned<String>,
     #[serde(default)]
     accept_teaching_loss: bool,
+    bonus: Option<Spanned<RawBonus>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBonus {
+    per_ratio_point: f64,
+    cap: f64,
 }
 
 fn one() -> Spanned<f64> {
@@ -176,6 +184,28 @@ impl Survey {
     }
 }
 
+/// The performance bonus of `[study.bonus]`: `per_ratio_point` for every point (0.01) of a
+/// participant's mean performance ratio over their rounds, at most `cap`, in the platform's
+/// currency. A ratio at or below 0 earns nothing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bonus {
+    pub per_ratio_point: f64,
+    pub cap: f64,
+}
+
+impl Bonus {
+    /// The amount for a mean performance ratio, rounded down to a cent so that the sum paid
+    /// never exceeds what the rule promises.
+    pub fn amount(&self, mean_ratio: f64) -> f64 {
+        if !mean_ratio.is_finite() || mean_ratio <= 0.0 {
+            return 0.0;
+        }
+        let raw = (mean_ratio * 100.0 * self.per_ratio_point).min(self.cap);
+        // The small epsilon keeps 0.29999999 (from binary floating point) at 0.30.
+        ((raw * 100.0) + 1e-6).floor() / 100.0
+    }
+}
+
 /// A validated study.
 #[derive(Debug, Clone)]
 pub struct Study {
@@ -187,6 +217,8 @@ pub struct Study {
     /// Serve teaching sets whose learner loses more than `epsilon` (shown as a warning)
     /// instead of refusing the study.
     pub accept_teaching_loss: bool,
+    /// What `prolific_bonuses.csv` pays; none without a `[study.bonus]` table.
+    pub bonus: Option<Bonus>,
     pub active_window_minutes: u32,
     pub completion_url: Option<String>,
     pub estimated_minutes: u32,
@@ -261,6 +293,21 @@ impl Study {
             "" => None,
             u if u.starts_with("https://") || u.starts_with("http://") => Some(u.to_string()),
             _ => return Err(lines.err(&(0..0), "study.completion_url", "must start with https:// or http://")),
+        };
+
+        let bonus = match &h.bonus {
+            None => None,
+            Some(b) => {
+                let r = b.get_ref();
+                let ok = |x: f64| x.is_finite() && x >= 0.0 && x <= 10_000.0;
+                if !ok(r.per_ratio_point) {
+                    return Err(lines.err(&b.span(), "study.bonus.per_ratio_point", "must be an amount between 0 and 10000"));
+                }
+                if !ok(r.cap) {
+                    return Err(lines.err(&b.span(), "study.bonus.cap", "must be an amount between 0 and 10000"));
+                }
+                Some(Bonus { per_ratio_point: r.per_ratio_point, cap: r.cap })
+            }
         };
 
         let mut conditions: Vec<Condition> = Vec::new();
@@ -342,6 +389,7 @@ impl Study {
             epsilon,
             k_max: k_max as u8,
             accept_teaching_loss: h.accept_teaching_loss,
+            bonus,
             active_window_minutes: window as u32,
             completion_url,
             estimated_minutes: h.estimated_minutes.clamp(1, 1000) as u32,
@@ -459,5 +507,21 @@ mod tests {
 
         let e = broken("kinds = [\"duck\", \"lego\"]", "kinds = [\"duck\", \"duck\"]");
         assert!(e.message.contains("listed twice"), "{e}");
+
+        let e = broken("per_ratio_point = 0.02", "per_ratio_point = -1");
+        assert_eq!(e.field, "study.bonus.per_ratio_point");
+    }
+
+    #[test]
+    fn the_bonus_pays_per_ratio_point_up_to_its_cap() {
+        let b = Study::parse(SHIPPED).unwrap().bonus.expect("the shipped study has a bonus rule");
+        assert_eq!((b.per_ratio_point, b.cap), (0.02, 1.5));
+        assert_eq!(b.amount(0.5), 1.0);
+        assert_eq!(b.amount(0.15), 0.3);
+        assert_eq!(b.amount(0.873), 1.5);
+        assert_eq!(b.amount(0.0), 0.0);
+        assert_eq!(b.amount(-0.2), 0.0);
+        assert_eq!(b.amount(f64::NAN), 0.0);
+        assert_eq!(Bonus { per_ratio_point: 0.013, cap: 9.0 }.amount(0.77), 1.0);
     }
 }

@@ -73,6 +73,9 @@ pub enum Stage {
 }
 
 impl Stage {
+    /// Every stage, in the order a participant goes through them.
+    pub const ALL: [Stage; 7] = [Stage::Practice, Stage::Teaching, Stage::Game, Stage::Strategy, Stage::Survey, Stage::Completion, Stage::Done];
+
     pub fn as_str(self) -> &'static str {
         match self {
             Stage::Practice => "practice",

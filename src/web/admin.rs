@@ -6,7 +6,7 @@ use super::auth::Admin;
 use super::error::{ApiError, ApiResult};
 use crate::api::{Exclusion, ParticipantDetail, ParticipantList, Summary};
 use crate::app::admin::{FilterQuery, participant_detail, participant_list, set_exclusion, study_results, summary};
-use crate::export::{Exporter, Sink, Table, ZIP_NAME, zip_files};
+use crate::export::{Exporter, Sink, Table, ZIP_NAME, datapackage, zip_files};
 use crate::study::results::Results;
 use axum::body::{Body, Bytes};
 use axum::extract::{Path, Query, State};
@@ -58,7 +58,7 @@ async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<Strin
         let exporter = Exporter { store: &s.store, study: &s.study, bundle: &s.bundle, robots: &s.robots, simulated: filter };
         let files = exporter.write_dir(&dir, false).await.map_err(|e| ApiError::internal("export", e))?;
         let zip_path = dir.join(ZIP_NAME);
-        zip_files(&files, &zip_path).map_err(|e| ApiError::internal("zip", e))?;
+        zip_files(&files.analysis, &zip_path).map_err(|e| ApiError::internal("zip", e))?;
         let f = tokio::fs::File::open(&zip_path).await.map_err(|e| ApiError::internal("zip", e))?;
         // The open file stays readable after its directory entry is gone.
         let _ = std::fs::remove_dir_all(&dir);
@@ -68,6 +68,11 @@ async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<Strin
             body,
         )
             .into_response());
+    }
+    if file == datapackage::FILE_NAME {
+        let exporter = Exporter { store: &s.store, study: &s.study, bundle: &s.bundle, robots: &s.robots, simulated: filter };
+        let disposition = format!("attachment; filename=\"{}\"", datapackage::FILE_NAME);
+        return Ok(([(header::CONTENT_DISPOSITION, disposition)], Json(exporter.data_package())).into_response());
     }
     if let Some((name, text)) = crate::study::scripts::ANALYSIS_SCRIPTS.iter().find(|(n, _)| *n == file) {
         let disposition = format!("attachment; filename=\"{name}\"");

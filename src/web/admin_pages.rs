@@ -170,6 +170,26 @@ struct DashboardPage {
     scale_figures: Vec<Figure>,
     pareto: Vec<ParetoTable>,
     n: usize,
+    exports: Vec<ExportLink>,
+}
+
+/// A download on the dashboard, under the same filter as the page's statistics.
+struct ExportLink {
+    href: String,
+    name: &'static str,
+    note: &'static str,
+}
+
+fn export_links(query: &str) -> Vec<ExportLink> {
+    use crate::export::{Table, ZIP_NAME, datapackage};
+    let link = |name: &'static str, note: &'static str| ExportLink { href: format!("/admin/export/{name}?{query}"), name, note };
+    let mut v: Vec<ExportLink> = Table::ANALYSIS.iter().map(|t| link(t.file_name(), "")).collect();
+    v.push(link(datapackage::FILE_NAME, "the codebook as a Frictionless Data Package: every column's type and factor levels"));
+    v.push(link(ZIP_NAME, "all of the above with analysis.py and analysis.R"));
+    for t in Table::CONFIDENTIAL {
+        v.push(link(t.file_name(), "CONFIDENTIAL: recruiting-platform ids, for paying participants only; keep apart from the data"));
+    }
+    v
 }
 
 fn figure(title: &str, y_label: &str, rows: Vec<(String, Descriptive)>, y_min: f64, y_max: f64) -> Figure {
@@ -245,6 +265,7 @@ async fn dashboard(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q):
             scale_figures,
             pareto: pareto(&s),
             n: r.n,
+            exports: export_links(&format!("simulated={}", filter.as_str())),
         })
     };
     inner.await.map(IntoResponse::into_response).map_err(IntoResponse::into_response)

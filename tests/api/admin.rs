@@ -201,7 +201,7 @@ async fn results_exclusion_and_exports_match_the_database() {
     };
     let codebook = get("codebook.csv").await;
     let mut cb = csv::Reader::from_reader(codebook.as_bytes());
-    assert_eq!(cb.headers().unwrap().iter().collect::<Vec<_>>(), ["file", "column", "type", "description"]);
+    assert_eq!(cb.headers().unwrap().iter().collect::<Vec<_>>(), ["file", "column", "type", "description", "levels"]);
     let entries: Vec<csv::StringRecord> = cb.records().map(|r| r.unwrap()).collect();
     let counts = |q: &'static str| {
         let db = db.clone();
@@ -209,8 +209,9 @@ async fn results_exclusion_and_exports_match_the_database() {
     };
     let expected_rows = [
         ("participants.csv", counts("SELECT COUNT(*) FROM participants").await),
-        ("rounds.csv", counts("SELECT COUNT(*) FROM games WHERE round >= 0").await),
-        ("turns.csv", counts("SELECT COUNT(*) FROM turns t JOIN games g ON g.id = t.game_id WHERE g.round >= 0").await),
+        // The practice games and their turns are in the tables too, flagged.
+        ("rounds.csv", counts("SELECT COUNT(*) FROM games").await),
+        ("turns.csv", counts("SELECT COUNT(*) FROM turns").await),
         ("survey.csv", counts("SELECT COUNT(*) FROM survey_answers").await),
     ];
     for (file, n) in expected_rows {
@@ -234,7 +235,7 @@ async fn results_exclusion_and_exports_match_the_database() {
             assert_eq!(exported, stored);
         }
         if file == "turns.csv" {
-            let stored: Vec<(String, String, f64)> = sqlx::query_as("SELECT t.human, t.robot, t.reward FROM turns t JOIN games g ON g.id = t.game_id WHERE g.round >= 0 ORDER BY t.game_id, t.turn").fetch_all(&db).await.unwrap();
+            let stored: Vec<(String, String, f64)> = sqlx::query_as("SELECT t.human, t.robot, t.reward FROM turns t ORDER BY t.game_id, t.turn").fetch_all(&db).await.unwrap();
             let h = header.iter().position(|c| c == "human").unwrap();
             let rb = header.iter().position(|c| c == "robot").unwrap();
             let rw = header.iter().position(|c| c == "reward").unwrap();

@@ -127,7 +127,8 @@ if (simulated == "exclude") keep <- keep & people$simulated == "FALSE"
 if (simulated == "only") keep <- keep & people$simulated == "TRUE"
 completers <- people[keep, ]
 codes <- completers$participant
-rounds <- rounds[rounds$participant %in% codes, ]
+# The practice game is in rounds.csv too, flagged; the analysis is of the round games.
+rounds <- rounds[rounds$participant %in% codes & rounds$practice == "FALSE", ]
 rounds$ratio <- num(rounds$performance_ratio)
 rounds$position <- num(rounds$round) + 1
 complexity <- tapply(num(rounds$complexity), rounds$condition, function(x) x[1])

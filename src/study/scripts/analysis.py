@@ -206,7 +206,8 @@ def analyse(directory, simulated):
         keep &= people["simulated"] == "TRUE"
     completers = people[keep]
     codes = set(completers["participant"])
-    rounds = rounds[rounds["participant"].isin(codes)].copy()
+    # The practice game is in rounds.csv too, flagged; the analysis is of the round games.
+    rounds = rounds[rounds["participant"].isin(codes) & (rounds["practice"] == "FALSE")].copy()
     rounds["ratio"] = num(rounds["performance_ratio"])
     rounds["position"] = num(rounds["round"]).astype(int) + 1
     complexity = rounds.assign(k=num(rounds["complexity"])).groupby("condition")["k"].first()

@@ -1,0 +1,53 @@
+//! What paying on the recruiting platform needs, kept with the platform ids in the
+//! confidential folder: `prolific_approvals.csv` (every finished participant, APPROVE or
+//! REVIEW with the reason) and `prolific_bonuses.csv` in Prolific's bulk-bonus format
+//! (`id,amount` lines, no header) from the study's `[study.bonus]` rule.
+
+use super::{Column, Exporter, PAGE, Sink, keyset, opt_text, text};
+use crate::store::export_rows::FinishedExport;
+
+pub(super) const APPROVAL_COLUMNS: &[Column] = &[
+    Column("participant_id", "string", "recruiting-platform participant id: CONFIDENTIAL"),
+    Column("status", "factor", "APPROVE, or REVIEW when the experimenter excluded the participant"),
+    Column("reason", "string", "why the submission needs a review (the exclusion reason); NA for APPROVE"),
+    Column("completion_code", "string", "the completion code the participant was given"),
+];
+
+/// Prolific's bulk bonus takes `participant_id,amount` lines and nothing else.
+pub(super) const BONUS_COLUMNS: &[Column] = &[
+    Column("id", "string", "recruiting-platform participant id: CONFIDENTIAL (no header row in the file)"),
+    Column("amount", "number", "bonus in the platform's currency, two decimals, from [study.bonus]"),
+];
+
+pub(super) async fn write_approvals(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
+    keyset(sink, 0, |after| ex.store.export_finished_on_platform(after, PAGE), |r| r.id, approval).await
+}
+
+fn approval(r: &FinishedExport) -> Vec<String> {
+    let (status, reason) = if r.excluded {
+        ("REVIEW", Some(r.exclusion_reason.clone().filter(|s| !s.trim().is_empty()).unwrap_or_else(|| "excluded by the experimenter".into())))
+    } else {
+        ("APPROVE", None)
+    };
+    vec![text(&r.prolific_pid), status.into(), opt_text(&reason), opt_text(&r.completion_code)]
+}
+
+/// Excluded participants are reviewed, not rewarded; an amount of 0 is not a bonus.
+pub(super) async fn write_bonuses(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
+    let Some(rule) = ex.study.bonus else { return Ok(()) };
+    let mut after = 0;
+    loop {
+        let page = ex.store.export_finished_on_platform(after, PAGE).await?;
+        let Some(last) = page.last() else { return Ok(()) };
+        after = last.id;
+        let rows: Vec<Vec<String>> = page
+            .iter()
+            .filter(|r| !r.excluded)
+            .filter_map(|r| {
+                let amount = rule.amount(r.mean_ratio.unwrap_or(0.0));
+                (amount > 0.0).then(|| vec![text(&r.prolific_pid), format!("{amount:.2}")])
+            })
+            .collect();
+        sink.send(super::rows_to_csv(rows)?).await?;
+    }
+}
