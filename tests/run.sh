@@ -17,6 +17,11 @@ if ! python3 -c "import pandas, scipy, statsmodels" 2>/dev/null; then
   echo "== installing pandas and statsmodels (PyPI) for the analysis-script test"
   python3 -m pip install --quiet --disable-pip-version-check pandas scipy statsmodels
 fi
+# The exported data package is checked by the Frictionless reference validator (tests/api/exports.rs).
+if ! command -v frictionless >/dev/null 2>&1; then
+  echo "== installing frictionless (PyPI) for the data-package test"
+  python3 -m pip install --quiet --disable-pip-version-check frictionless
+fi
 if ! Rscript -e 'library(lme4); library(jsonlite)' >/dev/null 2>&1; then
   echo "== installing R with lme4 (Debian) for the analysis-script test"
   apt_install r-base-core r-cran-lme4 r-cran-jsonlite

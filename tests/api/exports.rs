@@ -119,6 +119,11 @@ async fn the_data_package_validates_against_its_own_files_and_platform_ids_stay_
         }
     }
     assert!(cells > 3_000, "{cells} cells checked");
+    // And by the reference implementation of the standard (installed by tests/run.sh).
+    let v = std::process::Command::new("frictionless").args(["validate", "--json"]).arg(out.join("datapackage.json")).output().expect("frictionless (pip install frictionless)");
+    let report: Value = serde_json::from_slice(&v.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&v.stdout)));
+    assert_eq!(report["valid"], true, "{:#}", report["tasks"]);
+    assert_eq!(report["tasks"].as_array().unwrap().len(), resources.len());
 
     // Every factor of the codebook has its levels, in the CSV codebook as in the package.
     let (cb_header, cb) = read_csv(&out.join("codebook.csv"));
