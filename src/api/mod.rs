@@ -396,6 +396,33 @@ pub struct Exclusion {
     pub reason: Option<String>,
 }
 
+/// `GET /api/v1/admin/live`: the participants at work now, newest action first.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LiveMonitor {
+    /// Minutes without an action after which a participant no longer counts as active.
+    pub active_window_minutes: u32,
+    /// Unfinished participants who acted within the window.
+    pub active: usize,
+    /// Unfinished participants idle longer than the window but shown (up to twice it).
+    pub idle: usize,
+    pub participants: Vec<LiveParticipant>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LiveParticipant {
+    pub participant_id: String,
+    pub condition: String,
+    pub stage: String,
+    /// The round of a round stage (teaching, game, strategy); none elsewhere.
+    pub round: Option<i64>,
+    pub last_action_at: String,
+    pub seconds_since_last_action: i64,
+    /// Idle longer than the active window.
+    pub idle: bool,
+    pub simulated: bool,
+    pub excluded: bool,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

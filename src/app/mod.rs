@@ -6,6 +6,7 @@
 pub mod admin;
 pub mod enrolment;
 pub mod games;
+pub mod monitor;
 pub mod questions;
 pub mod teaching;
 pub mod tokens;

@@ -317,6 +317,18 @@ impl Store {
         .map_err(StoreError::from)
     }
 
+    /// Unfinished participants whose last action was at `since` or later, newest first.
+    pub async fn unfinished_since(&self, since: &str, limit: i64) -> StoreResult<Vec<ParticipantRow>> {
+        sqlx::query_as::<_, ParticipantRow>(
+            "SELECT * FROM participants WHERE completed_at IS NULL AND last_seen_at >= ? ORDER BY last_seen_at DESC, id DESC LIMIT ?",
+        )
+        .bind(since)
+        .bind(limit)
+        .fetch_all(&self.read)
+        .await
+        .map_err(StoreError::from)
+    }
+
     pub async fn participants(&self) -> StoreResult<Vec<ParticipantRow>> {
         sqlx::query_as::<_, ParticipantRow>(
             "SELECT * FROM participants ORDER BY id",

@@ -4,7 +4,8 @@
 use super::AppState;
 use super::auth::Admin;
 use super::error::{ApiError, ApiResult};
-use crate::api::{Exclusion, ParticipantDetail, ParticipantList, Summary};
+use crate::api::{Exclusion, LiveMonitor, ParticipantDetail, ParticipantList, Summary};
+use crate::app::monitor::live_monitor;
 use crate::app::admin::{FilterQuery, participant_detail, participant_list, set_exclusion, study_results, summary};
 use crate::export::{Exporter, Sink, Table, ZIP_NAME, datapackage, zip_files};
 use crate::study::results::Results;
@@ -20,6 +21,7 @@ pub fn router() -> Router<Arc<AppState>> {
     Router::new()
         .route("/api/v1/admin/summary", get(summary_api))
         .route("/api/v1/admin/results", get(results_api))
+        .route("/api/v1/admin/live", get(live_api))
         .route("/api/v1/admin/participants", get(participants_api))
         .route("/api/v1/admin/participants/{code}", get(participant_api))
         .route("/api/v1/admin/participants/{code}/exclusion", post(exclusion_api))
@@ -37,6 +39,10 @@ async fn results_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<F
 
 async fn participants_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<ParticipantList>> {
     Ok(Json(participant_list(&s, &q).await?))
+}
+
+async fn live_api(State(s): State<Arc<AppState>>, _: Admin) -> ApiResult<Json<LiveMonitor>> {
+    Ok(Json(live_monitor(&s).await?))
 }
 
 async fn participant_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Path<String>) -> ApiResult<Json<ParticipantDetail>> {

@@ -3,7 +3,8 @@
 
 use super::AppState;
 use crate::app::admin::{FilterQuery, filtered_participants, participant_detail, set_exclusion, status, study_results, summary};
-use crate::api::{Exclusion, TurnDetail};
+use crate::api::{Exclusion, LiveMonitor, TurnDetail};
+use crate::app::monitor::{idle_for, live_monitor};
 use crate::study::bundle::{DemonstrationJson, StepJson};
 use super::auth::{ADMIN_COOKIE, hash_token, is_admin};
 use super::charts::{Bar, Series, bars, lines};
@@ -171,6 +172,36 @@ struct DashboardPage {
     pareto: Vec<ParetoTable>,
     n: usize,
     exports: Vec<ExportLink>,
+    live: LiveMonitor,
+    live_rows: Vec<LiveRow>,
+}
+
+/// A row of the live monitor as the page shows it.
+struct LiveRow {
+    code: String,
+    condition: String,
+    stage: String,
+    round: String,
+    idle_for: String,
+    idle: bool,
+    simulated: bool,
+    excluded: bool,
+}
+
+fn live_rows(m: &LiveMonitor) -> Vec<LiveRow> {
+    m.participants
+        .iter()
+        .map(|p| LiveRow {
+            code: p.participant_id.clone(),
+            condition: p.condition.clone(),
+            stage: p.stage.clone(),
+            round: p.round.map(|r| (r + 1).to_string()).unwrap_or_default(),
+            idle_for: idle_for(p.seconds_since_last_action),
+            idle: p.idle,
+            simulated: p.simulated,
+            excluded: p.excluded,
+        })
+        .collect()
 }
 
 /// A download on the dashboard, under the same filter as the page's statistics.
@@ -255,6 +286,7 @@ async fn dashboard(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q):
             })
             .collect();
         let (figures, scale_figures) = figures(&s, &r);
+        let live = live_monitor(&s).await?;
         ApiResult::Ok(DashboardPage {
             title: s.study.title.clone(),
             simulated: filter.as_str().into(),
@@ -266,6 +298,8 @@ async fn dashboard(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q):
             pareto: pareto(&s),
             n: r.n,
             exports: export_links(&format!("simulated={}", filter.as_str())),
+            live_rows: live_rows(&live),
+            live,
         })
     };
     inner.await.map(IntoResponse::into_response).map_err(IntoResponse::into_response)

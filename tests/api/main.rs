@@ -15,3 +15,4 @@ mod scripts;
 mod twice;
 mod oneshot;
 mod exports;
+mod monitor;
