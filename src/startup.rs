@@ -26,6 +26,9 @@ pub struct Config {
     pub seed: Option<u64>,
     pub busy_timeout_ms: u64,
     pub max_pages: Option<u64>,
+    /// Register the study as a new version even when the database's participants ran
+    /// another one (`--new-version`).
+    pub new_version: bool,
 }
 
 impl Config {
@@ -42,6 +45,7 @@ impl Config {
             seed: None,
             busy_timeout_ms: 5000,
             max_pages: None,
+            new_version: false,
         }
     }
 }
@@ -87,6 +91,72 @@ async fn admin_token_hash(store: &Store, given: Option<String>) -> anyhow::Resul
     Ok((h, Some(t)))
 }
 
+/// `serve` refused: the database's participants ran another study version. `main` exits
+/// with status 2 on it.
+#[derive(Debug)]
+pub struct VersionChanged {
+    pub db: PathBuf,
+    /// The version served before (its fingerprint) and its participants.
+    pub stored: String,
+    pub stored_participants: i64,
+    pub current: String,
+    /// What changed, one line each.
+    pub changes: Vec<String>,
+}
+
+impl std::fmt::Display for VersionChanged {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        use crate::study::version::short;
+        writeln!(
+            f,
+            "the study file is not the study the {} participant(s) of {} ran (version {} there, {} now). What changed:",
+            self.stored_participants,
+            self.db.display(),
+            short(&self.stored),
+            short(&self.current)
+        )?;
+        for c in &self.changes {
+            writeln!(f, "  - {c}")?;
+        }
+        writeln!(f, "Two ways on:")?;
+        writeln!(f, "  1. a new database file for the changed study: --db NEW.db (COTEACH_DB), or")?;
+        write!(f, "  2. --new-version (COTEACH_NEW_VERSION=1) to register the new version in this database; the dashboard, analysis and exports then show the new version and offer the old one")
+    }
+}
+
+impl std::error::Error for VersionChanged {}
+
+/// Registers the served study version, or refuses when the database's participants ran
+/// another one and `new_version` is not given. Participants of a database from before
+/// versions were recorded join the version served at the first start.
+pub async fn check_version(store: &Store, study: &Study, bundle: &Bundle, db: &Path, new_version: bool) -> anyhow::Result<()> {
+    let (fingerprint, summary) = crate::study::version::version(study, bundle);
+    let versions = store.versions().await?;
+    let known = versions.iter().any(|v| v.fingerprint == fingerprint);
+    if !known && !new_version {
+        if let Some(last) = versions.iter().rev().find(|v| v.participants > 0) {
+            let old: serde_json::Value = serde_json::from_str(&last.summary).unwrap_or_default();
+            return Err(VersionChanged {
+                db: db.to_path_buf(),
+                stored: last.fingerprint.clone(),
+                stored_participants: last.participants,
+                current: fingerprint,
+                changes: crate::study::version::changes(&old, &summary),
+            }
+            .into());
+        }
+    }
+    if !known {
+        store.register_version(&fingerprint, &summary.to_string()).await?;
+        tracing::info!(version = %fingerprint, "study version registered");
+    }
+    let adopted = store.adopt_unversioned(&fingerprint).await?;
+    if adopted > 0 {
+        tracing::info!(participants = adopted, version = %fingerprint, "participants from before versions were recorded joined the version served");
+    }
+    Ok(())
+}
+
 /// The server's state, and the admin token when one was made now (to be printed once).
 pub async fn build_state(config: &Config) -> anyhow::Result<(Arc<AppState>, Option<String>)> {
     let study = Study::from_path(&config.study)?;
@@ -99,6 +169,7 @@ pub async fn build_state(config: &Config) -> anyhow::Result<(Arc<AppState>, Opti
     }
     let opts = StoreOptions { busy_timeout: std::time::Duration::from_millis(config.busy_timeout_ms), max_pages: config.max_pages };
     let store = Store::open_with(&config.db, &opts).await.with_context(|| format!("cannot open the database {}", config.db.display()))?;
+    check_version(&store, &study, &bundle, &config.db, config.new_version).await?;
     let (hash, printed) = admin_token_hash(&store, config.admin_token.clone()).await?;
     Ok((Arc::new(AppState::new(study, bundle, store, hash, config.secure_cookies, config.seed)), printed))
 }

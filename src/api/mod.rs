@@ -272,7 +272,8 @@ pub struct ConditionSummary {
     pub strategy_accuracy: Stat,
 }
 
-/// What assignment balances: every participant, simulated or not.
+/// What assignment balances: the participants of the version shown and of one phase (the
+/// phase asked for, the bots when only bots are shown, else the study's phase now).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Balance {
     pub conditions: Vec<String>,

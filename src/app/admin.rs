@@ -12,17 +12,51 @@ use serde::Deserialize;
 use serde_json::Value;
 use std::collections::{BTreeMap, HashMap};
 
-#[derive(Debug, Deserialize, Default)]
+#[derive(Debug, Clone, Deserialize, Default)]
 pub struct FilterQuery {
     pub simulated: Option<String>,
     pub condition: Option<String>,
     pub stage: Option<String>,
     pub excluded: Option<String>,
+    /// A study version (a fingerprint or its first characters), `current` (the default) or
+    /// `all`.
+    pub version: Option<String>,
+    /// `live`, `pilot`, `simulated` or `all`; by default everyone but pilots (the simulated
+    /// filter then decides about bots, so the analysis shows live people).
+    pub phase: Option<String>,
 }
 
 impl FilterQuery {
     pub fn simulated(&self) -> SimulatedFilter {
         SimulatedFilter::parse(self.simulated.as_deref())
+    }
+
+    /// The version shown: a fingerprint (prefix), or `None` for every version.
+    pub fn version(&self, current: &str) -> Option<String> {
+        match self.version.as_deref().map(str::trim) {
+            None | Some("") | Some("current") => Some(current.to_string()),
+            Some("all") => None,
+            Some(v) => Some(v.to_ascii_lowercase()),
+        }
+    }
+
+    /// Whether a participant of `phase` is shown.
+    pub fn keeps_phase(&self, phase: &str) -> bool {
+        match self.phase.as_deref().map(str::trim) {
+            None | Some("") => phase != "pilot",
+            Some("all") => true,
+            Some(x) => x == phase,
+        }
+    }
+
+    /// Whether a participant is in the version and phase shown.
+    pub fn in_scope(&self, current_version: &str, p: &ParticipantRow) -> bool {
+        let version_ok = match self.version(current_version) {
+            None => true,
+            // Unknown (a database `serve` has not opened since versions were recorded): shown.
+            Some(v) => p.study_version.as_deref().is_none_or(|pv| pv.starts_with(&v)),
+        };
+        version_ok && self.keeps_phase(&p.phase)
     }
 }
 
@@ -46,9 +80,17 @@ pub fn status(p: &ParticipantRow, since: &str) -> &'static str {
 
 /// Enrolment, balance and results by condition. Excluded participants are counted in
 /// enrolment but left out of every statistic; simulated ones as the filter says.
-pub async fn summary(s: &Context, filter: SimulatedFilter) -> AppResult<Summary> {
-    let participants = s.store.participants().await?;
-    let records = participant_results(s).await?;
+pub async fn summary(s: &Context, q: &FilterQuery) -> AppResult<Summary> {
+    let filter = q.simulated();
+    let participants: Vec<ParticipantRow> = s.store.participants().await?.into_iter().filter(|p| q.in_scope(&s.version, p)).collect();
+    let records = participant_results(s, q).await?;
+    // Balance is what assignment sees: the phase asked for, else the bots when only bots are
+    // shown, else the study's phase now (people are balanced within their phase).
+    let balance_phase = match q.phase.as_deref() {
+        Some(ph @ ("pilot" | "live" | "simulated")) => ph.to_string(),
+        _ if filter == SimulatedFilter::Only => "simulated".to_string(),
+        _ => s.store.phase().await?,
+    };
     let since = minutes_ago(s.study.active_window_minutes);
     let mut out = Vec::new();
     let mut counted = Vec::new();
@@ -60,8 +102,7 @@ pub async fn summary(s: &Context, filter: SimulatedFilter) -> AppResult<Summary>
             *by_stage.entry(p.stage.clone()).or_default() += 1;
         }
         let count = |st: &str| members.iter().filter(|p| status(p, &since) == st).count();
-        // Balance is what assignment sees: every participant, simulated or not.
-        counted.push(all.iter().filter(|p| status(p, &since) != "abandoned").count());
+        counted.push(all.iter().filter(|p| p.phase == balance_phase && status(p, &since) != "abandoned").count());
         let included: Vec<&ParticipantResult> =
             records.iter().filter(|r| r.condition == c.name && !r.excluded && filter.keeps(r.simulated)).collect();
         let per_participant: Vec<f64> = included.iter().filter_map(|r| r.mean_ratio()).collect();
@@ -91,9 +132,9 @@ pub async fn summary(s: &Context, filter: SimulatedFilter) -> AppResult<Summary>
     })
 }
 
-/// One analysis record per participant, from the stored rows.
-pub async fn participant_results(s: &Context) -> AppResult<Vec<ParticipantResult>> {
-    let participants = s.store.participants().await?;
+/// One analysis record per participant of the version and phase asked for.
+pub async fn participant_results(s: &Context, q: &FilterQuery) -> AppResult<Vec<ParticipantResult>> {
+    let participants: Vec<ParticipantRow> = s.store.participants().await?.into_iter().filter(|p| q.in_scope(&s.version, p)).collect();
     let games = s.store.games().await?;
     let strategies = s.store.strategy_answers().await?;
     let answers = s.store.survey_answers().await?;
@@ -147,8 +188,8 @@ pub async fn participant_results(s: &Context) -> AppResult<Vec<ParticipantResult
     Ok(ids.into_iter().filter_map(|i| by_id.remove(&i)).collect())
 }
 
-pub async fn study_results(s: &Context, filter: SimulatedFilter) -> AppResult<Results> {
-    Ok(results(&s.study, &participant_results(s).await?, filter))
+pub async fn study_results(s: &Context, q: &FilterQuery) -> AppResult<Results> {
+    Ok(results(&s.study, &participant_results(s, q).await?, q.simulated()))
 }
 
 /// Participants with the list filters applied, newest first.
@@ -162,6 +203,8 @@ pub async fn filtered_participants(s: &Context, q: &FilterQuery) -> AppResult<Ve
         .await?
         .into_iter()
         .filter(|p| filter.keeps(p.simulated))
+        // The list shows every phase unless asked otherwise.
+        .filter(|p| FilterQuery { phase: Some(q.phase.clone().unwrap_or_else(|| "all".into())), ..q.clone() }.in_scope(&s.version, p))
         .filter(|p| q.condition.as_deref().is_none_or(|c| c.is_empty() || p.condition == c))
         .filter(|p| q.stage.as_deref().is_none_or(|st| st.is_empty() || p.stage == st || status(p, &since) == st))
         .filter(|p| match q.excluded.as_deref() {
@@ -280,6 +323,31 @@ pub async fn set_exclusion(s: &Context, code: &str, e: &Exclusion) -> AppResult<
 }
 
 
+/// Deletes a participant's data on their request (withdrawal): every row of theirs goes, an
+/// audit line stays. Returns the code deleted.
+pub async fn delete_participant(s: &Context, code: &str, reason: Option<&str>) -> AppResult<String> {
+    let p = s.store.participant_by_code(code).await?.ok_or_else(|| AppError::not_found("no such participant"))?;
+    let reason = reason.map(str::trim).filter(|r| !r.is_empty());
+    if reason.is_some_and(|r| r.chars().count() > 500) {
+        return Err(AppError::invalid("invalid_body", "the reason is at most 500 characters"));
+    }
+    let code = s.store.delete_participant(p.id, reason).await?.ok_or_else(|| AppError::not_found("no such participant"))?;
+    tracing::info!(participant = %code, "participant deleted");
+    Ok(code)
+}
+
+/// Switches the study between pilot and live (new people enrol in the new phase);
+/// `false` when it was in that phase already.
+pub async fn switch_phase(s: &Context, phase: &str) -> AppResult<bool> {
+    if !matches!(phase, "pilot" | "live") {
+        return Err(AppError::invalid("invalid_body", "the phase is pilot or live"));
+    }
+    let switched = s.store.switch_phase(phase, None).await?;
+    if switched {
+        tracing::info!(phase, "study phase switched");
+    }
+    Ok(switched)
+}
 
 /// The participant list as the API answers it.
 pub async fn participant_list(s: &Context, q: &FilterQuery) -> AppResult<ParticipantList> {

@@ -69,7 +69,9 @@ pub async fn enrol(state: &Context, e: &Enrolment) -> AppResult<Enrolled> {
             return Ok(Enrolled { participant: p, token, created: false });
         }
     }
-    let counts = tx.balance_counts(&minutes_ago(state.study.active_window_minutes)).await?;
+    // Bots are balanced among bots; people within the study's phase (pilot or live).
+    let phase = if e.simulated { "simulated".to_string() } else { tx.phase().await? };
+    let counts = tx.balance_counts(&minutes_ago(state.study.active_window_minutes), &state.version, &phase).await?;
     let per_condition: Vec<u64> = state
         .study
         .conditions
@@ -82,7 +84,7 @@ pub async fn enrol(state: &Context, e: &Enrolment) -> AppResult<Enrolled> {
     };
     let condition = &state.study.conditions[chosen].name;
     // Rows of the Latin square go to a condition's participants in turn.
-    let latin_row = tx.assigned_to(condition).await? as usize % state.latin_square.len();
+    let latin_row = tx.assigned_to(condition, &state.version, &phase).await? as usize % state.latin_square.len();
     let round_order = state.latin_square[latin_row].iter().map(|&i| state.study.configurations[i].name.clone()).collect();
     let new = NewParticipant {
         code: participant_code(),
@@ -94,6 +96,8 @@ pub async fn enrol(state: &Context, e: &Enrolment) -> AppResult<Enrolled> {
         prolific_pid,
         study_id,
         session_id,
+        study_version: state.version.clone(),
+        phase,
     };
     let id = tx.insert_participant(&new, condition, latin_row as i64).await?;
     let participant = tx.participant(id).await?;

@@ -27,6 +27,9 @@ pub struct Context {
     /// Drives assignment ties and option orders: seeded for reproducible pilots and bots,
     /// from the OS otherwise. Tokens never come from it.
     pub study_rng: std::sync::Mutex<rand_chacha::ChaCha8Rng>,
+    /// The fingerprint of the study version served (`study::version`): new participants
+    /// run it, and the dashboard, analysis and exports show it unless asked otherwise.
+    pub version: String,
 }
 
 impl Context {
@@ -41,7 +44,8 @@ impl Context {
             Some(s) => rand_chacha::ChaCha8Rng::seed_from_u64(s),
             None => rand_chacha::ChaCha8Rng::from_os_rng(),
         });
-        Context { study, bundle, robots, store, latin_square, study_rng }
+        let version = crate::study::version::version(&study, &bundle).0;
+        Context { study, bundle, robots, store, latin_square, study_rng, version }
     }
 
     /// The configuration a participant plays in round `round`.

@@ -24,6 +24,10 @@ pub struct ExportArgs {
     /// Simulated participants: exclude (default), include or only.
     #[arg(long, default_value = "exclude")]
     pub simulated: String,
+    /// The study version exported: `current` (the study file's, the default), `all`, or a
+    /// fingerprint (or its first characters) as the dashboard lists them.
+    #[arg(long, default_value = "current")]
+    pub study_version: String,
     /// Also write the recruiting-platform ids (a separate, confidential file).
     #[arg(long)]
     pub platform_ids: bool,
@@ -50,7 +54,9 @@ pub fn export(args: ExportArgs) -> anyhow::Result<()> {
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     rt.block_on(async {
         let store = Store::open(&args.db).await.with_context(|| format!("cannot open {}", args.db.display()))?;
-        let ex = Exporter { store: &store, study: &study, bundle: &bundle, robots: &robots, simulated: SimulatedFilter::parse(Some(&args.simulated)) };
+        let current = crate::study::version::version(&study, &bundle).0;
+        let version = crate::app::admin::FilterQuery { version: Some(args.study_version.clone()), ..Default::default() }.version(&current);
+        let ex = Exporter { store: &store, study: &study, bundle: &bundle, robots: &robots, simulated: SimulatedFilter::parse(Some(&args.simulated)), version };
         let files = ex.write_dir(&args.out, args.platform_ids).await?;
         let analysis: Vec<PathBuf> = files.iter().filter(|f| !f.to_string_lossy().contains("CONFIDENTIAL")).cloned().collect();
         let zip = args.out.join(crate::export::ZIP_NAME);

@@ -1,6 +1,7 @@
 //! The `coteach` command line: one binary, one subcommand per job.
 
 pub mod bench;
+pub mod delete;
 pub mod export;
 pub mod serve;
 pub mod simulate;
@@ -30,6 +31,8 @@ pub enum Command {
     Export(export::ExportArgs),
     /// Copy a consistent snapshot of the database, also while the server runs.
     Backup(export::BackupArgs),
+    /// Delete a participant's data on their request (withdrawal); the audit log keeps a line.
+    Delete(delete::DeleteArgs),
 }
 
 /// The study file flag shared by every subcommand.
@@ -48,5 +51,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(a) => bench::run(a),
         Command::Export(a) => export::export(a),
         Command::Backup(a) => export::backup(a),
+        Command::Delete(a) => delete::delete(a),
     }
 }

@@ -31,6 +31,10 @@ pub struct ServeArgs {
     /// Cap on the database size in 4 KiB pages (beyond it, writes answer 503).
     #[arg(long, env = "COTEACH_MAX_PAGES")]
     pub max_pages: Option<u64>,
+    /// Register a changed study file as a new version in this database (else `serve`
+    /// refuses a database whose participants ran another version, with status 2).
+    #[arg(long, env = "COTEACH_NEW_VERSION")]
+    pub new_version: bool,
 }
 
 impl ServeArgs {
@@ -45,6 +49,7 @@ impl ServeArgs {
             seed: self.seed,
             busy_timeout_ms: self.busy_timeout_ms,
             max_pages: self.max_pages,
+            new_version: self.new_version,
         }
     }
 }

@@ -11,7 +11,7 @@ pub(super) const COLUMNS: &[Column] = &[
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
     let mut rows = Vec::new();
-    for t in [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::PlatformIds] {
+    for t in [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::Audit, Table::PlatformIds] {
         for (name, ty, description) in ex.columns(t) {
             rows.push(vec![t.file_name().to_string(), name, ty.to_string(), text(&description)]);
         }

@@ -4,6 +4,7 @@
 //! written a page of rows at a time into a `Sink`, so neither the server nor the `export`
 //! command holds a whole table in memory.
 
+mod audit;
 mod codebook;
 mod participants;
 mod platform_ids;
@@ -30,12 +31,13 @@ pub enum Table {
     Turns,
     Survey,
     Codebook,
+    Audit,
     PlatformIds,
 }
 
 impl Table {
     /// The analysis tables and the codebook, as the zip holds them.
-    pub const ANALYSIS: [Table; 5] = [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::Codebook];
+    pub const ANALYSIS: [Table; 6] = [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::Codebook, Table::Audit];
 
     pub fn file_name(self) -> &'static str {
         match self {
@@ -44,12 +46,13 @@ impl Table {
             Table::Turns => "turns.csv",
             Table::Survey => "survey.csv",
             Table::Codebook => "codebook.csv",
+            Table::Audit => "audit.csv",
             Table::PlatformIds => "platform_ids_CONFIDENTIAL.csv",
         }
     }
 
     pub fn parse(name: &str) -> Option<Table> {
-        [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::Codebook, Table::PlatformIds]
+        [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::Codebook, Table::Audit, Table::PlatformIds]
             .into_iter()
             .find(|t| t.file_name() == name || t.file_name().trim_end_matches(".csv") == name.trim_end_matches(".csv"))
     }
@@ -112,6 +115,9 @@ pub struct Exporter<'a> {
     pub bundle: &'a Bundle,
     pub robots: &'a HashMap<String, PolicyTable>,
     pub simulated: SimulatedFilter,
+    /// The study version whose participants are exported (a fingerprint); `None`: every
+    /// version. The audit log is always whole.
+    pub version: Option<String>,
 }
 
 fn rows_to_csv(rows: Vec<Vec<String>>) -> anyhow::Result<Vec<u8>> {
@@ -149,6 +155,7 @@ impl Exporter<'_> {
             Table::Turns => turns::columns(self.study),
             Table::Survey => fixed(survey::COLUMNS),
             Table::Codebook => fixed(codebook::COLUMNS),
+            Table::Audit => fixed(audit::COLUMNS),
             Table::PlatformIds => fixed(platform_ids::COLUMNS),
         }
     }
@@ -162,6 +169,7 @@ impl Exporter<'_> {
             Table::Turns => turns::write(self, sink).await,
             Table::Survey => survey::write(self, sink).await,
             Table::Codebook => codebook::write(self, sink).await,
+            Table::Audit => audit::write(self, sink).await,
             Table::PlatformIds => platform_ids::write(self, sink).await,
         }
     }

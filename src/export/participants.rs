@@ -21,6 +21,8 @@ pub(super) const COLUMNS: &[Column] = &[
     Column("rounds_finished", "integer", "round games finished (practice not counted)"),
     Column("mean_performance_ratio", "number", "mean over finished rounds of team score / optimal score"),
     Column("strategy_accuracy", "number", "share of strategy questions answered with the round's configuration"),
+    Column("study_version", "string", "fingerprint (sha256) of the study version the participant ran: the parsed study file and its teaching bundle; NA when not recorded"),
+    Column("phase", "factor", "pilot or live (the study's phase when the participant enrolled), or simulated (a bot)"),
 ];
 
 /// The fixed columns, then one per demographic question of the study.
@@ -39,7 +41,7 @@ pub(super) fn columns(study: &Study) -> Vec<(String, &'static str, String)> {
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
     let since = crate::store::minutes_ago(ex.study.active_window_minutes);
     let sim = ex.simulated.as_str();
-    keyset(sink, 0, |after| ex.store.export_participants(after, sim, PAGE), |r| r.p.id, |r| row(ex, &since, r)).await
+    keyset(sink, 0, |after| ex.store.export_participants(after, sim, ex.version.as_deref(), PAGE), |r| r.p.id, |r| row(ex, &since, r)).await
 }
 
 fn row(ex: &Exporter<'_>, since: &str, r: &ParticipantExport) -> Vec<String> {
@@ -70,6 +72,8 @@ fn row(ex: &Exporter<'_>, since: &str, r: &ParticipantExport) -> Vec<String> {
         r.rounds_finished.to_string(),
         opt_num(r.mean_ratio),
         opt_num(r.strategy_accuracy),
+        text(p.study_version()),
+        text(&p.phase),
     ];
     for d in &ex.study.demographics {
         row.push(match &demo[&d.id] {

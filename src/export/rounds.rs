@@ -30,7 +30,7 @@ pub(super) const COLUMNS: &[Column] = &[
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
     let sim = ex.simulated.as_str();
-    keyset(sink, 0, |after| ex.store.export_rounds(after, sim, PAGE), |r| r.g.id, |r| row(ex, r)).await
+    keyset(sink, 0, |after| ex.store.export_rounds(after, sim, ex.version.as_deref(), PAGE), |r| r.g.id, |r| row(ex, r)).await
 }
 
 fn row(ex: &Exporter<'_>, r: &RoundExport) -> Vec<String> {

@@ -43,7 +43,7 @@ pub(super) fn columns(study: &Study) -> Vec<(String, &'static str, String)> {
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
     let sim = ex.simulated.as_str();
-    keyset(sink, (0, -1), |after| ex.store.export_turns(after, sim, PAGE), |r| (r.t.game_id, r.t.turn), |r| row(ex, r)).await
+    keyset(sink, (0, -1), |after| ex.store.export_turns(after, sim, ex.version.as_deref(), PAGE), |r| (r.t.game_id, r.t.turn), |r| row(ex, r)).await
 }
 
 fn millis_between(a: &str, b: &str) -> Option<f64> {

@@ -52,9 +52,19 @@ pub struct ParticipantRow {
     pub created_at: String,
     pub last_seen_at: String,
     pub completed_at: Option<String>,
+    /// The fingerprint of the study version the participant ran (`study::version`); `None`
+    /// only for a participant of a database that has not been opened by `serve` since
+    /// versions were recorded.
+    pub study_version: Option<String>,
+    /// `pilot`, `live` or `simulated`.
+    pub phase: String,
 }
 
 impl ParticipantRow {
+    /// The study version, as exports print it (`NA` when unknown).
+    pub fn study_version(&self) -> &str {
+        self.study_version.as_deref().unwrap_or("NA")
+    }
     pub fn rounds(&self) -> Vec<String> {
         serde_json::from_str(&self.round_order).unwrap_or_default()
     }
@@ -156,6 +166,9 @@ pub struct NewParticipant {
     pub prolific_pid: Option<String>,
     pub study_id: Option<String>,
     pub session_id: Option<String>,
+    pub study_version: String,
+    /// `pilot`, `live` or `simulated`.
+    pub phase: String,
 }
 
 /// The measures stored when a game ends.
@@ -176,14 +189,43 @@ struct ConditionCount {
     n: i64,
 }
 
+/// The one time format of the database: UTC, milliseconds, `Z`, always 24 characters, so
+/// that text order is time order (`2026-12-15T04:20:00.123Z`; the CHECKs of migration 0002
+/// refuse anything else). It is also valid RFC 3339.
+const TIME_FORMAT: &[time::format_description::BorrowedFormatItem<'static>] =
+    time::macros::format_description!("[year]-[month]-[day]T[hour]:[minute]:[second].[subsecond digits:3]Z");
+
+pub fn format_time(t: time::OffsetDateTime) -> String {
+    t.to_offset(time::UtcOffset::UTC).format(TIME_FORMAT).expect("formats")
+}
+
 pub fn now() -> String {
-    let t = time::OffsetDateTime::now_utc();
-    t.format(&time::format_description::well_known::Rfc3339).expect("formats")
+    format_time(time::OffsetDateTime::now_utc())
 }
 
 pub fn minutes_ago(m: u32) -> String {
-    let t = time::OffsetDateTime::now_utc() - time::Duration::minutes(m as i64);
-    t.format(&time::format_description::well_known::Rfc3339).expect("formats")
+    format_time(time::OffsetDateTime::now_utc() - time::Duration::minutes(m as i64))
+}
+
+/// A registered study version.
+#[derive(Debug, Clone, FromRow)]
+pub struct VersionRow {
+    pub fingerprint: String,
+    pub registered_at: String,
+    pub summary: String,
+    /// Participants who ran it.
+    pub participants: i64,
+}
+
+/// One line of the audit log.
+#[derive(Debug, Clone, FromRow)]
+pub struct AuditRow {
+    pub id: i64,
+    pub at: String,
+    pub action: String,
+    pub participant: Option<String>,
+    pub phase: Option<String>,
+    pub reason: Option<String>,
 }
 
 impl Store {
@@ -385,14 +427,133 @@ impl Store {
         .map_err(StoreError::from)
     }
 
+    /// Excludes or includes a participant and writes the audit line, in one transaction.
     pub async fn set_excluded(&self, participant_id: i64, excluded: bool, reason: Option<&str>) -> StoreResult<bool> {
+        let mut tx = self.write.begin().await?;
         let r = sqlx::query("UPDATE participants SET excluded = ?, exclusion_reason = ? WHERE id = ?")
             .bind(excluded)
             .bind(reason)
             .bind(participant_id)
-            .execute(&self.write)
+            .execute(&mut *tx)
             .await?;
-        Ok(r.rows_affected() == 1)
+        if r.rows_affected() != 1 {
+            return Ok(false);
+        }
+        sqlx::query("INSERT INTO audit_log (at, action, participant, phase, reason) SELECT ?, ?, code, phase, ? FROM participants WHERE id = ?")
+            .bind(now())
+            .bind(if excluded { "exclude" } else { "include" })
+            .bind(reason)
+            .bind(participant_id)
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        Ok(true)
+    }
+
+    /// Deletes a participant and every row of theirs (each table referencing participants
+    /// does so ON DELETE CASCADE), and writes the audit line, in one transaction. `None`
+    /// when there is no such participant; else their code.
+    pub async fn delete_participant(&self, participant_id: i64, reason: Option<&str>) -> StoreResult<Option<String>> {
+        let mut tx = self.write.begin().await?;
+        let Some((code, phase)): Option<(String, String)> = sqlx::query_as("SELECT code, phase FROM participants WHERE id = ?")
+            .bind(participant_id)
+            .fetch_optional(&mut *tx)
+            .await?
+        else {
+            return Ok(None);
+        };
+        sqlx::query("DELETE FROM participants WHERE id = ?").bind(participant_id).execute(&mut *tx).await?;
+        sqlx::query("INSERT INTO audit_log (at, action, participant, phase, reason) VALUES (?, 'delete', ?, ?, ?)")
+            .bind(now())
+            .bind(&code)
+            .bind(&phase)
+            .bind(reason)
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        Ok(Some(code))
+    }
+
+    /// The participant of a recruiting-platform id, if any.
+    pub async fn participant_by_prolific(&self, pid: &str) -> StoreResult<Option<ParticipantRow>> {
+        sqlx::query_as::<_, ParticipantRow>("SELECT p.* FROM platform_ids x JOIN participants p ON p.id = x.participant_id WHERE x.prolific_pid = ?")
+            .bind(pid)
+            .fetch_optional(&self.read)
+            .await
+            .map_err(StoreError::from)
+    }
+
+    /// Registers a study version (nothing when it is known already).
+    pub async fn register_version(&self, fingerprint: &str, summary: &str) -> StoreResult<()> {
+        sqlx::query("INSERT INTO study_versions (fingerprint, registered_at, summary) VALUES (?, ?, ?) ON CONFLICT(fingerprint) DO NOTHING")
+            .bind(fingerprint)
+            .bind(now())
+            .bind(summary)
+            .execute(&self.write)
+            .await
+            .map(|_| ())
+            .map_err(StoreError::from)
+    }
+
+    /// Participants enrolled before versions were recorded join `fingerprint`; how many.
+    pub async fn adopt_unversioned(&self, fingerprint: &str) -> StoreResult<u64> {
+        let r = sqlx::query("UPDATE participants SET study_version = ? WHERE study_version IS NULL").bind(fingerprint).execute(&self.write).await?;
+        Ok(r.rows_affected())
+    }
+
+    /// Participants without a recorded version.
+    pub async fn unversioned(&self) -> StoreResult<i64> {
+        sqlx::query_scalar("SELECT COUNT(*) FROM participants WHERE study_version IS NULL").fetch_one(&self.read).await.map_err(StoreError::from)
+    }
+
+    /// Every registered version, oldest first, with its number of participants.
+    pub async fn versions(&self) -> StoreResult<Vec<VersionRow>> {
+        sqlx::query_as::<_, VersionRow>(
+            "SELECT v.fingerprint, v.registered_at, v.summary, (SELECT COUNT(*) FROM participants p WHERE p.study_version = v.fingerprint) AS participants
+             FROM study_versions v ORDER BY v.registered_at, v.fingerprint",
+        )
+        .fetch_all(&self.read)
+        .await
+        .map_err(StoreError::from)
+    }
+
+    /// The study's phase for new people: the last switch, `live` when there was none.
+    pub async fn phase(&self) -> StoreResult<String> {
+        current_phase_query().fetch_one(&self.read).await.map_err(StoreError::from)
+    }
+
+    /// Switches the study between `pilot` and `live` and writes the audit line, in one
+    /// transaction; `false` when it was in that phase already.
+    pub async fn switch_phase(&self, phase: &str, reason: Option<&str>) -> StoreResult<bool> {
+        let mut tx = self.write.begin().await?;
+        let current: String = current_phase_query().fetch_one(&mut *tx).await?;
+        if current == phase {
+            return Ok(false);
+        }
+        let at = now();
+        sqlx::query("INSERT INTO phase_switches (phase, switched_at) VALUES (?, ?)").bind(phase).bind(&at).execute(&mut *tx).await?;
+        sqlx::query("INSERT INTO audit_log (at, action, participant, phase, reason) VALUES (?, 'phase', NULL, ?, ?)")
+            .bind(&at)
+            .bind(phase)
+            .bind(reason)
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        Ok(true)
+    }
+
+    /// Every table of the database with its number of rows (for the deletion test and checks).
+    pub async fn row_counts(&self) -> StoreResult<Vec<(String, i64)>> {
+        let names: Vec<String> = sqlx::query_scalar("SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%' ORDER BY name")
+            .fetch_all(&self.read)
+            .await?;
+        let mut out = Vec::new();
+        for n in names {
+            let q = format!("SELECT COUNT(*) FROM \"{}\"", n.replace('"', "\"\""));
+            let c: i64 = sqlx::query_scalar(sqlx::AssertSqlSafe(q)).fetch_one(&self.read).await?;
+            out.push((n, c));
+        }
+        Ok(out)
     }
 
     /// Stores a turn that does not end its game, outside any transaction: the statement and
@@ -432,6 +593,10 @@ fn game_query(participant_id: i64, round: i64) -> QueryAs<GameRow> {
 
 fn turns_query(game_id: i64) -> QueryAs<TurnRow> {
     sqlx::query_as::<_, TurnRow>("SELECT * FROM turns WHERE game_id = ? ORDER BY turn").bind(game_id)
+}
+
+fn current_phase_query() -> sqlx::query::QueryScalar<'static, Sqlite, String, sqlx::sqlite::SqliteArguments> {
+    sqlx::query_scalar("SELECT COALESCE((SELECT phase FROM phase_switches ORDER BY id DESC LIMIT 1), 'live')")
 }
 
 fn views_query(participant_id: i64, round: i64) -> sqlx::query::QueryScalar<'static, Sqlite, i64, sqlx::sqlite::SqliteArguments> {
@@ -490,28 +655,45 @@ impl WriteTx {
         .map_err(StoreError::from)
     }
 
-    /// Participants per condition that count for balance: completed, or seen since `since`.
-    pub async fn balance_counts(&mut self, since: &str) -> StoreResult<Vec<(String, i64)>> {
+    /// The study's phase for new people, as this transaction sees it.
+    pub async fn phase(&mut self) -> StoreResult<String> {
+        current_phase_query().fetch_one(&mut *self.0).await.map_err(StoreError::from)
+    }
+
+    /// Participants per condition that count for balance: of this study version and phase,
+    /// completed or seen since `since`. Balance is kept within a (version, phase): bots
+    /// never count towards people, nor pilots towards live participants.
+    pub async fn balance_counts(&mut self, since: &str, version: &str, phase: &str) -> StoreResult<Vec<(String, i64)>> {
         let rows = sqlx::query_as::<_, ConditionCount>(
-            "SELECT condition, COUNT(*) AS n FROM participants WHERE completed_at IS NOT NULL OR last_seen_at >= ? GROUP BY condition",
+            "SELECT condition, COUNT(*) AS n FROM participants
+             WHERE (completed_at IS NOT NULL OR last_seen_at >= ?) AND study_version IS ? AND phase = ?
+             GROUP BY condition",
         )
         .bind(since)
+        .bind(version)
+        .bind(phase)
         .fetch_all(&mut *self.0)
         .await?;
         Ok(rows.into_iter().map(|r| (r.condition, r.n)).collect())
     }
 
-    /// Everyone ever assigned to a condition: drives the Latin-square row.
-    pub async fn assigned_to(&mut self, condition: &str) -> StoreResult<i64> {
-        sqlx::query_scalar("SELECT COUNT(*) FROM participants WHERE condition = ?").bind(condition).fetch_one(&mut *self.0).await
-        .map_err(StoreError::from)
+    /// Everyone ever assigned to a condition in this version and phase: drives the
+    /// Latin-square row.
+    pub async fn assigned_to(&mut self, condition: &str, version: &str, phase: &str) -> StoreResult<i64> {
+        sqlx::query_scalar("SELECT COUNT(*) FROM participants WHERE condition = ? AND study_version IS ? AND phase = ?")
+            .bind(condition)
+            .bind(version)
+            .bind(phase)
+            .fetch_one(&mut *self.0)
+            .await
+            .map_err(StoreError::from)
     }
 
     pub async fn insert_participant(&mut self, p: &NewParticipant, condition: &str, latin_row: i64) -> StoreResult<i64> {
         let now = now();
         let id: i64 = sqlx::query_scalar(
-            "INSERT INTO participants (code, condition, latin_row, round_order, option_seed, stage, round, demographics, simulated, created_at, last_seen_at)
-             VALUES (?, ?, ?, ?, ?, 'practice', 0, ?, ?, ?, ?) RETURNING id",
+            "INSERT INTO participants (code, condition, latin_row, round_order, option_seed, stage, round, demographics, simulated, created_at, last_seen_at, study_version, phase)
+             VALUES (?, ?, ?, ?, ?, 'practice', 0, ?, ?, ?, ?, ?, ?) RETURNING id",
         )
         .bind(&p.code)
         .bind(condition)
@@ -522,6 +704,8 @@ impl WriteTx {
         .bind(p.simulated)
         .bind(&now)
         .bind(&now)
+        .bind(&p.study_version)
+        .bind(&p.phase)
         .fetch_one(&mut *self.0)
         .await?;
         if p.prolific_pid.is_some() || p.study_id.is_some() || p.session_id.is_some() {
@@ -746,7 +930,7 @@ pub mod export_rows {
     }
 
     impl Store {
-        pub async fn export_participants(&self, after: i64, simulated: &str, limit: i64) -> StoreResult<Vec<ParticipantExport>> {
+        pub async fn export_participants(&self, after: i64, simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<ParticipantExport>> {
             // SQL needs a 'static string: the filter is spelled out in each query.
             let _ = SIMULATED;
             sqlx::query_as::<_, ParticipantExport>(
@@ -755,42 +939,44 @@ pub mod export_rows {
                     (SELECT AVG(g.performance_ratio) FROM games g WHERE g.participant_id = p.id AND g.round >= 0 AND g.done = 1) AS mean_ratio,
                     (SELECT AVG(s.correct) FROM strategy_answers s WHERE s.participant_id = p.id) AS strategy_accuracy
                  FROM participants p
-                 WHERE p.id > ?1 AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1))
+                 WHERE p.id > ?1 AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1)) AND (?4 IS NULL OR p.study_version IS NULL OR substr(p.study_version, 1, length(?4)) = ?4)
                  ORDER BY p.id LIMIT ?3",
             )
             .bind(after)
             .bind(simulated)
             .bind(limit)
+            .bind(version)
             .fetch_all(&self.read)
             .await
             .map_err(StoreError::from)
         }
 
-        pub async fn export_rounds(&self, after: i64, simulated: &str, limit: i64) -> StoreResult<Vec<RoundExport>> {
+        pub async fn export_rounds(&self, after: i64, simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<RoundExport>> {
             sqlx::query_as::<_, RoundExport>(
                 "SELECT g.*, p.code, p.condition, p.excluded, p.simulated,
                     (SELECT COUNT(*) FROM turns t WHERE t.game_id = g.id) AS turns,
                     s.choice AS strategy_choice, s.correct AS strategy_correct
                  FROM games g JOIN participants p ON p.id = g.participant_id
                  LEFT JOIN strategy_answers s ON s.participant_id = g.participant_id AND s.round = g.round
-                 WHERE g.id > ?1 AND g.round >= 0 AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1))
+                 WHERE g.id > ?1 AND g.round >= 0 AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1)) AND (?4 IS NULL OR p.study_version IS NULL OR substr(p.study_version, 1, length(?4)) = ?4)
                  ORDER BY g.id LIMIT ?3",
             )
             .bind(after)
             .bind(simulated)
             .bind(limit)
+            .bind(version)
             .fetch_all(&self.read)
             .await
             .map_err(StoreError::from)
         }
 
         /// Turns after `(game, turn)` in (game, turn) order.
-        pub async fn export_turns(&self, after: (i64, i64), simulated: &str, limit: i64) -> StoreResult<Vec<TurnExport>> {
+        pub async fn export_turns(&self, after: (i64, i64), simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<TurnExport>> {
             sqlx::query_as::<_, TurnExport>(
                 "SELECT t.*, g.round, g.configuration, p.code, p.condition, p.excluded, p.simulated
                  FROM turns t JOIN games g ON g.id = t.game_id JOIN participants p ON p.id = g.participant_id
                  WHERE (t.game_id > ?1 OR (t.game_id = ?4 AND t.turn > ?5)) AND g.round >= 0
-                   AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1))
+                   AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1)) AND (?6 IS NULL OR p.study_version IS NULL OR substr(p.study_version, 1, length(?6)) = ?6)
                  ORDER BY t.game_id, t.turn LIMIT ?3",
             )
             .bind(after.0)
@@ -798,18 +984,19 @@ pub mod export_rows {
             .bind(limit)
             .bind(after.0)
             .bind(after.1)
+            .bind(version)
             .fetch_all(&self.read)
             .await
             .map_err(StoreError::from)
         }
 
         /// Survey answers after `(participant, item)`.
-        pub async fn export_survey(&self, after: (i64, &str), simulated: &str, limit: i64) -> StoreResult<Vec<SurveyExport>> {
+        pub async fn export_survey(&self, after: (i64, &str), simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<SurveyExport>> {
             sqlx::query_as::<_, SurveyExport>(
                 "SELECT a.participant_id, a.item_id, a.value, a.answered_at, p.code, p.condition, p.excluded, p.simulated
                  FROM survey_answers a JOIN participants p ON p.id = a.participant_id
                  WHERE (a.participant_id > ?1 OR (a.participant_id = ?4 AND a.item_id > ?5))
-                   AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1))
+                   AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1)) AND (?6 IS NULL OR p.study_version IS NULL OR substr(p.study_version, 1, length(?6)) = ?6)
                  ORDER BY a.participant_id, a.item_id LIMIT ?3",
             )
             .bind(after.0)
@@ -817,9 +1004,20 @@ pub mod export_rows {
             .bind(limit)
             .bind(after.0)
             .bind(after.1)
+            .bind(version)
             .fetch_all(&self.read)
             .await
             .map_err(StoreError::from)
+        }
+
+        /// The audit log after line `after`.
+        pub async fn export_audit(&self, after: i64, limit: i64) -> StoreResult<Vec<AuditRow>> {
+            sqlx::query_as::<_, AuditRow>("SELECT id, at, action, participant, phase, reason FROM audit_log WHERE id > ? ORDER BY id LIMIT ?")
+                .bind(after)
+                .bind(limit)
+                .fetch_all(&self.read)
+                .await
+                .map_err(StoreError::from)
         }
 
         pub async fn export_platform_ids(&self, after: i64, limit: i64) -> StoreResult<Vec<PlatformExport>> {

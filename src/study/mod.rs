@@ -8,6 +8,7 @@ pub mod mixed;
 pub mod results;
 pub mod scripts;
 pub mod turn;
+pub mod version;
 
 pub use file::{Condition, Configuration, DemographicKind, EXPLICIT, Study, StudyFileError, SurveyItem};
 

@@ -28,11 +28,11 @@ pub fn router() -> Router<Arc<AppState>> {
 
 
 async fn summary_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Summary>> {
-    Ok(Json(summary(&s, q.simulated()).await?))
+    Ok(Json(summary(&s, &q).await?))
 }
 
 async fn results_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Results>> {
-    Ok(Json(study_results(&s, q.simulated()).await?))
+    Ok(Json(study_results(&s, &q).await?))
 }
 
 async fn participants_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<ParticipantList>> {
@@ -53,9 +53,10 @@ async fn exclusion_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Pat
 /// Streams one CSV (or the zip of all analysis tables) to the client.
 async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<String>, Query(q): Query<FilterQuery>) -> ApiResult<Response> {
     let filter = q.simulated();
+    let version = q.version(&s.version);
     if file == ZIP_NAME {
         let dir = std::env::temp_dir().join(format!("coteach-export-{}", super::auth::new_token()));
-        let exporter = Exporter { store: &s.store, study: &s.study, bundle: &s.bundle, robots: &s.robots, simulated: filter };
+        let exporter = Exporter { store: &s.store, study: &s.study, bundle: &s.bundle, robots: &s.robots, simulated: filter, version: version.clone() };
         let files = exporter.write_dir(&dir, false).await.map_err(|e| ApiError::internal("export", e))?;
         let zip_path = dir.join(ZIP_NAME);
         zip_files(&files, &zip_path).map_err(|e| ApiError::internal("zip", e))?;
@@ -77,7 +78,7 @@ async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<Strin
     let (tx, rx) = tokio::sync::mpsc::channel::<Result<Vec<u8>, std::io::Error>>(8);
     let state = s.clone();
     tokio::spawn(async move {
-        let exporter = Exporter { store: &state.store, study: &state.study, bundle: &state.bundle, robots: &state.robots, simulated: filter };
+        let exporter = Exporter { store: &state.store, study: &state.study, bundle: &state.bundle, robots: &state.robots, simulated: filter, version };
         let mut sink = Sink::Channel(tx.clone());
         if let Err(e) = exporter.write(table, &mut sink).await {
             tracing::error!(error = %e, "export stopped");

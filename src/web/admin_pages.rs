@@ -2,7 +2,7 @@
 //! participants with replays, analysis. Server-rendered; charts are SVG drawn here.
 
 use super::AppState;
-use crate::app::admin::{FilterQuery, filtered_participants, participant_detail, set_exclusion, status, study_results, summary};
+use crate::app::admin::{FilterQuery, delete_participant, filtered_participants, participant_detail, set_exclusion, status, study_results, summary, switch_phase};
 use crate::api::{Exclusion, TurnDetail};
 use crate::study::bundle::{DemonstrationJson, StepJson};
 use super::auth::{ADMIN_COOKIE, hash_token, is_admin};
@@ -33,6 +33,8 @@ pub fn router() -> Router<Arc<AppState>> {
         .route("/admin/participants", get(participants))
         .route("/admin/participants/{code}", get(participant))
         .route("/admin/participants/{code}/exclusion", post(exclusion))
+        .route("/admin/participants/{code}/delete", get(delete_page).post(delete))
+        .route("/admin/phase", post(phase))
         .route("/admin/analysis", get(analysis))
 }
 
@@ -170,6 +172,14 @@ struct DashboardPage {
     scale_figures: Vec<Figure>,
     pareto: Vec<ParetoTable>,
     n: usize,
+    /// The study's phase for new people (pilot or live).
+    phase: String,
+    /// The phase shown ("" for the default: everyone but pilots).
+    phase_shown: String,
+    /// The version shown ("" for the current one, "all", or a fingerprint).
+    version_shown: String,
+    /// Registered versions: short fingerprint, full fingerprint, registered at, participants, current.
+    versions: Vec<(String, String, String, i64, bool)>,
 }
 
 fn figure(title: &str, y_label: &str, rows: Vec<(String, Descriptive)>, y_min: f64, y_max: f64) -> Figure {
@@ -217,8 +227,16 @@ async fn dashboard(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q):
     guard(&headers, &s, "/admin")?;
     let inner = async {
         let filter = q.simulated();
-        let summary = summary(&s, filter).await?;
-        let r = study_results(&s, filter).await?;
+        let summary = summary(&s, &q).await?;
+        let r = study_results(&s, &q).await?;
+        let phase = s.store.phase().await?;
+        let versions = s
+            .store
+            .versions()
+            .await?
+            .into_iter()
+            .map(|v| (crate::study::version::short(&v.fingerprint).to_string(), v.fingerprint.clone(), v.registered_at, v.participants, v.fingerprint == s.version))
+            .collect();
         let enrolment = summary
             .conditions
             .iter()
@@ -245,6 +263,10 @@ async fn dashboard(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q):
             scale_figures,
             pareto: pareto(&s),
             n: r.n,
+            phase,
+            phase_shown: q.phase.clone().unwrap_or_default(),
+            version_shown: q.version.clone().unwrap_or_default(),
+            versions,
         })
     };
     inner.await.map(IntoResponse::into_response).map_err(IntoResponse::into_response)
@@ -523,6 +545,68 @@ async fn exclusion(State(s): State<Arc<AppState>>, headers: HeaderMap, Path(code
     }
 }
 
+#[derive(Template, WebTemplate)]
+#[template(path = "admin/delete.html")]
+struct DeletePage {
+    title: String,
+    code: String,
+    condition: String,
+    stage: String,
+    wrong: bool,
+}
+
+/// The confirmation step before a participant's data is deleted.
+async fn delete_page(State(s): State<Arc<AppState>>, headers: HeaderMap, Path(code): Path<String>) -> Result<Response, Response> {
+    guard(&headers, &s, &format!("/admin/participants/{code}/delete"))?;
+    let d = participant_detail(&s, &code).await.map_err(|e| ApiError::from(e).into_response())?;
+    Ok(DeletePage { title: s.study.title.clone(), code: d.participant_id, condition: d.condition, stage: d.stage, wrong: false }.into_response())
+}
+
+#[derive(Deserialize)]
+struct DeleteForm {
+    /// The participant code typed again: the confirmation.
+    confirm: Option<String>,
+    reason: Option<String>,
+}
+
+async fn delete(State(s): State<Arc<AppState>>, headers: HeaderMap, Path(code): Path<String>, Form(f): Form<DeleteForm>) -> Response {
+    if !is_admin(&headers, &s) {
+        return ApiError::unauthorized("admin login required").into_response();
+    }
+    if let Err(e) = super::same_origin(&headers) {
+        return e.into_response();
+    }
+    if f.confirm.as_deref().map(str::trim) != Some(code.as_str()) {
+        return match participant_detail(&s, &code).await {
+            Ok(d) => (StatusCode::UNPROCESSABLE_ENTITY, DeletePage { title: s.study.title.clone(), code: d.participant_id, condition: d.condition, stage: d.stage, wrong: true }).into_response(),
+            Err(e) => ApiError::from(e).into_response(),
+        };
+    }
+    match delete_participant(&s, &code, f.reason.as_deref()).await {
+        Ok(_) => Redirect::to("/admin/participants").into_response(),
+        Err(e) => ApiError::from(e).into_response(),
+    }
+}
+
+#[derive(Deserialize)]
+struct PhaseForm {
+    phase: String,
+}
+
+/// Switches the study between pilot and live (the dashboard's form).
+async fn phase(State(s): State<Arc<AppState>>, headers: HeaderMap, Form(f): Form<PhaseForm>) -> Response {
+    if !is_admin(&headers, &s) {
+        return ApiError::unauthorized("admin login required").into_response();
+    }
+    if let Err(e) = super::same_origin(&headers) {
+        return e.into_response();
+    }
+    match switch_phase(&s, &f.phase).await {
+        Ok(_) => Redirect::to("/admin").into_response(),
+        Err(e) => ApiError::from(e).into_response(),
+    }
+}
+
 struct TestRow {
     name: String,
     statistic: String,
@@ -612,7 +696,7 @@ fn hypothesis_view(h: &Hypothesis) -> HypothesisView {
 async fn analysis(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q): Query<FilterQuery>) -> Result<Response, Response> {
     guard(&headers, &s, "/admin/analysis")?;
     let filter = q.simulated();
-    let r = study_results(&s, filter).await.map_err(|e| ApiError::from(e).into_response())?;
+    let r = study_results(&s, &q).await.map_err(|e| ApiError::from(e).into_response())?;
     let model = r.model.as_ref().map(|m| ModelView {
         formula: m.formula.clone(),
         observations: m.n_observations,

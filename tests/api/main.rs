@@ -14,3 +14,5 @@ mod analysis;
 mod scripts;
 mod twice;
 mod oneshot;
+mod versions;
+mod migration;

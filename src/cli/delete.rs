@@ -1,0 +1,52 @@
+//! `coteach delete`: deletes a participant's data on their request (withdrawal), by
+//! recruiting-platform id or participant code, on the database file; the audit log keeps
+//! one line without the data. Safe while the server runs (one write transaction).
+
+use super::StudyArg;
+use crate::store::Store;
+use crate::study::Study;
+use anyhow::Context as _;
+use std::path::PathBuf;
+
+#[derive(Debug, clap::Args)]
+#[command(group(clap::ArgGroup::new("who").required(true).args(["prolific_pid", "participant"])))]
+pub struct DeleteArgs {
+    #[command(flatten)]
+    pub study: StudyArg,
+    #[arg(long, env = "COTEACH_DB", default_value = "./coteach.db")]
+    pub db: PathBuf,
+    /// The participant's recruiting-platform id (PROLIFIC_PID).
+    #[arg(long)]
+    pub prolific_pid: Option<String>,
+    /// The participant code of the exports and the dashboard (e.g. PABCDEFGH23).
+    #[arg(long)]
+    pub participant: Option<String>,
+    /// The reason, kept in the audit log (no personal data).
+    #[arg(long)]
+    pub reason: Option<String>,
+}
+
+pub fn delete(args: DeleteArgs) -> anyhow::Result<()> {
+    crate::init_tracing();
+    anyhow::ensure!(args.db.exists(), "there is no database at {}", args.db.display());
+    // The study file is read as `export` reads it, so a wrong path is caught the same way.
+    Study::from_path(&args.study.study)?;
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    rt.block_on(async {
+        let store = Store::open(&args.db).await.with_context(|| format!("cannot open {}", args.db.display()))?;
+        let p = match (&args.prolific_pid, &args.participant) {
+            (Some(pid), _) => store.participant_by_prolific(pid).await?,
+            (None, Some(code)) => store.participant_by_code(code).await?,
+            (None, None) => None,
+        };
+        let Some(p) = p else {
+            store.close().await;
+            anyhow::bail!("no participant with that {} in {}", if args.prolific_pid.is_some() { "platform id" } else { "code" }, args.db.display());
+        };
+        let reason = args.reason.as_deref().map(str::trim).filter(|r| !r.is_empty());
+        let code = store.delete_participant(p.id, reason).await?.context("the participant was deleted meanwhile")?;
+        store.close().await;
+        println!("deleted participant {code} and every row of theirs from {} (audit log: delete {code})", args.db.display());
+        anyhow::Ok(())
+    })
+}
