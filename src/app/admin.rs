@@ -99,7 +99,7 @@ pub async fn summary(s: &Context, q: &FilterQuery) -> AppResult<Summary> {
         let members: Vec<&ParticipantRow> = all.iter().copied().filter(|p| filter.keeps(p.simulated)).collect();
         let mut by_stage: BTreeMap<String, usize> = BTreeMap::new();
         for p in &members {
-            *by_stage.entry(p.stage.clone()).or_default() += 1;
+            *by_stage.entry(p.stage.as_str().to_string()).or_default() += 1;
         }
         let count = |st: &str| members.iter().filter(|p| status(p, &since) == st).count();
         counted.push(all.iter().filter(|p| p.phase == balance_phase && status(p, &since) != "abandoned").count());
@@ -148,7 +148,7 @@ pub async fn participant_results(s: &Context, q: &FilterQuery) -> AppResult<Vec<
                 condition: p.condition.clone(),
                 excluded: p.excluded,
                 simulated: p.simulated,
-                stage: p.stage.clone(),
+                stage: p.stage.as_str().to_string(),
                 round: p.round,
                 active: status(p, &since) == "active",
                 rounds: vec![],
@@ -206,7 +206,7 @@ pub async fn filtered_participants(s: &Context, q: &FilterQuery) -> AppResult<Ve
         // The list shows every phase unless asked otherwise.
         .filter(|p| FilterQuery { phase: Some(q.phase.clone().unwrap_or_else(|| "all".into())), ..q.clone() }.in_scope(&s.version, p))
         .filter(|p| q.condition.as_deref().is_none_or(|c| c.is_empty() || p.condition == c))
-        .filter(|p| q.stage.as_deref().is_none_or(|st| st.is_empty() || p.stage == st || status(p, &since) == st))
+        .filter(|p| q.stage.as_deref().is_none_or(|st| st.is_empty() || p.stage.as_str() == st || status(p, &since) == st))
         .filter(|p| match q.excluded.as_deref() {
             Some("only") => p.excluded,
             Some("hide") => !p.excluded,
@@ -229,7 +229,7 @@ pub async fn participant_detail(s: &Context, code: &str) -> AppResult<Participan
         let rows = turns
             .into_iter()
             .map(|t| {
-                let counts: Vec<u8> = serde_json::from_str(&t.counts_before).unwrap_or_default();
+                let counts: Vec<u8> = t.counts_before.0.clone();
                 let state = GameState { counts: Counts(counts.clone()), steps_left: t.steps_left_before as u32 };
                 let optimal = table.filter(|tab| tab.contains(&state)).and_then(|tab| tab.policy(&state).map(|a| (a, tab.q(&state, a))));
                 TurnDetail {
@@ -293,7 +293,7 @@ pub async fn participant_detail(s: &Context, code: &str) -> AppResult<Participan
         demographics: serde_json::from_str::<Value>(&p.demographics).unwrap_or_default(),
         participant_id: p.code,
         condition: p.condition,
-        stage: p.stage,
+        stage: p.stage.as_str().to_string(),
         round: p.round,
         latin_row: p.latin_row,
         simulated: p.simulated,
@@ -359,7 +359,7 @@ pub async fn participant_list(s: &Context, q: &FilterQuery) -> AppResult<Partici
             status: status(&p, &since).to_string(),
             participant_id: p.code,
             condition: p.condition,
-            stage: p.stage,
+            stage: p.stage.as_str().to_string(),
             round: p.round,
             excluded: p.excluded,
             exclusion_reason: p.exclusion_reason,

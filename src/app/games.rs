@@ -103,7 +103,7 @@ pub async fn start_round(s: &Context, p: &ParticipantRow, round: i64) -> AppResu
     if tx.game(p.id, round).await?.is_none() {
         create_game(s, &mut tx, p, round).await?;
     }
-    if !tx.move_on(p.id, (&p.stage, p.round), (Stage::Game.as_str(), round)).await? {
+    if !tx.move_on(p.id, (p.stage.as_str(), p.round), (Stage::Game.as_str(), round)).await? {
         // A simultaneous start got there first: the game it opened is the answer to both.
         let now = tx.participant(p.id).await?;
         drop(tx);
@@ -197,7 +197,7 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
         received_at,
         decision_ms: req.decision_ms,
         answer: serde_json::to_string(&answer).map_err(|e| AppError::internal("turn answer", e))?,
-        counts_after: serde_json::to_string(&out.next.counts.0).expect("counts serialise"),
+        counts_after: crate::store::Json(out.next.counts.0.clone()),
         steps_left_after: out.next.steps_left as i64,
         done_after: done,
     };
@@ -234,7 +234,7 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
     };
     tx.finish_game(g.id, &end).await?;
     let next = position(p).next(p.rounds().len() as u32);
-    if !tx.move_on(p.id, (&p.stage, p.round), (next.stage.as_str(), next.round as i64)).await? {
+    if !tx.move_on(p.id, (p.stage.as_str(), p.round), (next.stage.as_str(), next.round as i64)).await? {
         return Err(AppError::wrong_stage("the participant moved on while the last turn was being stored"));
     }
     tx.commit().await?;

@@ -115,7 +115,7 @@ impl AppError {
 }
 
 pub fn position(p: &ParticipantRow) -> Position {
-    Position { stage: Stage::parse(&p.stage).unwrap_or(Stage::Practice), round: p.round.max(0) as u32 }
+    Position { stage: p.stage, round: p.round.max(0) as u32 }
 }
 
 /// A request for a step other than the current one is refused before its body is read.

@@ -37,7 +37,7 @@ pub async fn answer_strategy(s: &Context, p: &ParticipantRow, round: i64, choice
     let next = position(p).next(p.rounds().len() as u32);
     let mut tx = s.store.begin().await?;
     // The step moves on first: of two simultaneous answers, the second finds it gone.
-    if !tx.move_on(p.id, (&p.stage, p.round), (next.stage.as_str(), next.round as i64)).await? {
+    if !tx.move_on(p.id, (p.stage.as_str(), p.round), (next.stage.as_str(), next.round as i64)).await? {
         return Err(AppError::wrong_stage("this round's strategy question was answered already"));
     }
     tx.insert_strategy(&row).await?;
@@ -80,7 +80,7 @@ pub fn check_answers(s: &Context, a: &Map<String, Value>) -> AppResult<BTreeMap<
 
 pub async fn store_survey(s: &Context, p: &ParticipantRow, answers: &BTreeMap<String, i64>) -> AppResult<()> {
     let mut tx = s.store.begin().await?;
-    if !tx.move_on(p.id, (&p.stage, p.round), (Stage::Completion.as_str(), 0)).await? {
+    if !tx.move_on(p.id, (p.stage.as_str(), p.round), (Stage::Completion.as_str(), 0)).await? {
         return Err(AppError::wrong_stage("the questionnaire was answered already"));
     }
     for (k, v) in answers {

@@ -54,13 +54,13 @@ fn row(ex: &Exporter<'_>, since: &str, r: &ParticipantExport) -> Vec<String> {
         "abandoned"
     };
     let demo: serde_json::Value = serde_json::from_str(&p.demographics).unwrap_or_default();
-    let in_round = crate::study::Stage::parse(&p.stage).is_some_and(|s| s.has_round());
+    let in_round = p.stage.has_round();
     let mut row = vec![
         text(&p.code),
         text(&p.condition),
         p.latin_row.to_string(),
         text(&p.rounds().join("|")),
-        text(&p.stage),
+        text(p.stage.as_str()),
         if in_round { p.round.to_string() } else { "NA".into() },
         status.into(),
         logical(p.simulated),

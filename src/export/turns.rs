@@ -55,7 +55,7 @@ fn millis_between(a: &str, b: &str) -> Option<f64> {
 
 fn row(ex: &Exporter<'_>, r: &TurnExport) -> Vec<String> {
     let t = &r.t;
-    let counts: Vec<u8> = serde_json::from_str(&t.counts_before).unwrap_or_default();
+    let counts: Vec<u8> = t.counts_before.0.clone();
     let state = State { counts: Counts(counts.clone()), steps_left: t.steps_left_before as u32 };
     let optimal = ex
         .robots

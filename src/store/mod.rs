@@ -8,8 +8,12 @@ use std::path::Path;
 use std::time::Duration;
 
 mod error;
+mod types;
 
 pub use error::{StoreError, StoreResult};
+/// Typed JSON columns (round orders, counts) decode into and encode from this.
+pub use sqlx::types::Json;
+use crate::study::Stage;
 
 /// Knobs of the database connection.
 #[derive(Debug, Clone)]
@@ -40,9 +44,10 @@ pub struct ParticipantRow {
     pub code: String,
     pub condition: String,
     pub latin_row: i64,
-    pub round_order: String,
+    /// Configuration names in the order played.
+    pub round_order: Json<Vec<String>>,
     pub option_seed: i64,
-    pub stage: String,
+    pub stage: Stage,
     pub round: i64,
     pub demographics: String,
     pub simulated: bool,
@@ -66,7 +71,7 @@ impl ParticipantRow {
         self.study_version.as_deref().unwrap_or("NA")
     }
     pub fn rounds(&self) -> Vec<String> {
-        serde_json::from_str(&self.round_order).unwrap_or_default()
+        self.round_order.0.clone()
     }
 }
 
@@ -76,7 +81,8 @@ pub struct GameRow {
     pub participant_id: i64,
     pub round: i64,
     pub configuration: String,
-    pub counts: String,
+    /// Objects left per kind, in the study's kind order.
+    pub counts: Json<Vec<u8>>,
     pub steps_left: i64,
     pub turn: i64,
     pub score: f64,
@@ -95,7 +101,7 @@ pub struct GameRow {
 
 impl GameRow {
     pub fn counts(&self) -> Vec<u8> {
-        serde_json::from_str(&self.counts).unwrap_or_default()
+        self.counts.0.clone()
     }
 }
 
@@ -103,7 +109,7 @@ impl GameRow {
 pub struct TurnRow {
     pub game_id: i64,
     pub turn: i64,
-    pub counts_before: String,
+    pub counts_before: Json<Vec<u8>>,
     pub steps_left_before: i64,
     pub human: String,
     pub robot: String,
@@ -114,7 +120,7 @@ pub struct TurnRow {
     pub received_at: String,
     pub decision_ms: Option<f64>,
     pub answer: String,
-    pub counts_after: String,
+    pub counts_after: Json<Vec<u8>>,
     pub steps_left_after: i64,
     pub done_after: bool,
 }
@@ -144,7 +150,7 @@ struct TurnContextRow {
     participant: ParticipantRow,
     g_id: Option<i64>,
     g_configuration: Option<String>,
-    g_counts: Option<String>,
+    g_counts: Option<Json<Vec<u8>>>,
     g_steps_left: Option<i64>,
     g_turn: Option<i64>,
     g_score: Option<f64>,
@@ -245,11 +251,18 @@ impl Store {
             .synchronous(SqliteSynchronous::Normal)
             .foreign_keys(true)
             .busy_timeout(o.busy_timeout);
+        // Migrations run before the page cap applies: the cap guards the data, and a schema
+        // rebuild (migration 0002 holds the old and new tables at once) never fails half-way
+        // on it. A cap below the migrated file's size is raised to that size by SQLite.
+        {
+            let migrator = SqlitePoolOptions::new().max_connections(1).connect_with(opts.clone()).await?;
+            sqlx::migrate!("./migrations").run(&migrator).await?;
+            migrator.close().await;
+        }
         if let Some(pages) = o.max_pages {
             opts = opts.pragma("max_page_count", pages.to_string());
         }
         let write = SqlitePoolOptions::new().max_connections(1).connect_with(opts.clone()).await?;
-        sqlx::migrate!("./migrations").run(&write).await?;
         let read = SqlitePoolOptions::new().max_connections(4).connect_with(opts.read_only(true)).await?;
         Ok(Store { write, read })
     }

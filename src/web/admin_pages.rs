@@ -375,7 +375,7 @@ async fn participants(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(
         .map(|p| ListRow {
             code: p.code.clone(),
             condition: p.condition.clone(),
-            stage: if crate::study::Stage::parse(&p.stage).is_some_and(|st| st.has_round()) { format!("{} (round {})", p.stage, p.round) } else { p.stage.clone() },
+            stage: if p.stage.has_round() { format!("{} (round {})", p.stage.as_str(), p.round) } else { p.stage.as_str().to_string() },
             status: status(p, &since).into(),
             excluded: p.excluded,
             reason: p.exclusion_reason.clone().unwrap_or_default(),

@@ -457,7 +457,7 @@ pub async fn complete(State(state): State<Arc<AppState>>, headers: HeaderMap) ->
         Ok(p) => p,
         Err(r) => return r,
     };
-    let (code, redirect_url) = match (&p.completion_code, Stage::parse(&p.stage)) {
+    let (code, redirect_url) = match (&p.completion_code, Some(p.stage)) {
         (Some(c), Some(Stage::Done)) => (c.clone(), state.study.completion_url.as_ref().map(|u| u.replace("{code}", c))),
         _ => match finish(&state, &p).await {
             Ok(Completion { completion_code, redirect_url }) => (completion_code, redirect_url),
