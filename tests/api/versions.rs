@@ -130,7 +130,8 @@ async fn simulated_arrivals_leave_the_people_balanced() {
     assert!(by.values().all(|&n| n == 3), "people: {by:?}");
     // The bots are balanced among themselves (6 bots over 4 conditions: spread at most 1).
     let b = tally(&bots);
-    assert!(b.values().max().unwrap() - b.values().min().unwrap_or(&0) <= 1 || b.len() < 4, "bots: {b:?}");
+    assert_eq!(bots.len(), 6);
+    assert!(b.len() == 4 && b.values().max().unwrap() - b.values().min().unwrap() <= 1, "bots: {b:?}");
     let db = app.db().await;
     let phases: Vec<(String, i64)> = sqlx::query_as("SELECT phase, COUNT(*) FROM participants GROUP BY phase ORDER BY phase").fetch_all(&db).await.unwrap();
     assert_eq!(phases, vec![("live".to_string(), 12), ("simulated".to_string(), bots.len() as i64)]);
