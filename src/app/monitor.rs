@@ -4,7 +4,6 @@
 use super::{AppResult, Context};
 use crate::api::{LiveMonitor, LiveParticipant};
 use crate::store::minutes_ago;
-use crate::study::Stage;
 
 /// At most this many rows: the monitor is for watching, the participant list for searching.
 const SHOWN: i64 = 200;
@@ -20,12 +19,12 @@ pub async fn live_monitor(ctx: &Context) -> AppResult<LiveMonitor> {
             let seconds = time::OffsetDateTime::parse(&p.last_seen_at, &time::format_description::well_known::Rfc3339)
                 .map(|t| (now - t).whole_seconds().max(0))
                 .unwrap_or(0);
-            let in_round = Stage::parse(&p.stage).is_some_and(Stage::has_round);
+            let in_round = p.stage.has_round();
             LiveParticipant {
                 participant_id: p.code,
                 condition: p.condition,
                 round: in_round.then_some(p.round),
-                stage: p.stage,
+                stage: p.stage.as_str().to_string(),
                 last_action_at: p.last_seen_at,
                 seconds_since_last_action: seconds,
                 idle: seconds > i64::from(window) * 60,

@@ -93,6 +93,8 @@ impl Exporter<'_> {
             "item" => study.survey.items.iter().map(|i| i.id.clone()).collect(),
             "scale" => study.survey.scales(),
             "material" => owned(&["demonstration", "score_sheet"]),
+            "phase" => owned(&["pilot", "live", "simulated"]),
+            "action" if table == Table::Audit => owned(&["exclude", "include", "delete", "phase"]),
             "type" if table == Table::Codebook => owned(&TYPES),
             "file" if table == Table::Codebook => Table::DOCUMENTED.iter().map(|t| t.file_name().to_string()).collect(),
             c => match c.strip_prefix("demographic_").and_then(|id| study.demographics.iter().find(|d| d.id == id)) {

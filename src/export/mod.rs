@@ -4,6 +4,7 @@
 //! written a page of rows at a time into a `Sink`, so neither the server nor the `export`
 //! command holds a whole table in memory.
 
+mod audit;
 mod codebook;
 pub mod datapackage;
 mod items;
@@ -40,6 +41,7 @@ pub enum Table {
     Items,
     TeachingViews,
     Codebook,
+    Audit,
     PlatformIds,
     ProlificApprovals,
     ProlificBonuses,
@@ -47,20 +49,21 @@ pub enum Table {
 
 impl Table {
     /// The analysis tables and the codebook, as the zip holds them.
-    pub const ANALYSIS: [Table; 7] = [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::Items, Table::TeachingViews, Table::Codebook];
+    pub const ANALYSIS: [Table; 8] = [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::Items, Table::TeachingViews, Table::Audit, Table::Codebook];
 
     /// What paying participants on the platform needs: confidential, never beside the
     /// analysis files.
     pub const CONFIDENTIAL: [Table; 3] = [Table::PlatformIds, Table::ProlificApprovals, Table::ProlificBonuses];
 
     /// Every table the codebook describes, itself included.
-    pub const DOCUMENTED: [Table; 10] = [
+    pub const DOCUMENTED: [Table; 11] = [
         Table::Participants,
         Table::Rounds,
         Table::Turns,
         Table::Survey,
         Table::Items,
         Table::TeachingViews,
+        Table::Audit,
         Table::Codebook,
         Table::PlatformIds,
         Table::ProlificApprovals,
@@ -76,6 +79,7 @@ impl Table {
             Table::Items => "items.csv",
             Table::TeachingViews => "teaching_views.csv",
             Table::Codebook => "codebook.csv",
+            Table::Audit => "audit.csv",
             Table::PlatformIds => "platform_ids_CONFIDENTIAL.csv",
             Table::ProlificApprovals => "prolific_approvals.csv",
             Table::ProlificBonuses => "prolific_bonuses.csv",
@@ -121,6 +125,16 @@ impl Sink {
 /// One column: name, type, description (the codebook is made from these).
 pub(super) struct Column(&'static str, &'static str, &'static str);
 
+/// Every per-participant file says which study version and phase its rows come from, so
+/// that no analysis mixes versions or pilots in by accident.
+pub(super) const STUDY_VERSION: Column =
+    Column("study_version", "string", "fingerprint (sha256) of the study version the participant ran: the parsed study file and its teaching bundle; NA when not recorded");
+pub(super) const PHASE: Column = Column("phase", "factor", "pilot or live (the study's phase when the participant enrolled), or simulated (a bot)");
+
+fn version_and_phase(version: &Option<String>, phase: &str) -> [String; 2] {
+    [opt_text(version), text(phase)]
+}
+
 /// A table's columns as the header and the codebook name them.
 fn fixed(cols: &[Column]) -> Vec<(String, &'static str, String)> {
     cols.iter().map(|c| (c.0.to_string(), c.1, c.2.to_string())).collect()
@@ -163,6 +177,9 @@ pub struct Exporter<'a> {
     pub bundle: &'a Bundle,
     pub robots: &'a HashMap<String, PolicyTable>,
     pub simulated: SimulatedFilter,
+    /// The study version whose participants are exported (a fingerprint); `None`: every
+    /// version. The audit log is always whole.
+    pub version: Option<String>,
 }
 
 fn rows_to_csv(rows: Vec<Vec<String>>) -> anyhow::Result<Vec<u8>> {
@@ -202,6 +219,7 @@ impl Exporter<'_> {
             Table::Items => fixed(items::COLUMNS),
             Table::TeachingViews => fixed(teaching_views::COLUMNS),
             Table::Codebook => fixed(codebook::COLUMNS),
+            Table::Audit => fixed(audit::COLUMNS),
             Table::PlatformIds => fixed(platform_ids::COLUMNS),
             Table::ProlificApprovals => fixed(platform_pay::APPROVAL_COLUMNS),
             Table::ProlificBonuses => fixed(platform_pay::BONUS_COLUMNS),
@@ -221,6 +239,7 @@ impl Exporter<'_> {
             Table::Items => items::write(self, sink).await,
             Table::TeachingViews => teaching_views::write(self, sink).await,
             Table::Codebook => codebook::write(self, sink).await,
+            Table::Audit => audit::write(self, sink).await,
             Table::PlatformIds => platform_ids::write(self, sink).await,
             Table::ProlificApprovals => platform_pay::write_approvals(self, sink).await,
             Table::ProlificBonuses => platform_pay::write_bonuses(self, sink).await,

@@ -22,6 +22,8 @@ pub(super) const COLUMNS: &[Column] = &[
     Column("rounds_finished", "integer", "round games finished (practice not counted)"),
     Column("mean_performance_ratio", "number", "mean over finished rounds of team score / optimal score"),
     Column("strategy_accuracy", "number", "share of strategy questions answered with the round's configuration"),
+    super::STUDY_VERSION,
+    super::PHASE,
 ];
 
 /// The fixed columns, then one per demographic question of the study.
@@ -40,7 +42,7 @@ pub(super) fn columns(study: &Study) -> Vec<(String, &'static str, String)> {
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
     let since = crate::store::minutes_ago(ex.study.active_window_minutes);
     let sim = ex.simulated.as_str();
-    keyset(sink, 0, |after| ex.store.export_participants(after, sim, PAGE), |r| r.p.id, |r| row(ex, &since, r)).await
+    keyset(sink, 0, |after| ex.store.export_participants(after, sim, ex.version.as_deref(), PAGE), |r| r.p.id, |r| row(ex, &since, r)).await
 }
 
 fn row(ex: &Exporter<'_>, since: &str, r: &ParticipantExport) -> Vec<String> {
@@ -53,13 +55,13 @@ fn row(ex: &Exporter<'_>, since: &str, r: &ParticipantExport) -> Vec<String> {
         "abandoned"
     };
     let demo: serde_json::Value = serde_json::from_str(&p.demographics).unwrap_or_default();
-    let in_round = crate::study::Stage::parse(&p.stage).is_some_and(|s| s.has_round());
+    let in_round = p.stage.has_round();
     let mut row = vec![
         text(&p.code),
         text(&p.condition),
         p.latin_row.to_string(),
         text(&p.rounds().join("|")),
-        text(&p.stage),
+        text(p.stage.as_str()),
         if in_round { p.round.to_string() } else { "NA".into() },
         status.into(),
         logical(p.simulated),
@@ -72,6 +74,8 @@ fn row(ex: &Exporter<'_>, since: &str, r: &ParticipantExport) -> Vec<String> {
         r.rounds_finished.to_string(),
         opt_num(r.mean_ratio),
         opt_num(r.strategy_accuracy),
+        text(p.study_version()),
+        text(&p.phase),
     ];
     for d in &ex.study.demographics {
         row.push(match &demo[&d.id] {

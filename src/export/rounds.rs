@@ -1,6 +1,6 @@
 //! `rounds.csv`: one row per participant and game: the round games and, flagged, the practice.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, num, opt_num, opt_text, text, millis_between};
+use super::{Column, Exporter, PAGE, Sink, keyset, logical, millis_between, num, opt_num, opt_text, text, version_and_phase};
 use crate::store::export_rows::RoundExport;
 
 pub(super) const COLUMNS: &[Column] = &[
@@ -8,6 +8,8 @@ pub(super) const COLUMNS: &[Column] = &[
     Column("condition", "factor", "between-subjects condition"),
     Column("excluded", "logical", "participant excluded by the experimenter"),
     Column("simulated", "logical", "simulated participant"),
+    super::STUDY_VERSION,
+    super::PHASE,
     Column("practice", "logical", "TRUE for the practice game, which teaches the controls before the rounds; the analysis leaves it out"),
     Column("round", "integer", "round index (0-based); NA for the practice game"),
     Column("configuration", "factor", "reward configuration of the round (within-subjects); the practice configuration for the practice game"),
@@ -34,7 +36,7 @@ pub(super) const COLUMNS: &[Column] = &[
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
     let sim = ex.simulated.as_str();
-    keyset(sink, 0, |after| ex.store.export_rounds(after, sim, PAGE), |r| r.g.id, |r| row(ex, r)).await
+    keyset(sink, 0, |after| ex.store.export_rounds(after, sim, ex.version.as_deref(), PAGE), |r| r.g.id, |r| row(ex, r)).await
 }
 
 fn row(ex: &Exporter<'_>, r: &RoundExport) -> Vec<String> {
@@ -42,16 +44,19 @@ fn row(ex: &Exporter<'_>, r: &RoundExport) -> Vec<String> {
     let k = ex.study.condition(&r.condition).and_then(|c| c.complexity);
     let practice = g.round < 0;
     let level = k.filter(|_| !practice).and_then(|k| ex.bundle.level(&g.configuration, k));
-    let options = r.strategy_option_order.as_deref().map(|o| serde_json::from_str::<Vec<String>>(o).unwrap_or_default().join("|"));
+    let options = r.strategy_option_order.as_ref().map(|o| o.0.join("|"));
     let answer_ms = match (&g.finished_at, &r.strategy_answered_at) {
         (Some(a), Some(b)) => millis_between(a, b),
         _ => None,
     };
-    vec![
+    let mut row = vec![
         text(&r.code),
         text(&r.condition),
         logical(r.excluded),
         logical(r.simulated),
+    ];
+    row.extend(version_and_phase(&r.study_version, &r.phase));
+    row.extend([
         logical(practice),
         if practice { "NA".into() } else { g.round.to_string() },
         text(&g.configuration),
@@ -74,5 +79,6 @@ fn row(ex: &Exporter<'_>, r: &RoundExport) -> Vec<String> {
         opt_num(answer_ms),
         text(&g.started_at),
         opt_text(&g.finished_at),
-    ]
+    ]);
+    row
 }

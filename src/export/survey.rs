@@ -8,6 +8,8 @@ pub(super) const COLUMNS: &[Column] = &[
     Column("condition", "factor", "between-subjects condition"),
     Column("excluded", "logical", "participant excluded by the experimenter"),
     Column("simulated", "logical", "simulated participant"),
+    super::STUDY_VERSION,
+    super::PHASE,
     Column("item", "factor", "questionnaire item id (study file)"),
     Column("scale", "factor", "scale the item belongs to"),
     Column("reverse", "logical", "reverse-scored item"),
@@ -21,7 +23,7 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
     keyset(
         sink,
         (0, String::new()),
-        |after: (i64, String)| async move { ex.store.export_survey((after.0, &after.1), sim, PAGE).await },
+        |after: (i64, String)| async move { ex.store.export_survey((after.0, &after.1), sim, ex.version.as_deref(), PAGE).await },
         |a| (a.participant_id, a.item_id.clone()),
         |a| row(ex, a),
     )
@@ -30,16 +32,15 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
 
 fn row(ex: &Exporter<'_>, a: &SurveyExport) -> Vec<String> {
     let item = ex.study.survey.items.iter().find(|i| i.id == a.item_id);
-    vec![
-        text(&a.code),
-        text(&a.condition),
-        logical(a.excluded),
-        logical(a.simulated),
+    let mut row = vec![text(&a.code), text(&a.condition), logical(a.excluded), logical(a.simulated)];
+    row.extend(super::version_and_phase(&a.study_version, &a.phase));
+    row.extend([
         text(&a.item_id),
         item.map(|i| text(&i.scale)).unwrap_or_else(|| "NA".into()),
         item.map(|i| logical(i.reverse)).unwrap_or_else(|| "NA".into()),
         a.value.to_string(),
         item.map(|i| ex.study.survey.scored(i, a.value).to_string()).unwrap_or_else(|| "NA".into()),
         text(&a.answered_at),
-    ]
+    ]);
+    row
 }

@@ -1,7 +1,7 @@
 //! `turns.csv`: one row per participant, round and turn, with the counts before the turn
 //! (a column per kind) and the optimal human action there.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, millis_between, num, opt_num, text};
+use super::{Column, Exporter, PAGE, Sink, keyset, logical, millis_between, num, opt_num, text, version_and_phase};
 use crate::game::{Counts, State};
 use crate::store::export_rows::TurnExport;
 use crate::study::Study;
@@ -11,6 +11,8 @@ const COLUMNS_HEAD: &[Column] = &[
     Column("condition", "factor", "between-subjects condition"),
     Column("excluded", "logical", "participant excluded by the experimenter"),
     Column("simulated", "logical", "simulated participant"),
+    super::STUDY_VERSION,
+    super::PHASE,
     Column("practice", "logical", "TRUE for a turn of the practice game; the analysis leaves them out"),
     Column("round", "integer", "round index (0-based); NA for the practice game"),
     Column("configuration", "factor", "reward configuration of the round; the practice configuration for the practice game"),
@@ -44,12 +46,12 @@ pub(super) fn columns(study: &Study) -> Vec<(String, &'static str, String)> {
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
     let sim = ex.simulated.as_str();
-    keyset(sink, (0, -1), |after| ex.store.export_turns(after, sim, PAGE), |r| (r.t.game_id, r.t.turn), |r| row(ex, r)).await
+    keyset(sink, (0, -1), |after| ex.store.export_turns(after, sim, ex.version.as_deref(), PAGE), |r| (r.t.game_id, r.t.turn), |r| row(ex, r)).await
 }
 
 fn row(ex: &Exporter<'_>, r: &TurnExport) -> Vec<String> {
     let t = &r.t;
-    let counts: Vec<u8> = serde_json::from_str(&t.counts_before).unwrap_or_default();
+    let counts: Vec<u8> = t.counts_before.0.clone();
     let state = State { counts: Counts(counts.clone()), steps_left: t.steps_left_before as u32 };
     let optimal = ex
         .robots
@@ -59,7 +61,9 @@ fn row(ex: &Exporter<'_>, r: &TurnExport) -> Vec<String> {
         .map(|a| ex.study.kinds.action_name(a.human).to_string());
     let practice = r.round < 0;
     let round = if practice { "NA".into() } else { r.round.to_string() };
-    let mut row = vec![text(&r.code), text(&r.condition), logical(r.excluded), logical(r.simulated), logical(practice), round, text(&r.configuration), t.turn.to_string()];
+    let mut row = vec![text(&r.code), text(&r.condition), logical(r.excluded), logical(r.simulated)];
+    row.extend(version_and_phase(&r.study_version, &r.phase));
+    row.extend([logical(practice), round, text(&r.configuration), t.turn.to_string()]);
     for i in 0..ex.study.kinds.len() {
         row.push(counts.get(i).map(|c| c.to_string()).unwrap_or_else(|| "NA".into()));
     }

@@ -8,7 +8,7 @@ use crate::api::{Exclusion, LiveMonitor, ParticipantDetail, ParticipantList, Sum
 use crate::app::monitor::live_monitor;
 use crate::app::admin::{FilterQuery, participant_detail, participant_list, set_exclusion, study_results, summary};
 use crate::export::{Exporter, Sink, Table, ZIP_NAME, datapackage, zip_files};
-use crate::study::results::Results;
+use crate::study::results::{Results, SimulatedFilter};
 use axum::body::{Body, Bytes};
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
@@ -30,11 +30,11 @@ pub fn router() -> Router<Arc<AppState>> {
 
 
 async fn summary_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Summary>> {
-    Ok(Json(summary(&s, q.simulated()).await?))
+    Ok(Json(summary(&s, &q).await?))
 }
 
 async fn results_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Results>> {
-    Ok(Json(study_results(&s, q.simulated()).await?))
+    Ok(Json(study_results(&s, &q).await?))
 }
 
 async fn participants_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<ParticipantList>> {
@@ -56,12 +56,17 @@ async fn exclusion_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Pat
 }
 
 
+fn exporter(s: &AppState, simulated: SimulatedFilter, version: Option<String>) -> Exporter<'_> {
+    Exporter { store: &s.store, study: &s.study, bundle: &s.bundle, robots: &s.robots, simulated, version }
+}
+
 /// Streams one CSV (or the zip of all analysis tables) to the client.
 async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<String>, Query(q): Query<FilterQuery>) -> ApiResult<Response> {
     let filter = q.simulated();
+    let version = q.version(&s.version);
     if file == ZIP_NAME {
         let dir = std::env::temp_dir().join(format!("coteach-export-{}", super::auth::new_token()));
-        let exporter = Exporter { store: &s.store, study: &s.study, bundle: &s.bundle, robots: &s.robots, simulated: filter };
+        let exporter = exporter(&s, filter, version.clone());
         let files = exporter.write_dir(&dir, false).await.map_err(|e| ApiError::internal("export", e))?;
         let zip_path = dir.join(ZIP_NAME);
         zip_files(&files.analysis, &zip_path).map_err(|e| ApiError::internal("zip", e))?;
@@ -76,7 +81,7 @@ async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<Strin
             .into_response());
     }
     if file == datapackage::FILE_NAME {
-        let exporter = Exporter { store: &s.store, study: &s.study, bundle: &s.bundle, robots: &s.robots, simulated: filter };
+        let exporter = exporter(&s, filter, version.clone());
         let disposition = format!("attachment; filename=\"{}\"", datapackage::FILE_NAME);
         return Ok(([(header::CONTENT_DISPOSITION, disposition)], Json(exporter.data_package())).into_response());
     }
@@ -88,7 +93,7 @@ async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<Strin
     let (tx, rx) = tokio::sync::mpsc::channel::<Result<Vec<u8>, std::io::Error>>(8);
     let state = s.clone();
     tokio::spawn(async move {
-        let exporter = Exporter { store: &state.store, study: &state.study, bundle: &state.bundle, robots: &state.robots, simulated: filter };
+        let exporter = exporter(&state, filter, version);
         let mut sink = Sink::Channel(tx.clone());
         if let Err(e) = exporter.write(table, &mut sink).await {
             tracing::error!(error = %e, "export stopped");

@@ -2,7 +2,7 @@
 //! participants with replays, analysis. Server-rendered; charts are SVG drawn here.
 
 use super::AppState;
-use crate::app::admin::{FilterQuery, filtered_participants, participant_detail, set_exclusion, status, study_results, summary};
+use crate::app::admin::{FilterQuery, delete_participant, filtered_participants, participant_detail, set_exclusion, status, study_results, summary, switch_phase};
 use crate::api::{Exclusion, LiveMonitor, TurnDetail};
 use crate::app::monitor::{idle_for, live_monitor};
 use crate::study::bundle::{DemonstrationJson, StepJson};
@@ -34,6 +34,8 @@ pub fn router() -> Router<Arc<AppState>> {
         .route("/admin/participants", get(participants))
         .route("/admin/participants/{code}", get(participant))
         .route("/admin/participants/{code}/exclusion", post(exclusion))
+        .route("/admin/participants/{code}/delete", get(delete_page).post(delete))
+        .route("/admin/phase", post(phase))
         .route("/admin/analysis", get(analysis))
 }
 
@@ -171,6 +173,14 @@ struct DashboardPage {
     scale_figures: Vec<Figure>,
     pareto: Vec<ParetoTable>,
     n: usize,
+    /// The study's phase for new people (pilot or live).
+    phase: String,
+    /// The phase shown ("" for the default: everyone but pilots).
+    phase_shown: String,
+    /// The version shown ("" for the current one, "all", or a fingerprint).
+    version_shown: String,
+    /// Registered versions: short fingerprint, full fingerprint, registered at, participants, current.
+    versions: Vec<(String, String, String, i64, bool)>,
     exports: Vec<ExportLink>,
     live: LiveMonitor,
     live_rows: Vec<LiveRow>,
@@ -268,8 +278,16 @@ async fn dashboard(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q):
     guard(&headers, &s, "/admin")?;
     let inner = async {
         let filter = q.simulated();
-        let summary = summary(&s, filter).await?;
-        let r = study_results(&s, filter).await?;
+        let summary = summary(&s, &q).await?;
+        let r = study_results(&s, &q).await?;
+        let phase = s.store.phase().await?;
+        let versions = s
+            .store
+            .versions()
+            .await?
+            .into_iter()
+            .map(|v| (crate::study::version::short(&v.fingerprint).to_string(), v.fingerprint.clone(), v.registered_at, v.participants, v.fingerprint == s.version))
+            .collect();
         let enrolment = summary
             .conditions
             .iter()
@@ -297,6 +315,10 @@ async fn dashboard(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q):
             scale_figures,
             pareto: pareto(&s),
             n: r.n,
+            phase,
+            phase_shown: q.phase.clone().unwrap_or_default(),
+            version_shown: q.version.clone().unwrap_or_default(),
+            versions,
             exports: export_links(&format!("simulated={}", filter.as_str())),
             live_rows: live_rows(&live),
             live,
@@ -408,7 +430,7 @@ async fn participants(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(
         .map(|p| ListRow {
             code: p.code.clone(),
             condition: p.condition.clone(),
-            stage: if crate::study::Stage::parse(&p.stage).is_some_and(|st| st.has_round()) { format!("{} (round {})", p.stage, p.round) } else { p.stage.clone() },
+            stage: if p.stage.has_round() { format!("{} (round {})", p.stage.as_str(), p.round) } else { p.stage.as_str().to_string() },
             status: status(p, &since).into(),
             excluded: p.excluded,
             reason: p.exclusion_reason.clone().unwrap_or_default(),
@@ -578,6 +600,68 @@ async fn exclusion(State(s): State<Arc<AppState>>, headers: HeaderMap, Path(code
     }
 }
 
+#[derive(Template, WebTemplate)]
+#[template(path = "admin/delete.html")]
+struct DeletePage {
+    title: String,
+    code: String,
+    condition: String,
+    stage: String,
+    wrong: bool,
+}
+
+/// The confirmation step before a participant's data is deleted.
+async fn delete_page(State(s): State<Arc<AppState>>, headers: HeaderMap, Path(code): Path<String>) -> Result<Response, Response> {
+    guard(&headers, &s, &format!("/admin/participants/{code}/delete"))?;
+    let d = participant_detail(&s, &code).await.map_err(|e| ApiError::from(e).into_response())?;
+    Ok(DeletePage { title: s.study.title.clone(), code: d.participant_id, condition: d.condition, stage: d.stage, wrong: false }.into_response())
+}
+
+#[derive(Deserialize)]
+struct DeleteForm {
+    /// The participant code typed again: the confirmation.
+    confirm: Option<String>,
+    reason: Option<String>,
+}
+
+async fn delete(State(s): State<Arc<AppState>>, headers: HeaderMap, Path(code): Path<String>, Form(f): Form<DeleteForm>) -> Response {
+    if !is_admin(&headers, &s) {
+        return ApiError::unauthorized("admin login required").into_response();
+    }
+    if let Err(e) = super::same_origin(&headers) {
+        return e.into_response();
+    }
+    if f.confirm.as_deref().map(str::trim) != Some(code.as_str()) {
+        return match participant_detail(&s, &code).await {
+            Ok(d) => (StatusCode::UNPROCESSABLE_ENTITY, DeletePage { title: s.study.title.clone(), code: d.participant_id, condition: d.condition, stage: d.stage, wrong: true }).into_response(),
+            Err(e) => ApiError::from(e).into_response(),
+        };
+    }
+    match delete_participant(&s, &code, f.reason.as_deref()).await {
+        Ok(_) => Redirect::to("/admin/participants").into_response(),
+        Err(e) => ApiError::from(e).into_response(),
+    }
+}
+
+#[derive(Deserialize)]
+struct PhaseForm {
+    phase: String,
+}
+
+/// Switches the study between pilot and live (the dashboard's form).
+async fn phase(State(s): State<Arc<AppState>>, headers: HeaderMap, Form(f): Form<PhaseForm>) -> Response {
+    if !is_admin(&headers, &s) {
+        return ApiError::unauthorized("admin login required").into_response();
+    }
+    if let Err(e) = super::same_origin(&headers) {
+        return e.into_response();
+    }
+    match switch_phase(&s, &f.phase).await {
+        Ok(_) => Redirect::to("/admin").into_response(),
+        Err(e) => ApiError::from(e).into_response(),
+    }
+}
+
 struct TestRow {
     name: String,
     statistic: String,
@@ -667,7 +751,7 @@ fn hypothesis_view(h: &Hypothesis) -> HypothesisView {
 async fn analysis(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q): Query<FilterQuery>) -> Result<Response, Response> {
     guard(&headers, &s, "/admin/analysis")?;
     let filter = q.simulated();
-    let r = study_results(&s, filter).await.map_err(|e| ApiError::from(e).into_response())?;
+    let r = study_results(&s, &q).await.map_err(|e| ApiError::from(e).into_response())?;
     let model = r.model.as_ref().map(|m| ModelView {
         formula: m.formula.clone(),
         observations: m.n_observations,

@@ -14,5 +14,7 @@ mod analysis;
 mod scripts;
 mod twice;
 mod oneshot;
+mod versions;
+mod migration;
 mod exports;
 mod monitor;

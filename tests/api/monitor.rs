@@ -21,7 +21,7 @@ async fn the_live_monitor_shows_who_is_in_the_study_and_flags_the_idle() {
     let back = |code: String, minutes: i64| {
         let db = db.clone();
         async move {
-            let t = (time::OffsetDateTime::now_utc() - time::Duration::minutes(minutes)).format(&time::format_description::well_known::Rfc3339).unwrap();
+            let t = coteach::store::minutes_ago(minutes as u32);
             sqlx::query("UPDATE participants SET last_seen_at = ? WHERE code = ?").bind(t).bind(code).execute(&db).await.unwrap();
         }
     };
