@@ -8,8 +8,10 @@ use std::path::Path;
 use std::time::Duration;
 
 mod error;
+mod shown;
 
 pub use error::{StoreError, StoreResult};
+pub use shown::{ItemOrderRow, PlayRow, ServeRow, StageEventRow};
 
 /// Knobs of the database connection.
 #[derive(Debug, Clone)]
@@ -534,6 +536,7 @@ impl WriteTx {
                 .await?;
         }
         self.insert_session(id, &p.token_hash).await?;
+        self.insert_stage_event(id, "practice", 0).await?;
         Ok(id)
     }
 
@@ -561,6 +564,9 @@ impl WriteTx {
             .bind(from.1)
             .execute(&mut *self.0)
             .await?;
+        if r.rows_affected() == 1 {
+            self.insert_stage_event(participant_id, to.0, to.1).await?;
+        }
         Ok(r.rows_affected() == 1)
     }
 
@@ -581,6 +587,9 @@ impl WriteTx {
         .bind(participant_id)
         .execute(&mut *self.0)
         .await?;
+        if r.rows_affected() == 1 {
+            self.insert_stage_event(participant_id, "done", 0).await?;
+        }
         Ok(r.rows_affected() == 1)
     }
 
