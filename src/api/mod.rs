@@ -126,6 +126,32 @@ pub struct Rewards {
 #[serde(deny_unknown_fields)]
 pub struct Viewed {
     pub demonstration: i64,
+    /// Milliseconds the play that reached the last step ran (pauses not counted).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub watched_ms: Option<i64>,
+    /// The playback speed of that play (1 is normal).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed: Option<f64>,
+}
+
+/// `POST /api/v1/rounds/{i}/teaching/plays`: a play of a demonstration started, or ended
+/// before its last step (a play that reaches it is reported by `viewed`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlayEvent {
+    pub demonstration: i64,
+    pub event: PlayEventKind,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub watched_ms: Option<i64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlayEventKind {
+    Start,
+    End,
 }
 
 // ---------------------------------------------------------------- games

@@ -67,6 +67,9 @@ pub enum AppError {
     /// The request is for another step than the participant's current one.
     #[error("{0}")]
     WrongStage(String),
+    /// A demonstration reported watched sooner than it can be played at a normal speed.
+    #[error("{0}")]
+    TooFast(String),
     /// A turn number that is neither the next turn nor the last one played.
     #[error("{0}")]
     WrongTurn(String),

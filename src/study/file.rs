@@ -48,6 +48,16 @@ struct RawHeader {
     consent: Spanned<String>,
     #[serde(default)]
     accept_teaching_loss: bool,
+    #[serde(default = "default_min_step_ms")]
+    min_step_ms: Spanned<i64>,
+    #[serde(default)]
+    debrief: String,
+    #[serde(default)]
+    lab_mode: bool,
+}
+
+fn default_min_step_ms() -> Spanned<i64> {
+    Spanned::new(0..0, 500)
 }
 
 fn one() -> Spanned<f64> {
@@ -191,6 +201,14 @@ pub struct Study {
     pub completion_url: Option<String>,
     pub estimated_minutes: u32,
     pub consent: String,
+    /// A demonstration counts as watched no sooner than its steps x this many milliseconds
+    /// after it was served; 0 turns the check off.
+    pub min_step_ms: u32,
+    /// Shown on the completion page before any redirect; may be empty.
+    pub debrief: String,
+    /// A shared lab computer: the completion page ends the browser's session and shows the
+    /// consent page to the next person after a short countdown.
+    pub lab_mode: bool,
     /// Demonstration conditions by increasing complexity, then `explicit`.
     pub conditions: Vec<Condition>,
     pub practice: Configuration,
@@ -256,6 +274,10 @@ impl Study {
         }
         if h.consent.get_ref().trim().is_empty() {
             return Err(lines.err(&h.consent.span(), "study.consent", "the consent text must not be empty"));
+        }
+        let min_step_ms = *h.min_step_ms.get_ref();
+        if !(0..=60_000).contains(&min_step_ms) {
+            return Err(lines.err(&h.min_step_ms.span(), "study.min_step_ms", "must be between 0 and 60000 milliseconds"));
         }
         let completion_url = match h.completion_url.trim() {
             "" => None,
@@ -346,6 +368,9 @@ impl Study {
             completion_url,
             estimated_minutes: h.estimated_minutes.clamp(1, 1000) as u32,
             consent: h.consent.get_ref().trim().to_string(),
+            min_step_ms: min_step_ms as u32,
+            debrief: h.debrief.trim().to_string(),
+            lab_mode: h.lab_mode,
             conditions,
             practice,
             configurations,
@@ -353,6 +378,13 @@ impl Study {
             survey: Survey { min: s.min, max: s.max, min_label: s.min_label.clone(), max_label: s.max_label.clone(), items },
             hash: hex::encode(Sha256::digest(text.as_bytes())),
         })
+    }
+
+    /// The platform's completion code when the completion URL carries one (`cc=`).
+    pub fn platform_completion_code(&self) -> Option<String> {
+        let url = self.completion_url.as_ref()?;
+        let query = url.split_once('?')?.1.split('#').next().unwrap_or("");
+        query.split('&').find_map(|kv| kv.strip_prefix("cc=")).filter(|c| !c.is_empty() && !c.contains('{')).map(str::to_string)
     }
 
     pub fn condition(&self, name: &str) -> Option<&Condition> {

@@ -80,6 +80,7 @@ impl From<AppError> for ApiError {
         match e {
             AppError::WrongStage(m) => Self::wrong_stage(m),
             AppError::WrongTurn(m) => Self::wrong_turn(m),
+            AppError::TooFast(m) => Self::new(StatusCode::CONFLICT, "too_fast", m),
             AppError::Invalid { code, message, .. } => Self::invalid(code, message),
             AppError::NotJson(m) => Self::new(StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type", m),
             AppError::NotFound(m) => Self::not_found(m),

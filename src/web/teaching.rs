@@ -4,7 +4,7 @@ use super::auth::Participant;
 use super::error::ApiResult;
 use super::{AppState, json_body, round_param};
 use crate::api::TeachingMaterial;
-use crate::app::teaching::{read_teaching, record_viewed};
+use crate::app::teaching::{read_teaching, record_play, record_viewed};
 use axum::body::Bytes;
 use axum::extract::{Path, State};
 use axum::http::{HeaderMap, StatusCode};
@@ -16,6 +16,7 @@ pub fn router() -> Router<Arc<AppState>> {
     Router::new()
         .route("/api/v1/rounds/{round}/teaching", get(teaching))
         .route("/api/v1/rounds/{round}/teaching/viewed", post(viewed))
+        .route("/api/v1/rounds/{round}/teaching/plays", post(plays))
 }
 
 async fn teaching(State(state): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<TeachingMaterial>> {
@@ -24,5 +25,10 @@ async fn teaching(State(state): State<Arc<AppState>>, Participant(p): Participan
 
 async fn viewed(State(state): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
     record_viewed(&state, &p, round_param(&round)?, || json_body(&headers, &body)).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+async fn plays(State(state): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
+    record_play(&state, &p, round_param(&round)?, || json_body(&headers, &body)).await?;
     Ok(StatusCode::NO_CONTENT)
 }

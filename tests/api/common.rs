@@ -19,8 +19,29 @@ pub struct TestApp {
     _server: tokio::task::JoinHandle<()>,
 }
 
+/// A file of the repository. `study.toml` is the shipped study with `min_step_ms = 0`
+/// added (written once per test run): the tests post `viewed` without watching, so the
+/// too-fast check is off for them, except where a test turns it on in its own copy.
 pub fn repo_file(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(name)
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(name);
+    if name != "study.toml" {
+        return path;
+    }
+    static COPY: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    COPY.get_or_init(|| {
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains("\nmin_step_ms = 500\n"), "the shipped study sets min_step_ms = 500");
+        let text = text.replacen("\nmin_step_ms = 500\n", "\nmin_step_ms = 0\n", 1);
+        let copy = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("study-min-step-0-{}.toml", std::process::id()));
+        std::fs::write(&copy, text).unwrap();
+        copy
+    })
+    .clone()
+}
+
+/// The shipped study file itself, as it is in the repository.
+pub fn shipped_study() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("study.toml")
 }
 
 pub fn config(dir: &std::path::Path) -> Config {
