@@ -138,3 +138,16 @@ pub async fn participant_of_token(state: &Context, token_hash: &str) -> AppResul
 pub async fn participant_now(state: &Context, p: &ParticipantRow) -> AppResult<ParticipantRow> {
     state.store.participant_by_code(&p.code).await?.ok_or_else(|| AppError::not_found("no such participant"))
 }
+
+/// A returning participant of a platform id gets a new session (a new browser); `None`
+/// when no participant holds the id.
+pub async fn resume(state: &Context, prolific_pid: &str) -> AppResult<Option<Enrolled>> {
+    let Some(pid) = platform_id("prolific_pid", &Some(prolific_pid.to_string()))? else { return Ok(None) };
+    let token = new_token();
+    let mut tx = state.store.begin().await?;
+    let Some(p) = tx.participant_by_prolific(&pid).await? else { return Ok(None) };
+    tx.insert_session(p.id, &hash_token(&token)).await?;
+    tx.touch(p.id).await?;
+    tx.commit().await?;
+    Ok(Some(Enrolled { participant: p, token, created: false }))
+}

@@ -11,6 +11,19 @@ use std::collections::BTreeMap;
 /// The strategy question, as the API and the page ask it.
 pub const STRATEGY_QUESTION: &str = "Which strategy was the robot teaching you in this round?";
 
+/// The strategy question in the words of the participant's condition: the explicit
+/// condition saw a score sheet, not a robot teaching.
+pub fn strategy_wording(state: &Context, p: &ParticipantRow) -> &'static str {
+    if state.study.condition(&p.condition).is_none_or(|c| c.is_explicit()) {
+        EXPLICIT_STRATEGY_QUESTION
+    } else {
+        STRATEGY_QUESTION
+    }
+}
+
+/// The strategy question of the explicit condition.
+pub const EXPLICIT_STRATEGY_QUESTION: &str = "Which strategy did the score sheet of this round reward most?";
+
 /// The configurations' sentences in this participant's order (same order on every reload).
 pub fn strategy_options(state: &Context, p: &ParticipantRow) -> Vec<(String, String)> {
     let cfgs = &state.study.configurations;
@@ -98,7 +111,9 @@ fn completion_code() -> String {
 
 pub async fn finish(s: &Context, p: &ParticipantRow) -> AppResult<Completion> {
     require_stage(p, Stage::Completion, None)?;
-    let code = completion_code();
+    // With a platform's completion URL the code is the platform's, so that what the page
+    // shows is what the platform accepts.
+    let code = s.study.platform_completion_code().unwrap_or_else(completion_code);
     let mut tx = s.store.begin().await?;
     if !tx.complete(p.id, &code).await? {
         return Err(AppError::wrong_stage("the study is already complete"));
@@ -113,7 +128,7 @@ pub async fn finish(s: &Context, p: &ParticipantRow) -> AppResult<Completion> {
 pub async fn strategy_question(s: &Context, p: &ParticipantRow, round: i64) -> AppResult<StrategyQuestion> {
     require_stage(p, Stage::Strategy, Some(round))?;
     let options = strategy_options(s, p).into_iter().map(|(id, text)| StrategyOption { id, text }).collect();
-    Ok(StrategyQuestion { round, question: STRATEGY_QUESTION.into(), options })
+    Ok(StrategyQuestion { round, question: strategy_wording(s, p).into(), options })
 }
 
 /// The JSON API's strategy answer: the stage, then the body.
@@ -135,4 +150,22 @@ pub async fn post_survey(s: &Context, p: &ParticipantRow, body: impl FnOnce() ->
     let a = body()?;
     let answers = check_answers(s, &a.answers)?;
     store_survey(s, p, &answers).await
+}
+
+/// The questionnaire's items in this participant's order: a shuffle seeded by the
+/// participant, fixed (stored) the first time it is asked for, the stored one afterwards.
+pub async fn item_order(s: &Context, p: &ParticipantRow) -> AppResult<Vec<String>> {
+    use rand::seq::SliceRandom;
+    use rand_chacha::rand_core::SeedableRng;
+    let stored = s.store.item_order(p.id).await?;
+    if !stored.is_empty() {
+        return Ok(stored);
+    }
+    let mut order: Vec<String> = s.study.survey.items.iter().map(|i| i.id.clone()).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64((p.option_seed as u64) ^ 0x5155_5256_4559_u64);
+    order.shuffle(&mut rng);
+    let mut tx = s.store.begin().await?;
+    let order = tx.fix_item_order(p.id, &order).await?;
+    tx.commit().await?;
+    Ok(order)
 }

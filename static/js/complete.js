@@ -1,6 +1,7 @@
-/* The completion page: copy the code; go back to the recruiting platform automatically. */
-(function () {
-  "use strict";
+/* The completion page: copy the code; go back to the recruiting platform automatically
+   (after the time to read the debriefing); on a lab computer, count down to the next
+   person's consent page. */
+{
   try {
     Object.keys(localStorage).forEach(function (k) { if (k.indexOf("coteach-survey-") === 0) localStorage.removeItem(k); });
   } catch (e) { /* storage off */ }
@@ -30,7 +31,7 @@
   var link = document.getElementById("redirect-link");
   if (link) {
     var status = document.getElementById("redirect-status");
-    var left = 10;
+    var left = parseInt(link.getAttribute("data-seconds"), 10) || 10;
     var stopped = false;
     var stop = document.createElement("button");
     stop.type = "button";
@@ -46,4 +47,14 @@
       setTimeout(tick, 1000);
     })();
   }
-})();
+  var lab = document.getElementById("lab-status");
+  if (lab) {
+    var n = parseInt(lab.getAttribute("data-seconds"), 10) || 30;
+    (function count() {
+      if (n <= 0) { location.href = "/"; return; }
+      lab.textContent = "The consent page for the next person opens in " + n + " s.";
+      n--;
+      setTimeout(count, 1000);
+    })();
+  }
+}

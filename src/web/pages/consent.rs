@@ -2,7 +2,8 @@
 //! recruiting platform's ids in hidden fields; the form enrols the participant.
 
 use super::{PageMeta, cookie_participant, error_page, render, step_url};
-use crate::study::DemographicKind;
+use crate::store::ParticipantRow;
+use crate::study::{DemographicKind, Stage};
 use crate::web::AppState;
 use crate::web::auth::{PARTICIPANT_COOKIE, set_cookie};
 use crate::web::limits::ClientIp;
@@ -39,6 +40,16 @@ pub struct ConsentPage {
     pub read: bool,
     pub agree: bool,
     pub error: Option<String>,
+}
+
+/// A returning participant of a platform id, in a browser that does not hold their session.
+#[derive(Template)]
+#[template(path = "participant/resume.html")]
+pub struct ResumePage {
+    pub page: PageMeta,
+    pub prolific_pid: String,
+    /// Where they resume, in words ("Round 2 of 4: the game").
+    pub at: String,
 }
 
 #[derive(Template)]
@@ -86,14 +97,73 @@ fn consent_page(state: &AppState, q: &HashMap<String, String>, error: Option<Str
     }
 }
 
-/// `GET /` and `GET /consent`: a participant who already has a session goes to their step.
+/// Where a participant stands, in words for the welcome back.
+fn resume_at(state: &AppState, p: &ParticipantRow) -> String {
+    let pos = crate::web::position(p);
+    let rounds = p.rounds().len() as u32;
+    let what = match pos.stage {
+        Stage::Practice => "the instructions and the practice game".to_string(),
+        Stage::Teaching => format!("round {} of {rounds}, before its game", pos.round + 1),
+        Stage::Game => format!("the game of round {} of {rounds}", pos.round + 1),
+        Stage::Strategy => format!("the question after round {} of {rounds}", pos.round + 1),
+        Stage::Survey => "the questionnaire".to_string(),
+        Stage::Completion | Stage::Done => "the end of the study, with your completion code".to_string(),
+    };
+    let _ = state;
+    what
+}
+
+/// `GET /` and `GET /consent`: a participant who already has a session goes to their step,
+/// unless the entry link names another platform id: one browser never merges two people.
+/// A known platform id without its session is welcomed back; an unknown one gets consent.
 pub async fn page(State(state): State<Arc<AppState>>, headers: HeaderMap, Query(q): Query<HashMap<String, String>>) -> Response {
-    match cookie_participant(&state, &headers).await {
-        Ok(Some(p)) => match step_url(&state, &p).await {
-            Ok(url) => Redirect::to(&url).into_response(),
-            Err(e) => error_page(&state, e),
-        },
-        Ok(None) => render(StatusCode::OK, &consent_page(&state, &q, None)),
+    let pid = field(&q, &["PROLIFIC_PID", "prolific_pid"]).trim().to_string();
+    let session = match cookie_participant(&state, &headers).await {
+        Ok(s) => s,
+        Err(e) => return error_page(&state, e),
+    };
+    if let Some(p) = &session {
+        let same = if pid.is_empty() {
+            true
+        } else {
+            match state.store.platform_id_of(p.id).await {
+                Ok(own) => own.as_deref() == Some(pid.as_str()),
+                Err(e) => return error_page(&state, e),
+            }
+        };
+        if same {
+            return match step_url(&state, p).await {
+                Ok(url) => Redirect::to(&url).into_response(),
+                Err(e) => error_page(&state, e),
+            };
+        }
+    }
+    if !pid.is_empty() {
+        match state.store.participant_by_platform_id(&pid).await {
+            Ok(Some(p)) => {
+                let t = ResumePage { page: PageMeta::new(&state, None, "Welcome back"), prolific_pid: pid, at: resume_at(&state, &p) };
+                return render(StatusCode::OK, &t);
+            }
+            Ok(None) => {}
+            Err(e) => return error_page(&state, e),
+        }
+    }
+    render(StatusCode::OK, &consent_page(&state, &q, None))
+}
+
+/// `POST /resume`: a returning platform id continues where they left off, with a new
+/// session in this browser and without consenting again.
+pub async fn resume(State(state): State<Arc<AppState>>, headers: HeaderMap, Form(fields): Form<Vec<(String, String)>>) -> Response {
+    if let Err(e) = crate::web::same_origin(&headers) {
+        return error_page(&state, e);
+    }
+    let pid = fields.iter().find(|(k, _)| k == "prolific_pid").map(|(_, v)| v.trim().to_string()).unwrap_or_default();
+    match crate::app::enrolment::resume(&state, &pid).await {
+        Ok(Some(done)) => {
+            let cookie = set_cookie(PARTICIPANT_COOKIE, &done.token, state.secure_cookies, 30);
+            ([(header::SET_COOKIE, cookie)], Redirect::to("/study")).into_response()
+        }
+        Ok(None) => Redirect::to("/").into_response(),
         Err(e) => error_page(&state, e),
     }
 }
