@@ -64,6 +64,11 @@ pub fn app(state: Arc<AppState>) -> Router {
         // Outside the limit and the timeout, so that their refusals get the JSON body too.
         .layer(axum::middleware::from_fn(json_errors))
         .layer(axum::middleware::map_response(security_headers))
+        // gzip or brotli, as the client accepts (pages, JSON and static files alike).
+        .layer(tower_http::compression::CompressionLayer::new().compress_when({
+            use tower_http::compression::predicate::{DefaultPredicate, NotForContentType, Predicate};
+            DefaultPredicate::new().and(NotForContentType::const_new("application/zip"))
+        }))
         // Spans name the method and the path only: query strings carry platform ids.
         .layer(tower_http::trace::TraceLayer::new_for_http().make_span_with(|r: &axum::http::Request<axum::body::Body>| {
             tracing::debug_span!("request", method = %r.method(), path = %r.uri().path())
@@ -73,12 +78,13 @@ pub fn app(state: Arc<AppState>) -> Router {
 /// Requests carry small JSON bodies; anything larger is refused (413).
 pub const BODY_LIMIT: usize = 64 * 1024;
 
-async fn not_found(uri: axum::http::Uri) -> axum::response::Response {
+async fn not_found(axum::extract::State(state): axum::extract::State<Arc<AppState>>, uri: axum::http::Uri) -> axum::response::Response {
     use axum::response::IntoResponse;
     if uri.path().starts_with("/api/") || uri.path().starts_with("/admin/export/") {
         ApiError::not_found("no such endpoint").into_response()
     } else {
-        (axum::http::StatusCode::NOT_FOUND, axum::response::Html("<!doctype html><meta charset=\"utf-8\"><title>Not found</title><p>This page does not exist. <a href=\"/study\">Back to the study</a></p>")).into_response()
+        // In the site's style, with the way back.
+        pages::error_page(&state, ApiError::not_found("This page does not exist."))
     }
 }
 

@@ -1,9 +1,14 @@
 /* The interactive game (practice and rounds). The server is the authority: it answers each
    move with the robot's choice and the new state. A failed request shows Retry, which sends
-   the SAME turn again; the server answers a resent turn with the stored answer. */
-(function () {
-  "use strict";
-  var cfg = Coteach.data("game-data");
+   the SAME turn again; the server answers a resent turn with the stored answer.
+   A step's outcome is said only once its animation has ended, also after a reload (the last
+   step is played again first); focus goes back to the choice buttons after each move. */
+import { data, api, errorCode, errorMessage } from "./common.js";
+import { createTable, apply } from "./table.js";
+import { describeStep, points, choicesText, article, pointsWords } from "./words.js";
+
+{
+  var cfg = data("game-data");
   var REDUCED_MOTION = window.matchMedia && window.matchMedia("(prefers-reduced-motion: reduce)").matches;
   var kinds = cfg.kinds;
   var buttons = Array.prototype.slice.call(document.querySelectorAll(".choice"));
@@ -14,7 +19,7 @@
   var retryMsg = document.getElementById("retry-message");
   var retryBtn = document.getElementById("retry-button");
   var over = document.getElementById("game-over");
-  var table = CoteachTable.createTable(document.getElementById("table"), { kinds: kinds });
+  var table = createTable(document.getElementById("table"), { kinds: kinds });
 
   var game = null;      // {counts, steps_left, turn, score, done, horizon}
   var state = null;     // table state {counts, trays}
@@ -22,7 +27,8 @@
   var busy = true;
   var pendingTurn = null;
 
-  function fmt(x) { return CoteachTable.points(x).replace("+", ""); }
+  function fmt(x) { return points(x).replace("+", ""); }
+  var lastChosen = null;
 
   function updateBoard() {
     scoreEl.textContent = fmt(game.score);
@@ -46,12 +52,47 @@
     var clear = kinds.every(function (k) { return (state.counts[k] || 0) === 0; });
     document.getElementById("game-over-title").textContent = clear ? "The table is clear!" : "No steps left: the game is over";
     over.hidden = false;
+    var why = document.getElementById("game-over-why");
+    if (why) why.textContent = cfg.practice ? practiceWhy() : "";
     var c = document.getElementById("continue");
     c.focus();
   }
 
-  /** Rebuilds the table from a game state and its history (after a reload too). */
+  var history = [];
+  /** Why the practice scored what it did, in one sentence. */
+  function practiceWhy() {
+    var cost = cfg.stepCost || 0, n = history.length;
+    var picks = 0, bumps = 0, waits = 0, earned = 0;
+    history.forEach(function (t) {
+      if (t.collision) { bumps++; return; }
+      if (t.human !== "none") picks++;
+      if (t.robot !== "none") picks++;
+      if (t.human === "none" && t.robot === "none") waits++;
+      earned += t.reward - cost;
+    });
+    return "The team scored " + fmt(game.score) + " because its " + picks + (picks === 1 ? " pick" : " picks") + " earned " + pointsWords(earned) +
+      " and each of the " + n + (n === 1 ? " step" : " steps") + " cost " + pointsWords(cost) + (bumps ? " (" + bumps + (bumps === 1 ? " bump" : " bumps") + " earned nothing)" : "") + ".";
+  }
+
+  /** Rebuilds the table from a game state and its history (after a reload too); the last
+      step is played again before its outcome shows. */
   function load(g) {
+    history = (g.history || []).slice();
+    var last = history.length ? history[history.length - 1] : null;
+    if (last && !load.replayed) {
+      load.replayed = true;
+      var before = { counts: {}, steps_left: g.steps_left + 1, turn: g.turn - 1, score: history.length > 1 ? history[history.length - 2].score : 0, done: false, history: history.slice(0, -1) };
+      kinds.forEach(function (k) { before.counts[k] = g.counts[k] || 0; });
+      if (!last.collision) ["human", "robot"].forEach(function (who) { if (last[who] !== "none") before.counts[last[who]] += 1; });
+      loadState(before, true);
+      said.textContent = "Welcome back. Your last step again…";
+      history = (g.history || []).slice();
+      reveal(last);
+      return;
+    }
+    loadState(g, false);
+  }
+  function loadState(g, quiet) {
     var initial = {}, trays = { human: [], robot: [] };
     kinds.forEach(function (k) { initial[k] = g.counts[k] || 0; });
     (g.history || []).forEach(function (t) {
@@ -67,11 +108,12 @@
     table.setup(initial);
     table.draw(state);
     updateBoard();
+    if (quiet) { enable(false); return; }
     if (g.done) {
       said.textContent = "This game is finished.";
       finish();
     } else {
-      said.textContent = g.turn === 0 ? "Your move: choose a duck, a lego or wait. The robot chooses at the same time."
+      said.textContent = g.turn === 0 ? "Your move: choose " + choicesText(kinds) + ". The robot chooses at the same time."
         : "Welcome back. Your move: step " + (g.turn + 1) + ".";
       enable(true);
       shownAt = performance.now();
@@ -80,10 +122,10 @@
 
   function start() {
     said.textContent = "Loading the game…";
-    Coteach.api("POST", cfg.api).then(function (res) {
+    api("POST", cfg.api).then(function (res) {
       if (res.ok) { hideRetry(); load(res.body); return; }
-      if (Coteach.errorCode(res) === "wrong_stage") { location.href = "/study"; return; }
-      showRetry(Coteach.errorMessage(res), start);
+      if (errorCode(res) === "wrong_stage") { location.href = "/study"; return; }
+      showRetry(errorMessage(res), start);
     }, function () { showRetry("Could not reach the server to load the game.", start); });
   }
 
@@ -100,18 +142,18 @@
 
   function send() {
     var req = pendingTurn;
-    Coteach.api("POST", cfg.api + "/turns", req).then(function (res) {
+    api("POST", cfg.api + "/turns", req).then(function (res) {
       if (res.ok) { hideRetry(); pendingTurn = null; reveal(res.body); return; }
-      var code = Coteach.errorCode(res);
+      var code = errorCode(res);
       if (code === "wrong_stage") { location.href = "/study"; return; }
       if (code === "wrong_turn" || code === "illegal_action") {
         // Out of step with the server (e.g. another tab): take the server's state.
         pendingTurn = null;
         hideRetry();
-        Coteach.api("GET", cfg.api).then(function (r) { if (r.ok) load(r.body); else location.reload(); }, function () { location.reload(); });
+        api("GET", cfg.api).then(function (r) { if (r.ok) load(r.body); else location.reload(); }, function () { location.reload(); });
         return;
       }
-      showRetry(Coteach.errorMessage(res) + " Your choice was kept; press Retry to send it again.", send);
+      showRetry(errorMessage(res) + " Your choice was kept; press Retry to send it again.", send);
     }, function () {
       showRetry("The connection failed and your move was not confirmed. Your choice was kept; press Retry to send it again.", send);
     });
@@ -124,25 +166,19 @@
     var ms = Math.round(performance.now() - shownAt);
     enable(false);
     buttons.forEach(function (b) { b.classList.toggle("chosen", b.getAttribute("data-action") === action); });
-    said.textContent = "You chose " + (action === "none" ? "to wait" : "a " + action) + ". Waiting for the robot…";
+    lastChosen = action;
+    said.textContent = "You chose " + (action === "none" ? "to wait" : article(action)) + ". Waiting for the robot…";
     pendingTurn = { turn: game.turn, action: action, decision_ms: ms };
     send();
   }
 
-  /** What happened, robot first: the line screen readers hear. */
-  function sentence(a) {
-    var pts = CoteachTable.points(a.reward) + (Math.abs(a.reward) === 1 ? " point" : " points");
-    if (a.collision) return "Bump! The robot reached for a " + a.robot + " too, so nobody picked. " + pts + ".";
-    var robot = a.robot === "none" ? "The robot waited" : "The robot picked a " + a.robot;
-    var you = a.human === "none" ? "you waited" : "you picked a " + a.human;
-    return robot + "; " + you + ". " + pts + ".";
-  }
-
   function reveal(a) {
     var before = state;
-    said.textContent = sentence(a);
+    // Nothing of the outcome before the animation has ended.
+    said.textContent = "Step " + (a.turn + 1) + "…";
     table.animate(before, a, REDUCED_MOTION ? 500 : 1300).then(function () {
-      state = CoteachTable.apply(before, a);
+      if (history.indexOf(a) < 0) history.push(a);
+      state = apply(before, a);
       // The server's counts are the truth.
       kinds.forEach(function (k) { state.counts[k] = a.counts[k]; });
       table.draw(state);
@@ -152,11 +188,15 @@
       game.counts = a.counts;
       game.done = a.done;
       updateBoard();
-      said.textContent = sentence(a) + (a.done ? "" : " Your move.");
+      said.textContent = describeStep(a) + (a.done ? "" : " Your move.");
       buttons.forEach(function (b) { b.classList.remove("chosen"); });
       if (a.done) { finish(); return; }
       enable(true);
       shownAt = performance.now();
+      // Back to the buttons: the next move is one key or one Tab away.
+      var again = buttons.filter(function (b) { return b.getAttribute("data-action") === lastChosen && !b.disabled; })[0] ||
+        buttons.filter(function (b) { return !b.disabled; })[0];
+      if (again) again.focus({ preventScroll: true });
     });
   }
 
@@ -173,4 +213,4 @@
   });
 
   start();
-})();
+}

@@ -1,367 +1,30 @@
 /*
- * CoteachTable: the drawn table of the clean-up game, the animation of one step, and the
- * demonstration player. Plain JavaScript, no dependencies; the participant pages and the
- * experimenters' replay both use it. Needs /static/img/figures.svg and /static/css/site.css.
+ * The demonstration player (an ES module): the table of table.js, playback controls and
+ * the rule of what counts as watching.
  *
- *   const table = CoteachTable.createTable(element, {kinds: ["duck", "lego"]});
- *     table.setup(initialCounts)      lays out the table for a game that starts with these counts
- *     table.draw(state)               state = {counts: {duck: 2, ...}, trays: {human: [kind...], robot: [kind...]}}
- *     table.animate(state, step, ms)  plays one step from `state`; step = {human, robot, collision, reward}
- *                                     (actions are kind names or "none"); resolves true when it ran
- *                                     to its end, false when cancelled; the caller then draws
- *     table.cancel()                  stops a running animation
- *     CoteachTable.apply(state, step) the state after a step (counts and trays)
- *     CoteachTable.describe(step, kinds) one sentence: what both did and the points
- *
- *   const player = CoteachTable.mountPlayer(element, demonstrations, {
- *       kinds,                 // kind names, in the study's order
- *       viewed: [0],           // demonstrations already watched (shown as watched)
- *       onFinished: j => {},   // called whenever demonstration j is played to its end
- *       humanLabel: "You"});   // the name under the human figure
+ *   const player = mountPlayer(element, demonstrations, {
+ *       kinds,                         // kind names, in the study's order (from the page's data)
+ *       viewed: [0],                   // demonstrations already watched (shown as watched)
+ *       onPlayStart: (j, speed) => {}, // a play from the first step started
+ *       onPlayEnd: (j, ms, speed) => {},   // that play stopped counting (stepped by hand, left)
+ *       onFinished: (j, first, {watchedMs, speed}) => {},  // j was played first to last step
+ *       humanLabel: "You"});           // the name under the human figure
  *     player.watched()  -> indices watched to the end (including `viewed`)
  *     player.show(j)    switches to demonstration j
  *     player.destroy()
- *   Each demonstration is as the server sends it:
- *     {counts: {duck: 2, lego: 1}, horizon: 3, steps: [{counts, steps_left, human, robot, collision, reward, score}]}
+ *
+ * A demonstration counts as watched only when one play ran from its first step to its last
+ * at 2x or slower, pauses allowed; stepping by hand stays for rewatching.
+ * Each demonstration is as the server sends it:
+ *   {counts: {duck: 2, lego: 1}, horizon: 3, steps: [{counts, steps_left, human, robot, collision, reward, score}]}
  */
-(function (global) {
-  "use strict";
+import { createTable, apply, figureId, html } from "./table.js";
+import { describeStep, points, countText } from "./words.js";
 
-  var SVG_NS = "http://www.w3.org/2000/svg";
-  var SPRITE = "/static/img/figures.svg";
-  var W = 600, H = 430;
-  var TABLE = { x: 10, y: 104, w: 580, h: 212 };
-  var AGENTS = {
-    robot: { fig: { x: 18, y: 6, s: 86 }, label: { x: 112, y: 60 }, home: { x: 62, y: 98 },
-      tray: { x: 322, y: 8, w: 268, h: 88 }, figId: "robot", handId: "gripper", arm: "#5d6b79" },
-    human: { fig: { x: 18, y: 334, s: 86 }, label: { x: 112, y: 388 }, home: { x: 62, y: 332 },
-      tray: { x: 322, y: 334, w: 268, h: 88 }, figId: "human", handId: "hand", arm: "#c98f68" }
-  };
-  var TRAY_ITEM = 30, TRAY_STEP = 32, TRAY_COLS = 8;
+const global = window;
 
-  function el(name, attrs, parent) {
-    var e = document.createElementNS(SVG_NS, name);
-    if (attrs) for (var k in attrs) if (attrs[k] !== undefined && attrs[k] !== null) e.setAttribute(k, attrs[k]);
-    if (parent) parent.appendChild(e);
-    return e;
-  }
-  function html(name, attrs, parent, text) {
-    var e = document.createElement(name);
-    if (attrs) for (var k in attrs) if (attrs[k] !== undefined && attrs[k] !== null) e.setAttribute(k, attrs[k]);
-    if (text !== undefined) e.textContent = text;
-    if (parent) parent.appendChild(e);
-    return e;
-  }
-  function figureId(kind, kinds) {
-    if (kind === "duck" || kind === "lego") return kind;
-    return "kind" + (2 + (Math.max(0, kinds.indexOf(kind)) % 2));
-  }
-  function use(id, x, y, s, parent, cls) {
-    return el("use", { href: SPRITE + "#" + id, x: x, y: y, width: s, height: s, "class": cls }, parent);
-  }
-  function plural(kind, n) { return n === 1 ? kind : kind + "s"; }
-  function countText(kind, n) { return n + " " + plural(kind, n); }
-  function points(x) {
-    var r = Math.round(x * 100) / 100;
-    if (r > 0) return "+" + r;
-    if (r < 0) return "\u2212" + Math.abs(r);
-    return "0";
-  }
-  function pointsWords(x) {
-    var r = Math.round(x * 100) / 100;
-    var n = Math.abs(r);
-    return points(r) + (n === 1 ? " point" : " points");
-  }
-  function ease(t) { return t < 0.5 ? 2 * t * t : 1 - Math.pow(-2 * t + 2, 2) / 2; }
-  function lerp(a, b, t) { return a + (b - a) * t; }
-  function clamp01(t) { return t < 0 ? 0 : t > 1 ? 1 : t; }
-  function phase(t, a, b) { return clamp01((t - a) / (b - a)); }
-
-  function copyState(s) {
-    var counts = {};
-    for (var k in s.counts) counts[k] = s.counts[k];
-    return { counts: counts, trays: { human: s.trays.human.slice(), robot: s.trays.robot.slice() } };
-  }
-
-  /** The state after a step: chosen objects leave the table for the trays unless they collided. */
-  function apply(state, step) {
-    var next = copyState(state);
-    if (!step.collision) {
-      ["human", "robot"].forEach(function (who) {
-        var a = step[who];
-        if (a && a !== "none" && next.counts[a] > 0) {
-          next.counts[a] -= 1;
-          next.trays[who].push(a);
-        }
-      });
-    }
-    return next;
-  }
-
-  function describe(step, kinds, humanLabel) {
-    var you = humanLabel && humanLabel !== "You" ? humanLabel : "You";
-    var h = step.human, r = step.robot, txt;
-    if (step.collision) {
-      txt = you + " and the robot both reach for a " + h + " and bump: nobody picks.";
-    } else if (h === "none" && r === "none") {
-      txt = you + " and the robot both wait.";
-    } else if (h === "none") {
-      txt = you + (you === "You" ? " wait" : " waits") + "; the robot picks a " + r + ".";
-    } else if (r === "none") {
-      txt = you + " pick" + (you === "You" ? "" : "s") + " a " + h + "; the robot waits.";
-    } else {
-      txt = you + " pick" + (you === "You" ? "" : "s") + " a " + h + " and the robot picks a " + r + ".";
-    }
-    return txt + " " + pointsWords(step.reward) + ".";
-  }
-
-  // ------------------------------------------------------------------ the table
-
-  function createTable(host, opts) {
-    opts = opts || {};
-    var kinds = opts.kinds || [];
-    var labels = { human: opts.humanLabel || "You", robot: opts.robotLabel || "Robot" };
-    var svg = el("svg", { viewBox: "0 0 " + W + " " + H, "class": "table-svg", role: "img", focusable: "false" });
-    var title = el("title", null, svg);
-    var gBase = el("g", null, svg), gObjects = el("g", null, svg), gFx = el("g", { "class": "fx" }, svg);
-    host.appendChild(svg);
-    // Letters are sized in the drawing's units; a narrow drawing gets larger ones (CSS).
-    function fit() { svg.classList.toggle("narrow", svg.getBoundingClientRect().width < 480); }
-    if (global.ResizeObserver) new ResizeObserver(fit).observe(svg);
-    fit();
-    var slots = {};
-    var anim = null;
-
-    // The fixed scene: table, the two agents and their trays.
-    el("rect", { x: TABLE.x, y: TABLE.y, width: TABLE.w, height: TABLE.h, rx: 16, "class": "svg-table" }, gBase);
-    ["robot", "human"].forEach(function (who) {
-      var a = AGENTS[who];
-      use(a.figId, a.fig.x, a.fig.y, a.fig.s, gBase);
-      var t = el("text", { x: a.label.x, y: a.label.y, "class": "svg-label" }, gBase);
-      t.textContent = labels[who];
-      el("rect", { x: a.tray.x, y: a.tray.y, width: a.tray.w, height: a.tray.h, rx: 12, "class": "svg-tray" }, gBase);
-      var tl = el("text", { x: a.tray.x + 12, y: a.tray.y + 20, "class": "svg-tray-label" }, gBase);
-      tl.textContent = who === "robot" ? labels.robot + "\u2019s tray" : (labels.human === "You" ? "Your tray" : labels.human + "\u2019s tray");
-    });
-
-    function regionOf(k) {
-      var n = Math.max(1, kinds.length), w = TABLE.w / n;
-      return { x: TABLE.x + k * w, w: w };
-    }
-
-    /** Slot positions for each kind, from the game's starting counts (they do not move). */
-    function setup(initial) {
-      slots = {};
-      kinds.forEach(function (kind, k) {
-        var n = Math.max(1, initial[kind] || 0), reg = regionOf(k);
-        var size = 66, gap = 10, cols, rows;
-        for (;;) {
-          cols = Math.max(1, Math.min(n, Math.floor((reg.w - 16 + gap) / (size + gap))));
-          rows = Math.ceil(n / cols);
-          if (rows * (size + gap) - gap <= TABLE.h - 48 || size <= 30) break;
-          size -= 6;
-        }
-        var bw = cols * (size + gap) - gap, bh = rows * (size + gap) - gap;
-        var x0 = reg.x + (reg.w - bw) / 2, y0 = TABLE.y + 14 + (TABLE.h - 48 - bh) / 2;
-        var list = [];
-        for (var i = 0; i < n; i++) {
-          list.push({ x: x0 + (i % cols) * (size + gap), y: y0 + Math.floor(i / cols) * (size + gap), s: size });
-        }
-        slots[kind] = list;
-      });
-    }
-
-    function slot(kind, i) {
-      var list = slots[kind] || [];
-      if (i < list.length) return list[i];
-      var last = list[list.length - 1] || { x: TABLE.x + 20, y: TABLE.y + 20, s: 60 };
-      return { x: last.x, y: last.y, s: last.s };
-    }
-    function traySlot(who, i) {
-      var t = AGENTS[who].tray;
-      var perRow = TRAY_COLS, row = Math.floor(i / perRow), col = i % perRow;
-      return { x: t.x + 12 + col * TRAY_STEP, y: t.y + 26 + (row % 2) * TRAY_STEP, s: TRAY_ITEM };
-    }
-
-    function describeState(state) {
-      var onTable = kinds.map(function (k) { return countText(k, state.counts[k] || 0); }).join(", ");
-      function tray(who) {
-        if (!state.trays[who].length) return "empty";
-        return kinds.filter(function (k) { return state.trays[who].indexOf(k) >= 0; }).map(function (k) {
-          return countText(k, state.trays[who].filter(function (x) { return x === k; }).length);
-        }).join(", ");
-      }
-      return "On the table: " + onTable + ". " + (labels.human === "You" ? "Your" : labels.human + "\u2019s") + " tray: " + tray("human") + ". Robot\u2019s tray: " + tray("robot") + ".";
-    }
-
-    /** Draws a state; `hide` = {kind: index} leaves one object out (it is being animated). */
-    function draw(state, hide) {
-      while (gObjects.firstChild) gObjects.removeChild(gObjects.firstChild);
-      kinds.forEach(function (kind, k) {
-        var n = state.counts[kind] || 0;
-        for (var i = 0; i < n; i++) {
-          if (hide && hide[kind] === i) continue;
-          var p = slot(kind, i);
-          use(figureId(kind, kinds), p.x, p.y, p.s, gObjects, "obj obj-" + kind);
-        }
-        var reg = regionOf(k);
-        var lab = el("text", { x: reg.x + reg.w / 2, y: TABLE.y + TABLE.h - 14, "text-anchor": "middle", "class": "svg-count" }, gObjects);
-        lab.textContent = n === 0 ? "no " + plural(kind, 2) : countText(kind, n);
-      });
-      ["human", "robot"].forEach(function (who) {
-        state.trays[who].forEach(function (kind, i) {
-          var p = traySlot(who, i);
-          use(figureId(kind, kinds), p.x, p.y, p.s, gObjects, "tray-obj");
-        });
-      });
-      title.textContent = describeState(state);
-      svg.setAttribute("aria-label", describeState(state));
-    }
-
-    function clearFx() { while (gFx.firstChild) gFx.removeChild(gFx.firstChild); }
-
-    function cancel() {
-      if (anim) {
-        anim.cancelled = true;
-        if (anim.raf) cancelAnimationFrame(anim.raf);
-        var done = anim.resolve;
-        anim = null;
-        clearFx();
-        done(false);
-      }
-    }
-
-    function bubble(who, text) {
-      var a = AGENTS[who];
-      var g = el("g", { "class": "svg-wait" }, gFx);
-      var bx = 196, by = who === "robot" ? 30 : 356;
-      el("rect", { x: bx, y: by, width: 110, height: 40, rx: 20, "class": "svg-bubble" }, g);
-      use("wait", bx + 8, by + 6, 28, g);
-      var t = el("text", { x: bx + 40, y: by + 26, "class": "svg-bubble-text" }, g);
-      t.textContent = text;
-      return g;
-    }
-
-    /** Animates one step from `state`: both reach at once, then pick or bump. */
-    function animate(state, step, ms) {
-      cancel();
-      ms = Math.max(60, ms || 1200);
-      return new Promise(function (resolve) {
-        var me = { cancelled: false, resolve: resolve, raf: 0 };
-        anim = me;
-        clearFx();
-        var hide = {};
-        var movers = {};
-        ["human", "robot"].forEach(function (who) {
-          var kind = step[who];
-          if (!kind || kind === "none") return;
-          var idx = Math.max(0, (state.counts[kind] || 1) - 1);
-          var from = slot(kind, idx);
-          hide[kind] = idx;
-          movers[who] = { kind: kind, from: from, to: traySlot(who, state.trays[who].length) };
-        });
-        draw(state, hide);
-        // The picked objects (one, shared, in a collision) drawn on top so they can move.
-        var objs = {};
-        ["human", "robot"].forEach(function (who) {
-          var m = movers[who];
-          if (!m) return;
-          if (step.collision && who === "robot" && objs.human) { objs.robot = objs.human; return; }
-          objs[who] = use(figureId(m.kind, kinds), m.from.x, m.from.y, m.from.s, gFx, "obj moving");
-        });
-        var arms = {}, hands = {};
-        ["robot", "human"].forEach(function (who) {
-          var a = AGENTS[who];
-          if (!movers[who]) { bubble(who, "waits"); return; }
-          arms[who] = el("line", { x1: a.home.x, y1: a.home.y, x2: a.home.x, y2: a.home.y, "class": "svg-arm " + who + "-arm" }, gFx);
-          hands[who] = use(a.handId, a.home.x - 20, a.home.y - 20, 40, gFx, "svg-hand");
-        });
-        var bump = null, reward = null;
-        var start = performance.now();
-
-        function handAt(who, x, y) {
-          arms[who].setAttribute("x2", x);
-          arms[who].setAttribute("y2", y);
-          hands[who].setAttribute("x", x - 20);
-          hands[who].setAttribute("y", y - 20);
-        }
-        function frame(now) {
-          if (me.cancelled) return;
-          var t = clamp01((now - start) / ms);
-          ["human", "robot"].forEach(function (who) {
-            var m = movers[who], a = AGENTS[who];
-            if (!m) return;
-            var cx = m.from.x + m.from.s / 2, cy = m.from.y + m.from.s / 2;
-            // In a collision each hand stops short of the object, on its own side.
-            if (step.collision) cy += (who === "robot" ? -m.from.s * 0.32 : m.from.s * 0.32);
-            var reach = ease(phase(t, 0, 0.42));
-            if (t <= 0.42) {
-              handAt(who, lerp(a.home.x, cx, reach), lerp(a.home.y, cy, reach));
-            } else if (step.collision) {
-              var back = ease(phase(t, 0.62, 0.95));
-              handAt(who, lerp(cx, a.home.x, back), lerp(cy, a.home.y, back));
-            } else {
-              var carry = ease(phase(t, 0.45, 0.92));
-              var tx = m.to.x + m.to.s / 2, ty = m.to.y + m.to.s / 2;
-              var hx = lerp(cx, tx, carry), hy = lerp(cy, ty, carry);
-              handAt(who, hx, hy);
-              var s = lerp(m.from.s, m.to.s, carry);
-              objs[who].setAttribute("x", hx - s / 2);
-              objs[who].setAttribute("y", hy - s / 2);
-              objs[who].setAttribute("width", s);
-              objs[who].setAttribute("height", s);
-              if (t > 0.92) {
-                var fade = 1 - phase(t, 0.92, 1);
-                hands[who].setAttribute("opacity", fade);
-                arms[who].setAttribute("opacity", fade);
-              }
-            }
-          });
-          if (step.collision && t > 0.42) {
-            var m = movers.human || movers.robot;
-            if (!bump) {
-              bump = use("bump", 0, 0, 10, null, "svg-bump");
-              gFx.insertBefore(bump, gFx.firstChild);
-              var lab = el("text", { x: m.from.x + m.from.s / 2, y: m.from.y - 8, "text-anchor": "middle", "class": "svg-bump-text" }, gFx);
-              lab.textContent = "Bump!";
-            }
-            var pop = phase(t, 0.42, 0.55), size = m.from.s * (0.8 + 0.9 * (pop < 1 ? pop : 1 - 0.08 * Math.sin((t - 0.55) * 30)));
-            bump.setAttribute("x", m.from.x + m.from.s / 2 - size / 2);
-            bump.setAttribute("y", m.from.y + m.from.s / 2 - size / 2);
-            bump.setAttribute("width", size);
-            bump.setAttribute("height", size);
-            var shake = t < 0.8 ? Math.sin((t - 0.42) * 60) * 8 * (1 - phase(t, 0.42, 0.8)) : 0;
-            var o = objs.human || objs.robot;
-            o.setAttribute("transform", "rotate(" + shake + " " + (m.from.x + m.from.s / 2) + " " + (m.from.y + m.from.s / 2) + ")");
-          }
-          if (t > 0.45) {
-            if (!reward) {
-              reward = el("text", { x: TABLE.x + TABLE.w / 2, y: TABLE.y + 40, "text-anchor": "middle", "class": "svg-reward " + (step.reward < 0 ? "neg" : "pos") }, gFx);
-              reward.textContent = points(step.reward);
-            }
-            var rt = phase(t, 0.45, 1);
-            reward.setAttribute("y", TABLE.y + 46 - 18 * rt);
-            reward.setAttribute("opacity", rt < 0.75 ? 1 : 1 - (rt - 0.75) * 4);
-          }
-          if (t < 1) {
-            me.raf = requestAnimationFrame(frame);
-          } else {
-            anim = null;
-            clearFx();
-            draw(apply(state, step));
-            resolve(true);
-          }
-        }
-        me.raf = requestAnimationFrame(frame);
-      });
-    }
-
-    return { svg: svg, setup: setup, draw: draw, animate: animate, cancel: cancel, describeState: describeState };
-  }
-
-  // ------------------------------------------------------------------ the player
-
-  var SPEEDS = [0.5, 1, 2, 4];
+  // A play counts as watching at these speeds (2x at most); faster is not offered.
+  var SPEEDS = [0.5, 1, 1.5, 2];
   var STEP_MS = 1500, GAP_MS = 450;
 
   function loadSpeed() {
@@ -389,6 +52,10 @@
     var watched = {};
     (opts.viewed || []).forEach(function (j) { watched[j] = true; });
     var d = 0, i = 0, playing = false, pending = null, token = 0, speed = opts.speed || loadSpeed();
+    // The play under way: it counts as watching when it started at the first step and ran
+    // to the last by itself (pauses allowed, no stepping by hand), at 2x or slower.
+    // {demo, from0, clean, ms (run time so far), since (when it last resumed), top speed}
+    var run = null;
     var states = [];
 
     host.innerHTML = "";
@@ -458,7 +125,7 @@
       playBtn.setAttribute("aria-pressed", playing ? "true" : "false");
       backBtn.disabled = i === 0 && pending === null;
       fwdBtn.disabled = i >= n();
-      if (i === 0 && !playing && pending === null) {
+      if (i === 0 && !playing && pending === null && !run) {
         caption.textContent = "Start: " + kinds.map(function (k) { return countText(k, demo().counts[k] || 0); }).join(" and ") + ", " + demo().horizon + " steps allowed. Press Play.";
       } else if (i >= n() && pending === null) {
         var end = kinds.every(function (k) { return (states[i].state.counts[k] || 0) === 0; }) ? "the table is clear" : "no steps are left";
@@ -466,10 +133,26 @@
       }
     }
 
+    function runClock() { if (run && run.since) { run.ms += performance.now() - run.since; run.since = 0; } }
+    function spoil() {
+      // Stepping by hand or jumping: fine for rewatching, but this play no longer counts.
+      if (run && run.clean) {
+        runClock();
+        run.clean = false;
+        if (typeof opts.onPlayEnd === "function") opts.onPlayEnd(run.demo, Math.round(run.ms), run.top);
+      }
+    }
     function finished() {
-      var first = !watched[d];
-      watched[d] = true;
-      if (typeof opts.onFinished === "function") opts.onFinished(d, first);
+      runClock();
+      var counted = run && run.demo === d && run.clean && run.from0 && run.top <= 2;
+      if (counted) {
+        var first = !watched[d];
+        watched[d] = true;
+        if (typeof opts.onFinished === "function") opts.onFinished(d, first, { watchedMs: Math.round(run.ms), speed: run.top });
+      } else if (!watched[d]) {
+        caption.textContent = "To count as watched, play this demonstration from the start with ▶ Play.";
+      }
+      run = null;
     }
 
     function stop() {
@@ -481,7 +164,7 @@
     function runStep(my) {
       pending = i + 1;
       var step = demo().steps[i];
-      caption.textContent = "Step " + (i + 1) + " of " + n() + ": " + describe(step, kinds, humanLabel);
+      caption.textContent = "Step " + (i + 1) + " of " + n() + ": " + describeStep(step, humanLabel);
       render();
       return table.animate(states[i].state, step, STEP_MS / speed).then(function (ok) {
         if (!ok || my !== token) return false;
@@ -490,7 +173,7 @@
         var wasEnd = i >= n();
         if (wasEnd) finished();
         render();
-        if (!wasEnd) caption.textContent = "Step " + i + " of " + n() + ": " + describe(step, kinds, humanLabel);
+        if (!wasEnd) caption.textContent = "Step " + i + " of " + n() + ": " + describeStep(step, humanLabel);
         return true;
       });
     }
@@ -500,6 +183,13 @@
       if (i >= n()) { i = 0; }
       pending = null;
       playing = true;
+      if (!run || run.demo !== d || i === 0) {
+        spoil();
+        run = { demo: d, from0: i === 0, clean: i === 0, ms: 0, since: 0, top: speed };
+        if (run.clean && typeof opts.onPlayStart === "function") opts.onPlayStart(d, speed);
+      }
+      run.since = performance.now();
+      run.top = Math.max(run.top, speed);
       var my = token;
       render();
       (function loop() {
@@ -515,6 +205,7 @@
 
     function pause() {
       var had = pending;
+      runClock();
       stop();
       pending = null;
       render();
@@ -523,6 +214,7 @@
 
     function forward() {
       var had = pending;
+      spoil();
       stop();
       if (had !== null) {
         // Finish the step that was playing at once.
@@ -530,7 +222,7 @@
         pending = null;
         if (i >= n()) finished();
         render();
-        caption.textContent = "Step " + i + " of " + n() + ": " + describe(demo().steps[i - 1], kinds, humanLabel);
+        caption.textContent = "Step " + i + " of " + n() + ": " + describeStep(demo().steps[i - 1], humanLabel);
         return;
       }
       if (i >= n()) return;
@@ -538,15 +230,18 @@
     }
 
     function back() {
+      spoil();
       stop();
       pending = null;
       i = Math.max(0, i - 1);
       render();
-      if (i > 0) caption.textContent = "Step " + i + " of " + n() + ": " + describe(demo().steps[i - 1], kinds, humanLabel);
+      if (i > 0) caption.textContent = "Step " + i + " of " + n() + ": " + describeStep(demo().steps[i - 1], humanLabel);
     }
 
     function show(j) {
       if (j < 0 || j >= demos.length) return;
+      spoil();
+      run = null;
       stop();
       pending = null;
       d = j;
@@ -562,7 +257,11 @@
     backBtn.addEventListener("click", back);
     prevBtn.addEventListener("click", function () { show(d - 1); });
     nextBtn.addEventListener("click", function () { show(d + 1); if (i === 0) play(); });
-    speedSel.addEventListener("change", function () { speed = parseFloat(speedSel.value) || 1; saveSpeed(speed); });
+    speedSel.addEventListener("change", function () {
+      speed = parseFloat(speedSel.value) || 1;
+      saveSpeed(speed);
+      if (run && playing) run.top = Math.max(run.top, speed);
+    });
 
     if (demos.length === 1) {
       // One demonstration: nothing to navigate between.
@@ -580,5 +279,8 @@
     };
   }
 
-  global.CoteachTable = { createTable: createTable, mountPlayer: mountPlayer, apply: apply, describe: describe, points: points, figureId: figureId };
-})(window);
+
+export { mountPlayer };
+
+// The experimenters' replay pages use the classic global.
+global.CoteachTable = { createTable: createTable, mountPlayer: mountPlayer, apply: apply, describe: function (step, kinds, label) { return describeStep(step, label); }, points: points, figureId: figureId };

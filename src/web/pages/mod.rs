@@ -37,7 +37,111 @@ pub fn router() -> Router<Arc<AppState>> {
         .route("/study/rounds/{round}/strategy", get(study::strategy).post(study::strategy_submit))
         .route("/study/survey", get(study::survey).post(study::survey_submit))
         .route("/study/complete", get(study::complete))
-        .nest_service("/static", tower_http::services::ServeDir::new(static_dir()))
+        .route("/resume", axum::routing::post(consent::resume))
+        // `?v=` of this release: the content never changes under that URL, browsers keep it
+        // for a year. Other static URLs (old links, modules' relative imports) revalidate.
+        .route("/static/js/{file}", get(js_module))
+        .nest_service(
+            "/static",
+            tower::ServiceBuilder::new().layer(axum::middleware::from_fn(static_cache)).service(tower_http::services::ServeDir::new(static_dir())),
+        )
+}
+
+async fn static_cache(req: axum::extract::Request, next: axum::middleware::Next) -> Response {
+    let versioned = req.uri().query().is_some_and(|q| q.split('&').any(|kv| kv == format!("v={}", asset_version())));
+    let mut r = next.run(req).await;
+    let value = if versioned && r.status().is_success() { "public, max-age=31536000, immutable" } else { "no-cache" };
+    r.headers_mut().insert(axum::http::header::CACHE_CONTROL, axum::http::HeaderValue::from_static(value));
+    r
+}
+
+/// A script of `static/js/`. Asked for at this release's `?v=`, its relative imports
+/// (`from "./table.js"`) carry the same `?v=`, so that the whole module graph is cached for
+/// good and fetched once.
+async fn js_module(axum::extract::Path(file): axum::extract::Path<String>, uri: axum::http::Uri) -> Response {
+    use axum::http::{HeaderValue, header};
+    if !file.ends_with(".js") || !file[..file.len() - 3].chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+        return StatusCode::NOT_FOUND.into_response();
+    }
+    let Ok(text) = std::fs::read_to_string(static_dir().join("js").join(&file)) else { return StatusCode::NOT_FOUND.into_response() };
+    let v = asset_version();
+    let versioned = uri.query().is_some_and(|q| q.split('&').any(|kv| kv == format!("v={v}")));
+    let body = if versioned { version_imports(&text, v) } else { text };
+    let mut r = body.into_response();
+    let h = r.headers_mut();
+    h.insert(header::CONTENT_TYPE, HeaderValue::from_static("text/javascript; charset=utf-8"));
+    h.insert(header::CACHE_CONTROL, HeaderValue::from_static(if versioned { "public, max-age=31536000, immutable" } else { "no-cache" }));
+    r
+}
+
+/// `from "./x.js"` and `import "./x.js"` with `?v=` appended.
+fn version_imports(text: &str, v: &str) -> String {
+    let mut out = String::with_capacity(text.len() + 64);
+    let mut rest = text;
+    while let Some(i) = rest.find("\"./") {
+        let (head, tail) = rest.split_at(i);
+        out.push_str(head);
+        match tail[1..].find('"') {
+            Some(j) if tail[1..1 + j].ends_with(".js") && !tail[1..1 + j].contains(char::is_whitespace) => {
+                out.push('"');
+                out.push_str(&tail[1..1 + j]);
+                out.push_str("?v=");
+                out.push_str(v);
+                out.push('"');
+                rest = &tail[2 + j..];
+            }
+            _ => {
+                out.push('"');
+                rest = &tail[1..];
+            }
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+/// `v-` and the first 12 hex digits of a SHA-256 over every file under `static/` (names and
+/// bytes): a new release of any asset gives every asset new URLs.
+pub fn asset_version() -> &'static str {
+    static V: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    V.get_or_init(|| {
+        use sha2::{Digest, Sha256};
+        fn walk(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+            if let Ok(rd) = std::fs::read_dir(dir) {
+                for e in rd.flatten() {
+                    let p = e.path();
+                    if p.is_dir() { walk(&p, out) } else { out.push(p) }
+                }
+            }
+        }
+        let root = static_dir();
+        let mut files = Vec::new();
+        walk(&root, &mut files);
+        files.sort();
+        let mut h = Sha256::new();
+        for f in files {
+            h.update(f.strip_prefix(&root).unwrap_or(&f).to_string_lossy().as_bytes());
+            h.update(std::fs::read(&f).unwrap_or_default());
+        }
+        format!("v-{}", &hex::encode(h.finalize())[..12])
+    })
+}
+
+/// The URL of a static file (`"js/game.js"`) at this release's version.
+pub fn asset(path: &str) -> String {
+    format!("/static/{path}?v={}", asset_version())
+}
+
+/// The figures' `<symbol>`s, inlined once in every participant page: `<use href="#duck">`
+/// then needs no request, so nothing is fetched while a step is animated.
+pub fn sprite() -> &'static str {
+    static S: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    S.get_or_init(|| {
+        let text = std::fs::read_to_string(static_dir().join("img/figures.svg")).unwrap_or_default();
+        let body = text.split_once('>').map(|(_, b)| b).unwrap_or("");
+        let body = body.rsplit_once("</svg>").map(|(b, _)| b).unwrap_or(body);
+        format!("<svg class=\"sprite\" width=\"0\" height=\"0\" aria-hidden=\"true\" focusable=\"false\" id=\"figures\">{body}</svg>")
+    })
 }
 
 /// `static/` beside the crate; `COTEACH_STATIC` overrides it for an installed binary.
@@ -53,6 +157,26 @@ pub struct PageMeta {
     pub progress: Option<u32>,
     /// Where in the study, in words ("Round 2 of 4").
     pub step: String,
+}
+
+impl PageMeta {
+    /// The versioned URL of a static file, for the templates.
+    pub fn asset(&self, path: &str) -> String {
+        asset(path)
+    }
+    pub fn sprite(&self) -> &'static str {
+        sprite()
+    }
+    /// Moves the progress bar on through the steps of the practice stage (the
+    /// instructions' screens, then the practice game) instead of leaving it at their start.
+    pub fn with_progress_within(mut self, part: f64, rounds: u32) -> Self {
+        if let Some(pct) = self.progress {
+            let next = Position { stage: Stage::Teaching, round: 0 }.progress(rounds) * 100.0;
+            let p = pct as f64 + (next - pct as f64) * part.clamp(0.0, 1.0);
+            self.progress = Some(p.round().clamp(0.0, 100.0) as u32);
+        }
+        self
+    }
 }
 
 impl PageMeta {

@@ -6,7 +6,7 @@ use crate::store::ParticipantRow;
 use crate::study::{Position, Stage};
 use crate::app::games::PRACTICE;
 use crate::app::AppError;
-use crate::app::questions::{STRATEGY_QUESTION, answer_strategy, check_answers, finish, store_survey, strategy_options};
+use crate::app::questions::{answer_strategy, check_answers, finish, store_survey, strategy_options};
 use crate::app::teaching::{material, read_teaching};
 use crate::web::{AppState, round_param, same_origin};
 use askama::Template;
@@ -83,7 +83,7 @@ pub async fn instructions(State(state): State<Arc<AppState>>, headers: HeaderMap
     };
     let last = screen == INSTRUCTION_SCREENS;
     let t = InstructionsPage {
-        page: PageMeta::new(&state, Some(&p), format!("How the game works ({screen} of {INSTRUCTION_SCREENS})")),
+        page: PageMeta::new(&state, Some(&p), format!("How the game works ({screen} of {INSTRUCTION_SCREENS})")).with_progress_within((screen - 1) as f64 / (INSTRUCTION_SCREENS + 1) as f64, rounds(&p) as u32),
         screen,
         screens: INSTRUCTION_SCREENS,
         rounds: rounds(&p),
@@ -166,6 +166,7 @@ struct TeachingData<'a> {
     viewed: Vec<i64>,
     start_api: String,
     viewed_api: String,
+    plays_api: String,
     game_url: String,
 }
 
@@ -195,6 +196,7 @@ pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Pa
         viewed,
         start_api: format!("/api/v1/rounds/{round}/game"),
         viewed_api: format!("/api/v1/rounds/{round}/teaching/viewed"),
+        plays_api: format!("/api/v1/rounds/{round}/teaching/plays"),
         game_url: format!("/study/rounds/{round}/game"),
     };
     let title = if sheet.is_some() { "The score sheet" } else { "Watch the robot" };
@@ -226,7 +228,10 @@ pub struct GamePage {
 
 /// What the game page's script reads from its data block.
 #[derive(Serialize)]
+#[serde(rename_all = "camelCase")]
 struct GameData {
+    /// The practice's step cost, for the sentence that explains its score.
+    step_cost: Option<f64>,
     practice: bool,
     round: Option<i64>,
     rounds: usize,
@@ -246,7 +251,7 @@ fn game_page(state: &AppState, p: &ParticipantRow, round: i64) -> Response {
         }
     };
     let api = if practice { "/api/v1/practice/game".to_string() } else { format!("/api/v1/rounds/{round}/game") };
-    let data = GameData { practice, round: (!practice).then_some(round), rounds: rounds(p), kinds: kinds(state), api, next: "/study" };
+    let data = GameData { step_cost: practice.then(|| state.study.practice.weights.step_cost()), practice, round: (!practice).then_some(round), rounds: rounds(p), kinds: kinds(state), api, next: "/study" };
     // (kind, label, keyboard key): the first letter of the name, W is for waiting.
     let kinds = kinds(state)
         .into_iter()
@@ -256,8 +261,12 @@ fn game_page(state: &AppState, p: &ParticipantRow, round: i64) -> Response {
         })
         .collect();
     let title = if practice { "Practice game".to_string() } else { format!("Round {}: the game", round + 1) };
+    let mut page = PageMeta::new(state, Some(p), title);
+    if practice {
+        page = page.with_progress_within(INSTRUCTION_SCREENS as f64 / (INSTRUCTION_SCREENS + 1) as f64, rounds(p) as u32);
+    }
     let t = GamePage {
-        page: PageMeta::new(state, Some(p), title),
+        page,
         practice,
         round_number: round + 1,
         rounds: rounds(p),
@@ -303,7 +312,7 @@ fn strategy_page(state: &AppState, p: &ParticipantRow, round: i64, error: Option
         round,
         round_number: round + 1,
         rounds: rounds(p),
-        question: STRATEGY_QUESTION,
+        question: crate::app::questions::strategy_wording(state, p),
         options: strategy_options(state, p),
         error,
     }
@@ -371,15 +380,24 @@ pub struct SurveyPage {
     pub error: Option<String>,
 }
 
-fn survey_page(state: &AppState, p: &ParticipantRow, given: Option<&Map<String, Value>>, error: Option<String>) -> SurveyPage {
+fn survey_page(state: &AppState, p: &ParticipantRow, order: &[String], given: Option<&Map<String, Value>>, error: Option<String>) -> SurveyPage {
     let sv = &state.study.survey;
+    // The items in this participant's order, in parts as large as the scales (so the page
+    // keeps its rhythm) but not grouped by scale.
+    let mut items: Vec<&crate::study::SurveyItem> = order.iter().filter_map(|id| sv.items.iter().find(|i| &i.id == id)).collect();
+    for i in &sv.items {
+        if !items.iter().any(|x| x.id == i.id) {
+            items.push(i);
+        }
+    }
+    let sizes: Vec<usize> = sv.scales().iter().map(|s| sv.items.iter().filter(|i| &i.scale == s).count()).collect();
     let mut groups: Vec<SurveyGroup> = Vec::new();
     let mut number = 0;
-    for scale in sv.scales() {
-        let questions = sv
-            .items
-            .iter()
-            .filter(|i| i.scale == scale)
+    let mut rest = items.into_iter();
+    for size in sizes {
+        let questions = rest
+            .by_ref()
+            .take(size)
             .map(|i| {
                 number += 1;
                 let value = given.and_then(|g| g.get(&i.id)).and_then(Value::as_i64);
@@ -407,9 +425,13 @@ fn survey_page(state: &AppState, p: &ParticipantRow, given: Option<&Map<String, 
 }
 
 pub async fn survey(State(state): State<Arc<AppState>>, headers: HeaderMap) -> Response {
-    match participant_at(&state, &headers, |pos| pos.stage == Stage::Survey).await {
-        Ok(p) => render(StatusCode::OK, &survey_page(&state, &p, None, None)),
-        Err(r) => r,
+    let p = match participant_at(&state, &headers, |pos| pos.stage == Stage::Survey).await {
+        Ok(p) => p,
+        Err(r) => return r,
+    };
+    match crate::app::questions::item_order(&state, &p).await {
+        Ok(order) => render(StatusCode::OK, &survey_page(&state, &p, &order, None, None)),
+        Err(e) => error_page(&state, e),
     }
 }
 
@@ -436,7 +458,11 @@ pub async fn survey_submit(State(state): State<Arc<AppState>>, headers: HeaderMa
             let missing = items.iter().filter(|i| !answers.get(&i.id).and_then(Value::as_i64).is_some_and(|v| (state.study.survey.min..=state.study.survey.max).contains(&v))).count();
             let msg = format!("Please answer every statement: {missing} still without an answer (marked below).");
             let valid: Map<String, Value> = answers.into_iter().filter(|(_, v)| v.as_i64().is_some_and(|v| (state.study.survey.min..=state.study.survey.max).contains(&v))).collect();
-            render(StatusCode::UNPROCESSABLE_ENTITY, &survey_page(&state, &p, Some(&valid), Some(msg)))
+            let order = match crate::app::questions::item_order(&state, &p).await {
+                Ok(o) => o,
+                Err(e) => return error_page(&state, e),
+            };
+            render(StatusCode::UNPROCESSABLE_ENTITY, &survey_page(&state, &p, &order, Some(&valid), Some(msg)))
         }
     }
 }
@@ -449,7 +475,15 @@ pub struct CompletePage {
     pub page: PageMeta,
     pub code: String,
     pub redirect_url: Option<String>,
+    pub debrief: Vec<String>,
+    /// Seconds before the next person's consent page, on a lab computer.
+    pub lab_countdown: Option<u32>,
+    /// Seconds before the automatic return to the platform.
+    pub redirect_seconds: u32,
 }
+
+/// Seconds a lab computer shows the completion page before the next person's consent page.
+pub const LAB_COUNTDOWN_SECONDS: u32 = 30;
 
 /// Arriving here at the completion step completes the study; afterwards it shows the code.
 pub async fn complete(State(state): State<Arc<AppState>>, headers: HeaderMap) -> Response {
@@ -468,6 +502,20 @@ pub async fn complete(State(state): State<Arc<AppState>>, headers: HeaderMap) ->
         Ok(p) => p,
         _ => p,
     };
-    let t = CompletePage { page: PageMeta::new(&state, Some(&p), "Thank you!"), code, redirect_url };
-    render(StatusCode::OK, &t)
+    let debrief = super::consent::paragraphs(&state.study.debrief);
+    let t = CompletePage {
+        page: PageMeta::new(&state, Some(&p), "Thank you!"),
+        code,
+        redirect_url,
+        redirect_seconds: if debrief.is_empty() { 10 } else { 45 },
+        debrief,
+        lab_countdown: state.study.lab_mode.then_some(LAB_COUNTDOWN_SECONDS),
+    };
+    let r = render(StatusCode::OK, &t);
+    if state.study.lab_mode {
+        // The next person at this computer starts afresh: the session ends with this page.
+        let clear = crate::web::auth::set_cookie(crate::web::auth::PARTICIPANT_COOKIE, "", state.secure_cookies, 0);
+        return ([(axum::http::header::SET_COOKIE, clear)], r).into_response();
+    }
+    r
 }
