@@ -271,7 +271,9 @@ async fn walk(app: &TestApp) -> String {
 
         let strategy = format!("/study/rounds/{i}/strategy");
         assert_eq!(step(app, &token).await, strategy);
-        let body = renders(app, t, &strategy, &["Which strategy was the robot teaching you", "name=\"choice\""]).await;
+        // Issue 11: the explicit condition saw a score sheet, not a robot teaching.
+        let question = if explicit { "Which strategy did the score sheet of this round reward" } else { "Which strategy was the robot teaching you" };
+        let body = renders(app, t, &strategy, &[question, "name=\"choice\""]).await;
         for c in &app.study.configurations {
             assert!(body.contains(&c.strategy.replace('\'', "&#39;")) || body.contains(&c.strategy), "{}", c.strategy);
         }
