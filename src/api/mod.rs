@@ -169,6 +169,10 @@ pub struct GameState {
     pub score: f64,
     pub done: bool,
     pub history: Vec<TurnAnswer>,
+    /// The practice game only, while it runs: what the robot goes for next, so that the
+    /// practice can show a pick, a wait and a collision on purpose.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot_next: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub optimal_score: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -43,6 +43,12 @@ pub fn game_answer(state: &Context, g: &GameRow, history: &[TurnRow]) -> AppResu
         score: g.score,
         done: g.done,
         history: history.iter().map(stored_answer).collect::<AppResult<_>>()?,
+        robot_next: if g.round == PRACTICE && !g.done {
+            let now = GameState { counts: Counts(g.counts()), steps_left: g.steps_left as u32 };
+            state.robots.get(&g.configuration).and_then(|t| crate::game::robot_reply(t, &now)).map(|a| state.study.kinds.action_name(a).to_string())
+        } else {
+            None
+        },
         optimal_score: g.done.then_some(g.optimal_score),
         performance_ratio: g.done.then(|| performance_ratio(g.score, g.optimal_score)),
     })

@@ -59,6 +59,24 @@ import { describeStep, points, choicesText, article, pointsWords } from "./words
   }
 
   var history = [];
+  var hintEl = document.getElementById("practice-hint");
+  /** The practice shows the controls on purpose: a bump, a wait, then a pick. */
+  function practiceHint(turn, robotNext) {
+    if (!hintEl) return;
+    if (!robotNext || game.done) { hintEl.textContent = ""; return; }
+    var goes = robotNext === "none" ? "The robot waits this step" : "The robot is going for " + article(robotNext);
+    if (turn === 0) {
+      hintEl.textContent = robotNext === "none" ? goes + ": pick anything." : "Try a bump first. " + goes + ": pick " + article(robotNext) + " too and see what happens.";
+    } else if (turn === 1) {
+      hintEl.textContent = "Now wait (W) and watch the robot pick on its own.";
+    } else {
+      hintEl.textContent = "Now pick something yourself. " + goes + (robotNext === "none" ? "." : ": pick a different kind to avoid a bump.");
+    }
+  }
+  function refreshHint() {
+    if (!hintEl) return;
+    api("GET", cfg.api).then(function (r) { if (r.ok && !r.body.done) practiceHint(r.body.turn, r.body.robot_next); }, function () {});
+  }
   /** Why the practice scored what it did, in one sentence. */
   function practiceWhy() {
     var cost = cfg.stepCost || 0, n = history.length;
@@ -113,6 +131,7 @@ import { describeStep, points, choicesText, article, pointsWords } from "./words
       said.textContent = "This game is finished.";
       finish();
     } else {
+      practiceHint(g.turn, g.robot_next);
       said.textContent = g.turn === 0 ? "Your move: choose " + choicesText(kinds) + ". The robot chooses at the same time."
         : "Welcome back. Your move: step " + (g.turn + 1) + ".";
       enable(true);
@@ -190,7 +209,8 @@ import { describeStep, points, choicesText, article, pointsWords } from "./words
       updateBoard();
       said.textContent = describeStep(a) + (a.done ? "" : " Your move.");
       buttons.forEach(function (b) { b.classList.remove("chosen"); });
-      if (a.done) { finish(); return; }
+      if (a.done) { if (hintEl) hintEl.textContent = ""; finish(); return; }
+      refreshHint();
       enable(true);
       shownAt = performance.now();
       // Back to the buttons: the next move is one key or one Tab away.

@@ -358,3 +358,31 @@ async fn the_explicit_condition_is_asked_about_the_score_sheet_not_the_robot_s_t
         assert_eq!(asks_robot, e["condition"] != "explicit", "{q}");
     }
 }
+
+#[tokio::test]
+async fn the_practice_game_says_what_the_robot_goes_for_so_it_can_show_a_bump_a_wait_and_a_pick() {
+    let app = spawn_app().await;
+    let (c, _) = app.enrol().await;
+    let (st, g) = c.post_empty("/api/v1/practice/game").await;
+    assert_eq!(st, StatusCode::OK, "{g}");
+    let next = g["robot_next"].as_str().expect("the robot's next move in the practice").to_string();
+    // Following the practice's hints: the same kind (a bump), a wait, then another kind.
+    if next != "none" {
+        let (_, a) = c.post("/api/v1/practice/game/turns", json!({"turn": 0, "action": next, "decision_ms": 500})).await;
+        assert_eq!(a["collision"], true, "{a}");
+    } else {
+        c.post("/api/v1/practice/game/turns", json!({"turn": 0, "action": "none", "decision_ms": 500})).await;
+    }
+    let (_, a) = c.post("/api/v1/practice/game/turns", json!({"turn": 1, "action": "none", "decision_ms": 500})).await;
+    assert_eq!(a["human"], "none");
+    let (_, g) = c.get("/api/v1/practice/game").await;
+    if g["done"] == false {
+        assert!(g["robot_next"].is_string(), "{g}");
+    }
+    // A round's game never tells.
+    let (c2, _) = app.enrol().await;
+    finish_practice(&c2, &app.study).await;
+    watch_teaching(&c2, 0).await;
+    let (_, g) = c2.post_empty("/api/v1/rounds/0/game").await;
+    assert!(g.get("robot_next").is_none(), "{g}");
+}
