@@ -89,7 +89,7 @@ import { describeStep, points, choicesText, article, pointsWords } from "./words
       earned += t.reward - cost;
     });
     return "The team scored " + fmt(game.score) + " because its " + picks + (picks === 1 ? " pick" : " picks") + " earned " + pointsWords(earned) +
-      " and each of the " + n + (n === 1 ? " step" : " steps") + " cost " + pointsWords(cost) + (bumps ? " (" + bumps + (bumps === 1 ? " bump" : " bumps") + " earned nothing)" : "") + ".";
+      " and each of the " + n + (n === 1 ? " step" : " steps") + " cost " + Math.abs(cost) + (Math.abs(cost) === 1 ? " point" : " points") + (bumps ? " (" + bumps + (bumps === 1 ? " bump" : " bumps") + " earned nothing)" : "") + ".";
   }
 
   /** Rebuilds the table from a game state and its history (after a reload too); the last

@@ -70,6 +70,8 @@ pub struct InstructionsPage {
     pub prev: Option<String>,
     pub next: String,
     pub next_label: String,
+    /// (label, keyboard key, kind) from the study's kinds.
+    pub kinds: Vec<(String, String, String)>,
 }
 
 pub async fn instructions(State(state): State<Arc<AppState>>, headers: HeaderMap, Path(screen): Path<String>) -> Response {
@@ -91,6 +93,7 @@ pub async fn instructions(State(state): State<Arc<AppState>>, headers: HeaderMap
         prev: (screen > 1).then(|| format!("/study/instructions/{}", screen - 1)),
         next: if last { "/study/practice".into() } else { format!("/study/instructions/{}", screen + 1) },
         next_label: if last { "Start the practice game".into() } else { "Next".into() },
+        kinds: kinds(&state).into_iter().map(|k| (title_case(&k), k.chars().next().unwrap_or('?').to_ascii_uppercase().to_string(), k)).collect(),
     };
     render(StatusCode::OK, &t)
 }
