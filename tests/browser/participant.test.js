@@ -438,7 +438,7 @@ test("four participants, one per condition, go from consent to completion in the
       assert.deepEqual(e.requests.filter((r) => /figures\.svg/.test(r.url)).map((r) => r.url), [], `${c}: no figure fetched`);
     }
     const staticFetches = (e) => e.requests.filter((r) => /\/static\//.test(r.url)).length;
-    console.log("static fetches per participant:", Object.fromEntries(people.map((e) => [e.me.condition, staticFetches(e)])));
+    console.log("static requests per participant (memory-cache hits included):", Object.fromEntries(people.map((e) => [e.me.condition, staticFetches(e)])));
     console.log("in view:", JSON.stringify(Object.fromEntries(Object.entries(results).map(([c, r]) => [c, r.boxes.map((b) => `${b.name}: table ${b.shown}% ${Math.round(b.table.top)}-${Math.round(b.table.bottom)}, buttons ${Math.round(b.choices.top)}-${Math.round(b.choices.bottom)}` + (b.sheet ? `, sheet ${Math.round(b.sheet.top)}-${Math.round(b.sheet.bottom)}` : ""))]))));
 
     // One browser, one person: another id's link in a finished participant's browser is
