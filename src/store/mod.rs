@@ -8,9 +8,11 @@ use std::path::Path;
 use std::time::Duration;
 
 mod error;
+mod shown;
 mod types;
 
 pub use error::{StoreError, StoreResult};
+pub use shown::{ItemOrderRow, PlayRow, ServeRow, StageEventRow};
 /// Typed JSON columns (round orders, counts) decode into and encode from this.
 pub use sqlx::types::Json;
 use crate::study::Stage;
@@ -743,6 +745,7 @@ impl WriteTx {
                 .await?;
         }
         self.insert_session(id, &p.token_hash).await?;
+        self.insert_stage_event(id, "practice", 0).await?;
         Ok(id)
     }
 
@@ -770,6 +773,9 @@ impl WriteTx {
             .bind(from.1)
             .execute(&mut *self.0)
             .await?;
+        if r.rows_affected() == 1 {
+            self.insert_stage_event(participant_id, to.0, to.1).await?;
+        }
         Ok(r.rows_affected() == 1)
     }
 
@@ -790,6 +796,9 @@ impl WriteTx {
         .bind(participant_id)
         .execute(&mut *self.0)
         .await?;
+        if r.rows_affected() == 1 {
+            self.insert_stage_event(participant_id, "done", 0).await?;
+        }
         Ok(r.rows_affected() == 1)
     }
 

@@ -18,3 +18,4 @@ mod versions;
 mod migration;
 mod exports;
 mod monitor;
+mod front;
