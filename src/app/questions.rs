@@ -139,9 +139,14 @@ pub async fn post_strategy(s: &Context, p: &ParticipantRow, round: i64, body: im
 }
 
 /// The questionnaire, at its step.
-pub fn questionnaire(s: &Context, p: &ParticipantRow) -> AppResult<Survey> {
+/// The JSON API's questionnaire: the items in the participant's order (as the page shows
+/// them), fixed and stored the first time, so an API client's order is exported too.
+pub async fn questionnaire(s: &Context, p: &ParticipantRow) -> AppResult<Survey> {
     require_stage(p, Stage::Survey, None)?;
-    Ok(survey(s))
+    let order = item_order(s, p).await?;
+    let mut q = survey(s);
+    q.items.sort_by_key(|i| order.iter().position(|o| *o == i.id).unwrap_or(usize::MAX));
+    Ok(q)
 }
 
 /// The JSON API's questionnaire answers: the stage, then the body, then every item.

@@ -12,7 +12,9 @@ mod participants;
 mod platform_ids;
 mod platform_pay;
 mod rounds;
+mod stage_events;
 mod survey;
+mod teaching_plays;
 mod teaching_views;
 mod turns;
 
@@ -40,6 +42,8 @@ pub enum Table {
     Survey,
     Items,
     TeachingViews,
+    TeachingPlays,
+    StageEvents,
     Codebook,
     Audit,
     PlatformIds,
@@ -49,20 +53,33 @@ pub enum Table {
 
 impl Table {
     /// The analysis tables and the codebook, as the zip holds them.
-    pub const ANALYSIS: [Table; 8] = [Table::Participants, Table::Rounds, Table::Turns, Table::Survey, Table::Items, Table::TeachingViews, Table::Audit, Table::Codebook];
-
-    /// What paying participants on the platform needs: confidential, never beside the
-    /// analysis files.
-    pub const CONFIDENTIAL: [Table; 3] = [Table::PlatformIds, Table::ProlificApprovals, Table::ProlificBonuses];
-
-    /// Every table the codebook describes, itself included.
-    pub const DOCUMENTED: [Table; 11] = [
+    pub const ANALYSIS: [Table; 10] = [
         Table::Participants,
         Table::Rounds,
         Table::Turns,
         Table::Survey,
         Table::Items,
         Table::TeachingViews,
+        Table::TeachingPlays,
+        Table::StageEvents,
+        Table::Audit,
+        Table::Codebook,
+    ];
+
+    /// What paying participants on the platform needs: confidential, never beside the
+    /// analysis files.
+    pub const CONFIDENTIAL: [Table; 3] = [Table::PlatformIds, Table::ProlificApprovals, Table::ProlificBonuses];
+
+    /// Every table the codebook describes, itself included.
+    pub const DOCUMENTED: [Table; 13] = [
+        Table::Participants,
+        Table::Rounds,
+        Table::Turns,
+        Table::Survey,
+        Table::Items,
+        Table::TeachingViews,
+        Table::TeachingPlays,
+        Table::StageEvents,
         Table::Audit,
         Table::Codebook,
         Table::PlatformIds,
@@ -78,6 +95,8 @@ impl Table {
             Table::Survey => "survey.csv",
             Table::Items => "items.csv",
             Table::TeachingViews => "teaching_views.csv",
+            Table::TeachingPlays => "teaching_plays.csv",
+            Table::StageEvents => "stage_events.csv",
             Table::Codebook => "codebook.csv",
             Table::Audit => "audit.csv",
             Table::PlatformIds => "platform_ids_CONFIDENTIAL.csv",
@@ -218,6 +237,8 @@ impl Exporter<'_> {
             Table::Survey => fixed(survey::COLUMNS),
             Table::Items => fixed(items::COLUMNS),
             Table::TeachingViews => fixed(teaching_views::COLUMNS),
+            Table::TeachingPlays => fixed(teaching_plays::COLUMNS),
+            Table::StageEvents => fixed(stage_events::COLUMNS),
             Table::Codebook => fixed(codebook::COLUMNS),
             Table::Audit => fixed(audit::COLUMNS),
             Table::PlatformIds => fixed(platform_ids::COLUMNS),
@@ -238,6 +259,8 @@ impl Exporter<'_> {
             Table::Survey => survey::write(self, sink).await,
             Table::Items => items::write(self, sink).await,
             Table::TeachingViews => teaching_views::write(self, sink).await,
+            Table::TeachingPlays => teaching_plays::write(self, sink).await,
+            Table::StageEvents => stage_events::write(self, sink).await,
             Table::Codebook => codebook::write(self, sink).await,
             Table::Audit => audit::write(self, sink).await,
             Table::PlatformIds => platform_ids::write(self, sink).await,

@@ -16,6 +16,7 @@ pub(super) const COLUMNS: &[Column] = &[
     Column("raw", "integer", "answer as given, on the study file's scale (default 1-7)"),
     Column("scored", "integer", "answer scored so that higher means more of the scale (min + max - raw for reverse items)"),
     Column("answered_at", "datetime", "answer stored (ISO-8601, UTC)"),
+    Column("shown_position", "integer", "position (1-based) at which the item was shown to this participant: items come in a seeded random order per participant; NA when not recorded"),
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
@@ -41,6 +42,7 @@ fn row(ex: &Exporter<'_>, a: &SurveyExport) -> Vec<String> {
         a.value.to_string(),
         item.map(|i| ex.study.survey.scored(i, a.value).to_string()).unwrap_or_else(|| "NA".into()),
         text(&a.answered_at),
+        a.shown_position.map(|p| (p + 1).to_string()).unwrap_or_else(|| "NA".into()),
     ]);
     row
 }

@@ -1,7 +1,8 @@
-//! `teaching_views.csv`: one row per participant, round and teaching material marked as
-//! watched (a demonstration, or the score sheet of the explicit condition).
+//! `teaching_views.csv`: one row per participant, round and teaching material: each
+//! demonstration served (with when, its plays and the time they ran) and the score sheet of
+//! the explicit condition.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, text, version_and_phase};
+use super::{Column, Exporter, PAGE, Sink, keyset, logical, opt_text, text, version_and_phase};
 use crate::store::export_rows::ViewExport;
 
 pub(super) const COLUMNS: &[Column] = &[
@@ -15,7 +16,13 @@ pub(super) const COLUMNS: &[Column] = &[
     Column("configuration", "factor", "reward configuration of the round"),
     Column("material", "factor", "demonstration, or score_sheet in the explicit condition"),
     Column("demonstration", "integer", "index of the demonstration in the round's teaching set (0-based); NA for the score sheet"),
-    Column("viewed_at", "datetime", "the material was marked as watched (ISO-8601, UTC)"),
+    Column("steps", "integer", "steps of the demonstration; NA for the score sheet"),
+    Column("served_at", "datetime", "the demonstration was first sent to the participant (ISO-8601, UTC); NA for the score sheet"),
+    Column("plays", "integer", "plays started (teaching_plays.csv has each one)"),
+    Column("complete_plays", "integer", "plays that ran from the first step to the last at 2x speed or slower"),
+    Column("watched_ms", "number", "milliseconds the demonstration played, pauses not counted, summed over its plays; NA when none reported"),
+    Column("viewed_at", "datetime", "the material counted as watched (ISO-8601, UTC); NA when it never did; the score sheet counts when shown"),
+    Column("served_to_viewed_ms", "number", "viewed_at - served_at in milliseconds"),
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
@@ -31,16 +38,26 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
 }
 
 fn row(v: &ViewExport) -> Vec<String> {
-    let rounds = &v.round_order.0;
     let score_sheet = v.demonstration < 0;
+    let na = || "NA".to_string();
+    let gap = match (&v.served_at, &v.viewed_at) {
+        (Some(a), Some(b)) => super::millis_between(a, b),
+        _ => None,
+    };
     let mut row = vec![text(&v.code), text(&v.condition), logical(v.excluded), logical(v.simulated)];
     row.extend(version_and_phase(&v.study_version, &v.phase));
     row.extend([
         v.round.to_string(),
-        rounds.get(v.round as usize).map(|c| text(c)).unwrap_or_else(|| "NA".into()),
+        v.round_order.0.get(v.round as usize).map(|c| text(c)).unwrap_or_else(na),
         if score_sheet { "score_sheet" } else { "demonstration" }.into(),
-        if score_sheet { "NA".into() } else { v.demonstration.to_string() },
-        text(&v.viewed_at),
+        if score_sheet { na() } else { v.demonstration.to_string() },
+        v.steps.map(|s| s.to_string()).unwrap_or_else(na),
+        opt_text(&v.served_at),
+        v.plays.to_string(),
+        v.complete_plays.to_string(),
+        v.watched_ms.map(|m| m.to_string()).unwrap_or_else(na),
+        opt_text(&v.viewed_at),
+        super::opt_num(gap),
     ]);
     row
 }

@@ -954,6 +954,7 @@ pub mod export_rows {
         pub item_id: String,
         pub value: i64,
         pub answered_at: String,
+        pub shown_position: Option<i64>,
         pub code: String,
         pub condition: String,
         pub excluded: bool,
@@ -962,18 +963,52 @@ pub mod export_rows {
         pub phase: String,
     }
 
-    /// A demonstration (or the score sheet) marked as watched, with the round it taught.
+    /// A demonstration served (or the score sheet shown) in a round, with its plays.
     #[derive(Debug, Clone, FromRow)]
     pub struct ViewExport {
         pub participant_id: i64,
         pub round: i64,
         pub demonstration: i64,
-        pub viewed_at: String,
+        pub steps: Option<i64>,
+        pub served_at: Option<String>,
+        pub viewed_at: Option<String>,
+        pub plays: i64,
+        pub complete_plays: i64,
+        pub watched_ms: Option<i64>,
         pub code: String,
         pub condition: String,
         pub excluded: bool,
         pub simulated: bool,
         pub round_order: Json<Vec<String>>,
+        pub study_version: Option<String>,
+        pub phase: String,
+    }
+
+    /// One play of a demonstration.
+    #[derive(Debug, Clone, FromRow)]
+    pub struct PlayExport {
+        #[sqlx(flatten)]
+        pub play: super::PlayRow,
+        pub steps: Option<i64>,
+        pub code: String,
+        pub condition: String,
+        pub excluded: bool,
+        pub simulated: bool,
+        pub round_order: Json<Vec<String>>,
+        pub study_version: Option<String>,
+        pub phase: String,
+    }
+
+    /// A stage entered, and when the participant entered the next one.
+    #[derive(Debug, Clone, FromRow)]
+    pub struct StageExport {
+        #[sqlx(flatten)]
+        pub event: super::StageEventRow,
+        pub left_at: Option<String>,
+        pub code: String,
+        pub condition: String,
+        pub excluded: bool,
+        pub simulated: bool,
         pub study_version: Option<String>,
         pub phase: String,
     }
@@ -1063,8 +1098,9 @@ pub mod export_rows {
         /// Survey answers after `(participant, item)`.
         pub async fn export_survey(&self, after: (i64, &str), simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<SurveyExport>> {
             sqlx::query_as::<_, SurveyExport>(
-                "SELECT a.participant_id, a.item_id, a.value, a.answered_at, p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase
+                "SELECT a.participant_id, a.item_id, a.value, a.answered_at, o.position AS shown_position, p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase
                  FROM survey_answers a JOIN participants p ON p.id = a.participant_id
+                 LEFT JOIN survey_item_orders o ON o.participant_id = a.participant_id AND o.item_id = a.item_id
                  WHERE (a.participant_id > ?1 OR (a.participant_id = ?4 AND a.item_id > ?5))
                    AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1)) AND (?6 IS NULL OR p.study_version IS NULL OR substr(p.study_version, 1, length(?6)) = ?6)
                  ORDER BY a.participant_id, a.item_id LIMIT ?3",
@@ -1083,8 +1119,18 @@ pub mod export_rows {
         /// Teaching views after `(participant, round, demonstration)`.
         pub async fn export_views(&self, after: (i64, i64, i64), simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<ViewExport>> {
             sqlx::query_as::<_, ViewExport>(
-                "SELECT v.participant_id, v.round, v.demonstration, v.viewed_at, p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase, p.round_order
-                 FROM demonstration_views v JOIN participants p ON p.id = v.participant_id
+                "SELECT v.*, p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase, p.round_order,
+                    (SELECT COUNT(*) FROM demonstration_plays pl WHERE (pl.participant_id, pl.round, pl.demonstration) = (v.participant_id, v.round, v.demonstration)) AS plays,
+                    (SELECT COUNT(*) FROM demonstration_plays pl WHERE (pl.participant_id, pl.round, pl.demonstration) = (v.participant_id, v.round, v.demonstration) AND pl.complete = 1) AS complete_plays,
+                    (SELECT SUM(pl.watched_ms) FROM demonstration_plays pl WHERE (pl.participant_id, pl.round, pl.demonstration) = (v.participant_id, v.round, v.demonstration)) AS watched_ms
+                 FROM (
+                     SELECT s.participant_id, s.round, s.demonstration, s.steps, s.served_at, w.viewed_at
+                     FROM demonstration_serves s LEFT JOIN demonstration_views w USING (participant_id, round, demonstration)
+                     UNION ALL
+                     SELECT w.participant_id, w.round, w.demonstration, NULL, NULL, w.viewed_at
+                     FROM demonstration_views w
+                     WHERE NOT EXISTS (SELECT 1 FROM demonstration_serves s WHERE (s.participant_id, s.round, s.demonstration) = (w.participant_id, w.round, w.demonstration))
+                 ) v JOIN participants p ON p.id = v.participant_id
                  WHERE (v.participant_id, v.round, v.demonstration) > (?1, ?4, ?5)
                    AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1)) AND (?6 IS NULL OR p.study_version IS NULL OR substr(p.study_version, 1, length(?6)) = ?6)
                  ORDER BY v.participant_id, v.round, v.demonstration LIMIT ?3",
@@ -1111,6 +1157,42 @@ pub mod export_rows {
             )
             .bind(after)
             .bind(limit)
+            .fetch_all(&self.read)
+            .await
+            .map_err(StoreError::from)
+        }
+
+        /// Plays of demonstrations after play `after`.
+        pub async fn export_plays(&self, after: i64, simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<PlayExport>> {
+            sqlx::query_as::<_, PlayExport>(
+                "SELECT pl.*, s.steps, p.code, p.condition, p.excluded, p.simulated, p.round_order, p.study_version, p.phase
+                 FROM demonstration_plays pl JOIN participants p ON p.id = pl.participant_id
+                 LEFT JOIN demonstration_serves s ON (s.participant_id, s.round, s.demonstration) = (pl.participant_id, pl.round, pl.demonstration)
+                 WHERE pl.id > ?1 AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1)) AND (?4 IS NULL OR p.study_version IS NULL OR substr(p.study_version, 1, length(?4)) = ?4)
+                 ORDER BY pl.id LIMIT ?3",
+            )
+            .bind(after)
+            .bind(simulated)
+            .bind(limit)
+            .bind(version)
+            .fetch_all(&self.read)
+            .await
+            .map_err(StoreError::from)
+        }
+
+        /// Stage events after event `after`, each with the time of the participant's next.
+        pub async fn export_stage_events(&self, after: i64, simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<StageExport>> {
+            sqlx::query_as::<_, StageExport>(
+                "SELECT e.*, (SELECT n.entered_at FROM stage_events n WHERE n.participant_id = e.participant_id AND n.id > e.id ORDER BY n.id LIMIT 1) AS left_at,
+                    p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase
+                 FROM stage_events e JOIN participants p ON p.id = e.participant_id
+                 WHERE e.id > ?1 AND (?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1)) AND (?4 IS NULL OR p.study_version IS NULL OR substr(p.study_version, 1, length(?4)) = ?4)
+                 ORDER BY e.id LIMIT ?3",
+            )
+            .bind(after)
+            .bind(simulated)
+            .bind(limit)
+            .bind(version)
             .fetch_all(&self.read)
             .await
             .map_err(StoreError::from)

@@ -29,7 +29,7 @@ async fn post_strategy(State(s): State<Arc<AppState>>, Participant(p): Participa
 }
 
 async fn get_survey(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<Survey>> {
-    Ok(Json(questions::questionnaire(&s, &p)?))
+    Ok(Json(questions::questionnaire(&s, &p).await?))
 }
 
 async fn post_survey(State(s): State<Arc<AppState>>, Participant(p): Participant, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {

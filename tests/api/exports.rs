@@ -79,6 +79,26 @@ async fn the_data_package_validates_against_its_own_files_and_platform_ids_stay_
     // One without a platform id, and one finished participant excluded.
     let (c, _) = app.enrol().await;
     run_participant(&c, study, Play::Optimal).await;
+    // One who leaves a demonstration once before playing it through, which marks it watched.
+    let replayer = loop {
+        let (c, v) = app.enrol().await;
+        if v["condition"] == "explicit" {
+            continue;
+        }
+        finish_practice(&c, study).await;
+        let (st, _) = c.get("/api/v1/rounds/0/teaching").await;
+        assert_eq!(st, StatusCode::OK);
+        // Left after a second, then played again to its last step (which `viewed` reports).
+        for (event, extra) in [("start", json!({})), ("end", json!({"watched_ms": 1000, "speed": 1.0})), ("start", json!({"speed": 1.5}))] {
+            let mut body = json!({"demonstration": 0, "event": event});
+            body.as_object_mut().unwrap().extend(extra.as_object().unwrap().clone());
+            let (st, v) = c.post("/api/v1/rounds/0/teaching/plays", body).await;
+            assert!(st.is_success(), "{st} {v}");
+        }
+        let (st, viewed) = c.post("/api/v1/rounds/0/teaching/viewed", json!({"demonstration": 0, "watched_ms": 2400, "speed": 1.5})).await;
+        assert_eq!(st, StatusCode::NO_CONTENT, "{viewed}");
+        break v["participant_id"].as_str().unwrap().to_string();
+    };
     let admin = app.client(Some(ADMIN_TOKEN));
     let (st, v) = admin.post(&format!("/api/v1/admin/participants/{}/exclusion", codes[1]), json!({"excluded": true, "reason": "failed the attention check"})).await;
     assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
@@ -97,7 +117,7 @@ async fn the_data_package_validates_against_its_own_files_and_platform_ids_stay_
         .filter(|n| n.ends_with(".csv"))
         .collect();
     assert_eq!(listed, on_disk);
-    for want in ["participants.csv", "rounds.csv", "turns.csv", "survey.csv", "items.csv", "teaching_views.csv", "codebook.csv"] {
+    for want in ["participants.csv", "rounds.csv", "turns.csv", "survey.csv", "items.csv", "teaching_views.csv", "teaching_plays.csv", "stage_events.csv", "audit.csv", "codebook.csv"] {
         assert!(listed.contains(want), "{want}");
     }
     let mut cells = 0usize;
@@ -166,10 +186,38 @@ async fn the_data_package_validates_against_its_own_files_and_platform_ids_stay_
     let stored_turns: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM turns").fetch_one(&db).await.unwrap();
     assert_eq!(turns.len() as i64, stored_turns);
     assert!(turns.iter().any(|t| t[col(&th, "practice")] == "TRUE"));
-    // Views: one row per stored view; items: the study's items with their wording.
-    let (_, views) = read_csv(&out.join("teaching_views.csv"));
+    // Views: a row per demonstration served or score sheet shown, with its plays; each play
+    // and each stage entered in a row of its own.
+    let (vh, views) = read_csv(&out.join("teaching_views.csv"));
+    let served: i64 = sqlx::query_scalar("SELECT (SELECT COUNT(*) FROM demonstration_serves) + (SELECT COUNT(*) FROM demonstration_views WHERE demonstration < 0)").fetch_one(&db).await.unwrap();
+    assert_eq!(views.len() as i64, served);
+    let watched = views.iter().filter(|v| v[col(&vh, "viewed_at")] != "NA").count() as i64;
     let stored_views: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM demonstration_views").fetch_one(&db).await.unwrap();
-    assert_eq!(views.len() as i64, stored_views);
+    assert_eq!(watched, stored_views);
+    let played = views.iter().find(|v| v[0] == replayer && v[col(&vh, "round")] == "0" && v[col(&vh, "demonstration")] == "0").unwrap();
+    assert_eq!(played[col(&vh, "plays")], "2");
+    assert_eq!((played[col(&vh, "complete_plays")].as_str(), played[col(&vh, "watched_ms")].as_str()), ("1", "3400"));
+    assert!(played[col(&vh, "served_to_viewed_ms")].parse::<f64>().unwrap() >= 0.0);
+    let (ph_, plays) = read_csv(&out.join("teaching_plays.csv"));
+    // Every `viewed` closes a complete play; the replayer's first play was left.
+    let stored_plays: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM demonstration_plays").fetch_one(&db).await.unwrap();
+    assert_eq!(plays.len() as i64, stored_plays);
+    let plays: Vec<&Vec<String>> = plays.iter().filter(|p| p[0] == replayer && p[col(&ph_, "round")] == "0" && p[col(&ph_, "demonstration")] == "0").collect();
+    assert_eq!(plays.iter().map(|p| (p[col(&ph_, "play")].as_str(), p[col(&ph_, "complete")].as_str())).collect::<Vec<_>>(), [("1", "FALSE"), ("2", "TRUE")]);
+    let (sh, stages) = read_csv(&out.join("stage_events.csv"));
+    let stored_events: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM stage_events").fetch_one(&db).await.unwrap();
+    assert_eq!(stages.len() as i64, stored_events);
+    let finisher = &codes[0];
+    let path: Vec<String> = stages.iter().filter(|e| &e[0] == finisher).map(|e| format!("{}{}", e[col(&sh, "stage")], if e[col(&sh, "round")] == "NA" { String::new() } else { e[col(&sh, "round")].clone() })).collect();
+    assert_eq!(path.first().map(String::as_str), Some("practice"));
+    assert_eq!(path.last().map(String::as_str), Some("done"));
+    assert!(path.contains(&"teaching0".to_string()) && path.contains(&"strategy3".to_string()) && path.contains(&"survey".to_string()), "{path:?}");
+    // The questionnaire's order as shown.
+    let (qh, answers) = read_csv(&out.join("survey.csv"));
+    let mine: Vec<&Vec<String>> = answers.iter().filter(|a| &a[0] == finisher).collect();
+    let mut positions: Vec<usize> = mine.iter().map(|a| a[col(&qh, "shown_position")].parse().unwrap()).collect();
+    positions.sort();
+    assert_eq!(positions, (1..=study.survey.items.len()).collect::<Vec<_>>());
     let (_, items) = read_csv(&out.join("items.csv"));
     assert_eq!(items.len(), study.survey.items.len());
     assert_eq!(items[0][2], study.survey.items[0].text);
