@@ -12,46 +12,15 @@
 "use strict";
 const { test } = require("node:test");
 const assert = require("node:assert/strict");
-const { spawn, execFileSync } = require("node:child_process");
+const { execFileSync } = require("node:child_process");
 const fs = require("node:fs");
 const os = require("node:os");
 const path = require("node:path");
-const readline = require("node:readline");
 const { chromium } = require("playwright-core");
+const { REPO, startServer } = require("./server.js");
 
-const REPO = path.resolve(__dirname, "..", "..");
-const BIN = path.join(REPO, "target", "release", "coteach");
 const SHOTS = path.join(REPO, "target", "screenshots");
 const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
-
-function startServer(dir) {
-  return new Promise((resolve, reject) => {
-    const child = spawn(BIN, ["serve"], {
-      env: {
-        ...process.env,
-        COTEACH_BIND: "127.0.0.1:0",
-        COTEACH_DB: path.join(dir, "study.db"),
-        COTEACH_BUNDLE: path.join(dir, "teaching.json"),
-        COTEACH_STUDY: path.join(REPO, "study.toml"),
-        COTEACH_ADMIN_TOKEN: "browser-test-admin-token-0123",
-        RUST_LOG: "warn",
-      },
-      stdio: ["ignore", "pipe", "pipe"],
-    });
-    let stderr = "";
-    child.stderr.on("data", (d) => { stderr += d; });
-    const timer = setTimeout(() => reject(new Error("server did not start in 120 s:\n" + stderr)), 120000);
-    child.on("exit", (code) => { clearTimeout(timer); reject(new Error(`server exited (${code}):\n${stderr}`)); });
-    const lines = readline.createInterface({ input: child.stdout });
-    lines.once("line", (line) => {
-      clearTimeout(timer);
-      const m = /^listening on (http:\/\/\S+)/.exec(line);
-      if (!m) return reject(new Error("unexpected first line: " + line));
-      child.removeAllListeners("exit");
-      resolve({ child, base: m[1] });
-    });
-  });
-}
 
 /** Read-only queries on the study database through python3's sqlite3. */
 function sql(db, query, params = []) {
