@@ -221,6 +221,15 @@ struct ExportLink {
     note: &'static str,
 }
 
+/// The dashboard's filter as the exports take it: the participants (people, bots) and the
+/// study version shown. Exports hold every phase, in their `phase` column.
+fn export_query(simulated: &str, version: Option<&str>) -> String {
+    match version.filter(|v| !v.is_empty() && v.chars().all(|c| c.is_ascii_alphanumeric())) {
+        Some(v) => format!("simulated={simulated}&version={v}"),
+        None => format!("simulated={simulated}"),
+    }
+}
+
 fn export_links(query: &str) -> Vec<ExportLink> {
     use crate::export::{Table, ZIP_NAME, datapackage};
     let link = |name: &'static str, note: &'static str| ExportLink { href: format!("/admin/export/{name}?{query}"), name, note };
@@ -319,7 +328,7 @@ async fn dashboard(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q):
             phase_shown: q.phase.clone().unwrap_or_default(),
             version_shown: q.version.clone().unwrap_or_default(),
             versions,
-            exports: export_links(&format!("simulated={}", filter.as_str())),
+            exports: export_links(&export_query(filter.as_str(), q.version.as_deref())),
             live_rows: live_rows(&live),
             live,
         })

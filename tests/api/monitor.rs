@@ -47,6 +47,13 @@ async fn the_live_monitor_shows_who_is_in_the_study_and_flags_the_idle() {
     let live = &live[..live.find("</section>").unwrap()];
     assert!(live.contains(now.participant_id.as_str()) && live.contains(idle.participant_id.as_str()));
     assert!(live.contains("idle longer than 60 min"));
+    // The export links follow the dashboard's filter.
+    let r = app.http.get(format!("{}/admin?simulated=include&version=all", app.base)).bearer_auth(ADMIN_TOKEN).send().await.unwrap();
+    let html = r.text().await.unwrap();
+    for file in ["rounds.csv", "datapackage.json", "coteach-export.zip", "prolific_approvals.csv"] {
+        let at = html.find(&format!("/admin/export/{file}?")).map(|i| &html[i..i + 80]);
+        assert!(at.is_some_and(|a| a.contains("simulated=include&#38;version=all") || a.contains("simulated=include&amp;version=all")), "{file}: {at:?}");
+    }
     let (st, _) = app.client(None).get("/api/v1/admin/live").await;
     assert_eq!(st, StatusCode::UNAUTHORIZED);
 }
