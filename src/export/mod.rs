@@ -150,8 +150,26 @@ pub(super) const STUDY_VERSION: Column =
     Column("study_version", "string", "fingerprint (sha256) of the study version the participant ran: the parsed study file and its teaching bundle; NA when not recorded");
 pub(super) const PHASE: Column = Column("phase", "factor", "pilot or live (the study's phase when the participant enrolled), or simulated (a bot)");
 
-fn version_and_phase(version: &Option<String>, phase: &str) -> [String; 2] {
-    [opt_text(version), text(phase)]
+/// The columns that lead every per-participant file after participants.csv.
+const WHO: &[Column] = &[
+    Column("participant", "string", "random participant code"),
+    Column("condition", "factor", "between-subjects condition"),
+    Column("excluded", "logical", "participant excluded by the experimenter; statistics leave them out"),
+    Column("simulated", "logical", "simulated participant (bot)"),
+    STUDY_VERSION,
+    PHASE,
+];
+
+/// `WHO`, then a table's own columns.
+fn with_who(cols: &[Column]) -> Vec<(String, &'static str, String)> {
+    let mut v = fixed(WHO);
+    v.extend(fixed(cols));
+    v
+}
+
+/// The cells of `WHO`.
+fn who(w: &crate::store::export_rows::Who) -> Vec<String> {
+    vec![text(&w.code), text(&w.condition), logical(w.excluded), logical(w.simulated), opt_text(&w.study_version), text(&w.phase)]
 }
 
 /// A table's columns as the header and the codebook name them.
@@ -232,13 +250,13 @@ impl Exporter<'_> {
     pub fn columns(&self, table: Table) -> Vec<(String, &'static str, String)> {
         match table {
             Table::Participants => participants::columns(self.study),
-            Table::Rounds => fixed(rounds::COLUMNS),
+            Table::Rounds => with_who(rounds::COLUMNS),
             Table::Turns => turns::columns(self.study),
-            Table::Survey => fixed(survey::COLUMNS),
+            Table::Survey => with_who(survey::COLUMNS),
             Table::Items => fixed(items::COLUMNS),
-            Table::TeachingViews => fixed(teaching_views::COLUMNS),
-            Table::TeachingPlays => fixed(teaching_plays::COLUMNS),
-            Table::StageEvents => fixed(stage_events::COLUMNS),
+            Table::TeachingViews => with_who(teaching_views::COLUMNS),
+            Table::TeachingPlays => with_who(teaching_plays::COLUMNS),
+            Table::StageEvents => with_who(stage_events::COLUMNS),
             Table::Codebook => fixed(codebook::COLUMNS),
             Table::Audit => fixed(audit::COLUMNS),
             Table::PlatformIds => fixed(platform_ids::COLUMNS),

@@ -1,15 +1,9 @@
 //! `rounds.csv`: one row per participant and game: the round games and, flagged, the practice.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, millis_between, num, opt_num, opt_text, text, version_and_phase};
+use super::{Column, Exporter, PAGE, Sink, keyset, logical, millis_between, num, opt_num, opt_text, text, who};
 use crate::store::export_rows::RoundExport;
 
 pub(super) const COLUMNS: &[Column] = &[
-    Column("participant", "string", "random participant code"),
-    Column("condition", "factor", "between-subjects condition"),
-    Column("excluded", "logical", "participant excluded by the experimenter"),
-    Column("simulated", "logical", "simulated participant"),
-    super::STUDY_VERSION,
-    super::PHASE,
     Column("practice", "logical", "TRUE for the practice game, which teaches the controls before the rounds; the analysis leaves it out"),
     Column("round", "integer", "round index (0-based); NA for the practice game"),
     Column("configuration", "factor", "reward configuration of the round (within-subjects); the practice configuration for the practice game"),
@@ -41,7 +35,7 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
 
 fn row(ex: &Exporter<'_>, r: &RoundExport) -> Vec<String> {
     let g = &r.g;
-    let k = ex.study.condition(&r.condition).and_then(|c| c.complexity);
+    let k = ex.study.condition(&r.who.condition).and_then(|c| c.complexity);
     let practice = g.round < 0;
     let level = k.filter(|_| !practice).and_then(|k| ex.bundle.level(&g.configuration, k));
     let options = r.strategy_option_order.as_ref().map(|o| o.0.join("|"));
@@ -49,13 +43,7 @@ fn row(ex: &Exporter<'_>, r: &RoundExport) -> Vec<String> {
         (Some(a), Some(b)) => millis_between(a, b),
         _ => None,
     };
-    let mut row = vec![
-        text(&r.code),
-        text(&r.condition),
-        logical(r.excluded),
-        logical(r.simulated),
-    ];
-    row.extend(version_and_phase(&r.study_version, &r.phase));
+    let mut row = who(&r.who);
     row.extend([
         logical(practice),
         if practice { "NA".into() } else { g.round.to_string() },

@@ -1,15 +1,9 @@
 //! `survey.csv`: one row per participant and questionnaire item, raw and scored.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, text};
+use super::{Column, Exporter, PAGE, Sink, keyset, logical, text, who};
 use crate::store::export_rows::SurveyExport;
 
 pub(super) const COLUMNS: &[Column] = &[
-    Column("participant", "string", "random participant code"),
-    Column("condition", "factor", "between-subjects condition"),
-    Column("excluded", "logical", "participant excluded by the experimenter"),
-    Column("simulated", "logical", "simulated participant"),
-    super::STUDY_VERSION,
-    super::PHASE,
     Column("item", "factor", "questionnaire item id (study file)"),
     Column("scale", "factor", "scale the item belongs to"),
     Column("reverse", "logical", "reverse-scored item"),
@@ -33,8 +27,7 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
 
 fn row(ex: &Exporter<'_>, a: &SurveyExport) -> Vec<String> {
     let item = ex.study.survey.items.iter().find(|i| i.id == a.item_id);
-    let mut row = vec![text(&a.code), text(&a.condition), logical(a.excluded), logical(a.simulated)];
-    row.extend(super::version_and_phase(&a.study_version, &a.phase));
+    let mut row = who(&a.who);
     row.extend([
         text(&a.item_id),
         item.map(|i| text(&i.scale)).unwrap_or_else(|| "NA".into()),

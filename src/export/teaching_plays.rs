@@ -1,16 +1,10 @@
 //! `teaching_plays.csv`: one row per play of a demonstration: when it started and ended,
 //! how long it ran and at what speed, and whether it ran to the end (what counts as watched).
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, opt_num, opt_text, text, version_and_phase};
+use super::{Column, Exporter, PAGE, Sink, keyset, logical, opt_num, opt_text, text, who};
 use crate::store::export_rows::PlayExport;
 
 pub(super) const COLUMNS: &[Column] = &[
-    Column("participant", "string", "random participant code"),
-    Column("condition", "factor", "between-subjects condition"),
-    Column("excluded", "logical", "participant excluded by the experimenter"),
-    Column("simulated", "logical", "simulated participant"),
-    super::STUDY_VERSION,
-    super::PHASE,
     Column("round", "integer", "round index (0-based) the demonstration taught"),
     Column("configuration", "factor", "reward configuration of the round"),
     Column("demonstration", "integer", "index of the demonstration in the round's teaching set (0-based)"),
@@ -49,8 +43,7 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
 
 fn row(r: &PlayExport, n: u32) -> Vec<String> {
     let pl = &r.play;
-    let mut row = vec![text(&r.code), text(&r.condition), logical(r.excluded), logical(r.simulated)];
-    row.extend(version_and_phase(&r.study_version, &r.phase));
+    let mut row = who(&r.who);
     row.extend([
         pl.round.to_string(),
         r.round_order.0.get(pl.round as usize).map(|c| text(c)).unwrap_or_else(|| "NA".into()),

@@ -2,16 +2,10 @@
 //! demonstration served (with when, its plays and the time they ran) and the score sheet of
 //! the explicit condition.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, opt_text, text, version_and_phase};
+use super::{Column, Exporter, PAGE, Sink, keyset, opt_text, text, who};
 use crate::store::export_rows::ViewExport;
 
 pub(super) const COLUMNS: &[Column] = &[
-    Column("participant", "string", "random participant code"),
-    Column("condition", "factor", "between-subjects condition"),
-    Column("excluded", "logical", "participant excluded by the experimenter"),
-    Column("simulated", "logical", "simulated participant"),
-    super::STUDY_VERSION,
-    super::PHASE,
     Column("round", "integer", "round index (0-based) the material taught"),
     Column("configuration", "factor", "reward configuration of the round"),
     Column("material", "factor", "demonstration, or score_sheet in the explicit condition"),
@@ -44,8 +38,7 @@ fn row(v: &ViewExport) -> Vec<String> {
         (Some(a), Some(b)) => super::millis_between(a, b),
         _ => None,
     };
-    let mut row = vec![text(&v.code), text(&v.condition), logical(v.excluded), logical(v.simulated)];
-    row.extend(version_and_phase(&v.study_version, &v.phase));
+    let mut row = who(&v.who);
     row.extend([
         v.round.to_string(),
         v.round_order.0.get(v.round as usize).map(|c| text(c)).unwrap_or_else(na),

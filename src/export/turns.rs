@@ -1,18 +1,12 @@
 //! `turns.csv`: one row per participant, round and turn, with the counts before the turn
 //! (a column per kind) and the optimal human action there.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, millis_between, num, opt_num, text, version_and_phase};
+use super::{Column, Exporter, PAGE, Sink, keyset, logical, millis_between, num, opt_num, text, who};
 use crate::game::{Counts, State};
 use crate::store::export_rows::TurnExport;
 use crate::study::Study;
 
 const COLUMNS_HEAD: &[Column] = &[
-    Column("participant", "string", "random participant code"),
-    Column("condition", "factor", "between-subjects condition"),
-    Column("excluded", "logical", "participant excluded by the experimenter"),
-    Column("simulated", "logical", "simulated participant"),
-    super::STUDY_VERSION,
-    super::PHASE,
     Column("practice", "logical", "TRUE for a turn of the practice game; the analysis leaves them out"),
     Column("round", "integer", "round index (0-based); NA for the practice game"),
     Column("configuration", "factor", "reward configuration of the round; the practice configuration for the practice game"),
@@ -36,7 +30,7 @@ const COLUMNS_TAIL: &[Column] = &[
 
 /// The fixed head, a `<kind>_before` column per kind, then the fixed tail.
 pub(super) fn columns(study: &Study) -> Vec<(String, &'static str, String)> {
-    let mut v = super::fixed(COLUMNS_HEAD);
+    let mut v = super::with_who(COLUMNS_HEAD);
     for k in study.kinds.names() {
         v.push((format!("{k}_before"), "integer", format!("{k} objects on the table before the turn")));
     }
@@ -61,8 +55,7 @@ fn row(ex: &Exporter<'_>, r: &TurnExport) -> Vec<String> {
         .map(|a| ex.study.kinds.action_name(a.human).to_string());
     let practice = r.round < 0;
     let round = if practice { "NA".into() } else { r.round.to_string() };
-    let mut row = vec![text(&r.code), text(&r.condition), logical(r.excluded), logical(r.simulated)];
-    row.extend(version_and_phase(&r.study_version, &r.phase));
+    let mut row = who(&r.who);
     row.extend([logical(practice), round, text(&r.configuration), t.turn.to_string()]);
     for i in 0..ex.study.kinds.len() {
         row.push(counts.get(i).map(|c| c.to_string()).unwrap_or_else(|| "NA".into()));

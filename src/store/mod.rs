@@ -906,6 +906,17 @@ impl WriteTx {
 pub mod export_rows {
     use super::*;
 
+    /// Who a row of a per-participant file is about: the same six columns lead every file.
+    #[derive(Debug, Clone, FromRow)]
+    pub struct Who {
+        pub code: String,
+        pub condition: String,
+        pub excluded: bool,
+        pub simulated: bool,
+        pub study_version: Option<String>,
+        pub phase: String,
+    }
+
     const SIMULATED: &str = "(?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1))";
 
     #[derive(Debug, Clone, FromRow)]
@@ -920,52 +931,42 @@ pub mod export_rows {
     #[derive(Debug, Clone, FromRow)]
     pub struct RoundExport {
         #[sqlx(flatten)]
+        pub who: Who,
+        #[sqlx(flatten)]
         pub g: GameRow,
-        pub code: String,
-        pub condition: String,
-        pub excluded: bool,
-        pub simulated: bool,
         pub turns: i64,
         pub strategy_choice: Option<String>,
         pub strategy_correct: Option<bool>,
         pub strategy_option_order: Option<Json<Vec<String>>>,
         pub strategy_answered_at: Option<String>,
-        pub study_version: Option<String>,
-        pub phase: String,
     }
 
     #[derive(Debug, Clone, FromRow)]
     pub struct TurnExport {
         #[sqlx(flatten)]
+        pub who: Who,
+        #[sqlx(flatten)]
         pub t: TurnRow,
         pub round: i64,
         pub configuration: String,
-        pub code: String,
-        pub condition: String,
-        pub excluded: bool,
-        pub simulated: bool,
-        pub study_version: Option<String>,
-        pub phase: String,
     }
 
     #[derive(Debug, Clone, FromRow)]
     pub struct SurveyExport {
+        #[sqlx(flatten)]
+        pub who: Who,
         pub participant_id: i64,
         pub item_id: String,
         pub value: i64,
         pub answered_at: String,
         pub shown_position: Option<i64>,
-        pub code: String,
-        pub condition: String,
-        pub excluded: bool,
-        pub simulated: bool,
-        pub study_version: Option<String>,
-        pub phase: String,
     }
 
     /// A demonstration served (or the score sheet shown) in a round, with its plays.
     #[derive(Debug, Clone, FromRow)]
     pub struct ViewExport {
+        #[sqlx(flatten)]
+        pub who: Who,
         pub participant_id: i64,
         pub round: i64,
         pub demonstration: i64,
@@ -975,42 +976,28 @@ pub mod export_rows {
         pub plays: i64,
         pub complete_plays: i64,
         pub watched_ms: Option<i64>,
-        pub code: String,
-        pub condition: String,
-        pub excluded: bool,
-        pub simulated: bool,
         pub round_order: Json<Vec<String>>,
-        pub study_version: Option<String>,
-        pub phase: String,
     }
 
     /// One play of a demonstration.
     #[derive(Debug, Clone, FromRow)]
     pub struct PlayExport {
         #[sqlx(flatten)]
+        pub who: Who,
+        #[sqlx(flatten)]
         pub play: super::PlayRow,
         pub steps: Option<i64>,
-        pub code: String,
-        pub condition: String,
-        pub excluded: bool,
-        pub simulated: bool,
         pub round_order: Json<Vec<String>>,
-        pub study_version: Option<String>,
-        pub phase: String,
     }
 
     /// A stage entered, and when the participant entered the next one.
     #[derive(Debug, Clone, FromRow)]
     pub struct StageExport {
         #[sqlx(flatten)]
+        pub who: Who,
+        #[sqlx(flatten)]
         pub event: super::StageEventRow,
         pub left_at: Option<String>,
-        pub code: String,
-        pub condition: String,
-        pub excluded: bool,
-        pub simulated: bool,
-        pub study_version: Option<String>,
-        pub phase: String,
     }
 
     /// A participant who finished, as the platform must hear of them to pay.
