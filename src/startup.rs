@@ -26,6 +26,14 @@ pub struct Config {
     pub seed: Option<u64>,
     pub busy_timeout_ms: u64,
     pub max_pages: Option<u64>,
+    /// Take the client address (for rate limits) from `X-Forwarded-For` / `Forwarded`:
+    /// only behind a reverse proxy that sets them.
+    pub trust_proxy: bool,
+    /// Requests handled at once; one that cannot start within `queue_wait_ms` gets 503.
+    pub max_in_flight: usize,
+    pub queue_wait_ms: u64,
+    /// Seconds a client has to send a request head (also the idle keep-alive timeout).
+    pub header_read_timeout_s: u64,
 }
 
 impl Config {
@@ -42,6 +50,10 @@ impl Config {
             seed: None,
             busy_timeout_ms: 5000,
             max_pages: None,
+            trust_proxy: false,
+            max_in_flight: 256,
+            queue_wait_ms: 1000,
+            header_read_timeout_s: 10,
         }
     }
 }
@@ -100,7 +112,13 @@ pub async fn build_state(config: &Config) -> anyhow::Result<(Arc<AppState>, Opti
     let opts = StoreOptions { busy_timeout: std::time::Duration::from_millis(config.busy_timeout_ms), max_pages: config.max_pages };
     let store = Store::open_with(&config.db, &opts).await.with_context(|| format!("cannot open the database {}", config.db.display()))?;
     let (hash, printed) = admin_token_hash(&store, config.admin_token.clone()).await?;
-    Ok((Arc::new(AppState::new(study, bundle, store, hash, config.secure_cookies, config.seed)), printed))
+    let mut state = AppState::new(study, bundle, store, hash, config.secure_cookies, config.seed);
+    state.trust_proxy = config.trust_proxy;
+    state.in_flight = crate::web::overload::InFlight::new(config.max_in_flight, std::time::Duration::from_millis(config.queue_wait_ms));
+    if config.trust_proxy {
+        tracing::info!("client addresses are taken from X-Forwarded-For / Forwarded (COTEACH_TRUST_PROXY)");
+    }
+    Ok((Arc::new(state), printed))
 }
 
 /// A built server: its state and a bound listener, not yet serving.
@@ -109,6 +127,7 @@ pub struct Application {
     address: SocketAddr,
     state: Arc<AppState>,
     new_admin_token: Option<String>,
+    limits: crate::web::serve::ConnLimits,
 }
 
 impl Application {
@@ -116,7 +135,10 @@ impl Application {
         let (state, new_admin_token) = build_state(&config).await?;
         let listener = tokio::net::TcpListener::bind(&config.bind).await.with_context(|| format!("cannot listen on {}", config.bind))?;
         let address = listener.local_addr()?;
-        Ok(Application { listener, address, state, new_admin_token })
+        let files = crate::web::serve::open_file_limit();
+        let limits = crate::web::serve::ConnLimits::from_file_limit(files, std::time::Duration::from_secs(config.header_read_timeout_s.max(1)));
+        tracing::info!(open_file_limit = ?files, max_connections = limits.max_connections, "open connections capped below the open-file limit");
+        Ok(Application { listener, address, state, new_admin_token, limits })
     }
 
     pub fn address(&self) -> SocketAddr {
@@ -135,7 +157,7 @@ impl Application {
     /// Serves until `shutdown` completes, then closes the database.
     pub async fn run_until_stopped(self, shutdown: impl Future<Output = ()> + Send + 'static) -> anyhow::Result<()> {
         let store = self.state.store.clone();
-        axum::serve(self.listener, app(self.state).into_make_service_with_connect_info::<SocketAddr>()).with_graceful_shutdown(shutdown).await?;
+        crate::web::serve::serve(self.listener, app(self.state), self.limits, shutdown).await?;
         store.close().await;
         Ok(())
     }

@@ -47,8 +47,12 @@ pub fn status(p: &ParticipantRow, since: &str) -> &'static str {
 /// Enrolment, balance and results by condition. Excluded participants are counted in
 /// enrolment but left out of every statistic; simulated ones as the filter says.
 pub async fn summary(s: &Context, filter: SimulatedFilter) -> AppResult<Summary> {
-    let participants = s.store.participants().await?;
-    let records = participant_results(s).await?;
+    let (participants, records) = participants_and_results(s).await?;
+    Ok(summary_of(s, &participants, &records, filter))
+}
+
+/// The summary from rows read already (the dashboard reads them once for both).
+pub fn summary_of(s: &Context, participants: &[ParticipantRow], records: &[ParticipantResult], filter: SimulatedFilter) -> Summary {
     let since = minutes_ago(s.study.active_window_minutes);
     let mut out = Vec::new();
     let mut counted = Vec::new();
@@ -82,21 +86,27 @@ pub async fn summary(s: &Context, filter: SimulatedFilter) -> AppResult<Summary>
     }
     let spread = counted.iter().max().unwrap_or(&0) - counted.iter().min().unwrap_or(&0);
     let shown = participants.iter().filter(|p| filter.keeps(p.simulated)).count();
-    Ok(Summary {
+    Summary {
         study_hash: s.study.hash.clone(),
         simulated: filter.as_str().to_string(),
         participants: shown,
         conditions: out,
         balance: Balance { conditions: s.study.conditions.iter().map(|c| c.name.clone()).collect(), counted, spread, active_window_minutes: s.study.active_window_minutes },
-    })
+    }
 }
 
 /// One analysis record per participant, from the stored rows.
 pub async fn participant_results(s: &Context) -> AppResult<Vec<ParticipantResult>> {
-    let participants = s.store.participants().await?;
-    let games = s.store.games().await?;
-    let strategies = s.store.strategy_answers().await?;
-    let answers = s.store.survey_answers().await?;
+    Ok(participants_and_results(s).await?.1)
+}
+
+/// Every participant's row and analysis record, read on the experimenter's connection.
+pub async fn participants_and_results(s: &Context) -> AppResult<(Vec<ParticipantRow>, Vec<ParticipantResult>)> {
+    let store = s.store.admin_reads();
+    let participants = store.participants().await?;
+    let games = store.games().await?;
+    let strategies = store.strategy_answers().await?;
+    let answers = store.survey_answers().await?;
     let since = minutes_ago(s.study.active_window_minutes);
     let mut by_id: HashMap<i64, ParticipantResult> = participants
         .iter()
@@ -144,7 +154,8 @@ pub async fn participant_results(s: &Context) -> AppResult<Vec<ParticipantResult
     }
     let mut ids: Vec<i64> = by_id.keys().cloned().collect();
     ids.sort();
-    Ok(ids.into_iter().filter_map(|i| by_id.remove(&i)).collect())
+    let records = ids.into_iter().filter_map(|i| by_id.remove(&i)).collect();
+    Ok((participants, records))
 }
 
 pub async fn study_results(s: &Context, filter: SimulatedFilter) -> AppResult<Results> {
@@ -158,6 +169,7 @@ pub async fn filtered_participants(s: &Context, q: &FilterQuery) -> AppResult<Ve
     let filter = q.simulated.as_deref().map_or(SimulatedFilter::Include, |f| SimulatedFilter::parse(Some(f)));
     let mut v: Vec<ParticipantRow> = s
         .store
+        .admin_reads()
         .participants()
         .await?
         .into_iter()
@@ -275,6 +287,7 @@ pub async fn set_exclusion(s: &Context, code: &str, e: &Exclusion) -> AppResult<
         return Err(AppError::invalid("invalid_body", "the reason is at most 500 characters"));
     }
     s.store.set_excluded(p.id, e.excluded, if e.excluded { reason } else { None }).await?;
+    s.figures.invalidate();
     tracing::info!(participant = %p.code, excluded = e.excluded, "exclusion changed");
     Ok(())
 }

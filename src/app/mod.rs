@@ -5,8 +5,10 @@
 
 pub mod admin;
 pub mod enrolment;
+pub mod figures;
 pub mod games;
 pub mod questions;
+pub mod sessions;
 pub mod teaching;
 pub mod tokens;
 
@@ -27,6 +29,8 @@ pub struct Context {
     /// Drives assignment ties and option orders: seeded for reproducible pilots and bots,
     /// from the OS otherwise. Tokens never come from it.
     pub study_rng: std::sync::Mutex<rand_chacha::ChaCha8Rng>,
+    /// The dashboard's and analysis page's figures, refreshed at most every few seconds.
+    pub figures: figures::FigureCache,
 }
 
 impl Context {
@@ -41,7 +45,7 @@ impl Context {
             Some(s) => rand_chacha::ChaCha8Rng::seed_from_u64(s),
             None => rand_chacha::ChaCha8Rng::from_os_rng(),
         });
-        Context { study, bundle, robots, store, latin_square, study_rng }
+        Context { study, bundle, robots, store, latin_square, study_rng, figures: figures::FigureCache::default() }
     }
 
     /// The configuration a participant plays in round `round`.

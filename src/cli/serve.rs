@@ -31,6 +31,19 @@ pub struct ServeArgs {
     /// Cap on the database size in 4 KiB pages (beyond it, writes answer 503).
     #[arg(long, env = "COTEACH_MAX_PAGES")]
     pub max_pages: Option<u64>,
+    /// Behind a reverse proxy: rate limits use the client address it forwards
+    /// (last X-Forwarded-For entry, or Forwarded: for=). Never set this without one.
+    #[arg(long, env = "COTEACH_TRUST_PROXY")]
+    pub trust_proxy: bool,
+    /// Requests handled at once; beyond, a request waits at most --queue-wait-ms, then 503.
+    #[arg(long, env = "COTEACH_MAX_IN_FLIGHT", default_value_t = 256)]
+    pub max_in_flight: usize,
+    #[arg(long, env = "COTEACH_QUEUE_WAIT_MS", default_value_t = 1000)]
+    pub queue_wait_ms: u64,
+    /// Seconds a client has to send a request head; also how long an idle kept-alive
+    /// connection stays open.
+    #[arg(long, env = "COTEACH_HEADER_TIMEOUT_S", default_value_t = 10)]
+    pub header_timeout_s: u64,
 }
 
 impl ServeArgs {
@@ -45,6 +58,10 @@ impl ServeArgs {
             seed: self.seed,
             busy_timeout_ms: self.busy_timeout_ms,
             max_pages: self.max_pages,
+            trust_proxy: self.trust_proxy,
+            max_in_flight: self.max_in_flight,
+            queue_wait_ms: self.queue_wait_ms,
+            header_read_timeout_s: self.header_timeout_s,
         }
     }
 }

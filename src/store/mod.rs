@@ -7,7 +7,9 @@ use sqlx::{FromRow, Sqlite, Transaction};
 use std::path::Path;
 use std::time::Duration;
 
+mod admin_sessions;
 mod error;
+mod writer;
 
 pub use error::{StoreError, StoreResult};
 
@@ -32,6 +34,10 @@ impl Default for StoreOptions {
 pub struct Store {
     write: SqlitePool,
     read: SqlitePool,
+    /// The experimenter's reads (dashboard, analysis, lists) on their own connection, so
+    /// that they never queue participants' reads.
+    admin_read: SqlitePool,
+    writer_budget: std::sync::Arc<writer::WriterBudget>,
 }
 
 #[derive(Debug, Clone, FromRow, Serialize)]
@@ -206,15 +212,30 @@ impl Store {
         if let Some(pages) = o.max_pages {
             opts = opts.pragma("max_page_count", pages.to_string());
         }
-        let write = SqlitePoolOptions::new().max_connections(1).connect_with(opts.clone()).await?;
+        // The writer is asked for with the busy timeout as its deadline (not sqlx's 30 s).
+        let writer_budget = writer::WriterBudget::new(o.busy_timeout);
+        let b = writer_budget.clone();
+        let write = SqlitePoolOptions::new().max_connections(1).acquire_timeout(o.busy_timeout).after_connect(move |_, _| {
+                // A new writer connection starts with the whole busy timeout.
+                b.current_ms.store(b.budget.as_millis() as u64, std::sync::atomic::Ordering::Relaxed);
+                Box::pin(async { Ok(()) })
+            }).connect_with(opts.clone()).await?;
         sqlx::migrate!("./migrations").run(&write).await?;
-        let read = SqlitePoolOptions::new().max_connections(4).connect_with(opts.read_only(true)).await?;
-        Ok(Store { write, read })
+        let read_only = opts.read_only(true);
+        let read = SqlitePoolOptions::new().max_connections(4).connect_with(read_only.clone()).await?;
+        let admin_read = SqlitePoolOptions::new().max_connections(1).connect_with(read_only).await?;
+        Ok(Store { write, read, admin_read, writer_budget })
     }
 
     pub async fn close(&self) {
         self.write.close().await;
         self.read.close().await;
+        self.admin_read.close().await;
+    }
+
+    /// The same store with its reads on the experimenter's own connection.
+    pub fn admin_reads(&self) -> Store {
+        Store { read: self.admin_read.clone(), ..self.clone() }
     }
 
     pub async fn ping(&self) -> StoreResult<()> {
@@ -222,7 +243,7 @@ impl Store {
     }
 
     pub async fn begin(&self) -> StoreResult<WriteTx> {
-        Ok(WriteTx(self.write.begin().await?))
+        Ok(WriteTx(sqlx::Transaction::begin(self.writer().await?, None).await?))
     }
 
     pub async fn setting(&self, key: &str) -> StoreResult<Option<String>> {
@@ -237,7 +258,7 @@ impl Store {
         let at = time::OffsetDateTime::now_utc().unix_timestamp_nanos().to_string();
         self.set_setting("health_probe", &at).await?;
         let (count, max): (i64, i64) = sqlx::query_as("SELECT (SELECT page_count FROM pragma_page_count()), (SELECT max_page_count FROM pragma_max_page_count())")
-            .fetch_one(&self.write)
+            .fetch_one(&mut *self.writer().await?)
             .await
             .map_err(StoreError::from)?;
         Ok(count < max)
@@ -247,7 +268,7 @@ impl Store {
         sqlx::query("INSERT INTO settings (key, value) VALUES (?, ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value")
             .bind(key)
             .bind(value)
-            .execute(&self.write)
+            .execute(&mut *self.writer().await?)
             .await
             .map(|_| ())
             .map_err(StoreError::from)
@@ -390,7 +411,7 @@ impl Store {
             .bind(excluded)
             .bind(reason)
             .bind(participant_id)
-            .execute(&self.write)
+            .execute(&mut *self.writer().await?)
             .await?;
         Ok(r.rows_affected() == 1)
     }
@@ -399,7 +420,7 @@ impl Store {
     /// its triggers commit atomically on their own. `Ok(false)`: the turn was not the game's
     /// next (a concurrent copy of the same request got there first).
     pub async fn record_turn(&self, t: &TurnRow) -> StoreResult<bool> {
-        match insert_turn_query(t).execute(&self.write).await.map_err(|e| StoreError::from(e).of_turn()) {
+        match insert_turn_query(t).execute(&mut *self.writer().await?).await.map_err(|e| StoreError::from(e).of_turn()) {
             Ok(_) => Ok(true),
             Err(StoreError::StaleTurn) => Ok(false),
             Err(e) => Err(e),

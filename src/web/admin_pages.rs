@@ -2,10 +2,10 @@
 //! participants with replays, analysis. Server-rendered; charts are SVG drawn here.
 
 use super::AppState;
-use crate::app::admin::{FilterQuery, filtered_participants, participant_detail, set_exclusion, status, study_results, summary};
+use crate::app::admin::{FilterQuery, filtered_participants, participant_detail, set_exclusion, status};
 use crate::api::{Exclusion, TurnDetail};
 use crate::study::bundle::{DemonstrationJson, StepJson};
-use super::auth::{ADMIN_COOKIE, hash_token, is_admin};
+use super::auth::{ADMIN_COOKIE, AdminCheck, admin_check, cookie, is_admin_token};
 use super::charts::{Bar, Series, bars, lines};
 use super::error::{ApiError, ApiResult};
 use super::limits::ClientIp;
@@ -22,7 +22,6 @@ use axum::Router;
 use serde::Deserialize;
 use serde_json::Value;
 use std::sync::Arc;
-use subtle::ConstantTimeEq;
 
 pub fn router() -> Router<Arc<AppState>> {
     Router::new()
@@ -36,13 +35,19 @@ pub fn router() -> Router<Arc<AppState>> {
         .route("/admin/analysis", get(analysis))
 }
 
-/// Pages for people send a stranger to the login page instead of answering 401.
-fn guard(headers: &HeaderMap, s: &AppState, here: &str) -> Result<(), Response> {
-    if is_admin(headers, s) {
-        Ok(())
-    } else {
-        let next: String = url_escape(here);
-        Err(Redirect::to(&format!("/admin/login?next={next}")).into_response())
+/// The experimenter on a page for people: a stranger is sent to the login page instead of
+/// answering 401; an address past its limit of wrong tokens gets 429.
+pub struct AdminPage;
+
+impl axum::extract::FromRequestParts<Arc<AppState>> for AdminPage {
+    type Rejection = Response;
+
+    async fn from_request_parts(parts: &mut axum::http::request::Parts, s: &Arc<AppState>) -> Result<Self, Self::Rejection> {
+        match admin_check(parts, s).await.map_err(IntoResponse::into_response)? {
+            AdminCheck::Admin => Ok(AdminPage),
+            AdminCheck::Limited(wait) => Err(ApiError::too_many("too many wrong admin tokens from this address; wait for the end of the minute", wait).into_response()),
+            AdminCheck::Stranger => Err(Redirect::to(&format!("/admin/login?next={}", url_escape(parts.uri.path()))).into_response()),
+        }
     }
 }
 
@@ -55,10 +60,12 @@ fn url_escape(s: &str) -> String {
         .collect()
 }
 
-/// Only paths of the admin side are followed after login (no open redirect).
+/// Only same-site paths are followed after login (no open redirect, no header injection):
+/// one leading `/` (not `//`), no scheme, no backslash, visible ASCII only; anything else
+/// goes to the dashboard.
 fn safe_next(next: Option<&str>) -> String {
     match next {
-        Some(n) if n.starts_with("/admin") && !n.starts_with("//") && !n.contains("://") && !n.contains('\\') => n.to_string(),
+        Some(n) if n.starts_with('/') && !n.starts_with("//") && !n.contains("://") && !n.contains('\\') && n.len() <= 2048 && n.bytes().all(|b| (0x21..0x7f).contains(&b)) => n.to_string(),
         _ => "/admin".into(),
     }
 }
@@ -97,22 +104,34 @@ async fn login(State(s): State<Arc<AppState>>, ClientIp(ip): ClientIp, headers: 
     if let Err(e) = super::same_origin(&headers) {
         return e.into_response();
     }
-    if let Some(Err(wait)) = ip.map(|ip| s.limits.admin_login.allow(ip)) {
-        return super::pages::with_retry_after(page("Too many attempts. Wait a minute and try again.", StatusCode::TOO_MANY_REQUESTS), wait);
+    if let Some(Err(wait)) = ip.map(|ip| s.limits.admin_login.check(ip)) {
+        return super::pages::with_retry_after(page("Too many wrong tokens from this address. Wait a minute and try again.", StatusCode::TOO_MANY_REQUESTS), wait);
     }
-    let token = f.token.trim();
-    let ok: bool = hash_token(token).as_bytes().ct_eq(s.admin_token_hash.as_bytes()).into();
-    if !ok {
+    if !is_admin_token(f.token.trim(), &s) {
         tracing::warn!("failed admin login");
+        if let Some(ip) = ip {
+            s.limits.admin_login.wrong(ip);
+        }
         return page("That is not the admin token.", StatusCode::UNAUTHORIZED);
     }
-    let cookie = format!("{ADMIN_COOKIE}={token}; Path=/; HttpOnly; SameSite=Strict; Max-Age=43200{}", if s.secure_cookies { "; Secure" } else { "" });
+    // The cookie holds a session id, never the token: logout revokes it.
+    let id = match crate::app::sessions::start_admin_session(&s).await {
+        Ok(id) => id,
+        Err(e) => return ApiError::from(e).into_response(),
+    };
+    let max_age = crate::app::sessions::ADMIN_SESSION_SECONDS;
+    let cookie = format!("{ADMIN_COOKIE}={id}; Path=/; HttpOnly; SameSite=Strict; Max-Age={max_age}{}", if s.secure_cookies { "; Secure" } else { "" });
     ([(header::SET_COOKIE, cookie)], Redirect::to(&safe_next(f.next.as_deref()))).into_response()
 }
 
-async fn logout(headers: HeaderMap) -> Response {
+async fn logout(State(s): State<Arc<AppState>>, headers: HeaderMap) -> Response {
     if let Err(e) = super::same_origin(&headers) {
         return e.into_response();
+    }
+    if let Some(id) = cookie(&headers, ADMIN_COOKIE) {
+        if let Err(e) = crate::app::sessions::end_admin_session(&s, &id).await {
+            return ApiError::from(e).into_response();
+        }
     }
     ([(header::SET_COOKIE, format!("{ADMIN_COOKIE}=; Path=/; HttpOnly; SameSite=Strict; Max-Age=0"))], Redirect::to("/admin/login")).into_response()
 }
@@ -213,12 +232,11 @@ fn pareto(s: &AppState) -> Vec<ParetoTable> {
         .collect()
 }
 
-async fn dashboard(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q): Query<FilterQuery>) -> Result<Response, Response> {
-    guard(&headers, &s, "/admin")?;
+async fn dashboard(State(s): State<Arc<AppState>>, _: AdminPage, Query(q): Query<FilterQuery>) -> Result<Response, Response> {
     let inner = async {
         let filter = q.simulated();
-        let summary = summary(&s, filter).await?;
-        let r = study_results(&s, filter).await?;
+        let f = crate::app::figures::figures(&s, crate::app::figures::FigureKey::new(filter)).await?;
+        let (summary, r) = (&f.summary, &f.results);
         let enrolment = summary
             .conditions
             .iter()
@@ -234,7 +252,7 @@ async fn dashboard(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q):
                 stages: c.by_stage.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(" · "),
             })
             .collect();
-        let (figures, scale_figures) = figures(&s, &r);
+        let (figures, scale_figures) = figures(&s, r);
         ApiResult::Ok(DashboardPage {
             title: s.study.title.clone(),
             simulated: filter.as_str().into(),
@@ -279,8 +297,7 @@ struct TeachingPage {
     loss_warnings: Vec<String>,
 }
 
-async fn teaching(State(s): State<Arc<AppState>>, headers: HeaderMap) -> Result<TeachingPage, Response> {
-    guard(&headers, &s, "/admin/teaching")?;
+async fn teaching(State(s): State<Arc<AppState>>, _: AdminPage) -> Result<TeachingPage, Response> {
     let mut cells = Vec::new();
     for cfg in &s.study.configurations {
         for cond in s.study.conditions.iter().filter(|c| !c.is_explicit()) {
@@ -344,8 +361,7 @@ struct ParticipantsPage {
     simulated: String,
 }
 
-async fn participants(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q): Query<FilterQuery>) -> Result<Response, Response> {
-    guard(&headers, &s, "/admin/participants")?;
+async fn participants(State(s): State<Arc<AppState>>, _: AdminPage, Query(q): Query<FilterQuery>) -> Result<Response, Response> {
     let since = minutes_ago(s.study.active_window_minutes);
     let list = filtered_participants(&s, &q).await.map_err(|e| ApiError::from(e).into_response())?;
     let rows = list
@@ -418,8 +434,7 @@ struct ParticipantPage {
     survey: Vec<(String, String, String, i64, i64, bool)>,
 }
 
-async fn participant(State(s): State<Arc<AppState>>, headers: HeaderMap, Path(code): Path<String>) -> Result<Response, Response> {
-    guard(&headers, &s, &format!("/admin/participants/{code}"))?;
+async fn participant(State(s): State<Arc<AppState>>, _: AdminPage, Path(code): Path<String>) -> Result<Response, Response> {
     let d = participant_detail(&s, &code).await.map_err(|e| ApiError::from(e).into_response())?;
     let num = |v: Option<f64>| v.map(|x| format!("{}", (x * 1000.0).round() / 1000.0)).unwrap_or_else(|| "–".into());
     let games = d
@@ -509,10 +524,7 @@ struct ExclusionForm {
     reason: Option<String>,
 }
 
-async fn exclusion(State(s): State<Arc<AppState>>, headers: HeaderMap, Path(code): Path<String>, Form(f): Form<ExclusionForm>) -> Response {
-    if !is_admin(&headers, &s) {
-        return ApiError::unauthorized("admin login required").into_response();
-    }
+async fn exclusion(State(s): State<Arc<AppState>>, _: super::auth::Admin, headers: HeaderMap, Path(code): Path<String>, Form(f): Form<ExclusionForm>) -> Response {
     if let Err(e) = super::same_origin(&headers) {
         return e.into_response();
     }
@@ -609,10 +621,10 @@ fn hypothesis_view(h: &Hypothesis) -> HypothesisView {
     }
 }
 
-async fn analysis(State(s): State<Arc<AppState>>, headers: HeaderMap, Query(q): Query<FilterQuery>) -> Result<Response, Response> {
-    guard(&headers, &s, "/admin/analysis")?;
+async fn analysis(State(s): State<Arc<AppState>>, _: AdminPage, Query(q): Query<FilterQuery>) -> Result<Response, Response> {
     let filter = q.simulated();
-    let r = study_results(&s, filter).await.map_err(|e| ApiError::from(e).into_response())?;
+    let f = crate::app::figures::figures(&s, crate::app::figures::FigureKey::new(filter)).await.map_err(|e| ApiError::from(e).into_response())?;
+    let r = &f.results;
     let model = r.model.as_ref().map(|m| ModelView {
         formula: m.formula.clone(),
         observations: m.n_observations,

@@ -1,5 +1,5 @@
 //! Who is asking: a participant (bearer token or session cookie) or the experimenter
-//! (admin bearer token or admin cookie). Tokens are stored and compared as SHA-256 hashes.
+//! (admin bearer token, or the cookie of a login session). Tokens are stored and compared as SHA-256 hashes.
 
 use super::AppState;
 use super::error::ApiError;
@@ -72,19 +72,56 @@ impl FromRequestParts<Arc<AppState>> for Participant {
     }
 }
 
-/// The experimenter: proven by the admin token, as bearer or login cookie.
-pub struct Admin;
-
-pub fn is_admin(headers: &HeaderMap, state: &AppState) -> bool {
-    let Some(token) = bearer(headers).or_else(|| cookie(headers, ADMIN_COOKIE)) else { return false };
-    let given = hash_token(&token);
-    given.as_bytes().ct_eq(state.admin_token_hash.as_bytes()).into()
+/// Whether a token is the admin token (compared as hashes, in constant time).
+pub fn is_admin_token(token: &str, state: &AppState) -> bool {
+    hash_token(token).as_bytes().ct_eq(state.admin_token_hash.as_bytes()).into()
 }
+
+/// What a request proves about the experimenter.
+pub enum AdminCheck {
+    Admin,
+    /// No bearer token and no live session cookie.
+    Stranger,
+    /// The address sent too many wrong tokens: the seconds left in its window.
+    Limited(u32),
+}
+
+/// The admin token as bearer (each wrong one counted against the client's address; a
+/// limited address is refused before the token is looked at), or a live session cookie.
+pub async fn admin_check(parts: &Parts, state: &AppState) -> Result<AdminCheck, ApiError> {
+    let ip = super::limits::client_ip(parts, state.trust_proxy);
+    if let Some(token) = bearer(&parts.headers) {
+        if let Some(Err(wait)) = ip.map(|ip| state.limits.admin_bearer.check(ip)) {
+            return Ok(AdminCheck::Limited(wait));
+        }
+        if is_admin_token(&token, state) {
+            return Ok(AdminCheck::Admin);
+        }
+        tracing::warn!("wrong admin bearer token");
+        if let Some(ip) = ip {
+            state.limits.admin_bearer.wrong(ip);
+        }
+        return Ok(AdminCheck::Stranger);
+    }
+    if let Some(id) = cookie(&parts.headers, ADMIN_COOKIE) {
+        if crate::app::sessions::admin_session_valid(state, &id).await? {
+            return Ok(AdminCheck::Admin);
+        }
+    }
+    Ok(AdminCheck::Stranger)
+}
+
+/// The experimenter: proven by the admin token as bearer, or by a login session cookie.
+pub struct Admin;
 
 impl FromRequestParts<Arc<AppState>> for Admin {
     type Rejection = ApiError;
 
     async fn from_request_parts(parts: &mut Parts, state: &Arc<AppState>) -> Result<Self, Self::Rejection> {
-        if is_admin(&parts.headers, state) { Ok(Admin) } else { Err(ApiError::unauthorized("admin token required")) }
+        match admin_check(parts, state).await? {
+            AdminCheck::Admin => Ok(Admin),
+            AdminCheck::Limited(wait) => Err(ApiError::too_many("too many wrong admin tokens from this address; wait for the end of the minute", wait)),
+            AdminCheck::Stranger => Err(ApiError::unauthorized("admin token required")),
+        }
     }
 }

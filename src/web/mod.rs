@@ -9,9 +9,11 @@ pub mod error;
 pub mod games;
 pub mod health;
 pub mod limits;
+pub mod overload;
 pub mod pages;
 pub mod participants;
 pub mod questions;
+pub mod serve;
 pub mod teaching;
 
 use crate::app::{AppError, AppResult, Context};
@@ -29,13 +31,22 @@ pub struct AppState {
     pub app: Context,
     pub admin_token_hash: String,
     pub secure_cookies: bool,
+    /// Behind a reverse proxy: the client address comes from its forwarded header.
+    pub trust_proxy: bool,
     pub limits: limits::RateLimits,
     pub health: health::WriteProbe,
+    pub in_flight: overload::InFlight,
 }
 
 impl AppState {
     pub fn new(study: Study, bundle: Bundle, store: Store, admin_token_hash: String, secure_cookies: bool, seed: Option<u64>) -> Self {
-        AppState { app: Context::new(study, bundle, store, seed), admin_token_hash, secure_cookies, limits: limits::RateLimits::default(), health: health::WriteProbe::default() }
+        AppState { app: Context::new(study, bundle, store, seed), admin_token_hash, secure_cookies, trust_proxy: false, limits: limits::RateLimits::default(), health: health::WriteProbe::default(), in_flight: overload::InFlight::default() }
+    }
+}
+
+impl AsRef<Context> for AppState {
+    fn as_ref(&self) -> &Context {
+        &self.app
     }
 }
 
@@ -58,6 +69,7 @@ pub fn app(state: Arc<AppState>) -> Router {
         .merge(admin_pages::router())
         .merge(pages::router())
         .fallback(not_found)
+        .layer(axum::middleware::from_fn_with_state(state.clone(), overload::limit))
         .with_state(state)
         .layer(tower_http::limit::RequestBodyLimitLayer::new(BODY_LIMIT))
         .layer(tower_http::timeout::TimeoutLayer::with_status_code(axum::http::StatusCode::REQUEST_TIMEOUT, std::time::Duration::from_secs(30)))

@@ -19,12 +19,15 @@ pub fn router() -> Router<Arc<AppState>> {
 }
 
 async fn create(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, headers: HeaderMap, body: Bytes) -> ApiResult<Response> {
+    let e: Enrolment = json_body(&headers, &body)?;
+    // A returning platform id resumes a participant: not a new enrolment, not limited.
     if let Some(ip) = ip {
-        if let Err(wait) = state.limits.participant_creation.allow(ip) {
-            return Err(ApiError::too_many("too many new participants from this address; wait a minute", wait));
+        if !crate::app::sessions::is_returning(&state, e.prolific_pid.as_deref()).await {
+            if let Err(wait) = state.limits.participant_creation.allow(ip) {
+                return Err(ApiError::too_many("too many new participants from this address; wait a minute", wait));
+            }
         }
     }
-    let e: Enrolment = json_body(&headers, &body)?;
     let done = enrol(&state, &e).await?;
     let p = &done.participant;
     let body = Enrolled { participant_id: p.code.clone(), token: done.token.clone(), condition: p.condition.clone(), rounds: rounds(p) };

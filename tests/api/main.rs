@@ -14,3 +14,4 @@ mod analysis;
 mod scripts;
 mod twice;
 mod oneshot;
+mod harden;

@@ -109,7 +109,8 @@ pub async fn submit(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, 
         let t = consent_page(&state, &q, Some("To take part, please tick all three boxes. If you do not want to take part, choose “No, I do not want to take part”.".into()));
         return render(StatusCode::UNPROCESSABLE_ENTITY, &t);
     }
-    if let Some(ip) = ip {
+    let returning = crate::app::sessions::is_returning(&state, q.get("prolific_pid").map(String::as_str)).await;
+    if let Some(ip) = ip.filter(|_| !returning) {
         if let Err(wait) = state.limits.participant_creation.allow(ip) {
             let t = consent_page(&state, &q, Some("Too many people started the study from this address in the last minute. Please wait a minute and try again.".into()));
             return super::with_retry_after(render(StatusCode::TOO_MANY_REQUESTS, &t), wait);

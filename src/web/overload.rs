@@ -1,0 +1,50 @@
+//! A bounded in-flight count: at most `max` requests are handled at once; a request that
+//! cannot start within `wait` is answered 503 `unavailable` with `Retry-After` instead of
+//! joining a queue that only grows. `/healthz` is never held back, so health answers.
+
+use super::AppState;
+use super::error::ApiError;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::Semaphore;
+
+pub struct InFlight {
+    permits: Semaphore,
+    pub max: usize,
+    pub wait: Duration,
+}
+
+impl InFlight {
+    pub fn new(max: usize, wait: Duration) -> Self {
+        InFlight { permits: Semaphore::new(max.max(1)), max: max.max(1), wait }
+    }
+}
+
+impl Default for InFlight {
+    fn default() -> Self {
+        InFlight::new(256, Duration::from_millis(1000))
+    }
+}
+
+pub async fn limit(axum::extract::State(s): axum::extract::State<Arc<AppState>>, req: axum::extract::Request, next: axum::middleware::Next) -> Response {
+    if req.uri().path() == "/healthz" {
+        return next.run(req).await;
+    }
+    let permit = match s.in_flight.permits.try_acquire() {
+        Ok(p) => p,
+        Err(_) => match tokio::time::timeout(s.in_flight.wait, s.in_flight.permits.acquire()).await {
+            Ok(Ok(p)) => p,
+            _ => {
+                tracing::warn!(max = s.in_flight.max, "overloaded: request refused");
+                let mut e = ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "unavailable", "the server is busy; please retry in a moment");
+                e.retry_after = Some(super::error::RETRY_AFTER_SECONDS);
+                return e.into_response();
+            }
+        },
+    };
+    let r = next.run(req).await;
+    drop(permit);
+    r
+}
