@@ -30,6 +30,17 @@ pub enum BenchWhat {
         #[arg(long, default_value_t = 0)]
         think_ms: u64,
     },
+    /// Participants' `GET /api/v1/me` while experimenters reload the dashboard, on a
+    /// database of simulated completers.
+    Admin {
+        #[arg(long, default_value_t = 3000)]
+        participants: usize,
+        #[arg(long, default_value_t = 8)]
+        dashboards: usize,
+        /// Seconds of each measured phase.
+        #[arg(long, default_value_t = 20)]
+        seconds: u64,
+    },
     /// One engine case (used by `bench engine`, one child process per case).
     #[command(hide = true)]
     EngineCase { name: String },
@@ -46,6 +57,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         Some(BenchWhat::Engine) => engine(),
         Some(BenchWhat::Load { participants, think_ms }) => load(&participants, think_ms),
         Some(BenchWhat::EngineCase { name }) => engine_case(&name),
+        Some(BenchWhat::Admin { participants, dashboards, seconds }) => admin(participants, dashboards, seconds),
     }
 }
 
@@ -421,5 +433,142 @@ fn load(list: &str, think_ms: u64) -> anyhow::Result<()> {
         println!("\npeak RSS of the bench process (server + clients): {mb:.1} MB");
     }
     let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+
+/// Pins the calling thread (and the threads it starts later) to one CPU.
+fn pin_to_cpu(cpu: usize) {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; the call only reads it.
+    #[cfg(target_os = "linux")]
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
+fn pct_of(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() as f64 - 1.0) * p).round() as usize]
+}
+
+/// `bench admin`: enrols and simulates `n` whole participants, then measures 16 paced
+/// participants' `GET /api/v1/me` alone and while `dashboards` loops reload `/admin`.
+/// The server (its runtime, database threads and figure thread) runs on CPU 0, the
+/// clients on CPU 1 when there are two.
+fn admin(n: usize, dashboards: usize, seconds: u64) -> anyhow::Result<()> {
+    // SAFETY: no other thread runs yet; the simulated enrolments all come from loopback.
+    unsafe { std::env::set_var("COTEACH_CREATE_PER_MINUTE", "100000000") };
+    let two_cpus = std::thread::available_parallelism().map(|p| p.get() >= 2).unwrap_or(false);
+    if two_cpus {
+        pin_to_cpu(0);
+    }
+    let dir = std::env::temp_dir().join(format!("coteach-bench-admin-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let server_rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    let client_rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .on_thread_start(move || {
+            if two_cpus {
+                pin_to_cpu(1)
+            }
+        })
+        .enable_all()
+        .build()?;
+    let token = "bench-admin-token-0123456789";
+    let config = Config { seed: Some(1), ..Config::local(PathBuf::from("study.toml"), dir.join("admin.db"), dir.join("teaching.json"), token.into()) };
+    let (addr, study) = server_rt.block_on(async {
+        let application = Application::build(config).await?;
+        let addr = application.address();
+        let study = application.state().study.clone();
+        tokio::spawn(application.run_until_stopped(std::future::pending()));
+        anyhow::Ok((addr, study))
+    })?;
+    let base = format!("http://{addr}");
+    println!("bench admin: {n} simulated participants, {dashboards} dashboard loops, {seconds} s per phase; server on CPU 0, clients on CPU 1: {two_cpus}");
+    client_rt.block_on(async move {
+        let t = Instant::now();
+        let sim = crate::simulate::SimConfig { participants: n, concurrency: 32, ..Default::default() };
+        crate::simulate::driver::run(&base, &study, &sim, |_| {}).await?;
+        println!("simulated {n} participants in {:.0} s", t.elapsed().as_secs_f64());
+        let http = reqwest::Client::builder().pool_max_idle_per_host(64).build()?;
+        let mut tokens = Vec::new();
+        for _ in 0..16 {
+            let v: Value = http.post(format!("{base}/api/v1/participants")).json(&json!({"consent": true})).send().await?.json().await?;
+            tokens.push(v["token"].as_str().unwrap_or_default().to_string());
+        }
+        // One view first, so that the cache is warm as it is once anyone has looked.
+        let t = Instant::now();
+        let r = http.get(format!("{base}/admin?simulated=include")).bearer_auth(token).send().await?;
+        anyhow::ensure!(r.status().is_success(), "dashboard answered {}", r.status());
+        println!("first dashboard view (figures computed): {:.0} ms", t.elapsed().as_secs_f64() * 1000.0);
+        for with in [0, dashboards] {
+            let until = Instant::now() + Duration::from_secs(seconds);
+            let mut players = Vec::new();
+            for tok in &tokens {
+                let (http, base, tok) = (http.clone(), base.clone(), tok.clone());
+                players.push(tokio::spawn(async move {
+                    let mut lat = Vec::new();
+                    let mut errors = 0usize;
+                    while Instant::now() < until {
+                        let t = Instant::now();
+                        match http.get(format!("{base}/api/v1/me")).bearer_auth(&tok).send().await {
+                            Ok(r) if r.status().is_success() => {
+                                let _ = r.bytes().await;
+                                lat.push(t.elapsed().as_secs_f64() * 1000.0);
+                            }
+                            _ => errors += 1,
+                        }
+                        tokio::time::sleep(Duration::from_millis(50)).await;
+                    }
+                    (lat, errors)
+                }));
+            }
+            let mut admins = Vec::new();
+            for _ in 0..with {
+                let (http, base) = (http.clone(), base.clone());
+                admins.push(tokio::spawn(async move {
+                    let mut lat = Vec::new();
+                    while Instant::now() < until {
+                        let t = Instant::now();
+                        if let Ok(r) = http.get(format!("{base}/admin?simulated=include")).bearer_auth(token).send().await {
+                            if r.status().is_success() {
+                                let _ = r.bytes().await;
+                                lat.push(t.elapsed().as_secs_f64() * 1000.0);
+                            }
+                        }
+                    }
+                    lat
+                }));
+            }
+            let (mut me, mut errors) = (Vec::new(), 0);
+            for p in players {
+                let (l, e) = p.await?;
+                me.extend(l);
+                errors += e;
+            }
+            let mut adm = Vec::new();
+            for a in admins {
+                adm.extend(a.await?);
+            }
+            println!(
+                "{with} dashboards: GET /api/v1/me n={} p50 {:.1} ms p99 {:.1} ms max {:.1} ms errors {errors}; GET /admin n={} p50 {:.1} ms p99 {:.1} ms max {:.1} ms",
+                me.len(),
+                pct_of(&mut me, 0.5),
+                pct_of(&mut me, 0.99),
+                pct_of(&mut me, 1.0),
+                adm.len(),
+                pct_of(&mut adm, 0.5),
+                pct_of(&mut adm, 0.99),
+                pct_of(&mut adm, 1.0)
+            );
+        }
+        anyhow::Ok(())
+    })?;
+    std::fs::remove_dir_all(&dir).ok();
     Ok(())
 }
