@@ -403,3 +403,30 @@ async fn half_sent_requests_do_not_lock_out_participants_or_health_checks() {
     server.child.kill().unwrap();
     server.child.wait().unwrap();
 }
+
+#[tokio::test]
+async fn half_sent_and_idle_connections_are_closed_after_the_header_timeout() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let app = spawn_app_with(|c| c.header_read_timeout_s = 1).await;
+    let addr = app.base.trim_start_matches("http://").to_string();
+    // Half a request head: closed (with a 408 or nothing) after about a second.
+    let mut s = tokio::net::TcpStream::connect(&addr).await.unwrap();
+    s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n").await.unwrap();
+    let t = Instant::now();
+    let mut buf = Vec::new();
+    tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut buf)).await.expect("closed by the server").ok();
+    let half = t.elapsed();
+    assert!(half >= Duration::from_millis(900) && half < Duration::from_secs(3), "{half:?}");
+    // A whole request on a kept-alive connection, then silence: closed as idle.
+    let mut s = tokio::net::TcpStream::connect(&addr).await.unwrap();
+    s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n").await.unwrap();
+    let mut first = [0u8; 12];
+    s.read_exact(&mut first).await.unwrap();
+    assert_eq!(&first, b"HTTP/1.1 200");
+    let t = Instant::now();
+    let mut rest = Vec::new();
+    tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut rest)).await.expect("idle connection closed").ok();
+    let idle = t.elapsed();
+    assert!(idle < Duration::from_secs(3), "{idle:?}");
+    eprintln!("header timeout 1 s: half-sent closed after {half:?}, idle kept-alive closed after {idle:?}");
+}
