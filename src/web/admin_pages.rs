@@ -119,8 +119,8 @@ async fn login(State(s): State<Arc<AppState>>, ClientIp(ip): ClientIp, headers: 
         Ok(id) => id,
         Err(e) => return ApiError::from(e).into_response(),
     };
-    let max_age = crate::app::sessions::ADMIN_SESSION_SECONDS;
-    let cookie = format!("{ADMIN_COOKIE}={id}; Path=/; HttpOnly; SameSite=Strict; Max-Age={max_age}{}", if s.secure_cookies { "; Secure" } else { "" });
+    // A browser-session cookie: the server's sliding 12 h expiry decides how long it works.
+    let cookie = format!("{ADMIN_COOKIE}={id}; Path=/; HttpOnly; SameSite=Strict{}", if s.secure_cookies { "; Secure" } else { "" });
     ([(header::SET_COOKIE, cookie)], Redirect::to(&safe_next(f.next.as_deref()))).into_response()
 }
 

@@ -27,7 +27,7 @@ async fn the_admin_cookie_holds_a_hashed_session_that_logout_revokes() {
     assert_eq!(r.status(), StatusCode::SEE_OTHER);
     let cookie = r.headers()["set-cookie"].to_str().unwrap().to_string();
     assert!(!cookie.contains(ADMIN_TOKEN), "the cookie never holds the admin token: {cookie}");
-    assert!(cookie.contains("Max-Age=43200"), "{cookie}");
+    assert!(!cookie.contains("Max-Age") && !cookie.contains("Expires"), "the server's expiry decides: {cookie}");
     let pair = cookie.split(';').next().unwrap().to_string();
     let id = pair.trim_start_matches("coteach_admin=").to_string();
     let db = app.db().await;
@@ -38,6 +38,25 @@ async fn the_admin_cookie_holds_a_hashed_session_that_logout_revokes() {
     assert!((rows[0].1 - now - 12 * 3600).abs() < 60, "expires in 12 h");
     let r = http.get(format!("{}/admin", app.base)).header("cookie", &pair).send().await.unwrap();
     assert_eq!(r.status(), StatusCode::OK);
+    // Sliding: a session used with 100 s left is extended to 12 h from now.
+    let rw = sqlx::SqlitePool::connect_with(sqlx::sqlite::SqliteConnectOptions::new().filename(app.db_path())).await.unwrap();
+    sqlx::query("UPDATE admin_sessions SET expires_at = ?").bind(now + 100).execute(&rw).await.unwrap();
+    let r = http.get(format!("{}/api/v1/admin/summary", app.base)).header("cookie", &pair).send().await.unwrap();
+    assert_eq!(r.status(), StatusCode::OK);
+    let mut extended = 0;
+    for _ in 0..50 {
+        extended = sqlx::query_scalar("SELECT expires_at FROM admin_sessions").fetch_one(&db).await.unwrap();
+        if extended > now + 1000 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    assert!((extended - now - 12 * 3600).abs() < 60, "extended to {extended}");
+    // An expired session opens nothing.
+    sqlx::query("UPDATE admin_sessions SET expires_at = ?").bind(now - 1).execute(&rw).await.unwrap();
+    let r = http.get(format!("{}/admin", app.base)).header("cookie", &pair).send().await.unwrap();
+    assert_eq!(r.status(), StatusCode::SEE_OTHER, "expired");
+    sqlx::query("UPDATE admin_sessions SET expires_at = ?").bind(now + 3600).execute(&rw).await.unwrap();
     // A made-up session id opens nothing.
     let r = http.get(format!("{}/admin", app.base)).header("cookie", format!("coteach_admin={}", coteach::web::auth::new_token())).send().await.unwrap();
     assert_eq!(r.status(), StatusCode::SEE_OTHER);
