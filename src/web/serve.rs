@@ -143,6 +143,10 @@ pub async fn serve(listener: TcpListener, router: Router, limits: ConnLimits, sh
                         evictable = false;
                     }
                     _ = stop.changed(), if !stopping => {
+                        // Not a single request yet (idle or half-sent): nothing to finish.
+                        if waiting.lock().expect("waiting lock").conns.contains_key(&id) {
+                            break;
+                        }
                         stopping = true;
                         conn.as_mut().graceful_shutdown();
                     }
