@@ -81,16 +81,23 @@ pub fn status(p: &ParticipantRow, since: &str) -> &'static str {
 /// Enrolment, balance and results by condition. Excluded participants are counted in
 /// enrolment but left out of every statistic; simulated ones as the filter says.
 pub async fn summary(s: &Context, q: &FilterQuery) -> AppResult<Summary> {
-    let filter = q.simulated();
-    let participants: Vec<ParticipantRow> = s.store.participants().await?.into_iter().filter(|p| q.in_scope(&s.version, p)).collect();
-    let records = participant_results(s, q).await?;
-    // Balance is what assignment sees: the phase asked for, else the bots when only bots are
-    // shown, else the study's phase now (people are balanced within their phase).
-    let balance_phase = match q.phase.as_deref() {
+    let (participants, records) = participants_and_results(s, q).await?;
+    let phase = balance_phase(s, q).await?;
+    Ok(summary_of(s, &participants, &records, q.simulated(), &phase))
+}
+
+/// Balance is what assignment sees: the phase asked for, else the bots when only bots are
+/// shown, else the study's phase now (people are balanced within their phase).
+pub async fn balance_phase(s: &Context, q: &FilterQuery) -> AppResult<String> {
+    Ok(match q.phase.as_deref() {
         Some(ph @ ("pilot" | "live" | "simulated")) => ph.to_string(),
-        _ if filter == SimulatedFilter::Only => "simulated".to_string(),
+        _ if q.simulated() == SimulatedFilter::Only => "simulated".to_string(),
         _ => s.store.phase().await?,
-    };
+    })
+}
+
+/// The summary from rows read already (the dashboard reads them once for both).
+pub fn summary_of(s: &Context, participants: &[ParticipantRow], records: &[ParticipantResult], filter: SimulatedFilter, balance_phase: &str) -> Summary {
     let since = minutes_ago(s.study.active_window_minutes);
     let mut out = Vec::new();
     let mut counted = Vec::new();
@@ -123,21 +130,28 @@ pub async fn summary(s: &Context, q: &FilterQuery) -> AppResult<Summary> {
     }
     let spread = counted.iter().max().unwrap_or(&0) - counted.iter().min().unwrap_or(&0);
     let shown = participants.iter().filter(|p| filter.keeps(p.simulated)).count();
-    Ok(Summary {
+    Summary {
         study_hash: s.study.hash.clone(),
         simulated: filter.as_str().to_string(),
         participants: shown,
         conditions: out,
         balance: Balance { conditions: s.study.conditions.iter().map(|c| c.name.clone()).collect(), counted, spread, active_window_minutes: s.study.active_window_minutes },
-    })
+    }
 }
 
 /// One analysis record per participant of the version and phase asked for.
 pub async fn participant_results(s: &Context, q: &FilterQuery) -> AppResult<Vec<ParticipantResult>> {
-    let participants: Vec<ParticipantRow> = s.store.participants().await?.into_iter().filter(|p| q.in_scope(&s.version, p)).collect();
-    let games = s.store.games().await?;
-    let strategies = s.store.strategy_answers().await?;
-    let answers = s.store.survey_answers().await?;
+    Ok(participants_and_results(s, q).await?.1)
+}
+
+/// The rows and analysis records of the participants of the version and phase asked for,
+/// read on the experimenter's connection.
+pub async fn participants_and_results(s: &Context, q: &FilterQuery) -> AppResult<(Vec<ParticipantRow>, Vec<ParticipantResult>)> {
+    let store = s.store.admin_reads();
+    let participants: Vec<ParticipantRow> = store.participants().await?.into_iter().filter(|p| q.in_scope(&s.version, p)).collect();
+    let games = store.games().await?;
+    let strategies = store.strategy_answers().await?;
+    let answers = store.survey_answers().await?;
     let since = minutes_ago(s.study.active_window_minutes);
     let mut by_id: HashMap<i64, ParticipantResult> = participants
         .iter()
@@ -185,7 +199,8 @@ pub async fn participant_results(s: &Context, q: &FilterQuery) -> AppResult<Vec<
     }
     let mut ids: Vec<i64> = by_id.keys().cloned().collect();
     ids.sort();
-    Ok(ids.into_iter().filter_map(|i| by_id.remove(&i)).collect())
+    let records = ids.into_iter().filter_map(|i| by_id.remove(&i)).collect();
+    Ok((participants, records))
 }
 
 pub async fn study_results(s: &Context, q: &FilterQuery) -> AppResult<Results> {
@@ -199,6 +214,7 @@ pub async fn filtered_participants(s: &Context, q: &FilterQuery) -> AppResult<Ve
     let filter = q.simulated.as_deref().map_or(SimulatedFilter::Include, |f| SimulatedFilter::parse(Some(f)));
     let mut v: Vec<ParticipantRow> = s
         .store
+        .admin_reads()
         .participants()
         .await?
         .into_iter()
@@ -318,6 +334,7 @@ pub async fn set_exclusion(s: &Context, code: &str, e: &Exclusion) -> AppResult<
         return Err(AppError::invalid("invalid_body", "the reason is at most 500 characters"));
     }
     s.store.set_excluded(p.id, e.excluded, if e.excluded { reason } else { None }).await?;
+    s.figures.invalidate();
     tracing::info!(participant = %p.code, excluded = e.excluded, "exclusion changed");
     Ok(())
 }
@@ -332,6 +349,8 @@ pub async fn delete_participant(s: &Context, code: &str, reason: Option<&str>) -
         return Err(AppError::invalid("invalid_body", "the reason is at most 500 characters"));
     }
     let code = s.store.delete_participant(p.id, reason).await?.ok_or_else(|| AppError::not_found("no such participant"))?;
+    // A deleted participant is in no figure from now on.
+    s.figures.invalidate();
     tracing::info!(participant = %code, "participant deleted");
     Ok(code)
 }
@@ -344,6 +363,7 @@ pub async fn switch_phase(s: &Context, phase: &str) -> AppResult<bool> {
     }
     let switched = s.store.switch_phase(phase, None).await?;
     if switched {
+        s.figures.invalidate();
         tracing::info!(phase, "study phase switched");
     }
     Ok(switched)

@@ -5,9 +5,11 @@
 
 pub mod admin;
 pub mod enrolment;
+pub mod figures;
 pub mod games;
 pub mod monitor;
 pub mod questions;
+pub mod sessions;
 pub mod teaching;
 pub mod tokens;
 
@@ -31,6 +33,8 @@ pub struct Context {
     /// The fingerprint of the study version served (`study::version`): new participants
     /// run it, and the dashboard, analysis and exports show it unless asked otherwise.
     pub version: String,
+    /// The dashboard's and analysis page's figures, refreshed at most every few seconds.
+    pub figures: figures::FigureCache,
 }
 
 impl Context {
@@ -46,7 +50,7 @@ impl Context {
             None => rand_chacha::ChaCha8Rng::from_os_rng(),
         });
         let version = crate::study::version::version(&study, &bundle).0;
-        Context { study, bundle, robots, store, latin_square, study_rng, version }
+        Context { study, bundle, robots, store, latin_square, study_rng, version, figures: figures::FigureCache::default() }
     }
 
     /// The configuration a participant plays in round `round`.

@@ -7,9 +7,11 @@ use sqlx::{FromRow, Sqlite, Transaction};
 use std::path::Path;
 use std::time::Duration;
 
+mod admin_sessions;
 mod error;
 mod shown;
 mod types;
+mod writer;
 
 pub use error::{StoreError, StoreResult};
 pub use shown::{ItemOrderRow, PlayRow, ServeRow, StageEventRow};
@@ -38,6 +40,10 @@ impl Default for StoreOptions {
 pub struct Store {
     write: SqlitePool,
     read: SqlitePool,
+    /// The experimenter's reads (dashboard, analysis, lists) on their own connection, so
+    /// that they never queue participants' reads.
+    admin_read: SqlitePool,
+    writer_budget: std::sync::Arc<writer::WriterBudget>,
 }
 
 #[derive(Debug, Clone, FromRow, Serialize)]
@@ -264,14 +270,29 @@ impl Store {
         if let Some(pages) = o.max_pages {
             opts = opts.pragma("max_page_count", pages.to_string());
         }
-        let write = SqlitePoolOptions::new().max_connections(1).connect_with(opts.clone()).await?;
-        let read = SqlitePoolOptions::new().max_connections(4).connect_with(opts.read_only(true)).await?;
-        Ok(Store { write, read })
+        // The writer is asked for with the busy timeout as its deadline (not sqlx's 30 s).
+        let writer_budget = writer::WriterBudget::new(o.busy_timeout);
+        let b = writer_budget.clone();
+        let write = SqlitePoolOptions::new().max_connections(1).acquire_timeout(o.busy_timeout).after_connect(move |_, _| {
+                // A new writer connection starts with the whole busy timeout.
+                b.current_ms.store(b.budget.as_millis() as u64, std::sync::atomic::Ordering::Relaxed);
+                Box::pin(async { Ok(()) })
+            }).connect_with(opts.clone()).await?;
+        let read_only = opts.read_only(true);
+        let read = SqlitePoolOptions::new().max_connections(4).connect_with(read_only.clone()).await?;
+        let admin_read = SqlitePoolOptions::new().max_connections(1).connect_with(read_only).await?;
+        Ok(Store { write, read, admin_read, writer_budget })
     }
 
     pub async fn close(&self) {
         self.write.close().await;
         self.read.close().await;
+        self.admin_read.close().await;
+    }
+
+    /// The same store with its reads on the experimenter's own connection.
+    pub fn admin_reads(&self) -> Store {
+        Store { read: self.admin_read.clone(), ..self.clone() }
     }
 
     pub async fn ping(&self) -> StoreResult<()> {
@@ -279,7 +300,7 @@ impl Store {
     }
 
     pub async fn begin(&self) -> StoreResult<WriteTx> {
-        Ok(WriteTx(self.write.begin().await?))
+        Ok(WriteTx(sqlx::Transaction::begin(self.writer().await?, None).await?))
     }
 
     pub async fn setting(&self, key: &str) -> StoreResult<Option<String>> {
@@ -294,7 +315,7 @@ impl Store {
         let at = time::OffsetDateTime::now_utc().unix_timestamp_nanos().to_string();
         self.set_setting("health_probe", &at).await?;
         let (count, max): (i64, i64) = sqlx::query_as("SELECT (SELECT page_count FROM pragma_page_count()), (SELECT max_page_count FROM pragma_max_page_count())")
-            .fetch_one(&self.write)
+            .fetch_one(&mut *self.writer().await?)
             .await
             .map_err(StoreError::from)?;
         Ok(count < max)
@@ -304,7 +325,7 @@ impl Store {
         sqlx::query("INSERT INTO settings (key, value) VALUES (?, ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value")
             .bind(key)
             .bind(value)
-            .execute(&self.write)
+            .execute(&mut *self.writer().await?)
             .await
             .map(|_| ())
             .map_err(StoreError::from)
@@ -456,7 +477,7 @@ impl Store {
 
     /// Excludes or includes a participant and writes the audit line, in one transaction.
     pub async fn set_excluded(&self, participant_id: i64, excluded: bool, reason: Option<&str>) -> StoreResult<bool> {
-        let mut tx = self.write.begin().await?;
+        let mut tx = sqlx::Transaction::begin(self.writer().await?, None).await?;
         let r = sqlx::query("UPDATE participants SET excluded = ?, exclusion_reason = ? WHERE id = ?")
             .bind(excluded)
             .bind(reason)
@@ -481,7 +502,7 @@ impl Store {
     /// does so ON DELETE CASCADE), and writes the audit line, in one transaction. `None`
     /// when there is no such participant; else their code.
     pub async fn delete_participant(&self, participant_id: i64, reason: Option<&str>) -> StoreResult<Option<String>> {
-        let mut tx = self.write.begin().await?;
+        let mut tx = sqlx::Transaction::begin(self.writer().await?, None).await?;
         let Some((code, phase)): Option<(String, String)> = sqlx::query_as("SELECT code, phase FROM participants WHERE id = ?")
             .bind(participant_id)
             .fetch_optional(&mut *tx)
@@ -516,7 +537,7 @@ impl Store {
             .bind(fingerprint)
             .bind(now())
             .bind(summary)
-            .execute(&self.write)
+            .execute(&mut *self.writer().await?)
             .await
             .map(|_| ())
             .map_err(StoreError::from)
@@ -524,7 +545,7 @@ impl Store {
 
     /// Participants enrolled before versions were recorded join `fingerprint`; how many.
     pub async fn adopt_unversioned(&self, fingerprint: &str) -> StoreResult<u64> {
-        let r = sqlx::query("UPDATE participants SET study_version = ? WHERE study_version IS NULL").bind(fingerprint).execute(&self.write).await?;
+        let r = sqlx::query("UPDATE participants SET study_version = ? WHERE study_version IS NULL").bind(fingerprint).execute(&mut *self.writer().await?).await?;
         Ok(r.rows_affected())
     }
 
@@ -552,7 +573,7 @@ impl Store {
     /// Switches the study between `pilot` and `live` and writes the audit line, in one
     /// transaction; `false` when it was in that phase already.
     pub async fn switch_phase(&self, phase: &str, reason: Option<&str>) -> StoreResult<bool> {
-        let mut tx = self.write.begin().await?;
+        let mut tx = sqlx::Transaction::begin(self.writer().await?, None).await?;
         let current: String = current_phase_query().fetch_one(&mut *tx).await?;
         if current == phase {
             return Ok(false);
@@ -587,7 +608,7 @@ impl Store {
     /// its triggers commit atomically on their own. `Ok(false)`: the turn was not the game's
     /// next (a concurrent copy of the same request got there first).
     pub async fn record_turn(&self, t: &TurnRow) -> StoreResult<bool> {
-        match insert_turn_query(t).execute(&self.write).await.map_err(|e| StoreError::from(e).of_turn()) {
+        match insert_turn_query(t).execute(&mut *self.writer().await?).await.map_err(|e| StoreError::from(e).of_turn()) {
             Ok(_) => Ok(true),
             Err(StoreError::StaleTurn) => Ok(false),
             Err(e) => Err(e),
@@ -602,7 +623,7 @@ impl Store {
     /// Copies a consistent snapshot of the database to `dest` (SQLite's VACUUM INTO), safe
     /// while the server writes.
     pub async fn backup_to(&self, dest: &Path) -> StoreResult<()> {
-        sqlx::query("VACUUM INTO ?").bind(dest.to_string_lossy().to_string()).execute(&self.write).await.map(|_| ()).map_err(StoreError::from)
+        sqlx::query("VACUUM INTO ?").bind(dest.to_string_lossy().to_string()).execute(&mut *self.writer().await?).await.map(|_| ()).map_err(StoreError::from)
     }
 
     pub async fn integrity_check(&self) -> StoreResult<String> {

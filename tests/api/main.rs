@@ -19,3 +19,4 @@ mod migration;
 mod exports;
 mod monitor;
 mod front;
+mod harden;
