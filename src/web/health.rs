@@ -23,6 +23,10 @@ pub struct WriteProbe(Mutex<Option<(Instant, &'static str)>>);
 
 const PROBE_EVERY: Duration = Duration::from_secs(1);
 
+/// A probe that has not committed by then says `unavailable`: a health checker learns that
+/// writes wait, in about this time, not after the whole busy timeout.
+const PROBE_WAIT: Duration = Duration::from_millis(750);
+
 impl WriteProbe {
     async fn verdict(&self, s: &AppState) -> &'static str {
         if let Some((at, v)) = *self.0.lock().expect("probe lock") {
@@ -30,7 +34,7 @@ impl WriteProbe {
                 return v;
             }
         }
-        let v = match s.store.write_probe().await {
+        let v = match tokio::time::timeout(PROBE_WAIT, s.store.write_probe()).await.unwrap_or(Err(StoreError::Unavailable(sqlx::Error::PoolTimedOut))) {
             Ok(true) => "ok",
             Ok(false) => "full",
             Err(StoreError::Unavailable(_)) => "unavailable",

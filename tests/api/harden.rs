@@ -241,6 +241,15 @@ async fn a_lock_held_12_s_gives_503s_within_the_busy_timeout_and_waits_do_not_ad
         first_503 = first_503.min(at);
     }
     eprintln!("lock held 12 s: first 503 after {first_503:?}, longest wait {worst:?}");
+    // Health says so quickly, not after the busy timeout (its probe waits at most 750 ms).
+    let t = Instant::now();
+    let r = app.http.get(format!("{}/healthz", app.base)).send().await.unwrap();
+    let health_took = t.elapsed();
+    assert_eq!(r.status(), StatusCode::SERVICE_UNAVAILABLE);
+    let h: Value = r.json().await.unwrap();
+    assert_eq!((h["reads"].as_str(), h["writes"].as_str()), (Some("ok"), Some("unavailable")), "{h}");
+    assert!(health_took <= Duration::from_millis(1500), "health took {health_took:?}");
+    eprintln!("health during the lock answered in {health_took:?}");
     assert!(first_503 <= Duration::from_secs(6), "first 503 after {first_503:?}");
     assert!(worst <= Duration::from_secs(7), "a request waited {worst:?}");
     locker.kill().unwrap();
