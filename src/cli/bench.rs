@@ -29,6 +29,21 @@ pub enum BenchWhat {
         /// closed loop that sends the next request as soon as the answer arrives.
         #[arg(long, default_value_t = 0)]
         think_ms: u64,
+        /// Drive a running server (http://ADDR) instead of one started in this process, so
+        /// that server and clients can be pinned to different cores (`taskset`). Its study
+        /// file must be --study; every N runs against the same database.
+        #[arg(long)]
+        url: Option<String>,
+        /// The running server's study file (with --url).
+        #[arg(long, env = "COTEACH_STUDY", default_value = "./study.toml")]
+        study: PathBuf,
+        /// The running server's admin token (with --url): the acknowledged turns are checked
+        /// against its turns.csv export.
+        #[arg(long, env = "COTEACH_ADMIN_TOKEN")]
+        admin_token: Option<String>,
+        /// The running server's process id (with --url): its CPU time per turn is reported.
+        #[arg(long)]
+        server_pid: Option<u32>,
     },
     /// Participants' `GET /api/v1/me` while experimenters reload the dashboard, on a
     /// database of simulated completers.
@@ -50,12 +65,15 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     match args.what {
         None => {
             engine()?;
-            load("1,16,64,256", 0)?;
-            load("500", 0)?;
-            load("500", 100)
+            load("1,16,64,256", 0, None)?;
+            load("500", 0, None)?;
+            load("500", 100, None)
         }
         Some(BenchWhat::Engine) => engine(),
-        Some(BenchWhat::Load { participants, think_ms }) => load(&participants, think_ms),
+        Some(BenchWhat::Load { participants, think_ms, url, study, admin_token, server_pid }) => {
+            let remote = url.map(|url| Remote { url: url.trim_end_matches('/').to_string(), study, admin_token, server_pid });
+            load(&participants, think_ms, remote.as_ref())
+        }
         Some(BenchWhat::EngineCase { name }) => engine_case(&name),
         Some(BenchWhat::Admin { participants, dashboards, seconds }) => admin(participants, dashboards, seconds),
     }
@@ -294,31 +312,78 @@ impl Bot {
     }
 }
 
-fn load(list: &str, think_ms: u64) -> anyhow::Result<()> {
+/// A server `bench load` drives over HTTP instead of starting one.
+struct Remote {
+    url: String,
+    study: PathBuf,
+    admin_token: Option<String>,
+    server_pid: Option<u32>,
+}
+
+/// User plus system CPU time of a process so far, from /proc.
+fn process_cpu(pid: u32) -> Option<Duration> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The fields after the command name (which may hold spaces) start after its ')'.
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks: u64 = fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let per_s = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as u64;
+    Some(Duration::from_secs_f64(ticks as f64 / per_s as f64))
+}
+
+/// The turns a running server stored, as (participant, round, turn, human), from its
+/// turns.csv export (the practice's round is -1, as the bots count it).
+async fn stored_turns(http: &reqwest::Client, base: &str, token: &str) -> anyhow::Result<std::collections::HashSet<(String, i64, u64, String)>> {
+    let r = http.get(format!("{base}/admin/export/turns.csv?simulated=only&version=all")).bearer_auth(token).send().await?;
+    anyhow::ensure!(r.status().is_success(), "the turns export answered {}", r.status());
+    let text = r.text().await?;
+    let mut rd = csv::Reader::from_reader(text.as_bytes());
+    let h = rd.headers()?.clone();
+    let col = |n: &str| h.iter().position(|c| c == n).ok_or_else(|| anyhow::anyhow!("turns.csv has no {n} column"));
+    let (p, round, turn, human) = (col("participant")?, col("round")?, col("turn")?, col("human")?);
+    let mut out = std::collections::HashSet::new();
+    for rec in rd.records() {
+        let rec = rec?;
+        let r = if &rec[round] == "NA" { -1 } else { rec[round].parse()? };
+        out.insert((rec[p].to_string(), r, rec[turn].parse()?, rec[human].to_string()));
+    }
+    Ok(out)
+}
+
+fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()> {
     let counts: Vec<usize> = list.split(',').map(|s| s.trim().parse()).collect::<Result<_, _>>()?;
     let dir = std::env::temp_dir().join(format!("coteach-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let server_rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     let client_rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
-    println!("load: simulated participants over loopback, whole studies, server in-process (2 worker threads), think time {think_ms} ms");
+    match remote {
+        None => println!("load: simulated participants over loopback, whole studies, server in-process (2 worker threads), think time {think_ms} ms"),
+        Some(r) => println!("load: simulated participants over loopback, whole studies, against the running server {} (study {}), think time {think_ms} ms", r.url, r.study.display()),
+    }
     println!("turns/s (games): turns of the round games over the time all N bots spent in them;");
     println!("turns/s (study): every turn over the whole run, teaching and questions included.");
     println!("{:>5} {:>7} {:>8} {:>15} {:>15} {:>10} {:>7} {:>7} {:>7} {:>6} {:>5}", "N", "turns", "wall_s", "turns/s(games)", "turns/s(study)", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost");
     let mut detail = Vec::new();
+    let mut server_cpu_lines: Vec<String> = Vec::new();
     for &n in &counts {
         let db = dir.join(format!("load-{n}.db"));
-        let config = Config {
-            seed: Some(1),
-            ..Config::local(PathBuf::from("study.toml"), db.clone(), dir.join("teaching.json"), "bench-admin-token-0123456789".into())
+        let (state, base, study) = match remote {
+            Some(r) => (None, r.url.clone(), Study::from_path(&r.study)?),
+            None => {
+                let config = Config {
+                    seed: Some(1),
+                    ..Config::local(PathBuf::from("study.toml"), db.clone(), dir.join("teaching.json"), "bench-admin-token-0123456789".into())
+                };
+                server_rt.block_on(async {
+                    let application = Application::build(config).await?;
+                    let (state, addr) = (application.state(), application.address());
+                    let study = state.study.clone();
+                    tokio::spawn(application.run_until_stopped(std::future::pending()));
+                    anyhow::Ok((Some(state), format!("http://{addr}"), study))
+                })?
+            }
         };
-        let (state, addr, study) = server_rt.block_on(async {
-            let application = Application::build(config).await?;
-            let (state, addr) = (application.state(), application.address());
-            let study = state.study.clone();
-            tokio::spawn(application.run_until_stopped(std::future::pending()));
-            anyhow::Ok((state, addr, study))
-        })?;
-        let base = format!("http://{addr}");
+        let cpu_before = remote.and_then(|r| r.server_pid).and_then(process_cpu);
         let (wall, lat, acknowledged, errors, game_rate) = client_rt.block_on(async {
             let http = reqwest::Client::builder().pool_max_idle_per_host(512).build()?;
             let t = Instant::now();
@@ -375,27 +440,44 @@ fn load(list: &str, think_ms: u64) -> anyhow::Result<()> {
             }
             anyhow::Ok((t.elapsed().as_secs_f64(), lat, acknowledged, errors, game_turns as f64 / game_secs))
         })?;
-        // Every acknowledged turn must be in the database, exactly as answered.
-        let stored = server_rt.block_on(async {
-            let turns = state.store.all_turns().await?;
-            let games = state.store.games().await?;
-            let participants = state.store.participants().await?;
-            anyhow::Ok((turns, games, participants))
-        })?;
-        let (turns, games, participants) = stored;
+        let server_cpu = match (cpu_before, remote.and_then(|r| r.server_pid).and_then(process_cpu)) {
+            (Some(a), Some(b)) => Some(b.saturating_sub(a)),
+            _ => None,
+        };
+        // Every acknowledged turn must be stored, exactly as answered: read from the
+        // database in process, from the running server's turns export otherwise.
+        let stored: Option<std::collections::HashSet<(String, i64, u64, String)>> = match (&state, remote) {
+            (Some(state), _) => Some(server_rt.block_on(async {
+                let turns = state.store.all_turns().await?;
+                let games = state.store.games().await?;
+                let participants = state.store.participants().await?;
+                let code_of: std::collections::HashMap<i64, &str> = participants.iter().map(|p| (p.id, p.code.as_str())).collect();
+                let game_of: std::collections::HashMap<i64, (i64, i64)> = games.iter().map(|g| (g.id, (g.participant_id, g.round))).collect();
+                anyhow::Ok(
+                    turns
+                        .iter()
+                        .filter_map(|t| {
+                            let (pid, round) = game_of.get(&t.game_id)?;
+                            Some((code_of.get(pid)?.to_string(), *round, t.turn as u64, t.human.clone()))
+                        })
+                        .collect(),
+                )
+            })?),
+            (None, Some(Remote { admin_token: Some(token), .. })) => Some(client_rt.block_on(stored_turns(&reqwest::Client::new(), &base, token))?),
+            (None, _) => None,
+        };
         let mut lost = 0;
         let mut n_turns = 0;
         for (code, acks) in &acknowledged {
-            let pid = participants.iter().find(|p| &p.code == code).map(|p| p.id);
             for (round, turn, action) in acks {
                 n_turns += 1;
-                let found = pid
-                    .and_then(|pid| games.iter().find(|g| g.participant_id == pid && g.round == *round))
-                    .is_some_and(|g| turns.iter().any(|t| t.game_id == g.id && t.turn == *turn as i64 && &t.human == action));
-                if !found {
+                if stored.as_ref().is_some_and(|s| !s.contains(&(code.clone(), *round, *turn, action.clone()))) {
                     lost += 1;
                 }
             }
+        }
+        if let Some(cpu) = server_cpu {
+            server_cpu_lines.push(format!("{n:>5} {:>8.2} {:>13.3}", cpu.as_secs_f64(), cpu.as_secs_f64() * 1000.0 / n_turns.max(1) as f64));
         }
         let mut all: Vec<f64> = lat.0.values().flatten().cloned().collect();
         all.sort_by(f64::total_cmp);
@@ -413,16 +495,24 @@ fn load(list: &str, think_ms: u64) -> anyhow::Result<()> {
             pct(&all, 0.99),
             all.last().cloned().unwrap_or(f64::NAN),
             errors,
-            lost
+            if stored.is_some() { lost.to_string() } else { "n/a".into() }
         );
         for (endpoint, v) in &lat.0 {
             let mut v = v.clone();
             v.sort_by(f64::total_cmp);
             detail.push(format!("{n:>5} {endpoint:<14} {:>7} {:>7.2} {:>7.2} {:>7.2}", v.len(), pct(&v, 0.5), pct(&v, 0.99), v.last().cloned().unwrap_or(f64::NAN)));
         }
-        server_rt.block_on(state.store.close());
-        for ext in ["", "-wal", "-shm"] {
-            let _ = std::fs::remove_file(format!("{}{ext}", db.display()));
+        if let Some(state) = state {
+            server_rt.block_on(state.store.close());
+            for ext in ["", "-wal", "-shm"] {
+                let _ = std::fs::remove_file(format!("{}{ext}", db.display()));
+            }
+        }
+    }
+    if !server_cpu_lines.is_empty() {
+        println!("\nserver CPU (user + system, from /proc):\n{:>5} {:>8} {:>13}", "N", "cpu_s", "cpu_ms/turn");
+        for l in &server_cpu_lines {
+            println!("{l}");
         }
     }
     println!("\nper endpoint:\n{:>5} {:<14} {:>7} {:>7} {:>7} {:>7}", "N", "endpoint", "count", "p50_ms", "p99_ms", "max_ms");
