@@ -12,7 +12,7 @@ pub(super) const COLUMNS: &[Column] = &[
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
     let mut rows = Vec::new();
-    for t in Table::DOCUMENTED {
+    for t in Table::documented() {
         for (name, ty, description) in ex.columns(t) {
             let levels = if ty == "factor" { ex.levels(t, &name).map(|l| l.join("|")) } else { None };
             rows.push(vec![t.file_name().to_string(), name, ty.to_string(), text(&description), opt_text(&levels)]);

@@ -96,7 +96,7 @@ impl Exporter<'_> {
             "phase" => owned(&["pilot", "live", "simulated"]),
             "action" if table == Table::Audit => owned(&["exclude", "include", "delete", "phase"]),
             "type" if table == Table::Codebook => owned(&TYPES),
-            "file" if table == Table::Codebook => Table::DOCUMENTED.iter().map(|t| t.file_name().to_string()).collect(),
+            "file" if table == Table::Codebook => Table::documented().map(|t| t.file_name().to_string()).collect(),
             c => match c.strip_prefix("demographic_").and_then(|id| study.demographics.iter().find(|d| d.id == id)) {
                 Some(d) => match &d.kind {
                     DemographicKind::Choice(choices) => choices.clone(),

@@ -70,22 +70,11 @@ impl Table {
     /// analysis files.
     pub const CONFIDENTIAL: [Table; 3] = [Table::PlatformIds, Table::ProlificApprovals, Table::ProlificBonuses];
 
-    /// Every table the codebook describes, itself included.
-    pub const DOCUMENTED: [Table; 13] = [
-        Table::Participants,
-        Table::Rounds,
-        Table::Turns,
-        Table::Survey,
-        Table::Items,
-        Table::TeachingViews,
-        Table::TeachingPlays,
-        Table::StageEvents,
-        Table::Audit,
-        Table::Codebook,
-        Table::PlatformIds,
-        Table::ProlificApprovals,
-        Table::ProlificBonuses,
-    ];
+    /// Every table the codebook describes, itself included: the analysis files, then the
+    /// confidential ones.
+    pub fn documented() -> impl Iterator<Item = Table> {
+        Table::ANALYSIS.into_iter().chain(Table::CONFIDENTIAL)
+    }
 
     pub fn file_name(self) -> &'static str {
         match self {
