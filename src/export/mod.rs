@@ -94,20 +94,13 @@ impl Table {
         }
     }
 
-    pub fn is_confidential(self) -> bool {
-        Table::CONFIDENTIAL.contains(&self)
-    }
-
     /// Prolific's bulk-bonus box takes bare `id,amount` lines.
     fn has_header(self) -> bool {
         self != Table::ProlificBonuses
     }
 
     pub fn parse(name: &str) -> Option<Table> {
-        Table::ANALYSIS
-            .into_iter()
-            .chain(Table::CONFIDENTIAL)
-            .find(|t| t.file_name() == name || t.file_name().trim_end_matches(".csv") == name.trim_end_matches(".csv"))
+        Table::documented().find(|t| t.file_name() == name || t.file_name().trim_end_matches(".csv") == name.trim_end_matches(".csv"))
     }
 }
 
