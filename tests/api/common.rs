@@ -260,3 +260,19 @@ pub fn refused(got: (StatusCode, Value), status: StatusCode, code: &str) {
     assert_eq!(got.1["error"]["code"], code, "{}", got.1);
     assert!(got.1["error"]["message"].as_str().is_some_and(|m| !m.is_empty()));
 }
+
+/// Another process takes the database's write lock and holds it for `seconds`; returns once
+/// the lock is held.
+pub fn hold_lock(db: &std::path::Path, seconds: u64) -> std::process::Child {
+    use std::io::{BufRead, BufReader};
+    let mut locker = std::process::Command::new("python3")
+        .args(["-c", &format!("import sqlite3,sys,time; c=sqlite3.connect(sys.argv[1], isolation_level=None); c.execute('BEGIN EXCLUSIVE'); print('locked', flush=True); time.sleep({seconds})")])
+        .arg(db)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut l = String::new();
+    BufReader::new(locker.stdout.as_mut().unwrap()).read_line(&mut l).unwrap();
+    assert_eq!(l.trim(), "locked");
+    locker
+}

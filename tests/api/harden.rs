@@ -188,19 +188,6 @@ async fn a_returning_prolific_id_is_not_counted_as_a_new_enrolment() {
 }
 
 /// Another process takes SQLite's write lock and holds it for `seconds`.
-fn hold_lock(db: &std::path::Path, seconds: u64) -> std::process::Child {
-    use std::io::{BufRead, BufReader};
-    let mut locker = std::process::Command::new("python3")
-        .args(["-c", &format!("import sqlite3,sys,time; c=sqlite3.connect(sys.argv[1], isolation_level=None); c.execute('BEGIN EXCLUSIVE'); print('locked', flush=True); time.sleep({seconds})")])
-        .arg(db)
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut l = String::new();
-    BufReader::new(locker.stdout.as_mut().unwrap()).read_line(&mut l).unwrap();
-    assert_eq!(l.trim(), "locked");
-    locker
-}
 
 #[tokio::test]
 async fn a_lock_held_12_s_gives_503s_within_the_busy_timeout_and_waits_do_not_add_up() {

@@ -275,18 +275,7 @@ async fn a_locked_database_answers_503_and_recovers() {
     let (st, _) = anon.post("/api/v1/participants", json!({"consent": true})).await;
     assert_eq!(st, StatusCode::CREATED);
     // Another process takes the write lock and holds it.
-    let mut locker = Command::new("python3")
-        .args(["-c", "import sqlite3,sys,time; c=sqlite3.connect(sys.argv[1], isolation_level=None); c.execute('BEGIN EXCLUSIVE'); print('locked', flush=True); time.sleep(3)"])
-        .arg(dir.path().join("study.db"))
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    {
-        use std::io::{BufRead, BufReader};
-        let mut l = String::new();
-        BufReader::new(locker.stdout.as_mut().unwrap()).read_line(&mut l).unwrap();
-        assert_eq!(l.trim(), "locked");
-    }
+    let mut locker = hold_lock(&dir.path().join("study.db"), 3);
     let (st, e) = anon.post("/api/v1/participants", json!({"consent": true})).await;
     assert_eq!(st, StatusCode::SERVICE_UNAVAILABLE, "{e}");
     assert_eq!(e["error"]["code"], "unavailable");
