@@ -3,7 +3,7 @@
 //! keeps serving participants and health checks through a flood of half-sent requests.
 
 use crate::common::*;
-use crate::restart::ServerProcess;
+use crate::restart::{ServerProcess, start_server_with};
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 use sha2::Digest;
@@ -287,26 +287,8 @@ async fn more_waiting_requests_than_can_be_served_in_time_get_503_at_once() {
 /// The built server as a child process whose open-file limit is lowered to 1,024 (the
 /// attacking client, this test process, keeps its own higher limit).
 fn start_limited(dir: &std::path::Path) -> ServerProcess {
-    use std::io::{BufRead, BufReader};
-    let mut child = std::process::Command::new("prlimit")
-        .args(["--nofile=1024:1024", "--"])
-        .arg(env!("CARGO_BIN_EXE_coteach"))
-        .arg("serve")
-        .env("COTEACH_BIND", "127.0.0.1:0")
-        .env("COTEACH_DB", dir.join("study.db"))
-        .env("COTEACH_STUDY", repo_file("study.toml"))
-        .env("COTEACH_BUNDLE", dir.join("teaching.json"))
-        .env("COTEACH_ADMIN_TOKEN", ADMIN_TOKEN)
-        // The players enrol again after each practice game: not what this test limits.
-        .env("COTEACH_CREATE_PER_MINUTE", "100000")
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
-    let base = line.trim().strip_prefix("listening on ").unwrap_or_else(|| panic!("first line was {line:?}")).to_string();
-    ServerProcess { child, base }
+    // The players enrol again after each practice game: not what this test limits.
+    start_server_with(dir, &["prlimit", "--nofile=1024:1024", "--"], &[("COTEACH_CREATE_PER_MINUTE", "100000")])
 }
 
 fn percentile(v: &mut [f64], p: f64) -> f64 {

@@ -13,13 +13,29 @@ pub struct ServerProcess {
 
 /// Starts `coteach serve` on a free port and waits for its `listening on` line.
 pub fn start_server(dir: &std::path::Path) -> ServerProcess {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_coteach"))
+    start_server_with(dir, &[], &[])
+}
+
+/// `start_server` run under a wrapper command (e.g. `prlimit --nofile=1024:1024 --`) and
+/// with more settings in its environment.
+pub fn start_server_with(dir: &std::path::Path, wrapper: &[&str], env: &[(&str, &str)]) -> ServerProcess {
+    let bin = env!("CARGO_BIN_EXE_coteach");
+    let mut cmd = match wrapper.split_first() {
+        Some((program, args)) => {
+            let mut c = Command::new(program);
+            c.args(args).arg(bin);
+            c
+        }
+        None => Command::new(bin),
+    };
+    let mut child = cmd
         .arg("serve")
         .env("COTEACH_BIND", "127.0.0.1:0")
         .env("COTEACH_DB", dir.join("study.db"))
         .env("COTEACH_STUDY", repo_file("study.toml"))
         .env("COTEACH_BUNDLE", dir.join("teaching.json"))
         .env("COTEACH_ADMIN_TOKEN", ADMIN_TOKEN)
+        .envs(env.iter().copied())
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
