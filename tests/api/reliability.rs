@@ -3,7 +3,7 @@
 //! while the server writes.
 
 use crate::common::*;
-use crate::restart::{ServerProcess, start_server};
+use crate::restart::{ServerProcess, start_server, start_server_with};
 use rand::{Rng, SeedableRng};
 use reqwest::StatusCode;
 use serde_json::{Value, json};
@@ -246,31 +246,11 @@ async fn a_stale_teaching_bundle_is_recomputed() {
     server.child.wait().unwrap();
 }
 
-/// Runs a serve process with extra environment, returning it once it listens.
-fn start_with(dir: &std::path::Path, extra: &[(&str, &str)]) -> ServerProcess {
-    use std::io::{BufRead, BufReader};
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_coteach"));
-    cmd.arg("serve")
-        .env("COTEACH_BIND", "127.0.0.1:0")
-        .env("COTEACH_DB", dir.join("study.db"))
-        .env("COTEACH_STUDY", repo_file("study.toml"))
-        .env("COTEACH_BUNDLE", dir.join("teaching.json"))
-        .env("COTEACH_ADMIN_TOKEN", ADMIN_TOKEN)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null());
-    for (k, v) in extra {
-        cmd.env(k, v);
-    }
-    let mut child = cmd.spawn().unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
-    ServerProcess { child, base: line.trim().strip_prefix("listening on ").unwrap().to_string() }
-}
 
 #[tokio::test]
 async fn a_locked_database_answers_503_and_recovers() {
     let dir = tempfile::tempdir().unwrap();
-    let mut server = start_with(dir.path(), &[("COTEACH_BUSY_TIMEOUT_MS", "300")]);
+    let mut server = start_server_with(dir.path(), &[], &[("COTEACH_BUSY_TIMEOUT_MS", "300")]);
     let anon = Client { base: server.base.clone(), token: None, http: reqwest::Client::new() };
     let (st, _) = anon.post("/api/v1/participants", json!({"consent": true})).await;
     assert_eq!(st, StatusCode::CREATED);
@@ -312,7 +292,7 @@ async fn a_locked_database_answers_503_and_recovers() {
 async fn a_full_database_answers_503_and_keeps_what_it_had() {
     let dir = tempfile::tempdir().unwrap();
     // Migrations need about 25 pages; 40 leaves room for a few participants only.
-    let mut server = start_with(dir.path(), &[("COTEACH_MAX_PAGES", "40")]);
+    let mut server = start_server_with(dir.path(), &[], &[("COTEACH_MAX_PAGES", "40")]);
     let anon = Client { base: server.base.clone(), token: None, http: reqwest::Client::new() };
     let mut created = 0;
     let mut refused = None;
