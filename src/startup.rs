@@ -26,6 +26,11 @@ pub struct Config {
     pub seed: Option<u64>,
     pub busy_timeout_ms: u64,
     pub max_pages: Option<u64>,
+    /// fsync every commit (`COTEACH_SYNC=full`).
+    pub sync_full: bool,
+    /// Hold the lock beside the database file while serving, so that a second server on
+    /// the same file is refused at start (`serve` does; in-process test servers need not).
+    pub exclusive: bool,
     /// Register the study as a new version even when the database's participants ran
     /// another one (`--new-version`).
     pub new_version: bool,
@@ -53,6 +58,8 @@ impl Config {
             seed: None,
             busy_timeout_ms: 5000,
             max_pages: None,
+            sync_full: false,
+            exclusive: false,
             new_version: false,
             trust_proxy: false,
             max_in_flight: 256,
@@ -179,7 +186,12 @@ pub async fn build_state(config: &Config) -> anyhow::Result<(Arc<AppState>, Opti
     if let Some(dir) = config.db.parent().filter(|d| !d.as_os_str().is_empty()) {
         anyhow::ensure!(dir.is_dir(), "the database directory {} does not exist", dir.display());
     }
-    let opts = StoreOptions { busy_timeout: std::time::Duration::from_millis(config.busy_timeout_ms), max_pages: config.max_pages };
+    let opts = StoreOptions {
+        busy_timeout: std::time::Duration::from_millis(config.busy_timeout_ms),
+        max_pages: config.max_pages,
+        sync_full: config.sync_full,
+        exclusive: config.exclusive,
+    };
     let store = Store::open_with(&config.db, &opts).await.with_context(|| format!("cannot open the database {}", config.db.display()))?;
     check_version(&store, &study, &bundle, &config.db, config.new_version).await?;
     let (hash, printed) = admin_token_hash(&store, config.admin_token.clone()).await?;

@@ -349,6 +349,7 @@ pub async fn delete_participant(s: &Context, code: &str, reason: Option<&str>) -
         return Err(AppError::invalid("invalid_body", "the reason is at most 500 characters"));
     }
     let code = s.store.delete_participant(p.id, reason).await?.ok_or_else(|| AppError::not_found("no such participant"))?;
+    s.live.forget(p.id);
     // A deleted participant is in no figure from now on.
     s.figures.invalidate();
     tracing::info!(participant = %code, "participant deleted");

@@ -2,6 +2,7 @@
 //! is `pi*` of the state alone, and the turn is stored in one transaction with the game.
 
 use super::teaching::SCORE_SHEET;
+use super::live::LiveGame;
 use super::{AppError, AppResult, Context, position, require_stage};
 use crate::api::{GameState as GameAnswer, PerKind, TurnAnswer, TurnRequest};
 use crate::game::{Counts, State as GameState, check_action};
@@ -62,9 +63,16 @@ async fn load_state(state: &Context, p: &ParticipantRow, slot: Slot) -> AppResul
     game_answer(state, &g, &history)
 }
 
-/// The game of a round (or the practice, `PRACTICE`) as it stands.
-pub async fn game(state: &Context, p: &ParticipantRow, round: i64) -> AppResult<GameAnswer> {
-    load_state(state, p, Slot { round }).await
+/// The game of a round (or the practice, `PRACTICE`) as it stands, for the participant
+/// of a token: from memory, without reading the database, while it is being played.
+pub async fn game(state: &Context, token_hash: &str, round: i64) -> AppResult<GameAnswer> {
+    if let Some(entry) = state.live.participant_of(token_hash).and_then(|id| state.live.existing(id)) {
+        if let Some(l) = entry.lock().await.as_ref().filter(|l| l.game.round == round) {
+            return game_answer(state, &l.game, &l.turns);
+        }
+    }
+    let p = state.store.participant_by_token(token_hash).await?.ok_or(AppError::UnknownParticipant)?;
+    load_state(state, &p, Slot { round }).await
 }
 
 async fn create_game(state: &Context, tx: &mut WriteTx, p: &ParticipantRow, round: i64) -> AppResult<()> {
@@ -84,13 +92,29 @@ pub async fn start_practice(s: &Context, p: &ParticipantRow) -> AppResult<GameAn
     }
     tx.touch(p.id).await?;
     tx.commit().await?;
-    load_state(s, p, Slot { round: PRACTICE }).await
+    keep_live(s, p.clone(), PRACTICE).await
+}
+
+/// The game just opened (or opened again), kept in memory for its turns; `p` is the
+/// participant at the game's step.
+async fn keep_live(s: &Context, p: ParticipantRow, round: i64) -> AppResult<GameAnswer> {
+    let entry = s.live.entry(p.id);
+    // Under the participant's lock no turn of theirs is being stored: what is read now is
+    // the game as it stands.
+    let mut held = entry.lock().await;
+    let Some(g) = s.store.game(p.id, round).await? else {
+        return Err(AppError::internal("game", "a game just opened is not there"));
+    };
+    let turns = s.store.turns(g.id).await?;
+    let answer = game_answer(s, &g, &turns)?;
+    *held = (!g.done).then(|| LiveGame { participant: p, game: g, turns });
+    Ok(answer)
 }
 
 /// Opens the round's game once its teaching is done; calling it again returns the game.
 pub async fn start_round(s: &Context, p: &ParticipantRow, round: i64) -> AppResult<GameAnswer> {
     if require_stage(p, Stage::Game, Some(round)).is_ok() {
-        return load_state(s, p, Slot { round }).await;
+        return keep_live(s, p.clone(), round).await;
     }
     require_stage(p, Stage::Teaching, Some(round))?;
     let cfg = s.round_configuration(p, round)?;
@@ -112,14 +136,14 @@ pub async fn start_round(s: &Context, p: &ParticipantRow, round: i64) -> AppResu
     if !tx.move_on(p.id, (p.stage.as_str(), p.round), (Stage::Game.as_str(), round)).await? {
         // A simultaneous start got there first: the game it opened is the answer to both.
         let now = tx.participant(p.id).await?;
-        drop(tx);
+        tx.end_read().await?;
         return match require_stage(&now, Stage::Game, Some(round)) {
-            Ok(()) => load_state(s, &now, Slot { round }).await,
+            Ok(()) => keep_live(s, now, round).await,
             Err(_) => Err(AppError::wrong_stage("the participant moved on while the game was being opened")),
         };
     }
     tx.commit().await?;
-    load_state(s, p, Slot { round }).await
+    keep_live(s, ParticipantRow { stage: Stage::Game, round, ..p.clone() }, round).await
 }
 
 /// True when the participant has just finished this slot's game, so only a resent last turn
@@ -133,20 +157,8 @@ fn just_finished(p: &ParticipantRow, slot: Slot) -> bool {
     }
 }
 
-/// Plays a turn of the game of `round` (or the practice) for the participant of a token.
-/// SPEC's order of checks: stage, body (read only then), turn number, legality.
-pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce() -> AppResult<TurnRequest>) -> AppResult<TurnAnswer> {
-    let slot = Slot { round };
-    // The participant and the game in one read: this is the hot path.
-    let (p, game) = s.store.turn_context(token_hash, slot.round).await?.ok_or(AppError::UnknownParticipant)?;
-    let p = &p;
-    // After the last turn the stage has moved on; only that turn resent is still answered.
-    let stage_error = match slot.require(p) {
-        Ok(()) => None,
-        Err(e) if !just_finished(p, slot) => return Err(e),
-        Err(e) => Some(e),
-    };
-    let req = body()?;
+/// The action of a turn request, refused when it is not one at all.
+fn parse_request(s: &Context, req: &TurnRequest) -> AppResult<crate::game::Action> {
     let kinds = &s.study.kinds;
     let human = kinds
         .parse_action(&req.action)
@@ -156,20 +168,59 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
             return Err(AppError::invalid("invalid_body", "decision_ms must be a number of milliseconds between 0 and 3600000"));
         }
     }
-    let received_at = now();
-    let Some(g) = game else {
-        return Err(AppError::wrong_stage("start the game first (POST the game)"));
+    Ok(human)
+}
+
+/// Plays a turn of the game of `round` (or the practice) for the participant of a token.
+/// SPEC's order of checks: stage, body (read only then), turn number, legality.
+///
+/// The hot path reads nothing from the database: the game is in memory (`live`), held
+/// locked across the commit of the turn, and changed only once the turn has committed.
+pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce() -> AppResult<TurnRequest>) -> AppResult<TurnAnswer> {
+    let slot = Slot { round };
+    // One budget for every wait of the request: for this participant's other turn, and
+    // for the writer (as every state change has).
+    let started = std::time::Instant::now();
+    let participant_id = match s.live.participant_of(token_hash) {
+        Some(id) => id,
+        None => {
+            let p = s.store.participant_by_token(token_hash).await?.ok_or(AppError::UnknownParticipant)?;
+            s.live.remember_session(token_hash, p.id);
+            p.id
+        }
     };
+    let entry = s.live.entry(participant_id);
+    let wait = s.store.busy_timeout().saturating_sub(started.elapsed());
+    let mut held = tokio::time::timeout(wait, entry.lock()).await.map_err(|_| StoreError::timed_out())?;
+    if !held.as_ref().is_some_and(|l| l.game.round == round && !l.game.done) {
+        *held = None;
+        // The participant and the game in one read, then the game's turns.
+        let (p, game) = s.store.turn_context(token_hash, slot.round).await?.ok_or(AppError::UnknownParticipant)?;
+        match game {
+            Some(g) if slot.require(&p).is_ok() && !g.done => {
+                let turns = s.store.turns(g.id).await?;
+                *held = Some(LiveGame { participant: p, game: g, turns });
+            }
+            game => return refuse_or_replay(s, &p, game, slot, body).await,
+        }
+    }
+    let live = held.as_mut().expect("loaded above");
+    let req = body()?;
+    let human = parse_request(s, &req)?;
+    let received_at = now();
+    let kinds = &s.study.kinds;
+    let (p, g) = (&live.participant, &live.game);
     let turn = req.turn as i64;
     if turn + 1 == g.turn {
-        return replay(s, &g, turn, &req.action, stage_error).await;
+        // The last turn sent again (its answer was lost on the way): answered from memory.
+        let last = live.turns.last().ok_or_else(|| AppError::internal("live game", "a turn number past no turn"))?;
+        if last.human == req.action {
+            return stored_answer(last);
+        }
+        return Err(AppError::wrong_turn(format!("turn {turn} was already played with {:?}; the next turn is {}", last.human, turn + 1)));
     }
-    if let Some(e) = stage_error {
-        return Err(e);
-    }
-    if g.done || turn != g.turn {
-        let expect = if g.done { "the game is over".to_string() } else { format!("the next turn is {}", g.turn) };
-        return Err(AppError::wrong_turn(format!("turn {turn} cannot be played: {expect}")));
+    if turn != g.turn {
+        return Err(AppError::wrong_turn(format!("turn {turn} cannot be played: the next turn is {}", g.turn)));
     }
     let before = GameState { counts: Counts(g.counts()), steps_left: g.steps_left as u32 };
     check_action(kinds, &before, "you", human).map_err(|e| AppError::invalid("illegal_action", e.to_string()))?;
@@ -208,25 +259,21 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
         done_after: done,
     };
     if !done {
-        // Most turns: one statement, its triggers advance the game, committed on its own.
-        if !s.store.record_turn(&new_turn).await? {
-            return replay(s, &g, turn, &req.action, None).await;
+        // Most turns: one statement in the open batch; its triggers advance the game.
+        if !s.store.record_turn(&new_turn, started).await? {
+            // The database holds a turn the memory does not: read it again next time.
+            let game_id = g.id;
+            *held = None;
+            return replay(s, game_id, turn, &req.action, None).await;
         }
+        live.played(new_turn);
         return Ok(answer);
     }
     // The last turn also stores the game's measures and moves the participant on.
-    let mut tx = s.store.begin().await?;
-    match tx.insert_turn(&new_turn).await {
-        Ok(()) => {}
-        Err(StoreError::StaleTurn) => {
-            drop(tx);
-            return replay(s, &g, turn, &req.action, None).await;
-        }
-        Err(e) => return Err(e.into()),
-    }
-    let turns = tx.turns(g.id).await?;
-    let records: Vec<TurnRecord> = turns
+    let records: Vec<TurnRecord> = live
+        .turns
         .iter()
+        .chain(std::iter::once(&new_turn))
         .map(|t| TurnRecord { human_idle: t.human == "none", robot_idle: t.robot == "none", collision: t.collision, decision_ms: t.decision_ms })
         .collect();
     let f = fluency(&records);
@@ -238,18 +285,45 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
         collisions: f.collisions as i64,
         mean_decision_ms: f.mean_decision_ms,
     };
-    tx.finish_game(g.id, &end).await?;
     let next = position(p).next(p.rounds().len() as u32);
-    if !tx.move_on(p.id, (p.stage.as_str(), p.round), (next.stage.as_str(), next.round as i64)).await? {
-        return Err(AppError::wrong_stage("the participant moved on while the last turn was being stored"));
+    if !s.store.record_last_turn(&new_turn, &end, p.id, (p.stage.as_str(), p.round), (next.stage.as_str(), next.round as i64), started).await? {
+        let game_id = g.id;
+        *held = None;
+        return replay(s, game_id, turn, &req.action, None).await;
     }
-    tx.commit().await?;
+    // The game is over and the participant has moved on: nothing live is left to keep.
+    *held = None;
     Ok(answer)
 }
 
+/// A turn for a participant with no game being played in that slot: refused, or the last
+/// turn of a finished game sent again (whose answer may have been lost), answered as stored.
+async fn refuse_or_replay(s: &Context, p: &ParticipantRow, game: Option<GameRow>, slot: Slot, body: impl FnOnce() -> AppResult<TurnRequest>) -> AppResult<TurnAnswer> {
+    // After the last turn the stage has moved on; only that turn resent is still answered.
+    let stage_error = match slot.require(p) {
+        Ok(()) => None,
+        Err(e) if !just_finished(p, slot) => return Err(e),
+        Err(e) => Some(e),
+    };
+    let req = body()?;
+    parse_request(s, &req)?;
+    let Some(g) = game else {
+        return Err(AppError::wrong_stage("start the game first (POST the game)"));
+    };
+    let turn = req.turn as i64;
+    if turn + 1 == g.turn {
+        return replay(s, g.id, turn, &req.action, stage_error).await;
+    }
+    if let Some(e) = stage_error {
+        return Err(e);
+    }
+    let expect = if g.done { "the game is over".to_string() } else { format!("the next turn is {}", g.turn) };
+    Err(AppError::wrong_turn(format!("turn {turn} cannot be played: {expect}")))
+}
+
 /// A turn sent again: the stored answer when it is the same move, else a refusal.
-async fn replay(s: &Context, g: &GameRow, turn: i64, action: &str, stage_error: Option<AppError>) -> AppResult<TurnAnswer> {
-    let Some(last) = s.store.turn(g.id, turn).await? else {
+async fn replay(s: &Context, game_id: i64, turn: i64, action: &str, stage_error: Option<AppError>) -> AppResult<TurnAnswer> {
+    let Some(last) = s.store.turn(game_id, turn).await? else {
         return Err(AppError::wrong_turn(format!("turn {turn} is not the next turn")));
     };
     if last.human == action {

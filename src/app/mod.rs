@@ -7,6 +7,7 @@ pub mod admin;
 pub mod enrolment;
 pub mod figures;
 pub mod games;
+pub mod live;
 pub mod monitor;
 pub mod questions;
 pub mod sessions;
@@ -35,6 +36,8 @@ pub struct Context {
     pub version: String,
     /// The dashboard's and analysis page's figures, refreshed at most every few seconds.
     pub figures: figures::FigureCache,
+    /// The games being played, as of their last committed turn.
+    pub live: live::LiveGames,
 }
 
 impl Context {
@@ -50,7 +53,7 @@ impl Context {
             None => rand_chacha::ChaCha8Rng::from_os_rng(),
         });
         let version = crate::study::version::version(&study, &bundle).0;
-        Context { study, bundle, robots, store, latin_square, study_rng, version, figures: figures::FigureCache::default() }
+        Context { study, bundle, robots, store, latin_square, study_rng, version, figures: figures::FigureCache::default(), live: live::LiveGames::default() }
     }
 
     /// The configuration a participant plays in round `round`.

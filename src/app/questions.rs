@@ -51,6 +51,7 @@ pub async fn answer_strategy(s: &Context, p: &ParticipantRow, round: i64, choice
     let mut tx = s.store.begin().await?;
     // The step moves on first: of two simultaneous answers, the second finds it gone.
     if !tx.move_on(p.id, (p.stage.as_str(), p.round), (next.stage.as_str(), next.round as i64)).await? {
+        tx.end_read().await?;
         return Err(AppError::wrong_stage("this round's strategy question was answered already"));
     }
     tx.insert_strategy(&row).await?;
@@ -94,6 +95,7 @@ pub fn check_answers(s: &Context, a: &Map<String, Value>) -> AppResult<BTreeMap<
 pub async fn store_survey(s: &Context, p: &ParticipantRow, answers: &BTreeMap<String, i64>) -> AppResult<()> {
     let mut tx = s.store.begin().await?;
     if !tx.move_on(p.id, (p.stage.as_str(), p.round), (Stage::Completion.as_str(), 0)).await? {
+        tx.end_read().await?;
         return Err(AppError::wrong_stage("the questionnaire was answered already"));
     }
     for (k, v) in answers {
@@ -116,6 +118,7 @@ pub async fn finish(s: &Context, p: &ParticipantRow) -> AppResult<Completion> {
     let code = s.study.platform_completion_code().unwrap_or_else(completion_code);
     let mut tx = s.store.begin().await?;
     if !tx.complete(p.id, &code).await? {
+        tx.end_read().await?;
         return Err(AppError::wrong_stage("the study is already complete"));
     }
     tx.commit().await?;

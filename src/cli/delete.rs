@@ -33,7 +33,10 @@ pub fn delete(args: DeleteArgs) -> anyhow::Result<()> {
     Study::from_path(&args.study.study)?;
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     rt.block_on(async {
-        let store = Store::open(&args.db).await.with_context(|| format!("cannot open {}", args.db.display()))?;
+        // Exclusive: a running server keeps live games in memory, so it deletes through its
+        // admin page, never behind its back.
+        let opts = crate::store::StoreOptions { exclusive: true, ..Default::default() };
+        let store = Store::open_with(&args.db, &opts).await.with_context(|| format!("cannot open {} (while the server runs, delete from its admin page)", args.db.display()))?;
         let p = match (&args.prolific_pid, &args.participant) {
             (Some(pid), _) => store.participant_by_prolific(pid).await?,
             (None, Some(code)) => store.participant_by_code(code).await?,

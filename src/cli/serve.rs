@@ -31,6 +31,10 @@ pub struct ServeArgs {
     /// Cap on the database size in 4 KiB pages (beyond it, writes answer 503).
     #[arg(long, env = "COTEACH_MAX_PAGES")]
     pub max_pages: Option<u64>,
+    /// `full`: every commit waits until it is on disk (fsync), so acknowledged answers
+    /// survive a power cut too; `normal` (default): they survive a killed process.
+    #[arg(long, env = "COTEACH_SYNC", default_value = "normal", value_parser = ["normal", "full"])]
+    pub sync: String,
     /// Register a changed study file as a new version in this database (else `serve`
     /// refuses a database whose participants ran another version, with status 2).
     #[arg(long, env = "COTEACH_NEW_VERSION")]
@@ -62,6 +66,8 @@ impl ServeArgs {
             seed: self.seed,
             busy_timeout_ms: self.busy_timeout_ms,
             max_pages: self.max_pages,
+            sync_full: self.sync == "full",
+            exclusive: true,
             new_version: self.new_version,
             trust_proxy: self.trust_proxy,
             max_in_flight: self.max_in_flight,

@@ -34,18 +34,22 @@ impl Store {
     /// Moves a live session's expiry to `ttl_seconds` from now.
     pub async fn extend_admin_session(&self, id_hash: &str, ttl_seconds: i64) -> StoreResult<()> {
         let t = unix_now();
-        sqlx::query("UPDATE admin_sessions SET expires_at = ? WHERE id_hash = ? AND expires_at > ?")
+        let mut job = self.single().await?;
+        let r = sqlx::query("UPDATE admin_sessions SET expires_at = ? WHERE id_hash = ? AND expires_at > ?")
             .bind(t + ttl_seconds)
             .bind(id_hash)
             .bind(t)
-            .execute(&mut *self.writer().await?)
+            .execute(&mut *job)
             .await
             .map(|_| ())
-            .map_err(StoreError::from)
+            .map_err(StoreError::from);
+        job.settle(r).await
     }
 
     pub async fn revoke_admin_session(&self, id_hash: &str) -> StoreResult<()> {
-        sqlx::query("DELETE FROM admin_sessions WHERE id_hash = ?").bind(id_hash).execute(&mut *self.writer().await?).await.map(|_| ()).map_err(StoreError::from)
+        let mut job = self.single().await?;
+        let r = sqlx::query("DELETE FROM admin_sessions WHERE id_hash = ?").bind(id_hash).execute(&mut *job).await.map(|_| ()).map_err(StoreError::from);
+        job.settle(r).await
     }
 
     /// Whether a Prolific id has enrolled before (a read, outside any write transaction).

@@ -19,6 +19,13 @@ pub enum StoreError {
     /// The turn is not its game's next one (a copy of the same request got there first).
     #[error("the turn is not the game's next turn")]
     StaleTurn,
+    /// The batch of writes this one was part of did not commit (a full disk, an I/O error):
+    /// nothing of it was stored.
+    #[error("the batch of writes did not commit (full: {full})")]
+    BatchLost { full: bool },
+    /// Another process serves the same database file.
+    #[error("{0}")]
+    InUse(String),
     #[error("the database schema could not be brought up to date: {0}")]
     Migration(#[from] sqlx::migrate::MigrateError),
     #[error(transparent)]
@@ -72,9 +79,14 @@ impl StoreError {
         }
     }
 
+    /// A wait for the writer (or for what comes before it) that ran out of its budget.
+    pub fn timed_out() -> Self {
+        StoreError::Unavailable(sqlx::Error::PoolTimedOut)
+    }
+
     /// Whether the same request may succeed when sent again later.
     pub fn is_temporary(&self) -> bool {
-        matches!(self, StoreError::Unavailable(_) | StoreError::Full(_))
+        matches!(self, StoreError::Unavailable(_) | StoreError::Full(_) | StoreError::BatchLost { .. })
     }
 }
 

@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
-use sqlx::{FromRow, Sqlite, Transaction};
+use sqlx::{FromRow, Sqlite};
 use std::path::Path;
 use std::time::Duration;
 
@@ -15,6 +15,7 @@ mod types;
 mod writer;
 
 pub use error::{StoreError, StoreResult};
+pub use writer::WriterStats;
 pub use shown::{ItemOrderRow, PlayRow, ServeRow, StageEventRow};
 /// Typed JSON columns (round orders, counts) decode into and encode from this.
 pub use sqlx::types::Json;
@@ -27,11 +28,34 @@ pub struct StoreOptions {
     pub busy_timeout: Duration,
     /// Caps the database at this many pages (4 KiB each): a full database answers 503.
     pub max_pages: Option<u64>,
+    /// Every commit waits for the disk (fsync): survives a power cut, not only a killed
+    /// process (`COTEACH_SYNC=full`).
+    pub sync_full: bool,
+    /// Refuse a second exclusive opener of the same file (a lock on `FILE.lock`): the
+    /// server keeps live games in memory, so it must be the file's only writer.
+    pub exclusive: bool,
 }
 
 impl Default for StoreOptions {
     fn default() -> Self {
-        StoreOptions { busy_timeout: Duration::from_secs(5), max_pages: None }
+        StoreOptions { busy_timeout: Duration::from_secs(5), max_pages: None, sync_full: false, exclusive: false }
+    }
+}
+
+/// Takes the lock beside the database file, or says who holds it.
+fn lock_beside(path: &Path) -> StoreResult<std::fs::File> {
+    let mut name = path.as_os_str().to_owned();
+    name.push(".lock");
+    let lock_path = std::path::PathBuf::from(name);
+    let file = std::fs::OpenOptions::new().create(true).truncate(false).read(true).write(true).open(&lock_path).map_err(|e| StoreError::InUse(format!("cannot open {}: {e}", lock_path.display())))?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => Err(StoreError::InUse(format!(
+            "another coteach process is serving {} (it holds {}); stop it first, or give this one another database",
+            path.display(),
+            lock_path.display()
+        ))),
+        Err(std::fs::TryLockError::Error(e)) => Err(StoreError::InUse(format!("cannot lock {}: {e}", lock_path.display()))),
     }
 }
 
@@ -39,12 +63,14 @@ impl Default for StoreOptions {
 /// serialised) and several readers (WAL lets them read while the writer writes).
 #[derive(Clone, Debug)]
 pub struct Store {
-    write: SqlitePool,
     read: SqlitePool,
     /// The experimenter's reads (dashboard, analysis, lists) on their own connection, so
     /// that they never queue participants' reads.
     admin_read: SqlitePool,
-    writer_budget: std::sync::Arc<writer::WriterBudget>,
+    writer: std::sync::Arc<writer::GroupWriter>,
+    /// Held while the store is open when it was opened exclusive (`serve`): the live games
+    /// in memory are the authority between commits, so no second server may write the file.
+    _lock: Option<std::sync::Arc<std::fs::File>>,
 }
 
 #[derive(Debug, Clone, FromRow, Serialize)]
@@ -251,6 +277,8 @@ impl Store {
     }
 
     pub async fn open_with(path: &Path, o: &StoreOptions) -> StoreResult<Store> {
+        // Before anything touches the file: a second server must not even migrate it.
+        let lock = if o.exclusive { Some(std::sync::Arc::new(lock_beside(path)?)) } else { None };
         let mut opts = SqliteConnectOptions::new()
             .filename(path)
             .create_if_missing(true)
@@ -272,21 +300,30 @@ impl Store {
             opts = opts.pragma("max_page_count", pages.to_string());
         }
         // The writer is asked for with the busy timeout as its deadline (not sqlx's 30 s).
-        let writer_budget = writer::WriterBudget::new(o.busy_timeout);
-        let b = writer_budget.clone();
-        let write = SqlitePoolOptions::new().max_connections(1).acquire_timeout(o.busy_timeout).after_connect(move |_, _| {
-                // A new writer connection starts with the whole busy timeout.
-                b.current_ms.store(b.budget.as_millis() as u64, std::sync::atomic::Ordering::Relaxed);
-                Box::pin(async { Ok(()) })
-            }).connect_with(opts.clone()).await?;
+        let write_opts = opts.clone().synchronous(if o.sync_full { SqliteSynchronous::Full } else { SqliteSynchronous::Normal });
+        let write = SqlitePoolOptions::new().max_connections(1).acquire_timeout(o.busy_timeout).connect_lazy_with(write_opts);
         let read_only = opts.read_only(true);
         let read = SqlitePoolOptions::new().max_connections(4).connect_with(read_only.clone()).await?;
         let admin_read = SqlitePoolOptions::new().max_connections(1).connect_with(read_only).await?;
-        Ok(Store { write, read, admin_read, writer_budget })
+        Ok(Store { writer: writer::GroupWriter::new(write, o.busy_timeout), read, admin_read, _lock: lock })
+    }
+
+    /// How the group commit has gone so far.
+    pub fn writer_stats(&self) -> WriterStats {
+        self.writer.stats()
     }
 
     pub async fn close(&self) {
-        self.write.close().await;
+        self.writer.close().await;
+        let st = self.writer.stats();
+        tracing::info!(
+            batches = st.batches_committed,
+            writes = st.jobs_committed,
+            lost = st.batches_lost,
+            writes_per_commit = format!("{:.1}", st.jobs_committed as f64 / st.batches_committed.max(1) as f64),
+            "group commit"
+        );
+        self.writer.pool().close().await;
         self.read.close().await;
         self.admin_read.close().await;
     }
@@ -300,8 +337,21 @@ impl Store {
         sqlx::query("SELECT 1").execute(&self.read).await.map(|_| ()).map_err(StoreError::from)
     }
 
+    /// A write transaction: a job of the open batch, inside its own savepoint.
     pub async fn begin(&self) -> StoreResult<WriteTx> {
-        Ok(WriteTx(sqlx::Transaction::begin(self.writer().await?, None).await?))
+        Ok(WriteTx(self.writer.job(true, std::time::Instant::now()).await?))
+    }
+
+    /// How long a state change may wait in all (for the lock of another process, and in
+    /// the queue for the writer) before it is refused as unavailable.
+    pub fn busy_timeout(&self) -> Duration {
+        self.writer.budget()
+    }
+
+    /// A job for one statement (atomic on its own, so no savepoint): pass its result to
+    /// `Job::settle`.
+    async fn single(&self) -> StoreResult<writer::Job> {
+        self.writer.job(false, std::time::Instant::now()).await
     }
 
     pub async fn setting(&self, key: &str) -> StoreResult<Option<String>> {
@@ -314,22 +364,23 @@ impl Store {
     /// `Ok(false)`: the write went through but the file is full.
     pub async fn write_probe(&self) -> StoreResult<bool> {
         let at = time::OffsetDateTime::now_utc().unix_timestamp_nanos().to_string();
-        self.set_setting("health_probe", &at).await?;
-        let (count, max): (i64, i64) = sqlx::query_as("SELECT (SELECT page_count FROM pragma_page_count()), (SELECT max_page_count FROM pragma_max_page_count())")
-            .fetch_one(&mut *self.writer().await?)
-            .await
-            .map_err(StoreError::from)?;
+        let mut job = self.single().await?;
+        let r = async {
+            set_setting_query("health_probe", &at).execute(&mut *job).await?;
+            sqlx::query_as::<_, (i64, i64)>("SELECT (SELECT page_count FROM pragma_page_count()), (SELECT max_page_count FROM pragma_max_page_count())")
+                .fetch_one(&mut *job)
+                .await
+        }
+        .await
+        .map_err(StoreError::from);
+        let (count, max) = job.settle(r).await?;
         Ok(count < max)
     }
 
     pub async fn set_setting(&self, key: &str, value: &str) -> StoreResult<()> {
-        sqlx::query("INSERT INTO settings (key, value) VALUES (?, ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value")
-            .bind(key)
-            .bind(value)
-            .execute(&mut *self.writer().await?)
-            .await
-            .map(|_| ())
-            .map_err(StoreError::from)
+        let mut job = self.single().await?;
+        let r = set_setting_query(key, value).execute(&mut *job).await.map(|_| ()).map_err(StoreError::from);
+        job.settle(r).await
     }
 
     pub async fn participant_by_token(&self, token_hash: &str) -> StoreResult<Option<ParticipantRow>> {
@@ -478,7 +529,7 @@ impl Store {
 
     /// Excludes or includes a participant and writes the audit line, in one transaction.
     pub async fn set_excluded(&self, participant_id: i64, excluded: bool, reason: Option<&str>) -> StoreResult<bool> {
-        let mut tx = sqlx::Transaction::begin(self.writer().await?, None).await?;
+        let mut tx = self.begin().await?.0;
         let r = sqlx::query("UPDATE participants SET excluded = ?, exclusion_reason = ? WHERE id = ?")
             .bind(excluded)
             .bind(reason)
@@ -503,7 +554,7 @@ impl Store {
     /// does so ON DELETE CASCADE), and writes the audit line, in one transaction. `None`
     /// when there is no such participant; else their code.
     pub async fn delete_participant(&self, participant_id: i64, reason: Option<&str>) -> StoreResult<Option<String>> {
-        let mut tx = sqlx::Transaction::begin(self.writer().await?, None).await?;
+        let mut tx = self.begin().await?.0;
         let Some((code, phase)): Option<(String, String)> = sqlx::query_as("SELECT code, phase FROM participants WHERE id = ?")
             .bind(participant_id)
             .fetch_optional(&mut *tx)
@@ -534,20 +585,23 @@ impl Store {
 
     /// Registers a study version (nothing when it is known already).
     pub async fn register_version(&self, fingerprint: &str, summary: &str) -> StoreResult<()> {
-        sqlx::query("INSERT INTO study_versions (fingerprint, registered_at, summary) VALUES (?, ?, ?) ON CONFLICT(fingerprint) DO NOTHING")
+        let mut job = self.single().await?;
+        let r = sqlx::query("INSERT INTO study_versions (fingerprint, registered_at, summary) VALUES (?, ?, ?) ON CONFLICT(fingerprint) DO NOTHING")
             .bind(fingerprint)
             .bind(now())
             .bind(summary)
-            .execute(&mut *self.writer().await?)
+            .execute(&mut *job)
             .await
             .map(|_| ())
-            .map_err(StoreError::from)
+            .map_err(StoreError::from);
+        job.settle(r).await
     }
 
     /// Participants enrolled before versions were recorded join `fingerprint`; how many.
     pub async fn adopt_unversioned(&self, fingerprint: &str) -> StoreResult<u64> {
-        let r = sqlx::query("UPDATE participants SET study_version = ? WHERE study_version IS NULL").bind(fingerprint).execute(&mut *self.writer().await?).await?;
-        Ok(r.rows_affected())
+        let mut job = self.single().await?;
+        let r = sqlx::query("UPDATE participants SET study_version = ? WHERE study_version IS NULL").bind(fingerprint).execute(&mut *job).await.map_err(StoreError::from);
+        Ok(job.settle(r).await?.rows_affected())
     }
 
     /// Participants without a recorded version.
@@ -574,7 +628,7 @@ impl Store {
     /// Switches the study between `pilot` and `live` and writes the audit line, in one
     /// transaction; `false` when it was in that phase already.
     pub async fn switch_phase(&self, phase: &str, reason: Option<&str>) -> StoreResult<bool> {
-        let mut tx = sqlx::Transaction::begin(self.writer().await?, None).await?;
+        let mut tx = self.begin().await?.0;
         let current: String = current_phase_query().fetch_one(&mut *tx).await?;
         if current == phase {
             return Ok(false);
@@ -605,12 +659,64 @@ impl Store {
         Ok(out)
     }
 
-    /// Stores a turn that does not end its game, outside any transaction: the statement and
-    /// its triggers commit atomically on their own. `Ok(false)`: the turn was not the game's
-    /// next (a concurrent copy of the same request got there first).
-    pub async fn record_turn(&self, t: &TurnRow) -> StoreResult<bool> {
-        match insert_turn_query(t).execute(&mut *self.writer().await?).await.map_err(|e| StoreError::from(e).of_turn()) {
+    /// Stores a turn that does not end its game: one statement (its triggers advance the
+    /// game) in the open batch, answered once the batch has committed. `Ok(false)`: the turn
+    /// was not the game's next (a concurrent copy of the same request got there first).
+    /// `since`: when the request began waiting, so that its waits do not add up.
+    pub async fn record_turn(&self, t: &TurnRow, since: std::time::Instant) -> StoreResult<bool> {
+        match self.writer.turn(t.clone(), since).await {
             Ok(_) => Ok(true),
+            Err(StoreError::StaleTurn) => Ok(false),
+            Err(e) => Err(e),
+        }
+    }
+
+    /// Stores a game's last turn, the game's measures and the participant's move to
+    /// `to` (from `from`, only if they are still there) with its stage event: one job of
+    /// the open batch, in one round trip to SQLite. `Ok(false)`: the turn was played
+    /// already (nothing stored). A participant no longer at `from` cannot happen while the
+    /// game is live in memory; should it, the whole batch is undone and `Unavailable` told.
+    pub async fn record_last_turn(&self, t: &TurnRow, end: &GameEnd, participant_id: i64, from: (&str, i64), to: (&str, i64), since: std::time::Instant) -> StoreResult<bool> {
+        let at = now();
+        let q = sqlx::query(
+            "INSERT INTO turns (game_id, turn, counts_before, steps_left_before, human, robot, collision, reward, score, shown_at, received_at, decision_ms, answer, counts_after, steps_left_after, done_after)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?);
+             UPDATE games SET finished_at = ?, performance_ratio = ?, human_idle_share = ?, robot_idle_share = ?, concurrent_share = ?, collisions = ?, mean_decision_ms = ? WHERE id = ?;
+             UPDATE participants SET stage = ?, round = ?, last_seen_at = ? WHERE id = ? AND stage = ? AND round = ?;
+             INSERT INTO stage_events (participant_id, stage, round, entered_at) SELECT ?, ?, ?, ? WHERE changes() = 1;",
+        );
+        let q = bind_turn(q, t)
+            .bind(&at)
+            .bind(end.performance_ratio)
+            .bind(end.human_idle_share)
+            .bind(end.robot_idle_share)
+            .bind(end.concurrent_share)
+            .bind(end.collisions)
+            .bind(end.mean_decision_ms)
+            .bind(t.game_id)
+            .bind(to.0)
+            .bind(to.1)
+            .bind(&at)
+            .bind(participant_id)
+            .bind(from.0)
+            .bind(from.1)
+            .bind(participant_id)
+            .bind(to.0)
+            .bind(to.1)
+            .bind(&at);
+        let mut job = self.writer.job(false, since).await?;
+        let r = q.execute(&mut *job).await.map_err(|e| StoreError::from(e).of_turn());
+        // Four rows: the turn, the game, the participant and their stage event.
+        let r = match r {
+            Ok(done) if done.rows_affected() == 4 => Ok(true),
+            Ok(done) => {
+                tracing::error!(rows = done.rows_affected(), participant_id, "a live game's participant was not at its game step");
+                Err(StoreError::Unavailable(sqlx::Error::Protocol("the participant had moved on".into())))
+            }
+            Err(e) => Err(e),
+        };
+        match job.settle(r).await {
+            Ok(stored) => Ok(stored),
             Err(StoreError::StaleTurn) => Ok(false),
             Err(e) => Err(e),
         }
@@ -624,7 +730,9 @@ impl Store {
     /// Copies a consistent snapshot of the database to `dest` (SQLite's VACUUM INTO), safe
     /// while the server writes.
     pub async fn backup_to(&self, dest: &Path) -> StoreResult<()> {
-        sqlx::query("VACUUM INTO ?").bind(dest.to_string_lossy().to_string()).execute(&mut *self.writer().await?).await.map(|_| ()).map_err(StoreError::from)
+        // VACUUM cannot run inside a transaction: the open batch commits first.
+        let mut alone = self.writer.alone().await?;
+        sqlx::query("VACUUM INTO ?").bind(dest.to_string_lossy().to_string()).execute(&mut *alone).await.map(|_| ()).map_err(StoreError::from)
     }
 
     pub async fn integrity_check(&self) -> StoreResult<String> {
@@ -635,6 +743,10 @@ impl Store {
 
 // Queries that both the readers and a write transaction run.
 type QueryAs<T> = sqlx::query::QueryAs<'static, Sqlite, T, sqlx::sqlite::SqliteArguments>;
+
+fn set_setting_query<'a>(key: &'a str, value: &'a str) -> sqlx::query::Query<'a, Sqlite, sqlx::sqlite::SqliteArguments> {
+    sqlx::query("INSERT INTO settings (key, value) VALUES (?, ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value").bind(key).bind(value)
+}
 
 fn game_query(participant_id: i64, round: i64) -> QueryAs<GameRow> {
     sqlx::query_as::<_, GameRow>("SELECT * FROM games WHERE participant_id = ? AND round = ?").bind(participant_id).bind(round)
@@ -653,11 +765,44 @@ fn views_query(participant_id: i64, round: i64) -> sqlx::query::QueryScalar<'sta
 }
 
 fn insert_turn_query(t: &TurnRow) -> sqlx::query::Query<'_, Sqlite, sqlx::sqlite::SqliteArguments> {
-    sqlx::query(
-        "INSERT INTO turns (game_id, turn, counts_before, steps_left_before, human, robot, collision, reward, score, shown_at, received_at, decision_ms, answer, counts_after, steps_left_after, done_after)
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+    bind_turn(
+        sqlx::query(
+            "INSERT INTO turns (game_id, turn, counts_before, steps_left_before, human, robot, collision, reward, score, shown_at, received_at, decision_ms, answer, counts_after, steps_left_after, done_after)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        ),
+        t,
     )
-    .bind(t.game_id)
+}
+
+/// One statement storing several turns (of different games).
+fn insert_turns_query(rows: &[&TurnRow]) -> sqlx::QueryBuilder<Sqlite> {
+    let mut q = sqlx::QueryBuilder::new(
+        "INSERT INTO turns (game_id, turn, counts_before, steps_left_before, human, robot, collision, reward, score, shown_at, received_at, decision_ms, answer, counts_after, steps_left_after, done_after) ",
+    );
+    q.push_values(rows, |mut b, t| {
+        b.push_bind(t.game_id)
+            .push_bind(t.turn)
+            .push_bind(&t.counts_before)
+            .push_bind(t.steps_left_before)
+            .push_bind(&t.human)
+            .push_bind(&t.robot)
+            .push_bind(t.collision)
+            .push_bind(t.reward)
+            .push_bind(t.score)
+            .push_bind(&t.shown_at)
+            .push_bind(&t.received_at)
+            .push_bind(t.decision_ms)
+            .push_bind(&t.answer)
+            .push_bind(&t.counts_after)
+            .push_bind(t.steps_left_after)
+            .push_bind(t.done_after);
+    });
+    q
+}
+
+/// Binds a turn's sixteen columns, in the order of `insert_turn_query`.
+fn bind_turn<'q>(q: sqlx::query::Query<'q, Sqlite, sqlx::sqlite::SqliteArguments>, t: &'q TurnRow) -> sqlx::query::Query<'q, Sqlite, sqlx::sqlite::SqliteArguments> {
+    q.bind(t.game_id)
     .bind(t.turn)
     .bind(&t.counts_before)
     .bind(t.steps_left_before)
@@ -675,13 +820,20 @@ fn insert_turn_query(t: &TurnRow) -> sqlx::query::Query<'_, Sqlite, sqlx::sqlite
     .bind(t.done_after)
 }
 
-/// One write transaction. Dropping it without `commit` rolls everything back.
-pub struct WriteTx(Transaction<'static, Sqlite>);
+/// One write transaction: a job of the open batch inside its own savepoint. Dropping it
+/// without `commit` rolls its writes back; `commit` answers once the batch has committed.
+pub struct WriteTx(writer::Job);
 
 impl WriteTx {
     pub async fn commit(self) -> StoreResult<()> {
         self.0.commit().await
-        .map_err(StoreError::from)
+    }
+
+    /// Ends a transaction that found nothing to write, once what it read is committed: it
+    /// may have read other requests' writes of the open batch, and an answer drawn from
+    /// them must not go out before they are stored.
+    pub async fn end_read(self) -> StoreResult<()> {
+        self.0.commit().await
     }
 
     pub async fn participant_by_prolific(&mut self, pid: &str) -> StoreResult<Option<ParticipantRow>> {

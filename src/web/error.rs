@@ -58,7 +58,7 @@ impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> Self {
         match e {
             // Busy, locked, full or read-only: a temporary refusal, not a bug.
-            e @ (StoreError::Unavailable(_) | StoreError::Full(_)) => {
+            e @ (StoreError::Unavailable(_) | StoreError::Full(_) | StoreError::BatchLost { .. }) => {
                 tracing::error!(err = %e, "database unavailable");
                 let mut a = Self::new(StatusCode::SERVICE_UNAVAILABLE, "unavailable", "the study database is temporarily unavailable; please retry in a moment");
                 a.retry_after = Some(RETRY_AFTER_SECONDS);

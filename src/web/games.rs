@@ -20,12 +20,13 @@ pub fn router() -> Router<Arc<AppState>> {
         .route("/api/v1/rounds/{round}/game/turns", post(turn_round))
 }
 
-async fn get_practice(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<GameState>> {
-    Ok(Json(games::game(&s, &p, PRACTICE).await?))
+async fn get_practice(State(s): State<Arc<AppState>>, Token(token): Token) -> ApiResult<Json<GameState>> {
+    Ok(Json(games::game(&s, &hash_token(&token), PRACTICE).await?))
 }
 
-async fn get_round(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<GameState>> {
-    Ok(Json(games::game(&s, &p, round_param(&round)?).await?))
+async fn get_round(State(s): State<Arc<AppState>>, Token(token): Token, Path(round): Path<String>) -> ApiResult<Json<GameState>> {
+    let round = round_param(&round)?;
+    Ok(Json(games::game(&s, &hash_token(&token), round).await?))
 }
 
 async fn start_practice(State(s): State<Arc<AppState>>, Participant(p): Participant) -> ApiResult<Json<GameState>> {

@@ -38,7 +38,8 @@ impl WriteProbe {
             Ok(true) => "ok",
             Ok(false) => "full",
             Err(StoreError::Unavailable(_)) => "unavailable",
-            Err(StoreError::Full(_)) => "full",
+            Err(StoreError::Full(_) | StoreError::BatchLost { full: true }) => "full",
+            Err(StoreError::BatchLost { full: false }) => "unavailable",
             Err(e) => {
                 tracing::error!(err = %e, "health write probe failed");
                 "failing"

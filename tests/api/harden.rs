@@ -252,7 +252,8 @@ async fn more_waiting_requests_than_can_be_served_in_time_get_503_at_once() {
         c.queue_wait_ms = 200;
     })
     .await;
-    let mut locker = hold_lock(&app.db_path(), 4);
+    // Held beyond the busy timeout (5 s), so that the four in flight are refused too.
+    let mut locker = hold_lock(&app.db_path(), 8);
     let start = Instant::now();
     let mut tasks = Vec::new();
     for _ in 0..20 {

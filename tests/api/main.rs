@@ -20,3 +20,4 @@ mod exports;
 mod monitor;
 mod front;
 mod harden;
+mod group_commit;
