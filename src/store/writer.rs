@@ -32,7 +32,7 @@ const MIN_WAIT: Duration = Duration::from_millis(50);
 /// wait for its answer stays bounded under any load.
 const MAX_BATCH_JOBS: usize = 256;
 /// ... and once it has been open this long.
-const MAX_BATCH_AGE: Duration = Duration::from_millis(10);
+const MAX_BATCH_AGE: Duration = Duration::from_millis(2);
 /// A job waiting for its batch's outcome longer than this commits the batch itself (the
 /// job that should have, queued behind it, gave up waiting for the connection).
 const OUTCOME_PATIENCE: Duration = Duration::from_millis(25);
