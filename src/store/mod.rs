@@ -678,34 +678,22 @@ impl Store {
     /// game is live in memory; should it, the whole batch is undone and `Unavailable` told.
     pub async fn record_last_turn(&self, t: &TurnRow, end: &GameEnd, participant_id: i64, from: (&str, i64), to: (&str, i64), since: std::time::Instant) -> StoreResult<bool> {
         let at = now();
-        let q = sqlx::query(
-            "INSERT INTO turns (game_id, turn, counts_before, steps_left_before, human, robot, collision, reward, score, shown_at, received_at, decision_ms, answer, counts_after, steps_left_after, done_after)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?);
-             UPDATE games SET finished_at = ?, performance_ratio = ?, human_idle_share = ?, robot_idle_share = ?, concurrent_share = ?, collisions = ?, mean_decision_ms = ? WHERE id = ?;
-             UPDATE participants SET stage = ?, round = ?, last_seen_at = ? WHERE id = ? AND stage = ? AND round = ?;
-             INSERT INTO stage_events (participant_id, stage, round, entered_at) SELECT ?, ?, ?, ? WHERE changes() = 1;",
-        );
-        let q = bind_turn(q, t)
-            .bind(&at)
-            .bind(end.performance_ratio)
-            .bind(end.human_idle_share)
-            .bind(end.robot_idle_share)
-            .bind(end.concurrent_share)
-            .bind(end.collisions)
-            .bind(end.mean_decision_ms)
-            .bind(t.game_id)
-            .bind(to.0)
-            .bind(to.1)
-            .bind(&at)
-            .bind(participant_id)
-            .bind(from.0)
-            .bind(from.1)
-            .bind(participant_id)
-            .bind(to.0)
-            .bind(to.1)
-            .bind(&at);
+        // The turn's row as the batch inserts turns, then the game's end and the move on.
+        let mut q = insert_turns_query(&[t]);
+        q.push("; UPDATE games SET finished_at = ").push_bind(&at);
+        q.push(", performance_ratio = ").push_bind(end.performance_ratio);
+        q.push(", human_idle_share = ").push_bind(end.human_idle_share);
+        q.push(", robot_idle_share = ").push_bind(end.robot_idle_share);
+        q.push(", concurrent_share = ").push_bind(end.concurrent_share);
+        q.push(", collisions = ").push_bind(end.collisions);
+        q.push(", mean_decision_ms = ").push_bind(end.mean_decision_ms);
+        q.push(" WHERE id = ").push_bind(t.game_id);
+        q.push("; UPDATE participants SET stage = ").push_bind(to.0).push(", round = ").push_bind(to.1).push(", last_seen_at = ").push_bind(&at);
+        q.push(" WHERE id = ").push_bind(participant_id).push(" AND stage = ").push_bind(from.0).push(" AND round = ").push_bind(from.1);
+        q.push("; INSERT INTO stage_events (participant_id, stage, round, entered_at) SELECT ").push_bind(participant_id);
+        q.push(", ").push_bind(to.0).push(", ").push_bind(to.1).push(", ").push_bind(&at).push(" WHERE changes() = 1");
         let mut job = self.writer.job(false, since).await?;
-        let r = q.execute(&mut *job).await.map_err(|e| StoreError::from(e).of_turn());
+        let r = q.build().execute(&mut *job).await.map_err(|e| StoreError::from(e).of_turn());
         // Four rows: the turn, the game, the participant and their stage event.
         let r = match r {
             Ok(done) if done.rows_affected() == 4 => Ok(true),
@@ -764,16 +752,6 @@ fn views_query(participant_id: i64, round: i64) -> sqlx::query::QueryScalar<'sta
     sqlx::query_scalar("SELECT demonstration FROM demonstration_views WHERE participant_id = ? AND round = ? ORDER BY demonstration").bind(participant_id).bind(round)
 }
 
-fn insert_turn_query(t: &TurnRow) -> sqlx::query::Query<'_, Sqlite, sqlx::sqlite::SqliteArguments> {
-    bind_turn(
-        sqlx::query(
-            "INSERT INTO turns (game_id, turn, counts_before, steps_left_before, human, robot, collision, reward, score, shown_at, received_at, decision_ms, answer, counts_after, steps_left_after, done_after)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-        ),
-        t,
-    )
-}
-
 /// One statement storing several turns (of different games).
 fn insert_turns_query(rows: &[&TurnRow]) -> sqlx::QueryBuilder<Sqlite> {
     let mut q = sqlx::QueryBuilder::new(
@@ -800,25 +778,6 @@ fn insert_turns_query(rows: &[&TurnRow]) -> sqlx::QueryBuilder<Sqlite> {
     q
 }
 
-/// Binds a turn's sixteen columns, in the order of `insert_turn_query`.
-fn bind_turn<'q>(q: sqlx::query::Query<'q, Sqlite, sqlx::sqlite::SqliteArguments>, t: &'q TurnRow) -> sqlx::query::Query<'q, Sqlite, sqlx::sqlite::SqliteArguments> {
-    q.bind(t.game_id)
-    .bind(t.turn)
-    .bind(&t.counts_before)
-    .bind(t.steps_left_before)
-    .bind(&t.human)
-    .bind(&t.robot)
-    .bind(t.collision)
-    .bind(t.reward)
-    .bind(t.score)
-    .bind(&t.shown_at)
-    .bind(&t.received_at)
-    .bind(t.decision_ms)
-    .bind(&t.answer)
-    .bind(&t.counts_after)
-    .bind(t.steps_left_after)
-    .bind(t.done_after)
-}
 
 /// One write transaction: a job of the open batch inside its own savepoint. Dropping it
 /// without `commit` rolls its writes back; `commit` answers once the batch has committed.
@@ -1022,11 +981,6 @@ impl WriteTx {
         .map_err(StoreError::from)
     }
 
-    /// Stores the turn; the `turn_advances_game` trigger moves the game to the state after it.
-    /// `StoreError::StaleTurn` when it is not the game's next turn.
-    pub async fn insert_turn(&mut self, t: &TurnRow) -> StoreResult<()> {
-        insert_turn_query(t).execute(&mut *self.0).await.map(|_| ()).map_err(|e| StoreError::from(e).of_turn())
-    }
 
     pub async fn finish_game(&mut self, game_id: i64, end: &GameEnd) -> StoreResult<()> {
         sqlx::query(
