@@ -320,6 +320,7 @@ impl Store {
             batches = st.batches_committed,
             writes = st.jobs_committed,
             lost = st.batches_lost,
+            late = st.late_commits,
             writes_per_commit = format!("{:.1}", st.jobs_committed as f64 / st.batches_committed.max(1) as f64),
             "group commit"
         );
@@ -664,7 +665,7 @@ impl Store {
     /// was not the game's next (a concurrent copy of the same request got there first).
     /// `since`: when the request began waiting, so that its waits do not add up.
     pub async fn record_turn(&self, t: &TurnRow, since: std::time::Instant) -> StoreResult<bool> {
-        match self.writer.turn(t.clone(), since).await {
+        match self.writer.turn(writer::TurnWrite::Next(t.clone()), since).await {
             Ok(_) => Ok(true),
             Err(StoreError::StaleTurn) => Ok(false),
             Err(e) => Err(e),
@@ -672,39 +673,15 @@ impl Store {
     }
 
     /// Stores a game's last turn, the game's measures and the participant's move to
-    /// `to` (from `from`, only if they are still there) with its stage event: one job of
-    /// the open batch, in one round trip to SQLite. `Ok(false)`: the turn was played
-    /// already (nothing stored). A participant no longer at `from` cannot happen while the
-    /// game is live in memory; should it, the whole batch is undone and `Unavailable` told.
+    /// `to` (from `from`, only if they are still there) with its stage event: queued with the
+    /// other turns and stored in the open batch in one round trip to SQLite. `Ok(false)`:
+    /// the turn was played already (nothing stored). A participant no longer at `from`
+    /// cannot happen while the game is live in memory; should it, the whole batch is undone
+    /// and `BatchLost` told.
     pub async fn record_last_turn(&self, t: &TurnRow, end: &GameEnd, participant_id: i64, from: (&str, i64), to: (&str, i64), since: std::time::Instant) -> StoreResult<bool> {
-        let at = now();
-        // The turn's row as the batch inserts turns, then the game's end and the move on.
-        let mut q = insert_turns_query(&[t]);
-        q.push("; UPDATE games SET finished_at = ").push_bind(&at);
-        q.push(", performance_ratio = ").push_bind(end.performance_ratio);
-        q.push(", human_idle_share = ").push_bind(end.human_idle_share);
-        q.push(", robot_idle_share = ").push_bind(end.robot_idle_share);
-        q.push(", concurrent_share = ").push_bind(end.concurrent_share);
-        q.push(", collisions = ").push_bind(end.collisions);
-        q.push(", mean_decision_ms = ").push_bind(end.mean_decision_ms);
-        q.push(" WHERE id = ").push_bind(t.game_id);
-        q.push("; UPDATE participants SET stage = ").push_bind(to.0).push(", round = ").push_bind(to.1).push(", last_seen_at = ").push_bind(&at);
-        q.push(" WHERE id = ").push_bind(participant_id).push(" AND stage = ").push_bind(from.0).push(" AND round = ").push_bind(from.1);
-        q.push("; INSERT INTO stage_events (participant_id, stage, round, entered_at) SELECT ").push_bind(participant_id);
-        q.push(", ").push_bind(to.0).push(", ").push_bind(to.1).push(", ").push_bind(&at).push(" WHERE changes() = 1");
-        let mut job = self.writer.job(false, since).await?;
-        let r = q.build().execute(&mut *job).await.map_err(|e| StoreError::from(e).of_turn());
-        // Four rows: the turn, the game, the participant and their stage event.
-        let r = match r {
-            Ok(done) if done.rows_affected() == 4 => Ok(true),
-            Ok(done) => {
-                tracing::error!(rows = done.rows_affected(), participant_id, "a live game's participant was not at its game step");
-                Err(StoreError::Unavailable(sqlx::Error::Protocol("the participant had moved on".into())))
-            }
-            Err(e) => Err(e),
-        };
-        match job.settle(r).await {
-            Ok(stored) => Ok(stored),
+        let last = writer::LastTurn { row: t.clone(), end: *end, participant_id, from: (from.0.to_string(), from.1), to: (to.0.to_string(), to.1), at: now() };
+        match self.writer.turn(writer::TurnWrite::Last(Box::new(last)), since).await {
+            Ok(()) => Ok(true),
             Err(StoreError::StaleTurn) => Ok(false),
             Err(e) => Err(e),
         }
@@ -750,6 +727,27 @@ fn current_phase_query() -> sqlx::query::QueryScalar<'static, Sqlite, String, sq
 
 fn views_query(participant_id: i64, round: i64) -> sqlx::query::QueryScalar<'static, Sqlite, i64, sqlx::sqlite::SqliteArguments> {
     sqlx::query_scalar("SELECT demonstration FROM demonstration_views WHERE participant_id = ? AND round = ? ORDER BY demonstration").bind(participant_id).bind(round)
+}
+
+/// A game's last turn, the game's measures and the participant's move on with its stage
+/// event, as one multi-statement query: four rows change when the participant was still at
+/// the game's step (`changes()` is the participants UPDATE's).
+fn last_turn_query(l: &writer::LastTurn) -> sqlx::QueryBuilder<Sqlite> {
+    let (end, at) = (&l.end, &l.at);
+    let mut q = insert_turns_query(&[&l.row]);
+    q.push("; UPDATE games SET finished_at = ").push_bind(at);
+    q.push(", performance_ratio = ").push_bind(end.performance_ratio);
+    q.push(", human_idle_share = ").push_bind(end.human_idle_share);
+    q.push(", robot_idle_share = ").push_bind(end.robot_idle_share);
+    q.push(", concurrent_share = ").push_bind(end.concurrent_share);
+    q.push(", collisions = ").push_bind(end.collisions);
+    q.push(", mean_decision_ms = ").push_bind(end.mean_decision_ms);
+    q.push(" WHERE id = ").push_bind(l.row.game_id);
+    q.push("; UPDATE participants SET stage = ").push_bind(&l.to.0).push(", round = ").push_bind(l.to.1).push(", last_seen_at = ").push_bind(at);
+    q.push(" WHERE id = ").push_bind(l.participant_id).push(" AND stage = ").push_bind(&l.from.0).push(" AND round = ").push_bind(l.from.1);
+    q.push("; INSERT INTO stage_events (participant_id, stage, round, entered_at) SELECT ").push_bind(l.participant_id);
+    q.push(", ").push_bind(&l.to.0).push(", ").push_bind(l.to.1).push(", ").push_bind(at).push(" WHERE changes() = 1");
+    q
 }
 
 /// One statement storing several turns (of different games).

@@ -47,8 +47,25 @@ enum Outcome {
 /// A turn queued for the next flush, and where to say which batch holds it.
 struct PendingTurn {
     id: u64,
-    row: TurnRow,
+    write: TurnWrite,
     stored: tokio::sync::oneshot::Sender<StoreResult<(u64, watch::Receiver<Outcome>)>>,
+}
+
+/// A turn to store: most end nothing; a game's last one also stores the game's measures
+/// and moves the participant on (`super::last_turn_query`).
+pub(super) enum TurnWrite {
+    Next(TurnRow),
+    Last(Box<LastTurn>),
+}
+
+pub(super) struct LastTurn {
+    pub row: TurnRow,
+    pub end: super::GameEnd,
+    pub participant_id: i64,
+    /// The step the participant leaves, only if still there, and the one they enter.
+    pub from: (String, i64),
+    pub to: (String, i64),
+    pub at: String,
 }
 
 /// The most rows one statement carries (16 parameters each, far below SQLite's limit).
@@ -75,6 +92,9 @@ pub struct WriterStats {
     pub batches_committed: u64,
     pub jobs_committed: u64,
     pub batches_lost: u64,
+    /// Batches committed by a job that waited `OUTCOME_PATIENCE` for them (the job that
+    /// should have committed gave up waiting): each is a delay of that much.
+    pub late_commits: u64,
 }
 
 pub(super) struct GroupWriter {
@@ -92,6 +112,7 @@ pub(super) struct GroupWriter {
     batches_committed: AtomicU64,
     jobs_committed: AtomicU64,
     batches_lost: AtomicU64,
+    late_commits: AtomicU64,
 }
 
 impl std::fmt::Debug for GroupWriter {
@@ -117,6 +138,7 @@ impl GroupWriter {
             batches_committed: AtomicU64::new(0),
             jobs_committed: AtomicU64::new(0),
             batches_lost: AtomicU64::new(0),
+            late_commits: AtomicU64::new(0),
         })
     }
 
@@ -133,6 +155,7 @@ impl GroupWriter {
             batches_committed: self.batches_committed.load(Ordering::Relaxed),
             jobs_committed: self.jobs_committed.load(Ordering::Relaxed),
             batches_lost: self.batches_lost.load(Ordering::Relaxed),
+            late_commits: self.late_commits.load(Ordering::Relaxed),
         }
     }
 
@@ -229,10 +252,10 @@ impl GroupWriter {
     /// Stores a turn in the open batch, with the turns of others queued meanwhile, and
     /// waits until that batch has committed. `StoreError::StaleTurn`: the turn was not its
     /// game's next. `since`: when the request began waiting.
-    pub(super) async fn turn(self: &Arc<Self>, row: TurnRow, since: Instant) -> StoreResult<()> {
+    pub(super) async fn turn(self: &Arc<Self>, write: TurnWrite, since: Instant) -> StoreResult<()> {
         let (stored, told) = tokio::sync::oneshot::channel();
         let id = self.next_pending.fetch_add(1, Ordering::Relaxed);
-        self.pending.lock().expect("pending lock").push(PendingTurn { id, row, stored });
+        self.pending.lock().expect("pending lock").push(PendingTurn { id, write, stored });
         // Nobody holds the connection: this request stores what is queued. Otherwise the
         // holder does on its way out (`release`).
         if let Ok(slot) = self.slot.clone().try_lock_owned() {
@@ -278,45 +301,58 @@ impl GroupWriter {
                 return;
             }
         }
-        let mut rest = queued;
-        while !rest.is_empty() {
-            let chunk: Vec<PendingTurn> = rest.drain(..rest.len().min(MAX_ROWS_PER_INSERT)).collect();
-            let rows: Vec<&TurnRow> = chunk.iter().map(|p| &p.row).collect();
+        // Units of one statement each: the ordinary turns in chunks, each last turn alone.
+        let (lasts, nexts): (Vec<PendingTurn>, Vec<PendingTurn>) = queued.into_iter().partition(|p| matches!(p.write, TurnWrite::Last(_)));
+        let mut units: std::collections::VecDeque<Vec<PendingTurn>> = std::collections::VecDeque::new();
+        let mut nexts = nexts;
+        while !nexts.is_empty() {
+            units.push_back(nexts.drain(..nexts.len().min(MAX_ROWS_PER_INSERT)).collect());
+        }
+        units.extend(lasts.into_iter().map(|p| vec![p]));
+        while let Some(unit) = units.pop_front() {
             let conn = slot.conn.as_mut().expect("a batch has its connection");
-            match super::insert_turns_query(&rows).build().execute(&mut **conn).await.map_err(|e| StoreError::from(e).of_turn()) {
-                Ok(_) => self.joined(slot, chunk),
-                Err(StoreError::StaleTurn | StoreError::Conflict(_)) => {
+            let (mut query, expected) = match &unit[0].write {
+                TurnWrite::Last(last) => (super::last_turn_query(last), 4),
+                TurnWrite::Next(_) => {
+                    let rows: Vec<&TurnRow> = unit.iter().filter_map(|p| if let TurnWrite::Next(r) = &p.write { Some(r) } else { None }).collect();
+                    (super::insert_turns_query(&rows), rows.len() as u64)
+                }
+            };
+            let result = query.build().execute(&mut **conn).await.map_err(|e| StoreError::from(e).of_turn());
+            let fatal = match result {
+                Ok(done) if done.rows_affected() == expected => {
+                    self.joined(slot, unit);
+                    continue;
+                }
+                // A last turn whose participant was not at the game's step: cannot happen
+                // while the game is live in memory; its statements cannot be undone alone.
+                Ok(done) => {
+                    tracing::error!(rows = done.rows_affected(), expected, "a turn's statements changed other rows than they should");
+                    None
+                }
+                Err(StoreError::StaleTurn | StoreError::Conflict(_)) if unit.len() > 1 => {
                     // One of them was refused and the statement undone alone: one by one,
                     // so that only that one hears it.
-                    for p in chunk {
-                        let conn = slot.conn.as_mut().expect("a batch has its connection");
-                        match super::insert_turns_query(&[&p.row]).build().execute(&mut **conn).await.map_err(|e| StoreError::from(e).of_turn()) {
-                            Ok(_) => self.joined(slot, vec![p]),
-                            Err(e @ (StoreError::StaleTurn | StoreError::Conflict(_))) => {
-                                let _ = p.stored.send(Err(e));
-                            }
-                            Err(e) => {
-                                let full = matches!(e, StoreError::Full(_));
-                                self.lose_batch(slot).await;
-                                let _ = p.stored.send(Err(StoreError::BatchLost { full }));
-                                for p in rest.drain(..) {
-                                    let _ = p.stored.send(Err(StoreError::BatchLost { full }));
-                                }
-                                return;
-                            }
-                        }
+                    for p in unit.into_iter().rev() {
+                        units.push_front(vec![p]);
                     }
+                    continue;
                 }
-                Err(e) => {
-                    // A full disk or worse: the transaction may be gone, so all of it is.
-                    let full = matches!(e, StoreError::Full(_));
-                    self.lose_batch(slot).await;
-                    for p in chunk.into_iter().chain(rest.drain(..)) {
-                        let _ = p.stored.send(Err(StoreError::BatchLost { full }));
+                Err(e @ (StoreError::StaleTurn | StoreError::Conflict(_))) => {
+                    if let Some(p) = unit.into_iter().next() {
+                        let _ = p.stored.send(Err(e));
                     }
-                    return;
+                    continue;
                 }
+                Err(e) => Some(e),
+            };
+            // A full disk or worse: the transaction may be gone, so all of it is.
+            let full = matches!(fatal, Some(StoreError::Full(_)));
+            self.lose_batch(slot).await;
+            for p in unit.into_iter().chain(units.into_iter().flatten()) {
+                let _ = p.stored.send(Err(StoreError::BatchLost { full }));
             }
+            return;
         }
     }
 
@@ -434,21 +470,16 @@ impl Job {
     /// Ends the job, lets the next one in, and waits until the batch holding its writes
     /// has committed.
     pub async fn commit(mut self) -> StoreResult<()> {
+        // A savepoint job's savepoint is not released: the batch's COMMIT ends every open
+        // savepoint, and a later job's `ROLLBACK TO job` goes back to its own (the latest of
+        // that name), so releasing would only cost a round trip to SQLite per job.
         let mut slot = self.slot.take().expect("a job holds the connection");
-        let (writer, savepoint) = (self.writer.clone(), self.savepoint);
+        let writer = self.writer.clone();
         detached(async move {
-            if savepoint {
-                if let Err(e) = run(slot.conn.as_mut().expect("connected"), "RELEASE job").await {
-                    writer.lose_batch(&mut slot).await;
-                    writer.release(slot);
-                    return Err(e);
-                }
-            }
             writer.finish(&mut slot).await;
             writer.release(slot);
-            Ok(())
         })
-        .await?;
+        .await;
         wait_outcome(&self.writer, self.batch, self.outcome.clone()).await
     }
 
@@ -496,6 +527,8 @@ async fn wait_outcome(writer: &Arc<GroupWriter>, batch: u64, mut outcome: watch:
                 detached(async move {
                     let mut slot = writer.slot.clone().lock_owned().await;
                     if slot.batch.as_ref().is_some_and(|b| b.id == batch) {
+                        tracing::debug!(batch, "a batch left open was committed by a job waiting for it");
+                        writer.late_commits.fetch_add(1, Ordering::Relaxed);
                         writer.commit_batch(&mut slot).await;
                     }
                     writer.release(slot);
@@ -528,11 +561,7 @@ impl Drop for Job {
         let undo = async move {
             if savepoint {
                 let conn = slot.conn.as_mut().expect("connected");
-                let undone = match run(conn, "ROLLBACK TO job").await {
-                    Ok(()) => run(conn, "RELEASE job").await,
-                    Err(e) => Err(e),
-                };
-                if undone.is_err() {
+                if run(conn, "ROLLBACK TO job").await.is_err() {
                     // No savepoint left: SQLite rolled the transaction back itself.
                     writer.lose_batch(&mut slot).await;
                 }
