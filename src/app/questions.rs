@@ -98,9 +98,7 @@ pub async fn store_survey(s: &Context, p: &ParticipantRow, answers: &BTreeMap<St
         tx.end_read().await?;
         return Err(AppError::wrong_stage("the questionnaire was answered already"));
     }
-    for (k, v) in answers {
-        tx.insert_survey_answer(p.id, k, *v).await?;
-    }
+    tx.insert_survey_answers(p.id, answers).await?;
     tx.commit().await?;
     Ok(())
 }

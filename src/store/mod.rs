@@ -895,19 +895,26 @@ impl WriteTx {
     /// are still at `from`: `false` when a simultaneous request moved them first, so that
     /// each step is answered once whatever arrives twice.
     pub async fn move_on(&mut self, participant_id: i64, from: (&str, i64), to: (&str, i64)) -> StoreResult<bool> {
-        let r = sqlx::query("UPDATE participants SET stage = ?, round = ?, last_seen_at = ? WHERE id = ? AND stage = ? AND round = ?")
-            .bind(to.0)
-            .bind(to.1)
-            .bind(now())
-            .bind(participant_id)
-            .bind(from.0)
-            .bind(from.1)
-            .execute(&mut *self.0)
-            .await?;
-        if r.rows_affected() == 1 {
-            self.insert_stage_event(participant_id, to.0, to.1).await?;
-        }
-        Ok(r.rows_affected() == 1)
+        // The move and its stage event in one round trip: the event only when the move was made.
+        let at = now();
+        let r = sqlx::query(
+            "UPDATE participants SET stage = ?, round = ?, last_seen_at = ? WHERE id = ? AND stage = ? AND round = ?;
+             INSERT INTO stage_events (participant_id, stage, round, entered_at) SELECT ?, ?, ?, ? WHERE changes() = 1",
+        )
+        .bind(to.0)
+        .bind(to.1)
+        .bind(&at)
+        .bind(participant_id)
+        .bind(from.0)
+        .bind(from.1)
+        .bind(participant_id)
+        .bind(to.0)
+        .bind(to.1)
+        .bind(&at)
+        .execute(&mut *self.0)
+        .await?;
+        // Two rows when moved (the participant and the event), none otherwise.
+        Ok(r.rows_affected() == 2)
     }
 
     pub async fn touch(&mut self, participant_id: i64) -> StoreResult<()> {
@@ -1013,16 +1020,17 @@ impl WriteTx {
             .map_err(StoreError::from)
     }
 
-    pub async fn insert_survey_answer(&mut self, participant_id: i64, item_id: &str, value: i64) -> StoreResult<()> {
-        sqlx::query("INSERT INTO survey_answers (participant_id, item_id, value, answered_at) VALUES (?, ?, ?, ?)")
-            .bind(participant_id)
-            .bind(item_id)
-            .bind(value)
-            .bind(now())
-            .execute(&mut *self.0)
-            .await
-            .map(|_| ())
-            .map_err(StoreError::from)
+    /// The questionnaire's answers, in one statement.
+    pub async fn insert_survey_answers(&mut self, participant_id: i64, answers: &std::collections::BTreeMap<String, i64>) -> StoreResult<()> {
+        if answers.is_empty() {
+            return Ok(());
+        }
+        let at = now();
+        let mut q = sqlx::QueryBuilder::<Sqlite>::new("INSERT INTO survey_answers (participant_id, item_id, value, answered_at) ");
+        q.push_values(answers, |mut b, (item, value)| {
+            b.push_bind(participant_id).push_bind(item).push_bind(*value).push_bind(&at);
+        });
+        q.build().execute(&mut *self.0).await.map(|_| ()).map_err(StoreError::from)
     }
 }
 

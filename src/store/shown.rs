@@ -196,14 +196,15 @@ impl WriteTx {
         if !stored.is_empty() {
             return Ok(stored);
         }
-        for (i, item) in order.iter().enumerate() {
-            sqlx::query("INSERT INTO survey_item_orders (participant_id, position, item_id) VALUES (?, ?, ?)")
-                .bind(participant_id)
-                .bind(i as i64)
-                .bind(item)
-                .execute(&mut *self.0)
-                .await?;
+        if order.is_empty() {
+            return Ok(Vec::new());
         }
+        // One statement for the whole order: one round trip to SQLite, not one per item.
+        let mut q = sqlx::QueryBuilder::<sqlx::Sqlite>::new("INSERT INTO survey_item_orders (participant_id, position, item_id) ");
+        q.push_values(order.iter().enumerate(), |mut b, (i, item)| {
+            b.push_bind(participant_id).push_bind(i as i64).push_bind(item);
+        });
+        q.build().execute(&mut *self.0).await?;
         Ok(order.to_vec())
     }
 }

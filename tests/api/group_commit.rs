@@ -3,7 +3,7 @@
 //! database or in the server's memory), and one database file has one server.
 
 use crate::common::*;
-use crate::restart::{start_server, start_server_with};
+use crate::restart::{serve_command, start_server, start_server_with};
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 use sqlx::sqlite::{SqliteConnectOptions, SqlitePool};
@@ -13,15 +13,7 @@ use std::collections::HashMap;
 fn a_second_server_on_the_same_database_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let mut first = start_server(dir.path());
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_coteach"))
-        .arg("serve")
-        .env("COTEACH_BIND", "127.0.0.1:0")
-        .env("COTEACH_DB", dir.path().join("study.db"))
-        .env("COTEACH_STUDY", repo_file("study.toml"))
-        .env("COTEACH_BUNDLE", dir.path().join("teaching.json"))
-        .env("COTEACH_ADMIN_TOKEN", ADMIN_TOKEN)
-        .output()
-        .unwrap();
+    let out = serve_command(dir.path(), &[]).output().unwrap();
     assert!(!out.status.success(), "a second server on the same file must not start");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("another coteach process is serving"), "{err}");

@@ -184,13 +184,7 @@ async fn admin_login_is_rate_limited() {
 fn logs_hold_no_tokens_or_platform_ids() {
     use std::io::{BufRead, BufReader, Read};
     let dir = tempfile::tempdir().unwrap();
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_coteach"))
-        .arg("serve")
-        .env("COTEACH_BIND", "127.0.0.1:0")
-        .env("COTEACH_DB", dir.path().join("study.db"))
-        .env("COTEACH_STUDY", repo_file("study.toml"))
-        .env("COTEACH_BUNDLE", dir.path().join("teaching.json"))
-        .env("COTEACH_ADMIN_TOKEN", ADMIN_TOKEN)
+    let mut child = crate::restart::serve_command(dir.path(), &[])
         .env("COTEACH_LOG", "debug")
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())

@@ -11,14 +11,9 @@ pub struct ServerProcess {
     pub base: String,
 }
 
-/// Starts `coteach serve` on a free port and waits for its `listening on` line.
-pub fn start_server(dir: &std::path::Path) -> ServerProcess {
-    start_server_with(dir, &[], &[])
-}
-
-/// `start_server` run under a wrapper command (e.g. `prlimit --nofile=1024:1024 --`) and
-/// with more settings in its environment.
-pub fn start_server_with(dir: &std::path::Path, wrapper: &[&str], env: &[(&str, &str)]) -> ServerProcess {
+/// `coteach serve` (under `wrapper`, when one is given) on a free port over the shipped
+/// study and `dir`'s database, bundle and the test admin token.
+pub fn serve_command(dir: &std::path::Path, wrapper: &[&str]) -> Command {
     let bin = env!("CARGO_BIN_EXE_coteach");
     let mut cmd = match wrapper.split_first() {
         Some((program, args)) => {
@@ -28,18 +23,24 @@ pub fn start_server_with(dir: &std::path::Path, wrapper: &[&str], env: &[(&str, 
         }
         None => Command::new(bin),
     };
-    let mut child = cmd
-        .arg("serve")
+    cmd.arg("serve")
         .env("COTEACH_BIND", "127.0.0.1:0")
         .env("COTEACH_DB", dir.join("study.db"))
         .env("COTEACH_STUDY", repo_file("study.toml"))
         .env("COTEACH_BUNDLE", dir.join("teaching.json"))
-        .env("COTEACH_ADMIN_TOKEN", ADMIN_TOKEN)
-        .envs(env.iter().copied())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+        .env("COTEACH_ADMIN_TOKEN", ADMIN_TOKEN);
+    cmd
+}
+
+/// Starts `coteach serve` on a free port and waits for its `listening on` line.
+pub fn start_server(dir: &std::path::Path) -> ServerProcess {
+    start_server_with(dir, &[], &[])
+}
+
+/// `start_server` run under a wrapper command (e.g. `prlimit --nofile=1024:1024 --`) and
+/// with more settings in its environment.
+pub fn start_server_with(dir: &std::path::Path, wrapper: &[&str], env: &[(&str, &str)]) -> ServerProcess {
+    let mut child = serve_command(dir, wrapper).envs(env.iter().copied()).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
     let mut line = String::new();
     BufReader::new(child.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
     let base = line.trim().strip_prefix("listening on ").unwrap_or_else(|| panic!("first line was {line:?}")).to_string();
