@@ -30,9 +30,9 @@ use tokio::sync::{Mutex, OwnedMutexGuard, watch};
 const MIN_WAIT: Duration = Duration::from_millis(50);
 /// A batch commits after this many jobs even with more queued, so that the first job's
 /// wait for its answer stays bounded under any load.
-const MAX_BATCH_JOBS: usize = 256;
+const MAX_BATCH_JOBS: usize = 32;
 /// ... and once it has been open this long.
-const MAX_BATCH_AGE: Duration = Duration::from_millis(2);
+const MAX_BATCH_AGE: Duration = Duration::from_micros(500);
 /// A job waiting for its batch's outcome longer than this commits the batch itself (the
 /// job that should have, queued behind it, gave up waiting for the connection).
 const OUTCOME_PATIENCE: Duration = Duration::from_millis(25);
