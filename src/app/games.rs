@@ -118,8 +118,9 @@ pub async fn start_round(s: &Context, p: &ParticipantRow, round: i64) -> AppResu
     }
     require_stage(p, Stage::Teaching, Some(round))?;
     let cfg = s.round_configuration(p, round)?;
-    let mut tx = s.store.begin().await?;
-    let views = tx.views(p.id, round).await?;
+    // The views acknowledged so far, read before taking the writer: a view only counts once
+    // its request was answered, and views are never taken back.
+    let views = s.store.views(p.id, round).await?;
     match s.teaching_level(p, cfg) {
         Some(level) => {
             let missing: Vec<String> = (0..level.demonstrations.len() as i64).filter(|d| !views.contains(d)).map(|d| d.to_string()).collect();
@@ -130,6 +131,7 @@ pub async fn start_round(s: &Context, p: &ParticipantRow, round: i64) -> AppResu
         None if !views.contains(&SCORE_SHEET) => return Err(AppError::wrong_stage("read the score sheet first (GET the round's teaching)")),
         None => {}
     }
+    let mut tx = s.store.begin().await?;
     if tx.game(p.id, round).await?.is_none() {
         create_game(s, &mut tx, p, round).await?;
     }

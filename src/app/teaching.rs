@@ -45,9 +45,7 @@ pub async fn read_teaching(state: &Context, p: &ParticipantRow, round: i64) -> A
     if let TeachingMaterial::Demonstrations { demonstrations, .. } = &m {
         // The first serve starts the clock of `min_step_ms`; later serves keep it.
         let steps: Vec<(i64, i64)> = demonstrations.iter().enumerate().map(|(i, d)| (i as i64, d.steps.len() as i64)).collect();
-        let mut tx = state.store.begin().await?;
-        tx.record_serves(p.id, round, &steps).await?;
-        tx.commit().await?;
+        state.store.record_serves(p.id, round, &steps).await?;
     }
     Ok(m)
 }

@@ -351,7 +351,7 @@ impl Store {
 
     /// A job for one statement (atomic on its own, so no savepoint): pass its result to
     /// `Job::settle`.
-    async fn single(&self) -> StoreResult<writer::Job> {
+    pub(super) async fn single(&self) -> StoreResult<writer::Job> {
         self.writer.job(false, std::time::Instant::now()).await
     }
 
@@ -950,11 +950,6 @@ impl WriteTx {
             .await
             .map(|_| ())
             .map_err(StoreError::from)
-    }
-
-    pub async fn views(&mut self, participant_id: i64, round: i64) -> StoreResult<Vec<i64>> {
-        views_query(participant_id, round).fetch_all(&mut *self.0).await
-        .map_err(StoreError::from)
     }
 
     pub async fn game(&mut self, participant_id: i64, round: i64) -> StoreResult<Option<GameRow>> {

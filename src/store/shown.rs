@@ -48,6 +48,22 @@ pub struct ItemOrderRow {
 }
 
 impl Store {
+    /// Records the first time each demonstration `(index, steps)` of a round was served;
+    /// later serves keep the first time. One statement, so one job without a savepoint.
+    pub async fn record_serves(&self, participant_id: i64, round: i64, demonstrations: &[(i64, i64)]) -> StoreResult<()> {
+        if demonstrations.is_empty() {
+            return Ok(());
+        }
+        let at = now();
+        let mut q = sqlx::QueryBuilder::<sqlx::Sqlite>::new("INSERT OR IGNORE INTO demonstration_serves (participant_id, round, demonstration, steps, served_at) ");
+        q.push_values(demonstrations, |mut b, &(d, steps)| {
+            b.push_bind(participant_id).push_bind(round).push_bind(d).push_bind(steps).push_bind(&at);
+        });
+        let mut job = self.single().await?;
+        let r = q.build().execute(&mut *job).await.map(|_| ()).map_err(StoreError::from);
+        job.settle(r).await
+    }
+
     /// The demonstrations of a round served to a participant, in demonstration order.
     pub async fn serves_of(&self, participant_id: i64, round: i64) -> StoreResult<Vec<ServeRow>> {
         sqlx::query_as::<_, ServeRow>("SELECT * FROM demonstration_serves WHERE participant_id = ? AND round = ? ORDER BY demonstration")
@@ -122,23 +138,6 @@ impl WriteTx {
             .await
             .map(|_| ())
             .map_err(StoreError::from)
-    }
-
-    /// Records the first time each demonstration `(index, steps)` of a round was served;
-    /// later serves keep the first time.
-    pub async fn record_serves(&mut self, participant_id: i64, round: i64, demonstrations: &[(i64, i64)]) -> StoreResult<()> {
-        let at = now();
-        for &(d, steps) in demonstrations {
-            sqlx::query("INSERT OR IGNORE INTO demonstration_serves (participant_id, round, demonstration, steps, served_at) VALUES (?, ?, ?, ?, ?)")
-                .bind(participant_id)
-                .bind(round)
-                .bind(d)
-                .bind(steps)
-                .bind(&at)
-                .execute(&mut *self.0)
-                .await?;
-        }
-        Ok(())
     }
 
     pub async fn serve(&mut self, participant_id: i64, round: i64, demonstration: i64) -> StoreResult<Option<super::shown::ServeRow>> {
