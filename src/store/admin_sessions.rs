@@ -12,15 +12,10 @@ impl Store {
     /// sessions are removed on the way.
     pub async fn create_admin_session(&self, id_hash: &str, ttl_seconds: i64) -> StoreResult<()> {
         let t = unix_now();
-        let mut tx = self.begin().await?.0;
-        sqlx::query("DELETE FROM admin_sessions WHERE expires_at <= ?").bind(t).execute(&mut *tx).await?;
-        sqlx::query("INSERT INTO admin_sessions (id_hash, created_at, expires_at) VALUES (?, ?, ?)")
-            .bind(id_hash)
-            .bind(now())
-            .bind(t + ttl_seconds)
-            .execute(&mut *tx)
-            .await?;
-        tx.commit().await.map_err(StoreError::from)
+        let tx = self.begin().await?;
+        tx.conn().prepare_cached("DELETE FROM admin_sessions WHERE expires_at <= ?")?.execute([t])?;
+        tx.conn().prepare_cached("INSERT INTO admin_sessions (id_hash, created_at, expires_at) VALUES (?, ?, ?)")?.execute((id_hash, now(), t + ttl_seconds))?;
+        tx.commit().await
     }
 
     /// The seconds left of a session that has not expired, `None` when it is unknown,
@@ -34,21 +29,14 @@ impl Store {
     /// Moves a live session's expiry to `ttl_seconds` from now.
     pub async fn extend_admin_session(&self, id_hash: &str, ttl_seconds: i64) -> StoreResult<()> {
         let t = unix_now();
-        let mut job = self.single().await?;
-        let r = sqlx::query("UPDATE admin_sessions SET expires_at = ? WHERE id_hash = ? AND expires_at > ?")
-            .bind(t + ttl_seconds)
-            .bind(id_hash)
-            .bind(t)
-            .execute(&mut *job)
-            .await
-            .map(|_| ())
-            .map_err(StoreError::from);
+        let job = self.single().await?;
+        let r = job.conn().execute("UPDATE admin_sessions SET expires_at = ? WHERE id_hash = ? AND expires_at > ?", (t + ttl_seconds, id_hash, t)).map(|_| ()).map_err(StoreError::from);
         job.settle(r).await
     }
 
     pub async fn revoke_admin_session(&self, id_hash: &str) -> StoreResult<()> {
-        let mut job = self.single().await?;
-        let r = sqlx::query("DELETE FROM admin_sessions WHERE id_hash = ?").bind(id_hash).execute(&mut *job).await.map(|_| ()).map_err(StoreError::from);
+        let job = self.single().await?;
+        let r = job.conn().execute("DELETE FROM admin_sessions WHERE id_hash = ?", [id_hash]).map(|_| ()).map_err(StoreError::from);
         job.settle(r).await
     }
 

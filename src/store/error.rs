@@ -69,6 +69,62 @@ impl From<sqlx::Error> for StoreError {
     }
 }
 
+/// An error of SQLite called in-line (rusqlite), carried as sqlx's database error so that
+/// both paths are told apart by the same result codes.
+#[derive(Debug)]
+struct InlineError {
+    extended_code: i32,
+    message: String,
+}
+
+impl std::fmt::Display for InlineError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} (code {})", self.message, self.extended_code)
+    }
+}
+
+impl std::error::Error for InlineError {}
+
+impl sqlx::error::DatabaseError for InlineError {
+    fn message(&self) -> &str {
+        &self.message
+    }
+    fn code(&self) -> Option<std::borrow::Cow<'_, str>> {
+        Some(self.extended_code.to_string().into())
+    }
+    fn as_error(&self) -> &(dyn std::error::Error + Send + Sync + 'static) {
+        self
+    }
+    fn as_error_mut(&mut self) -> &mut (dyn std::error::Error + Send + Sync + 'static) {
+        self
+    }
+    fn into_error(self: Box<Self>) -> Box<dyn std::error::Error + Send + Sync + 'static> {
+        self
+    }
+    fn kind(&self) -> sqlx::error::ErrorKind {
+        match self.extended_code {
+            2067 | 1555 => sqlx::error::ErrorKind::UniqueViolation,
+            787 => sqlx::error::ErrorKind::ForeignKeyViolation,
+            1299 => sqlx::error::ErrorKind::NotNullViolation,
+            275 => sqlx::error::ErrorKind::CheckViolation,
+            _ => sqlx::error::ErrorKind::Other,
+        }
+    }
+}
+
+impl From<rusqlite::Error> for StoreError {
+    fn from(e: rusqlite::Error) -> Self {
+        match e {
+            rusqlite::Error::QueryReturnedNoRows => StoreError::NotFound,
+            rusqlite::Error::SqliteFailure(f, message) => {
+                let message = message.unwrap_or_else(|| f.to_string());
+                StoreError::from(sqlx::Error::Database(Box::new(InlineError { extended_code: f.extended_code, message })))
+            }
+            other => StoreError::Other(sqlx::Error::Protocol(other.to_string())),
+        }
+    }
+}
+
 impl StoreError {
     /// A refused turn insert: the `turn_must_be_next` trigger or the turn's primary key
     /// both mean that the turn was played already; other constraints stay what they are.
@@ -123,5 +179,28 @@ mod tests {
         let full = refusal("INSERT INTO t (id, v, b) VALUES (3, 0, zeroblob(100000))").await;
         assert!(matches!(full, StoreError::Full(_)), "{full:?}");
         assert!(full.is_temporary());
+    }
+
+    /// The writer's in-line SQLite (rusqlite) names the same refusals the same way.
+    #[test]
+    fn inline_result_codes_name_the_same_refusals() {
+        let db = rusqlite::Connection::open_in_memory().unwrap();
+        db.execute_batch(
+            "CREATE TABLE t (id INTEGER PRIMARY KEY, v INTEGER CHECK (v >= 0), b BLOB);
+             CREATE TRIGGER only_positive BEFORE INSERT ON t WHEN NEW.id < 0 BEGIN SELECT RAISE(ABORT, 'refused'); END;
+             INSERT INTO t (id, v) VALUES (1, 0);",
+        )
+        .unwrap();
+        let refusal = |q: &str| StoreError::from(db.execute(q, []).unwrap_err());
+        let twice = refusal("INSERT INTO t (id, v) VALUES (1, 0)");
+        assert!(matches!(twice, StoreError::Conflict(_)), "{twice:?}");
+        assert!(matches!(twice.of_turn(), StoreError::StaleTurn));
+        assert!(matches!(refusal("INSERT INTO t (id, v) VALUES (-1, 0)").of_turn(), StoreError::StaleTurn));
+        assert!(matches!(refusal("INSERT INTO t (id, v) VALUES (2, -1)").of_turn(), StoreError::Conflict(_)));
+        let missing = StoreError::from(db.query_row("SELECT id FROM t WHERE id = 99", [], |r| r.get::<_, i64>(0)).unwrap_err());
+        assert!(matches!(missing, StoreError::NotFound));
+        db.query_row("PRAGMA max_page_count = 8", [], |_| Ok(())).unwrap();
+        let full = refusal("INSERT INTO t (id, v, b) VALUES (3, 0, zeroblob(100000))");
+        assert!(matches!(full, StoreError::Full(_)), "{full:?}");
     }
 }

@@ -4,12 +4,14 @@
 use serde::Serialize;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{FromRow, Sqlite};
+use rusqlite::OptionalExtension;
 use std::path::Path;
 use std::time::Duration;
 
 mod admin_sessions;
 mod error;
 pub mod export_rows;
+mod inline;
 mod shown;
 mod types;
 mod writer;
@@ -68,6 +70,8 @@ pub struct Store {
     /// that they never queue participants' reads.
     admin_read: SqlitePool,
     writer: std::sync::Arc<writer::GroupWriter>,
+    /// The participants' point reads, in-line on the request's thread.
+    inline: std::sync::Arc<inline::InlineReads>,
     /// Held while the store is open when it was opened exclusive (`serve`): the live games
     /// in memory are the authority between commits, so no second server may write the file.
     _lock: Option<std::sync::Arc<std::fs::File>>,
@@ -223,13 +227,6 @@ pub struct GameEnd {
     pub mean_decision_ms: Option<f64>,
 }
 
-/// Condition counts for assignment: participants completed or seen since `since`.
-#[derive(Debug, Clone, FromRow)]
-struct ConditionCount {
-    condition: String,
-    n: i64,
-}
-
 /// The one time format of the database: UTC, milliseconds, `Z`, always 24 characters, so
 /// that text order is time order (`2026-12-15T04:20:00.123Z`; the CHECKs of migration 0002
 /// refuse anything else). It is also valid RFC 3339.
@@ -299,13 +296,11 @@ impl Store {
         if let Some(pages) = o.max_pages {
             opts = opts.pragma("max_page_count", pages.to_string());
         }
-        // The writer is asked for with the busy timeout as its deadline (not sqlx's 30 s).
-        let write_opts = opts.clone().synchronous(if o.sync_full { SqliteSynchronous::Full } else { SqliteSynchronous::Normal });
-        let write = SqlitePoolOptions::new().max_connections(1).acquire_timeout(o.busy_timeout).connect_lazy_with(write_opts);
+        let write = writer::WriterOptions { path: path.to_path_buf(), sync_full: o.sync_full, max_pages: o.max_pages };
         let read_only = opts.read_only(true);
         let read = SqlitePoolOptions::new().max_connections(4).connect_with(read_only.clone()).await?;
         let admin_read = SqlitePoolOptions::new().max_connections(1).connect_with(read_only).await?;
-        Ok(Store { writer: writer::GroupWriter::new(write, o.busy_timeout), read, admin_read, _lock: lock })
+        Ok(Store { writer: writer::GroupWriter::new(write, o.busy_timeout), inline: std::sync::Arc::new(inline::InlineReads::new(path)), read, admin_read, _lock: lock })
     }
 
     /// How the group commit has gone so far.
@@ -324,7 +319,7 @@ impl Store {
             writes_per_commit = format!("{:.1}", st.jobs_committed as f64 / st.batches_committed.max(1) as f64),
             "group commit"
         );
-        self.writer.pool().close().await;
+        self.inline.close();
         self.read.close().await;
         self.admin_read.close().await;
     }
@@ -365,33 +360,26 @@ impl Store {
     /// `Ok(false)`: the write went through but the file is full.
     pub async fn write_probe(&self) -> StoreResult<bool> {
         let at = time::OffsetDateTime::now_utc().unix_timestamp_nanos().to_string();
-        let mut job = self.single().await?;
-        let r = async {
-            set_setting_query("health_probe", &at).execute(&mut *job).await?;
-            sqlx::query_as::<_, (i64, i64)>("SELECT (SELECT page_count FROM pragma_page_count()), (SELECT max_page_count FROM pragma_max_page_count())")
-                .fetch_one(&mut *job)
-                .await
-        }
-        .await
-        .map_err(StoreError::from);
+        let job = self.single().await?;
+        let r = set_setting(job.conn(), "health_probe", &at).and_then(|()| {
+            Ok(job.conn().query_row("SELECT (SELECT page_count FROM pragma_page_count()), (SELECT max_page_count FROM pragma_max_page_count())", [], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?)))?)
+        });
         let (count, max) = job.settle(r).await?;
         Ok(count < max)
     }
 
     pub async fn set_setting(&self, key: &str, value: &str) -> StoreResult<()> {
-        let mut job = self.single().await?;
-        let r = set_setting_query(key, value).execute(&mut *job).await.map(|_| ()).map_err(StoreError::from);
+        let job = self.single().await?;
+        let r = set_setting(job.conn(), key, value);
         job.settle(r).await
     }
 
     pub async fn participant_by_token(&self, token_hash: &str) -> StoreResult<Option<ParticipantRow>> {
-        sqlx::query_as::<_, ParticipantRow>(
-            "SELECT p.* FROM sessions s JOIN participants p ON p.id = s.participant_id WHERE s.token_hash = ?",
-        )
-        .bind(token_hash)
-        .fetch_optional(&self.read)
-        .await
-        .map_err(StoreError::from)
+        const SQL: &str = "SELECT p.* FROM sessions s JOIN participants p ON p.id = s.participant_id WHERE s.token_hash = ?";
+        if let Some(found) = self.inline.read("participant_by_token", |c| c.prepare_cached(SQL)?.query_row([token_hash], inline::participant).optional()) {
+            return Ok(found);
+        }
+        sqlx::query_as::<_, ParticipantRow>(SQL).bind(token_hash).fetch_optional(&self.read).await.map_err(StoreError::from)
     }
 
     /// The participant of a token and their game of one round, in one query: the turn
@@ -470,6 +458,9 @@ impl Store {
     }
 
     pub async fn game(&self, participant_id: i64, round: i64) -> StoreResult<Option<GameRow>> {
+        if let Some(found) = self.inline.read("game", |c| c.prepare_cached(GAME_SQL)?.query_row((participant_id, round), inline::game).optional()) {
+            return Ok(found);
+        }
         game_query(participant_id, round).fetch_optional(&self.read).await
         .map_err(StoreError::from)
     }
@@ -488,6 +479,9 @@ impl Store {
     }
 
     pub async fn turns(&self, game_id: i64) -> StoreResult<Vec<TurnRow>> {
+        if let Some(found) = self.inline.read("turns", |c| c.prepare_cached(TURNS_SQL)?.query_map([game_id], inline::turn)?.collect()) {
+            return Ok(found);
+        }
         turns_query(game_id).fetch_all(&self.read).await
         .map_err(StoreError::from)
     }
@@ -498,6 +492,9 @@ impl Store {
     }
 
     pub async fn views(&self, participant_id: i64, round: i64) -> StoreResult<Vec<i64>> {
+        if let Some(found) = self.inline.read("views", |c| c.prepare_cached(VIEWS_SQL)?.query_map((participant_id, round), |r| r.get(0))?.collect()) {
+            return Ok(found);
+        }
         views_query(participant_id, round).fetch_all(&self.read).await
         .map_err(StoreError::from)
     }
@@ -530,23 +527,14 @@ impl Store {
 
     /// Excludes or includes a participant and writes the audit line, in one transaction.
     pub async fn set_excluded(&self, participant_id: i64, excluded: bool, reason: Option<&str>) -> StoreResult<bool> {
-        let mut tx = self.begin().await?.0;
-        let r = sqlx::query("UPDATE participants SET excluded = ?, exclusion_reason = ? WHERE id = ?")
-            .bind(excluded)
-            .bind(reason)
-            .bind(participant_id)
-            .execute(&mut *tx)
-            .await?;
-        if r.rows_affected() != 1 {
+        let tx = self.begin().await?;
+        let n = tx.conn().prepare_cached("UPDATE participants SET excluded = ?, exclusion_reason = ? WHERE id = ?")?.execute((excluded, reason, participant_id))?;
+        if n != 1 {
             return Ok(false);
         }
-        sqlx::query("INSERT INTO audit_log (at, action, participant, phase, reason) SELECT ?, ?, code, phase, ? FROM participants WHERE id = ?")
-            .bind(now())
-            .bind(if excluded { "exclude" } else { "include" })
-            .bind(reason)
-            .bind(participant_id)
-            .execute(&mut *tx)
-            .await?;
+        tx.conn()
+            .prepare_cached("INSERT INTO audit_log (at, action, participant, phase, reason) SELECT ?, ?, code, phase, ? FROM participants WHERE id = ?")?
+            .execute((now(), if excluded { "exclude" } else { "include" }, reason, participant_id))?;
         tx.commit().await?;
         Ok(true)
     }
@@ -555,22 +543,13 @@ impl Store {
     /// does so ON DELETE CASCADE), and writes the audit line, in one transaction. `None`
     /// when there is no such participant; else their code.
     pub async fn delete_participant(&self, participant_id: i64, reason: Option<&str>) -> StoreResult<Option<String>> {
-        let mut tx = self.begin().await?.0;
-        let Some((code, phase)): Option<(String, String)> = sqlx::query_as("SELECT code, phase FROM participants WHERE id = ?")
-            .bind(participant_id)
-            .fetch_optional(&mut *tx)
-            .await?
-        else {
+        let tx = self.begin().await?;
+        let found: Option<(String, String)> = tx.conn().prepare_cached("SELECT code, phase FROM participants WHERE id = ?")?.query_row([participant_id], |r| Ok((r.get(0)?, r.get(1)?))).optional()?;
+        let Some((code, phase)) = found else {
             return Ok(None);
         };
-        sqlx::query("DELETE FROM participants WHERE id = ?").bind(participant_id).execute(&mut *tx).await?;
-        sqlx::query("INSERT INTO audit_log (at, action, participant, phase, reason) VALUES (?, 'delete', ?, ?, ?)")
-            .bind(now())
-            .bind(&code)
-            .bind(&phase)
-            .bind(reason)
-            .execute(&mut *tx)
-            .await?;
+        tx.conn().prepare_cached("DELETE FROM participants WHERE id = ?")?.execute([participant_id])?;
+        tx.conn().prepare_cached("INSERT INTO audit_log (at, action, participant, phase, reason) VALUES (?, 'delete', ?, ?, ?)")?.execute((now(), &code, &phase, reason))?;
         tx.commit().await?;
         Ok(Some(code))
     }
@@ -586,13 +565,11 @@ impl Store {
 
     /// Registers a study version (nothing when it is known already).
     pub async fn register_version(&self, fingerprint: &str, summary: &str) -> StoreResult<()> {
-        let mut job = self.single().await?;
-        let r = sqlx::query("INSERT INTO study_versions (fingerprint, registered_at, summary) VALUES (?, ?, ?) ON CONFLICT(fingerprint) DO NOTHING")
-            .bind(fingerprint)
-            .bind(now())
-            .bind(summary)
-            .execute(&mut *job)
-            .await
+        let job = self.single().await?;
+        let r = job
+            .conn()
+            .prepare_cached("INSERT INTO study_versions (fingerprint, registered_at, summary) VALUES (?, ?, ?) ON CONFLICT(fingerprint) DO NOTHING")
+            .and_then(|mut q| q.execute((fingerprint, now(), summary)))
             .map(|_| ())
             .map_err(StoreError::from);
         job.settle(r).await
@@ -600,9 +577,9 @@ impl Store {
 
     /// Participants enrolled before versions were recorded join `fingerprint`; how many.
     pub async fn adopt_unversioned(&self, fingerprint: &str) -> StoreResult<u64> {
-        let mut job = self.single().await?;
-        let r = sqlx::query("UPDATE participants SET study_version = ? WHERE study_version IS NULL").bind(fingerprint).execute(&mut *job).await.map_err(StoreError::from);
-        Ok(job.settle(r).await?.rows_affected())
+        let job = self.single().await?;
+        let r = job.conn().execute("UPDATE participants SET study_version = ? WHERE study_version IS NULL", [fingerprint]).map_err(StoreError::from);
+        Ok(job.settle(r).await? as u64)
     }
 
     /// Participants without a recorded version.
@@ -629,19 +606,14 @@ impl Store {
     /// Switches the study between `pilot` and `live` and writes the audit line, in one
     /// transaction; `false` when it was in that phase already.
     pub async fn switch_phase(&self, phase: &str, reason: Option<&str>) -> StoreResult<bool> {
-        let mut tx = self.begin().await?.0;
-        let current: String = current_phase_query().fetch_one(&mut *tx).await?;
+        let tx = self.begin().await?;
+        let current: String = tx.conn().prepare_cached(CURRENT_PHASE_SQL)?.query_row([], |r| r.get(0))?;
         if current == phase {
             return Ok(false);
         }
         let at = now();
-        sqlx::query("INSERT INTO phase_switches (phase, switched_at) VALUES (?, ?)").bind(phase).bind(&at).execute(&mut *tx).await?;
-        sqlx::query("INSERT INTO audit_log (at, action, participant, phase, reason) VALUES (?, 'phase', NULL, ?, ?)")
-            .bind(&at)
-            .bind(phase)
-            .bind(reason)
-            .execute(&mut *tx)
-            .await?;
+        tx.conn().prepare_cached("INSERT INTO phase_switches (phase, switched_at) VALUES (?, ?)")?.execute((phase, &at))?;
+        tx.conn().prepare_cached("INSERT INTO audit_log (at, action, participant, phase, reason) VALUES (?, 'phase', NULL, ?, ?)")?.execute((&at, phase, reason))?;
         tx.commit().await?;
         Ok(true)
     }
@@ -695,9 +667,9 @@ impl Store {
     /// Copies a consistent snapshot of the database to `dest` (SQLite's VACUUM INTO), safe
     /// while the server writes.
     pub async fn backup_to(&self, dest: &Path) -> StoreResult<()> {
-        // VACUUM cannot run inside a transaction: the open batch commits first.
-        let mut alone = self.writer.alone().await?;
-        sqlx::query("VACUUM INTO ?").bind(dest.to_string_lossy().to_string()).execute(&mut *alone).await.map(|_| ()).map_err(StoreError::from)
+        // On a reader: the snapshot is of what has committed, and the copy (long on a big
+        // file) runs on the pool's own thread, not in-line.
+        sqlx::query("VACUUM INTO ?").bind(dest.to_string_lossy().to_string()).execute(&self.admin_read).await.map(|_| ()).map_err(StoreError::from)
     }
 
     pub async fn integrity_check(&self) -> StoreResult<String> {
@@ -709,73 +681,75 @@ impl Store {
 // Queries that both the readers and a write transaction run.
 type QueryAs<T> = sqlx::query::QueryAs<'static, Sqlite, T, sqlx::sqlite::SqliteArguments>;
 
-fn set_setting_query<'a>(key: &'a str, value: &'a str) -> sqlx::query::Query<'a, Sqlite, sqlx::sqlite::SqliteArguments> {
-    sqlx::query("INSERT INTO settings (key, value) VALUES (?, ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value").bind(key).bind(value)
+fn set_setting(conn: &rusqlite::Connection, key: &str, value: &str) -> StoreResult<()> {
+    conn.prepare_cached("INSERT INTO settings (key, value) VALUES (?, ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value")?.execute((key, value))?;
+    Ok(())
 }
 
+const GAME_SQL: &str = "SELECT * FROM games WHERE participant_id = ? AND round = ?";
+const TURNS_SQL: &str = "SELECT * FROM turns WHERE game_id = ? ORDER BY turn";
+const VIEWS_SQL: &str = "SELECT demonstration FROM demonstration_views WHERE participant_id = ? AND round = ? ORDER BY demonstration";
+
 fn game_query(participant_id: i64, round: i64) -> QueryAs<GameRow> {
-    sqlx::query_as::<_, GameRow>("SELECT * FROM games WHERE participant_id = ? AND round = ?").bind(participant_id).bind(round)
+    sqlx::query_as::<_, GameRow>(GAME_SQL).bind(participant_id).bind(round)
 }
 
 fn turns_query(game_id: i64) -> QueryAs<TurnRow> {
-    sqlx::query_as::<_, TurnRow>("SELECT * FROM turns WHERE game_id = ? ORDER BY turn").bind(game_id)
+    sqlx::query_as::<_, TurnRow>(TURNS_SQL).bind(game_id)
 }
 
+const CURRENT_PHASE_SQL: &str = "SELECT COALESCE((SELECT phase FROM phase_switches ORDER BY id DESC LIMIT 1), 'live')";
+
 fn current_phase_query() -> sqlx::query::QueryScalar<'static, Sqlite, String, sqlx::sqlite::SqliteArguments> {
-    sqlx::query_scalar("SELECT COALESCE((SELECT phase FROM phase_switches ORDER BY id DESC LIMIT 1), 'live')")
+    sqlx::query_scalar(CURRENT_PHASE_SQL)
 }
 
 fn views_query(participant_id: i64, round: i64) -> sqlx::query::QueryScalar<'static, Sqlite, i64, sqlx::sqlite::SqliteArguments> {
-    sqlx::query_scalar("SELECT demonstration FROM demonstration_views WHERE participant_id = ? AND round = ? ORDER BY demonstration").bind(participant_id).bind(round)
+    sqlx::query_scalar(VIEWS_SQL).bind(participant_id).bind(round)
+}
+
+const INSERT_TURN_SQL: &str = "INSERT INTO turns (game_id, turn, counts_before, steps_left_before, human, robot, collision, reward, score, shown_at, received_at, decision_ms, answer, counts_after, steps_left_after, done_after)
+     VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)";
+
+/// Stores one turn (its triggers advance the game). `StaleTurn`: it was not the game's next.
+fn store_turn(conn: &rusqlite::Connection, t: &TurnRow) -> StoreResult<()> {
+    let (before, after) = (serde_json::to_string(&t.counts_before.0).expect("counts serialise"), serde_json::to_string(&t.counts_after.0).expect("counts serialise"));
+    conn.prepare_cached(INSERT_TURN_SQL)?
+        .execute(rusqlite::params![t.game_id, t.turn, before, t.steps_left_before, t.human, t.robot, t.collision, t.reward, t.score, t.shown_at, t.received_at, t.decision_ms, t.answer, after, t.steps_left_after, t.done_after])
+        .map_err(|e| StoreError::from(e).of_turn())?;
+    Ok(())
 }
 
 /// A game's last turn, the game's measures and the participant's move on with its stage
-/// event, as one multi-statement query: four rows change when the participant was still at
-/// the game's step (`changes()` is the participants UPDATE's).
-fn last_turn_query(l: &writer::LastTurn) -> sqlx::QueryBuilder<Sqlite> {
-    let (end, at) = (&l.end, &l.at);
-    let mut q = insert_turns_query(&[&l.row]);
-    q.push("; UPDATE games SET finished_at = ").push_bind(at);
-    q.push(", performance_ratio = ").push_bind(end.performance_ratio);
-    q.push(", human_idle_share = ").push_bind(end.human_idle_share);
-    q.push(", robot_idle_share = ").push_bind(end.robot_idle_share);
-    q.push(", concurrent_share = ").push_bind(end.concurrent_share);
-    q.push(", collisions = ").push_bind(end.collisions);
-    q.push(", mean_decision_ms = ").push_bind(end.mean_decision_ms);
-    q.push(" WHERE id = ").push_bind(l.row.game_id);
-    q.push("; UPDATE participants SET stage = ").push_bind(&l.to.0).push(", round = ").push_bind(l.to.1).push(", last_seen_at = ").push_bind(at);
-    q.push(" WHERE id = ").push_bind(l.participant_id).push(" AND stage = ").push_bind(&l.from.0).push(" AND round = ").push_bind(l.from.1);
-    q.push("; INSERT INTO stage_events (participant_id, stage, round, entered_at) SELECT ").push_bind(l.participant_id);
-    q.push(", ").push_bind(&l.to.0).push(", ").push_bind(l.to.1).push(", ").push_bind(at).push(" WHERE changes() = 1");
-    q
+/// event. A participant no longer at the game's step cannot happen while the game is live
+/// in memory; should it, this is an error that undoes the whole batch (the turn and the
+/// game's measures are already written in it).
+fn store_last_turn(conn: &rusqlite::Connection, l: &writer::LastTurn) -> StoreResult<()> {
+    store_turn(conn, &l.row)?;
+    finish_game(conn, l.row.game_id, &l.end, &l.at)?;
+    if !move_on(conn, l.participant_id, (&l.from.0, l.from.1), (&l.to.0, l.to.1), &l.at)? {
+        tracing::error!(participant = l.participant_id, "a game's last turn found its participant elsewhere than at the game");
+        return Err(StoreError::Other(sqlx::Error::Protocol("the participant was not at the game's step".into())));
+    }
+    Ok(())
 }
 
-/// One statement storing several turns (of different games).
-fn insert_turns_query(rows: &[&TurnRow]) -> sqlx::QueryBuilder<Sqlite> {
-    let mut q = sqlx::QueryBuilder::new(
-        "INSERT INTO turns (game_id, turn, counts_before, steps_left_before, human, robot, collision, reward, score, shown_at, received_at, decision_ms, answer, counts_after, steps_left_after, done_after) ",
-    );
-    q.push_values(rows, |mut b, t| {
-        b.push_bind(t.game_id)
-            .push_bind(t.turn)
-            .push_bind(&t.counts_before)
-            .push_bind(t.steps_left_before)
-            .push_bind(&t.human)
-            .push_bind(&t.robot)
-            .push_bind(t.collision)
-            .push_bind(t.reward)
-            .push_bind(t.score)
-            .push_bind(&t.shown_at)
-            .push_bind(&t.received_at)
-            .push_bind(t.decision_ms)
-            .push_bind(&t.answer)
-            .push_bind(&t.counts_after)
-            .push_bind(t.steps_left_after)
-            .push_bind(t.done_after);
-    });
-    q
+fn finish_game(conn: &rusqlite::Connection, game_id: i64, end: &GameEnd, at: &str) -> rusqlite::Result<usize> {
+    conn.prepare_cached("UPDATE games SET finished_at = ?, performance_ratio = ?, human_idle_share = ?, robot_idle_share = ?, concurrent_share = ?, collisions = ?, mean_decision_ms = ? WHERE id = ?")?
+        .execute(rusqlite::params![at, end.performance_ratio, end.human_idle_share, end.robot_idle_share, end.concurrent_share, end.collisions, end.mean_decision_ms, game_id])
 }
 
+/// The move of a participant still at `from` to `to`, with its stage event; `false` when
+/// they were not at `from` (nothing written).
+fn move_on(conn: &rusqlite::Connection, participant_id: i64, from: (&str, i64), to: (&str, i64), at: &str) -> rusqlite::Result<bool> {
+    let moved = conn.prepare_cached("UPDATE participants SET stage = ?, round = ?, last_seen_at = ? WHERE id = ? AND stage = ? AND round = ?")?.execute((to.0, to.1, at, participant_id, from.0, from.1))? == 1;
+    if moved {
+        conn.prepare_cached(INSERT_STAGE_EVENT_SQL)?.execute((participant_id, to.0, to.1, at))?;
+    }
+    Ok(moved)
+}
+
+const INSERT_STAGE_EVENT_SQL: &str = "INSERT INTO stage_events (participant_id, stage, round, entered_at) VALUES (?, ?, ?, ?)";
 
 /// One write transaction: a job of the open batch inside its own savepoint. Dropping it
 /// without `commit` rolls its writes back; `commit` answers once the batch has committed.
@@ -793,87 +767,56 @@ impl WriteTx {
         self.0.commit().await
     }
 
+    fn conn(&self) -> &rusqlite::Connection {
+        self.0.conn()
+    }
+
     pub async fn participant_by_prolific(&mut self, pid: &str) -> StoreResult<Option<ParticipantRow>> {
-        sqlx::query_as::<_, ParticipantRow>(
-            "SELECT p.* FROM platform_ids x JOIN participants p ON p.id = x.participant_id WHERE x.prolific_pid = ?",
-        )
-        .bind(pid)
-        .fetch_optional(&mut *self.0)
-        .await
-        .map_err(StoreError::from)
+        Ok(self.conn().prepare_cached("SELECT p.* FROM platform_ids x JOIN participants p ON p.id = x.participant_id WHERE x.prolific_pid = ?")?.query_row([pid], inline::participant).optional()?)
     }
 
     pub async fn participant(&mut self, id: i64) -> StoreResult<ParticipantRow> {
-        sqlx::query_as::<_, ParticipantRow>(
-            "SELECT * FROM participants WHERE id = ?",
-        )
-        .bind(id)
-        .fetch_one(&mut *self.0)
-        .await
-        .map_err(StoreError::from)
+        Ok(self.conn().prepare_cached("SELECT * FROM participants WHERE id = ?")?.query_row([id], inline::participant)?)
     }
 
     /// The study's phase for new people, as this transaction sees it.
     pub async fn phase(&mut self) -> StoreResult<String> {
-        current_phase_query().fetch_one(&mut *self.0).await.map_err(StoreError::from)
+        Ok(self.conn().prepare_cached(CURRENT_PHASE_SQL)?.query_row([], |r| r.get(0))?)
     }
 
     /// Participants per condition that count for balance: of this study version and phase,
     /// completed or seen since `since`. Balance is kept within a (version, phase): bots
     /// never count towards people, nor pilots towards live participants.
     pub async fn balance_counts(&mut self, since: &str, version: &str, phase: &str) -> StoreResult<Vec<(String, i64)>> {
-        let rows = sqlx::query_as::<_, ConditionCount>(
+        let mut q = self.conn().prepare_cached(
             "SELECT condition, COUNT(*) AS n FROM participants
              WHERE (completed_at IS NOT NULL OR last_seen_at >= ?) AND study_version IS ? AND phase = ?
              GROUP BY condition",
-        )
-        .bind(since)
-        .bind(version)
-        .bind(phase)
-        .fetch_all(&mut *self.0)
-        .await?;
-        Ok(rows.into_iter().map(|r| (r.condition, r.n)).collect())
+        )?;
+        let rows = q.query_map((since, version, phase), |r| Ok((r.get(0)?, r.get(1)?)))?.collect::<rusqlite::Result<Vec<_>>>()?;
+        Ok(rows)
     }
 
     /// Everyone ever assigned to a condition in this version and phase: drives the
     /// Latin-square row.
     pub async fn assigned_to(&mut self, condition: &str, version: &str, phase: &str) -> StoreResult<i64> {
-        sqlx::query_scalar("SELECT COUNT(*) FROM participants WHERE condition = ? AND study_version IS ? AND phase = ?")
-            .bind(condition)
-            .bind(version)
-            .bind(phase)
-            .fetch_one(&mut *self.0)
-            .await
-            .map_err(StoreError::from)
+        Ok(self.conn().prepare_cached("SELECT COUNT(*) FROM participants WHERE condition = ? AND study_version IS ? AND phase = ?")?.query_row((condition, version, phase), |r| r.get(0))?)
     }
 
     pub async fn insert_participant(&mut self, p: &NewParticipant, condition: &str, latin_row: i64) -> StoreResult<i64> {
         let now = now();
-        let id: i64 = sqlx::query_scalar(
-            "INSERT INTO participants (code, condition, latin_row, round_order, option_seed, stage, round, demographics, simulated, created_at, last_seen_at, study_version, phase)
-             VALUES (?, ?, ?, ?, ?, 'practice', 0, ?, ?, ?, ?, ?, ?) RETURNING id",
-        )
-        .bind(&p.code)
-        .bind(condition)
-        .bind(latin_row)
-        .bind(serde_json::to_string(&p.round_order).expect("names serialise"))
-        .bind(p.option_seed)
-        .bind(&p.demographics)
-        .bind(p.simulated)
-        .bind(&now)
-        .bind(&now)
-        .bind(&p.study_version)
-        .bind(&p.phase)
-        .fetch_one(&mut *self.0)
-        .await?;
+        let round_order = serde_json::to_string(&p.round_order).expect("names serialise");
+        let id: i64 = self
+            .conn()
+            .prepare_cached(
+                "INSERT INTO participants (code, condition, latin_row, round_order, option_seed, stage, round, demographics, simulated, created_at, last_seen_at, study_version, phase)
+                 VALUES (?, ?, ?, ?, ?, 'practice', 0, ?, ?, ?, ?, ?, ?) RETURNING id",
+            )?
+            .query_row(rusqlite::params![p.code, condition, latin_row, round_order, p.option_seed, p.demographics, p.simulated, now, now, p.study_version, p.phase], |r| r.get(0))?;
         if p.prolific_pid.is_some() || p.study_id.is_some() || p.session_id.is_some() {
-            sqlx::query("INSERT INTO platform_ids (participant_id, prolific_pid, study_id, session_id) VALUES (?, ?, ?, ?)")
-                .bind(id)
-                .bind(&p.prolific_pid)
-                .bind(&p.study_id)
-                .bind(&p.session_id)
-                .execute(&mut *self.0)
-                .await?;
+            self.conn()
+                .prepare_cached("INSERT INTO platform_ids (participant_id, prolific_pid, study_id, session_id) VALUES (?, ?, ?, ?)")?
+                .execute(rusqlite::params![id, p.prolific_pid, p.study_id, p.session_id])?;
         }
         self.insert_session(id, &p.token_hash).await?;
         self.insert_stage_event(id, "practice", 0).await?;
@@ -881,151 +824,79 @@ impl WriteTx {
     }
 
     pub async fn insert_session(&mut self, participant_id: i64, token_hash: &str) -> StoreResult<()> {
-        sqlx::query("INSERT INTO sessions (token_hash, participant_id, created_at) VALUES (?, ?, ?)")
-            .bind(token_hash)
-            .bind(participant_id)
-            .bind(now())
-            .execute(&mut *self.0)
-            .await
-            .map(|_| ())
-            .map_err(StoreError::from)
+        self.conn().prepare_cached("INSERT INTO sessions (token_hash, participant_id, created_at) VALUES (?, ?, ?)")?.execute((token_hash, participant_id, now()))?;
+        Ok(())
     }
 
     /// Moves the participant on from the step `from` (stage, round) to `to`, only if they
     /// are still at `from`: `false` when a simultaneous request moved them first, so that
     /// each step is answered once whatever arrives twice.
     pub async fn move_on(&mut self, participant_id: i64, from: (&str, i64), to: (&str, i64)) -> StoreResult<bool> {
-        // The move and its stage event in one round trip: the event only when the move was made.
-        let at = now();
-        let r = sqlx::query(
-            "UPDATE participants SET stage = ?, round = ?, last_seen_at = ? WHERE id = ? AND stage = ? AND round = ?;
-             INSERT INTO stage_events (participant_id, stage, round, entered_at) SELECT ?, ?, ?, ? WHERE changes() = 1",
-        )
-        .bind(to.0)
-        .bind(to.1)
-        .bind(&at)
-        .bind(participant_id)
-        .bind(from.0)
-        .bind(from.1)
-        .bind(participant_id)
-        .bind(to.0)
-        .bind(to.1)
-        .bind(&at)
-        .execute(&mut *self.0)
-        .await?;
-        // Two rows when moved (the participant and the event), none otherwise.
-        Ok(r.rows_affected() == 2)
+        Ok(move_on(self.conn(), participant_id, from, to, &now())?)
     }
 
     pub async fn touch(&mut self, participant_id: i64) -> StoreResult<()> {
-        sqlx::query("UPDATE participants SET last_seen_at = ? WHERE id = ?").bind(now()).bind(participant_id).execute(&mut *self.0).await.map(|_| ()).map_err(StoreError::from)
+        self.conn().prepare_cached("UPDATE participants SET last_seen_at = ? WHERE id = ?")?.execute((now(), participant_id))?;
+        Ok(())
     }
 
     /// Issues the completion code; `false` when the participant was no longer at the
     /// completion step (a simultaneous request completed them first).
     pub async fn complete(&mut self, participant_id: i64, code: &str) -> StoreResult<bool> {
         let now = now();
-        let r = sqlx::query(
-            "UPDATE participants SET stage = 'done', round = 0, completion_code = ?, completed_at = ?, last_seen_at = ? WHERE id = ? AND stage = 'completion'",
-        )
-        .bind(code)
-        .bind(&now)
-        .bind(&now)
-        .bind(participant_id)
-        .execute(&mut *self.0)
-        .await?;
-        if r.rows_affected() == 1 {
+        let n = self
+            .conn()
+            .prepare_cached("UPDATE participants SET stage = 'done', round = 0, completion_code = ?, completed_at = ?, last_seen_at = ? WHERE id = ? AND stage = 'completion'")?
+            .execute((code, &now, &now, participant_id))?;
+        if n == 1 {
             self.insert_stage_event(participant_id, "done", 0).await?;
         }
-        Ok(r.rows_affected() == 1)
+        Ok(n == 1)
     }
 
     pub async fn record_view(&mut self, participant_id: i64, round: i64, demonstration: i64) -> StoreResult<()> {
-        sqlx::query("INSERT OR IGNORE INTO demonstration_views (participant_id, round, demonstration, viewed_at) VALUES (?, ?, ?, ?)")
-            .bind(participant_id)
-            .bind(round)
-            .bind(demonstration)
-            .bind(now())
-            .execute(&mut *self.0)
-            .await
-            .map(|_| ())
-            .map_err(StoreError::from)
+        self.conn()
+            .prepare_cached("INSERT OR IGNORE INTO demonstration_views (participant_id, round, demonstration, viewed_at) VALUES (?, ?, ?, ?)")?
+            .execute((participant_id, round, demonstration, now()))?;
+        Ok(())
     }
 
     pub async fn game(&mut self, participant_id: i64, round: i64) -> StoreResult<Option<GameRow>> {
-        game_query(participant_id, round).fetch_optional(&mut *self.0).await
-        .map_err(StoreError::from)
+        Ok(self.conn().prepare_cached(GAME_SQL)?.query_row((participant_id, round), inline::game).optional()?)
     }
 
     pub async fn insert_game(&mut self, participant_id: i64, round: i64, configuration: &str, counts: &str, steps_left: i64, optimal: f64) -> StoreResult<()> {
         let now = now();
-        sqlx::query(
-            "INSERT INTO games (participant_id, round, configuration, counts, steps_left, started_at, state_shown_at, optimal_score) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-        )
-        .bind(participant_id)
-        .bind(round)
-        .bind(configuration)
-        .bind(counts)
-        .bind(steps_left)
-        .bind(&now)
-        .bind(&now)
-        .bind(optimal)
-        .execute(&mut *self.0)
-        .await
-        .map(|_| ())
-        .map_err(StoreError::from)
+        self.conn()
+            .prepare_cached("INSERT INTO games (participant_id, round, configuration, counts, steps_left, started_at, state_shown_at, optimal_score) VALUES (?, ?, ?, ?, ?, ?, ?, ?)")?
+            .execute(rusqlite::params![participant_id, round, configuration, counts, steps_left, now, now, optimal])?;
+        Ok(())
     }
 
     pub async fn turns(&mut self, game_id: i64) -> StoreResult<Vec<TurnRow>> {
-        turns_query(game_id).fetch_all(&mut *self.0).await
-        .map_err(StoreError::from)
+        Ok(self.conn().prepare_cached(TURNS_SQL)?.query_map([game_id], inline::turn)?.collect::<rusqlite::Result<Vec<_>>>()?)
     }
 
-
     pub async fn finish_game(&mut self, game_id: i64, end: &GameEnd) -> StoreResult<()> {
-        sqlx::query(
-            "UPDATE games SET finished_at = ?, performance_ratio = ?, human_idle_share = ?, robot_idle_share = ?, concurrent_share = ?, collisions = ?, mean_decision_ms = ? WHERE id = ?",
-        )
-        .bind(now())
-        .bind(end.performance_ratio)
-        .bind(end.human_idle_share)
-        .bind(end.robot_idle_share)
-        .bind(end.concurrent_share)
-        .bind(end.collisions)
-        .bind(end.mean_decision_ms)
-        .bind(game_id)
-        .execute(&mut *self.0)
-        .await
-        .map(|_| ())
-        .map_err(StoreError::from)
+        finish_game(self.conn(), game_id, end, &now())?;
+        Ok(())
     }
 
     pub async fn insert_strategy(&mut self, r: &StrategyRow) -> StoreResult<()> {
-        sqlx::query("INSERT INTO strategy_answers (participant_id, round, configuration, choice, correct, option_order, answered_at) VALUES (?, ?, ?, ?, ?, ?, ?)")
-            .bind(r.participant_id)
-            .bind(r.round)
-            .bind(&r.configuration)
-            .bind(&r.choice)
-            .bind(r.correct)
-            .bind(&r.option_order)
-            .bind(&r.answered_at)
-            .execute(&mut *self.0)
-            .await
-            .map(|_| ())
-            .map_err(StoreError::from)
+        self.conn()
+            .prepare_cached("INSERT INTO strategy_answers (participant_id, round, configuration, choice, correct, option_order, answered_at) VALUES (?, ?, ?, ?, ?, ?, ?)")?
+            .execute(rusqlite::params![r.participant_id, r.round, r.configuration, r.choice, r.correct, r.option_order, r.answered_at])?;
+        Ok(())
     }
 
-    /// The questionnaire's answers, in one statement.
+    /// The questionnaire's answers.
     pub async fn insert_survey_answers(&mut self, participant_id: i64, answers: &std::collections::BTreeMap<String, i64>) -> StoreResult<()> {
-        if answers.is_empty() {
-            return Ok(());
-        }
         let at = now();
-        let mut q = sqlx::QueryBuilder::<Sqlite>::new("INSERT INTO survey_answers (participant_id, item_id, value, answered_at) ");
-        q.push_values(answers, |mut b, (item, value)| {
-            b.push_bind(participant_id).push_bind(item).push_bind(*value).push_bind(&at);
-        });
-        q.build().execute(&mut *self.0).await.map(|_| ()).map_err(StoreError::from)
+        let mut q = self.conn().prepare_cached("INSERT INTO survey_answers (participant_id, item_id, value, answered_at) VALUES (?, ?, ?, ?)")?;
+        for (item, value) in answers {
+            q.execute((participant_id, item, value, &at))?;
+        }
+        Ok(())
     }
 }
 

@@ -2,6 +2,7 @@
 //! entered, and the questionnaire's item order (migration 0004).
 
 use super::{Store, StoreError, StoreResult, WriteTx, now};
+use rusqlite::OptionalExtension;
 use serde::Serialize;
 use sqlx::FromRow;
 
@@ -55,13 +56,15 @@ impl Store {
             return Ok(());
         }
         let at = now();
-        let mut q = sqlx::QueryBuilder::<sqlx::Sqlite>::new("INSERT OR IGNORE INTO demonstration_serves (participant_id, round, demonstration, steps, served_at) ");
-        q.push_values(demonstrations, |mut b, &(d, steps)| {
-            b.push_bind(participant_id).push_bind(round).push_bind(d).push_bind(steps).push_bind(&at);
-        });
-        let mut job = self.single().await?;
-        let r = q.build().execute(&mut *job).await.map(|_| ()).map_err(StoreError::from);
-        job.settle(r).await
+        // Several statements: a savepoint job, so that a failure leaves none of them.
+        let tx = self.begin().await?;
+        {
+            let mut q = tx.conn().prepare_cached("INSERT OR IGNORE INTO demonstration_serves (participant_id, round, demonstration, steps, served_at) VALUES (?, ?, ?, ?, ?)")?;
+            for &(d, steps) in demonstrations {
+                q.execute((participant_id, round, d, steps, &at))?;
+            }
+        }
+        tx.commit().await
     }
 
     /// The demonstrations of a round served to a participant, in demonstration order.
@@ -129,81 +132,62 @@ impl Store {
 impl WriteTx {
     /// Records that the participant entered `stage` (of `round`) now.
     pub async fn insert_stage_event(&mut self, participant_id: i64, stage: &str, round: i64) -> StoreResult<()> {
-        sqlx::query("INSERT INTO stage_events (participant_id, stage, round, entered_at) VALUES (?, ?, ?, ?)")
-            .bind(participant_id)
-            .bind(stage)
-            .bind(round)
-            .bind(now())
-            .execute(&mut *self.0)
-            .await
-            .map(|_| ())
-            .map_err(StoreError::from)
+        self.conn().prepare_cached(super::INSERT_STAGE_EVENT_SQL)?.execute((participant_id, stage, round, now()))?;
+        Ok(())
     }
 
     pub async fn serve(&mut self, participant_id: i64, round: i64, demonstration: i64) -> StoreResult<Option<super::shown::ServeRow>> {
-        sqlx::query_as::<_, ServeRow>("SELECT * FROM demonstration_serves WHERE participant_id = ? AND round = ? AND demonstration = ?")
-            .bind(participant_id)
-            .bind(round)
-            .bind(demonstration)
-            .fetch_optional(&mut *self.0)
-            .await
-            .map_err(StoreError::from)
+        let found = self
+            .conn()
+            .prepare_cached("SELECT participant_id, round, demonstration, steps, served_at FROM demonstration_serves WHERE participant_id = ? AND round = ? AND demonstration = ?")?
+            .query_row((participant_id, round, demonstration), |r| {
+                Ok(ServeRow { participant_id: r.get(0)?, round: r.get(1)?, demonstration: r.get(2)?, steps: r.get(3)?, served_at: r.get(4)? })
+            })
+            .optional()?;
+        Ok(found)
     }
 
     /// A play of a demonstration starts now; returns its id.
     pub async fn start_play(&mut self, participant_id: i64, round: i64, demonstration: i64, speed: Option<f64>) -> StoreResult<i64> {
-        sqlx::query_scalar("INSERT INTO demonstration_plays (participant_id, round, demonstration, started_at, speed) VALUES (?, ?, ?, ?, ?) RETURNING id")
-            .bind(participant_id)
-            .bind(round)
-            .bind(demonstration)
-            .bind(now())
-            .bind(speed)
-            .fetch_one(&mut *self.0)
-            .await
-            .map_err(StoreError::from)
+        Ok(self
+            .conn()
+            .prepare_cached("INSERT INTO demonstration_plays (participant_id, round, demonstration, started_at, speed) VALUES (?, ?, ?, ?, ?) RETURNING id")?
+            .query_row((participant_id, round, demonstration, now(), speed), |r| r.get(0))?)
     }
 
     /// Ends the participant's latest open play of a demonstration (starting one now when
     /// none is open); `complete` when it ran from the first step to the last at a normal speed.
     pub async fn end_play(&mut self, participant_id: i64, round: i64, demonstration: i64, watched_ms: Option<i64>, speed: Option<f64>, complete: bool) -> StoreResult<()> {
-        let open: Option<i64> = sqlx::query_scalar("SELECT id FROM demonstration_plays WHERE participant_id = ? AND round = ? AND demonstration = ? AND ended_at IS NULL ORDER BY id DESC LIMIT 1")
-            .bind(participant_id)
-            .bind(round)
-            .bind(demonstration)
-            .fetch_optional(&mut *self.0)
-            .await?;
+        let open: Option<i64> = self
+            .conn()
+            .prepare_cached("SELECT id FROM demonstration_plays WHERE participant_id = ? AND round = ? AND demonstration = ? AND ended_at IS NULL ORDER BY id DESC LIMIT 1")?
+            .query_row((participant_id, round, demonstration), |r| r.get(0))
+            .optional()?;
         let id = match open {
             Some(id) => id,
             None => self.start_play(participant_id, round, demonstration, speed).await?,
         };
-        sqlx::query("UPDATE demonstration_plays SET ended_at = ?, watched_ms = ?, speed = COALESCE(?, speed), complete = ? WHERE id = ?")
-            .bind(now())
-            .bind(watched_ms)
-            .bind(speed)
-            .bind(complete)
-            .bind(id)
-            .execute(&mut *self.0)
-            .await
-            .map(|_| ())
-            .map_err(StoreError::from)
+        self.conn()
+            .prepare_cached("UPDATE demonstration_plays SET ended_at = ?, watched_ms = ?, speed = COALESCE(?, speed), complete = ? WHERE id = ?")?
+            .execute((now(), watched_ms, speed, complete, id))?;
+        Ok(())
     }
 
     /// Fixes a participant's item order the first time; later calls keep the stored one.
     /// Returns the order as stored.
     pub async fn fix_item_order(&mut self, participant_id: i64, order: &[String]) -> StoreResult<Vec<String>> {
-        let stored: Vec<String> = sqlx::query_scalar("SELECT item_id FROM survey_item_orders WHERE participant_id = ? ORDER BY position").bind(participant_id).fetch_all(&mut *self.0).await?;
+        let stored = self
+            .conn()
+            .prepare_cached("SELECT item_id FROM survey_item_orders WHERE participant_id = ? ORDER BY position")?
+            .query_map([participant_id], |r| r.get(0))?
+            .collect::<rusqlite::Result<Vec<String>>>()?;
         if !stored.is_empty() {
             return Ok(stored);
         }
-        if order.is_empty() {
-            return Ok(Vec::new());
+        let mut q = self.conn().prepare_cached("INSERT INTO survey_item_orders (participant_id, position, item_id) VALUES (?, ?, ?)")?;
+        for (i, item) in order.iter().enumerate() {
+            q.execute((participant_id, i as i64, item))?;
         }
-        // One statement for the whole order: one round trip to SQLite, not one per item.
-        let mut q = sqlx::QueryBuilder::<sqlx::Sqlite>::new("INSERT INTO survey_item_orders (participant_id, position, item_id) ");
-        q.push_values(order.iter().enumerate(), |mut b, (i, item)| {
-            b.push_bind(participant_id).push_bind(i as i64).push_bind(item);
-        });
-        q.build().execute(&mut *self.0).await?;
         Ok(order.to_vec())
     }
 }

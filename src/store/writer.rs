@@ -1,41 +1,47 @@
-//! Group commit over the single writer connection.
+//! Group commit over the single writer connection, with SQLite called in-line.
 //!
 //! Every state change is a *job* inside the one transaction that is open at the time (a
 //! *batch*): jobs take the connection one after the other, each inside its own savepoint
-//! (or, for one statement, relying on SQLite's statement atomicity), and the job that
-//! finds nobody queued behind it commits the batch. A job's caller is answered only after
-//! the batch holding its writes has committed, so an acknowledged state change survives a
-//! killed process exactly as before, and one commit (one WAL append, one fsync with
-//! `COTEACH_SYNC=full`) carries as many participants' writes as arrived meanwhile.
+//! (or, for one statement, relying on SQLite's statement atomicity). A job's caller is
+//! answered only after the batch holding its writes has committed, so an acknowledged state
+//! change survives a killed process exactly as before, and one commit (one WAL append, one
+//! fsync with `COTEACH_SYNC=full`) carries as many participants' writes as arrived meanwhile.
+//!
+//! The connection is rusqlite's, used on the thread of the request that holds it: a
+//! statement costs what SQLite takes, with no round trip to a connection thread. So a job
+//! never waits behind another one that is running; the requests that arrived meanwhile are
+//! ready to run, not queued. A batch therefore commits on a task of its own that runs after
+//! them (`finish`), or at once when it holds `MAX_BATCH_JOBS` jobs or is `MAX_BATCH_AGE` old.
 //!
 //! A batch that cannot commit (a full disk, an I/O error, a statement that made SQLite roll
 //! the transaction back) is rolled back whole, and every job in it is answered
 //! `StoreError::BatchLost`: nothing of it was stored, so callers keep nothing of it either.
 //!
 //! The connection is asked for within the busy timeout, counted from when the request
-//! asked: a request queued behind other writers has only what is left of its budget to wait
-//! for SQLite's lock, so no state change waits much longer than the busy timeout in total
-//! before answering 503.
+//! asked; a file locked by another process is waited for asynchronously within what is left
+//! of it (`open_batch`), so no state change waits much longer than the busy timeout in total
+//! before answering 503, and no thread is blocked meanwhile.
 
 use super::{StoreError, StoreResult, TurnRow};
-use sqlx::pool::PoolConnection;
-use sqlx::sqlite::SqliteConnection;
-use sqlx::{Executor, Sqlite, SqlitePool};
+use rusqlite::Connection;
+use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 use tokio::sync::{Mutex, OwnedMutexGuard, watch};
 
 /// Below this, a request does not even try the lock.
 const MIN_WAIT: Duration = Duration::from_millis(50);
-/// A batch commits after this many jobs even with more queued, so that the first job's
-/// wait for its answer stays bounded under any load.
+/// A batch commits after this many jobs even with more ready to join, so that the first
+/// job's wait for its answer stays bounded under any load.
 const MAX_BATCH_JOBS: usize = 32;
 /// ... and once it has been open this long.
-const MAX_BATCH_AGE: Duration = Duration::from_micros(500);
-/// A job waiting for its batch's outcome longer than this commits the batch itself (the
-/// job that should have, queued behind it, gave up waiting for the connection).
+const MAX_BATCH_AGE: Duration = Duration::from_millis(1);
+/// A job waiting for its batch's outcome longer than this commits the batch itself (a
+/// safety net: the batch's committer task should have).
 const OUTCOME_PATIENCE: Duration = Duration::from_millis(25);
+/// How often a batch that found the file locked by another process tries again.
+const LOCK_RETRY: Duration = Duration::from_millis(5);
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Outcome {
@@ -52,7 +58,7 @@ struct PendingTurn {
 }
 
 /// A turn to store: most end nothing; a game's last one also stores the game's measures
-/// and moves the participant on (`super::last_turn_query`).
+/// and moves the participant on (`super::store_last_turn`).
 pub(super) enum TurnWrite {
     Next(TurnRow),
     Last(Box<LastTurn>),
@@ -68,22 +74,19 @@ pub(super) struct LastTurn {
     pub at: String,
 }
 
-/// The most rows one statement carries (16 parameters each, far below SQLite's limit).
-const MAX_ROWS_PER_INSERT: usize = 256;
-
 struct Batch {
     id: u64,
     outcome: watch::Sender<Outcome>,
     jobs: usize,
     opened: Instant,
+    /// A task that commits this batch is scheduled.
+    committer: bool,
 }
 
 /// What the holder of the connection owns.
 pub(super) struct Slot {
-    conn: Option<PoolConnection<Sqlite>>,
+    conn: Option<Connection>,
     batch: Option<Batch>,
-    /// The busy timeout the connection has now (ms).
-    busy_ms: u64,
 }
 
 /// Counters of the group commit, for the benchmark and the shutdown log line.
@@ -97,16 +100,20 @@ pub struct WriterStats {
     pub late_commits: u64,
 }
 
+/// How the writer connection is opened.
+#[derive(Debug, Clone)]
+pub(super) struct WriterOptions {
+    pub path: PathBuf,
+    pub sync_full: bool,
+    pub max_pages: Option<u64>,
+}
+
 pub(super) struct GroupWriter {
-    pool: SqlitePool,
+    options: WriterOptions,
     slot: Arc<Mutex<Slot>>,
-    /// Jobs queued for the connection: while there are any, a finishing job leaves the
-    /// batch open for them.
-    queued: AtomicUsize,
     budget: Duration,
     next_batch: AtomicU64,
-    /// Turns waiting to be stored: whoever holds the connection next stores all of them in
-    /// one statement (one round trip to SQLite for many participants' turns).
+    /// Turns waiting to be stored: whoever holds the connection next stores all of them.
     pending: std::sync::Mutex<Vec<PendingTurn>>,
     next_pending: AtomicU64,
     batches_committed: AtomicU64,
@@ -121,16 +128,42 @@ impl std::fmt::Debug for GroupWriter {
     }
 }
 
-async fn run(conn: &mut SqliteConnection, sql: &'static str) -> StoreResult<()> {
-    conn.execute(sql).await.map(|_| ()).map_err(StoreError::from)
+/// A statement of the transaction's own (BEGIN, SAVEPOINT, COMMIT...), prepared once.
+fn run(conn: &Connection, sql: &'static str) -> StoreResult<()> {
+    conn.prepare_cached(sql).and_then(|mut q| q.execute([])).map(|_| ()).map_err(StoreError::from)
+}
+
+/// The writer connection. SQLite is called in-line, on the thread of the request that holds
+/// the connection: a statement then costs what SQLite takes (microseconds for these keyed
+/// writes), not a round trip to a connection thread and back (two context switches on a
+/// server pinned to one core, which cost more than the write). It never waits for a lock in
+/// SQLite (`busy_timeout` 0): a file locked by another process is waited for by the batch,
+/// asynchronously (`open_batch`).
+fn open_connection(o: &WriterOptions) -> StoreResult<Connection> {
+    let conn = Connection::open_with_flags(&o.path, rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX)?;
+    conn.busy_timeout(Duration::ZERO)?;
+    conn.set_prepared_statement_cache_capacity(64);
+    // NORMAL in WAL mode: a commit survives a killed process; FULL: a power cut too.
+    conn.pragma_update(None, "synchronous", if o.sync_full { "FULL" } else { "NORMAL" })?;
+    conn.pragma_update(None, "foreign_keys", "ON")?;
+    // A statement journal (a statement that may fail half-way inside a savepoint) in
+    // memory, not in a file opened and deleted per statement.
+    conn.pragma_update(None, "temp_store", "MEMORY")?;
+    if let Some(pages) = o.max_pages {
+        conn.query_row(&format!("PRAGMA max_page_count = {pages}"), [], |_| Ok(()))?;
+    }
+    Ok(conn)
+}
+
+fn is_busy(e: &StoreError) -> bool {
+    matches!(e, StoreError::Unavailable(sqlx::Error::Database(d)) if d.code().and_then(|c| c.parse::<i32>().ok()).is_some_and(|c| c & 0xff == 5 || c & 0xff == 6))
 }
 
 impl GroupWriter {
-    pub(super) fn new(pool: SqlitePool, budget: Duration) -> Arc<Self> {
+    pub(super) fn new(options: WriterOptions, budget: Duration) -> Arc<Self> {
         Arc::new(GroupWriter {
-            pool,
-            slot: Arc::new(Mutex::new(Slot { conn: None, batch: None, busy_ms: budget.as_millis() as u64 })),
-            queued: AtomicUsize::new(0),
+            options,
+            slot: Arc::new(Mutex::new(Slot { conn: None, batch: None })),
             budget,
             next_batch: AtomicU64::new(1),
             pending: std::sync::Mutex::new(Vec::new()),
@@ -146,10 +179,6 @@ impl GroupWriter {
         self.budget
     }
 
-    pub(super) fn pool(&self) -> &SqlitePool {
-        &self.pool
-    }
-
     pub(super) fn stats(&self) -> WriterStats {
         WriterStats {
             batches_committed: self.batches_committed.load(Ordering::Relaxed),
@@ -159,38 +188,26 @@ impl GroupWriter {
         }
     }
 
-    /// The connection, within the budget, with its busy timeout set to what is left of it.
+    /// The connection, within the budget.
     async fn connection(self: &Arc<Self>, start: Instant) -> StoreResult<OwnedMutexGuard<Slot>> {
-        self.queued.fetch_add(1, Ordering::SeqCst);
         let got = tokio::time::timeout(self.budget.saturating_sub(start.elapsed()), self.slot.clone().lock_owned()).await;
-        self.queued.fetch_sub(1, Ordering::SeqCst);
-        let mut slot = got.map_err(|_| StoreError::Unavailable(sqlx::Error::PoolTimedOut))?;
-        let outcome = self.prepare(&mut slot, start).await;
+        let mut slot = got.map_err(|_| StoreError::timed_out())?;
+        let outcome = self.prepare(&mut slot, start);
         if let Err(e) = outcome {
             // Whoever holds the connection decides about the open batch before leaving.
-            self.finish(&mut slot).await;
+            self.finish(&mut slot);
             self.release(slot);
             return Err(e);
         }
         Ok(slot)
     }
 
-    async fn prepare(&self, slot: &mut Slot, start: Instant) -> StoreResult<()> {
-        let left = self.budget.saturating_sub(start.elapsed());
-        if left < MIN_WAIT {
-            return Err(StoreError::Unavailable(sqlx::Error::PoolTimedOut));
+    fn prepare(&self, slot: &mut Slot, start: Instant) -> StoreResult<()> {
+        if self.budget.saturating_sub(start.elapsed()) < MIN_WAIT {
+            return Err(StoreError::timed_out());
         }
         if slot.conn.is_none() {
-            let conn = tokio::time::timeout(left, self.pool.acquire()).await.map_err(|_| StoreError::Unavailable(sqlx::Error::PoolTimedOut))??;
-            slot.conn = Some(conn);
-            slot.busy_ms = self.budget.as_millis() as u64;
-        }
-        // Waits shorter than MIN_WAIT keep the whole budget: no pragma on the usual path.
-        let want = if self.budget - left < MIN_WAIT { self.budget } else { left }.as_millis() as u64;
-        if slot.busy_ms != want {
-            let conn = slot.conn.as_mut().expect("connected above");
-            sqlx::query(sqlx::AssertSqlSafe(format!("PRAGMA busy_timeout = {want}"))).execute(&mut **conn).await?;
-            slot.busy_ms = want;
+            slot.conn = Some(open_connection(&self.options)?);
         }
         Ok(())
     }
@@ -203,16 +220,14 @@ impl GroupWriter {
         let (slot, batch, outcome) = detached(async move {
             let mut slot = writer.connection(start).await?;
             if slot.batch.is_none() {
-                // IMMEDIATE: a lock held by another process shows here, within the busy
-                // timeout, and never half-way through a batch.
-                if let Err(e) = writer.open_batch(&mut slot).await {
+                if let Err(e) = writer.open_batch(&mut slot, start).await {
                     writer.release(slot);
                     return Err(e);
                 }
             }
             if savepoint {
-                if let Err(e) = run(slot.conn.as_mut().expect("connected"), "SAVEPOINT job").await {
-                    writer.lose_batch(&mut slot).await;
+                if let Err(e) = run(slot.conn.as_ref().expect("connected"), "SAVEPOINT job") {
+                    writer.lose_batch(&mut slot);
                     writer.release(slot);
                     return Err(e);
                 }
@@ -226,26 +241,25 @@ impl GroupWriter {
         Ok(Job { slot: Some(slot), writer: self.clone(), savepoint, batch, outcome })
     }
 
-    /// The connection outside any transaction (for `VACUUM INTO`), after committing the
-    /// open batch.
-    pub(super) async fn alone(self: &Arc<Self>) -> StoreResult<Alone> {
-        let mut slot = self.connection(Instant::now()).await?;
-        self.flush(&mut slot).await;
-        if slot.batch.is_some() {
-            self.commit_batch(&mut slot).await;
-        }
-        Ok(Alone { slot: Some(slot), writer: self.clone() })
-    }
-
-    /// IMMEDIATE: a lock held by another process shows here, within the busy timeout, and
-    /// never half-way through a batch.
-    async fn open_batch(&self, slot: &mut Slot) -> StoreResult<()> {
-        if let Err(e) = run(slot.conn.as_mut().expect("connected"), "BEGIN IMMEDIATE").await {
-            drop_broken(slot, &e);
-            return Err(e);
+    /// IMMEDIATE: a lock held by another process shows here, never half-way through a
+    /// batch. It is waited for here, without blocking the thread, until the budget of the
+    /// request that began waiting at `start` runs out.
+    async fn open_batch(&self, slot: &mut Slot, start: Instant) -> StoreResult<()> {
+        loop {
+            let conn = slot.conn.as_ref().expect("connected");
+            match run(conn, "BEGIN IMMEDIATE") {
+                Ok(()) => break,
+                Err(e) if is_busy(&e) && self.budget.saturating_sub(start.elapsed()) > LOCK_RETRY => {
+                    tokio::time::sleep(LOCK_RETRY).await;
+                }
+                Err(e) => {
+                    drop_broken(slot, &e);
+                    return Err(if is_busy(&e) { StoreError::timed_out() } else { e });
+                }
+            }
         }
         let id = self.next_batch.fetch_add(1, Ordering::Relaxed);
-        slot.batch = Some(Batch { id, outcome: watch::channel(Outcome::Open).0, jobs: 0, opened: Instant::now() });
+        slot.batch = Some(Batch { id, outcome: watch::channel(Outcome::Open).0, jobs: 0, opened: Instant::now(), committer: false });
         Ok(())
     }
 
@@ -258,14 +272,27 @@ impl GroupWriter {
         self.pending.lock().expect("pending lock").push(PendingTurn { id, write, stored });
         // Nobody holds the connection: this request stores what is queued. Otherwise the
         // holder does on its way out (`release`).
-        if let Ok(slot) = self.slot.clone().try_lock_owned() {
-            let writer = self.clone();
-            detached(async move {
-                let mut slot = slot;
-                writer.finish(&mut slot).await;
-                writer.release(slot);
-            })
-            .await;
+        if let Ok(mut slot) = self.slot.clone().try_lock_owned() {
+            if slot.batch.is_some() {
+                self.finish(&mut slot);
+                self.release(slot);
+            } else {
+                // Opening a batch may wait for another process's lock: on a task of its
+                // own, so that a request dropped meanwhile leaves nothing half-done.
+                let writer = self.clone();
+                detached(async move {
+                    let opened = match writer.prepare(&mut slot, since) {
+                        Ok(()) => writer.open_batch(&mut slot, since).await,
+                        Err(e) => Err(e),
+                    };
+                    if let Err(e) = opened {
+                        tracing::debug!(err = %e, "no batch could be opened for the queued turns");
+                    }
+                    writer.finish(&mut slot);
+                    writer.release(slot);
+                })
+                .await;
+            }
         }
         let left = self.budget.saturating_sub(since.elapsed());
         let (batch, outcome) = match tokio::time::timeout(left, told).await {
@@ -281,123 +308,133 @@ impl GroupWriter {
         wait_outcome(self, batch, outcome).await
     }
 
-    /// Stores every queued turn in the open batch (opening one), in as few statements as
-    /// possible; each queued request hears which batch holds its turn, or why not.
-    async fn flush(&self, slot: &mut Slot) {
+    /// Stores every queued turn in the open batch; each queued request hears which batch
+    /// holds its turn, or why not. A batch is opened only when the file is not locked by
+    /// another process (else the turns wait for the next job, which waits for the lock).
+    fn flush(&self, slot: &mut Slot) -> bool {
         let queued = std::mem::take(&mut *self.pending.lock().expect("pending lock"));
         if queued.is_empty() {
-            return;
+            return true;
         }
         if slot.batch.is_none() {
-            let opened = match self.prepare(slot, Instant::now()).await {
-                Ok(()) => self.open_batch(slot).await,
+            let opened = match self.prepare(slot, Instant::now()) {
+                Ok(()) => match run(slot.conn.as_ref().expect("connected"), "BEGIN IMMEDIATE") {
+                    Ok(()) => {
+                        let id = self.next_batch.fetch_add(1, Ordering::Relaxed);
+                        slot.batch = Some(Batch { id, outcome: watch::channel(Outcome::Open).0, jobs: 0, opened: Instant::now(), committer: false });
+                        Ok(())
+                    }
+                    Err(e) => {
+                        drop_broken(slot, &e);
+                        Err(e)
+                    }
+                },
                 Err(e) => Err(e),
             };
             if let Err(e) = opened {
+                if is_busy(&e) {
+                    // Locked by another process: back in the queue, for the next job (which
+                    // waits for the lock) or their own budget, whichever comes first.
+                    let mut pending = self.pending.lock().expect("pending lock");
+                    let later = std::mem::take(&mut *pending);
+                    *pending = queued;
+                    pending.extend(later);
+                    return false;
+                }
                 let full = matches!(e, StoreError::Full(_));
                 for p in queued {
                     let _ = p.stored.send(Err(if e.is_temporary() { StoreError::timed_out() } else { StoreError::BatchLost { full } }));
                 }
-                return;
+                return true;
             }
         }
-        // Units of one statement each: the ordinary turns in chunks, each last turn alone.
-        let (lasts, nexts): (Vec<PendingTurn>, Vec<PendingTurn>) = queued.into_iter().partition(|p| matches!(p.write, TurnWrite::Last(_)));
-        let mut units: std::collections::VecDeque<Vec<PendingTurn>> = std::collections::VecDeque::new();
-        let mut nexts = nexts;
-        while !nexts.is_empty() {
-            units.push_back(nexts.drain(..nexts.len().min(MAX_ROWS_PER_INSERT)).collect());
-        }
-        units.extend(lasts.into_iter().map(|p| vec![p]));
-        while let Some(unit) = units.pop_front() {
-            let conn = slot.conn.as_mut().expect("a batch has its connection");
-            let (mut query, expected) = match &unit[0].write {
-                TurnWrite::Last(last) => (super::last_turn_query(last), 4),
-                TurnWrite::Next(_) => {
-                    let rows: Vec<&TurnRow> = unit.iter().filter_map(|p| if let TurnWrite::Next(r) = &p.write { Some(r) } else { None }).collect();
-                    (super::insert_turns_query(&rows), rows.len() as u64)
-                }
+        let mut queued = queued.into_iter();
+        while let Some(p) = queued.next() {
+            let conn = slot.conn.as_ref().expect("a batch has its connection");
+            let result = match &p.write {
+                TurnWrite::Next(row) => super::store_turn(conn, row),
+                TurnWrite::Last(last) => super::store_last_turn(conn, last),
             };
-            let result = query.build().execute(&mut **conn).await.map_err(|e| StoreError::from(e).of_turn());
-            let fatal = match result {
-                Ok(done) if done.rows_affected() == expected => {
-                    self.joined(slot, unit);
-                    continue;
+            match result {
+                Ok(()) => {
+                    let b = slot.batch.as_mut().expect("stored in the open batch");
+                    b.jobs += 1;
+                    let _ = p.stored.send(Ok((b.id, b.outcome.subscribe())));
                 }
-                // A last turn whose participant was not at the game's step: cannot happen
-                // while the game is live in memory; its statements cannot be undone alone.
-                Ok(done) => {
-                    tracing::error!(rows = done.rows_affected(), expected, "a turn's statements changed other rows than they should");
-                    None
-                }
-                Err(StoreError::StaleTurn | StoreError::Conflict(_)) if unit.len() > 1 => {
-                    // One of them was refused and the statement undone alone: one by one,
-                    // so that only that one hears it.
-                    for p in unit.into_iter().rev() {
-                        units.push_front(vec![p]);
-                    }
-                    continue;
-                }
+                // Refused alone (SQLite undid that statement only): only that one hears it.
                 Err(e @ (StoreError::StaleTurn | StoreError::Conflict(_))) => {
-                    if let Some(p) = unit.into_iter().next() {
-                        let _ = p.stored.send(Err(e));
-                    }
-                    continue;
+                    let _ = p.stored.send(Err(e));
                 }
-                Err(e) => Some(e),
-            };
-            // A full disk or worse: the transaction may be gone, so all of it is.
-            let full = matches!(fatal, Some(StoreError::Full(_)));
-            self.lose_batch(slot).await;
-            for p in unit.into_iter().chain(units.into_iter().flatten()) {
-                let _ = p.stored.send(Err(StoreError::BatchLost { full }));
+                Err(e) => {
+                    // A full disk or worse: the transaction may be gone, so all of it is.
+                    let full = matches!(e, StoreError::Full(_));
+                    tracing::error!(err = %e, "a turn could not be stored; its batch is rolled back");
+                    self.lose_batch(slot);
+                    for p in std::iter::once(p).chain(queued) {
+                        let _ = p.stored.send(Err(StoreError::BatchLost { full }));
+                    }
+                    return true;
+                }
             }
-            return;
         }
+        true
     }
 
-    /// Turns stored in the open batch: each request learns the batch to wait for.
-    fn joined(&self, slot: &mut Slot, stored: Vec<PendingTurn>) {
-        let b = slot.batch.as_mut().expect("stored in the open batch");
-        b.jobs += stored.len();
-        for p in stored {
-            let _ = p.stored.send(Ok((b.id, b.outcome.subscribe())));
-        }
-    }
-
-    /// Lets the connection go; turns queued meanwhile are stored by a task of their own
-    /// when nobody else holds it.
+    /// Lets the connection go; turns queued meanwhile are stored by whoever next finds the
+    /// connection free (this request, if nobody else holds it).
     fn release(self: &Arc<Self>, slot: OwnedMutexGuard<Slot>) {
         drop(slot);
-        if self.pending.lock().expect("pending lock").is_empty() {
-            return;
-        }
-        if let Ok(slot) = self.slot.clone().try_lock_owned() {
-            let writer = self.clone();
-            tokio::spawn(async move {
-                let mut slot = slot;
-                writer.finish(&mut slot).await;
-                writer.release(slot);
-            });
+        // A turn queued while this holder was finishing found the connection taken and
+        // relies on the holder: whoever takes it next looks again after letting go.
+        while !self.pending.lock().expect("pending lock").is_empty() {
+            let Ok(mut slot) = self.slot.clone().try_lock_owned() else { return };
+            if !self.finish(&mut slot) {
+                // The file is locked by another process: the turns wait for a job that
+                // waits for the lock, or for their own budget.
+                return;
+            }
+            drop(slot);
         }
     }
 
     /// Called by every holder of the connection before it lets go: stores the queued turns,
     /// then commits the open batch unless more jobs are queued to join it (and it is still
     /// young and small).
-    async fn finish(&self, slot: &mut Slot) {
-        self.flush(slot).await;
-        let Some(b) = &slot.batch else { return };
-        if self.queued.load(Ordering::SeqCst) > 0 && b.jobs < MAX_BATCH_JOBS && b.opened.elapsed() < MAX_BATCH_AGE {
-            return;
+    /// `false`: queued turns are left for later (the file is locked by another process).
+    fn finish(self: &Arc<Self>, slot: &mut Slot) -> bool {
+        let flushed = self.flush(slot);
+        let Some(b) = slot.batch.as_mut() else { return flushed };
+        if b.jobs < MAX_BATCH_JOBS && b.opened.elapsed() < MAX_BATCH_AGE {
+            if b.committer {
+                return flushed;
+            }
+            // SQLite runs in-line, so a job never waits for another: the requests that
+            // arrived meanwhile are not queued yet, only ready to run. The batch commits on a
+            // task that runs after them (after the runtime has looked for new requests), so
+            // that they join it.
+            if let Ok(rt) = tokio::runtime::Handle::try_current() {
+                b.committer = true;
+                let (writer, batch) = (self.clone(), b.id);
+                rt.spawn(async move {
+                    tokio::task::yield_now().await;
+                    let mut slot = writer.slot.clone().lock_owned().await;
+                    if slot.batch.as_ref().is_some_and(|b| b.id == batch) {
+                        writer.flush(&mut slot);
+                        writer.commit_batch(&mut slot);
+                    }
+                    writer.release(slot);
+                });
+                return flushed;
+            }
         }
-        self.commit_batch(slot).await;
+        self.commit_batch(slot);
+        flushed
     }
 
-    async fn commit_batch(&self, slot: &mut Slot) {
+    fn commit_batch(&self, slot: &mut Slot) {
         let Some(b) = slot.batch.take() else { return };
-        let conn = slot.conn.as_mut().expect("a batch has its connection");
-        match run(conn, "COMMIT").await {
+        let conn = slot.conn.as_ref().expect("a batch has its connection");
+        match run(conn, "COMMIT") {
             Ok(()) => {
                 self.batches_committed.fetch_add(1, Ordering::Relaxed);
                 self.jobs_committed.fetch_add(b.jobs as u64, Ordering::Relaxed);
@@ -406,7 +443,7 @@ impl GroupWriter {
             Err(e) => {
                 tracing::error!(err = %e, jobs = b.jobs, "a batch of writes failed to commit; all of it is rolled back");
                 let full = matches!(e, StoreError::Full(_));
-                let _ = run(conn, "ROLLBACK").await;
+                let _ = run(conn, "ROLLBACK");
                 drop_broken(slot, &e);
                 self.batches_lost.fetch_add(1, Ordering::Relaxed);
                 b.outcome.send_replace(Outcome::Lost { full });
@@ -415,29 +452,30 @@ impl GroupWriter {
     }
 
     /// Rolls the open batch back: every job in it is answered `BatchLost`.
-    async fn lose_batch(&self, slot: &mut Slot) {
+    fn lose_batch(&self, slot: &mut Slot) {
         let Some(b) = slot.batch.take() else { return };
         tracing::error!(jobs = b.jobs, "a write failed in a way that undoes its transaction; the whole batch is rolled back");
-        if let Some(conn) = slot.conn.as_mut() {
+        if let Some(conn) = slot.conn.as_ref() {
             // SQLite may have rolled back already (a full disk does); that is the same end.
-            let _ = run(conn, "ROLLBACK").await;
+            let _ = run(conn, "ROLLBACK");
         }
         self.batches_lost.fetch_add(1, Ordering::Relaxed);
         b.outcome.send_replace(Outcome::Lost { full: false });
     }
 
-    /// Commits what is open and lets the connection go back to its pool (before closing).
+    /// Commits what is open and closes the connection.
     pub(super) async fn close(&self) {
         let mut slot = self.slot.clone().lock_owned().await;
-        self.flush(&mut slot).await;
-        self.commit_batch(&mut slot).await;
+        self.flush(&mut slot);
+        self.commit_batch(&mut slot);
         slot.conn = None;
     }
 }
 
-/// An I/O error or a lost connection: the next job starts on a new connection.
+/// An I/O error: the next job starts on a new connection.
 fn drop_broken(slot: &mut Slot, e: &StoreError) {
-    if matches!(e, StoreError::Unavailable(sqlx::Error::Io(_) | sqlx::Error::WorkerCrashed)) {
+    let io = matches!(e, StoreError::Unavailable(sqlx::Error::Database(d)) if d.code().and_then(|c| c.parse::<i32>().ok()).is_some_and(|c| c & 0xff == 10));
+    if io {
         slot.conn = None;
     }
 }
@@ -453,33 +491,22 @@ pub struct Job {
     outcome: watch::Receiver<Outcome>,
 }
 
-impl std::ops::Deref for Job {
-    type Target = SqliteConnection;
-    fn deref(&self) -> &SqliteConnection {
-        self.slot.as_ref().and_then(|s| s.conn.as_deref()).expect("a job holds the connection")
-    }
-}
-
-impl std::ops::DerefMut for Job {
-    fn deref_mut(&mut self) -> &mut SqliteConnection {
-        self.slot.as_mut().and_then(|s| s.conn.as_deref_mut()).expect("a job holds the connection")
-    }
-}
-
 impl Job {
+    /// The connection, inside the batch (and the job's savepoint). Statements run in-line:
+    /// hold no statement across an await.
+    pub(super) fn conn(&self) -> &Connection {
+        self.slot.as_ref().and_then(|s| s.conn.as_ref()).expect("a job holds the connection")
+    }
+
     /// Ends the job, lets the next one in, and waits until the batch holding its writes
     /// has committed.
     pub async fn commit(mut self) -> StoreResult<()> {
         // A savepoint job's savepoint is not released: the batch's COMMIT ends every open
         // savepoint, and a later job's `ROLLBACK TO job` goes back to its own (the latest of
-        // that name), so releasing would only cost a round trip to SQLite per job.
+        // that name).
         let mut slot = self.slot.take().expect("a job holds the connection");
-        let writer = self.writer.clone();
-        detached(async move {
-            writer.finish(&mut slot).await;
-            writer.release(slot);
-        })
-        .await;
+        self.writer.finish(&mut slot);
+        self.writer.release(slot);
         wait_outcome(&self.writer, self.batch, self.outcome.clone()).await
     }
 
@@ -491,21 +518,15 @@ impl Job {
             Ok(v) => self.commit().await.map(|()| v),
             Err(e) => {
                 let mut slot = self.slot.take().expect("a job holds the connection");
-                let writer = self.writer.clone();
-                let harmless = matches!(e, StoreError::Conflict(_) | StoreError::StaleTurn | StoreError::NotFound);
-                detached(async move {
-                    if !harmless {
-                        writer.lose_batch(&mut slot).await;
-                    }
-                    writer.finish(&mut slot).await;
-                    writer.release(slot);
-                })
-                .await;
+                if !matches!(e, StoreError::Conflict(_) | StoreError::StaleTurn | StoreError::NotFound) {
+                    self.writer.lose_batch(&mut slot);
+                }
+                self.writer.finish(&mut slot);
+                self.writer.release(slot);
                 Err(e)
             }
         }
     }
-
 }
 
 /// Waits until batch `batch` has committed (or was lost).
@@ -529,7 +550,7 @@ async fn wait_outcome(writer: &Arc<GroupWriter>, batch: u64, mut outcome: watch:
                     if slot.batch.as_ref().is_some_and(|b| b.id == batch) {
                         tracing::debug!(batch, "a batch left open was committed by a job waiting for it");
                         writer.late_commits.fetch_add(1, Ordering::Relaxed);
-                        writer.commit_batch(&mut slot).await;
+                        writer.commit_batch(&mut slot);
                     }
                     writer.release(slot);
                 })
@@ -539,9 +560,9 @@ async fn wait_outcome(writer: &Arc<GroupWriter>, batch: u64, mut outcome: watch:
     }
 }
 
-/// Runs a change of the connection's transaction state on a task of its own: a request
-/// dropped half-way (its client went away) must not leave SQLite in a transaction the
-/// writer does not know of, nor a batch that nobody commits.
+/// Runs the taking of the connection on a task of its own: a request dropped half-way (its
+/// client went away) while it waits for the lock must neither leave a batch open that
+/// nobody commits nor leave queued turns unstored.
 async fn detached<T: Send + 'static>(work: impl Future<Output = T> + Send + 'static) -> T {
     match tokio::spawn(work).await {
         Ok(v) => v,
@@ -554,54 +575,15 @@ async fn detached<T: Send + 'static>(work: impl Future<Output = T> + Send + 'sta
 impl Drop for Job {
     fn drop(&mut self) {
         let Some(mut slot) = self.slot.take() else { return };
-        let writer = self.writer.clone();
-        let savepoint = self.savepoint;
-        // Undoing the savepoint is a statement, so it runs on a task; the connection stays
-        // held until it has.
-        let undo = async move {
-            if savepoint {
-                let conn = slot.conn.as_mut().expect("connected");
-                if run(conn, "ROLLBACK TO job").await.is_err() {
-                    // No savepoint left: SQLite rolled the transaction back itself.
-                    writer.lose_batch(&mut slot).await;
-                }
+        if self.savepoint {
+            let conn = slot.conn.as_ref().expect("connected");
+            if run(conn, "ROLLBACK TO job").is_err() {
+                // No savepoint left: SQLite rolled the transaction back itself.
+                self.writer.lose_batch(&mut slot);
             }
-            writer.finish(&mut slot).await;
-            writer.release(slot);
-        };
-        match tokio::runtime::Handle::try_current() {
-            Ok(h) => {
-                h.spawn(undo);
-            }
-            Err(_) => tracing::error!("a write job was dropped outside the runtime; its batch stays open"),
         }
-    }
-}
-
-/// The connection outside any transaction.
-pub struct Alone {
-    slot: Option<OwnedMutexGuard<Slot>>,
-    writer: Arc<GroupWriter>,
-}
-
-impl std::ops::Deref for Alone {
-    type Target = SqliteConnection;
-    fn deref(&self) -> &SqliteConnection {
-        self.slot.as_ref().and_then(|s| s.conn.as_deref()).expect("connected")
-    }
-}
-
-impl std::ops::DerefMut for Alone {
-    fn deref_mut(&mut self) -> &mut SqliteConnection {
-        self.slot.as_mut().and_then(|s| s.conn.as_deref_mut()).expect("connected")
-    }
-}
-
-impl Drop for Alone {
-    fn drop(&mut self) {
-        if let Some(slot) = self.slot.take() {
-            self.writer.release(slot);
-        }
+        self.writer.finish(&mut slot);
+        self.writer.release(slot);
     }
 }
 
