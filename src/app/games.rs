@@ -86,13 +86,35 @@ async fn create_game(state: &Context, tx: &mut WriteTx, p: &ParticipantRow, roun
 /// Opens the practice game (once; calling it again returns the game).
 pub async fn start_practice(s: &Context, p: &ParticipantRow) -> AppResult<GameAnswer> {
     require_stage(p, Stage::Practice, None)?;
+    let entry = s.live.entry(p.id);
+    let mut held = entry.lock().await;
     let mut tx = s.store.begin().await?;
     if tx.game(p.id, PRACTICE).await?.is_none() {
         create_game(s, &mut tx, p, PRACTICE).await?;
     }
     tx.touch(p.id).await?;
+    let opened = opened_game(&mut tx, p.id, PRACTICE).await?;
     tx.commit().await?;
-    keep_live(s, p.clone(), PRACTICE).await
+    hold_live(s, &mut held, p.clone(), opened)
+}
+
+/// The game of a round and its turns as the open write transaction has them (on the
+/// writer's connection, whose pages are warm: no read of a reader whose cache the last
+/// commit dropped).
+async fn opened_game(tx: &mut WriteTx, participant_id: i64, round: i64) -> AppResult<(GameRow, Vec<TurnRow>)> {
+    let Some(g) = tx.game(participant_id, round).await? else {
+        return Err(AppError::internal("game", "a game just opened is not there"));
+    };
+    let turns = tx.turns(g.id).await?;
+    Ok((g, turns))
+}
+
+/// Keeps a game just opened in memory, under the participant's lock (taken before the
+/// transaction that opened it, so that no turn of theirs ran meanwhile).
+fn hold_live(s: &Context, held: &mut Option<LiveGame>, p: ParticipantRow, (g, turns): (GameRow, Vec<TurnRow>)) -> AppResult<GameAnswer> {
+    let answer = game_answer(s, &g, &turns)?;
+    *held = (!g.done).then(|| LiveGame { participant: p, game: g, turns });
+    Ok(answer)
 }
 
 /// The game just opened (or opened again), kept in memory for its turns; `p` is the
@@ -131,6 +153,9 @@ pub async fn start_round(s: &Context, p: &ParticipantRow, round: i64) -> AppResu
         None if !views.contains(&SCORE_SHEET) => return Err(AppError::wrong_stage("read the score sheet first (GET the round's teaching)")),
         None => {}
     }
+    // The participant's turns wait until the game is in memory.
+    let entry = s.live.entry(p.id);
+    let mut held = entry.lock().await;
     let mut tx = s.store.begin().await?;
     if tx.game(p.id, round).await?.is_none() {
         create_game(s, &mut tx, p, round).await?;
@@ -139,13 +164,15 @@ pub async fn start_round(s: &Context, p: &ParticipantRow, round: i64) -> AppResu
         // A simultaneous start got there first: the game it opened is the answer to both.
         let now = tx.participant(p.id).await?;
         tx.end_read().await?;
+        drop(held);
         return match require_stage(&now, Stage::Game, Some(round)) {
             Ok(()) => keep_live(s, now, round).await,
             Err(_) => Err(AppError::wrong_stage("the participant moved on while the game was being opened")),
         };
     }
+    let opened = opened_game(&mut tx, p.id, round).await?;
     tx.commit().await?;
-    keep_live(s, ParticipantRow { stage: Stage::Game, round, ..p.clone() }, round).await
+    hold_live(s, &mut held, ParticipantRow { stage: Stage::Game, round, ..p.clone() }, opened)
 }
 
 /// True when the participant has just finished this slot's game, so only a resent last turn
@@ -262,7 +289,7 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
     };
     if !done {
         // Most turns: one statement in the open batch; its triggers advance the game.
-        if !s.store.record_turn(&new_turn, started).await? {
+        if !s.store.record_turn(&new_turn, p.id, started).await? {
             // The database holds a turn the memory does not: read it again next time.
             let game_id = g.id;
             *held = None;

@@ -9,6 +9,7 @@ use std::path::Path;
 use std::time::Duration;
 
 mod admin_sessions;
+mod cache;
 mod error;
 pub mod export_rows;
 mod inline;
@@ -72,6 +73,8 @@ pub struct Store {
     writer: std::sync::Arc<writer::GroupWriter>,
     /// The participants' point reads, in-line on the request's thread.
     inline: std::sync::Arc<inline::InlineReads>,
+    /// The participants of the tokens seen, as committed.
+    cache: std::sync::Arc<cache::ParticipantCache>,
     /// Held while the store is open when it was opened exclusive (`serve`): the live games
     /// in memory are the authority between commits, so no second server may write the file.
     _lock: Option<std::sync::Arc<std::fs::File>>,
@@ -300,7 +303,8 @@ impl Store {
         let read_only = opts.read_only(true);
         let read = SqlitePoolOptions::new().max_connections(4).connect_with(read_only.clone()).await?;
         let admin_read = SqlitePoolOptions::new().max_connections(1).connect_with(read_only).await?;
-        Ok(Store { writer: writer::GroupWriter::new(write, o.busy_timeout), inline: std::sync::Arc::new(inline::InlineReads::new(path)), read, admin_read, _lock: lock })
+        let cache = std::sync::Arc::new(cache::ParticipantCache::default());
+        Ok(Store { writer: writer::GroupWriter::new(write, cache.clone(), o.busy_timeout), inline: std::sync::Arc::new(inline::InlineReads::new(path)), cache, read, admin_read, _lock: lock })
     }
 
     /// How the group commit has gone so far.
@@ -376,10 +380,18 @@ impl Store {
 
     pub async fn participant_by_token(&self, token_hash: &str) -> StoreResult<Option<ParticipantRow>> {
         const SQL: &str = "SELECT p.* FROM sessions s JOIN participants p ON p.id = s.participant_id WHERE s.token_hash = ?";
-        if let Some(found) = self.inline.read("participant_by_token", |c| c.prepare_cached(SQL)?.query_row([token_hash], inline::participant).optional()) {
-            return Ok(found);
+        let epoch = match self.cache.get(token_hash) {
+            Ok(p) => return Ok(Some(p)),
+            Err(epoch) => epoch,
+        };
+        let found = match self.inline.read("participant_by_token", |c| c.prepare_cached(SQL)?.query_row([token_hash], inline::participant).optional()) {
+            Some(found) => found,
+            None => sqlx::query_as::<_, ParticipantRow>(SQL).bind(token_hash).fetch_optional(&self.read).await?,
+        };
+        if let Some(p) = &found {
+            self.cache.fill(epoch, token_hash, p);
         }
-        sqlx::query_as::<_, ParticipantRow>(SQL).bind(token_hash).fetch_optional(&self.read).await.map_err(StoreError::from)
+        Ok(found)
     }
 
     /// The participant of a token and their game of one round, in one query: the turn
@@ -527,7 +539,8 @@ impl Store {
 
     /// Excludes or includes a participant and writes the audit line, in one transaction.
     pub async fn set_excluded(&self, participant_id: i64, excluded: bool, reason: Option<&str>) -> StoreResult<bool> {
-        let tx = self.begin().await?;
+        let mut tx = self.begin().await?;
+        tx.0.touched().participant(participant_id);
         let n = tx.conn().prepare_cached("UPDATE participants SET excluded = ?, exclusion_reason = ? WHERE id = ?")?.execute((excluded, reason, participant_id))?;
         if n != 1 {
             return Ok(false);
@@ -543,7 +556,8 @@ impl Store {
     /// does so ON DELETE CASCADE), and writes the audit line, in one transaction. `None`
     /// when there is no such participant; else their code.
     pub async fn delete_participant(&self, participant_id: i64, reason: Option<&str>) -> StoreResult<Option<String>> {
-        let tx = self.begin().await?;
+        let mut tx = self.begin().await?;
+        tx.0.touched().participant(participant_id);
         let found: Option<(String, String)> = tx.conn().prepare_cached("SELECT code, phase FROM participants WHERE id = ?")?.query_row([participant_id], |r| Ok((r.get(0)?, r.get(1)?))).optional()?;
         let Some((code, phase)) = found else {
             return Ok(None);
@@ -577,7 +591,8 @@ impl Store {
 
     /// Participants enrolled before versions were recorded join `fingerprint`; how many.
     pub async fn adopt_unversioned(&self, fingerprint: &str) -> StoreResult<u64> {
-        let job = self.single().await?;
+        let mut job = self.single().await?;
+        job.touched().everyone();
         let r = job.conn().execute("UPDATE participants SET study_version = ? WHERE study_version IS NULL", [fingerprint]).map_err(StoreError::from);
         Ok(job.settle(r).await? as u64)
     }
@@ -636,8 +651,8 @@ impl Store {
     /// game) in the open batch, answered once the batch has committed. `Ok(false)`: the turn
     /// was not the game's next (a concurrent copy of the same request got there first).
     /// `since`: when the request began waiting, so that its waits do not add up.
-    pub async fn record_turn(&self, t: &TurnRow, since: std::time::Instant) -> StoreResult<bool> {
-        match self.writer.turn(writer::TurnWrite::Next(t.clone()), since).await {
+    pub async fn record_turn(&self, t: &TurnRow, participant_id: i64, since: std::time::Instant) -> StoreResult<bool> {
+        match self.writer.turn(writer::TurnWrite::Next { row: t.clone(), participant_id }, since).await {
             Ok(_) => Ok(true),
             Err(StoreError::StaleTurn) => Ok(false),
             Err(e) => Err(e),
@@ -832,10 +847,12 @@ impl WriteTx {
     /// are still at `from`: `false` when a simultaneous request moved them first, so that
     /// each step is answered once whatever arrives twice.
     pub async fn move_on(&mut self, participant_id: i64, from: (&str, i64), to: (&str, i64)) -> StoreResult<bool> {
+        self.0.touched().participant(participant_id);
         Ok(move_on(self.conn(), participant_id, from, to, &now())?)
     }
 
     pub async fn touch(&mut self, participant_id: i64) -> StoreResult<()> {
+        self.0.touched().participant(participant_id);
         self.conn().prepare_cached("UPDATE participants SET last_seen_at = ? WHERE id = ?")?.execute((now(), participant_id))?;
         Ok(())
     }
@@ -843,6 +860,7 @@ impl WriteTx {
     /// Issues the completion code; `false` when the participant was no longer at the
     /// completion step (a simultaneous request completed them first).
     pub async fn complete(&mut self, participant_id: i64, code: &str) -> StoreResult<bool> {
+        self.0.touched().participant(participant_id);
         let now = now();
         let n = self
             .conn()

@@ -22,6 +22,7 @@
 //! of it (`open_batch`), so no state change waits much longer than the busy timeout in total
 //! before answering 503, and no thread is blocked meanwhile.
 
+use super::cache::{ParticipantCache, Touched};
 use super::{StoreError, StoreResult, TurnRow};
 use rusqlite::Connection;
 use std::path::PathBuf;
@@ -60,7 +61,7 @@ struct PendingTurn {
 /// A turn to store: most end nothing; a game's last one also stores the game's measures
 /// and moves the participant on (`super::store_last_turn`).
 pub(super) enum TurnWrite {
-    Next(TurnRow),
+    Next { row: TurnRow, participant_id: i64 },
     Last(Box<LastTurn>),
 }
 
@@ -81,6 +82,8 @@ struct Batch {
     opened: Instant,
     /// A task that commits this batch is scheduled.
     committer: bool,
+    /// The participants whose rows it changed, dropped from the cache when it commits.
+    touched: Touched,
 }
 
 /// What the holder of the connection owns.
@@ -110,6 +113,7 @@ pub(super) struct WriterOptions {
 
 pub(super) struct GroupWriter {
     options: WriterOptions,
+    cache: Arc<ParticipantCache>,
     slot: Arc<Mutex<Slot>>,
     budget: Duration,
     next_batch: AtomicU64,
@@ -160,9 +164,10 @@ fn is_busy(e: &StoreError) -> bool {
 }
 
 impl GroupWriter {
-    pub(super) fn new(options: WriterOptions, budget: Duration) -> Arc<Self> {
+    pub(super) fn new(options: WriterOptions, cache: Arc<ParticipantCache>, budget: Duration) -> Arc<Self> {
         Arc::new(GroupWriter {
             options,
+            cache,
             slot: Arc::new(Mutex::new(Slot { conn: None, batch: None })),
             budget,
             next_batch: AtomicU64::new(1),
@@ -259,7 +264,7 @@ impl GroupWriter {
             }
         }
         let id = self.next_batch.fetch_add(1, Ordering::Relaxed);
-        slot.batch = Some(Batch { id, outcome: watch::channel(Outcome::Open).0, jobs: 0, opened: Instant::now(), committer: false });
+        slot.batch = Some(Batch { id, outcome: watch::channel(Outcome::Open).0, jobs: 0, opened: Instant::now(), committer: false, touched: Touched::default() });
         Ok(())
     }
 
@@ -321,7 +326,7 @@ impl GroupWriter {
                 Ok(()) => match run(slot.conn.as_ref().expect("connected"), "BEGIN IMMEDIATE") {
                     Ok(()) => {
                         let id = self.next_batch.fetch_add(1, Ordering::Relaxed);
-                        slot.batch = Some(Batch { id, outcome: watch::channel(Outcome::Open).0, jobs: 0, opened: Instant::now(), committer: false });
+                        slot.batch = Some(Batch { id, outcome: watch::channel(Outcome::Open).0, jobs: 0, opened: Instant::now(), committer: false, touched: Touched::default() });
                         Ok(())
                     }
                     Err(e) => {
@@ -351,14 +356,16 @@ impl GroupWriter {
         let mut queued = queued.into_iter();
         while let Some(p) = queued.next() {
             let conn = slot.conn.as_ref().expect("a batch has its connection");
-            let result = match &p.write {
-                TurnWrite::Next(row) => super::store_turn(conn, row),
-                TurnWrite::Last(last) => super::store_last_turn(conn, last),
+            let (result, participant) = match &p.write {
+                TurnWrite::Next { row, participant_id } => (super::store_turn(conn, row), *participant_id),
+                TurnWrite::Last(last) => (super::store_last_turn(conn, last), last.participant_id),
             };
             match result {
                 Ok(()) => {
                     let b = slot.batch.as_mut().expect("stored in the open batch");
                     b.jobs += 1;
+                    // A turn moves `last_seen_at` (a trigger); a last turn, the stage too.
+                    b.touched.participant(participant);
                     let _ = p.stored.send(Ok((b.id, b.outcome.subscribe())));
                 }
                 // Refused alone (SQLite undid that statement only): only that one hears it.
@@ -432,10 +439,21 @@ impl GroupWriter {
     }
 
     fn commit_batch(&self, slot: &mut Slot) {
-        let Some(b) = slot.batch.take() else { return };
+        let Some(mut b) = slot.batch.take() else { return };
         let conn = slot.conn.as_ref().expect("a batch has its connection");
+        // The touched participants' rows as they are about to be committed (a row that
+        // cannot be read is dropped from the cache instead).
+        let rows: Vec<super::ParticipantRow> = self
+            .cache
+            .kept_of(&mut b.touched)
+            .into_iter()
+            .filter_map(|id| conn.prepare_cached("SELECT * FROM participants WHERE id = ?").and_then(|mut q| q.query_row([id], super::inline::participant)).ok())
+            .collect();
         match run(conn, "COMMIT") {
             Ok(()) => {
+                // Before anyone hears of the commit: their next request must not find the
+                // rows as they were.
+                self.cache.committed(&b.touched, rows);
                 self.batches_committed.fetch_add(1, Ordering::Relaxed);
                 self.jobs_committed.fetch_add(b.jobs as u64, Ordering::Relaxed);
                 b.outcome.send_replace(Outcome::Committed);
@@ -496,6 +514,11 @@ impl Job {
     /// hold no statement across an await.
     pub(super) fn conn(&self) -> &Connection {
         self.slot.as_ref().and_then(|s| s.conn.as_ref()).expect("a job holds the connection")
+    }
+
+    /// What the job changes in the participants' rows (dropped from the cache at commit).
+    pub(super) fn touched(&mut self) -> &mut Touched {
+        &mut self.slot.as_mut().and_then(|s| s.batch.as_mut()).expect("a job is in a batch").touched
     }
 
     /// Ends the job, lets the next one in, and waits until the batch holding its writes
