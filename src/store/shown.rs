@@ -48,6 +48,8 @@ pub struct ItemOrderRow {
     pub item_id: String,
 }
 
+const ITEM_ORDER_SQL: &str = "SELECT item_id FROM survey_item_orders WHERE participant_id = ? ORDER BY position";
+
 impl Store {
     /// Records the first time each demonstration `(index, steps)` of a round was served;
     /// later serves keep the first time. One statement, so one job without a savepoint.
@@ -105,7 +107,10 @@ impl Store {
     /// The item ids in the order this participant was shown them; empty before the
     /// questionnaire was first served.
     pub async fn item_order(&self, participant_id: i64) -> StoreResult<Vec<String>> {
-        sqlx::query_scalar("SELECT item_id FROM survey_item_orders WHERE participant_id = ? ORDER BY position").bind(participant_id).fetch_all(&self.read).await.map_err(StoreError::from)
+        if let Some(order) = self.inline.read("item_order", |c| c.prepare_cached(ITEM_ORDER_SQL)?.query_map([participant_id], |r| r.get(0))?.collect()) {
+            return Ok(order);
+        }
+        sqlx::query_scalar(ITEM_ORDER_SQL).bind(participant_id).fetch_all(&self.read).await.map_err(StoreError::from)
     }
 
     /// Every participant's item order, for the exports: by participant, then position.
@@ -178,7 +183,7 @@ impl WriteTx {
     pub async fn fix_item_order(&mut self, participant_id: i64, order: &[String]) -> StoreResult<Vec<String>> {
         let stored = self
             .conn()
-            .prepare_cached("SELECT item_id FROM survey_item_orders WHERE participant_id = ? ORDER BY position")?
+            .prepare_cached(ITEM_ORDER_SQL)?
             .query_map([participant_id], |r| r.get(0))?
             .collect::<rusqlite::Result<Vec<String>>>()?;
         if !stored.is_empty() {
