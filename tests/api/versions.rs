@@ -245,7 +245,7 @@ async fn deleting_a_participant_removes_every_row_and_writes_the_audit_line() {
     let (other, _) = app.enrol().await;
     finish_practice(&other, &app.study).await;
     let before = row_counts(&app).await;
-    let (_c, code) = full_participant(&app, "PID_WITHDRAWS").await;
+    let (c, code) = full_participant(&app, "PID_WITHDRAWS").await;
     // Excluded and included again first: two audit lines that stay.
     let (st, _) = adm.post(&format!("/api/v1/admin/participants/{code}/exclusion"), json!({"excluded": true, "reason": "test"})).await;
     assert_eq!(st, StatusCode::NO_CONTENT);
@@ -311,6 +311,10 @@ async fn deleting_a_participant_removes_every_row_and_writes_the_audit_line() {
     assert_eq!(s["participants"], 1, "{s}");
     let (st, _) = adm.get(&format!("/api/v1/admin/participants/{code}")).await;
     assert_eq!(st, StatusCode::NOT_FOUND);
+    // Their token, known to the server's memory of tokens since their first request, is no
+    // one's any more.
+    let (st, _) = c.get("/api/v1/me").await;
+    assert_eq!(st, StatusCode::UNAUTHORIZED, "a deleted participant's token is refused");
 
     // The same platform id coming back is a new participant.
     let (st, v) = app.client(None).post("/api/v1/participants", json!({"consent": true, "prolific_pid": "PID_WITHDRAWS"})).await;
