@@ -62,8 +62,9 @@ fn lock_beside(path: &Path) -> StoreResult<std::fs::File> {
     }
 }
 
-/// Two pools over one file: a single writer (so writes never contend and assignment is
-/// serialised) and several readers (WAL lets them read while the writer writes).
+/// One file: a single writer (so writes never contend and assignment is serialised), the
+/// participants' point reads in-line beside it, and sqlx pools for the long reads (WAL lets
+/// them all read while the writer writes).
 #[derive(Clone, Debug)]
 pub struct Store {
     read: SqlitePool,
@@ -650,7 +651,8 @@ impl Store {
     /// Stores a turn that does not end its game: one statement (its triggers advance the
     /// game) in the open batch, answered once the batch has committed. `Ok(false)`: the turn
     /// was not the game's next (a concurrent copy of the same request got there first).
-    /// `since`: when the request began waiting, so that its waits do not add up.
+    /// `since`: when the request began waiting, so that its waits do not add up;
+    /// `participant_id`: the player, whose `last_seen_at` the turn moves (a trigger).
     pub async fn record_turn(&self, t: &TurnRow, participant_id: i64, since: std::time::Instant) -> StoreResult<bool> {
         match self.writer.turn(writer::TurnWrite::Next { row: t.clone(), participant_id }, since).await {
             Ok(_) => Ok(true),
@@ -661,7 +663,7 @@ impl Store {
 
     /// Stores a game's last turn, the game's measures and the participant's move to
     /// `to` (from `from`, only if they are still there) with its stage event: queued with the
-    /// other turns and stored in the open batch in one round trip to SQLite. `Ok(false)`:
+    /// other turns and stored in the open batch by whoever holds the writer. `Ok(false)`:
     /// the turn was played already (nothing stored). A participant no longer at `from`
     /// cannot happen while the game is live in memory; should it, the whole batch is undone
     /// and `BatchLost` told.
