@@ -675,6 +675,46 @@ mod tests {
         store.close().await;
     }
 
+    /// Another process's lock is waited for without blocking the thread: on a runtime of one
+    /// thread, a timer keeps ticking while a write waits, and the write goes through once
+    /// the lock is gone.
+    #[test]
+    fn a_lock_of_another_connection_is_waited_for_without_blocking_the_thread() {
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        rt.block_on(async {
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("t.db");
+            let store = Store::open(&path).await.unwrap();
+            store.set_setting("warm", "v").await.unwrap();
+            let other = rusqlite::Connection::open(&path).unwrap();
+            other.execute_batch("BEGIN IMMEDIATE; INSERT INTO settings (key, value) VALUES ('other', 'x');").unwrap();
+            let ticks = std::sync::Arc::new(std::sync::atomic::AtomicU32::new(0));
+            let ticker = {
+                let ticks = ticks.clone();
+                tokio::spawn(async move {
+                    loop {
+                        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+                        ticks.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    }
+                })
+            };
+            let write = tokio::spawn({
+                let store = store.clone();
+                async move { store.set_setting("k", "v").await }
+            });
+            tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+            assert!(!write.is_finished(), "the write waits for the lock");
+            let during = ticks.load(std::sync::atomic::Ordering::Relaxed);
+            assert!(during >= 20, "the thread kept running while the write waited ({during} ticks of 10 ms in 300 ms)");
+            other.execute_batch("COMMIT").unwrap();
+            write.await.unwrap().unwrap();
+            assert_eq!(store.setting("k").await.unwrap().as_deref(), Some("v"));
+            assert_eq!(store.setting("other").await.unwrap().as_deref(), Some("x"));
+            ticker.abort();
+            store.close().await;
+        });
+    }
+
     #[test]
     fn a_second_exclusive_opener_of_the_same_file_is_refused() {
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
