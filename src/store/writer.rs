@@ -82,7 +82,8 @@ struct Batch {
     opened: Instant,
     /// A task that commits this batch is scheduled.
     committer: bool,
-    /// The participants whose rows it changed, dropped from the cache when it commits.
+    /// The participants whose rows it changed: read again before it commits, and replaced
+    /// in the cache when it has.
     touched: Touched,
 }
 
@@ -98,8 +99,8 @@ pub struct WriterStats {
     pub batches_committed: u64,
     pub jobs_committed: u64,
     pub batches_lost: u64,
-    /// Batches committed by a job that waited `OUTCOME_PATIENCE` for them (the job that
-    /// should have committed gave up waiting): each is a delay of that much.
+    /// Batches committed by a job that waited `OUTCOME_PATIENCE` for them (their committer
+    /// task had not run yet): each is a delay of that much.
     pub late_commits: u64,
 }
 
@@ -405,9 +406,9 @@ impl GroupWriter {
     }
 
     /// Called by every holder of the connection before it lets go: stores the queued turns,
-    /// then commits the open batch unless more jobs are queued to join it (and it is still
-    /// young and small).
-    /// `false`: queued turns are left for later (the file is locked by another process).
+    /// then leaves the open batch to its committer task while it is young and small, or
+    /// commits it. `false`: queued turns are left for later (the file is locked by another
+    /// process).
     fn finish(self: &Arc<Self>, slot: &mut Slot) -> bool {
         let flushed = self.flush(slot);
         let Some(b) = slot.batch.as_mut() else { return flushed };
@@ -516,7 +517,7 @@ impl Job {
         self.slot.as_ref().and_then(|s| s.conn.as_ref()).expect("a job holds the connection")
     }
 
-    /// What the job changes in the participants' rows (dropped from the cache at commit).
+    /// What the job changes in the participants' rows (read again at commit for the cache).
     pub(super) fn touched(&mut self) -> &mut Touched {
         &mut self.slot.as_mut().and_then(|s| s.batch.as_mut()).expect("a job is in a batch").touched
     }
