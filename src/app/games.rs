@@ -66,7 +66,7 @@ async fn load_state(state: &Context, p: &ParticipantRow, slot: Slot) -> AppResul
 /// The game of a round (or the practice, `PRACTICE`) as it stands, for the participant
 /// of a token: from memory, without reading the database, while it is being played.
 pub async fn game(state: &Context, token_hash: &str, round: i64) -> AppResult<GameAnswer> {
-    if let Some(entry) = state.live.participant_of(token_hash).and_then(|id| state.live.existing(id)) {
+    if let Some(entry) = state.store.participant_id_by_token(token_hash).await?.and_then(|id| state.live.existing(id)) {
         if let Some(l) = entry.lock().await.as_ref().filter(|l| l.game.round == round) {
             return game_answer(state, &l.game, &l.turns);
         }
@@ -128,9 +128,7 @@ async fn keep_live(s: &Context, p: ParticipantRow, round: i64) -> AppResult<Game
         return Err(AppError::internal("game", "a game just opened is not there"));
     };
     let turns = s.store.turns(g.id).await?;
-    let answer = game_answer(s, &g, &turns)?;
-    *held = (!g.done).then(|| LiveGame { participant: p, game: g, turns });
-    Ok(answer)
+    hold_live(s, &mut held, p, (g, turns))
 }
 
 /// Opens the round's game once its teaching is done; calling it again returns the game.
@@ -210,14 +208,7 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
     // One budget for every wait of the request: for this participant's other turn, and
     // for the writer (as every state change has).
     let started = std::time::Instant::now();
-    let participant_id = match s.live.participant_of(token_hash) {
-        Some(id) => id,
-        None => {
-            let p = s.store.participant_by_token(token_hash).await?.ok_or(AppError::UnknownParticipant)?;
-            s.live.remember_session(token_hash, p.id);
-            p.id
-        }
-    };
+    let participant_id = s.store.participant_id_by_token(token_hash).await?.ok_or(AppError::UnknownParticipant)?;
     let entry = s.live.entry(participant_id);
     let wait = s.store.busy_timeout().saturating_sub(started.elapsed());
     let mut held = tokio::time::timeout(wait, entry.lock()).await.map_err(|_| StoreError::timed_out())?;

@@ -41,22 +41,14 @@ impl LiveGame {
 /// One participant's live game, or nothing (not loaded, or no game being played).
 pub type Entry = Arc<tokio::sync::Mutex<Option<LiveGame>>>;
 
+/// The live games by participant id (a token's participant comes from the store, which
+/// keeps the participants of the tokens seen).
 #[derive(Default)]
 pub struct LiveGames {
-    /// Token hash to participant id: sessions never change hands.
-    sessions: Mutex<HashMap<String, i64>>,
     entries: Mutex<HashMap<i64, Entry>>,
 }
 
 impl LiveGames {
-    pub fn participant_of(&self, token_hash: &str) -> Option<i64> {
-        self.sessions.lock().expect("sessions lock").get(token_hash).copied()
-    }
-
-    pub fn remember_session(&self, token_hash: &str, participant_id: i64) {
-        self.sessions.lock().expect("sessions lock").insert(token_hash.to_string(), participant_id);
-    }
-
     /// The participant's entry, made empty when there is none. Entries stay once made (a
     /// few bytes when empty), so that two requests never hold two entries of one person.
     pub fn entry(&self, participant_id: i64) -> Entry {
@@ -70,7 +62,6 @@ impl LiveGames {
 
     /// Forgets a participant whose data was deleted.
     pub fn forget(&self, participant_id: i64) {
-        self.sessions.lock().expect("sessions lock").retain(|_, p| *p != participant_id);
         self.entries.lock().expect("entries lock").remove(&participant_id);
     }
 }

@@ -45,6 +45,11 @@ impl Touched {
 }
 
 impl ParticipantCache {
+    /// The participant id of a token, without a copy of the row.
+    pub(super) fn id_of(&self, token_hash: &str) -> Option<i64> {
+        self.inner.lock().expect("participant cache").by_token.get(token_hash).map(|p| p.id)
+    }
+
     pub(super) fn get(&self, token_hash: &str) -> Result<ParticipantRow, u64> {
         let inner = self.inner.lock().expect("participant cache");
         inner.by_token.get(token_hash).cloned().ok_or(inner.epoch)

@@ -395,6 +395,14 @@ impl Store {
         Ok(found)
     }
 
+    /// The participant id of a token (from memory, once the token was seen).
+    pub async fn participant_id_by_token(&self, token_hash: &str) -> StoreResult<Option<i64>> {
+        match self.cache.id_of(token_hash) {
+            Some(id) => Ok(Some(id)),
+            None => Ok(self.participant_by_token(token_hash).await?.map(|p| p.id)),
+        }
+    }
+
     /// The participant of a token and their game of one round, in one query: the turn
     /// endpoint's hot path.
     pub async fn turn_context(&self, token_hash: &str, round: i64) -> StoreResult<Option<(ParticipantRow, Option<GameRow>)>> {
