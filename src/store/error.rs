@@ -101,14 +101,10 @@ impl sqlx::error::DatabaseError for InlineError {
     fn into_error(self: Box<Self>) -> Box<dyn std::error::Error + Send + Sync + 'static> {
         self
     }
+    /// The store tells errors apart by their result codes (`From<sqlx::Error>`), never by
+    /// this kind.
     fn kind(&self) -> sqlx::error::ErrorKind {
-        match self.extended_code {
-            2067 | 1555 => sqlx::error::ErrorKind::UniqueViolation,
-            787 => sqlx::error::ErrorKind::ForeignKeyViolation,
-            1299 => sqlx::error::ErrorKind::NotNullViolation,
-            275 => sqlx::error::ErrorKind::CheckViolation,
-            _ => sqlx::error::ErrorKind::Other,
-        }
+        sqlx::error::ErrorKind::Other
     }
 }
 
@@ -133,6 +129,17 @@ impl StoreError {
             StoreError::Conflict(e) if matches!(extended_code(&e), Some(SQLITE_CONSTRAINT_TRIGGER | SQLITE_CONSTRAINT_PRIMARYKEY)) => StoreError::StaleTurn,
             e => e,
         }
+    }
+
+    /// Another connection holds the lock SQLite needed (busy or locked): the writer waits
+    /// and tries again.
+    pub(super) fn is_busy(&self) -> bool {
+        matches!(self, StoreError::Unavailable(e) if extended_code(e).is_some_and(|c| matches!(c & 0xff, SQLITE_BUSY | SQLITE_LOCKED)))
+    }
+
+    /// An I/O error: the connection is not to be used again.
+    pub(super) fn is_io(&self) -> bool {
+        matches!(self, StoreError::Unavailable(e) if extended_code(e).is_some_and(|c| c & 0xff == SQLITE_IOERR))
     }
 
     /// A wait for the writer (or for what comes before it) that ran out of its budget.

@@ -630,9 +630,8 @@ impl Store {
     /// Switches the study between `pilot` and `live` and writes the audit line, in one
     /// transaction; `false` when it was in that phase already.
     pub async fn switch_phase(&self, phase: &str, reason: Option<&str>) -> StoreResult<bool> {
-        let tx = self.begin().await?;
-        let current: String = tx.conn().prepare_cached(CURRENT_PHASE_SQL)?.query_row([], |r| r.get(0))?;
-        if current == phase {
+        let mut tx = self.begin().await?;
+        if tx.phase().await? == phase {
             return Ok(false);
         }
         let at = now();
@@ -705,6 +704,10 @@ impl Store {
 
 // Queries that both the readers and a write transaction run.
 type QueryAs<T> = sqlx::query::QueryAs<'static, Sqlite, T, sqlx::sqlite::SqliteArguments>;
+
+fn participant_by_id(conn: &rusqlite::Connection, id: i64) -> rusqlite::Result<ParticipantRow> {
+    conn.prepare_cached("SELECT * FROM participants WHERE id = ?")?.query_row([id], inline::participant)
+}
 
 fn set_setting(conn: &rusqlite::Connection, key: &str, value: &str) -> StoreResult<()> {
     conn.prepare_cached("INSERT INTO settings (key, value) VALUES (?, ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value")?.execute((key, value))?;
@@ -801,7 +804,7 @@ impl WriteTx {
     }
 
     pub async fn participant(&mut self, id: i64) -> StoreResult<ParticipantRow> {
-        Ok(self.conn().prepare_cached("SELECT * FROM participants WHERE id = ?")?.query_row([id], inline::participant)?)
+        Ok(participant_by_id(self.conn(), id)?)
     }
 
     /// The study's phase for new people, as this transaction sees it.

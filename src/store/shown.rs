@@ -52,7 +52,7 @@ const ITEM_ORDER_SQL: &str = "SELECT item_id FROM survey_item_orders WHERE parti
 
 impl Store {
     /// Records the first time each demonstration `(index, steps)` of a round was served;
-    /// later serves keep the first time. One statement, so one job without a savepoint.
+    /// later serves keep the first time, all of them or none.
     pub async fn record_serves(&self, participant_id: i64, round: i64, demonstrations: &[(i64, i64)]) -> StoreResult<()> {
         if demonstrations.is_empty() {
             return Ok(());

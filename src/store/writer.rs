@@ -160,10 +160,6 @@ fn open_connection(o: &WriterOptions) -> StoreResult<Connection> {
     Ok(conn)
 }
 
-fn is_busy(e: &StoreError) -> bool {
-    matches!(e, StoreError::Unavailable(sqlx::Error::Database(d)) if d.code().and_then(|c| c.parse::<i32>().ok()).is_some_and(|c| c & 0xff == 5 || c & 0xff == 6))
-}
-
 impl GroupWriter {
     pub(super) fn new(options: WriterOptions, cache: Arc<ParticipantCache>, budget: Duration) -> Arc<Self> {
         Arc::new(GroupWriter {
@@ -252,17 +248,21 @@ impl GroupWriter {
     /// request that began waiting at `start` runs out.
     async fn open_batch(&self, slot: &mut Slot, start: Instant) -> StoreResult<()> {
         loop {
-            let conn = slot.conn.as_ref().expect("connected");
-            match run(conn, "BEGIN IMMEDIATE") {
-                Ok(()) => break,
-                Err(e) if is_busy(&e) && self.budget.saturating_sub(start.elapsed()) > LOCK_RETRY => {
+            match self.begin_batch(slot) {
+                Ok(()) => return Ok(()),
+                Err(e) if e.is_busy() && self.budget.saturating_sub(start.elapsed()) > LOCK_RETRY => {
                     tokio::time::sleep(LOCK_RETRY).await;
                 }
-                Err(e) => {
-                    drop_broken(slot, &e);
-                    return Err(if is_busy(&e) { StoreError::timed_out() } else { e });
-                }
+                Err(e) => return Err(if e.is_busy() { StoreError::timed_out() } else { e }),
             }
+        }
+    }
+
+    /// `BEGIN IMMEDIATE` once, without waiting, and the batch it opens.
+    fn begin_batch(&self, slot: &mut Slot) -> StoreResult<()> {
+        if let Err(e) = run(slot.conn.as_ref().expect("connected"), "BEGIN IMMEDIATE") {
+            drop_broken(slot, &e);
+            return Err(e);
         }
         let id = self.next_batch.fetch_add(1, Ordering::Relaxed);
         slot.batch = Some(Batch { id, outcome: watch::channel(Outcome::Open).0, jobs: 0, opened: Instant::now(), committer: false, touched: Touched::default() });
@@ -323,22 +323,9 @@ impl GroupWriter {
             return true;
         }
         if slot.batch.is_none() {
-            let opened = match self.prepare(slot, Instant::now()) {
-                Ok(()) => match run(slot.conn.as_ref().expect("connected"), "BEGIN IMMEDIATE") {
-                    Ok(()) => {
-                        let id = self.next_batch.fetch_add(1, Ordering::Relaxed);
-                        slot.batch = Some(Batch { id, outcome: watch::channel(Outcome::Open).0, jobs: 0, opened: Instant::now(), committer: false, touched: Touched::default() });
-                        Ok(())
-                    }
-                    Err(e) => {
-                        drop_broken(slot, &e);
-                        Err(e)
-                    }
-                },
-                Err(e) => Err(e),
-            };
+            let opened = self.prepare(slot, Instant::now()).and_then(|()| self.begin_batch(slot));
             if let Err(e) = opened {
-                if is_busy(&e) {
+                if e.is_busy() {
                     // Locked by another process: back in the queue, for the next job (which
                     // waits for the lock) or their own budget, whichever comes first.
                     let mut pending = self.pending.lock().expect("pending lock");
@@ -448,7 +435,7 @@ impl GroupWriter {
             .cache
             .kept_of(&mut b.touched)
             .into_iter()
-            .filter_map(|id| conn.prepare_cached("SELECT * FROM participants WHERE id = ?").and_then(|mut q| q.query_row([id], super::inline::participant)).ok())
+            .filter_map(|id| super::participant_by_id(conn, id).ok())
             .collect();
         match run(conn, "COMMIT") {
             Ok(()) => {
@@ -493,8 +480,7 @@ impl GroupWriter {
 
 /// An I/O error: the next job starts on a new connection.
 fn drop_broken(slot: &mut Slot, e: &StoreError) {
-    let io = matches!(e, StoreError::Unavailable(sqlx::Error::Database(d)) if d.code().and_then(|c| c.parse::<i32>().ok()).is_some_and(|c| c & 0xff == 10));
-    if io {
+    if e.is_io() {
         slot.conn = None;
     }
 }
@@ -677,60 +663,54 @@ mod tests {
     }
 
     /// Another process's lock is waited for without blocking the thread: on a runtime of one
-    /// thread, a timer keeps ticking while a write waits, and the write goes through once
+    /// thread (`tokio::test`'s), a timer keeps ticking while a write waits, and the write goes through once
     /// the lock is gone.
-    #[test]
-    fn a_lock_of_another_connection_is_waited_for_without_blocking_the_thread() {
-        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
-        rt.block_on(async {
-            let dir = tempfile::tempdir().unwrap();
-            let path = dir.path().join("t.db");
-            let store = Store::open(&path).await.unwrap();
-            store.set_setting("warm", "v").await.unwrap();
-            let other = rusqlite::Connection::open(&path).unwrap();
-            other.execute_batch("BEGIN IMMEDIATE; INSERT INTO settings (key, value) VALUES ('other', 'x');").unwrap();
-            let ticks = std::sync::Arc::new(std::sync::atomic::AtomicU32::new(0));
-            let ticker = {
-                let ticks = ticks.clone();
-                tokio::spawn(async move {
-                    loop {
-                        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
-                        ticks.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    }
-                })
-            };
-            let write = tokio::spawn({
-                let store = store.clone();
-                async move { store.set_setting("k", "v").await }
-            });
-            tokio::time::sleep(std::time::Duration::from_millis(300)).await;
-            assert!(!write.is_finished(), "the write waits for the lock");
-            let during = ticks.load(std::sync::atomic::Ordering::Relaxed);
-            assert!(during >= 20, "the thread kept running while the write waited ({during} ticks of 10 ms in 300 ms)");
-            other.execute_batch("COMMIT").unwrap();
-            write.await.unwrap().unwrap();
-            assert_eq!(store.setting("k").await.unwrap().as_deref(), Some("v"));
-            assert_eq!(store.setting("other").await.unwrap().as_deref(), Some("x"));
-            ticker.abort();
-            store.close().await;
+    #[tokio::test]
+    async fn a_lock_of_another_connection_is_waited_for_without_blocking_the_thread() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.db");
+        let store = Store::open(&path).await.unwrap();
+        store.set_setting("warm", "v").await.unwrap();
+        let other = rusqlite::Connection::open(&path).unwrap();
+        other.execute_batch("BEGIN IMMEDIATE; INSERT INTO settings (key, value) VALUES ('other', 'x');").unwrap();
+        let ticks = std::sync::Arc::new(std::sync::atomic::AtomicU32::new(0));
+        let ticker = {
+            let ticks = ticks.clone();
+            tokio::spawn(async move {
+                loop {
+                    tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+                    ticks.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                }
+            })
+        };
+        let write = tokio::spawn({
+            let store = store.clone();
+            async move { store.set_setting("k", "v").await }
         });
+        tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+        assert!(!write.is_finished(), "the write waits for the lock");
+        let during = ticks.load(std::sync::atomic::Ordering::Relaxed);
+        assert!(during >= 20, "the thread kept running while the write waited ({during} ticks of 10 ms in 300 ms)");
+        other.execute_batch("COMMIT").unwrap();
+        write.await.unwrap().unwrap();
+        assert_eq!(store.setting("k").await.unwrap().as_deref(), Some("v"));
+        assert_eq!(store.setting("other").await.unwrap().as_deref(), Some("x"));
+        ticker.abort();
+        store.close().await;
     }
 
-    #[test]
-    fn a_second_exclusive_opener_of_the_same_file_is_refused() {
-        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
-        rt.block_on(async {
-            let dir = tempfile::tempdir().unwrap();
-            let path = dir.path().join("t.db");
-            let exclusive = StoreOptions { exclusive: true, ..StoreOptions::default() };
-            let first = Store::open_with(&path, &exclusive).await.unwrap();
-            let second = Store::open_with(&path, &exclusive).await.unwrap_err();
-            assert!(second.to_string().contains("another coteach process is serving"), "{second}");
-            // Readers (exports) are not exclusive.
-            Store::open(&path).await.unwrap().close().await;
-            first.close().await;
-            drop(first);
-            Store::open_with(&path, &exclusive).await.unwrap().close().await;
-        });
+    #[tokio::test]
+    async fn a_second_exclusive_opener_of_the_same_file_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.db");
+        let exclusive = StoreOptions { exclusive: true, ..StoreOptions::default() };
+        let first = Store::open_with(&path, &exclusive).await.unwrap();
+        let second = Store::open_with(&path, &exclusive).await.unwrap_err();
+        assert!(second.to_string().contains("another coteach process is serving"), "{second}");
+        // Readers (exports) are not exclusive.
+        Store::open(&path).await.unwrap().close().await;
+        first.close().await;
+        drop(first);
+        Store::open_with(&path, &exclusive).await.unwrap().close().await;
     }
 }
