@@ -715,7 +715,7 @@ fn set_setting(conn: &rusqlite::Connection, key: &str, value: &str) -> StoreResu
 }
 
 const GAME_SQL: &str = "SELECT * FROM games WHERE participant_id = ? AND round = ?";
-const TURNS_SQL: &str = "SELECT * FROM turns WHERE game_id = ? ORDER BY turn";
+pub(super) const TURNS_SQL: &str = "SELECT * FROM turns WHERE game_id = ? ORDER BY turn";
 const VIEWS_SQL: &str = "SELECT demonstration FROM demonstration_views WHERE participant_id = ? AND round = ? ORDER BY demonstration";
 
 fn game_query(participant_id: i64, round: i64) -> QueryAs<GameRow> {

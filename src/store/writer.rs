@@ -148,6 +148,7 @@ fn open_connection(o: &WriterOptions) -> StoreResult<Connection> {
     let conn = Connection::open_with_flags(&o.path, rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX)?;
     conn.busy_timeout(Duration::ZERO)?;
     conn.set_prepared_statement_cache_capacity(64);
+    super::inline::plans_fixed_at_prepare(&conn)?;
     // NORMAL in WAL mode: a commit survives a killed process; FULL: a power cut too.
     conn.pragma_update(None, "synchronous", if o.sync_full { "FULL" } else { "NORMAL" })?;
     conn.pragma_update(None, "foreign_keys", "ON")?;
@@ -697,6 +698,26 @@ mod tests {
         assert_eq!(store.setting("other").await.unwrap().as_deref(), Some("x"));
         ticker.abort();
         store.close().await;
+    }
+
+    #[tokio::test]
+    async fn a_statement_handed_out_again_by_the_cache_is_not_prepared_again() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.db");
+        Store::open(&path).await.unwrap().close().await;
+        let writer = super::open_connection(&super::WriterOptions { path: path.clone(), sync_full: false, max_pages: None }).unwrap();
+        let reader = crate::store::inline::InlineReads::new(&path).open().unwrap();
+        // An equality beside an ORDER BY: SQLite guessed its plan from the bound value, and
+        // rusqlite's cache clears the bindings at every hand-out.
+        for conn in [&writer, &reader] {
+            for game in 1..=3 {
+                let mut q = conn.prepare_cached(crate::store::TURNS_SQL).unwrap();
+                assert_eq!(q.query_map([game], |_| Ok(())).unwrap().count(), 0);
+            }
+            let q = conn.prepare_cached(crate::store::TURNS_SQL).unwrap();
+            assert_eq!(q.get_status(rusqlite::StatementStatus::RePrepare), 0);
+            assert_eq!(q.get_status(rusqlite::StatementStatus::Run), 3);
+        }
     }
 
     #[tokio::test]
