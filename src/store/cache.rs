@@ -95,10 +95,11 @@ impl ParticipantCache {
             inner.tokens_of.clear();
             return;
         }
-        let mut rows: HashMap<i64, ParticipantRow> = rows.into_iter().map(|r| (r.id, r)).collect();
+        // A batch holds at most a few dozen rows: a scan, not a map built at every commit.
+        let mut rows = rows;
         for id in &touched.ids {
             let Some(tokens) = inner.tokens_of.remove(id) else { continue };
-            match rows.remove(id) {
+            match rows.iter().position(|r| r.id == *id).map(|i| rows.swap_remove(i)) {
                 Some(row) => {
                     for token in &tokens {
                         inner.by_token.insert(token.clone(), row.clone());
