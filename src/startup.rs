@@ -62,7 +62,7 @@ impl Config {
             exclusive: false,
             new_version: false,
             trust_proxy: false,
-            max_in_flight: 256,
+            max_in_flight: crate::web::overload::DEFAULT_MAX_IN_FLIGHT,
             queue_wait_ms: 1000,
             header_read_timeout_s: 10,
         }

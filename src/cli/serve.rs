@@ -44,7 +44,7 @@ pub struct ServeArgs {
     #[arg(long, env = "COTEACH_TRUST_PROXY")]
     pub trust_proxy: bool,
     /// Requests handled at once; beyond, a request waits at most --queue-wait-ms, then 503.
-    #[arg(long, env = "COTEACH_MAX_IN_FLIGHT", default_value_t = 256)]
+    #[arg(long, env = "COTEACH_MAX_IN_FLIGHT", default_value_t = crate::web::overload::DEFAULT_MAX_IN_FLIGHT)]
     pub max_in_flight: usize,
     #[arg(long, env = "COTEACH_QUEUE_WAIT_MS", default_value_t = 1000)]
     pub queue_wait_ms: u64,

@@ -10,6 +10,13 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::Semaphore;
 
+/// Requests handled at once by default. More in flight adds no throughput on a core (the
+/// handlers are short and the writes share one connection), only a longer run queue: every
+/// request that waits once (a write for its commit) waits again behind all the others, so
+/// the slowest requests took three times the median at 500 participants at once. Beyond
+/// this, requests wait their turn in arrival order. docs/benchmarks.md has the figures.
+pub const DEFAULT_MAX_IN_FLIGHT: usize = 48;
+
 pub struct InFlight {
     permits: Semaphore,
     pub max: usize,
@@ -24,7 +31,7 @@ impl InFlight {
 
 impl Default for InFlight {
     fn default() -> Self {
-        InFlight::new(256, Duration::from_millis(1000))
+        InFlight::new(DEFAULT_MAX_IN_FLIGHT, Duration::from_millis(1000))
     }
 }
 
