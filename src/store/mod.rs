@@ -10,6 +10,7 @@ use std::time::Duration;
 
 mod admin_sessions;
 mod cache;
+mod engine;
 mod error;
 pub mod export_rows;
 mod inline;
@@ -21,6 +22,7 @@ pub use error::{StoreError, StoreResult};
 pub use writer::WriterStats;
 pub use shown::{ItemOrderRow, PlayRow, ServeRow, StageEventRow};
 /// Typed JSON columns (round orders, counts) decode into and encode from this.
+pub use engine::configure_sqlite;
 pub use sqlx::types::Json;
 use crate::study::Stage;
 
