@@ -717,6 +717,13 @@ fn set_setting(conn: &rusqlite::Connection, key: &str, value: &str) -> StoreResu
 }
 
 const GAME_SQL: &str = "SELECT * FROM games WHERE participant_id = ? AND round = ?";
+/// ?1: since, ?2: version, ?3: phase.
+pub(super) const BALANCE_COUNTS_SQL: &str = "SELECT condition, SUM(n) FROM (
+        SELECT condition, n FROM balance_completed WHERE study_version = ?2 AND phase = ?3
+        UNION ALL
+        SELECT condition, COUNT(*) FROM participants
+        WHERE study_version = ?2 AND phase = ?3 AND completed_at IS NULL AND last_seen_at >= ?1 GROUP BY condition
+    ) GROUP BY condition HAVING SUM(n) > 0";
 pub(super) const TURNS_SQL: &str = "SELECT * FROM turns WHERE game_id = ? ORDER BY turn";
 const VIEWS_SQL: &str = "SELECT demonstration FROM demonstration_views WHERE participant_id = ? AND round = ? ORDER BY demonstration";
 
@@ -815,14 +822,10 @@ impl WriteTx {
     }
 
     /// Participants per condition that count for balance: of this study version and phase,
-    /// completed or seen since `since`. Balance is kept within a (version, phase): bots
+    /// completed (a count kept by triggers, migration 0007) or seen since `since`. Balance is kept within a (version, phase): bots
     /// never count towards people, nor pilots towards live participants.
     pub async fn balance_counts(&mut self, since: &str, version: &str, phase: &str) -> StoreResult<Vec<(String, i64)>> {
-        let mut q = self.conn().prepare_cached(
-            "SELECT condition, COUNT(*) AS n FROM participants
-             WHERE (completed_at IS NOT NULL OR last_seen_at >= ?) AND study_version IS ? AND phase = ?
-             GROUP BY condition",
-        )?;
+        let mut q = self.conn().prepare_cached(BALANCE_COUNTS_SQL)?;
         let rows = q.query_map((since, version, phase), |r| Ok((r.get(0)?, r.get(1)?)))?.collect::<rusqlite::Result<Vec<_>>>()?;
         Ok(rows)
     }
@@ -933,3 +936,67 @@ impl WriteTx {
     }
 }
 
+
+#[cfg(test)]
+mod balance_tests {
+    use super::{BALANCE_COUNTS_SQL, Store};
+
+    /// The count as migration 0006 read it, from every participant.
+    const BY_EVERY_ROW: &str = "SELECT condition, COUNT(*) FROM participants
+        WHERE (completed_at IS NOT NULL OR last_seen_at >= ?1) AND study_version IS ?2 AND phase = ?3 GROUP BY condition";
+
+    fn counts(db: &rusqlite::Connection, sql: &str, since: &str, version: &str, phase: &str) -> Vec<(String, i64)> {
+        let mut v: Vec<(String, i64)> = db.prepare(sql).unwrap().query_map((since, version, phase), |r| Ok((r.get(0)?, r.get(1)?))).unwrap().collect::<Result<_, _>>().unwrap();
+        v.sort();
+        v
+    }
+
+    #[tokio::test]
+    async fn the_kept_count_of_completed_participants_gives_the_balance_of_every_row() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.db");
+        Store::open(&path).await.unwrap().close().await;
+        let db = rusqlite::Connection::open(&path).unwrap();
+        let (v1, v2) = ("1".repeat(64), "2".repeat(64));
+        for v in [&v1, &v2] {
+            db.execute("INSERT INTO study_versions (fingerprint, registered_at, summary) VALUES (?, '2026-12-01T00:00:00.000Z', '{}')", [v]).unwrap();
+        }
+        // Participants of two versions (and none), two phases, three conditions, seen at
+        // different times; every fourth completed.
+        for i in 0..120 {
+            let version = [Some(&v1), Some(&v2), None][i % 3];
+            let phase = ["live", "pilot"][i / 3 % 2];
+            let condition = ["easy", "hard", "mixed"][i / 6 % 3];
+            let seen = format!("2026-12-15T{:02}:00:00.000Z", i % 24);
+            let done = (i % 4 == 0).then(|| seen.clone());
+            db.execute(
+                "INSERT INTO participants (code, condition, latin_row, round_order, option_seed, stage, created_at, last_seen_at, completed_at, completion_code, study_version, phase)
+                 VALUES (?, ?, 0, '[]', 1, 'practice', ?, ?, ?, ?, ?, ?)",
+                rusqlite::params![format!("P{i}"), condition, seen, seen, done, done.as_ref().map(|_| "C"), version, phase],
+            )
+            .unwrap();
+        }
+        let same = |step: &str| {
+            for since in ["2026-12-15T00:00:00.000Z", "2026-12-15T12:00:00.000Z", "2026-12-16T00:00:00.000Z"] {
+                for version in [&v1, &v2] {
+                    for phase in ["live", "pilot"] {
+                        let kept = counts(&db, BALANCE_COUNTS_SQL, since, version, phase);
+                        assert_eq!(kept, counts(&db, BY_EVERY_ROW, since, version, phase), "{step}: since {since}, {phase}");
+                    }
+                }
+            }
+        };
+        same("enrolled");
+        db.execute("UPDATE participants SET completed_at = last_seen_at, completion_code = 'C' WHERE id % 5 = 1 AND completed_at IS NULL", []).unwrap();
+        same("more completed");
+        db.execute("DELETE FROM participants WHERE id % 7 = 0", []).unwrap();
+        same("some deleted");
+        db.execute("UPDATE participants SET study_version = ? WHERE study_version IS NULL", [&v2]).unwrap();
+        same("the unversioned adopted");
+        db.execute("UPDATE participants SET last_seen_at = '2026-12-15T23:00:00.000Z' WHERE id % 3 = 0", []).unwrap();
+        same("seen again");
+        // The kept count reads the counts and the participants not completed, not every row.
+        let plan: Vec<String> = db.prepare(&format!("EXPLAIN QUERY PLAN {BALANCE_COUNTS_SQL}")).unwrap().query_map(("x", "y", "z"), |r| r.get(3)).unwrap().collect::<Result<_, _>>().unwrap();
+        assert!(plan.iter().any(|d| d.contains("participants_active") && d.contains("completed_at=? AND last_seen_at>?")), "{plan:?}");
+    }
+}
