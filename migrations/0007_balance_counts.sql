@@ -25,11 +25,13 @@ BEGIN
     ON CONFLICT (study_version, phase, condition) DO UPDATE SET n = n + 1;
 END;
 
+-- A count that falls to 0 goes: a deleted participant leaves no row behind.
 CREATE TRIGGER balance_completed_on_delete AFTER DELETE ON participants
 WHEN OLD.completed_at IS NOT NULL
 BEGIN
     UPDATE balance_completed SET n = n - 1
     WHERE study_version = COALESCE(OLD.study_version, '') AND phase = OLD.phase AND condition = OLD.condition;
+    DELETE FROM balance_completed WHERE n = 0;
 END;
 
 -- A turn or a stage move sets none of these columns, so it does not run this trigger.
@@ -38,6 +40,7 @@ BEGIN
     UPDATE balance_completed SET n = n - 1
     WHERE OLD.completed_at IS NOT NULL
       AND study_version = COALESCE(OLD.study_version, '') AND phase = OLD.phase AND condition = OLD.condition;
+    DELETE FROM balance_completed WHERE n = 0;
     INSERT INTO balance_completed (study_version, phase, condition, n)
     SELECT COALESCE(NEW.study_version, ''), NEW.phase, NEW.condition, 1 WHERE NEW.completed_at IS NOT NULL
     ON CONFLICT (study_version, phase, condition) DO UPDATE SET n = n + 1;

@@ -991,6 +991,12 @@ mod balance_tests {
         same("more completed");
         db.execute("DELETE FROM participants WHERE id % 7 = 0", []).unwrap();
         same("some deleted");
+        // Counts that fell to 0 leave no row: a deleted participant leaves no trace.
+        let empty: i64 = db.query_row("SELECT COUNT(*) FROM balance_completed WHERE n <= 0", [], |r| r.get(0)).unwrap();
+        assert_eq!(empty, 0);
+        db.execute("DELETE FROM participants WHERE completed_at IS NOT NULL AND condition = 'easy'", []).unwrap();
+        assert_eq!(db.query_row("SELECT COUNT(*) FROM balance_completed WHERE condition = 'easy'", [], |r| r.get::<_, i64>(0)).unwrap(), 0);
+        same("every completed easy one deleted");
         db.execute("UPDATE participants SET study_version = ? WHERE study_version IS NULL", [&v2]).unwrap();
         same("the unversioned adopted");
         db.execute("UPDATE participants SET last_seen_at = '2026-12-15T23:00:00.000Z' WHERE id % 3 = 0", []).unwrap();
