@@ -84,7 +84,7 @@ impl ParticipantCache {
 
     /// What a committed batch changed: the rows it read again replace the entries, the
     /// other touched participants are dropped.
-    pub(super) fn committed(&self, touched: &Touched, rows: Vec<ParticipantRow>) {
+    pub(super) fn committed(&self, touched: &Touched, mut rows: Vec<ParticipantRow>) {
         if touched.ids.is_empty() && !touched.everyone {
             return;
         }
@@ -96,7 +96,6 @@ impl ParticipantCache {
             return;
         }
         // A batch holds at most a few dozen rows: a scan, not a map built at every commit.
-        let mut rows = rows;
         for id in &touched.ids {
             let Some(tokens) = inner.tokens_of.remove(id) else { continue };
             match rows.iter().position(|r| r.id == *id).map(|i| rows.swap_remove(i)) {

@@ -21,8 +21,8 @@ mod writer;
 pub use error::{StoreError, StoreResult};
 pub use writer::WriterStats;
 pub use shown::{ItemOrderRow, PlayRow, ServeRow, StageEventRow};
-/// Typed JSON columns (round orders, counts) decode into and encode from this.
 pub use engine::configure_sqlite;
+/// Typed JSON columns (round orders, counts) decode into and encode from this.
 pub use sqlx::types::Json;
 use crate::study::Stage;
 
@@ -822,8 +822,9 @@ impl WriteTx {
     }
 
     /// Participants per condition that count for balance: of this study version and phase,
-    /// completed (a count kept by triggers, migration 0007) or seen since `since`. Balance is kept within a (version, phase): bots
-    /// never count towards people, nor pilots towards live participants.
+    /// completed (a count kept by triggers, migration 0007) or seen since `since`. Balance
+    /// is kept within a (version, phase): bots never count towards people, nor pilots
+    /// towards live participants.
     pub async fn balance_counts(&mut self, since: &str, version: &str, phase: &str) -> StoreResult<Vec<(String, i64)>> {
         let mut q = self.conn().prepare_cached(BALANCE_COUNTS_SQL)?;
         let rows = q.query_map((since, version, phase), |r| Ok((r.get(0)?, r.get(1)?)))?.collect::<rusqlite::Result<Vec<_>>>()?;
