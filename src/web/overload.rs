@@ -1,6 +1,7 @@
-//! A bounded in-flight count: at most `max` requests are handled at once; a request that
-//! cannot start within `wait` is answered 503 `unavailable` with `Retry-After` instead of
-//! joining a queue that only grows. `/healthz` is never held back, so health answers.
+//! A bounded in-flight count: at most `max` reads and `max` state changes are handled at
+//! once; a request that cannot start within `wait` is answered 503 `unavailable` with
+//! `Retry-After` instead of joining a queue that only grows. `/healthz` is never held back,
+//! so health answers.
 
 use super::AppState;
 use super::error::ApiError;
@@ -10,22 +11,28 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::Semaphore;
 
-/// Requests handled at once by default. More in flight adds no throughput on a core (the
-/// handlers are short and the writes share one connection), only a longer run queue: every
-/// request that waits once (a write for its commit) waits again behind all the others, so
-/// the slowest requests took three times the median at 500 participants at once. Beyond
-/// this, requests wait their turn in arrival order. docs/benchmarks.md has the figures.
-pub const DEFAULT_MAX_IN_FLIGHT: usize = 48;
+/// Reads, and state changes, handled at once by default (each; 48 in all). More in flight
+/// adds no throughput on a core (the handlers are short and the writes share one
+/// connection), only a longer run queue: every request that waits once (a write for its
+/// commit) waits again behind all the others, so the slowest requests took three times the
+/// median at 500 participants at once. Beyond this, requests wait their turn in arrival
+/// order. docs/benchmarks.md has the figures.
+pub const DEFAULT_MAX_IN_FLIGHT: usize = 24;
 
 pub struct InFlight {
-    permits: Semaphore,
+    /// Reads (GET, HEAD) and state changes have places of their own: state changes waiting
+    /// for another process's lock (up to the busy timeout each) never take the places reads
+    /// need, so pages and games still load meanwhile.
+    reads: Semaphore,
+    changes: Semaphore,
+    /// Places of each kind.
     pub max: usize,
     pub wait: Duration,
 }
 
 impl InFlight {
     pub fn new(max: usize, wait: Duration) -> Self {
-        InFlight { permits: Semaphore::new(max.max(1)), max: max.max(1), wait }
+        InFlight { reads: Semaphore::new(max.max(1)), changes: Semaphore::new(max.max(1)), max: max.max(1), wait }
     }
 }
 
@@ -39,9 +46,10 @@ pub async fn limit(axum::extract::State(s): axum::extract::State<Arc<AppState>>,
     if req.uri().path() == "/healthz" {
         return next.run(req).await;
     }
-    let permit = match s.in_flight.permits.try_acquire() {
+    let places = if matches!(*req.method(), axum::http::Method::GET | axum::http::Method::HEAD) { &s.in_flight.reads } else { &s.in_flight.changes };
+    let permit = match places.try_acquire() {
         Ok(p) => p,
-        Err(_) => match tokio::time::timeout(s.in_flight.wait, s.in_flight.permits.acquire()).await {
+        Err(_) => match tokio::time::timeout(s.in_flight.wait, places.acquire()).await {
             Ok(Ok(p)) => p,
             _ => {
                 tracing::warn!(max = s.in_flight.max, "overloaded: request refused");

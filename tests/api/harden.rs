@@ -285,6 +285,35 @@ async fn more_waiting_requests_than_can_be_served_in_time_get_503_at_once() {
     locker.wait().unwrap();
 }
 
+#[tokio::test]
+async fn reads_are_answered_while_state_changes_wait_for_another_processs_lock() {
+    let app = spawn_app_with(|c| {
+        c.max_in_flight = 4;
+        c.queue_wait_ms = 200;
+    })
+    .await;
+    let (participant, _) = app.enrol().await;
+    let mut locker = hold_lock(&app.db_path(), 3);
+    // More state changes than there are places, each waiting for the lock.
+    let mut waiting = Vec::new();
+    for _ in 0..8 {
+        let anon = app.client(None);
+        waiting.push(tokio::spawn(async move { anon.http.post(format!("{}/api/v1/participants", anon.base)).json(&json!({"consent": true})).send().await.unwrap().status() }));
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let t = Instant::now();
+    let (status, me) = participant.get("/api/v1/me").await;
+    let took = t.elapsed();
+    assert_eq!(status, StatusCode::OK, "{me}");
+    assert!(took < Duration::from_millis(200), "a read waited {took:?} behind state changes");
+    for w in waiting {
+        let status = w.await.unwrap();
+        assert!(status == StatusCode::SERVICE_UNAVAILABLE || status == StatusCode::CREATED, "{status}");
+    }
+    locker.kill().unwrap();
+    locker.wait().unwrap();
+}
+
 /// The built server as a child process whose open-file limit is lowered to 1,024 (the
 /// attacking client, this test process, keeps its own higher limit).
 fn start_limited(dir: &std::path::Path) -> ServerProcess {
