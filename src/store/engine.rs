@@ -1,13 +1,30 @@
-//! Process-wide settings of the one SQLite linked in (rusqlite's and sqlx's), made before
-//! anything opens a connection: SQLite reads them when it initialises.
+//! Settings of the one SQLite linked in (rusqlite's and sqlx's): those of each connection
+//! the store opens itself (`configure_connection`), and process-wide ones made before
+//! anything opens a connection, since SQLite reads them when it initialises
+//! (`configure_sqlite`):
 //!
 //! - No memory statistics: SQLite counts every allocation under a global mutex for
 //!   `sqlite3_memory_used`, which nothing here reads.
 //! - Its allocations from mimalloc, as Rust's: glibc's malloc and free for SQLite's pages
 //!   and statements were 4 to 5 % of the server's CPU under load.
 
-use rusqlite::ffi;
+use rusqlite::{Connection, ffi};
 use std::ffi::{c_int, c_void};
+
+/// Each rusqlite connection the store opens (the writer, the in-line readers):
+/// - Plans fixed when a statement is prepared (SQLite's query planner stability guarantee).
+///   Without it, a statement whose plan SQLite guessed from a bound value (an equality
+///   beside an ORDER BY, say) is marked for re-preparing by `clear_bindings`, which
+///   rusqlite's statement cache calls each time it hands a statement out: the turns of a
+///   game, a demonstration's plays, the questionnaire's order and the balance count were
+///   parsed and planned again at every use.
+/// - Statement journals (a statement that may fail half-way inside a savepoint) in memory,
+///   not in a file opened and deleted per statement.
+pub(super) fn configure_connection(conn: &Connection) -> rusqlite::Result<()> {
+    conn.set_db_config(rusqlite::config::DbConfig::SQLITE_DBCONFIG_ENABLE_QPSG, true)?;
+    conn.pragma_update(None, "temp_store", "MEMORY")?;
+    Ok(())
+}
 
 unsafe extern "C" fn x_malloc(n: c_int) -> *mut c_void {
     // SAFETY: any size; SQLite never asks for a negative one.

@@ -26,17 +26,6 @@ pub(super) struct InlineReads {
     idle: Mutex<Vec<Connection>>,
 }
 
-/// A statement's plan no longer depends on the values bound to it (SQLite's query planner
-/// stability guarantee). Without it, a statement whose plan SQLite guessed from a bound value
-/// (an equality beside an ORDER BY, say) is marked for re-preparing by `clear_bindings`,
-/// which rusqlite's statement cache calls each time it hands a statement out: the turns of a
-/// game, a demonstration's plays, the questionnaire's order and the balance count were parsed
-/// and planned again at every use.
-pub(super) fn plans_fixed_at_prepare(conn: &Connection) -> rusqlite::Result<()> {
-    conn.set_db_config(rusqlite::config::DbConfig::SQLITE_DBCONFIG_ENABLE_QPSG, true)?;
-    Ok(())
-}
-
 impl InlineReads {
     pub(super) fn new(path: &Path) -> InlineReads {
         InlineReads { path: path.to_path_buf(), idle: Mutex::new(Vec::new()) }
@@ -46,8 +35,7 @@ impl InlineReads {
         let conn = Connection::open_with_flags(&self.path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX)?;
         conn.busy_timeout(std::time::Duration::from_millis(BUSY_MS))?;
         conn.set_prepared_statement_cache_capacity(32);
-        plans_fixed_at_prepare(&conn)?;
-        conn.pragma_update(None, "temp_store", "MEMORY")?;
+        super::engine::configure_connection(&conn)?;
         Ok(conn)
     }
 

@@ -148,13 +148,10 @@ fn open_connection(o: &WriterOptions) -> StoreResult<Connection> {
     let conn = Connection::open_with_flags(&o.path, rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX)?;
     conn.busy_timeout(Duration::ZERO)?;
     conn.set_prepared_statement_cache_capacity(64);
-    super::inline::plans_fixed_at_prepare(&conn)?;
+    super::engine::configure_connection(&conn)?;
     // NORMAL in WAL mode: a commit survives a killed process; FULL: a power cut too.
     conn.pragma_update(None, "synchronous", if o.sync_full { "FULL" } else { "NORMAL" })?;
     conn.pragma_update(None, "foreign_keys", "ON")?;
-    // A statement journal (a statement that may fail half-way inside a savepoint) in
-    // memory, not in a file opened and deleted per statement.
-    conn.pragma_update(None, "temp_store", "MEMORY")?;
     if let Some(pages) = o.max_pages {
         conn.query_row(&format!("PRAGMA max_page_count = {pages}"), [], |_| Ok(()))?;
     }
