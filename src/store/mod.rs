@@ -323,6 +323,7 @@ impl Store {
             writes = st.jobs_committed,
             lost = st.batches_lost,
             late = st.late_commits,
+            checkpoints = st.checkpoints,
             writes_per_commit = format!("{:.1}", st.jobs_committed as f64 / st.batches_committed.max(1) as f64),
             "group commit"
         );

@@ -43,6 +43,9 @@ const MAX_BATCH_AGE: Duration = Duration::from_millis(1);
 const OUTCOME_PATIENCE: Duration = Duration::from_millis(25);
 /// How often a batch that found the file locked by another process tries again.
 const LOCK_RETRY: Duration = Duration::from_millis(5);
+/// The WAL is copied into the database once it holds this many pages (SQLite's own
+/// automatic checkpoint's default, about 4 MB).
+const CHECKPOINT_PAGES: i32 = 1000;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Outcome {
@@ -91,6 +94,9 @@ struct Batch {
 pub(super) struct Slot {
     conn: Option<Connection>,
     batch: Option<Batch>,
+    /// The WAL has grown past `CHECKPOINT_PAGES`: the next holder that lets the connection
+    /// go with no batch open copies it into the database first (`release`).
+    checkpoint_due: bool,
 }
 
 /// Counters of the group commit, for the benchmark and the shutdown log line.
@@ -102,6 +108,8 @@ pub struct WriterStats {
     /// Batches committed by a job that waited `OUTCOME_PATIENCE` for them (their committer
     /// task had not run yet): each is a delay of that much.
     pub late_commits: u64,
+    /// Checkpoints run (each copies the WAL into the database).
+    pub checkpoints: u64,
 }
 
 /// How the writer connection is opened.
@@ -125,6 +133,9 @@ pub(super) struct GroupWriter {
     jobs_committed: AtomicU64,
     batches_lost: AtomicU64,
     late_commits: AtomicU64,
+    /// Pages in the WAL after the last commit, as SQLite's WAL hook tells.
+    wal_pages: Arc<std::sync::atomic::AtomicI32>,
+    checkpoints: AtomicU64,
 }
 
 impl std::fmt::Debug for GroupWriter {
@@ -144,8 +155,20 @@ fn run(conn: &Connection, sql: &'static str) -> StoreResult<()> {
 /// server pinned to one core, which cost more than the write). It never waits for a lock in
 /// SQLite (`busy_timeout` 0): a file locked by another process is waited for by the batch,
 /// asynchronously (`open_batch`).
-fn open_connection(o: &WriterOptions) -> StoreResult<Connection> {
-    let conn = Connection::open_with_flags(&o.path, rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX)?;
+///
+/// It makes no checkpoint of its own: SQLite's automatic one runs inside the COMMIT that
+/// crosses its threshold, on the runtime's thread, and its two fsyncs (the WAL's, then the
+/// database's; a few milliseconds each here) then held up every request of the process,
+/// not only the writes. A WAL hook tells `wal_pages` instead, and `release` checkpoints on
+/// a blocking thread.
+fn open_connection(o: &WriterOptions, wal_pages: &Arc<std::sync::atomic::AtomicI32>) -> StoreResult<Connection> {
+    let mut conn = Connection::open_with_flags(&o.path, rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX)?;
+    let pages = wal_pages.clone();
+    // Replaces SQLite's automatic checkpoint (itself a WAL hook).
+    conn.wal_hook(Some(move |_: &mut rusqlite::hooks::Wal, n: std::ffi::c_int| {
+        pages.store(n, Ordering::Relaxed);
+        Ok(())
+    }))?;
     conn.busy_timeout(Duration::ZERO)?;
     conn.set_prepared_statement_cache_capacity(64);
     super::engine::configure_connection(&conn)?;
@@ -163,7 +186,7 @@ impl GroupWriter {
         Arc::new(GroupWriter {
             options,
             cache,
-            slot: Arc::new(Mutex::new(Slot { conn: None, batch: None })),
+            slot: Arc::new(Mutex::new(Slot { conn: None, batch: None, checkpoint_due: false })),
             budget,
             next_batch: AtomicU64::new(1),
             pending: std::sync::Mutex::new(Vec::new()),
@@ -172,6 +195,8 @@ impl GroupWriter {
             jobs_committed: AtomicU64::new(0),
             batches_lost: AtomicU64::new(0),
             late_commits: AtomicU64::new(0),
+            wal_pages: Arc::new(std::sync::atomic::AtomicI32::new(0)),
+            checkpoints: AtomicU64::new(0),
         })
     }
 
@@ -185,6 +210,7 @@ impl GroupWriter {
             jobs_committed: self.jobs_committed.load(Ordering::Relaxed),
             batches_lost: self.batches_lost.load(Ordering::Relaxed),
             late_commits: self.late_commits.load(Ordering::Relaxed),
+            checkpoints: self.checkpoints.load(Ordering::Relaxed),
         }
     }
 
@@ -207,7 +233,7 @@ impl GroupWriter {
             return Err(StoreError::timed_out());
         }
         if slot.conn.is_none() {
-            slot.conn = Some(open_connection(&self.options)?);
+            slot.conn = Some(open_connection(&self.options, &self.wal_pages)?);
         }
         Ok(())
     }
@@ -375,7 +401,22 @@ impl GroupWriter {
 
     /// Lets the connection go; turns queued meanwhile are stored by whoever next finds the
     /// connection free (this request, if nobody else holds it).
-    fn release(self: &Arc<Self>, slot: OwnedMutexGuard<Slot>) {
+    fn release(self: &Arc<Self>, mut slot: OwnedMutexGuard<Slot>) {
+        // With no batch open (SQLite refuses a checkpoint inside a transaction), and the
+        // connection held throughout: no write lands meanwhile, so the checkpoint copies the
+        // whole WAL and the next batch starts it again from the beginning (a checkpoint
+        // beside the writer never caught up with it). Requests that need no write go on.
+        if slot.checkpoint_due && slot.batch.is_none() {
+            if let Ok(rt) = tokio::runtime::Handle::try_current() {
+                slot.checkpoint_due = false;
+                let writer = self.clone();
+                rt.spawn_blocking(move || {
+                    writer.checkpoint(&mut slot);
+                    writer.release(slot);
+                });
+                return;
+            }
+        }
         drop(slot);
         // A turn queued while this holder was finishing found the connection taken and
         // relies on the holder: whoever takes it next looks again after letting go.
@@ -440,6 +481,9 @@ impl GroupWriter {
                 // Before anyone hears of the commit: their next request must not find the
                 // rows as they were.
                 self.cache.committed(&b.touched, rows);
+                if self.wal_pages.load(Ordering::Relaxed) >= CHECKPOINT_PAGES {
+                    slot.checkpoint_due = true;
+                }
                 self.batches_committed.fetch_add(1, Ordering::Relaxed);
                 self.jobs_committed.fetch_add(b.jobs as u64, Ordering::Relaxed);
                 b.outcome.send_replace(Outcome::Committed);
@@ -465,6 +509,22 @@ impl GroupWriter {
         }
         self.batches_lost.fetch_add(1, Ordering::Relaxed);
         b.outcome.send_replace(Outcome::Lost { full: false });
+    }
+
+    /// Copies the WAL into the database (PASSIVE: a reader's snapshot is never waited for;
+    /// what it still needs is copied by a later checkpoint).
+    fn checkpoint(&self, slot: &mut Slot) {
+        let Some(conn) = slot.conn.as_ref() else { return };
+        match conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(())) {
+            Ok(()) => {
+                self.checkpoints.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(e) => {
+                let e = StoreError::from(e);
+                tracing::warn!(err = %e, "a checkpoint failed; the WAL is copied at the next one");
+                drop_broken(slot, &e);
+            }
+        }
     }
 
     /// Commits what is open and closes the connection.
@@ -624,6 +684,36 @@ mod tests {
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn the_writer_checkpoints_off_the_runtime_and_the_wal_starts_again_from_the_beginning() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.db");
+        let store = Store::open(&path).await.unwrap();
+        // About a page a row: 3,000 rows are 3,000 WAL pages and more, three times the
+        // checkpoint's threshold.
+        let value = "x".repeat(3000);
+        for chunk in 0..60 {
+            let tasks: Vec<_> = (0..50)
+                .map(|i| {
+                    let (s, v) = (store.clone(), value.clone());
+                    tokio::spawn(async move { s.set_setting(&format!("k{chunk}-{i}"), &v).await })
+                })
+                .collect();
+            for t in tasks {
+                t.await.unwrap().unwrap();
+            }
+        }
+        let checkpoints = store.writer_stats().checkpoints;
+        assert!(checkpoints >= 2, "{checkpoints} checkpoints");
+        // A WAL that never started again would hold every page written (12 MB and more).
+        let wal = std::fs::metadata(dir.path().join("t.db-wal")).unwrap().len();
+        assert!(wal < 2 * super::CHECKPOINT_PAGES as u64 * 4200, "the WAL grew to {wal} bytes");
+        for (chunk, i) in [(0, 0), (30, 17), (59, 49)] {
+            assert_eq!(store.setting(&format!("k{chunk}-{i}")).await.unwrap().as_deref(), Some(value.as_str()));
+        }
+        store.close().await;
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_batch_that_cannot_commit_is_refused_to_every_job_in_it() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("t.db");
@@ -702,7 +792,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("t.db");
         Store::open(&path).await.unwrap().close().await;
-        let writer = super::open_connection(&super::WriterOptions { path: path.clone(), sync_full: false, max_pages: None }).unwrap();
+        let writer = super::open_connection(&super::WriterOptions { path: path.clone(), sync_full: false, max_pages: None }, &Default::default()).unwrap();
         let reader = crate::store::inline::InlineReads::new(&path).open().unwrap();
         // An equality beside an ORDER BY: SQLite guessed its plan from the bound value, and
         // rusqlite's cache clears the bindings at every hand-out.
