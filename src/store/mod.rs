@@ -1003,8 +1003,10 @@ mod balance_tests {
         same("the unversioned adopted");
         db.execute("UPDATE participants SET last_seen_at = '2026-12-15T23:00:00.000Z' WHERE id % 3 = 0", []).unwrap();
         same("seen again");
-        // The kept count reads the counts and the participants not completed, not every row.
+        // The kept count reads the counts and the participants not completed, not every row,
+        // already grouped by condition (no sort of them at every enrolment).
         let plan: Vec<String> = db.prepare(&format!("EXPLAIN QUERY PLAN {BALANCE_COUNTS_SQL}")).unwrap().query_map(("x", "y", "z"), |r| r.get(3)).unwrap().collect::<Result<_, _>>().unwrap();
-        assert!(plan.iter().any(|d| d.contains("participants_active") && d.contains("completed_at=? AND last_seen_at>?")), "{plan:?}");
+        assert!(plan.iter().any(|d| d.contains("COVERING INDEX participants_active") && d.contains("completed_at=?")), "{plan:?}");
+        assert_eq!(plan.iter().filter(|d| d.contains("TEMP B-TREE")).count(), 1, "only the few rows of the union are sorted: {plan:?}");
     }
 }
