@@ -438,7 +438,11 @@ impl GroupWriter {
     fn finish(self: &Arc<Self>, slot: &mut Slot) -> bool {
         let flushed = self.flush(slot);
         let Some(b) = slot.batch.as_mut() else { return flushed };
-        if b.jobs < MAX_BATCH_JOBS && b.opened.elapsed() < MAX_BATCH_AGE {
+        // With an fsync at every commit (`COTEACH_SYNC=full`), every batch commits on its
+        // committer task, which waits for the fsync on a blocking thread: in-line, the
+        // runtime's thread (the only one on a pinned server) waited for it, and no request
+        // could even be read meanwhile, so the next batch only began to gather afterwards.
+        if (b.jobs < MAX_BATCH_JOBS && b.opened.elapsed() < MAX_BATCH_AGE) || self.options.sync_full {
             if b.committer {
                 return flushed;
             }
@@ -454,7 +458,11 @@ impl GroupWriter {
                     let mut slot = writer.slot.clone().lock_owned().await;
                     if slot.batch.as_ref().is_some_and(|b| b.id == batch) {
                         writer.flush(&mut slot);
-                        writer.commit_batch(&mut slot);
+                        if writer.options.sync_full {
+                            slot = writer.commit_on_blocking_thread(slot).await;
+                        } else {
+                            writer.commit_batch(&mut slot);
+                        }
                     }
                     writer.release(slot);
                 });
@@ -496,6 +504,23 @@ impl GroupWriter {
                 self.batches_lost.fetch_add(1, Ordering::Relaxed);
                 b.outcome.send_replace(Outcome::Lost { full });
             }
+        }
+    }
+
+    /// `commit_batch` on a blocking thread, the connection held throughout: requests go on
+    /// meanwhile, their turns queue for the next batch.
+    async fn commit_on_blocking_thread(self: &Arc<Self>, mut slot: OwnedMutexGuard<Slot>) -> OwnedMutexGuard<Slot> {
+        let writer = self.clone();
+        match tokio::task::spawn_blocking(move || {
+            writer.commit_batch(&mut slot);
+            slot
+        })
+        .await
+        {
+            Ok(slot) => slot,
+            Err(e) if e.is_panic() => std::panic::resume_unwind(e.into_panic()),
+            // Never started: the runtime is shutting down, and the batch with it.
+            Err(_) => std::future::pending().await,
         }
     }
 
@@ -661,8 +686,18 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn concurrent_writes_share_commits_and_each_acknowledged_write_is_stored() {
+        concurrent_writes(StoreOptions::default()).await;
+    }
+
+    /// With an fsync at each commit, batches commit on a blocking thread: the same holds.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn concurrent_writes_with_an_fsync_at_each_commit_share_commits_and_each_acknowledged_write_is_stored() {
+        concurrent_writes(StoreOptions { sync_full: true, ..StoreOptions::default() }).await;
+    }
+
+    async fn concurrent_writes(options: StoreOptions) {
         let dir = tempfile::tempdir().unwrap();
-        let store = Store::open(&dir.path().join("t.db")).await.unwrap();
+        let store = Store::open_with(&dir.path().join("t.db"), &options).await.unwrap();
         let before = store.writer_stats();
         let tasks: Vec<_> = (0..200)
             .map(|i| {
@@ -715,12 +750,21 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_batch_that_cannot_commit_is_refused_to_every_job_in_it() {
+        batch_that_cannot_commit(false).await;
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_batch_that_cannot_commit_on_the_blocking_thread_is_refused_to_every_job_in_it() {
+        batch_that_cannot_commit(true).await;
+    }
+
+    async fn batch_that_cannot_commit(sync_full: bool) {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("t.db");
         Store::open(&path).await.unwrap().close().await;
         let pages = std::fs::metadata(&path).unwrap().len() / 4096;
         // Room for a few of the rows below (about a page each), not for all of them.
-        let store = Store::open_with(&path, &StoreOptions { max_pages: Some(pages + 6), ..StoreOptions::default() }).await.unwrap();
+        let store = Store::open_with(&path, &StoreOptions { max_pages: Some(pages + 6), sync_full, ..StoreOptions::default() }).await.unwrap();
         let value = "x".repeat(3000);
         let tasks: Vec<_> = (0..60)
             .map(|i| {
