@@ -725,6 +725,8 @@ pub(super) const BALANCE_COUNTS_SQL: &str = "SELECT condition, SUM(n) FROM (
         SELECT condition, COUNT(*) FROM participants
         WHERE study_version = ?2 AND phase = ?3 AND completed_at IS NULL AND last_seen_at >= ?1 GROUP BY condition
     ) GROUP BY condition HAVING SUM(n) > 0";
+/// The participants assigned to condition ?1 in version ?2 and phase ?3 (kept by triggers).
+const ASSIGNED_SQL: &str = "SELECT COALESCE((SELECT n FROM assigned_counts WHERE condition = ?1 AND study_version = ?2 AND phase = ?3), 0)";
 pub(super) const TURNS_SQL: &str = "SELECT * FROM turns WHERE game_id = ? ORDER BY turn";
 const VIEWS_SQL: &str = "SELECT demonstration FROM demonstration_views WHERE participant_id = ? AND round = ? ORDER BY demonstration";
 
@@ -835,7 +837,7 @@ impl WriteTx {
     /// Everyone ever assigned to a condition in this version and phase: drives the
     /// Latin-square row.
     pub async fn assigned_to(&mut self, condition: &str, version: &str, phase: &str) -> StoreResult<i64> {
-        Ok(self.conn().prepare_cached("SELECT COUNT(*) FROM participants WHERE condition = ? AND study_version IS ? AND phase = ?")?.query_row((condition, version, phase), |r| r.get(0))?)
+        Ok(self.conn().prepare_cached(ASSIGNED_SQL)?.query_row((condition, version, phase), |r| r.get(0))?)
     }
 
     pub async fn insert_participant(&mut self, p: &NewParticipant, condition: &str, latin_row: i64) -> StoreResult<i64> {
@@ -941,11 +943,14 @@ impl WriteTx {
 
 #[cfg(test)]
 mod balance_tests {
-    use super::{BALANCE_COUNTS_SQL, Store};
+    use super::{ASSIGNED_SQL, BALANCE_COUNTS_SQL, Store};
 
     /// The count as migration 0006 read it, from every participant.
     const BY_EVERY_ROW: &str = "SELECT condition, COUNT(*) FROM participants
         WHERE (completed_at IS NOT NULL OR last_seen_at >= ?1) AND study_version IS ?2 AND phase = ?3 GROUP BY condition";
+
+    /// The Latin-square count as it was read before migration 0009, from every participant.
+    const ASSIGNED_BY_EVERY_ROW: &str = "SELECT COUNT(*) FROM participants WHERE condition = ?1 AND study_version IS ?2 AND phase = ?3";
 
     fn counts(db: &rusqlite::Connection, sql: &str, since: &str, version: &str, phase: &str) -> Vec<(String, i64)> {
         let mut v: Vec<(String, i64)> = db.prepare(sql).unwrap().query_map((since, version, phase), |r| Ok((r.get(0)?, r.get(1)?))).unwrap().collect::<Result<_, _>>().unwrap();
@@ -954,7 +959,7 @@ mod balance_tests {
     }
 
     #[tokio::test]
-    async fn the_kept_count_of_completed_participants_gives_the_balance_of_every_row() {
+    async fn the_kept_counts_give_the_balance_and_the_latin_square_rows_of_every_row() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("t.db");
         Store::open(&path).await.unwrap().close().await;
@@ -984,6 +989,10 @@ mod balance_tests {
                     for phase in ["live", "pilot"] {
                         let kept = counts(&db, BALANCE_COUNTS_SQL, since, version, phase);
                         assert_eq!(kept, counts(&db, BY_EVERY_ROW, since, version, phase), "{step}: since {since}, {phase}");
+                        for condition in ["easy", "hard", "mixed"] {
+                            let assigned = |sql: &str| db.query_row(sql, (condition, version, phase), |r| r.get::<_, i64>(0)).unwrap();
+                            assert_eq!(assigned(ASSIGNED_SQL), assigned(ASSIGNED_BY_EVERY_ROW), "{step}: assigned to {condition} in {phase}");
+                        }
                     }
                 }
             }
@@ -994,13 +1003,17 @@ mod balance_tests {
         db.execute("DELETE FROM participants WHERE id % 7 = 0", []).unwrap();
         same("some deleted");
         // Counts that fell to 0 leave no row: a deleted participant leaves no trace.
-        let empty: i64 = db.query_row("SELECT COUNT(*) FROM balance_completed WHERE n <= 0", [], |r| r.get(0)).unwrap();
-        assert_eq!(empty, 0);
+        for table in ["balance_completed", "assigned_counts"] {
+            let empty: i64 = db.query_row(&format!("SELECT COUNT(*) FROM {table} WHERE n <= 0"), [], |r| r.get(0)).unwrap();
+            assert_eq!(empty, 0, "{table}");
+        }
         db.execute("DELETE FROM participants WHERE completed_at IS NOT NULL AND condition = 'easy'", []).unwrap();
         assert_eq!(db.query_row("SELECT COUNT(*) FROM balance_completed WHERE condition = 'easy'", [], |r| r.get::<_, i64>(0)).unwrap(), 0);
         same("every completed easy one deleted");
         db.execute("UPDATE participants SET study_version = ? WHERE study_version IS NULL", [&v2]).unwrap();
         same("the unversioned adopted");
+        db.execute("UPDATE participants SET condition = 'mixed' WHERE id % 11 = 0 AND condition <> 'mixed'", []).unwrap();
+        same("some moved to another condition");
         db.execute("UPDATE participants SET last_seen_at = '2026-12-15T23:00:00.000Z' WHERE id % 3 = 0", []).unwrap();
         same("seen again");
         // The kept count reads the counts and the participants not completed, not every row,
