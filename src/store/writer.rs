@@ -427,6 +427,7 @@ impl GroupWriter {
                 // waits for the lock, or for their own budget.
                 return;
             }
+            // A checkpoint that this commit made due waits for the next holder's release.
             drop(slot);
         }
     }
@@ -719,7 +720,7 @@ mod tests {
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    async fn the_writer_checkpoints_off_the_runtime_and_the_wal_starts_again_from_the_beginning() {
+    async fn the_writer_checkpoints_by_itself_and_the_wal_starts_again_from_the_beginning() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("t.db");
         let store = Store::open(&path).await.unwrap();
