@@ -94,9 +94,6 @@ struct Batch {
 pub(super) struct Slot {
     conn: Option<Connection>,
     batch: Option<Batch>,
-    /// The WAL has grown past `CHECKPOINT_PAGES`: the next holder that lets the connection
-    /// go with no batch open copies it into the database first (`release`).
-    checkpoint_due: bool,
 }
 
 /// Counters of the group commit, for the benchmark and the shutdown log line.
@@ -133,7 +130,9 @@ pub(super) struct GroupWriter {
     jobs_committed: AtomicU64,
     batches_lost: AtomicU64,
     late_commits: AtomicU64,
-    /// Pages in the WAL after the last commit, as SQLite's WAL hook tells.
+    /// Pages in the WAL after the last commit, as SQLite's WAL hook tells, and 0 once a
+    /// checkpoint has copied them: past `CHECKPOINT_PAGES`, the next holder that lets the
+    /// connection go with no batch open copies the WAL into the database first (`release`).
     wal_pages: Arc<std::sync::atomic::AtomicI32>,
     checkpoints: AtomicU64,
 }
@@ -186,7 +185,7 @@ impl GroupWriter {
         Arc::new(GroupWriter {
             options,
             cache,
-            slot: Arc::new(Mutex::new(Slot { conn: None, batch: None, checkpoint_due: false })),
+            slot: Arc::new(Mutex::new(Slot { conn: None, batch: None })),
             budget,
             next_batch: AtomicU64::new(1),
             pending: std::sync::Mutex::new(Vec::new()),
@@ -406,9 +405,11 @@ impl GroupWriter {
         // connection held throughout: no write lands meanwhile, so the checkpoint copies the
         // whole WAL and the next batch starts it again from the beginning (a checkpoint
         // beside the writer never caught up with it). Requests that need no write go on.
-        if slot.checkpoint_due && slot.batch.is_none() {
+        if slot.batch.is_none() && self.wal_pages.load(Ordering::Relaxed) >= CHECKPOINT_PAGES {
             if let Ok(rt) = tokio::runtime::Handle::try_current() {
-                slot.checkpoint_due = false;
+                // The next commit tells the WAL's size again (all of it, if a reader's
+                // snapshot kept part of it from being copied).
+                self.wal_pages.store(0, Ordering::Relaxed);
                 let writer = self.clone();
                 rt.spawn_blocking(move || {
                     writer.checkpoint(&mut slot);
@@ -490,9 +491,6 @@ impl GroupWriter {
                 // Before anyone hears of the commit: their next request must not find the
                 // rows as they were.
                 self.cache.committed(&b.touched, rows);
-                if self.wal_pages.load(Ordering::Relaxed) >= CHECKPOINT_PAGES {
-                    slot.checkpoint_due = true;
-                }
                 self.batches_committed.fetch_add(1, Ordering::Relaxed);
                 self.jobs_committed.fetch_add(b.jobs as u64, Ordering::Relaxed);
                 b.outcome.send_replace(Outcome::Committed);
