@@ -5,6 +5,7 @@ pub mod admin;
 pub mod admin_pages;
 pub mod auth;
 pub mod charts;
+pub mod envelope;
 pub mod error;
 pub mod games;
 pub mod health;
@@ -25,6 +26,7 @@ use error::ApiError;
 use std::sync::Arc;
 
 pub use crate::app::{position, require_stage};
+pub use envelope::{BODY_LIMIT, CONTENT_SECURITY_POLICY};
 
 /// The use cases' context and what only HTTP needs, built once at start-up.
 pub struct AppState {
@@ -61,84 +63,34 @@ impl std::ops::Deref for AppState {
 pub fn app(state: Arc<AppState>) -> Router {
     Router::new()
         .merge(health::router())
+        // The participant API's answers are a few hundred bytes of JSON, sent at every turn:
+        // compressing them would cost more than it saves. Pages, static files, teaching sets
+        // and the admin side are compressed (gzip or brotli, as the client accepts).
         .merge(participants::router())
-        .merge(teaching::router())
         .merge(games::router())
         .merge(questions::router())
-        .merge(admin::router())
-        .merge(admin_pages::router())
-        .merge(pages::router())
+        .merge(teaching::router().layer(compression()))
+        .merge(admin::router().layer(compression()))
+        .merge(admin_pages::router().layer(compression()))
+        .merge(pages::router().layer(compression()))
         .fallback(not_found)
-        .layer(axum::middleware::from_fn_with_state(state.clone(), overload::limit))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), envelope::envelope))
         .with_state(state)
-        .layer(tower_http::limit::RequestBodyLimitLayer::new(BODY_LIMIT))
-        .layer(tower_http::timeout::TimeoutLayer::with_status_code(axum::http::StatusCode::REQUEST_TIMEOUT, std::time::Duration::from_secs(30)))
-        // Outside the limit and the timeout, so that their refusals get the JSON body too.
-        .layer(axum::middleware::from_fn(json_errors))
-        .layer(axum::middleware::map_response(security_headers))
-        // gzip or brotli, as the client accepts (pages, JSON and static files alike).
-        .layer(tower_http::compression::CompressionLayer::new().compress_when({
-            use tower_http::compression::predicate::{DefaultPredicate, NotForContentType, Predicate};
-            DefaultPredicate::new().and(NotForContentType::const_new("application/zip"))
-        }))
-        // Spans name the method and the path only: query strings carry platform ids.
-        .layer(tower_http::trace::TraceLayer::new_for_http().make_span_with(|r: &axum::http::Request<axum::body::Body>| {
-            tracing::debug_span!("request", method = %r.method(), path = %r.uri().path())
-        }))
 }
 
-/// Requests carry small JSON bodies; anything larger is refused (413).
-pub const BODY_LIMIT: usize = 64 * 1024;
+fn compression() -> tower_http::compression::CompressionLayer<impl tower_http::compression::Predicate> {
+    use tower_http::compression::predicate::{DefaultPredicate, NotForContentType, Predicate};
+    tower_http::compression::CompressionLayer::new().compress_when(DefaultPredicate::new().and(NotForContentType::const_new("application/zip")))
+}
 
 async fn not_found(axum::extract::State(state): axum::extract::State<Arc<AppState>>, uri: axum::http::Uri) -> axum::response::Response {
     use axum::response::IntoResponse;
-    if uri.path().starts_with("/api/") || uri.path().starts_with("/admin/export/") {
+    if envelope::is_api(uri.path()) {
         ApiError::not_found("no such endpoint").into_response()
     } else {
         // In the site's style, with the way back.
         pages::error_page(&state, ApiError::not_found("This page does not exist."))
     }
-}
-
-/// API clients always get SPEC's JSON error body, also for refusals made by the framework
-/// (a body over the limit, a wrong method, a timeout) rather than by a handler.
-async fn json_errors(req: axum::extract::Request, next: axum::middleware::Next) -> axum::response::Response {
-    use axum::http::{StatusCode, header};
-    use axum::response::IntoResponse;
-    let api = req.uri().path().starts_with("/api/") || req.uri().path().starts_with("/admin/export/");
-    let r = next.run(req).await;
-    let status = r.status();
-    let is_json = r.headers().get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).is_some_and(|v| v.starts_with("application/json"));
-    if !api || is_json || !(status.is_client_error() || status.is_server_error()) {
-        return r;
-    }
-    let (code, message) = match status {
-        StatusCode::PAYLOAD_TOO_LARGE => ("payload_too_large", format!("request bodies are at most {} bytes", BODY_LIMIT)),
-        StatusCode::METHOD_NOT_ALLOWED => ("method_not_allowed", "this endpoint does not take that method".to_string()),
-        StatusCode::UNSUPPORTED_MEDIA_TYPE => ("unsupported_media_type", "send the body as Content-Type: application/json".to_string()),
-        StatusCode::REQUEST_TIMEOUT => ("timeout", "the request took too long".to_string()),
-        StatusCode::NOT_FOUND => ("not_found", "no such endpoint".to_string()),
-        s if s.is_server_error() => ("internal", "something went wrong on the server; please try again".to_string()),
-        _ => ("bad_request", "the request could not be understood".to_string()),
-    };
-    ApiError::new(status, code, message).into_response()
-}
-
-/// No inline scripts or styles anywhere: every script and stylesheet is a file under
-/// /static, so the CSP can forbid everything else.
-pub const CONTENT_SECURITY_POLICY: &str = "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; font-src 'self'; connect-src 'self'; frame-ancestors 'none'; base-uri 'none'; form-action 'self'; object-src 'none'";
-
-async fn security_headers(mut r: axum::response::Response) -> axum::response::Response {
-    use axum::http::{HeaderValue, header};
-    let h = r.headers_mut();
-    h.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static(CONTENT_SECURITY_POLICY));
-    h.insert(header::X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
-    h.insert(header::REFERRER_POLICY, HeaderValue::from_static("no-referrer"));
-    h.insert(header::X_FRAME_OPTIONS, HeaderValue::from_static("DENY"));
-    if !h.contains_key(header::CACHE_CONTROL) {
-        h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
-    }
-    r
 }
 
 /// CSRF protection for browser form posts: the Origin (or, failing that, the Referer) must

@@ -7,7 +7,6 @@ use super::AppState;
 use super::error::ApiError;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
-use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::Semaphore;
 
@@ -42,7 +41,9 @@ impl Default for InFlight {
     }
 }
 
-pub async fn limit(axum::extract::State(s): axum::extract::State<Arc<AppState>>, req: axum::extract::Request, next: axum::middleware::Next) -> Response {
+/// Runs the request once it has a place, in arrival order, or answers 503 when none frees up
+/// within the wait.
+pub async fn in_turn(s: &AppState, req: axum::extract::Request, next: axum::middleware::Next) -> Response {
     if req.uri().path() == "/healthz" {
         return next.run(req).await;
     }

@@ -329,6 +329,15 @@ async fn static_files_are_versioned_cached_for_good_and_compressed() {
     let br = http().get(format!("{}/", app.base)).header("accept-encoding", "br").send().await.unwrap().bytes().await.unwrap().len();
     println!("consent page: {raw} bytes, br {br} bytes");
     assert!(br < raw);
+    // A participant's game answers are a few hundred bytes, sent at every turn: not worth
+    // compressing. Their teaching sets are.
+    let (c, _) = app.enrol().await;
+    let game = http().post(format!("{}/api/v1/practice/game", app.base)).bearer_auth(c.token.as_deref().unwrap()).header("accept-encoding", "gzip, br").send().await.unwrap();
+    assert_eq!(game.status(), 200);
+    assert!(game.headers().get("content-encoding").is_none(), "{:?}", game.headers());
+    let admin = http().get(format!("{}/api/v1/admin/summary", app.base)).bearer_auth(ADMIN_TOKEN).header("accept-encoding", "gzip").send().await.unwrap();
+    assert_eq!(admin.status(), 200);
+    assert_eq!(admin.headers()["content-encoding"], "gzip");
 }
 
 #[tokio::test]

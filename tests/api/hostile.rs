@@ -70,6 +70,37 @@ async fn malformed_and_hostile_bodies_change_nothing() {
     assert_eq!(tables, 2);
 }
 
+/// A body sent in chunks declares no length: it is cut off where it passes the limit.
+#[tokio::test]
+async fn a_chunked_body_past_the_limit_is_refused_with_the_json_error() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let app = spawn_app().await;
+    let (c, _) = app.enrol().await;
+    c.post_empty("/api/v1/practice/game").await;
+    let before = snapshot(&app).await;
+    let addr = app.base.trim_start_matches("http://");
+    let mut s = tokio::net::TcpStream::connect(addr).await.unwrap();
+    let head = format!(
+        "POST /api/v1/practice/game/turns HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {}\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\nConnection: close\r\n\r\n",
+        c.token.as_deref().unwrap()
+    );
+    s.write_all(head.as_bytes()).await.unwrap();
+    let chunk = format!("{:x}\r\n{}\r\n", 8192, "x".repeat(8192));
+    // The server may answer and close before the last chunk: a failed write is no failure.
+    for _ in 0..(coteach::web::BODY_LIMIT / 8192 + 4) {
+        if s.write_all(chunk.as_bytes()).await.is_err() {
+            break;
+        }
+    }
+    let _ = s.write_all(b"0\r\n\r\n").await;
+    let mut answer = Vec::new();
+    let _ = s.read_to_end(&mut answer).await;
+    let answer = String::from_utf8_lossy(&answer);
+    assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
+    assert!(answer.contains("\"payload_too_large\""), "{answer}");
+    assert_eq!(snapshot(&app).await, before);
+}
+
 #[tokio::test]
 async fn tokens_missing_forged_or_someone_elses() {
     let app = spawn_app().await;
