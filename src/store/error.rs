@@ -44,7 +44,6 @@ const SQLITE_FULL: i32 = 13;
 const SQLITE_CANTOPEN: i32 = 14;
 const SQLITE_CONSTRAINT: i32 = 19;
 const SQLITE_CONSTRAINT_PRIMARYKEY: i32 = 1555;
-const SQLITE_CONSTRAINT_TRIGGER: i32 = 1811;
 
 fn extended_code(e: &sqlx::Error) -> Option<i32> {
     match e {
@@ -122,11 +121,11 @@ impl From<rusqlite::Error> for StoreError {
 }
 
 impl StoreError {
-    /// A refused turn insert: the `turn_must_be_next` trigger or the turn's primary key
-    /// both mean that the turn was played already; other constraints stay what they are.
+    /// A refused turn insert: the turn's primary key (game, turn) means that the turn was
+    /// played already; other constraints stay what they are.
     pub(super) fn of_turn(self) -> Self {
         match self {
-            StoreError::Conflict(e) if matches!(extended_code(&e), Some(SQLITE_CONSTRAINT_TRIGGER | SQLITE_CONSTRAINT_PRIMARYKEY)) => StoreError::StaleTurn,
+            StoreError::Conflict(e) if extended_code(&e) == Some(SQLITE_CONSTRAINT_PRIMARYKEY) => StoreError::StaleTurn,
             e => e,
         }
     }
@@ -163,7 +162,6 @@ mod tests {
         let db = SqlitePoolOptions::new().max_connections(1).connect("sqlite::memory:").await.unwrap();
         for q in [
             "CREATE TABLE t (id INTEGER PRIMARY KEY, v INTEGER CHECK (v >= 0), b BLOB)",
-            "CREATE TRIGGER only_positive BEFORE INSERT ON t WHEN NEW.id < 0 BEGIN SELECT RAISE(ABORT, 'refused'); END",
             "INSERT INTO t (id, v) VALUES (1, 0)",
         ] {
             sqlx::query(q).execute(&db).await.unwrap();
@@ -175,8 +173,6 @@ mod tests {
         let twice = refusal("INSERT INTO t (id, v) VALUES (1, 0)").await;
         assert!(matches!(twice, StoreError::Conflict(_)), "{twice:?}");
         assert!(matches!(twice.of_turn(), StoreError::StaleTurn));
-        let trigger = refusal("INSERT INTO t (id, v) VALUES (-1, 0)").await;
-        assert!(matches!(trigger.of_turn(), StoreError::StaleTurn));
         let check = refusal("INSERT INTO t (id, v) VALUES (2, -1)").await;
         assert!(matches!(check.of_turn(), StoreError::Conflict(_)), "a CHECK is no played turn");
         let missing = StoreError::from(sqlx::query("SELECT id FROM t WHERE id = 99").fetch_one(&db).await.unwrap_err());
@@ -194,7 +190,6 @@ mod tests {
         let db = rusqlite::Connection::open_in_memory().unwrap();
         db.execute_batch(
             "CREATE TABLE t (id INTEGER PRIMARY KEY, v INTEGER CHECK (v >= 0), b BLOB);
-             CREATE TRIGGER only_positive BEFORE INSERT ON t WHEN NEW.id < 0 BEGIN SELECT RAISE(ABORT, 'refused'); END;
              INSERT INTO t (id, v) VALUES (1, 0);",
         )
         .unwrap();
@@ -202,7 +197,6 @@ mod tests {
         let twice = refusal("INSERT INTO t (id, v) VALUES (1, 0)");
         assert!(matches!(twice, StoreError::Conflict(_)), "{twice:?}");
         assert!(matches!(twice.of_turn(), StoreError::StaleTurn));
-        assert!(matches!(refusal("INSERT INTO t (id, v) VALUES (-1, 0)").of_turn(), StoreError::StaleTurn));
         assert!(matches!(refusal("INSERT INTO t (id, v) VALUES (2, -1)").of_turn(), StoreError::Conflict(_)));
         let missing = StoreError::from(db.query_row("SELECT id FROM t WHERE id = 99", [], |r| r.get::<_, i64>(0)).unwrap_err());
         assert!(matches!(missing, StoreError::NotFound));

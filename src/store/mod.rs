@@ -658,11 +658,11 @@ impl Store {
         Ok(out)
     }
 
-    /// Stores a turn that does not end its game: one statement (its triggers advance the
-    /// game) in the open batch, answered once the batch has committed. `Ok(false)`: the turn
-    /// was not the game's next (a concurrent copy of the same request got there first).
-    /// `since`: when the request began waiting, so that its waits do not add up;
-    /// `participant_id`: the player, whose `last_seen_at` the turn moves (a trigger).
+    /// Stores a turn that does not end its game, with the game's move (`store_turn`), in the
+    /// open batch, answered once the batch has committed. `Ok(false)`: the turn was not the
+    /// game's next (a concurrent copy of the same request got there first). `since`: when the
+    /// request began waiting, so that its waits do not add up; `participant_id`: the player,
+    /// whose `last_seen_at` the turn moves.
     pub async fn record_turn(&self, t: &TurnRow, participant_id: i64, since: std::time::Instant) -> StoreResult<bool> {
         match self.writer.turn(writer::TurnWrite::Next { row: t.clone(), participant_id }, since).await {
             Ok(_) => Ok(true),
@@ -751,13 +751,45 @@ fn views_query(participant_id: i64, round: i64) -> sqlx::query::QueryScalar<'sta
 const INSERT_TURN_SQL: &str = "INSERT INTO turns (game_id, turn, counts_before, steps_left_before, human, robot, collision, reward, score, shown_at, received_at, decision_ms, answer, counts_after, steps_left_after, done_after)
      VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)";
 
-/// Stores one turn (its triggers advance the game). `StaleTurn`: it was not the game's next.
+/// The game's move to the state after its turn, only if the turn is the game's next.
+const ADVANCE_GAME_SQL: &str = "UPDATE games SET counts = ?1, steps_left = ?2, turn = ?3 + 1, score = ?4, done = ?5, state_shown_at = ?6
+     WHERE id = ?7 AND turn = ?3 AND done = 0";
+
+/// Stores one turn and moves its game to the state after it, as one-row statements without
+/// triggers (migration 0010: a statement firing triggers inside the batch has SQLite journal
+/// every page it touches). `StaleTurn`: it was not the game's next, and nothing is written.
+/// Once the turn's row is in, any other error undoes the whole batch: a turn and its game's
+/// state are never stored apart.
 fn store_turn(conn: &rusqlite::Connection, t: &TurnRow) -> StoreResult<()> {
     let (before, after) = (serde_json::to_string(&t.counts_before.0).expect("counts serialise"), serde_json::to_string(&t.counts_after.0).expect("counts serialise"));
+    // The row first: a turn number played already (the primary key) or a refused value is
+    // refused alone, before anything is written.
     conn.prepare_cached(INSERT_TURN_SQL)?
         .execute(rusqlite::params![t.game_id, t.turn, before, t.steps_left_before, t.human, t.robot, t.collision, t.reward, t.score, t.shown_at, t.received_at, t.decision_ms, t.answer, after, t.steps_left_after, t.done_after])
         .map_err(|e| StoreError::from(e).of_turn())?;
+    let moved = conn
+        .prepare_cached(ADVANCE_GAME_SQL)
+        .and_then(|mut q| q.execute(rusqlite::params![after, t.steps_left_after, t.turn, t.score, t.done_after, t.received_at, t.game_id]))
+        .map_err(undoes_the_batch)?;
+    if moved == 0 {
+        // Ahead of the game's turn, or the game is over: the row goes again.
+        conn.prepare_cached("DELETE FROM turns WHERE game_id = ? AND turn = ?").and_then(|mut q| q.execute((t.game_id, t.turn))).map_err(undoes_the_batch)?;
+        return Err(StoreError::StaleTurn);
+    }
+    conn.prepare_cached("UPDATE participants SET last_seen_at = ?1 WHERE id = (SELECT participant_id FROM games WHERE id = ?2)")
+        .and_then(|mut q| q.execute((&t.received_at, t.game_id)))
+        .map_err(undoes_the_batch)?;
     Ok(())
+}
+
+/// An error half-way through a write of several statements: never a refusal told to one
+/// request alone (the writer answers those and goes on with the batch), so the batch,
+/// holding the first half, is rolled back.
+fn undoes_the_batch(e: rusqlite::Error) -> StoreError {
+    match StoreError::from(e) {
+        StoreError::Conflict(e) => StoreError::Other(sqlx::Error::Protocol(format!("a write refused half-way: {e}"))),
+        e => e,
+    }
 }
 
 /// A game's last turn, the game's measures and the participant's move on with its stage
@@ -1021,5 +1053,85 @@ mod balance_tests {
         let plan: Vec<String> = db.prepare(&format!("EXPLAIN QUERY PLAN {BALANCE_COUNTS_SQL}")).unwrap().query_map(("x", "y", "z"), |r| r.get(3)).unwrap().collect::<Result<_, _>>().unwrap();
         assert!(plan.iter().any(|d| d.contains("COVERING INDEX participants_active") && d.contains("completed_at=?")), "{plan:?}");
         assert_eq!(plan.iter().filter(|d| d.contains("TEMP B-TREE")).count(), 1, "only the few rows of the union are sorted: {plan:?}");
+    }
+}
+
+#[cfg(test)]
+mod turn_tests {
+    use super::{Store, StoreError, TurnRow, store_turn};
+    use sqlx::types::Json;
+
+    fn turn(game_id: i64, turn: i64, done_after: bool, at: &str) -> TurnRow {
+        TurnRow {
+            game_id,
+            turn,
+            counts_before: Json(vec![2, 1]),
+            steps_left_before: 5 - turn,
+            human: "duck".into(),
+            robot: "none".into(),
+            collision: false,
+            reward: 1.0,
+            score: turn as f64 + 1.0,
+            shown_at: at.into(),
+            received_at: at.into(),
+            decision_ms: Some(500.0),
+            answer: "{}".into(),
+            counts_after: Json(vec![1, 1]),
+            steps_left_after: 4 - turn,
+            done_after,
+        }
+    }
+
+    /// What a turn leaves behind: the game's turn counter, done flag and score, the
+    /// participant's last request and the number of turn rows.
+    fn state(db: &rusqlite::Connection) -> (i64, i64, f64, String, i64) {
+        db.query_row(
+            "SELECT g.turn, g.done, g.score, p.last_seen_at, (SELECT COUNT(*) FROM turns) FROM games g JOIN participants p ON p.id = g.participant_id",
+            [],
+            |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?)),
+        )
+        .unwrap()
+    }
+
+    #[tokio::test]
+    async fn the_database_takes_only_a_games_next_turn_and_moves_the_game_with_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.db");
+        Store::open(&path).await.unwrap().close().await;
+        let db = rusqlite::Connection::open(&path).unwrap();
+        // No trigger on the turns: inside the writer's batch, a statement that fires one has
+        // SQLite journal every page it touches (migration 0010).
+        let triggers: i64 = db.query_row("SELECT COUNT(*) FROM sqlite_master WHERE type = 'trigger' AND tbl_name = 'turns'", [], |r| r.get(0)).unwrap();
+        assert_eq!(triggers, 0);
+        let t0 = "2026-12-15T10:00:00.000Z";
+        db.execute(
+            "INSERT INTO participants (code, condition, latin_row, round_order, option_seed, stage, created_at, last_seen_at, phase) VALUES ('P1', 'easy', 0, '[]', 1, 'practice', ?1, ?1, 'live')",
+            [t0],
+        )
+        .unwrap();
+        db.execute("INSERT INTO games (participant_id, round, configuration, counts, steps_left, started_at, state_shown_at, optimal_score) VALUES (1, 0, 'c', '[2,1]', 5, ?1, ?1, 3.0)", [t0]).unwrap();
+        let game: i64 = db.query_row("SELECT id FROM games", [], |r| r.get(0)).unwrap();
+        // As in the writer's batch: every statement inside one open transaction.
+        db.execute_batch("BEGIN IMMEDIATE").unwrap();
+        let t1 = "2026-12-15T10:00:01.000Z";
+        store_turn(&db, &turn(game, 0, false, t1)).unwrap();
+        assert_eq!(state(&db), (1, 0, 1.0, t1.to_string(), 1));
+        // Played already (the row's key), or ahead of the game: refused, nothing written.
+        let t2 = "2026-12-15T10:00:02.000Z";
+        for stale in [turn(game, 0, false, t2), turn(game, 2, false, t2)] {
+            assert!(matches!(store_turn(&db, &stale), Err(StoreError::StaleTurn)), "turn {}", stale.turn);
+            assert_eq!(state(&db), (1, 0, 1.0, t1.to_string(), 1), "turn {}", stale.turn);
+        }
+        // The last turn ends the game: no turn after it is taken.
+        store_turn(&db, &turn(game, 1, true, t2)).unwrap();
+        assert_eq!(state(&db), (2, 1, 2.0, t2.to_string(), 2));
+        assert!(matches!(store_turn(&db, &turn(game, 2, false, "2026-12-15T10:00:03.000Z")), Err(StoreError::StaleTurn)));
+        assert_eq!(state(&db), (2, 1, 2.0, t2.to_string(), 2));
+        // A value the table refuses is refused alone, before anything is written.
+        let mut bad = turn(game, 2, false, "yesterday");
+        bad.received_at = "yesterday".into();
+        assert!(matches!(store_turn(&db, &bad), Err(StoreError::Conflict(_))));
+        db.execute_batch("COMMIT").unwrap();
+        assert_eq!(state(&db), (2, 1, 2.0, t2.to_string(), 2));
     }
 }
