@@ -77,9 +77,21 @@ impl ServeArgs {
     }
 }
 
+/// On a process allowed one core (`taskset`, a container's CPU set), a runtime on the
+/// current thread: a multi-thread scheduler with its one worker pays for synchronisation
+/// between workers that never happens. Blocking work (checkpoints, `COTEACH_SYNC=full`'s
+/// fsyncs) goes to blocking threads either way.
+fn runtime() -> std::io::Result<tokio::runtime::Runtime> {
+    if std::thread::available_parallelism().is_ok_and(|n| n.get() == 1) {
+        tokio::runtime::Builder::new_current_thread().enable_all().build()
+    } else {
+        tokio::runtime::Builder::new_multi_thread().enable_all().build()
+    }
+}
+
 pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     crate::init_tracing();
-    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let rt = runtime()?;
     rt.block_on(async move {
         let application = Application::build(args.config()).await?;
         let addr = application.address();
