@@ -324,6 +324,9 @@ impl Store {
             lost = st.batches_lost,
             late = st.late_commits,
             checkpoints = st.checkpoints,
+            checkpoint_ms = format!("{:.1}", st.checkpoint_time.as_secs_f64() * 1e3),
+            longest_checkpoint_ms = format!("{:.1}", st.longest_checkpoint.as_secs_f64() * 1e3),
+            copy_beside_ms = format!("{:.1}", st.copy_time.as_secs_f64() * 1e3),
             writes_per_commit = format!("{:.1}", st.jobs_committed as f64 / st.batches_committed.max(1) as f64),
             "group commit"
         );

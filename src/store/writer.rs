@@ -107,6 +107,12 @@ pub struct WriterStats {
     pub late_commits: u64,
     /// Checkpoints run (each copies the WAL into the database).
     pub checkpoints: u64,
+    /// Time the writes waited for checkpoints (the connection is held throughout one), in
+    /// all and the longest.
+    pub checkpoint_time: Duration,
+    pub longest_checkpoint: Duration,
+    /// Time the copier spent copying the WAL beside the writer (no write waited for it).
+    pub copy_time: Duration,
 }
 
 /// How the writer connection is opened.
@@ -135,7 +141,23 @@ pub(super) struct GroupWriter {
     /// connection go with no batch open copies the WAL into the database first (`release`).
     wal_pages: Arc<std::sync::atomic::AtomicI32>,
     checkpoints: AtomicU64,
+    checkpoint_us: AtomicU64,
+    longest_checkpoint_us: AtomicU64,
+    /// Where the checkpoint of a full WAL stands (`COPY_*`).
+    copy: std::sync::atomic::AtomicU8,
+    copy_us: AtomicU64,
+    /// A connection of its own that copies the WAL into the database beside the writer
+    /// (opened at the first copy, used on a blocking thread only).
+    copier: std::sync::Mutex<Option<Connection>>,
 }
+
+/// No checkpoint under way.
+const COPY_IDLE: u8 = 0;
+/// The copier copies the WAL beside the writer.
+const COPY_RUNNING: u8 = 1;
+/// The copy is done: the next holder that lets the connection go with no batch open
+/// copies what was written meanwhile, holding the writer.
+const COPY_DONE: u8 = 2;
 
 impl std::fmt::Debug for GroupWriter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -180,6 +202,16 @@ fn open_connection(o: &WriterOptions, wal_pages: &Arc<std::sync::atomic::AtomicI
     Ok(conn)
 }
 
+/// The copier's connection: it only ever checkpoints, with the writer's sync setting (a
+/// checkpoint syncs the WAL before it copies and the database after).
+fn open_copier(o: &WriterOptions) -> StoreResult<Connection> {
+    let conn = Connection::open_with_flags(&o.path, rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX)?;
+    conn.busy_timeout(Duration::ZERO)?;
+    super::engine::configure_connection(&conn)?;
+    conn.pragma_update(None, "synchronous", if o.sync_full { "FULL" } else { "NORMAL" })?;
+    Ok(conn)
+}
+
 impl GroupWriter {
     pub(super) fn new(options: WriterOptions, cache: Arc<ParticipantCache>, budget: Duration) -> Arc<Self> {
         Arc::new(GroupWriter {
@@ -196,6 +228,11 @@ impl GroupWriter {
             late_commits: AtomicU64::new(0),
             wal_pages: Arc::new(std::sync::atomic::AtomicI32::new(0)),
             checkpoints: AtomicU64::new(0),
+            checkpoint_us: AtomicU64::new(0),
+            longest_checkpoint_us: AtomicU64::new(0),
+            copy: std::sync::atomic::AtomicU8::new(COPY_IDLE),
+            copy_us: AtomicU64::new(0),
+            copier: std::sync::Mutex::new(None),
         })
     }
 
@@ -210,6 +247,9 @@ impl GroupWriter {
             batches_lost: self.batches_lost.load(Ordering::Relaxed),
             late_commits: self.late_commits.load(Ordering::Relaxed),
             checkpoints: self.checkpoints.load(Ordering::Relaxed),
+            checkpoint_time: Duration::from_micros(self.checkpoint_us.load(Ordering::Relaxed)),
+            longest_checkpoint: Duration::from_micros(self.longest_checkpoint_us.load(Ordering::Relaxed)),
+            copy_time: Duration::from_micros(self.copy_us.load(Ordering::Relaxed)),
         }
     }
 
@@ -400,13 +440,26 @@ impl GroupWriter {
 
     /// Lets the connection go; turns queued meanwhile are stored by whoever next finds the
     /// connection free (this request, if nobody else holds it).
+    ///
+    /// A WAL past `CHECKPOINT_PAGES` is copied into the database in two steps. First by the
+    /// copier, beside the writer: writes go on, their frames land after the ones it copies.
+    /// Then what they wrote meanwhile (a few batches) by the writer's own connection, held
+    /// throughout, with no batch open (SQLite refuses a checkpoint inside a transaction):
+    /// no write lands during that one, so the WAL is copied whole and the next batch starts
+    /// it again from the beginning (a copy beside the writer alone never caught up with it).
+    /// Held for the whole copy and its two fsyncs, the writer kept every write waiting for
+    /// about 6 ms a checkpoint, 15 % of a run at 500 participants (docs/benchmarks.md).
     fn release(self: &Arc<Self>, mut slot: OwnedMutexGuard<Slot>) {
-        // With no batch open (SQLite refuses a checkpoint inside a transaction), and the
-        // connection held throughout: no write lands meanwhile, so the checkpoint copies the
-        // whole WAL and the next batch starts it again from the beginning (a checkpoint
-        // beside the writer never caught up with it). Requests that need no write go on.
-        if slot.batch.is_none() && self.wal_pages.load(Ordering::Relaxed) >= CHECKPOINT_PAGES {
-            if let Ok(rt) = tokio::runtime::Handle::try_current() {
+        if let Ok(rt) = tokio::runtime::Handle::try_current() {
+            if self.copy.load(Ordering::Relaxed) == COPY_IDLE && self.wal_pages.load(Ordering::Relaxed) >= CHECKPOINT_PAGES {
+                self.copy.store(COPY_RUNNING, Ordering::Relaxed);
+                let writer = self.clone();
+                rt.spawn_blocking(move || {
+                    writer.copy_beside();
+                    writer.copy.store(COPY_DONE, Ordering::Relaxed);
+                });
+            } else if slot.batch.is_none() && self.copy.load(Ordering::Relaxed) == COPY_DONE {
+                self.copy.store(COPY_IDLE, Ordering::Relaxed);
                 // The next commit tells the WAL's size again (all of it, if a reader's
                 // snapshot kept part of it from being copied).
                 self.wal_pages.store(0, Ordering::Relaxed);
@@ -539,9 +592,13 @@ impl GroupWriter {
     /// what it still needs is copied by a later checkpoint).
     fn checkpoint(&self, slot: &mut Slot) {
         let Some(conn) = slot.conn.as_ref() else { return };
+        let started = Instant::now();
         match conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(())) {
             Ok(()) => {
+                let us = started.elapsed().as_micros() as u64;
                 self.checkpoints.fetch_add(1, Ordering::Relaxed);
+                self.checkpoint_us.fetch_add(us, Ordering::Relaxed);
+                self.longest_checkpoint_us.fetch_max(us, Ordering::Relaxed);
             }
             Err(e) => {
                 let e = StoreError::from(e);
@@ -551,12 +608,42 @@ impl GroupWriter {
         }
     }
 
+    /// The first step of a checkpoint, on the copier's connection (PASSIVE: it waits for
+    /// nobody, and copies what no reader's snapshot still needs). A failure is no harm: the
+    /// second step, on the writer's connection, copies everything.
+    fn copy_beside(&self) {
+        let mut copier = self.copier.lock().expect("copier lock");
+        if copier.is_none() {
+            match open_copier(&self.options) {
+                Ok(c) => *copier = Some(c),
+                Err(e) => {
+                    tracing::warn!(err = %e, "the WAL copier could not open the database; the writer copies it alone");
+                    return;
+                }
+            }
+        }
+        let conn = copier.as_ref().expect("opened above");
+        let started = Instant::now();
+        if let Err(e) = conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(())) {
+            let e = StoreError::from(e);
+            tracing::warn!(err = %e, "copying the WAL beside the writer failed; the writer copies it alone");
+            if e.is_io() {
+                *copier = None;
+            }
+            return;
+        }
+        self.copy_us.fetch_add(started.elapsed().as_micros() as u64, Ordering::Relaxed);
+    }
+
     /// Commits what is open and closes the connection.
     pub(super) async fn close(&self) {
         let mut slot = self.slot.clone().lock_owned().await;
         self.flush(&mut slot);
         self.commit_batch(&mut slot);
         slot.conn = None;
+        // After a copy under way, if any (a few milliseconds): SQLite removes the WAL when
+        // the file's last connection closes.
+        *self.copier.lock().expect("copier lock") = None;
     }
 }
 
@@ -722,10 +809,11 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("t.db");
         let store = Store::open(&path).await.unwrap();
-        // About a page a row: 3,000 rows are 3,000 WAL pages and more, three times the
+        // About a page a row: 9,000 rows are 9,000 WAL pages and more, nine times the
         // checkpoint's threshold.
         let value = "x".repeat(3000);
-        for chunk in 0..60 {
+        let chunks = 180;
+        for chunk in 0..chunks {
             let tasks: Vec<_> = (0..50)
                 .map(|i| {
                     let (s, v) = (store.clone(), value.clone());
@@ -736,12 +824,16 @@ mod tests {
                 t.await.unwrap().unwrap();
             }
         }
-        let checkpoints = store.writer_stats().checkpoints;
-        assert!(checkpoints >= 2, "{checkpoints} checkpoints");
-        // A WAL that never started again would hold every page written (12 MB and more).
+        let stats = store.writer_stats();
+        assert!(stats.checkpoints >= 2, "{stats:?}");
+        // Most of each WAL was copied beside the writer, while writes went on.
+        assert!(stats.copy_time > std::time::Duration::ZERO, "{stats:?}");
+        // A WAL that never started again would hold every page written (36 MB and more);
+        // one that does reaches the threshold and what was written during a copy beside.
         let wal = std::fs::metadata(dir.path().join("t.db-wal")).unwrap().len();
-        assert!(wal < 2 * super::CHECKPOINT_PAGES as u64 * 4200, "the WAL grew to {wal} bytes");
-        for (chunk, i) in [(0, 0), (30, 17), (59, 49)] {
+        println!("{stats:?}, WAL file {wal} bytes");
+        assert!(wal < chunks * 50 * 4200 / 3, "the WAL grew to {wal} bytes");
+        for (chunk, i) in [(0, 0), (90, 17), (179, 49)] {
             assert_eq!(store.setting(&format!("k{chunk}-{i}")).await.unwrap().as_deref(), Some(value.as_str()));
         }
         store.close().await;
