@@ -143,6 +143,9 @@ pub(super) struct GroupWriter {
     checkpoints: AtomicU64,
     checkpoint_us: AtomicU64,
     longest_checkpoint_us: AtomicU64,
+    /// A hint for the balance count that enrolments read on this connection: the cheaper
+    /// of its two ways at the last count.
+    balance_by_stale: std::sync::atomic::AtomicBool,
     /// Where the checkpoint of a full WAL stands (`COPY_*`).
     copy: std::sync::atomic::AtomicU8,
     copy_us: AtomicU64,
@@ -230,6 +233,7 @@ impl GroupWriter {
             checkpoints: AtomicU64::new(0),
             checkpoint_us: AtomicU64::new(0),
             longest_checkpoint_us: AtomicU64::new(0),
+            balance_by_stale: std::sync::atomic::AtomicBool::new(false),
             copy: std::sync::atomic::AtomicU8::new(COPY_IDLE),
             copy_us: AtomicU64::new(0),
             copier: std::sync::Mutex::new(None),
@@ -670,6 +674,12 @@ impl Job {
     /// hold no statement across an await.
     pub(super) fn conn(&self) -> &Connection {
         self.slot.as_ref().and_then(|s| s.conn.as_ref()).expect("a job holds the connection")
+    }
+
+    /// Whether the balance count read the stale participants rather than the active ones
+    /// the last time (`super::WriteTx::balance_counts`).
+    pub(super) fn balance_by_stale(&self) -> &std::sync::atomic::AtomicBool {
+        &self.writer.balance_by_stale
     }
 
     /// What the job changes in the participants' rows (read again at commit for the cache).
