@@ -1001,6 +1001,17 @@ impl WriteTx {
 }
 
 
+/// A database file brought up to date by the migrations, opened in-line (for tests of the
+/// schema and of the statements); the directory goes when the first value is dropped.
+#[cfg(test)]
+async fn migrated_database() -> (tempfile::TempDir, rusqlite::Connection) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("t.db");
+    Store::open(&path).await.unwrap().close().await;
+    let db = rusqlite::Connection::open(&path).unwrap();
+    (dir, db)
+}
+
 #[cfg(test)]
 mod balance_tests {
     use super::{ASSIGNED_SQL, BALANCE_BY_STALE_SQL, BALANCE_COUNTS_SQL, Store};
@@ -1020,10 +1031,7 @@ mod balance_tests {
 
     #[tokio::test]
     async fn the_kept_counts_give_the_balance_and_the_latin_square_rows_of_every_row() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("t.db");
-        Store::open(&path).await.unwrap().close().await;
-        let db = rusqlite::Connection::open(&path).unwrap();
+        let (_dir, db) = super::migrated_database().await;
         let (v1, v2) = ("1".repeat(64), "2".repeat(64));
         for v in [&v1, &v2] {
             db.execute("INSERT INTO study_versions (fingerprint, registered_at, summary) VALUES (?, '2026-12-01T00:00:00.000Z', '{}')", [v]).unwrap();
@@ -1138,7 +1146,7 @@ mod balance_tests {
 
 #[cfg(test)]
 mod turn_tests {
-    use super::{Store, StoreError, TurnRow, store_turn};
+    use super::{StoreError, TurnRow, store_turn};
     use sqlx::types::Json;
 
     fn turn(game_id: i64, turn: i64, done_after: bool, at: &str) -> TurnRow {
@@ -1175,10 +1183,7 @@ mod turn_tests {
 
     #[tokio::test]
     async fn the_database_takes_only_a_games_next_turn_and_moves_the_game_with_it() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("t.db");
-        Store::open(&path).await.unwrap().close().await;
-        let db = rusqlite::Connection::open(&path).unwrap();
+        let (_dir, db) = super::migrated_database().await;
         // No trigger on the turns: inside the writer's batch, a statement that fires one has
         // SQLite journal every page it touches (migration 0010).
         let triggers: i64 = db.query_row("SELECT COUNT(*) FROM sqlite_master WHERE type = 'trigger' AND tbl_name = 'turns'", [], |r| r.get(0)).unwrap();
