@@ -362,6 +362,7 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
     }
     println!("turns/s (games): turns of the round games over the time all N bots spent in them;");
     println!("turns/s (study): every turn over the whole run, teaching and questions included.");
+    println!("requests/s, p50, p99, max: every request after the enrolment (the enrolments have a row of their own below).");
     println!("{:>5} {:>7} {:>8} {:>15} {:>15} {:>10} {:>7} {:>7} {:>7} {:>6} {:>5}", "N", "turns", "wall_s", "turns/s(games)", "turns/s(study)", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost");
     let mut detail = Vec::new();
     let mut server_cpu_lines: Vec<String> = Vec::new();
@@ -384,7 +385,7 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
             }
         };
         let cpu_before = remote.and_then(|r| r.server_pid).and_then(process_cpu);
-        let (wall, lat, acknowledged, errors, game_rate) = client_rt.block_on(async {
+        let (wall, lat, acknowledged, errors, game_rate, mut enrolments) = client_rt.block_on(async {
             let http = reqwest::Client::builder().pool_max_idle_per_host(512).build()?;
             let t = Instant::now();
             let rounds = study.configurations.len();
@@ -396,11 +397,13 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
                 let base = base.clone();
                 let study = study.clone();
                 tasks.push(tokio::spawn(async move {
+                    let asked = Instant::now();
                     let r = http.post(format!("{base}/api/v1/participants")).json(&json!({"consent": true, "simulated": true})).send().await;
                     let v: Value = match r {
                         Ok(r) => r.json().await.unwrap_or(Value::Null),
                         Err(_) => Value::Null,
                     };
+                    let enrolment_ms = asked.elapsed().as_secs_f64() * 1e3;
                     let mut bot = Bot { http, base, token: v["token"].as_str().unwrap_or("").to_string(), lat: Latencies::default(), acknowledged: Vec::new(), windows: Vec::new(), errors: 0, think_ms, rng: {
                         use rand_chacha::rand_core::SeedableRng;
                         rand_chacha::ChaCha8Rng::seed_from_u64(i as u64)
@@ -413,15 +416,17 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
                     } else if bot.whole_study(&study, &barrier, rounds).await.is_err() && bot.errors == 0 {
                         bot.errors += 1;
                     }
-                    (v["participant_id"].as_str().unwrap_or("").to_string(), bot)
+                    (v["participant_id"].as_str().unwrap_or("").to_string(), bot, enrolment_ms)
                 }));
             }
             let mut lat = Latencies::default();
             let mut acknowledged = Vec::new();
             let mut errors = 0;
             let mut windows: Vec<Vec<(Instant, Instant, usize)>> = vec![Vec::new(); rounds];
+            let mut enrolments = Vec::new();
             for task in tasks {
-                let (code, bot) = task.await?;
+                let (code, bot, enrolment_ms) = task.await?;
+                enrolments.push(enrolment_ms);
                 errors += bot.errors;
                 lat.merge(bot.lat);
                 for (r, w) in bot.windows.iter().enumerate() {
@@ -438,7 +443,7 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
                     game_turns += w.iter().map(|x| x.2).sum::<usize>();
                 }
             }
-            anyhow::Ok((t.elapsed().as_secs_f64(), lat, acknowledged, errors, game_turns as f64 / game_secs))
+            anyhow::Ok((t.elapsed().as_secs_f64(), lat, acknowledged, errors, game_turns as f64 / game_secs, enrolments))
         })?;
         let server_cpu = match (cpu_before, remote.and_then(|r| r.server_pid).and_then(process_cpu)) {
             (Some(a), Some(b)) => Some(b.saturating_sub(a)),
@@ -502,6 +507,8 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
             v.sort_by(f64::total_cmp);
             detail.push(format!("{n:>5} {endpoint:<14} {:>7} {:>7.2} {:>7.2} {:>7.2}", v.len(), pct(&v, 0.5), pct(&v, 0.99), v.last().cloned().unwrap_or(f64::NAN)));
         }
+        enrolments.sort_by(f64::total_cmp);
+        detail.push(format!("{n:>5} {:<14} {:>7} {:>7.2} {:>7.2} {:>7.2}", "enrolment", enrolments.len(), pct(&enrolments, 0.5), pct(&enrolments, 0.99), enrolments.last().cloned().unwrap_or(f64::NAN)));
         if let Some(state) = state {
             server_rt.block_on(state.store.close());
             for ext in ["", "-wal", "-shm"] {

@@ -21,3 +21,4 @@ mod monitor;
 mod front;
 mod harden;
 mod group_commit;
+mod bench;
