@@ -138,7 +138,7 @@ pub(super) struct GroupWriter {
     late_commits: AtomicU64,
     /// Pages in the WAL after the last commit, as SQLite's WAL hook tells, and 0 once a
     /// checkpoint has copied them: past `CHECKPOINT_PAGES`, the next holder that lets the
-    /// connection go with no batch open copies the WAL into the database first (`release`).
+    /// connection go starts a checkpoint (`release`).
     wal_pages: Arc<std::sync::atomic::AtomicI32>,
     checkpoints: AtomicU64,
     checkpoint_us: AtomicU64,
@@ -184,7 +184,7 @@ fn run(conn: &Connection, sql: &'static str) -> StoreResult<()> {
 /// crosses its threshold, on the runtime's thread, and its two fsyncs (the WAL's, then the
 /// database's; a few milliseconds each here) then held up every request of the process,
 /// not only the writes. A WAL hook tells `wal_pages` instead, and `release` checkpoints on
-/// a blocking thread.
+/// blocking threads.
 fn open_connection(o: &WriterOptions, wal_pages: &Arc<std::sync::atomic::AtomicI32>) -> StoreResult<Connection> {
     let mut conn = Connection::open_with_flags(&o.path, rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX)?;
     let pages = wal_pages.clone();
