@@ -279,7 +279,7 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
         done_after: done,
     };
     if !done {
-        // Most turns: one statement in the open batch; its triggers advance the game.
+        // Most turns: stored with the game's move in the open batch.
         if !s.store.record_turn(&new_turn, p.id, started).await? {
             // The database holds a turn the memory does not: read it again next time.
             let game_id = g.id;

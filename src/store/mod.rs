@@ -766,6 +766,9 @@ fn views_query(participant_id: i64, round: i64) -> sqlx::query::QueryScalar<'sta
 const INSERT_TURN_SQL: &str = "INSERT INTO turns (game_id, turn, counts_before, steps_left_before, human, robot, collision, reward, score, shown_at, received_at, decision_ms, answer, counts_after, steps_left_after, done_after)
      VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)";
 
+/// A participant's last request.
+const SEEN_SQL: &str = "UPDATE participants SET last_seen_at = ? WHERE id = ?";
+
 /// The game's move to the state after its turn, only if the turn is the game's next.
 const ADVANCE_GAME_SQL: &str = "UPDATE games SET counts = ?1, steps_left = ?2, turn = ?3 + 1, score = ?4, done = ?5, state_shown_at = ?6
      WHERE id = ?7 AND turn = ?3 AND done = 0";
@@ -774,8 +777,8 @@ const ADVANCE_GAME_SQL: &str = "UPDATE games SET counts = ?1, steps_left = ?2, t
 /// triggers (migration 0010: a statement firing triggers inside the batch has SQLite journal
 /// every page it touches). `StaleTurn`: it was not the game's next, and nothing is written.
 /// Once the turn's row is in, any other error undoes the whole batch: a turn and its game's
-/// state are never stored apart.
-fn store_turn(conn: &rusqlite::Connection, t: &TurnRow) -> StoreResult<()> {
+/// state are never stored apart. `participant_id`: the game's player.
+fn store_turn(conn: &rusqlite::Connection, t: &TurnRow, participant_id: i64) -> StoreResult<()> {
     let (before, after) = (serde_json::to_string(&t.counts_before.0).expect("counts serialise"), serde_json::to_string(&t.counts_after.0).expect("counts serialise"));
     // The row first: a turn number played already (the primary key) or a refused value is
     // refused alone, before anything is written.
@@ -791,8 +794,8 @@ fn store_turn(conn: &rusqlite::Connection, t: &TurnRow) -> StoreResult<()> {
         conn.prepare_cached("DELETE FROM turns WHERE game_id = ? AND turn = ?").and_then(|mut q| q.execute((t.game_id, t.turn))).map_err(undoes_the_batch)?;
         return Err(StoreError::StaleTurn);
     }
-    conn.prepare_cached("UPDATE participants SET last_seen_at = ?1 WHERE id = (SELECT participant_id FROM games WHERE id = ?2)")
-        .and_then(|mut q| q.execute((&t.received_at, t.game_id)))
+    conn.prepare_cached(SEEN_SQL)
+        .and_then(|mut q| q.execute((&t.received_at, participant_id)))
         .map_err(undoes_the_batch)?;
     Ok(())
 }
@@ -812,7 +815,7 @@ fn undoes_the_batch(e: rusqlite::Error) -> StoreError {
 /// in memory; should it, this is an error that undoes the whole batch (the turn and the
 /// game's measures are already written in it).
 fn store_last_turn(conn: &rusqlite::Connection, l: &writer::LastTurn) -> StoreResult<()> {
-    store_turn(conn, &l.row)?;
+    store_turn(conn, &l.row, l.participant_id)?;
     finish_game(conn, l.row.game_id, &l.end, &l.at)?;
     if !move_on(conn, l.participant_id, (&l.from.0, l.from.1), (&l.to.0, l.to.1), &l.at)? {
         tracing::error!(participant = l.participant_id, "a game's last turn found its participant elsewhere than at the game");
@@ -935,7 +938,7 @@ impl WriteTx {
 
     pub async fn touch(&mut self, participant_id: i64) -> StoreResult<()> {
         self.0.touched().participant(participant_id);
-        self.conn().prepare_cached("UPDATE participants SET last_seen_at = ? WHERE id = ?")?.execute((now(), participant_id))?;
+        self.conn().prepare_cached(SEEN_SQL)?.execute((now(), participant_id))?;
         Ok(())
     }
 
@@ -1199,23 +1202,23 @@ mod turn_tests {
         // As in the writer's batch: every statement inside one open transaction.
         db.execute_batch("BEGIN IMMEDIATE").unwrap();
         let t1 = "2026-12-15T10:00:01.000Z";
-        store_turn(&db, &turn(game, 0, false, t1)).unwrap();
+        store_turn(&db, &turn(game, 0, false, t1), 1).unwrap();
         assert_eq!(state(&db), (1, 0, 1.0, t1.to_string(), 1));
         // Played already (the row's key), or ahead of the game: refused, nothing written.
         let t2 = "2026-12-15T10:00:02.000Z";
         for stale in [turn(game, 0, false, t2), turn(game, 2, false, t2)] {
-            assert!(matches!(store_turn(&db, &stale), Err(StoreError::StaleTurn)), "turn {}", stale.turn);
+            assert!(matches!(store_turn(&db, &stale, 1), Err(StoreError::StaleTurn)), "turn {}", stale.turn);
             assert_eq!(state(&db), (1, 0, 1.0, t1.to_string(), 1), "turn {}", stale.turn);
         }
         // The last turn ends the game: no turn after it is taken.
-        store_turn(&db, &turn(game, 1, true, t2)).unwrap();
+        store_turn(&db, &turn(game, 1, true, t2), 1).unwrap();
         assert_eq!(state(&db), (2, 1, 2.0, t2.to_string(), 2));
-        assert!(matches!(store_turn(&db, &turn(game, 2, false, "2026-12-15T10:00:03.000Z")), Err(StoreError::StaleTurn)));
+        assert!(matches!(store_turn(&db, &turn(game, 2, false, "2026-12-15T10:00:03.000Z"), 1), Err(StoreError::StaleTurn)));
         assert_eq!(state(&db), (2, 1, 2.0, t2.to_string(), 2));
         // A value the table refuses is refused alone, before anything is written.
         let mut bad = turn(game, 2, false, "yesterday");
         bad.received_at = "yesterday".into();
-        assert!(matches!(store_turn(&db, &bad), Err(StoreError::Conflict(_))));
+        assert!(matches!(store_turn(&db, &bad, 1), Err(StoreError::Conflict(_))));
         db.execute_batch("COMMIT").unwrap();
         assert_eq!(state(&db), (2, 1, 2.0, t2.to_string(), 2));
     }

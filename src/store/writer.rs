@@ -186,18 +186,14 @@ fn run(conn: &Connection, sql: &'static str) -> StoreResult<()> {
 /// not only the writes. A WAL hook tells `wal_pages` instead, and `release` checkpoints on
 /// blocking threads.
 fn open_connection(o: &WriterOptions, wal_pages: &Arc<std::sync::atomic::AtomicI32>) -> StoreResult<Connection> {
-    let mut conn = Connection::open_with_flags(&o.path, rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX)?;
+    let mut conn = open_copier(o)?;
     let pages = wal_pages.clone();
     // Replaces SQLite's automatic checkpoint (itself a WAL hook).
     conn.wal_hook(Some(move |_: &mut rusqlite::hooks::Wal, n: std::ffi::c_int| {
         pages.store(n, Ordering::Relaxed);
         Ok(())
     }))?;
-    conn.busy_timeout(Duration::ZERO)?;
     conn.set_prepared_statement_cache_capacity(64);
-    super::engine::configure_connection(&conn)?;
-    // NORMAL in WAL mode: a commit survives a killed process; FULL: a power cut too.
-    conn.pragma_update(None, "synchronous", if o.sync_full { "FULL" } else { "NORMAL" })?;
     conn.pragma_update(None, "foreign_keys", "ON")?;
     if let Some(pages) = o.max_pages {
         conn.query_row(&format!("PRAGMA max_page_count = {pages}"), [], |_| Ok(()))?;
@@ -205,8 +201,10 @@ fn open_connection(o: &WriterOptions, wal_pages: &Arc<std::sync::atomic::AtomicI
     Ok(conn)
 }
 
-/// The copier's connection: it only ever checkpoints, with the writer's sync setting (a
-/// checkpoint syncs the WAL before it copies and the database after).
+/// The copier's connection, and what the writer's has of it: in-line, never waiting in
+/// SQLite for a lock, with the writer's sync setting (NORMAL in WAL mode: a commit survives a
+/// killed process; FULL: a power cut too; a checkpoint syncs the WAL before it copies and the
+/// database after).
 fn open_copier(o: &WriterOptions) -> StoreResult<Connection> {
     let conn = Connection::open_with_flags(&o.path, rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX)?;
     conn.busy_timeout(Duration::ZERO)?;
@@ -412,14 +410,14 @@ impl GroupWriter {
         while let Some(p) = queued.next() {
             let conn = slot.conn.as_ref().expect("a batch has its connection");
             let (result, participant) = match &p.write {
-                TurnWrite::Next { row, participant_id } => (super::store_turn(conn, row), *participant_id),
+                TurnWrite::Next { row, participant_id } => (super::store_turn(conn, row, *participant_id), *participant_id),
                 TurnWrite::Last(last) => (super::store_last_turn(conn, last), last.participant_id),
             };
             match result {
                 Ok(()) => {
                     let b = slot.batch.as_mut().expect("stored in the open batch");
                     b.jobs += 1;
-                    // A turn moves `last_seen_at` (a trigger); a last turn, the stage too.
+                    // A turn moves `last_seen_at`; a last turn, the stage too.
                     b.touched.participant(participant);
                     let _ = p.stored.send(Ok((b.id, b.outcome.subscribe())));
                 }
@@ -567,17 +565,11 @@ impl GroupWriter {
     /// meanwhile, their turns queue for the next batch.
     async fn commit_on_blocking_thread(self: &Arc<Self>, mut slot: OwnedMutexGuard<Slot>) -> OwnedMutexGuard<Slot> {
         let writer = self.clone();
-        match tokio::task::spawn_blocking(move || {
+        joined(tokio::task::spawn_blocking(move || {
             writer.commit_batch(&mut slot);
             slot
-        })
+        }))
         .await
-        {
-            Ok(slot) => slot,
-            Err(e) if e.is_panic() => std::panic::resume_unwind(e.into_panic()),
-            // Never started: the runtime is shutting down, and the batch with it.
-            Err(_) => std::future::pending().await,
-        }
     }
 
     /// Rolls the open batch back: every job in it is answered `BatchLost`.
@@ -592,28 +584,25 @@ impl GroupWriter {
         b.outcome.send_replace(Outcome::Lost { full: false });
     }
 
-    /// Copies the WAL into the database (PASSIVE: a reader's snapshot is never waited for;
-    /// what it still needs is copied by a later checkpoint).
+    /// Copies the WAL into the database, holding the writer's connection (the second step,
+    /// `release`).
     fn checkpoint(&self, slot: &mut Slot) {
         let Some(conn) = slot.conn.as_ref() else { return };
-        let started = Instant::now();
-        match conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(())) {
-            Ok(()) => {
-                let us = started.elapsed().as_micros() as u64;
+        match checkpoint_on(conn) {
+            Ok(took) => {
+                let us = took.as_micros() as u64;
                 self.checkpoints.fetch_add(1, Ordering::Relaxed);
                 self.checkpoint_us.fetch_add(us, Ordering::Relaxed);
                 self.longest_checkpoint_us.fetch_max(us, Ordering::Relaxed);
             }
             Err(e) => {
-                let e = StoreError::from(e);
                 tracing::warn!(err = %e, "a checkpoint failed; the WAL is copied at the next one");
                 drop_broken(slot, &e);
             }
         }
     }
 
-    /// The first step of a checkpoint, on the copier's connection (PASSIVE: it waits for
-    /// nobody, and copies what no reader's snapshot still needs). A failure is no harm: the
+    /// The first step of a checkpoint, on the copier's connection. A failure is no harm: the
     /// second step, on the writer's connection, copies everything.
     fn copy_beside(&self) {
         let mut copier = self.copier.lock().expect("copier lock");
@@ -626,17 +615,17 @@ impl GroupWriter {
                 }
             }
         }
-        let conn = copier.as_ref().expect("opened above");
-        let started = Instant::now();
-        if let Err(e) = conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(())) {
-            let e = StoreError::from(e);
-            tracing::warn!(err = %e, "copying the WAL beside the writer failed; the writer copies it alone");
-            if e.is_io() {
-                *copier = None;
+        match checkpoint_on(copier.as_ref().expect("opened above")) {
+            Ok(took) => {
+                self.copy_us.fetch_add(took.as_micros() as u64, Ordering::Relaxed);
             }
-            return;
+            Err(e) => {
+                tracing::warn!(err = %e, "copying the WAL beside the writer failed; the writer copies it alone");
+                if e.is_io() {
+                    *copier = None;
+                }
+            }
         }
-        self.copy_us.fetch_add(started.elapsed().as_micros() as u64, Ordering::Relaxed);
     }
 
     /// Commits what is open and closes the connection.
@@ -649,6 +638,14 @@ impl GroupWriter {
         // the file's last connection closes.
         *self.copier.lock().expect("copier lock") = None;
     }
+}
+
+/// Copies the WAL into the database (PASSIVE: a reader's snapshot is never waited for;
+/// what it still needs is copied by a later checkpoint), and how long that took.
+fn checkpoint_on(conn: &Connection) -> StoreResult<Duration> {
+    let started = Instant::now();
+    conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(()))?;
+    Ok(started.elapsed())
 }
 
 /// An I/O error: the next job starts on a new connection.
@@ -753,10 +750,15 @@ async fn wait_outcome(writer: &Arc<GroupWriter>, batch: u64, mut outcome: watch:
 /// client went away) while it waits for the lock must neither leave a batch open that
 /// nobody commits nor leave queued turns unstored.
 async fn detached<T: Send + 'static>(work: impl Future<Output = T> + Send + 'static) -> T {
-    match tokio::spawn(work).await {
+    joined(tokio::spawn(work)).await
+}
+
+/// What a task or blocking work returns; its panic goes on here. Cancelled or never started:
+/// the runtime is shutting down and drops this request too.
+async fn joined<T>(task: tokio::task::JoinHandle<T>) -> T {
+    match task.await {
         Ok(v) => v,
         Err(e) if e.is_panic() => std::panic::resume_unwind(e.into_panic()),
-        // Cancelled: the runtime is shutting down and drops this request too.
         Err(_) => std::future::pending().await,
     }
 }
