@@ -5,17 +5,17 @@
 //! them, answering with the wire types of `api`; `web` turns HTTP and the pages into calls
 //! of the use cases; `startup` builds and starts the server.
 
-pub mod game;
-pub mod teaching;
-pub mod study;
-pub mod cli;
-pub mod export;
-pub mod store;
 pub mod api;
 pub mod app;
-pub mod web;
-pub mod startup;
+pub mod cli;
+pub mod export;
+pub mod game;
 pub mod simulate;
+pub mod startup;
+pub mod store;
+pub mod study;
+pub mod teaching;
+pub mod web;
 
 /// Logs to standard error (standard output carries the start-up lines scripts read).
 pub fn init_tracing() {

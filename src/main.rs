@@ -27,7 +27,10 @@ mod tests {
     fn sqlite_takes_its_settings_and_runs_on_them() {
         assert_eq!(coteach::store::configure_sqlite(), Ok(()));
         let db = rusqlite::Connection::open_in_memory().unwrap();
-        db.execute_batch("CREATE TABLE t (x TEXT); WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < 2000) INSERT INTO t SELECT printf('%0500d', i) FROM n;").unwrap();
+        db.execute_batch(
+            "CREATE TABLE t (x TEXT); WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < 2000) INSERT INTO t SELECT printf('%0500d', i) FROM n;",
+        )
+        .unwrap();
         let n: i64 = db.query_row("SELECT COUNT(DISTINCT x) FROM t", [], |r| r.get(0)).unwrap();
         assert_eq!(n, 2000);
         // Memory statistics are off: SQLite counted nothing.

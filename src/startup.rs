@@ -139,7 +139,10 @@ impl std::fmt::Display for VersionChanged {
         }
         writeln!(f, "Two ways on:")?;
         writeln!(f, "  1. a new database file for the changed study: --db NEW.db (COTEACH_DB), or")?;
-        write!(f, "  2. --new-version (COTEACH_NEW_VERSION=1) to register the new version in this database; the dashboard, analysis and exports then show the new version and offer the old one")
+        write!(
+            f,
+            "  2. --new-version (COTEACH_NEW_VERSION=1) to register the new version in this database; the dashboard, analysis and exports then show the new version and offer the old one"
+        )
     }
 }
 

@@ -473,7 +473,19 @@ mod tests {
 
     #[test]
     fn a_turn_answer_names_the_end_only_on_the_last_turn() {
-        let mut a = TurnAnswer { turn: 0, human: "duck".into(), robot: "none".into(), collision: false, reward: 2.0, score: 2.0, counts: PerKind::default(), steps_left: 1, done: false, optimal_score: None, performance_ratio: None };
+        let mut a = TurnAnswer {
+            turn: 0,
+            human: "duck".into(),
+            robot: "none".into(),
+            collision: false,
+            reward: 2.0,
+            score: 2.0,
+            counts: PerKind::default(),
+            steps_left: 1,
+            done: false,
+            optimal_score: None,
+            performance_ratio: None,
+        };
         assert!(!serde_json::to_string(&a).unwrap().contains("optimal_score"));
         a.optimal_score = Some(2.0);
         a.performance_ratio = Some(1.0);

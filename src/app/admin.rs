@@ -3,7 +3,10 @@
 
 use super::enrolment::rounds;
 use super::{AppError, AppResult, Context};
-use crate::api::{Balance, ConditionSummary, Exclusion, Fluency, GameDetail, ParticipantDetail, ParticipantEntry, ParticipantList, PerKind, Stat, StrategyDetail, Summary, SurveyDetail, TurnDetail};
+use crate::api::{
+    Balance, ConditionSummary, Exclusion, Fluency, GameDetail, ParticipantDetail, ParticipantEntry, ParticipantList, PerKind, Stat, StrategyDetail, Summary, SurveyDetail,
+    TurnDetail,
+};
 use crate::game::{Counts, State as GameState};
 use crate::store::{ParticipantRow, minutes_ago};
 use crate::study::mean_se;
@@ -110,8 +113,7 @@ pub fn summary_of(s: &Context, participants: &[ParticipantRow], records: &[Parti
         }
         let count = |st: &str| members.iter().filter(|p| status(p, &since) == st).count();
         counted.push(all.iter().filter(|p| p.phase == balance_phase && status(p, &since) != "abandoned").count());
-        let included: Vec<&ParticipantResult> =
-            records.iter().filter(|r| r.condition == c.name && !r.excluded && filter.keeps(r.simulated)).collect();
+        let included: Vec<&ParticipantResult> = records.iter().filter(|r| r.condition == c.name && !r.excluded && filter.keeps(r.simulated)).collect();
         let per_participant: Vec<f64> = included.iter().filter_map(|r| r.mean_ratio()).collect();
         let accuracy: Vec<f64> = included.iter().filter_map(|r| r.accuracy()).collect();
         out.push(ConditionSummary {
@@ -274,7 +276,13 @@ pub async fn participant_detail(s: &Context, code: &str) -> AppResult<Participan
             optimal_score: g.optimal_score,
             performance_ratio: g.performance_ratio,
             done: g.done,
-            fluency: Fluency { human_idle_share: g.human_idle_share, robot_idle_share: g.robot_idle_share, concurrent_share: g.concurrent_share, collisions: g.collisions, mean_decision_ms: g.mean_decision_ms },
+            fluency: Fluency {
+                human_idle_share: g.human_idle_share,
+                robot_idle_share: g.robot_idle_share,
+                concurrent_share: g.concurrent_share,
+                collisions: g.collisions,
+                mean_decision_ms: g.mean_decision_ms,
+            },
             turns: rows,
         });
     }
@@ -338,7 +346,6 @@ pub async fn set_exclusion(s: &Context, code: &str, e: &Exclusion) -> AppResult<
     tracing::info!(participant = %p.code, excluded = e.excluded, "exclusion changed");
     Ok(())
 }
-
 
 /// Deletes a participant's data on their request (withdrawal): every row of theirs goes, an
 /// audit line stays. Returns the code deleted.

@@ -72,12 +72,7 @@ pub async fn enrol(state: &Context, e: &Enrolment) -> AppResult<Enrolled> {
     // Bots are balanced among bots; people within the study's phase (pilot or live).
     let phase = if e.simulated { "simulated".to_string() } else { tx.phase().await? };
     let counts = tx.balance_counts(&minutes_ago(state.study.active_window_minutes), &state.version, &phase).await?;
-    let per_condition: Vec<u64> = state
-        .study
-        .conditions
-        .iter()
-        .map(|c| counts.iter().find(|(n, _)| n == &c.name).map_or(0, |(_, k)| *k as u64))
-        .collect();
+    let per_condition: Vec<u64> = state.study.conditions.iter().map(|c| counts.iter().find(|(n, _)| n == &c.name).map_or(0, |(_, k)| *k as u64)).collect();
     let (chosen, option_seed) = {
         let mut rng = state.study_rng.lock().expect("study rng");
         (assign_condition(&per_condition, &mut *rng), rng.random::<i64>())
@@ -131,7 +126,6 @@ pub fn me_of(state: &Context, p: &ParticipantRow) -> Me {
         redirect_url: p.completion_code.as_ref().and_then(|c| state.study.completion_url.as_ref().map(|u| u.replace("{code}", c))),
     }
 }
-
 
 /// The participant holding a token (given as its hash), if any.
 pub async fn participant_of_token(state: &Context, token_hash: &str) -> AppResult<Option<ParticipantRow>> {

@@ -1,8 +1,8 @@
 //! The interactive game, server-authoritative: the human's move comes in, the robot's reply
 //! is `pi*` of the state alone, and the turn is stored in one transaction with the game.
 
-use super::teaching::SCORE_SHEET;
 use super::live::LiveGame;
+use super::teaching::SCORE_SHEET;
 use super::{AppError, AppResult, Context, position, require_stage};
 use crate::api::{GameState as GameAnswer, PerKind, TurnAnswer, TurnRequest};
 use crate::game::{Counts, State as GameState, check_action};
@@ -177,19 +177,13 @@ pub async fn start_round(s: &Context, p: &ParticipantRow, round: i64) -> AppResu
 /// (whose answer may have been lost) can still be answered.
 fn just_finished(p: &ParticipantRow, slot: Slot) -> bool {
     let here = position(p);
-    if slot.round == PRACTICE {
-        here.stage == Stage::Teaching && here.round == 0
-    } else {
-        here.stage == Stage::Strategy && here.round as i64 == slot.round
-    }
+    if slot.round == PRACTICE { here.stage == Stage::Teaching && here.round == 0 } else { here.stage == Stage::Strategy && here.round as i64 == slot.round }
 }
 
 /// The action of a turn request, refused when it is not one at all.
 fn parse_request(s: &Context, req: &TurnRequest) -> AppResult<crate::game::Action> {
     let kinds = &s.study.kinds;
-    let human = kinds
-        .parse_action(&req.action)
-        .map_err(|_| AppError::invalid("invalid_action", format!("action must be \"none\" or one of {}", kinds.names().join(", "))))?;
+    let human = kinds.parse_action(&req.action).map_err(|_| AppError::invalid("invalid_action", format!("action must be \"none\" or one of {}", kinds.names().join(", "))))?;
     if let Some(ms) = req.decision_ms {
         if !(ms.is_finite() && (0.0..=3_600_000.0).contains(&ms)) {
             return Err(AppError::invalid("invalid_body", "decision_ms must be a number of milliseconds between 0 and 3600000"));

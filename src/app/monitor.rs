@@ -16,9 +16,7 @@ pub async fn live_monitor(ctx: &Context) -> AppResult<LiveMonitor> {
     let participants: Vec<LiveParticipant> = rows
         .into_iter()
         .map(|p| {
-            let seconds = time::OffsetDateTime::parse(&p.last_seen_at, &time::format_description::well_known::Rfc3339)
-                .map(|t| (now - t).whole_seconds().max(0))
-                .unwrap_or(0);
+            let seconds = time::OffsetDateTime::parse(&p.last_seen_at, &time::format_description::well_known::Rfc3339).map(|t| (now - t).whole_seconds().max(0)).unwrap_or(0);
             let in_round = p.stage.has_round();
             LiveParticipant {
                 participant_id: p.code,

@@ -14,11 +14,7 @@ pub const STRATEGY_QUESTION: &str = "Which strategy was the robot teaching you i
 /// The strategy question in the words of the participant's condition: the explicit
 /// condition saw a score sheet, not a robot teaching.
 pub fn strategy_wording(state: &Context, p: &ParticipantRow) -> &'static str {
-    if state.study.condition(&p.condition).is_none_or(|c| c.is_explicit()) {
-        EXPLICIT_STRATEGY_QUESTION
-    } else {
-        STRATEGY_QUESTION
-    }
+    if state.study.condition(&p.condition).is_none_or(|c| c.is_explicit()) { EXPLICIT_STRATEGY_QUESTION } else { STRATEGY_QUESTION }
 }
 
 /// The strategy question of the explicit condition.
@@ -123,7 +119,6 @@ pub async fn finish(s: &Context, p: &ParticipantRow) -> AppResult<Completion> {
     let redirect_url = s.study.completion_url.as_ref().map(|u| u.replace("{code}", &code));
     Ok(Completion { completion_code: code, redirect_url })
 }
-
 
 /// The strategy question of the round the participant just played.
 pub async fn strategy_question(s: &Context, p: &ParticipantRow, round: i64) -> AppResult<StrategyQuestion> {

@@ -28,7 +28,6 @@ pub fn material(state: &Context, p: &ParticipantRow, round: i64) -> AppResult<Te
     })
 }
 
-
 /// A round's teaching as the participant reads it, during the teaching or the game.
 /// Reading the score sheet at the teaching step is what opens the game.
 pub async fn read_teaching(state: &Context, p: &ParticipantRow, round: i64) -> AppResult<TeachingMaterial> {

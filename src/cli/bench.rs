@@ -1,8 +1,8 @@
 //! `coteach bench`: the figures behind docs/benchmarks.md. Engine cases run each in a child
 //! process so that each one's peak memory is its own.
 
-use crate::startup::{Application, Config};
 use crate::game::{Counts, Solver, State, TIE_TOLERANCE};
+use crate::startup::{Application, Config};
 use crate::study::{Study, bundle};
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
@@ -358,12 +358,17 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
     let client_rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     match remote {
         None => println!("load: simulated participants over loopback, whole studies, server in-process (2 worker threads), think time {think_ms} ms"),
-        Some(r) => println!("load: simulated participants over loopback, whole studies, against the running server {} (study {}), think time {think_ms} ms", r.url, r.study.display()),
+        Some(r) => {
+            println!("load: simulated participants over loopback, whole studies, against the running server {} (study {}), think time {think_ms} ms", r.url, r.study.display())
+        }
     }
     println!("turns/s (games): turns of the round games over the time all N bots spent in them;");
     println!("turns/s (study): every turn over the whole run, teaching and questions included.");
     println!("requests/s, p50, p99, max: every request after the enrolment (the enrolments have a row of their own below).");
-    println!("{:>5} {:>7} {:>8} {:>15} {:>15} {:>10} {:>7} {:>7} {:>7} {:>6} {:>5}", "N", "turns", "wall_s", "turns/s(games)", "turns/s(study)", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost");
+    println!(
+        "{:>5} {:>7} {:>8} {:>15} {:>15} {:>10} {:>7} {:>7} {:>7} {:>6} {:>5}",
+        "N", "turns", "wall_s", "turns/s(games)", "turns/s(study)", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost"
+    );
     let mut detail = Vec::new();
     let mut server_cpu_lines: Vec<String> = Vec::new();
     for &n in &counts {
@@ -371,10 +376,7 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
         let (state, base, study) = match remote {
             Some(r) => (None, r.url.clone(), Study::from_path(&r.study)?),
             None => {
-                let config = Config {
-                    seed: Some(1),
-                    ..Config::local(PathBuf::from("study.toml"), db.clone(), dir.join("teaching.json"), "bench-admin-token-0123456789".into())
-                };
+                let config = Config { seed: Some(1), ..Config::local(PathBuf::from("study.toml"), db.clone(), dir.join("teaching.json"), "bench-admin-token-0123456789".into()) };
                 server_rt.block_on(async {
                     let application = Application::build(config).await?;
                     let (state, addr) = (application.state(), application.address());
@@ -404,10 +406,20 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
                         Err(_) => Value::Null,
                     };
                     let enrolment_ms = asked.elapsed().as_secs_f64() * 1e3;
-                    let mut bot = Bot { http, base, token: v["token"].as_str().unwrap_or("").to_string(), lat: Latencies::default(), acknowledged: Vec::new(), windows: Vec::new(), errors: 0, think_ms, rng: {
-                        use rand_chacha::rand_core::SeedableRng;
-                        rand_chacha::ChaCha8Rng::seed_from_u64(i as u64)
-                    } };
+                    let mut bot = Bot {
+                        http,
+                        base,
+                        token: v["token"].as_str().unwrap_or("").to_string(),
+                        lat: Latencies::default(),
+                        acknowledged: Vec::new(),
+                        windows: Vec::new(),
+                        errors: 0,
+                        think_ms,
+                        rng: {
+                            use rand_chacha::rand_core::SeedableRng;
+                            rand_chacha::ChaCha8Rng::seed_from_u64(i as u64)
+                        },
+                    };
                     if bot.token.is_empty() {
                         bot.errors += 1;
                         for _ in 0..rounds {
@@ -508,7 +520,14 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
             detail.push(format!("{n:>5} {endpoint:<14} {:>7} {:>7.2} {:>7.2} {:>7.2}", v.len(), pct(&v, 0.5), pct(&v, 0.99), v.last().cloned().unwrap_or(f64::NAN)));
         }
         enrolments.sort_by(f64::total_cmp);
-        detail.push(format!("{n:>5} {:<14} {:>7} {:>7.2} {:>7.2} {:>7.2}", "enrolment", enrolments.len(), pct(&enrolments, 0.5), pct(&enrolments, 0.99), enrolments.last().cloned().unwrap_or(f64::NAN)));
+        detail.push(format!(
+            "{n:>5} {:<14} {:>7} {:>7.2} {:>7.2} {:>7.2}",
+            "enrolment",
+            enrolments.len(),
+            pct(&enrolments, 0.5),
+            pct(&enrolments, 0.99),
+            enrolments.last().cloned().unwrap_or(f64::NAN)
+        ));
         if let Some(state) = state {
             server_rt.block_on(state.store.close());
             for ext in ["", "-wal", "-shm"] {
@@ -532,7 +551,6 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }
-
 
 /// Pins the calling thread (and the threads it starts later) to one CPU.
 fn pin_to_cpu(cpu: usize) {

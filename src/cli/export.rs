@@ -1,9 +1,9 @@
 //! `coteach export` and `coteach backup`: work on the database file, no server needed.
 
 use super::StudyArg;
-use crate::startup::load_or_compute_bundle;
 use crate::export::{Exporter, zip_files};
 use crate::game::{Solver, TIE_TOLERANCE};
+use crate::startup::load_or_compute_bundle;
 use crate::store::Store;
 use crate::study::Study;
 use crate::study::results::SimulatedFilter;

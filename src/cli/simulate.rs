@@ -3,12 +3,12 @@
 //! of the study's results. See `crate::simulate` for the bots.
 
 use super::StudyArg;
-use crate::startup::{Application, Config};
-use crate::simulate::driver::{self, RunReport};
 use crate::simulate::bounded::Bounds;
+use crate::simulate::driver::{self, RunReport};
 use crate::simulate::irl::{IrlParams, posterior};
 use crate::simulate::learner::LearnerModel;
 use crate::simulate::{BotKind, SimConfig, report};
+use crate::startup::{Application, Config};
 use crate::study::Study;
 use crate::study::bundle::{self, Bundle};
 use anyhow::Context as _;
@@ -353,7 +353,10 @@ fn check(args: &SimulateArgs) -> anyhow::Result<()> {
     if args.sweep {
         anyhow::ensure!(args.keep_db.is_none(), "--keep-db keeps one database; a sweep runs one server per grid point");
         anyhow::ensure!(args.out.is_none(), "--out writes one run; a sweep has one run per grid point");
-        anyhow::ensure!(args.bot == BotKind::Learner && args.learner == LearnerKind::Bounded, "--sweep varies the bounded learner's parameters: use it with the default --bot learner --learner bounded");
+        anyhow::ensure!(
+            args.bot == BotKind::Learner && args.learner == LearnerKind::Bounded,
+            "--sweep varies the bounded learner's parameters: use it with the default --bot learner --learner bounded"
+        );
         anyhow::ensure!(!args.grid().is_empty(), "the sweep's grid is empty");
     }
     if let Some(u) = &args.url {
@@ -380,7 +383,12 @@ pub fn sweep(args: &SimulateArgs) -> anyhow::Result<(String, Vec<(Bounds, RunRep
     bar.finish_and_clear();
     let points: Vec<report::SweepPoint> = runs.iter().map(|(b, run)| report::SweepPoint { label: short_label(b), run }).collect();
     let rule = if args.evidence == Evidence::Mean { "the mean of its steps (--evidence mean)" } else { "the sum of its steps (--evidence sum)" };
-    let table = format!("{}at every point a demonstration's evidence is {rule}; rationality {} (play), {} (IRL)\n", report::sweep_table(&study, &points, args.seed), args.rationality, args.irl_beta);
+    let table = format!(
+        "{}at every point a demonstration's evidence is {rule}; rationality {} (play), {} (IRL)\n",
+        report::sweep_table(&study, &points, args.seed),
+        args.rationality,
+        args.irl_beta
+    );
     Ok((table, runs))
 }
 

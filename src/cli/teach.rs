@@ -63,11 +63,7 @@ pub fn table(b: &bundle::Bundle) -> String {
     );
     for c in &b.configurations {
         for l in &c.levels {
-            let shown: Vec<String> = l
-                .demonstrations
-                .iter()
-                .map(|d| format!("({})", d.counts.values().map(|v| v.to_string()).collect::<Vec<_>>().join(",")))
-                .collect();
+            let shown: Vec<String> = l.demonstrations.iter().map(|d| format!("({})", d.counts.values().map(|v| v.to_string()).collect::<Vec<_>>().join(","))).collect();
             out += &format!(
                 "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9.4} {:>8.4} {:>9.4} {:>7.3} {:>5} {:>3}  {}\n",
                 c.name,

@@ -125,7 +125,9 @@ impl Exporter<'_> {
             profile: "tabular-data-package",
             name: "coteach-export",
             title: self.study.title.clone(),
-            description: "Tidy tables of a coteach study; see codebook.csv for the same columns as a table. Times are ISO-8601 UTC, NA marks a missing value, logicals are TRUE/FALSE.".into(),
+            description:
+                "Tidy tables of a coteach study; see codebook.csv for the same columns as a table. Times are ISO-8601 UTC, NA marks a missing value, logicals are TRUE/FALSE."
+                    .into(),
             created: crate::store::now(),
             resources,
         }

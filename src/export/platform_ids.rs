@@ -10,12 +10,6 @@ pub(super) const COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    keyset(
-        sink,
-        0,
-        |after| ex.store.export_platform_ids(after, PAGE),
-        |r| r.id,
-        |r| vec![text(&r.code), opt_text(&r.prolific_pid), opt_text(&r.study_id), opt_text(&r.session_id)],
-    )
-    .await
+    keyset(sink, 0, |after| ex.store.export_platform_ids(after, PAGE), |r| r.id, |r| vec![text(&r.code), opt_text(&r.prolific_pid), opt_text(&r.study_id), opt_text(&r.session_id)])
+        .await
 }

@@ -23,12 +23,6 @@ fn row(r: &StageExport) -> Vec<String> {
     let in_round = Stage::parse(&e.stage).is_some_and(Stage::has_round);
     let ms = r.left_at.as_deref().and_then(|l| millis_between(&e.entered_at, l));
     let mut row = who(&r.who);
-    row.extend([
-        text(&e.stage),
-        if in_round { e.round.to_string() } else { "NA".into() },
-        text(&e.entered_at),
-        opt_text(&r.left_at),
-        opt_num(ms),
-    ]);
+    row.extend([text(&e.stage), if in_round { e.round.to_string() } else { "NA".into() }, text(&e.entered_at), opt_text(&r.left_at), opt_num(ms)]);
     row
 }

@@ -10,7 +10,11 @@ pub(super) const COLUMNS: &[Column] = &[
     Column("raw", "integer", "answer as given, on the study file's scale (default 1-7)"),
     Column("scored", "integer", "answer scored so that higher means more of the scale (min + max - raw for reverse items)"),
     Column("answered_at", "datetime", "answer stored (ISO-8601, UTC)"),
-    Column("shown_position", "integer", "position (1-based) at which the item was shown to this participant: items come in a seeded random order per participant; NA when not recorded"),
+    Column(
+        "shown_position",
+        "integer",
+        "position (1-based) at which the item was shown to this participant: items come in a seeded random order per participant; NA when not recorded",
+    ),
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {

@@ -21,14 +21,7 @@ pub(super) const COLUMNS: &[Column] = &[
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
     let sim = ex.simulated.as_str();
-    keyset(
-        sink,
-        (0, -1, -2),
-        |after| ex.store.export_views(after, sim, ex.version.as_deref(), PAGE),
-        |v| (v.participant_id, v.round, v.demonstration),
-        row,
-    )
-    .await
+    keyset(sink, (0, -1, -2), |after| ex.store.export_views(after, sim, ex.version.as_deref(), PAGE), |v| (v.participant_id, v.round, v.demonstration), row).await
 }
 
 fn row(v: &ViewExport) -> Vec<String> {

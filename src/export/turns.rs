@@ -47,12 +47,7 @@ fn row(ex: &Exporter<'_>, r: &TurnExport) -> Vec<String> {
     let t = &r.t;
     let counts: Vec<u8> = t.counts_before.0.clone();
     let state = State { counts: Counts(counts.clone()), steps_left: t.steps_left_before as u32 };
-    let optimal = ex
-        .robots
-        .get(&r.configuration)
-        .filter(|tab| tab.contains(&state))
-        .and_then(|tab| tab.policy(&state))
-        .map(|a| ex.study.kinds.action_name(a.human).to_string());
+    let optimal = ex.robots.get(&r.configuration).filter(|tab| tab.contains(&state)).and_then(|tab| tab.policy(&state)).map(|a| ex.study.kinds.action_name(a.human).to_string());
     let practice = r.round < 0;
     let round = if practice { "NA".into() } else { r.round.to_string() };
     let mut row = who(&r.who);

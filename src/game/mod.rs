@@ -58,9 +58,7 @@ impl Kinds {
             return Err(GameError::NoKinds);
         }
         for (i, n) in names.iter().enumerate() {
-            let ok = !n.is_empty()
-                && n != "none"
-                && n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+            let ok = !n.is_empty() && n != "none" && n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
             if !ok {
                 return Err(GameError::BadKindName(n.clone()));
             }
@@ -83,10 +81,7 @@ impl Kinds {
         &self.0[i]
     }
     pub fn index(&self, name: &str) -> Result<usize, GameError> {
-        self.0
-            .iter()
-            .position(|n| n == name)
-            .ok_or_else(|| GameError::UnknownKind(name.to_string(), self.0.join(", ")))
+        self.0.iter().position(|n| n == name).ok_or_else(|| GameError::UnknownKind(name.to_string(), self.0.join(", ")))
     }
     /// Feature dimension `2K + 1`.
     pub fn feature_dim(&self) -> usize {
@@ -97,11 +92,7 @@ impl Kinds {
         if word == "none" {
             return Ok(Action::None);
         }
-        self.0
-            .iter()
-            .position(|n| n == word)
-            .map(Action::Pick)
-            .ok_or_else(|| GameError::UnknownAction(word.to_string()))
+        self.0.iter().position(|n| n == word).map(Action::Pick).ok_or_else(|| GameError::UnknownAction(word.to_string()))
     }
     pub fn action_name(&self, a: Action) -> &str {
         match a {
@@ -110,10 +101,7 @@ impl Kinds {
         }
     }
     /// Counts from `(kind, count)` pairs; kinds not named are 0.
-    pub fn counts_from_pairs<'a>(
-        &self,
-        pairs: impl IntoIterator<Item = (&'a str, i64)>,
-    ) -> Result<Counts, GameError> {
+    pub fn counts_from_pairs<'a>(&self, pairs: impl IntoIterator<Item = (&'a str, i64)>) -> Result<Counts, GameError> {
         let mut c = vec![0u8; self.len()];
         for (k, n) in pairs {
             let i = self.index(k)?;

@@ -38,10 +38,7 @@ fn collision_removes_nothing_and_costs_a_step() {
 fn joint_actions_follow_spec_order() {
     let k = kinds();
     let s = State { counts: Counts(vec![1, 1]), steps_left: 2 };
-    let names: Vec<(String, String)> = joint_actions(&s)
-        .into_iter()
-        .map(|a| (k.action_name(a.human).to_string(), k.action_name(a.robot).to_string()))
-        .collect();
+    let names: Vec<(String, String)> = joint_actions(&s).into_iter().map(|a| (k.action_name(a.human).to_string(), k.action_name(a.robot).to_string())).collect();
     let expect = [("none", "none"), ("none", "duck"), ("none", "lego"), ("duck", "none"), ("duck", "duck"), ("duck", "lego"), ("lego", "none"), ("lego", "duck"), ("lego", "lego")];
     assert_eq!(names, expect.map(|(a, b)| (a.to_string(), b.to_string())));
     // A kind with nothing left is not legal; a terminal state has no actions.

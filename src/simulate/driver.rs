@@ -12,8 +12,8 @@ use super::learner::{Learned, LearnerModel, PosteriorStats, Teaching, learn};
 use super::model::Graph;
 use super::player::{GameValues, PolicyOption, SurveySignal, closest, closest_policy, survey_answers};
 use super::{BotKind, SimConfig};
-use crate::game::{Action, JointAction, Kinds, PolicyTable, Solver, State, TIE_TOLERANCE, legal_actions};
 use crate::api;
+use crate::game::{Action, JointAction, Kinds, PolicyTable, Solver, State, TIE_TOLERANCE, legal_actions};
 use crate::study::{Study, SurveyItem};
 use anyhow::{Context as _, anyhow, bail};
 use futures::StreamExt;
@@ -411,10 +411,8 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
         }
         let choice = match (&learned, bot) {
             (Some(l), _) if matches!(ctx.config.model, LearnerModel::Bounded(_)) => {
-                let weighed: Vec<PolicyOption> = options
-                    .iter()
-                    .map(|(id, w)| PolicyOption { id, weights: w, policy: &ctx.policies[&(configuration.clone(), named[id].clone())] })
-                    .collect();
+                let weighed: Vec<PolicyOption> =
+                    options.iter().map(|(id, w)| PolicyOption { id, weights: w, policy: &ctx.policies[&(configuration.clone(), named[id].clone())] }).collect();
                 let start = study.configuration(configuration).expect("checked above").game.start();
                 closest_policy(&l.values, &start, &l.estimate, &weighed).to_string()
             }

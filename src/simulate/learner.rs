@@ -90,12 +90,7 @@ pub fn learn(teaching: &Teaching, start: &State, kinds: usize, gamma: f64, param
                 LearnerModel::Ideal => posterior(demos, kinds, gamma, params, rng),
                 LearnerModel::Bounded(b) => posterior_of(&evidence(demos, params.beta, b), kinds, gamma, params, rng),
             };
-            Learned {
-                values: GameValues::from_posterior(graph, &p),
-                estimate: p.mean_direction(),
-                confidence: p.concentration(),
-                posterior: Some(PosteriorStats::of(&p)),
-            }
+            Learned { values: GameValues::from_posterior(graph, &p), estimate: p.mean_direction(), confidence: p.concentration(), posterior: Some(PosteriorStats::of(&p)) }
         }
     }
 }

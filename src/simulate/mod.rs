@@ -82,6 +82,15 @@ pub struct SimConfig {
 
 impl Default for SimConfig {
     fn default() -> Self {
-        SimConfig { participants: 40, seed: 1, concurrency: 16, bot: BotKind::Learner, rationality: 10.0, irl: irl::IrlParams::default(), model: learner::LearnerModel::default(), decision_ms: 1500.0 }
+        SimConfig {
+            participants: 40,
+            seed: 1,
+            concurrency: 16,
+            bot: BotKind::Learner,
+            rationality: 10.0,
+            irl: irl::IrlParams::default(),
+            model: learner::LearnerModel::default(),
+            decision_ms: 1500.0,
+        }
     }
 }

@@ -217,11 +217,7 @@ pub fn survey_answers(items: &[SurveyItem], min: i64, max: i64, signal: SurveySi
             let x = match signal {
                 SurveySignal::Random => rng.random_range(min..=max),
                 SurveySignal::Learner { confidence, performance } => {
-                    let level = if CONFIDENCE_SCALES.contains(&item.scale.as_str()) {
-                        0.15 + 0.7 * confidence.clamp(0.0, 1.0)
-                    } else {
-                        0.35 + 0.3 * performance.clamp(0.0, 1.0)
-                    };
+                    let level = if CONFIDENCE_SCALES.contains(&item.scale.as_str()) { 0.15 + 0.7 * confidence.clamp(0.0, 1.0) } else { 0.35 + 0.3 * performance.clamp(0.0, 1.0) };
                     let noisy = min as f64 + level * span + standard_normal(rng) * 0.8 * span / 6.0;
                     let v = (noisy.round() as i64).clamp(min, max);
                     if item.reverse { min + max - v } else { v }

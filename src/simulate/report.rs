@@ -21,10 +21,13 @@ pub fn by_condition<'a>(study: &Study, outcomes: &'a [ParticipantOutcome]) -> Ve
             names.push(o.condition.clone());
         }
     }
-    names.into_iter().map(|n| {
-        let members = outcomes.iter().filter(|o| o.condition == n).collect();
-        (n, members)
-    }).collect()
+    names
+        .into_iter()
+        .map(|n| {
+            let members = outcomes.iter().filter(|o| o.condition == n).collect();
+            (n, members)
+        })
+        .collect()
 }
 
 fn power_line(label: &str, a_name: &str, a: &[f64], b_name: &str, b: &[f64]) -> String {
@@ -79,9 +82,7 @@ pub fn prediction_table(study: &Study, run: &RunReport, seed: u64) -> String {
     let first_demo = study.conditions.iter().find(|c| !c.is_explicit()).map(|c| c.name.clone());
     let explicit = study.conditions.iter().find(|c| c.is_explicit()).map(|c| c.name.clone());
     if let (Some(a), Some(b)) = (first_demo, explicit) {
-        let get = |n: &str, f: fn(&ParticipantOutcome) -> f64| -> Vec<f64> {
-            groups.iter().find(|g| g.0 == n).map(|g| g.1.iter().map(|o| f(o)).collect()).unwrap_or_default()
-        };
+        let get = |n: &str, f: fn(&ParticipantOutcome) -> f64| -> Vec<f64> { groups.iter().find(|g| g.0 == n).map(|g| g.1.iter().map(|o| f(o)).collect()).unwrap_or_default() };
         let _ = writeln!(out, "participants per condition to tell {a} from {b} (two-sided two-sample t test, alpha 0.05, power 0.80, effect size as observed):");
         out += &power_line("performance ratio", &a, &get(&a, ParticipantOutcome::mean_ratio), &b, &get(&b, ParticipantOutcome::mean_ratio));
         out += &power_line("strategy accuracy", &a, &get(&a, ParticipantOutcome::accuracy), &b, &get(&b, ParticipantOutcome::accuracy));
@@ -140,13 +141,7 @@ pub fn timing(run: &RunReport) -> String {
 /// A participant's score on the `learning` scale (reverse items turned), the scale the
 /// dashboard's H3 test uses; `None` when the study has no such items.
 pub fn learning_score(study: &Study, o: &ParticipantOutcome) -> Option<f64> {
-    let scored: Vec<f64> = study
-        .survey
-        .items
-        .iter()
-        .filter(|i| i.scale == "learning")
-        .filter_map(|i| o.survey.get(&i.id).map(|&raw| study.survey.scored(i, raw) as f64))
-        .collect();
+    let scored: Vec<f64> = study.survey.items.iter().filter(|i| i.scale == "learning").filter_map(|i| o.survey.get(&i.id).map(|&raw| study.survey.scored(i, raw) as f64)).collect();
     (!scored.is_empty()).then(|| scored.iter().sum::<f64>() / scored.len() as f64)
 }
 
@@ -186,9 +181,8 @@ pub fn hypotheses(study: &Study, outcomes: &[ParticipantOutcome]) -> [Prediction
     let mut demo: Vec<&crate::study::Condition> = study.conditions.iter().filter(|c| !c.is_explicit()).collect();
     demo.sort_by_key(|c| c.complexity);
     let explicit = study.conditions.iter().find(|c| c.is_explicit());
-    let of = |names: &[&str], f: &dyn Fn(&ParticipantOutcome) -> Option<f64>| -> Vec<f64> {
-        outcomes.iter().filter(|o| names.contains(&o.condition.as_str())).filter_map(f).collect()
-    };
+    let of =
+        |names: &[&str], f: &dyn Fn(&ParticipantOutcome) -> Option<f64>| -> Vec<f64> { outcomes.iter().filter(|o| names.contains(&o.condition.as_str())).filter_map(f).collect() };
     let demo_names: Vec<&str> = demo.iter().map(|c| c.name.as_str()).collect();
     let ratio = |o: &ParticipantOutcome| Some(o.mean_ratio());
     let learning = |o: &ParticipantOutcome| learning_score(study, o);
@@ -268,9 +262,15 @@ pub fn sweep_table(study: &Study, points: &[SweepPoint], seed: u64) -> String {
             );
         }
     }
-    let _ = writeln!(out, "hypotheses (sign: + as hypothesised, - opposite, ? interval includes 0; difference with its 95 % Welch interval; n = participants per condition for 80 % power, alpha 0.05 two-sided, at the observed effect):");
+    let _ = writeln!(
+        out,
+        "hypotheses (sign: + as hypothesised, - opposite, ? interval includes 0; difference with its 95 % Welch interval; n = participants per condition for 80 % power, alpha 0.05 two-sided, at the observed effect):"
+    );
     let _ = writeln!(out, "  H1 demonstrations > explicit, performance; H2 easy > medium and > hard, performance (n: the larger of the two tests);");
-    let _ = writeln!(out, "  H3 demonstrations > explicit, learning scale (the explicit learner's confidence: the share of robot moves it foresaw, its weights being read, not inferred)");
+    let _ = writeln!(
+        out,
+        "  H3 demonstrations > explicit, learning scale (the explicit learner's confidence: the share of robot moves it foresaw, its weights being read, not inferred)"
+    );
     let _ = writeln!(out, "  {:<3} {:<32} {:<36} {:<36} {:<36}", "#", "grid point", "H1", "H2", "H3");
     for (i, p) in points.iter().enumerate() {
         let [h1, h2, h3] = hypotheses(study, &p.run.outcomes);

@@ -53,7 +53,15 @@ fn score_sheet_learner_plays_optimally_when_fully_rational() {
     let study = shipped();
     for cfg in &study.configurations {
         let table = Solver::covering([&cfg.game]).solve(&cfg.weights, study.gamma, TIE_TOLERANCE);
-        let l = learn(&Teaching::ScoreSheet(cfg.weights.as_slice().to_vec()), &cfg.game.start(), 2, 1.0, &IrlParams::default(), &LearnerModel::Ideal, &mut ChaCha8Rng::seed_from_u64(1));
+        let l = learn(
+            &Teaching::ScoreSheet(cfg.weights.as_slice().to_vec()),
+            &cfg.game.start(),
+            2,
+            1.0,
+            &IrlParams::default(),
+            &LearnerModel::Ideal,
+            &mut ChaCha8Rng::seed_from_u64(1),
+        );
         assert_eq!(l.confidence, 1.0);
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let mut s = cfg.game.start();
@@ -318,11 +326,8 @@ mod bounded_learners {
     fn depth_one_planning_names_a_configuration_wrong_that_exact_planning_names_right() {
         let study = shipped();
         let game = study.configuration("human_solo").unwrap().game.clone();
-        let options: Vec<(String, Vec<f64>, crate::game::PolicyTable)> = study
-            .configurations
-            .iter()
-            .map(|c| (c.name.clone(), c.weights.as_slice().to_vec(), Solver::covering([&game]).solve(&c.weights, study.gamma, TIE_TOLERANCE)))
-            .collect();
+        let options: Vec<(String, Vec<f64>, crate::game::PolicyTable)> =
+            study.configurations.iter().map(|c| (c.name.clone(), c.weights.as_slice().to_vec(), Solver::covering([&game]).solve(&c.weights, study.gamma, TIE_TOLERANCE))).collect();
         let weighed: Vec<PolicyOption> = options.iter().map(|(id, w, t)| PolicyOption { id, weights: w, policy: t }).collect();
         let sheet = Teaching::ScoreSheet(human_alone());
         let answer = |depth: Option<u32>| {

@@ -30,7 +30,11 @@ impl Store {
     pub async fn extend_admin_session(&self, id_hash: &str, ttl_seconds: i64) -> StoreResult<()> {
         let t = unix_now();
         let job = self.single().await?;
-        let r = job.conn().execute("UPDATE admin_sessions SET expires_at = ? WHERE id_hash = ? AND expires_at > ?", (t + ttl_seconds, id_hash, t)).map(|_| ()).map_err(StoreError::from);
+        let r = job
+            .conn()
+            .execute("UPDATE admin_sessions SET expires_at = ? WHERE id_hash = ? AND expires_at > ?", (t + ttl_seconds, id_hash, t))
+            .map(|_| ())
+            .map_err(StoreError::from);
         job.settle(r).await
     }
 

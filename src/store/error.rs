@@ -160,10 +160,7 @@ mod tests {
     #[tokio::test]
     async fn sqlite_result_codes_name_the_refusal() {
         let db = SqlitePoolOptions::new().max_connections(1).connect("sqlite::memory:").await.unwrap();
-        for q in [
-            "CREATE TABLE t (id INTEGER PRIMARY KEY, v INTEGER CHECK (v >= 0), b BLOB)",
-            "INSERT INTO t (id, v) VALUES (1, 0)",
-        ] {
+        for q in ["CREATE TABLE t (id INTEGER PRIMARY KEY, v INTEGER CHECK (v >= 0), b BLOB)", "INSERT INTO t (id, v) VALUES (1, 0)"] {
             sqlx::query(q).execute(&db).await.unwrap();
         }
         let refusal = |q: &'static str| {

@@ -128,18 +128,16 @@ pub struct PlatformExport {
 
 impl Store {
     pub async fn export_participants(&self, after: i64, simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<ParticipantExport>> {
-        sqlx::query_as::<_, ParticipantExport>(
-            sqlx::AssertSqlSafe(format!(
-                "SELECT p.*,
+        sqlx::query_as::<_, ParticipantExport>(sqlx::AssertSqlSafe(format!(
+            "SELECT p.*,
                     (SELECT COUNT(*) FROM games g WHERE g.participant_id = p.id AND g.round >= 0 AND g.done = 1) AS rounds_finished,
                     (SELECT AVG(g.performance_ratio) FROM games g WHERE g.participant_id = p.id AND g.round >= 0 AND g.done = 1) AS mean_ratio,
                     (SELECT AVG(s.correct) FROM strategy_answers s WHERE s.participant_id = p.id) AS strategy_accuracy
                  FROM participants p
                  WHERE p.id > ?1 AND {people4}
                  ORDER BY p.id LIMIT ?3",
-                people4 = people(4)
-            )),
-        )
+            people4 = people(4)
+        )))
         .bind(after)
         .bind(simulated)
         .bind(limit)
@@ -150,9 +148,8 @@ impl Store {
     }
 
     pub async fn export_rounds(&self, after: i64, simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<RoundExport>> {
-        sqlx::query_as::<_, RoundExport>(
-            sqlx::AssertSqlSafe(format!(
-                "SELECT g.*, p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase,
+        sqlx::query_as::<_, RoundExport>(sqlx::AssertSqlSafe(format!(
+            "SELECT g.*, p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase,
                     (SELECT COUNT(*) FROM turns t WHERE t.game_id = g.id) AS turns,
                     s.choice AS strategy_choice, s.correct AS strategy_correct,
                     s.option_order AS strategy_option_order, s.answered_at AS strategy_answered_at
@@ -160,9 +157,8 @@ impl Store {
                  LEFT JOIN strategy_answers s ON s.participant_id = g.participant_id AND s.round = g.round
                  WHERE g.id > ?1 AND {people4}
                  ORDER BY g.id LIMIT ?3",
-                people4 = people(4)
-            )),
-        )
+            people4 = people(4)
+        )))
         .bind(after)
         .bind(simulated)
         .bind(limit)
@@ -174,16 +170,14 @@ impl Store {
 
     /// Turns after `(game, turn)` in (game, turn) order.
     pub async fn export_turns(&self, after: (i64, i64), simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<TurnExport>> {
-        sqlx::query_as::<_, TurnExport>(
-            sqlx::AssertSqlSafe(format!(
-                "SELECT t.*, g.round, g.configuration, p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase
+        sqlx::query_as::<_, TurnExport>(sqlx::AssertSqlSafe(format!(
+            "SELECT t.*, g.round, g.configuration, p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase
                  FROM turns t JOIN games g ON g.id = t.game_id JOIN participants p ON p.id = g.participant_id
                  WHERE (t.game_id > ?1 OR (t.game_id = ?4 AND t.turn > ?5))
                    AND {people6}
                  ORDER BY t.game_id, t.turn LIMIT ?3",
-                people6 = people(6)
-            )),
-        )
+            people6 = people(6)
+        )))
         .bind(after.0)
         .bind(simulated)
         .bind(limit)
@@ -197,17 +191,15 @@ impl Store {
 
     /// Survey answers after `(participant, item)`.
     pub async fn export_survey(&self, after: (i64, &str), simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<SurveyExport>> {
-        sqlx::query_as::<_, SurveyExport>(
-            sqlx::AssertSqlSafe(format!(
-                "SELECT a.participant_id, a.item_id, a.value, a.answered_at, o.position AS shown_position, p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase
+        sqlx::query_as::<_, SurveyExport>(sqlx::AssertSqlSafe(format!(
+            "SELECT a.participant_id, a.item_id, a.value, a.answered_at, o.position AS shown_position, p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase
                  FROM survey_answers a JOIN participants p ON p.id = a.participant_id
                  LEFT JOIN survey_item_orders o ON o.participant_id = a.participant_id AND o.item_id = a.item_id
                  WHERE (a.participant_id > ?1 OR (a.participant_id = ?4 AND a.item_id > ?5))
                    AND {people6}
                  ORDER BY a.participant_id, a.item_id LIMIT ?3",
-                people6 = people(6)
-            )),
-        )
+            people6 = people(6)
+        )))
         .bind(after.0)
         .bind(simulated)
         .bind(limit)
@@ -270,16 +262,14 @@ impl Store {
 
     /// Plays of demonstrations after play `after`.
     pub async fn export_plays(&self, after: i64, simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<PlayExport>> {
-        sqlx::query_as::<_, PlayExport>(
-            sqlx::AssertSqlSafe(format!(
-                "SELECT pl.*, s.steps, p.code, p.condition, p.excluded, p.simulated, p.round_order, p.study_version, p.phase
+        sqlx::query_as::<_, PlayExport>(sqlx::AssertSqlSafe(format!(
+            "SELECT pl.*, s.steps, p.code, p.condition, p.excluded, p.simulated, p.round_order, p.study_version, p.phase
                  FROM demonstration_plays pl JOIN participants p ON p.id = pl.participant_id
                  LEFT JOIN demonstration_serves s ON (s.participant_id, s.round, s.demonstration) = (pl.participant_id, pl.round, pl.demonstration)
                  WHERE pl.id > ?1 AND {people4}
                  ORDER BY pl.id LIMIT ?3",
-                people4 = people(4)
-            )),
-        )
+            people4 = people(4)
+        )))
         .bind(after)
         .bind(simulated)
         .bind(limit)
@@ -291,16 +281,14 @@ impl Store {
 
     /// Stage events after event `after`, each with the time of the participant's next.
     pub async fn export_stage_events(&self, after: i64, simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<StageExport>> {
-        sqlx::query_as::<_, StageExport>(
-            sqlx::AssertSqlSafe(format!(
-                "SELECT e.*, (SELECT n.entered_at FROM stage_events n WHERE n.participant_id = e.participant_id AND n.id > e.id ORDER BY n.id LIMIT 1) AS left_at,
+        sqlx::query_as::<_, StageExport>(sqlx::AssertSqlSafe(format!(
+            "SELECT e.*, (SELECT n.entered_at FROM stage_events n WHERE n.participant_id = e.participant_id AND n.id > e.id ORDER BY n.id LIMIT 1) AS left_at,
                     p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase
                  FROM stage_events e JOIN participants p ON p.id = e.participant_id
                  WHERE e.id > ?1 AND {people4}
                  ORDER BY e.id LIMIT ?3",
-                people4 = people(4)
-            )),
-        )
+            people4 = people(4)
+        )))
         .bind(after)
         .bind(simulated)
         .bind(limit)

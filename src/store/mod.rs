@@ -1,10 +1,10 @@
 //! Storage: the only module with SQL. SQLite in WAL mode; every state change goes through
 //! one writer connection inside a transaction, committed before the client hears of it.
 
+use rusqlite::OptionalExtension;
 use serde::Serialize;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{FromRow, Sqlite};
-use rusqlite::OptionalExtension;
 use std::path::Path;
 use std::time::Duration;
 
@@ -18,13 +18,13 @@ mod shown;
 mod types;
 mod writer;
 
-pub use error::{StoreError, StoreResult};
-pub use writer::WriterStats;
-pub use shown::{ItemOrderRow, PlayRow, ServeRow, StageEventRow};
+use crate::study::Stage;
 pub use engine::configure_sqlite;
+pub use error::{StoreError, StoreResult};
+pub use shown::{ItemOrderRow, PlayRow, ServeRow, StageEventRow};
 /// Typed JSON columns (round orders, counts) decode into and encode from this.
 pub use sqlx::types::Json;
-use crate::study::Stage;
+pub use writer::WriterStats;
 
 /// Knobs of the database connection.
 #[derive(Debug, Clone)]
@@ -52,7 +52,13 @@ fn lock_beside(path: &Path) -> StoreResult<std::fs::File> {
     let mut name = path.as_os_str().to_owned();
     name.push(".lock");
     let lock_path = std::path::PathBuf::from(name);
-    let file = std::fs::OpenOptions::new().create(true).truncate(false).read(true).write(true).open(&lock_path).map_err(|e| StoreError::InUse(format!("cannot open {}: {e}", lock_path.display())))?;
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .read(true)
+        .write(true)
+        .open(&lock_path)
+        .map_err(|e| StoreError::InUse(format!("cannot open {}: {e}", lock_path.display())))?;
     match file.try_lock() {
         Ok(()) => Ok(file),
         Err(std::fs::TryLockError::WouldBlock) => Err(StoreError::InUse(format!(
@@ -275,8 +281,7 @@ pub struct AuditRow {
 impl Store {
     /// Opens (creating when missing) the database file and applies the migrations.
     pub async fn open(path: &Path) -> StoreResult<Store> {
-        Self::open_with(path, &StoreOptions::default()).await
-        .map_err(StoreError::from)
+        Self::open_with(path, &StoreOptions::default()).await.map_err(StoreError::from)
     }
 
     pub async fn open_with(path: &Path, o: &StoreOptions) -> StoreResult<Store> {
@@ -307,7 +312,14 @@ impl Store {
         let read = SqlitePoolOptions::new().max_connections(4).connect_with(read_only.clone()).await?;
         let admin_read = SqlitePoolOptions::new().max_connections(1).connect_with(read_only).await?;
         let cache = std::sync::Arc::new(cache::ParticipantCache::default());
-        Ok(Store { writer: writer::GroupWriter::new(write, cache.clone(), o.busy_timeout), inline: std::sync::Arc::new(inline::InlineReads::new(path)), cache, read, admin_read, _lock: lock })
+        Ok(Store {
+            writer: writer::GroupWriter::new(write, cache.clone(), o.busy_timeout),
+            inline: std::sync::Arc::new(inline::InlineReads::new(path)),
+            cache,
+            read,
+            admin_read,
+            _lock: lock,
+        })
     }
 
     /// How the group commit has gone so far.
@@ -362,8 +374,7 @@ impl Store {
     }
 
     pub async fn setting(&self, key: &str) -> StoreResult<Option<String>> {
-        sqlx::query_scalar("SELECT value FROM settings WHERE key = ?").bind(key).fetch_optional(&self.read).await
-        .map_err(StoreError::from)
+        sqlx::query_scalar("SELECT value FROM settings WHERE key = ?").bind(key).fetch_optional(&self.read).await.map_err(StoreError::from)
     }
 
     /// Whether a write can commit now: one small write through the writer, then whether the
@@ -373,7 +384,9 @@ impl Store {
         let at = time::OffsetDateTime::now_utc().unix_timestamp_nanos().to_string();
         let job = self.single().await?;
         let r = set_setting(job.conn(), "health_probe", &at).and_then(|()| {
-            Ok(job.conn().query_row("SELECT (SELECT page_count FROM pragma_page_count()), (SELECT max_page_count FROM pragma_max_page_count())", [], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?)))?)
+            Ok(job.conn().query_row("SELECT (SELECT page_count FROM pragma_page_count()), (SELECT max_page_count FROM pragma_max_page_count())", [], |r| {
+                Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?))
+            })?)
         });
         let (count, max) = job.settle(r).await?;
         Ok(count < max)
@@ -426,7 +439,18 @@ impl Store {
         .await?;
         Ok(row.map(|r| {
             let game = match (r.g_id, r.g_configuration, r.g_counts, r.g_steps_left, r.g_turn, r.g_score, r.g_done, r.g_started_at, r.g_state_shown_at, r.g_optimal_score) {
-                (Some(id), Some(configuration), Some(counts), Some(steps_left), Some(turn), Some(score), Some(done), Some(started_at), Some(state_shown_at), Some(optimal_score)) => Some(GameRow {
+                (
+                    Some(id),
+                    Some(configuration),
+                    Some(counts),
+                    Some(steps_left),
+                    Some(turn),
+                    Some(score),
+                    Some(done),
+                    Some(started_at),
+                    Some(state_shown_at),
+                    Some(optimal_score),
+                ) => Some(GameRow {
                     id,
                     participant_id: r.participant.id,
                     round,
@@ -454,81 +478,58 @@ impl Store {
     }
 
     pub async fn participant_by_code(&self, code: &str) -> StoreResult<Option<ParticipantRow>> {
-        sqlx::query_as::<_, ParticipantRow>(
-            "SELECT * FROM participants WHERE code = ?",
-        )
-        .bind(code)
-        .fetch_optional(&self.read)
-        .await
-        .map_err(StoreError::from)
+        sqlx::query_as::<_, ParticipantRow>("SELECT * FROM participants WHERE code = ?").bind(code).fetch_optional(&self.read).await.map_err(StoreError::from)
     }
 
     /// Unfinished participants whose last action was at `since` or later, newest first.
     pub async fn unfinished_since(&self, since: &str, limit: i64) -> StoreResult<Vec<ParticipantRow>> {
-        sqlx::query_as::<_, ParticipantRow>(
-            "SELECT * FROM participants WHERE completed_at IS NULL AND last_seen_at >= ? ORDER BY last_seen_at DESC, id DESC LIMIT ?",
-        )
-        .bind(since)
-        .bind(limit)
-        .fetch_all(&self.read)
-        .await
-        .map_err(StoreError::from)
+        sqlx::query_as::<_, ParticipantRow>("SELECT * FROM participants WHERE completed_at IS NULL AND last_seen_at >= ? ORDER BY last_seen_at DESC, id DESC LIMIT ?")
+            .bind(since)
+            .bind(limit)
+            .fetch_all(&self.read)
+            .await
+            .map_err(StoreError::from)
     }
 
     pub async fn participants(&self) -> StoreResult<Vec<ParticipantRow>> {
-        sqlx::query_as::<_, ParticipantRow>(
-            "SELECT * FROM participants ORDER BY id",
-        )
-        .fetch_all(&self.read)
-        .await
-        .map_err(StoreError::from)
+        sqlx::query_as::<_, ParticipantRow>("SELECT * FROM participants ORDER BY id").fetch_all(&self.read).await.map_err(StoreError::from)
     }
 
     pub async fn game(&self, participant_id: i64, round: i64) -> StoreResult<Option<GameRow>> {
         if let Some(found) = self.inline.read("game", |c| c.prepare_cached(GAME_SQL)?.query_row((participant_id, round), inline::game).optional()) {
             return Ok(found);
         }
-        game_query(participant_id, round).fetch_optional(&self.read).await
-        .map_err(StoreError::from)
+        game_query(participant_id, round).fetch_optional(&self.read).await.map_err(StoreError::from)
     }
 
     pub async fn games(&self) -> StoreResult<Vec<GameRow>> {
-        sqlx::query_as::<_, GameRow>("SELECT * FROM games ORDER BY participant_id, round").fetch_all(&self.read).await
-        .map_err(StoreError::from)
+        sqlx::query_as::<_, GameRow>("SELECT * FROM games ORDER BY participant_id, round").fetch_all(&self.read).await.map_err(StoreError::from)
     }
 
     pub async fn games_of(&self, participant_id: i64) -> StoreResult<Vec<GameRow>> {
-        sqlx::query_as::<_, GameRow>("SELECT * FROM games WHERE participant_id = ? ORDER BY round")
-            .bind(participant_id)
-            .fetch_all(&self.read)
-            .await
-        .map_err(StoreError::from)
+        sqlx::query_as::<_, GameRow>("SELECT * FROM games WHERE participant_id = ? ORDER BY round").bind(participant_id).fetch_all(&self.read).await.map_err(StoreError::from)
     }
 
     pub async fn turns(&self, game_id: i64) -> StoreResult<Vec<TurnRow>> {
         if let Some(found) = self.inline.read("turns", |c| c.prepare_cached(TURNS_SQL)?.query_map([game_id], inline::turn)?.collect()) {
             return Ok(found);
         }
-        turns_query(game_id).fetch_all(&self.read).await
-        .map_err(StoreError::from)
+        turns_query(game_id).fetch_all(&self.read).await.map_err(StoreError::from)
     }
 
     pub async fn all_turns(&self) -> StoreResult<Vec<TurnRow>> {
-        sqlx::query_as::<_, TurnRow>("SELECT * FROM turns ORDER BY game_id, turn").fetch_all(&self.read).await
-        .map_err(StoreError::from)
+        sqlx::query_as::<_, TurnRow>("SELECT * FROM turns ORDER BY game_id, turn").fetch_all(&self.read).await.map_err(StoreError::from)
     }
 
     pub async fn views(&self, participant_id: i64, round: i64) -> StoreResult<Vec<i64>> {
         if let Some(found) = self.inline.read("views", |c| c.prepare_cached(VIEWS_SQL)?.query_map((participant_id, round), |r| r.get(0))?.collect()) {
             return Ok(found);
         }
-        views_query(participant_id, round).fetch_all(&self.read).await
-        .map_err(StoreError::from)
+        views_query(participant_id, round).fetch_all(&self.read).await.map_err(StoreError::from)
     }
 
     pub async fn strategy_answers(&self) -> StoreResult<Vec<StrategyRow>> {
-        sqlx::query_as::<_, StrategyRow>("SELECT * FROM strategy_answers ORDER BY participant_id, round").fetch_all(&self.read).await
-        .map_err(StoreError::from)
+        sqlx::query_as::<_, StrategyRow>("SELECT * FROM strategy_answers ORDER BY participant_id, round").fetch_all(&self.read).await.map_err(StoreError::from)
     }
 
     pub async fn strategy_answers_of(&self, participant_id: i64) -> StoreResult<Vec<StrategyRow>> {
@@ -536,12 +537,11 @@ impl Store {
             .bind(participant_id)
             .fetch_all(&self.read)
             .await
-        .map_err(StoreError::from)
+            .map_err(StoreError::from)
     }
 
     pub async fn survey_answers(&self) -> StoreResult<Vec<SurveyRow>> {
-        sqlx::query_as::<_, SurveyRow>("SELECT * FROM survey_answers ORDER BY participant_id, item_id").fetch_all(&self.read).await
-        .map_err(StoreError::from)
+        sqlx::query_as::<_, SurveyRow>("SELECT * FROM survey_answers ORDER BY participant_id, item_id").fetch_all(&self.read).await.map_err(StoreError::from)
     }
 
     pub async fn survey_answers_of(&self, participant_id: i64) -> StoreResult<Vec<SurveyRow>> {
@@ -549,7 +549,7 @@ impl Store {
             .bind(participant_id)
             .fetch_all(&self.read)
             .await
-        .map_err(StoreError::from)
+            .map_err(StoreError::from)
     }
 
     /// Excludes or includes a participant and writes the audit line, in one transaction.
@@ -560,9 +560,12 @@ impl Store {
         if n != 1 {
             return Ok(false);
         }
-        tx.conn()
-            .prepare_cached("INSERT INTO audit_log (at, action, participant, phase, reason) SELECT ?, ?, code, phase, ? FROM participants WHERE id = ?")?
-            .execute((now(), if excluded { "exclude" } else { "include" }, reason, participant_id))?;
+        tx.conn().prepare_cached("INSERT INTO audit_log (at, action, participant, phase, reason) SELECT ?, ?, code, phase, ? FROM participants WHERE id = ?")?.execute((
+            now(),
+            if excluded { "exclude" } else { "include" },
+            reason,
+            participant_id,
+        ))?;
         tx.commit().await?;
         Ok(true)
     }
@@ -573,7 +576,8 @@ impl Store {
     pub async fn delete_participant(&self, participant_id: i64, reason: Option<&str>) -> StoreResult<Option<String>> {
         let mut tx = self.begin().await?;
         tx.0.touched().participant(participant_id);
-        let found: Option<(String, String)> = tx.conn().prepare_cached("SELECT code, phase FROM participants WHERE id = ?")?.query_row([participant_id], |r| Ok((r.get(0)?, r.get(1)?))).optional()?;
+        let found: Option<(String, String)> =
+            tx.conn().prepare_cached("SELECT code, phase FROM participants WHERE id = ?")?.query_row([participant_id], |r| Ok((r.get(0)?, r.get(1)?))).optional()?;
         let Some((code, phase)) = found else {
             return Ok(None);
         };
@@ -649,9 +653,7 @@ impl Store {
 
     /// Every table of the database with its number of rows (for the deletion test and checks).
     pub async fn row_counts(&self) -> StoreResult<Vec<(String, i64)>> {
-        let names: Vec<String> = sqlx::query_scalar("SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%' ORDER BY name")
-            .fetch_all(&self.read)
-            .await?;
+        let names: Vec<String> = sqlx::query_scalar("SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%' ORDER BY name").fetch_all(&self.read).await?;
         let mut out = Vec::new();
         for n in names {
             let q = format!("SELECT COUNT(*) FROM \"{}\"", n.replace('"', "\"\""));
@@ -690,8 +692,7 @@ impl Store {
     }
 
     pub async fn turn(&self, game_id: i64, turn: i64) -> StoreResult<Option<TurnRow>> {
-        sqlx::query_as::<_, TurnRow>("SELECT * FROM turns WHERE game_id = ? AND turn = ?").bind(game_id).bind(turn).fetch_optional(&self.read).await
-        .map_err(StoreError::from)
+        sqlx::query_as::<_, TurnRow>("SELECT * FROM turns WHERE game_id = ? AND turn = ?").bind(game_id).bind(turn).fetch_optional(&self.read).await.map_err(StoreError::from)
     }
 
     /// Copies a consistent snapshot of the database to `dest` (SQLite's VACUUM INTO), safe
@@ -703,8 +704,7 @@ impl Store {
     }
 
     pub async fn integrity_check(&self) -> StoreResult<String> {
-        sqlx::query_scalar("PRAGMA integrity_check").fetch_one(&self.read).await
-        .map_err(StoreError::from)
+        sqlx::query_scalar("PRAGMA integrity_check").fetch_one(&self.read).await.map_err(StoreError::from)
     }
 }
 
@@ -783,7 +783,24 @@ fn store_turn(conn: &rusqlite::Connection, t: &TurnRow, participant_id: i64) -> 
     // The row first: a turn number played already (the primary key) or a refused value is
     // refused alone, before anything is written.
     conn.prepare_cached(INSERT_TURN_SQL)?
-        .execute(rusqlite::params![t.game_id, t.turn, before, t.steps_left_before, t.human, t.robot, t.collision, t.reward, t.score, t.shown_at, t.received_at, t.decision_ms, t.answer, after, t.steps_left_after, t.done_after])
+        .execute(rusqlite::params![
+            t.game_id,
+            t.turn,
+            before,
+            t.steps_left_before,
+            t.human,
+            t.robot,
+            t.collision,
+            t.reward,
+            t.score,
+            t.shown_at,
+            t.received_at,
+            t.decision_ms,
+            t.answer,
+            after,
+            t.steps_left_after,
+            t.done_after
+        ])
         .map_err(|e| StoreError::from(e).of_turn())?;
     let moved = conn
         .prepare_cached(ADVANCE_GAME_SQL)
@@ -794,9 +811,7 @@ fn store_turn(conn: &rusqlite::Connection, t: &TurnRow, participant_id: i64) -> 
         conn.prepare_cached("DELETE FROM turns WHERE game_id = ? AND turn = ?").and_then(|mut q| q.execute((t.game_id, t.turn))).map_err(undoes_the_batch)?;
         return Err(StoreError::StaleTurn);
     }
-    conn.prepare_cached(SEEN_SQL)
-        .and_then(|mut q| q.execute((&t.received_at, participant_id)))
-        .map_err(undoes_the_batch)?;
+    conn.prepare_cached(SEEN_SQL).and_then(|mut q| q.execute((&t.received_at, participant_id))).map_err(undoes_the_batch)?;
     Ok(())
 }
 
@@ -832,7 +847,14 @@ fn finish_game(conn: &rusqlite::Connection, game_id: i64, end: &GameEnd, at: &st
 /// The move of a participant still at `from` to `to`, with its stage event; `false` when
 /// they were not at `from` (nothing written).
 fn move_on(conn: &rusqlite::Connection, participant_id: i64, from: (&str, i64), to: (&str, i64), at: &str) -> rusqlite::Result<bool> {
-    let moved = conn.prepare_cached("UPDATE participants SET stage = ?, round = ?, last_seen_at = ? WHERE id = ? AND stage = ? AND round = ?")?.execute((to.0, to.1, at, participant_id, from.0, from.1))? == 1;
+    let moved = conn.prepare_cached("UPDATE participants SET stage = ?, round = ?, last_seen_at = ? WHERE id = ? AND stage = ? AND round = ?")?.execute((
+        to.0,
+        to.1,
+        at,
+        participant_id,
+        from.0,
+        from.1,
+    ))? == 1;
     if moved {
         conn.prepare_cached(INSERT_STAGE_EVENT_SQL)?.execute((participant_id, to.0, to.1, at))?;
     }
@@ -862,7 +884,11 @@ impl WriteTx {
     }
 
     pub async fn participant_by_prolific(&mut self, pid: &str) -> StoreResult<Option<ParticipantRow>> {
-        Ok(self.conn().prepare_cached("SELECT p.* FROM platform_ids x JOIN participants p ON p.id = x.participant_id WHERE x.prolific_pid = ?")?.query_row([pid], inline::participant).optional()?)
+        Ok(self
+            .conn()
+            .prepare_cached("SELECT p.* FROM platform_ids x JOIN participants p ON p.id = x.participant_id WHERE x.prolific_pid = ?")?
+            .query_row([pid], inline::participant)
+            .optional()?)
     }
 
     pub async fn participant(&mut self, id: i64) -> StoreResult<ParticipantRow> {
@@ -914,9 +940,12 @@ impl WriteTx {
             )?
             .query_row(rusqlite::params![p.code, condition, latin_row, round_order, p.option_seed, p.demographics, p.simulated, now, now, p.study_version, p.phase], |r| r.get(0))?;
         if p.prolific_pid.is_some() || p.study_id.is_some() || p.session_id.is_some() {
-            self.conn()
-                .prepare_cached("INSERT INTO platform_ids (participant_id, prolific_pid, study_id, session_id) VALUES (?, ?, ?, ?)")?
-                .execute(rusqlite::params![id, p.prolific_pid, p.study_id, p.session_id])?;
+            self.conn().prepare_cached("INSERT INTO platform_ids (participant_id, prolific_pid, study_id, session_id) VALUES (?, ?, ?, ?)")?.execute(rusqlite::params![
+                id,
+                p.prolific_pid,
+                p.study_id,
+                p.session_id
+            ])?;
         }
         self.insert_session(id, &p.token_hash).await?;
         self.insert_stage_event(id, "practice", 0).await?;
@@ -958,9 +987,12 @@ impl WriteTx {
     }
 
     pub async fn record_view(&mut self, participant_id: i64, round: i64, demonstration: i64) -> StoreResult<()> {
-        self.conn()
-            .prepare_cached("INSERT OR IGNORE INTO demonstration_views (participant_id, round, demonstration, viewed_at) VALUES (?, ?, ?, ?)")?
-            .execute((participant_id, round, demonstration, now()))?;
+        self.conn().prepare_cached("INSERT OR IGNORE INTO demonstration_views (participant_id, round, demonstration, viewed_at) VALUES (?, ?, ?, ?)")?.execute((
+            participant_id,
+            round,
+            demonstration,
+            now(),
+        ))?;
         Ok(())
     }
 
@@ -971,7 +1003,9 @@ impl WriteTx {
     pub async fn insert_game(&mut self, participant_id: i64, round: i64, configuration: &str, counts: &str, steps_left: i64, optimal: f64) -> StoreResult<()> {
         let now = now();
         self.conn()
-            .prepare_cached("INSERT INTO games (participant_id, round, configuration, counts, steps_left, started_at, state_shown_at, optimal_score) VALUES (?, ?, ?, ?, ?, ?, ?, ?)")?
+            .prepare_cached(
+                "INSERT INTO games (participant_id, round, configuration, counts, steps_left, started_at, state_shown_at, optimal_score) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            )?
             .execute(rusqlite::params![participant_id, round, configuration, counts, steps_left, now, now, optimal])?;
         Ok(())
     }
@@ -1002,7 +1036,6 @@ impl WriteTx {
         Ok(())
     }
 }
-
 
 /// A database file brought up to date by the migrations, opened in-line (for tests of the
 /// schema and of the statements); the directory goes when the first value is dropped.
@@ -1176,11 +1209,9 @@ mod turn_tests {
     /// What a turn leaves behind: the game's turn counter, done flag and score, the
     /// participant's last request and the number of turn rows.
     fn state(db: &rusqlite::Connection) -> (i64, i64, f64, String, i64) {
-        db.query_row(
-            "SELECT g.turn, g.done, g.score, p.last_seen_at, (SELECT COUNT(*) FROM turns) FROM games g JOIN participants p ON p.id = g.participant_id",
-            [],
-            |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?)),
-        )
+        db.query_row("SELECT g.turn, g.done, g.score, p.last_seen_at, (SELECT COUNT(*) FROM turns) FROM games g JOIN participants p ON p.id = g.participant_id", [], |r| {
+            Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?))
+        })
         .unwrap()
     }
 
@@ -1197,7 +1228,11 @@ mod turn_tests {
             [t0],
         )
         .unwrap();
-        db.execute("INSERT INTO games (participant_id, round, configuration, counts, steps_left, started_at, state_shown_at, optimal_score) VALUES (1, 0, 'c', '[2,1]', 5, ?1, ?1, 3.0)", [t0]).unwrap();
+        db.execute(
+            "INSERT INTO games (participant_id, round, configuration, counts, steps_left, started_at, state_shown_at, optimal_score) VALUES (1, 0, 'c', '[2,1]', 5, ?1, ?1, 3.0)",
+            [t0],
+        )
+        .unwrap();
         let game: i64 = db.query_row("SELECT id FROM games", [], |r| r.get(0)).unwrap();
         // As in the writer's batch: every statement inside one open transaction.
         db.execute_batch("BEGIN IMMEDIATE").unwrap();

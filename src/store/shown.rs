@@ -86,7 +86,11 @@ impl Store {
 
     /// The plays of one participant, in the order they started.
     pub async fn plays_of(&self, participant_id: i64) -> StoreResult<Vec<PlayRow>> {
-        sqlx::query_as::<_, PlayRow>("SELECT * FROM demonstration_plays WHERE participant_id = ? ORDER BY id").bind(participant_id).fetch_all(&self.read).await.map_err(StoreError::from)
+        sqlx::query_as::<_, PlayRow>("SELECT * FROM demonstration_plays WHERE participant_id = ? ORDER BY id")
+            .bind(participant_id)
+            .fetch_all(&self.read)
+            .await
+            .map_err(StoreError::from)
     }
 
     /// Every play, for the exports, in the order they started (id).
@@ -96,7 +100,11 @@ impl Store {
 
     /// The stages one participant entered, in order.
     pub async fn stage_events_of(&self, participant_id: i64) -> StoreResult<Vec<StageEventRow>> {
-        sqlx::query_as::<_, StageEventRow>("SELECT * FROM stage_events WHERE participant_id = ? ORDER BY id").bind(participant_id).fetch_all(&self.read).await.map_err(StoreError::from)
+        sqlx::query_as::<_, StageEventRow>("SELECT * FROM stage_events WHERE participant_id = ? ORDER BY id")
+            .bind(participant_id)
+            .fetch_all(&self.read)
+            .await
+            .map_err(StoreError::from)
     }
 
     /// Every stage event, for the exports, in the order they happened (id).
@@ -129,7 +137,8 @@ impl Store {
 
     /// The platform id a participant enrolled with, if any.
     pub async fn platform_id_of(&self, participant_id: i64) -> StoreResult<Option<String>> {
-        let v: Option<Option<String>> = sqlx::query_scalar("SELECT prolific_pid FROM platform_ids WHERE participant_id = ?").bind(participant_id).fetch_optional(&self.read).await?;
+        let v: Option<Option<String>> =
+            sqlx::query_scalar("SELECT prolific_pid FROM platform_ids WHERE participant_id = ?").bind(participant_id).fetch_optional(&self.read).await?;
         Ok(v.flatten())
     }
 }
@@ -172,20 +181,20 @@ impl WriteTx {
             Some(id) => id,
             None => self.start_play(participant_id, round, demonstration, speed).await?,
         };
-        self.conn()
-            .prepare_cached("UPDATE demonstration_plays SET ended_at = ?, watched_ms = ?, speed = COALESCE(?, speed), complete = ? WHERE id = ?")?
-            .execute((now(), watched_ms, speed, complete, id))?;
+        self.conn().prepare_cached("UPDATE demonstration_plays SET ended_at = ?, watched_ms = ?, speed = COALESCE(?, speed), complete = ? WHERE id = ?")?.execute((
+            now(),
+            watched_ms,
+            speed,
+            complete,
+            id,
+        ))?;
         Ok(())
     }
 
     /// Fixes a participant's item order the first time; later calls keep the stored one.
     /// Returns the order as stored.
     pub async fn fix_item_order(&mut self, participant_id: i64, order: &[String]) -> StoreResult<Vec<String>> {
-        let stored = self
-            .conn()
-            .prepare_cached(ITEM_ORDER_SQL)?
-            .query_map([participant_id], |r| r.get(0))?
-            .collect::<rusqlite::Result<Vec<String>>>()?;
+        let stored = self.conn().prepare_cached(ITEM_ORDER_SQL)?.query_map([participant_id], |r| r.get(0))?.collect::<rusqlite::Result<Vec<String>>>()?;
         if !stored.is_empty() {
             return Ok(stored);
         }

@@ -535,12 +535,7 @@ impl GroupWriter {
         let conn = slot.conn.as_ref().expect("a batch has its connection");
         // The touched participants' rows as they are about to be committed (a row that
         // cannot be read is dropped from the cache instead).
-        let rows: Vec<super::ParticipantRow> = self
-            .cache
-            .kept_of(&mut b.touched)
-            .into_iter()
-            .filter_map(|id| super::participant_by_id(conn, id).ok())
-            .collect();
+        let rows: Vec<super::ParticipantRow> = self.cache.kept_of(&mut b.touched).into_iter().filter_map(|id| super::participant_by_id(conn, id).ok()).collect();
         match run(conn, "COMMIT") {
             Ok(()) => {
                 // Before anyone hears of the commit: their next request must not find the

@@ -159,7 +159,15 @@ pub fn two_groups(a: &[f64], b: &[f64]) -> Option<TwoGroupTest> {
     } else {
         1.0
     };
-    Some(TwoGroupTest { welch_t, welch_df, welch_p: welch_p.clamp(0.0, 1.0), hedges_g, mann_whitney_u: u, mann_whitney_p: mann_whitney_p.clamp(0.0, 1.0), rank_biserial: 2.0 * u / (na * nb) - 1.0 })
+    Some(TwoGroupTest {
+        welch_t,
+        welch_df,
+        welch_p: welch_p.clamp(0.0, 1.0),
+        hedges_g,
+        mann_whitney_u: u,
+        mann_whitney_p: mann_whitney_p.clamp(0.0, 1.0),
+        rank_biserial: 2.0 * u / (na * nb) - 1.0,
+    })
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -102,13 +102,7 @@ fn clean(x: f64) -> f64 {
 }
 
 pub fn problem_for(study: &Study, cfg: &Configuration) -> TeachingProblem {
-    TeachingProblem {
-        kinds: study.kinds.clone(),
-        weights: cfg.weights.clone(),
-        gamma: study.gamma,
-        epsilon: study.epsilon,
-        game_contexts: vec![cfg.game.clone()],
-    }
+    TeachingProblem { kinds: study.kinds.clone(), weights: cfg.weights.clone(), gamma: study.gamma, epsilon: study.epsilon, game_contexts: vec![cfg.game.clone()] }
 }
 
 fn level(kinds: &Kinds, t: &TeachingSet) -> Level {
@@ -133,11 +127,7 @@ fn level(kinds: &Kinds, t: &TeachingSet) -> Level {
 }
 
 pub fn demonstration_json(kinds: &Kinds, context: &Context, steps: &[RolloutStep]) -> DemonstrationJson {
-    DemonstrationJson {
-        counts: counts_json(kinds, &context.counts.0),
-        horizon: context.horizon,
-        steps: steps.iter().map(|s| step_json(kinds, s)).collect(),
-    }
+    DemonstrationJson { counts: counts_json(kinds, &context.counts.0), horizon: context.horizon, steps: steps.iter().map(|s| step_json(kinds, s)).collect() }
 }
 
 /// A teaching set the engine could not compute: its learner's QP failed with every method.
@@ -168,14 +158,7 @@ pub fn compute(study: &Study, k_max: u8, mut progress: impl FnMut(usize, usize))
         }
         let pareto = levels
             .iter()
-            .map(|l| ParetoPoint {
-                k: l.k,
-                length: l.demonstrations.len(),
-                steps: l.demonstrated_steps,
-                target: l.target,
-                uncovered: l.uncovered,
-                loss_max: l.loss_max,
-            })
+            .map(|l| ParetoPoint { k: l.k, length: l.demonstrations.len(), steps: l.demonstrated_steps, target: l.target, uncovered: l.uncovered, loss_max: l.loss_max })
             .collect();
         configurations.push(ConfigurationTeaching { name: cfg.name.clone(), weights: cfg.weights.as_slice().to_vec(), levels, pareto });
     }
@@ -229,13 +212,7 @@ pub fn check_teaching_loss(study: &Study, bundle: &Bundle) -> Result<Vec<Teachin
         .iter()
         .flat_map(|c| c.levels.iter().map(move |l| (c, l)))
         .filter(|(_, l)| l.loss_max > study.epsilon || l.game_loss_max > study.epsilon)
-        .map(|(c, l)| TeachingLoss {
-            configuration: c.name.clone(),
-            k: l.k,
-            loss_max: l.loss_max,
-            game_loss_max: l.game_loss_max,
-            shown: shown.contains(&l.k),
-        })
+        .map(|(c, l)| TeachingLoss { configuration: c.name.clone(), k: l.k, loss_max: l.loss_max, game_loss_max: l.game_loss_max, shown: shown.contains(&l.k) })
         .collect();
     let refused: Vec<TeachingLoss> = losses.iter().filter(|l| l.shown).cloned().collect();
     if !refused.is_empty() && !study.accept_teaching_loss {

@@ -274,11 +274,7 @@ fn is_identifier(s: &str) -> bool {
 
 impl Study {
     pub fn from_path(path: &std::path::Path) -> Result<Self, StudyFileError> {
-        let text = std::fs::read_to_string(path).map_err(|e| StudyFileError {
-            line: None,
-            field: "(file)".into(),
-            message: format!("cannot read {}: {e}", path.display()),
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|e| StudyFileError { line: None, field: "(file)".into(), message: format!("cannot read {}: {e}", path.display()) })?;
         Self::parse(&text)
     }
 
@@ -453,9 +449,7 @@ fn configuration(lines: &Lines, kinds: &Kinds, gamma: Gamma, r: &RawConfiguratio
     if r.strategy.get_ref().trim().is_empty() {
         return Err(lines.err(&r.strategy.span(), format!("{field}.strategy"), "the strategy sentence must not be empty"));
     }
-    let counts = kinds
-        .counts_from_pairs(r.game.get_ref().iter().map(|(k, v)| (k.as_str(), *v)))
-        .map_err(|e| lines.err(&r.game.span(), format!("{field}.game"), e.to_string()))?;
+    let counts = kinds.counts_from_pairs(r.game.get_ref().iter().map(|(k, v)| (k.as_str(), *v))).map_err(|e| lines.err(&r.game.span(), format!("{field}.game"), e.to_string()))?;
     let total = counts.total() as i64;
     let (horizon, hspan) = match &r.horizon {
         Some(h) => (*h.get_ref(), h.span()),

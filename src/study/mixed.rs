@@ -204,15 +204,7 @@ pub fn fit(formula: &str, terms: &[String], data: &[Observation]) -> Option<Mixe
             let se = var.sqrt();
             let est = pr.beta[i];
             let z = est / se;
-            FixedEffect {
-                term: terms[i].clone(),
-                estimate: est,
-                se,
-                z,
-                p: (2.0 * (1.0 - normal.cdf(z.abs()))).clamp(0.0, 1.0),
-                ci_low: est - z975 * se,
-                ci_high: est + z975 * se,
-            }
+            FixedEffect { term: terms[i].clone(), estimate: est, se, z, p: (2.0 * (1.0 - normal.cdf(z.abs()))).clamp(0.0, 1.0), ci_low: est - z975 * se, ci_high: est + z975 * se }
         })
         .collect();
     let tau2 = theta * pr.sigma2;
@@ -246,10 +238,7 @@ mod tests {
             (8, 1.0, [0.58, 0.71, 0.69, 0.75]),
         ];
         let terms = vec!["(Intercept)".into(), "treated".into(), "position".into()];
-        let data = rows
-            .iter()
-            .flat_map(|(g, c, ys)| ys.iter().enumerate().map(move |(i, &y)| Observation { group: *g, x: vec![1.0, *c, i as f64], y }))
-            .collect();
+        let data = rows.iter().flat_map(|(g, c, ys)| ys.iter().enumerate().map(move |(i, &y)| Observation { group: *g, x: vec![1.0, *c, i as f64], y })).collect();
         (terms, data)
     }
 

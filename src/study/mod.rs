@@ -254,10 +254,7 @@ mod tests {
             seen.push((p.stage.as_str(), p.round));
             p = p.next(2);
         }
-        assert_eq!(
-            seen,
-            [("practice", 0), ("teaching", 0), ("game", 0), ("strategy", 0), ("teaching", 1), ("game", 1), ("strategy", 1), ("survey", 0), ("completion", 0)]
-        );
+        assert_eq!(seen, [("practice", 0), ("teaching", 0), ("game", 0), ("strategy", 0), ("teaching", 1), ("game", 1), ("strategy", 1), ("survey", 0), ("completion", 0)]);
     }
 
     #[test]

@@ -180,13 +180,19 @@ pub fn results(study: &Study, people: &[ParticipantResult], filter: SimulatedFil
     let partial = counted
         .iter()
         .filter(|p| !p.finished())
-        .map(|p| PartialParticipant { id: p.id, code: p.code.clone(), condition: p.condition.clone(), stage: p.stage.clone(), round: p.round, active: p.active, rounds_finished: p.rounds.len() })
+        .map(|p| PartialParticipant {
+            id: p.id,
+            code: p.code.clone(),
+            condition: p.condition.clone(),
+            stage: p.stage.clone(),
+            round: p.round,
+            active: p.active,
+            rounds_finished: p.rounds.len(),
+        })
         .collect();
     let kept: Vec<&ParticipantResult> = counted.into_iter().filter(|p| p.finished()).collect();
     let scales = study.survey.scales();
-    let of = |cond: &dyn Fn(&str) -> bool, f: &dyn Fn(&ParticipantResult) -> Option<f64>| -> Vec<f64> {
-        kept.iter().filter(|p| cond(&p.condition)).filter_map(|p| f(p)).collect()
-    };
+    let of = |cond: &dyn Fn(&str) -> bool, f: &dyn Fn(&ParticipantResult) -> Option<f64>| -> Vec<f64> { kept.iter().filter(|p| cond(&p.condition)).filter_map(|p| f(p)).collect() };
     let conditions = study
         .conditions
         .iter()
@@ -223,8 +229,7 @@ pub fn results(study: &Study, people: &[ParticipantResult], filter: SimulatedFil
         }
     };
     let h1 = demo_vs_explicit("H1", "Participants collaborate more optimally after demonstrations than after explicit rewards.", "performance ratio", &ratio);
-    let demo_groups: Vec<(String, Vec<f64>)> =
-        study.conditions.iter().filter(|c| !c.is_explicit()).map(|c| (c.name.clone(), of(&|n: &str| n == c.name, &ratio))).collect();
+    let demo_groups: Vec<(String, Vec<f64>)> = study.conditions.iter().filter(|c| !c.is_explicit()).map(|c| (c.name.clone(), of(&|n: &str| n == c.name, &ratio))).collect();
     let refs: Vec<&[f64]> = demo_groups.iter().map(|(_, v)| v.as_slice()).collect();
     // The planned contrast: the simplest demonstrations against the mean of the others.
     let weights: Vec<f64> = (0..refs.len()).map(|i| if i == 0 { 1.0 } else { -1.0 / (refs.len() as f64 - 1.0) }).collect();
@@ -288,8 +293,7 @@ pub fn ratio_model(study: &Study, completers: &[&ParticipantResult]) -> Option<M
         study.configurations.iter().map(|c| c.name.clone()).filter(|n| completers.iter().any(|p| p.rounds.iter().any(|r| &r.configuration == n))).collect();
     configurations.sort();
     let max_position = completers.iter().flat_map(|p| p.rounds.iter().map(|r| r.position)).max()?;
-    let positions: Vec<String> =
-        (0..=max_position).filter(|i| completers.iter().any(|p| p.rounds.iter().any(|r| r.position == *i))).map(|i| (i + 1).to_string()).collect();
+    let positions: Vec<String> = (0..=max_position).filter(|i| completers.iter().any(|p| p.rounds.iter().any(|r| r.position == *i))).map(|i| (i + 1).to_string()).collect();
     let mut terms = vec!["(Intercept)".to_string()];
     terms.extend(conditions.iter().skip(1).map(|l| format!("condition{l}")));
     terms.extend(configurations.iter().skip(1).map(|l| format!("configuration{l}")));

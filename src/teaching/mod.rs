@@ -182,8 +182,7 @@ fn target_constraints(table: &PolicyTable, states: &[State], effort: &mut Effort
     }
     let mut kept = vec![true; all.len()];
     for i in 0..all.len() {
-        let others: Vec<&[f64]> =
-            (0..all.len()).filter(|&j| j != i && kept[j]).map(|j| all[j].as_slice()).collect();
+        let others: Vec<&[f64]> = (0..all.len()).filter(|&j| j != i && kept[j]).map(|j| all[j].as_slice()).collect();
         effort.lps += 1;
         // A failure of both methods keeps the constraint (SPEC 2.1): a larger target can
         // only cost a demonstration, never a wrong learner, and the count is reported.
@@ -235,12 +234,8 @@ pub fn teach(problem: &TeachingProblem, k: u8) -> Result<TeachingSet, optim::Sol
     let target = target_constraints(&table, &states, &mut effort);
 
     let rollouts: Vec<Vec<RolloutStep>> = contexts.iter().map(|c| table.rollout(c)).collect();
-    let demo_constraints: Vec<Vec<Vec<f64>>> =
-        rollouts.iter().map(|r| demonstration_constraints(&table, r)).collect();
-    let covers: Vec<BTreeSet<usize>> = demo_constraints
-        .iter()
-        .map(|dc| (0..target.len()).filter(|&t| dc.iter().any(|d| same(d, &target[t]))).collect())
-        .collect();
+    let demo_constraints: Vec<Vec<Vec<f64>>> = rollouts.iter().map(|r| demonstration_constraints(&table, r)).collect();
+    let covers: Vec<BTreeSet<usize>> = demo_constraints.iter().map(|dc| (0..target.len()).filter(|&t| dc.iter().any(|d| same(d, &target[t]))).collect()).collect();
 
     // Greedy set cover. Every pick covers at least one new constraint, so it ends.
     let mut chosen: Vec<usize> = Vec::new();
@@ -250,11 +245,7 @@ pub fn teach(problem: &TeachingProblem, k: u8) -> Result<TeachingSet, optim::Sol
             .filter(|i| !chosen.contains(i))
             .map(|i| (i, covers[i].intersection(&uncovered).count()))
             .filter(|&(_, n)| n > 0)
-            .min_by(|a, b| {
-                b.1.cmp(&a.1)
-                    .then(contexts[b.0].counts.total().cmp(&contexts[a.0].counts.total()))
-                    .then(contexts[a.0].counts.0.cmp(&contexts[b.0].counts.0))
-            });
+            .min_by(|a, b| b.1.cmp(&a.1).then(contexts[b.0].counts.total().cmp(&contexts[a.0].counts.total())).then(contexts[a.0].counts.0.cmp(&contexts[b.0].counts.0)));
         let Some((i, _)) = best else { break };
         for t in &covers[i] {
             uncovered.remove(t);
@@ -299,8 +290,7 @@ pub fn teach(problem: &TeachingProblem, k: u8) -> Result<TeachingSet, optim::Sol
                         || ((lf.mean - bl.mean).abs() <= 1e-12
                             && (lf.max < bl.max - 1e-12
                                 || ((lf.max - bl.max).abs() <= 1e-12
-                                    && (a.counts.total() > b.counts.total()
-                                        || (a.counts.total() == b.counts.total() && a.counts.0 < b.counts.0)))))
+                                    && (a.counts.total() > b.counts.total() || (a.counts.total() == b.counts.total() && a.counts.0 < b.counts.0)))))
                 }
             };
             if better {
@@ -322,25 +312,9 @@ pub fn teach(problem: &TeachingProblem, k: u8) -> Result<TeachingSet, optim::Sol
     let exact_minimum = exact_minimum_cover(&covers, &uncovered, target.len(), greedy);
 
     chosen.sort_by(|&a, &b| count_key(&contexts[a]).cmp(&count_key(&contexts[b])));
-    let demonstrations = chosen
-        .iter()
-        .map(|&i| Demonstration { context: contexts[i].clone(), steps: rollouts[i].clone() })
-        .collect();
+    let demonstrations = chosen.iter().map(|&i| Demonstration { context: contexts[i].clone(), steps: rollouts[i].clone() }).collect();
 
-    Ok(TeachingSet {
-        k,
-        target: target.len(),
-        uncovered: uncovered.len(),
-        greedy,
-        added,
-        exact_minimum,
-        learner,
-        greedy_loss,
-        loss,
-        game_loss,
-        demonstrations,
-        effort,
-    })
+    Ok(TeachingSet { k, target: target.len(), uncovered: uncovered.len(), greedy, added, exact_minimum, learner, greedy_loss, loss, game_loss, demonstrations, effort })
 }
 
 fn figures(losses: impl Iterator<Item = f64>) -> LossFigures {
@@ -366,12 +340,7 @@ fn exact_minimum_cover(covers: &[BTreeSet<usize>], uncovered: &BTreeSet<usize>, 
     let mut sets: Vec<u128> = covers.iter().map(mask).filter(|&m| m != 0).collect();
     sets.sort_unstable_by(|a, b| b.count_ones().cmp(&a.count_ones()).then(a.cmp(b)));
     sets.dedup();
-    let sets: Vec<u128> = sets
-        .iter()
-        .enumerate()
-        .filter(|&(i, &s)| !sets.iter().enumerate().any(|(j, &o)| j != i && o != s && o & s == s))
-        .map(|(_, &s)| s)
-        .collect();
+    let sets: Vec<u128> = sets.iter().enumerate().filter(|&(i, &s)| !sets.iter().enumerate().any(|(j, &o)| j != i && o != s && o & s == s)).map(|(_, &s)| s).collect();
     let mut work: u64 = 0;
     for size in 1..greedy {
         work = work.saturating_add(binomial(sets.len() as u64, size as u64));

@@ -25,8 +25,7 @@ fn linear(coeffs: &[f64], vars: &[Variable]) -> Expression {
 /// `min target . w` s.t. `others_j . w >= 0`, `-1 <= w <= 1`: microlp, then clarabel.
 /// The feasible set always holds `w = 0` and is bounded, so a failure is the solvers'.
 pub fn min_over_cone(target: &[f64], others: &[&[f64]]) -> Result<f64, String> {
-    min_over_cone_microlp(target, others)
-        .or_else(|e1| min_over_cone_clarabel(target, others).map_err(|e2| format!("microlp: {e1}; clarabel: {e2}")))
+    min_over_cone_microlp(target, others).or_else(|e1| min_over_cone_clarabel(target, others).map_err(|e2| format!("microlp: {e1}; clarabel: {e2}")))
 }
 
 fn min_over_cone_microlp(target: &[f64], others: &[&[f64]]) -> Result<f64, String> {

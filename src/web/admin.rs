@@ -5,8 +5,8 @@ use super::AppState;
 use super::auth::Admin;
 use super::error::{ApiError, ApiResult};
 use crate::api::{Exclusion, LiveMonitor, ParticipantDetail, ParticipantList, Summary};
-use crate::app::monitor::live_monitor;
 use crate::app::admin::{FilterQuery, participant_detail, participant_list, set_exclusion, study_results, summary};
+use crate::app::monitor::live_monitor;
 use crate::export::{Exporter, Sink, Table, ZIP_NAME, datapackage, zip_files};
 use crate::study::results::{Results, SimulatedFilter};
 use axum::body::{Body, Bytes};
@@ -27,7 +27,6 @@ pub fn router() -> Router<Arc<AppState>> {
         .route("/api/v1/admin/participants/{code}/exclusion", post(exclusion_api))
         .route("/admin/export/{file}", get(export))
 }
-
 
 async fn summary_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Summary>> {
     Ok(Json(summary(&s, &q).await?))
@@ -55,7 +54,6 @@ async fn exclusion_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Pat
     Ok(StatusCode::NO_CONTENT)
 }
 
-
 fn exporter(s: &AppState, simulated: SimulatedFilter, version: Option<String>) -> Exporter<'_> {
     Exporter { store: &s.store, study: &s.study, bundle: &s.bundle, robots: &s.robots, simulated, version }
 }
@@ -74,11 +72,7 @@ async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<Strin
         // The open file stays readable after its directory entry is gone.
         let _ = std::fs::remove_dir_all(&dir);
         let body = Body::from_stream(tokio_util_io(f));
-        return Ok((
-            [(header::CONTENT_TYPE, "application/zip".to_string()), (header::CONTENT_DISPOSITION, format!("attachment; filename=\"{ZIP_NAME}\""))],
-            body,
-        )
-            .into_response());
+        return Ok(([(header::CONTENT_TYPE, "application/zip".to_string()), (header::CONTENT_DISPOSITION, format!("attachment; filename=\"{ZIP_NAME}\""))], body).into_response());
     }
     if file == datapackage::FILE_NAME {
         let exporter = exporter(&s, filter, version.clone());
@@ -101,10 +95,7 @@ async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<Strin
         }
     });
     let body = Body::from_stream(tokio_stream::wrappers::ReceiverStream::new(rx));
-    Ok((
-        [(header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()), (header::CONTENT_DISPOSITION, format!("attachment; filename=\"{}\"", table.file_name()))],
-        body,
-    )
+    Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()), (header::CONTENT_DISPOSITION, format!("attachment; filename=\"{}\"", table.file_name()))], body)
         .into_response())
 }
 

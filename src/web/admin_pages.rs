@@ -2,24 +2,24 @@
 //! participants with replays, analysis. Server-rendered; charts are SVG drawn here.
 
 use super::AppState;
-use crate::app::admin::{FilterQuery, delete_participant, filtered_participants, participant_detail, set_exclusion, status, switch_phase};
-use crate::api::{Exclusion, LiveMonitor, TurnDetail};
-use crate::app::monitor::{idle_for, live_monitor};
-use crate::study::bundle::{DemonstrationJson, StepJson};
 use super::auth::{ADMIN_COOKIE, AdminCheck, admin_check, cookie, is_admin_token};
 use super::charts::{Bar, Series, bars, lines};
 use super::error::{ApiError, ApiResult};
 use super::limits::ClientIp;
+use crate::api::{Exclusion, LiveMonitor, TurnDetail};
+use crate::app::admin::{FilterQuery, delete_participant, filtered_participants, participant_detail, set_exclusion, status, switch_phase};
+use crate::app::monitor::{idle_for, live_monitor};
 use crate::store::minutes_ago;
 use crate::study::analysis::Descriptive;
+use crate::study::bundle::{DemonstrationJson, StepJson};
 use crate::study::results::{AttritionRow, Hypothesis, PartialParticipant, Results};
 use askama::Template;
 use askama_web::WebTemplate;
+use axum::Router;
 use axum::extract::{Form, Path, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Redirect, Response};
 use axum::routing::{get, post};
-use axum::Router;
 use serde::Deserialize;
 use serde_json::Value;
 use std::sync::Arc;
@@ -68,7 +68,9 @@ fn url_escape(s: &str) -> String {
 /// goes to the dashboard.
 fn safe_next(next: Option<&str>) -> String {
     match next {
-        Some(n) if n.starts_with('/') && !n.starts_with("//") && !n.contains("://") && !n.contains('\\') && n.len() <= 2048 && n.bytes().all(|b| (0x21..0x7f).contains(&b)) => n.to_string(),
+        Some(n) if n.starts_with('/') && !n.starts_with("//") && !n.contains("://") && !n.contains('\\') && n.len() <= 2048 && n.bytes().all(|b| (0x21..0x7f).contains(&b)) => {
+            n.to_string()
+        }
         _ => "/admin".into(),
     }
 }
@@ -101,9 +103,8 @@ struct LoginForm {
 }
 
 async fn login(State(s): State<Arc<AppState>>, ClientIp(ip): ClientIp, headers: HeaderMap, Form(f): Form<LoginForm>) -> Response {
-    let page = |error: &str, status: StatusCode| {
-        (status, LoginPage { title: s.study.title.clone(), next: safe_next(f.next.as_deref()), error: Some(error.into()) }).into_response()
-    };
+    let page =
+        |error: &str, status: StatusCode| (status, LoginPage { title: s.study.title.clone(), next: safe_next(f.next.as_deref()), error: Some(error.into()) }).into_response();
     if let Err(e) = super::same_origin(&headers) {
         return e.into_response();
     }
@@ -268,8 +269,20 @@ fn figure(title: &str, y_label: &str, rows: Vec<(String, Descriptive)>, y_min: f
 
 fn figures(s: &AppState, r: &Results) -> (Vec<Figure>, Vec<Figure>) {
     let main = vec![
-        figure("Fig. 4: performance ratio by condition (mean, 95% CI)", "team score / optimal", r.conditions.iter().map(|c| (c.condition.clone(), c.performance_ratio)).collect(), 0.0, 1.0),
-        figure("Fig. 5: strategy identification accuracy (mean, 95% CI)", "share correct", r.conditions.iter().map(|c| (c.condition.clone(), c.strategy_accuracy)).collect(), 0.0, 1.0),
+        figure(
+            "Fig. 4: performance ratio by condition (mean, 95% CI)",
+            "team score / optimal",
+            r.conditions.iter().map(|c| (c.condition.clone(), c.performance_ratio)).collect(),
+            0.0,
+            1.0,
+        ),
+        figure(
+            "Fig. 5: strategy identification accuracy (mean, 95% CI)",
+            "share correct",
+            r.conditions.iter().map(|c| (c.condition.clone(), c.strategy_accuracy)).collect(),
+            0.0,
+            1.0,
+        ),
     ];
     let scales = s
         .study
@@ -277,8 +290,18 @@ fn figures(s: &AppState, r: &Results) -> (Vec<Figure>, Vec<Figure>) {
         .scales()
         .iter()
         .map(|scale| {
-            let rows = r.conditions.iter().map(|c| (c.condition.clone(), c.scales.iter().find(|(n, _)| n == scale).map(|x| x.1).unwrap_or(crate::study::analysis::describe(&[])))).collect();
-            figure(&format!("Fig. 6: {} (reverse items scored)", scale.replace('_', " ")), &format!("{}-{} scale", s.study.survey.min, s.study.survey.max), rows, s.study.survey.min as f64, s.study.survey.max as f64)
+            let rows = r
+                .conditions
+                .iter()
+                .map(|c| (c.condition.clone(), c.scales.iter().find(|(n, _)| n == scale).map(|x| x.1).unwrap_or(crate::study::analysis::describe(&[]))))
+                .collect();
+            figure(
+                &format!("Fig. 6: {} (reverse items scored)", scale.replace('_', " ")),
+                &format!("{}-{} scale", s.study.survey.min, s.study.survey.max),
+                rows,
+                s.study.survey.min as f64,
+                s.study.survey.max as f64,
+            )
         })
         .collect();
     (main, scales)
@@ -555,7 +578,15 @@ async fn participant(State(s): State<Arc<AppState>>, _: AdminPage, Path(code): P
                     steps: g
                         .turns
                         .iter()
-                        .map(|t| StepJson { counts: per_kind(t), steps_left: t.steps_left as u32, human: t.human.clone(), robot: t.robot.clone(), collision: t.collision, reward: t.reward, score: t.score })
+                        .map(|t| StepJson {
+                            counts: per_kind(t),
+                            steps_left: t.steps_left as u32,
+                            human: t.human.clone(),
+                            robot: t.robot.clone(),
+                            collision: t.collision,
+                            reward: t.reward,
+                            score: t.score,
+                        })
                         .collect(),
                 }]
             });
@@ -650,7 +681,8 @@ async fn delete(State(s): State<Arc<AppState>>, _: super::auth::Admin, headers: 
     }
     if f.confirm.as_deref().map(str::trim) != Some(code.as_str()) {
         return match participant_detail(&s, &code).await {
-            Ok(d) => (StatusCode::UNPROCESSABLE_ENTITY, DeletePage { title: s.study.title.clone(), code: d.participant_id, condition: d.condition, stage: d.stage, wrong: true }).into_response(),
+            Ok(d) => (StatusCode::UNPROCESSABLE_ENTITY, DeletePage { title: s.study.title.clone(), code: d.participant_id, condition: d.condition, stage: d.stage, wrong: true })
+                .into_response(),
             Err(e) => ApiError::from(e).into_response(),
         };
     }
@@ -735,12 +767,32 @@ fn p_value(p: f64) -> String {
 fn hypothesis_view(h: &Hypothesis) -> HypothesisView {
     let mut tests = Vec::new();
     if let Some(t) = &h.two_groups {
-        tests.push(TestRow { name: "Welch's t (two-sided)".into(), statistic: format!("t({:.1}) = {:.3}", t.welch_df, t.welch_t), p: p_value(t.welch_p), effect: format!("Hedges' g = {:.3}", t.hedges_g) });
-        tests.push(TestRow { name: "Mann-Whitney U".into(), statistic: format!("U = {:.1}", t.mann_whitney_u), p: p_value(t.mann_whitney_p), effect: format!("rank-biserial r = {:.3}", t.rank_biserial) });
+        tests.push(TestRow {
+            name: "Welch's t (two-sided)".into(),
+            statistic: format!("t({:.1}) = {:.3}", t.welch_df, t.welch_t),
+            p: p_value(t.welch_p),
+            effect: format!("Hedges' g = {:.3}", t.hedges_g),
+        });
+        tests.push(TestRow {
+            name: "Mann-Whitney U".into(),
+            statistic: format!("U = {:.1}", t.mann_whitney_u),
+            p: p_value(t.mann_whitney_p),
+            effect: format!("rank-biserial r = {:.3}", t.rank_biserial),
+        });
     }
     if let Some(m) = &h.many_groups {
-        tests.push(TestRow { name: "one-way ANOVA".into(), statistic: format!("F({:.0}, {:.0}) = {:.3}", m.anova_df_between, m.anova_df_within, m.anova_f), p: p_value(m.anova_p), effect: format!("η² = {:.3}", m.eta_squared) });
-        tests.push(TestRow { name: "Kruskal-Wallis".into(), statistic: format!("H({:.0}) = {:.3}", m.kruskal_df, m.kruskal_h), p: p_value(m.kruskal_p), effect: format!("ε² = {:.3}", m.epsilon_squared) });
+        tests.push(TestRow {
+            name: "one-way ANOVA".into(),
+            statistic: format!("F({:.0}, {:.0}) = {:.3}", m.anova_df_between, m.anova_df_within, m.anova_f),
+            p: p_value(m.anova_p),
+            effect: format!("η² = {:.3}", m.eta_squared),
+        });
+        tests.push(TestRow {
+            name: "Kruskal-Wallis".into(),
+            statistic: format!("H({:.0}) = {:.3}", m.kruskal_df, m.kruskal_h),
+            p: p_value(m.kruskal_p),
+            effect: format!("ε² = {:.3}", m.epsilon_squared),
+        });
     }
     let primary = h.primary.map(|t| PrimaryRow {
         test: h.test.into(),

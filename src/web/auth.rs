@@ -28,11 +28,7 @@ pub fn bearer(headers: &HeaderMap) -> Option<String> {
 }
 
 pub fn set_cookie(name: &str, value: &str, secure: bool, max_age_days: u32) -> String {
-    format!(
-        "{name}={value}; Path=/; HttpOnly; SameSite=Lax; Max-Age={}{}",
-        max_age_days as u64 * 86400,
-        if secure { "; Secure" } else { "" }
-    )
+    format!("{name}={value}; Path=/; HttpOnly; SameSite=Lax; Max-Age={}{}", max_age_days as u64 * 86400, if secure { "; Secure" } else { "" })
 }
 
 /// The participant token of a request, not yet looked up (for handlers that fetch the

@@ -30,23 +30,60 @@ pub fn bars(title: &str, y_label: &str, bars: &[Bar], y_min: f64, y_max: f64) ->
     for i in 0..=4 {
         let v = y_min + (y_max - y_min) * i as f64 / 4.0;
         let yy = y(v);
-        let _ = write!(s, r##"<line x1="{left}" x2="{}" y1="{yy:.1}" y2="{yy:.1}" stroke="#ddd"/><text x="{}" y="{:.1}" text-anchor="end" font-size="10" fill="#555">{}</text>"##, w - 12.0, left - 4.0, yy + 3.0, trim(v));
+        let _ = write!(
+            s,
+            r##"<line x1="{left}" x2="{}" y1="{yy:.1}" y2="{yy:.1}" stroke="#ddd"/><text x="{}" y="{:.1}" text-anchor="end" font-size="10" fill="#555">{}</text>"##,
+            w - 12.0,
+            left - 4.0,
+            yy + 3.0,
+            trim(v)
+        );
     }
-    let _ = write!(s, r##"<text x="12" y="{}" font-size="10" fill="#555" transform="rotate(-90 12 {})" text-anchor="middle">{}</text>"##, top + plot_h / 2.0, top + plot_h / 2.0, esc(y_label));
+    let _ = write!(
+        s,
+        r##"<text x="12" y="{}" font-size="10" fill="#555" transform="rotate(-90 12 {})" text-anchor="middle">{}</text>"##,
+        top + plot_h / 2.0,
+        top + plot_h / 2.0,
+        esc(y_label)
+    );
     let slot = plot_w / bars.len().max(1) as f64;
     for (i, b) in bars.iter().enumerate() {
         let cx = left + slot * (i as f64 + 0.5);
         let bw = slot * 0.55;
         if let Some(m) = b.mean {
-            let _ = write!(s, r#"<rect x="{:.1}" y="{:.1}" width="{bw:.1}" height="{:.1}" fill="{}"><title>{}: {:.3} (n = {})</title></rect>"#, cx - bw / 2.0, y(m), (y(y_min) - y(m)).max(0.0), PALETTE[i % PALETTE.len()], esc(&b.label), m, b.n);
+            let _ = write!(
+                s,
+                r#"<rect x="{:.1}" y="{:.1}" width="{bw:.1}" height="{:.1}" fill="{}"><title>{}: {:.3} (n = {})</title></rect>"#,
+                cx - bw / 2.0,
+                y(m),
+                (y(y_min) - y(m)).max(0.0),
+                PALETTE[i % PALETTE.len()],
+                esc(&b.label),
+                m,
+                b.n
+            );
             if let Some((low, high)) = b.ci {
                 let (a, z) = (y(low), y(high));
-                let _ = write!(s, r##"<line x1="{cx:.1}" x2="{cx:.1}" y1="{a:.1}" y2="{z:.1}" stroke="#222" stroke-width="1.5"/><line x1="{:.1}" x2="{:.1}" y1="{a:.1}" y2="{a:.1}" stroke="#222"/><line x1="{:.1}" x2="{:.1}" y1="{z:.1}" y2="{z:.1}" stroke="#222"/>"##, cx - 6.0, cx + 6.0, cx - 6.0, cx + 6.0);
+                let _ = write!(
+                    s,
+                    r##"<line x1="{cx:.1}" x2="{cx:.1}" y1="{a:.1}" y2="{z:.1}" stroke="#222" stroke-width="1.5"/><line x1="{:.1}" x2="{:.1}" y1="{a:.1}" y2="{a:.1}" stroke="#222"/><line x1="{:.1}" x2="{:.1}" y1="{z:.1}" y2="{z:.1}" stroke="#222"/>"##,
+                    cx - 6.0,
+                    cx + 6.0,
+                    cx - 6.0,
+                    cx + 6.0
+                );
             }
         } else {
             let _ = write!(s, r##"<text x="{cx:.1}" y="{:.1}" text-anchor="middle" font-size="10" fill="#777">no data</text>"##, y(y_min) - 6.0);
         }
-        let _ = write!(s, r##"<text x="{cx:.1}" y="{:.1}" text-anchor="middle" font-size="11" fill="#222">{}</text><text x="{cx:.1}" y="{:.1}" text-anchor="middle" font-size="9" fill="#666">n = {}</text>"##, h - bottom + 16.0, esc(&b.label), h - bottom + 29.0, b.n);
+        let _ = write!(
+            s,
+            r##"<text x="{cx:.1}" y="{:.1}" text-anchor="middle" font-size="11" fill="#222">{}</text><text x="{cx:.1}" y="{:.1}" text-anchor="middle" font-size="9" fill="#666">n = {}</text>"##,
+            h - bottom + 16.0,
+            esc(&b.label),
+            h - bottom + 29.0,
+            b.n
+        );
     }
     s.push_str("</svg>");
     s
@@ -74,7 +111,16 @@ pub fn lines(title: &str, x_label: &str, y_label: &str, series: &[Series]) -> St
     let _ = write!(s, r##"<text x="{}" y="16" text-anchor="middle" font-size="13" font-weight="600" fill="#222">{}</text>"##, w / 2.0, esc(title));
     for i in 0..=4 {
         let v = y1 * i as f64 / 4.0;
-        let _ = write!(s, r##"<line x1="{left}" x2="{}" y1="{:.1}" y2="{:.1}" stroke="#ddd"/><text x="{}" y="{:.1}" text-anchor="end" font-size="10" fill="#555">{}</text>"##, w - 16.0, y(v), y(v), left - 4.0, y(v) + 3.0, trim(v));
+        let _ = write!(
+            s,
+            r##"<line x1="{left}" x2="{}" y1="{:.1}" y2="{:.1}" stroke="#ddd"/><text x="{}" y="{:.1}" text-anchor="end" font-size="10" fill="#555">{}</text>"##,
+            w - 16.0,
+            y(v),
+            y(v),
+            left - 4.0,
+            y(v) + 3.0,
+            trim(v)
+        );
     }
     let mut xv = x0;
     while xv <= x1 + 1e-9 {
@@ -82,7 +128,13 @@ pub fn lines(title: &str, x_label: &str, y_label: &str, series: &[Series]) -> St
         xv += 1.0;
     }
     let _ = write!(s, r##"<text x="{:.1}" y="{:.1}" text-anchor="middle" font-size="10" fill="#555">{}</text>"##, left + plot_w / 2.0, top + plot_h + 28.0, esc(x_label));
-    let _ = write!(s, r##"<text x="12" y="{}" font-size="10" fill="#555" transform="rotate(-90 12 {})" text-anchor="middle">{}</text>"##, top + plot_h / 2.0, top + plot_h / 2.0, esc(y_label));
+    let _ = write!(
+        s,
+        r##"<text x="12" y="{}" font-size="10" fill="#555" transform="rotate(-90 12 {})" text-anchor="middle">{}</text>"##,
+        top + plot_h / 2.0,
+        top + plot_h / 2.0,
+        esc(y_label)
+    );
     for (i, se) in series.iter().enumerate() {
         let c = PALETTE[i % PALETTE.len()];
         let pts: Vec<String> = se.points.iter().map(|p| format!("{:.1},{:.1}", x(p.0), y(p.1))).collect();
@@ -90,13 +142,31 @@ pub fn lines(title: &str, x_label: &str, y_label: &str, series: &[Series]) -> St
         let _ = write!(s, r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="2"{dash}/>"#, pts.join(" "));
         for p in &se.points {
             if i % 2 == 0 {
-                let _ = write!(s, r#"<circle cx="{:.1}" cy="{:.1}" r="3.5" fill="{c}"><title>{}: k = {}, {}</title></circle>"#, x(p.0), y(p.1), esc(&se.label), trim(p.0), trim(p.1));
+                let _ =
+                    write!(s, r#"<circle cx="{:.1}" cy="{:.1}" r="3.5" fill="{c}"><title>{}: k = {}, {}</title></circle>"#, x(p.0), y(p.1), esc(&se.label), trim(p.0), trim(p.1));
             } else {
-                let _ = write!(s, r#"<rect x="{:.1}" y="{:.1}" width="7" height="7" fill="{c}"><title>{}: k = {}, {}</title></rect>"#, x(p.0) - 3.5, y(p.1) - 3.5, esc(&se.label), trim(p.0), trim(p.1));
+                let _ = write!(
+                    s,
+                    r#"<rect x="{:.1}" y="{:.1}" width="7" height="7" fill="{c}"><title>{}: k = {}, {}</title></rect>"#,
+                    x(p.0) - 3.5,
+                    y(p.1) - 3.5,
+                    esc(&se.label),
+                    trim(p.0),
+                    trim(p.1)
+                );
             }
         }
         let lx = left + 8.0 + i as f64 * 150.0;
-        let _ = write!(s, r##"<line x1="{lx}" x2="{}" y1="{}" y2="{}" stroke="{c}" stroke-width="2"{dash}/><text x="{}" y="{}" font-size="10" fill="#222">{}</text>"##, lx + 18.0, h - 10.0, h - 10.0, lx + 22.0, h - 6.0, esc(&se.label));
+        let _ = write!(
+            s,
+            r##"<line x1="{lx}" x2="{}" y1="{}" y2="{}" stroke="{c}" stroke-width="2"{dash}/><text x="{}" y="{}" font-size="10" fill="#222">{}</text>"##,
+            lx + 18.0,
+            h - 10.0,
+            h - 10.0,
+            lx + 22.0,
+            h - 6.0,
+            esc(&se.label)
+        );
     }
     s.push_str("</svg>");
     s

@@ -1,11 +1,11 @@
 //! The one error type of the web layer: a status, a machine-readable code and a sentence.
 //! Internal errors are logged with their cause and answered without it.
 
+use crate::app::AppError;
+use crate::store::StoreError;
 use axum::Json;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
-use crate::app::AppError;
-use crate::store::StoreError;
 
 /// Seconds a client is asked to wait before sending a refused request again.
 pub const RETRY_AFTER_SECONDS: u32 = 1;

@@ -42,7 +42,15 @@ pub struct AppState {
 
 impl AppState {
     pub fn new(study: Study, bundle: Bundle, store: Store, admin_token_hash: String, secure_cookies: bool, seed: Option<u64>) -> Self {
-        AppState { app: Context::new(study, bundle, store, seed), admin_token_hash, secure_cookies, trust_proxy: false, limits: limits::RateLimits::default(), health: health::WriteProbe::default(), in_flight: overload::InFlight::default() }
+        AppState {
+            app: Context::new(study, bundle, store, seed),
+            admin_token_hash,
+            secure_cookies,
+            trust_proxy: false,
+            limits: limits::RateLimits::default(),
+            health: health::WriteProbe::default(),
+            in_flight: overload::InFlight::default(),
+        }
     }
 }
 

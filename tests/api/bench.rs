@@ -5,14 +5,24 @@ use crate::common::*;
 
 /// The rows of the first table and of the per-endpoint table, by participant count.
 fn check_output(stdout: &str, counts: &[usize]) {
-    let header = stdout.lines().position(|l| l.split_whitespace().collect::<Vec<_>>() == ["N", "turns", "wall_s", "turns/s(games)", "turns/s(study)", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost"]);
+    let header = stdout.lines().position(|l| {
+        l.split_whitespace().collect::<Vec<_>>() == ["N", "turns", "wall_s", "turns/s(games)", "turns/s(study)", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost"]
+    });
     let header = header.unwrap_or_else(|| panic!("no table header in:\n{stdout}"));
     for (i, &n) in counts.iter().enumerate() {
         let row: Vec<&str> = stdout.lines().nth(header + 1 + i).unwrap().split_whitespace().collect();
         assert_eq!(row[0], n.to_string(), "{stdout}");
         assert!(row[1].parse::<usize>().unwrap() > 0, "{stdout}");
         assert_eq!(&row[9..], ["0", "0"], "no error and no acknowledged turn lost:\n{stdout}");
-        let endpoint = |name: &str| stdout.lines().find(|l| l.split_whitespace().next() == Some(&n.to_string()) && l.contains(name)).unwrap_or_else(|| panic!("no {name} row for {n}:\n{stdout}")).split_whitespace().map(str::to_string).collect::<Vec<_>>();
+        let endpoint = |name: &str| {
+            stdout
+                .lines()
+                .find(|l| l.split_whitespace().next() == Some(&n.to_string()) && l.contains(name))
+                .unwrap_or_else(|| panic!("no {name} row for {n}:\n{stdout}"))
+                .split_whitespace()
+                .map(str::to_string)
+                .collect::<Vec<_>>()
+        };
         assert_eq!(endpoint("enrolment")[2], n.to_string(), "one enrolment a bot:\n{stdout}");
         assert!(endpoint("POST turn")[3].parse::<f64>().unwrap() > 0.0, "{stdout}");
     }
@@ -32,7 +42,11 @@ async fn bench_load_drives_a_running_server_and_finds_its_turns_stored() {
     let (base, study) = (app.base.clone(), repo_file("study.toml"));
     // The server runs on this test's runtime: the client waits on a thread of its own.
     let out = tokio::task::spawn_blocking(move || {
-        std::process::Command::new(env!("CARGO_BIN_EXE_coteach")).args(["bench", "load", "--participants", "3", "--url", &base, "--admin-token", ADMIN_TOKEN, "--study"]).arg(study).output().unwrap()
+        std::process::Command::new(env!("CARGO_BIN_EXE_coteach"))
+            .args(["bench", "load", "--participants", "3", "--url", &base, "--admin-token", ADMIN_TOKEN, "--study"])
+            .arg(study)
+            .output()
+            .unwrap()
     })
     .await
     .unwrap();

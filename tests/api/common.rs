@@ -1,8 +1,8 @@
 //! `spawn_app()`: the study server in-process on a free port with a fresh temp database.
 
-use coteach::startup::{Application, Config};
 use coteach::api;
 use coteach::game::{Counts, Solver, State, TIE_TOLERANCE};
+use coteach::startup::{Application, Config};
 use coteach::study::Study;
 use reqwest::StatusCode;
 use serde_json::{Value, json};
@@ -266,7 +266,12 @@ pub fn refused(got: (StatusCode, Value), status: StatusCode, code: &str) {
 pub fn hold_lock(db: &std::path::Path, seconds: u64) -> std::process::Child {
     use std::io::{BufRead, BufReader};
     let mut locker = std::process::Command::new("python3")
-        .args(["-c", &format!("import sqlite3,sys,time; c=sqlite3.connect(sys.argv[1], isolation_level=None); c.execute('BEGIN EXCLUSIVE'); print('locked', flush=True); time.sleep({seconds})")])
+        .args([
+            "-c",
+            &format!(
+                "import sqlite3,sys,time; c=sqlite3.connect(sys.argv[1], isolation_level=None); c.execute('BEGIN EXCLUSIVE'); print('locked', flush=True); time.sleep({seconds})"
+            ),
+        ])
         .arg(db)
         .stdout(std::process::Stdio::piped())
         .spawn()

@@ -111,13 +111,11 @@ async fn the_data_package_validates_against_its_own_files_and_platform_ids_stay_
     assert_eq!(package["profile"], "tabular-data-package");
     let resources = package["resources"].as_array().unwrap();
     let listed: BTreeSet<String> = resources.iter().map(|r| r["path"].as_str().unwrap().to_string()).collect();
-    let on_disk: BTreeSet<String> = std::fs::read_dir(&out)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().into_string().unwrap())
-        .filter(|n| n.ends_with(".csv"))
-        .collect();
+    let on_disk: BTreeSet<String> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).filter(|n| n.ends_with(".csv")).collect();
     assert_eq!(listed, on_disk);
-    for want in ["participants.csv", "rounds.csv", "turns.csv", "survey.csv", "items.csv", "teaching_views.csv", "teaching_plays.csv", "stage_events.csv", "audit.csv", "codebook.csv"] {
+    for want in
+        ["participants.csv", "rounds.csv", "turns.csv", "survey.csv", "items.csv", "teaching_views.csv", "teaching_plays.csv", "stage_events.csv", "audit.csv", "codebook.csv"]
+    {
         assert!(listed.contains(want), "{want}");
     }
     let mut cells = 0usize;
@@ -189,7 +187,8 @@ async fn the_data_package_validates_against_its_own_files_and_platform_ids_stay_
     // Views: a row per demonstration served or score sheet shown, with its plays; each play
     // and each stage entered in a row of its own.
     let (vh, views) = read_csv(&out.join("teaching_views.csv"));
-    let served: i64 = sqlx::query_scalar("SELECT (SELECT COUNT(*) FROM demonstration_serves) + (SELECT COUNT(*) FROM demonstration_views WHERE demonstration < 0)").fetch_one(&db).await.unwrap();
+    let served: i64 =
+        sqlx::query_scalar("SELECT (SELECT COUNT(*) FROM demonstration_serves) + (SELECT COUNT(*) FROM demonstration_views WHERE demonstration < 0)").fetch_one(&db).await.unwrap();
     assert_eq!(views.len() as i64, served);
     let watched = views.iter().filter(|v| v[col(&vh, "viewed_at")] != "NA").count() as i64;
     let stored_views: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM demonstration_views").fetch_one(&db).await.unwrap();
@@ -208,7 +207,11 @@ async fn the_data_package_validates_against_its_own_files_and_platform_ids_stay_
     let stored_events: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM stage_events").fetch_one(&db).await.unwrap();
     assert_eq!(stages.len() as i64, stored_events);
     let finisher = &codes[0];
-    let path: Vec<String> = stages.iter().filter(|e| &e[0] == finisher).map(|e| format!("{}{}", e[col(&sh, "stage")], if e[col(&sh, "round")] == "NA" { String::new() } else { e[col(&sh, "round")].clone() })).collect();
+    let path: Vec<String> = stages
+        .iter()
+        .filter(|e| &e[0] == finisher)
+        .map(|e| format!("{}{}", e[col(&sh, "stage")], if e[col(&sh, "round")] == "NA" { String::new() } else { e[col(&sh, "round")].clone() }))
+        .collect();
     assert_eq!(path.first().map(String::as_str), Some("practice"));
     assert_eq!(path.last().map(String::as_str), Some("done"));
     assert!(path.contains(&"teaching0".to_string()) && path.contains(&"strategy3".to_string()) && path.contains(&"survey".to_string()), "{path:?}");
@@ -223,7 +226,8 @@ async fn the_data_package_validates_against_its_own_files_and_platform_ids_stay_
     assert_eq!(items[0][2], study.survey.items[0].text);
     // Completion codes, as the participants were given them.
     let (ph, people) = read_csv(&out.join("participants.csv"));
-    let given: BTreeMap<String, Option<String>> = sqlx::query_as::<_, (String, Option<String>)>("SELECT code, completion_code FROM participants").fetch_all(&db).await.unwrap().into_iter().collect();
+    let given: BTreeMap<String, Option<String>> =
+        sqlx::query_as::<_, (String, Option<String>)>("SELECT code, completion_code FROM participants").fetch_all(&db).await.unwrap().into_iter().collect();
     for p in &people {
         let code = given[&p[col(&ph, "participant")]].clone().unwrap_or_else(|| "NA".into());
         assert_eq!(p[col(&ph, "completion_code")], code);

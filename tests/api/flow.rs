@@ -147,7 +147,8 @@ async fn duplicate_and_out_of_order_turns_are_answered_as_spec_says() {
     let db = app.db().await;
     let rows: Vec<(i64, String, Option<f64>)> = sqlx::query_as("SELECT turn, human, decision_ms FROM turns ORDER BY turn").fetch_all(&db).await.unwrap();
     assert_eq!(rows, vec![(0, "duck".into(), Some(1200.0)), (1, "duck".into(), None)]);
-    let (turn, shown, received): (i64, String, String) = sqlx::query_as("SELECT g.turn, t.shown_at, t.received_at FROM games g JOIN turns t ON t.game_id = g.id WHERE t.turn = 0").fetch_one(&db).await.unwrap();
+    let (turn, shown, received): (i64, String, String) =
+        sqlx::query_as("SELECT g.turn, t.shown_at, t.received_at FROM games g JOIN turns t ON t.game_id = g.id WHERE t.turn = 0").fetch_one(&db).await.unwrap();
     assert_eq!(turn, 2);
     assert!(shown <= received);
     // Many copies of the same turn at once still store it once.

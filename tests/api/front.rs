@@ -131,7 +131,10 @@ async fn too_fast_case(app: &TestApp, c: &Client) {
 
 #[tokio::test]
 async fn with_a_platform_code_in_the_completion_url_that_code_is_shown_and_answered() {
-    let (app, _dir) = app_with_study(|t| t.replace("completion_url = \"\"", "completion_url = \"https://app.prolific.example/submissions/complete?cc=C1ABCDEF\"").replace("min_step_ms = 500", "min_step_ms = 0")).await;
+    let (app, _dir) = app_with_study(|t| {
+        t.replace("completion_url = \"\"", "completion_url = \"https://app.prolific.example/submissions/complete?cc=C1ABCDEF\"").replace("min_step_ms = 500", "min_step_ms = 0")
+    })
+    .await;
     let (c, _) = app.enrol().await;
     let token = c.token.clone().unwrap();
     run_to_completion_step(&c, &app.study, Play::Greedy).await;
@@ -270,20 +273,19 @@ async fn questionnaire_items_come_in_a_stored_seeded_order_per_participant() {
             play_game(&c, &app.study, &format!("/api/v1/rounds/{i}"), r["configuration"].as_str().unwrap(), Play::Greedy).await;
             c.post(&format!("/api/v1/rounds/{i}/strategy"), json!({"choice": r["configuration"]})).await;
         }
-        let shown = |body: &str| -> Vec<String> {
-            body.match_indices("id=\"item-").map(|(i, _)| body[i + 9..].split('"').next().unwrap().to_string()).collect()
-        };
+        let shown = |body: &str| -> Vec<String> { body.match_indices("id=\"item-").map(|(i, _)| body[i + 9..].split('"').next().unwrap().to_string()).collect() };
         let first = get(&app, Some(&token), "/study/survey").await;
         assert_eq!(first.status, StatusCode::OK);
         let again = get(&app, Some(&token), "/study/survey").await;
         assert_eq!(shown(&first.body), shown(&again.body), "the same order on every reload");
         let db = app.db().await;
         let code = code_of(&app, &token).await;
-        let stored: Vec<String> = sqlx::query_scalar("SELECT o.item_id FROM survey_item_orders o JOIN participants p ON p.id = o.participant_id WHERE p.code = ? ORDER BY o.position")
-            .bind(&code)
-            .fetch_all(&db)
-            .await
-            .unwrap();
+        let stored: Vec<String> =
+            sqlx::query_scalar("SELECT o.item_id FROM survey_item_orders o JOIN participants p ON p.id = o.participant_id WHERE p.code = ? ORDER BY o.position")
+                .bind(&code)
+                .fetch_all(&db)
+                .await
+                .unwrap();
         db.close().await;
         assert_eq!(shown(&first.body), stored);
         assert_eq!(stored.len(), app.study.survey.items.len());

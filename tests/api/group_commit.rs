@@ -79,12 +79,11 @@ async fn a_batch_that_cannot_commit_leaves_nothing_in_the_database_or_in_memory(
         assert_eq!(e["error"]["code"], "unavailable", "{e}");
     }
     let db = SqlitePool::connect_with(SqliteConnectOptions::new().filename(dir.path().join("study.db")).read_only(true)).await.unwrap();
-    let rows: Vec<(String, i64, String)> = sqlx::query_as(
-        "SELECT p.code, t.turn, t.human FROM turns t JOIN games g ON g.id = t.game_id JOIN participants p ON p.id = g.participant_id WHERE g.round = -1",
-    )
-    .fetch_all(&db)
-    .await
-    .unwrap();
+    let rows: Vec<(String, i64, String)> =
+        sqlx::query_as("SELECT p.code, t.turn, t.human FROM turns t JOIN games g ON g.id = t.game_id JOIN participants p ON p.id = g.participant_id WHERE g.round = -1")
+            .fetch_all(&db)
+            .await
+            .unwrap();
     let mut stored: HashMap<String, Vec<(u64, String)>> = HashMap::new();
     for (code, turn, human) in rows {
         stored.entry(code).or_default().push((turn as u64, human));

@@ -117,7 +117,14 @@ async fn login_guesses_lock_out_only_the_guessing_address() {
         assert_eq!(login(&experimenter, &app, ADMIN_TOKEN, "/admin").await.status(), StatusCode::SEE_OTHER);
     }
     // Without COTEACH_TRUST_PROXY a forged X-Forwarded-For changes nothing.
-    let r = attacker.post(format!("{}/admin/login", app.base)).header("origin", &app.base).header("x-forwarded-for", "198.51.100.1").form(&[("token", ADMIN_TOKEN)]).send().await.unwrap();
+    let r = attacker
+        .post(format!("{}/admin/login", app.base))
+        .header("origin", &app.base)
+        .header("x-forwarded-for", "198.51.100.1")
+        .form(&[("token", ADMIN_TOKEN)])
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), StatusCode::TOO_MANY_REQUESTS);
 }
 
@@ -157,7 +164,14 @@ async fn next_is_followed_only_as_a_same_site_path() {
         assert_eq!(r.headers()["location"], to, "{next:?}");
     }
     // Raw bytes in the form body, as the issue sent them: a redirect, never a 500.
-    let r = http.post(format!("{}/admin/login", app.base)).header("origin", &app.base).header("content-type", "application/x-www-form-urlencoded").body(format!("token={ADMIN_TOKEN}&next=/admin%0d%0aX")).send().await.unwrap();
+    let r = http
+        .post(format!("{}/admin/login", app.base))
+        .header("origin", &app.base)
+        .header("content-type", "application/x-www-form-urlencoded")
+        .body(format!("token={ADMIN_TOKEN}&next=/admin%0d%0aX"))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), StatusCode::SEE_OTHER);
     assert_eq!(r.headers()["location"], "/admin");
     let r = http.get(format!("{}/admin/login?next=%2F%2Fevil.example", app.base)).send().await.unwrap();
@@ -209,7 +223,14 @@ async fn a_lock_held_12_s_gives_503s_within_the_busy_timeout_and_waits_do_not_ad
             let r = if i % 2 == 0 {
                 anon.http.post(format!("{}/api/v1/participants", anon.base)).json(&json!({"consent": true})).send().await.unwrap()
             } else {
-                player.http.post(format!("{}/api/v1/practice/game/turns", player.base)).bearer_auth(player.token.as_ref().unwrap()).json(&json!({"turn": 0, "action": "none"})).send().await.unwrap()
+                player
+                    .http
+                    .post(format!("{}/api/v1/practice/game/turns", player.base))
+                    .bearer_auth(player.token.as_ref().unwrap())
+                    .json(&json!({"turn": 0, "action": "none"}))
+                    .send()
+                    .await
+                    .unwrap()
             };
             let retry = r.headers().get("retry-after").and_then(|v| v.to_str().ok()).map(str::to_string);
             let status = r.status();
@@ -421,7 +442,10 @@ async fn half_sent_requests_do_not_lock_out_participants_or_health_checks() {
     let (p50, p99) = (percentile(&mut times, 0.5), percentile(&mut times, 0.99));
     let answered = health.iter().filter(|(s, _)| *s == 200).count();
     let slowest_health = health.iter().map(|(_, ms)| *ms).fold(0.0, f64::max);
-    eprintln!("half-sent flood, server limited to 1,024 files: {n} turns p50 {p50:.1} ms p99 {p99:.1} ms, {errors} errors; health {answered}/{} answered, slowest {slowest_health:.0} ms; {opened} attacking connections opened", health.len());
+    eprintln!(
+        "half-sent flood, server limited to 1,024 files: {n} turns p50 {p50:.1} ms p99 {p99:.1} ms, {errors} errors; health {answered}/{} answered, slowest {slowest_health:.0} ms; {opened} attacking connections opened",
+        health.len()
+    );
     assert_eq!(errors, 0);
     assert!(n > 500, "{n} turns");
     assert!(p99 < 50.0, "turn p99 {p99:.1} ms");

@@ -215,12 +215,8 @@ async fn admin_login_is_rate_limited() {
 fn logs_hold_no_tokens_or_platform_ids() {
     use std::io::{BufRead, BufReader, Read};
     let dir = tempfile::tempdir().unwrap();
-    let mut child = crate::restart::serve_command(dir.path(), &[])
-        .env("COTEACH_LOG", "debug")
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child =
+        crate::restart::serve_command(dir.path(), &[]).env("COTEACH_LOG", "debug").stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
     // Drain the log from the start: a full pipe would stall the server.
     let mut stderr = child.stderr.take().unwrap();
     let reader = std::thread::spawn(move || {
@@ -288,7 +284,12 @@ fn json_value() -> impl Strategy<Value = Value> {
         (-1e12f64..1e12).prop_map(Value::from),
         prop_oneof![Just("duck".to_string()), Just("lego".to_string()), Just("none".to_string()), "\\PC{0,6}"].prop_map(Value::from),
     ];
-    leaf.prop_recursive(2, 8, 3, |inner| prop_oneof![proptest::collection::vec(inner.clone(), 0..3).prop_map(Value::from), proptest::collection::btree_map("[a-z_]{1,8}", inner, 0..3).prop_map(|m| Value::Object(m.into_iter().collect()))])
+    leaf.prop_recursive(2, 8, 3, |inner| {
+        prop_oneof![
+            proptest::collection::vec(inner.clone(), 0..3).prop_map(Value::from),
+            proptest::collection::btree_map("[a-z_]{1,8}", inner, 0..3).prop_map(|m| Value::Object(m.into_iter().collect()))
+        ]
+    })
 }
 
 fn turn_body() -> impl Strategy<Value = Value> {
@@ -359,10 +360,12 @@ async fn simultaneous_completions_issue_one_code() {
     let app = spawn_app().await;
     let (c, _) = app.enrol().await;
     run_to_completion_step(&c, &app.study, Play::Optimal).await;
-    let tasks: Vec<_> = (0..8).map(|_| {
-        let c = c.clone();
-        tokio::spawn(async move { c.post_empty("/api/v1/complete").await })
-    }).collect();
+    let tasks: Vec<_> = (0..8)
+        .map(|_| {
+            let c = c.clone();
+            tokio::spawn(async move { c.post_empty("/api/v1/complete").await })
+        })
+        .collect();
     let mut codes = Vec::new();
     let mut refused = 0;
     for t in tasks {

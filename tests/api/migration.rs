@@ -39,10 +39,8 @@ fn parse(text: &str) -> (Vec<String>, Vec<Vec<String>>) {
 }
 
 async fn counts(pool: &SqlitePool) -> BTreeMap<String, i64> {
-    let tables: Vec<String> = sqlx::query_scalar("SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%' AND name NOT LIKE '_sqlx%'")
-        .fetch_all(pool)
-        .await
-        .unwrap();
+    let tables: Vec<String> =
+        sqlx::query_scalar("SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%' AND name NOT LIKE '_sqlx%'").fetch_all(pool).await.unwrap();
     let mut out = BTreeMap::new();
     for t in tables {
         out.insert(t.clone(), sqlx::query_scalar(sqlx::AssertSqlSafe(format!("SELECT COUNT(*) FROM \"{t}\""))).fetch_one(pool).await.unwrap());
@@ -74,7 +72,8 @@ async fn a_schema_0001_database_opened_by_this_code_gives_the_same_exports() {
     for (t, n) in &before {
         assert_eq!(after.get(t), Some(n), "{t}");
     }
-    let strict: Vec<(String, i64)> = sqlx::query_as("SELECT name, strict FROM pragma_table_list WHERE schema = 'main' AND name NOT LIKE 'sqlite_%' AND name NOT LIKE '_sqlx%'").fetch_all(&new).await.unwrap();
+    let strict: Vec<(String, i64)> =
+        sqlx::query_as("SELECT name, strict FROM pragma_table_list WHERE schema = 'main' AND name NOT LIKE 'sqlite_%' AND name NOT LIKE '_sqlx%'").fetch_all(&new).await.unwrap();
     assert!(strict.iter().all(|(_, s)| *s == 1), "every table STRICT: {strict:?}");
     let fk: Vec<(String,)> = sqlx::query_as("SELECT \"table\" FROM pragma_foreign_key_check").fetch_all(&new).await.unwrap();
     assert!(fk.is_empty(), "{fk:?}");

@@ -222,7 +222,8 @@ async fn walk(app: &TestApp) -> String {
     redirects(app, &token, "/study/instructions/9", "/study/instructions/1").await;
     redirects(app, &token, "/study/rounds/0/teaching", "/study/instructions/1").await;
     redirects(app, &token, "/study/survey", "/study/instructions/1").await;
-    let body = renders(app, t, "/study/practice", &["Practice game", "data-action=\"duck\"", "data-action=\"none\"", "<noscript>", "aria-live=\"polite\"", "/static/js/game.js"]).await;
+    let body =
+        renders(app, t, "/study/practice", &["Practice game", "data-action=\"duck\"", "data-action=\"none\"", "<noscript>", "aria-live=\"polite\"", "/static/js/game.js"]).await;
     let data = json_block(&body, "game-data");
     assert_eq!(data["api"], "/api/v1/practice/game");
     assert_eq!(data["kinds"], json!(["duck", "lego"]));
@@ -332,7 +333,8 @@ async fn every_page_of_the_study_renders_at_its_step_and_only_there() {
     seen.sort();
     assert_eq!(seen, ["easy", "explicit", "hard", "medium"]);
     let db = app.db().await;
-    let (done, survey): (i64, i64) = sqlx::query_as("SELECT (SELECT COUNT(*) FROM participants WHERE stage = 'done'), (SELECT COUNT(*) FROM survey_answers)").fetch_one(&db).await.unwrap();
+    let (done, survey): (i64, i64) =
+        sqlx::query_as("SELECT (SELECT COUNT(*) FROM participants WHERE stage = 'done'), (SELECT COUNT(*) FROM survey_answers)").fetch_one(&db).await.unwrap();
     assert_eq!(done, 4);
     assert_eq!(survey as usize, 4 * app.study.survey.items.len());
 }

@@ -63,9 +63,8 @@ impl CrashBot {
             g = got;
         }
         while g["done"] == false {
-            let legal: Vec<String> = std::iter::once("none".to_string())
-                .chain(g["counts"].as_object().unwrap().iter().filter(|(_, c)| c.as_u64().unwrap() > 0).map(|(k, _)| k.clone()))
-                .collect();
+            let legal: Vec<String> =
+                std::iter::once("none".to_string()).chain(g["counts"].as_object().unwrap().iter().filter(|(_, c)| c.as_u64().unwrap() > 0).map(|(k, _)| k.clone())).collect();
             let action = legal[self.rng.random_range(0..legal.len())].clone();
             let turn = g["turn"].as_u64().unwrap();
             let (st, a) = self.send(reqwest::Method::POST, &format!("{prefix}/game/turns"), Some(json!({"turn": turn, "action": action}))).await;
@@ -167,12 +166,11 @@ async fn kill_9_under_load_loses_no_acknowledged_turn() {
     let db = SqlitePool::connect_with(SqliteConnectOptions::new().filename(dir.path().join("study.db"))).await.unwrap();
     let check: String = sqlx::query_scalar("PRAGMA integrity_check").fetch_one(&db).await.unwrap();
     assert_eq!(check, "ok");
-    let stored: Vec<(String, i64, i64, String)> = sqlx::query_as(
-        "SELECT p.code, g.round, t.turn, t.answer FROM turns t JOIN games g ON g.id = t.game_id JOIN participants p ON p.id = g.participant_id",
-    )
-    .fetch_all(&db)
-    .await
-    .unwrap();
+    let stored: Vec<(String, i64, i64, String)> =
+        sqlx::query_as("SELECT p.code, g.round, t.turn, t.answer FROM turns t JOIN games g ON g.id = t.game_id JOIN participants p ON p.id = g.participant_id")
+            .fetch_all(&db)
+            .await
+            .unwrap();
     let mut by_key: BTreeMap<(String, i64, i64), Vec<Value>> = BTreeMap::new();
     for (code, round, turn, answer) in stored {
         by_key.entry((code, round, turn)).or_default().push(serde_json::from_str(&answer).unwrap());
@@ -209,7 +207,8 @@ fn start_up_refusals_are_clear() {
     let study = repo_file("study.toml").display().to_string();
     let bundle = dir.path().join("teaching.json").display().to_string();
     // The database's directory does not exist.
-    let err = serve_expecting_failure(&[("COTEACH_STUDY", study.clone()), ("COTEACH_BUNDLE", bundle.clone()), ("COTEACH_DB", dir.path().join("no/such/dir/x.db").display().to_string())]);
+    let err =
+        serve_expecting_failure(&[("COTEACH_STUDY", study.clone()), ("COTEACH_BUNDLE", bundle.clone()), ("COTEACH_DB", dir.path().join("no/such/dir/x.db").display().to_string())]);
     assert!(err.contains("does not exist"), "{err}");
     // A read-only place (procfs refuses new files even to root).
     let err = serve_expecting_failure(&[("COTEACH_STUDY", study.clone()), ("COTEACH_BUNDLE", bundle.clone()), ("COTEACH_DB", "/proc/coteach-test.db".into())]);
@@ -222,10 +221,18 @@ fn start_up_refusals_are_clear() {
     let text = std::fs::read_to_string(repo_file("study.toml")).unwrap().replacen("weights = [3, 1, 1, 3, -1]", "weights = [3, 1, 1]", 1);
     std::fs::write(&broken, &text).unwrap();
     let line = text[..text.find("weights = [3, 1, 1]").unwrap()].matches('\n').count() + 1;
-    let err = serve_expecting_failure(&[("COTEACH_STUDY", broken.display().to_string()), ("COTEACH_BUNDLE", bundle.clone()), ("COTEACH_DB", dir.path().join("a.db").display().to_string())]);
+    let err = serve_expecting_failure(&[
+        ("COTEACH_STUDY", broken.display().to_string()),
+        ("COTEACH_BUNDLE", bundle.clone()),
+        ("COTEACH_DB", dir.path().join("a.db").display().to_string()),
+    ]);
     assert!(err.contains(&format!("line {line}, field `configurations[0].weights`")), "{err}");
     // A study file that is not there.
-    let err = serve_expecting_failure(&[("COTEACH_STUDY", dir.path().join("none.toml").display().to_string()), ("COTEACH_BUNDLE", bundle), ("COTEACH_DB", dir.path().join("a.db").display().to_string())]);
+    let err = serve_expecting_failure(&[
+        ("COTEACH_STUDY", dir.path().join("none.toml").display().to_string()),
+        ("COTEACH_BUNDLE", bundle),
+        ("COTEACH_DB", dir.path().join("a.db").display().to_string()),
+    ]);
     assert!(err.contains("cannot read"), "{err}");
 }
 
@@ -246,7 +253,6 @@ async fn a_stale_teaching_bundle_is_recomputed() {
     server.child.wait().unwrap();
 }
 
-
 #[tokio::test]
 async fn a_locked_database_answers_503_and_recovers() {
     let dir = tempfile::tempdir().unwrap();
@@ -264,7 +270,11 @@ async fn a_locked_database_answers_503_and_recovers() {
     assert!(again.headers().contains_key(reqwest::header::RETRY_AFTER), "a temporary refusal says when to try again");
     // Health is honest: reads work, writes do not.
     let (st, h) = anon.get("/healthz").await;
-    assert_eq!((st, h["status"].as_str(), h["reads"].as_str(), h["writes"].as_str()), (StatusCode::SERVICE_UNAVAILABLE, Some("unavailable"), Some("ok"), Some("unavailable")), "{h}");
+    assert_eq!(
+        (st, h["status"].as_str(), h["reads"].as_str(), h["writes"].as_str()),
+        (StatusCode::SERVICE_UNAVAILABLE, Some("unavailable"), Some("ok"), Some("unavailable")),
+        "{h}"
+    );
     locker.kill().unwrap();
     locker.wait().unwrap();
     let (st, _) = anon.post("/api/v1/participants", json!({"consent": true})).await;

@@ -80,8 +80,7 @@ async fn optimal_bot_scores_ratio_one() {
     let report = app.simulate(&config(BotKind::Optimal, 8, 1)).await;
     assert!(report.outcomes.iter().all(|o| o.accuracy() == 1.0 && o.mean_ratio() == 1.0));
     let db = app.db().await;
-    let games: Vec<(i64, bool, Option<f64>, f64, f64)> =
-        sqlx::query_as("SELECT round, done, performance_ratio, score, optimal_score FROM games").fetch_all(&db).await.unwrap();
+    let games: Vec<(i64, bool, Option<f64>, f64, f64)> = sqlx::query_as("SELECT round, done, performance_ratio, score, optimal_score FROM games").fetch_all(&db).await.unwrap();
     assert_eq!(games.len(), 8 * 5, "a practice and four rounds each");
     for (round, done, ratio, score, optimal) in games {
         assert!(done);
@@ -174,8 +173,23 @@ fn simulate_args(extra: &[&str]) -> coteach::cli::simulate::SimulateArgs {
 fn sweep_through_the_api_repeats_and_varies_only_what_its_parameters_touch() {
     use coteach::simulate::report::hypotheses;
     let args = simulate_args(&[
-        "--sweep", "--participants", "8", "--seed", "4", "--mcmc-samples", "600", "--burn-in", "200", "--concurrency", "4",
-        "--sweep-noise", "0,0.5", "--sweep-memory", "all", "--sweep-depth", "1,exact",
+        "--sweep",
+        "--participants",
+        "8",
+        "--seed",
+        "4",
+        "--mcmc-samples",
+        "600",
+        "--burn-in",
+        "200",
+        "--concurrency",
+        "4",
+        "--sweep-noise",
+        "0,0.5",
+        "--sweep-memory",
+        "all",
+        "--sweep-depth",
+        "1,exact",
     ]);
     let (table, runs) = coteach::cli::simulate::sweep(&args).unwrap();
     let (again, _) = coteach::cli::simulate::sweep(&args).unwrap();

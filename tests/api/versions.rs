@@ -299,7 +299,8 @@ async fn deleting_a_participant_removes_every_row_and_writes_the_audit_line() {
     );
     // In no export but the audit log, in no figure.
     for file in ["participants.csv", "rounds.csv", "turns.csv", "survey.csv", "platform_ids_CONFIDENTIAL.csv"] {
-        let csv = http.get(format!("{}/admin/export/{file}?simulated=include&version=all&phase=all", app.base)).bearer_auth(ADMIN_TOKEN).send().await.unwrap().text().await.unwrap();
+        let csv =
+            http.get(format!("{}/admin/export/{file}?simulated=include&version=all&phase=all", app.base)).bearer_auth(ADMIN_TOKEN).send().await.unwrap().text().await.unwrap();
         assert!(!csv.contains(&code) && !csv.contains("PID_WITHDRAWS"), "{file}");
     }
     let audit_csv = http.get(format!("{}/admin/export/audit.csv", app.base)).bearer_auth(ADMIN_TOKEN).send().await.unwrap().text().await.unwrap();

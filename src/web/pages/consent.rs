@@ -2,14 +2,14 @@
 //! recruiting platform's ids in hidden fields; the form enrols the participant.
 
 use super::{PageMeta, cookie_participant, error_page, render, step_url};
+use crate::api::Enrolment;
+use crate::app::AppError;
+use crate::app::enrolment::enrol;
 use crate::store::ParticipantRow;
 use crate::study::{DemographicKind, Stage};
 use crate::web::AppState;
 use crate::web::auth::{PARTICIPANT_COOKIE, set_cookie};
 use crate::web::limits::ClientIp;
-use crate::api::Enrolment;
-use crate::app::AppError;
-use crate::app::enrolment::enrol;
 use askama::Template;
 use axum::extract::{Form, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
@@ -196,14 +196,7 @@ pub async fn submit(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, 
         })
         .collect();
     let given = |k: &str| Some(q.get(k).cloned().unwrap_or_default()).filter(|s| !s.is_empty());
-    let e = Enrolment {
-        consent: Some(true),
-        prolific_pid: given("prolific_pid"),
-        study_id: given("study_id"),
-        session_id: given("session_id"),
-        demographics,
-        simulated: false,
-    };
+    let e = Enrolment { consent: Some(true), prolific_pid: given("prolific_pid"), study_id: given("study_id"), session_id: given("session_id"), demographics, simulated: false };
     match enrol(&state, &e).await {
         Ok(done) => {
             let cookie = set_cookie(PARTICIPANT_COOKIE, &done.token, state.secure_cookies, 30);

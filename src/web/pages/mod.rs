@@ -41,10 +41,7 @@ pub fn router() -> Router<Arc<AppState>> {
         // `?v=` of this release: the content never changes under that URL, browsers keep it
         // for a year. Other static URLs (old links, modules' relative imports) revalidate.
         .route("/static/js/{file}", get(js_module))
-        .nest_service(
-            "/static",
-            tower::ServiceBuilder::new().layer(axum::middleware::from_fn(static_cache)).service(tower_http::services::ServeDir::new(static_dir())),
-        )
+        .nest_service("/static", tower::ServiceBuilder::new().layer(axum::middleware::from_fn(static_cache)).service(tower_http::services::ServeDir::new(static_dir())))
 }
 
 async fn static_cache(req: axum::extract::Request, next: axum::middleware::Next) -> Response {

@@ -2,19 +2,19 @@
 //! strategy question, the questionnaire and the completion code.
 
 use super::{PageMeta, cookie_participant, error_page, participant_at, points, render, script_json, step_url, title_case};
-use crate::store::ParticipantRow;
-use crate::study::{Position, Stage};
-use crate::app::games::PRACTICE;
+use crate::api::{Completion, TeachingMaterial};
 use crate::app::AppError;
+use crate::app::games::PRACTICE;
 use crate::app::questions::{answer_strategy, check_answers, finish, store_survey, strategy_options};
 use crate::app::teaching::{material, read_teaching};
+use crate::store::ParticipantRow;
+use crate::study::bundle::DemonstrationJson;
+use crate::study::{Position, Stage};
 use crate::web::{AppState, round_param, same_origin};
 use askama::Template;
 use axum::extract::{Form, Path, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Redirect, Response};
-use crate::api::{Completion, TeachingMaterial};
-use crate::study::bundle::DemonstrationJson;
 use serde::Serialize;
 use serde_json::{Map, Value};
 use std::sync::Arc;
@@ -85,7 +85,8 @@ pub async fn instructions(State(state): State<Arc<AppState>>, headers: HeaderMap
     };
     let last = screen == INSTRUCTION_SCREENS;
     let t = InstructionsPage {
-        page: PageMeta::new(&state, Some(&p), format!("How the game works ({screen} of {INSTRUCTION_SCREENS})")).with_progress_within((screen - 1) as f64 / (INSTRUCTION_SCREENS + 1) as f64, rounds(&p) as u32),
+        page: PageMeta::new(&state, Some(&p), format!("How the game works ({screen} of {INSTRUCTION_SCREENS})"))
+            .with_progress_within((screen - 1) as f64 / (INSTRUCTION_SCREENS + 1) as f64, rounds(&p) as u32),
         screen,
         screens: INSTRUCTION_SCREENS,
         rounds: rounds(&p),
@@ -254,7 +255,15 @@ fn game_page(state: &AppState, p: &ParticipantRow, round: i64) -> Response {
         }
     };
     let api = if practice { "/api/v1/practice/game".to_string() } else { format!("/api/v1/rounds/{round}/game") };
-    let data = GameData { step_cost: practice.then(|| state.study.practice.weights.step_cost()), practice, round: (!practice).then_some(round), rounds: rounds(p), kinds: kinds(state), api, next: "/study" };
+    let data = GameData {
+        step_cost: practice.then(|| state.study.practice.weights.step_cost()),
+        practice,
+        round: (!practice).then_some(round),
+        rounds: rounds(p),
+        kinds: kinds(state),
+        api,
+        next: "/study",
+    };
     // (kind, label, keyboard key): the first letter of the name, W is for waiting.
     let kinds = kinds(state)
         .into_iter()
@@ -268,15 +277,7 @@ fn game_page(state: &AppState, p: &ParticipantRow, round: i64) -> Response {
     if practice {
         page = page.with_progress_within(INSTRUCTION_SCREENS as f64 / (INSTRUCTION_SCREENS + 1) as f64, rounds(p) as u32);
     }
-    let t = GamePage {
-        page,
-        practice,
-        round_number: round + 1,
-        rounds: rounds(p),
-        sheet,
-        kinds,
-        data: script_json(&data),
-    };
+    let t = GamePage { page, practice, round_number: round + 1, rounds: rounds(p), sheet, kinds, data: script_json(&data) };
     render(StatusCode::OK, &t)
 }
 
@@ -343,9 +344,7 @@ pub async fn strategy_submit(State(state): State<Arc<AppState>>, headers: Header
     };
     match answer_strategy(&state, &p, round, &choice).await {
         Ok(()) => Redirect::to("/study").into_response(),
-        Err(AppError::Invalid { .. }) => {
-            render(StatusCode::UNPROCESSABLE_ENTITY, &strategy_page(&state, &p, round, Some("Please choose one of the answers.".into())))
-        }
+        Err(AppError::Invalid { .. }) => render(StatusCode::UNPROCESSABLE_ENTITY, &strategy_page(&state, &p, round, Some("Please choose one of the answers.".into()))),
         Err(e) => error_page(&state, e),
     }
 }
@@ -447,20 +446,19 @@ pub async fn survey_submit(State(state): State<Arc<AppState>>, headers: HeaderMa
         return error_page(&state, e);
     }
     let items = &state.study.survey.items;
-    let answers: Map<String, Value> = f
-        .into_iter()
-        .filter(|(k, _)| items.iter().any(|i| &i.id == k))
-        .filter_map(|(k, v)| v.trim().parse::<i64>().ok().map(|n| (k, Value::from(n))))
-        .collect();
+    let answers: Map<String, Value> =
+        f.into_iter().filter(|(k, _)| items.iter().any(|i| &i.id == k)).filter_map(|(k, v)| v.trim().parse::<i64>().ok().map(|n| (k, Value::from(n)))).collect();
     match check_answers(&state, &answers) {
         Ok(checked) => match store_survey(&state, &p, &checked).await {
             Ok(()) => Redirect::to("/study").into_response(),
             Err(e) => error_page(&state, e),
         },
         Err(_) => {
-            let missing = items.iter().filter(|i| !answers.get(&i.id).and_then(Value::as_i64).is_some_and(|v| (state.study.survey.min..=state.study.survey.max).contains(&v))).count();
+            let missing =
+                items.iter().filter(|i| !answers.get(&i.id).and_then(Value::as_i64).is_some_and(|v| (state.study.survey.min..=state.study.survey.max).contains(&v))).count();
             let msg = format!("Please answer every statement: {missing} still without an answer (marked below).");
-            let valid: Map<String, Value> = answers.into_iter().filter(|(_, v)| v.as_i64().is_some_and(|v| (state.study.survey.min..=state.study.survey.max).contains(&v))).collect();
+            let valid: Map<String, Value> =
+                answers.into_iter().filter(|(_, v)| v.as_i64().is_some_and(|v| (state.study.survey.min..=state.study.survey.max).contains(&v))).collect();
             let order = match crate::app::questions::item_order(&state, &p).await {
                 Ok(o) => o,
                 Err(e) => return error_page(&state, e),
