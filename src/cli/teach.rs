@@ -33,7 +33,7 @@ pub fn run(args: TeachArgs) -> anyhow::Result<()> {
     if args.json {
         print!("{json}");
     } else {
-        print!("{}", table(&bundle));
+        print!("{}", table(&bundle, study.kinds.names()));
     }
     // The report is printed either way; a lossy teaching set stops here, before a bundle
     // the server would refuse is written.
@@ -56,16 +56,31 @@ pub fn run(args: TeachArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn table(b: &bundle::Bundle) -> String {
+pub fn table(b: &bundle::Bundle, kinds: &[String]) -> String {
     let mut out = format!(
-        "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9} {:>8} {:>9} {:>7} {:>5} {:>3}  {}\n",
-        "configuration", "k", "target", "uncovered", "greedy", "added", "demos", "steps", "loss_mean", "loss_max", "game_loss", "slack", "exact", "gap", "contexts shown"
+        "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9} {:>8} {:>9} {:>7} {:>10} {:>5} {:>3}  {}\n",
+        "configuration",
+        "k",
+        "target",
+        "uncovered",
+        "greedy",
+        "added",
+        "demos",
+        "steps",
+        "loss_mean",
+        "loss_max",
+        "game_loss",
+        "slack",
+        "objective",
+        "exact",
+        "gap",
+        "contexts shown"
     );
     for c in &b.configurations {
         for l in &c.levels {
             let shown: Vec<String> = l.demonstrations.iter().map(|d| format!("({})", d.counts.values().map(|v| v.to_string()).collect::<Vec<_>>().join(","))).collect();
             out += &format!(
-                "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9.4} {:>8.4} {:>9.4} {:>7.3} {:>5} {:>3}  {}\n",
+                "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9.4} {:>8.4} {:>9.4} {:>7.3} {:>10.4} {:>5} {:>3}  {}\n",
                 c.name,
                 l.k,
                 l.target,
@@ -78,6 +93,7 @@ pub fn table(b: &bundle::Bundle) -> String {
                 l.loss_max,
                 l.game_loss_max,
                 l.learner_slack,
+                l.learner_objective,
                 l.exact_minimum.map(|e| e.to_string()).unwrap_or_else(|| "-".into()),
                 // The greedy cover's excess over the exact minimum cover.
                 l.exact_minimum.map(|e| (l.greedy - e).to_string()).unwrap_or_else(|| "-".into()),
@@ -85,5 +101,6 @@ pub fn table(b: &bundle::Bundle) -> String {
             );
         }
     }
+    out += &format!("contexts as counts of ({}); gap = greedy - exact minimum cover\n", kinds.join(", "));
     out
 }

@@ -10,8 +10,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 /// The rules a bundle was computed by: a bundle of other rules is recomputed even for the
-/// same study file (here: SPEC 2.5's soft-margin learner replaced the hard margin).
-pub const ENGINE: &str = "scot-soft-margin-1";
+/// same study file (here: the soft-margin learner of SPEC 2.5 takes each distinct constraint
+/// of a set once and is certified optimal by its KKT conditions and a second method).
+pub const ENGINE: &str = "scot-soft-margin-2";
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Bundle {
@@ -46,6 +47,10 @@ pub struct Level {
     pub learner_weights: Vec<f64>,
     /// The soft-margin learner's total slack: 0 where a hard margin exists.
     pub learner_slack: f64,
+    /// The learner's program at its certified optimum, `|w|^2 + 1000 * slack` (SPEC 2.5),
+    /// over `learner_constraints` distinct constraints of the final set.
+    pub learner_objective: f64,
+    pub learner_constraints: usize,
     pub demonstrated_steps: usize,
     pub demonstrations: Vec<DemonstrationJson>,
 }
@@ -121,6 +126,8 @@ fn level(kinds: &Kinds, t: &TeachingSet) -> Level {
         greedy_loss_max: clean(t.greedy_loss.max),
         learner_weights: t.learner.weights.iter().map(|&w| clean(w)).collect(),
         learner_slack: clean(t.learner.slack),
+        learner_objective: clean(t.learner.objective),
+        learner_constraints: t.learner.constraints,
         demonstrated_steps: t.demonstrated_steps(),
         demonstrations: t.demonstrations.iter().map(|d| demonstration_json(kinds, &d.context, &d.steps)).collect(),
     }

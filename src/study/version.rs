@@ -26,8 +26,17 @@ fn configuration(c: &Configuration) -> Value {
 
 /// What a version is made of, as stored with it (`study_versions.summary`).
 pub fn summary(study: &Study, bundle: &Bundle) -> Value {
-    // The bundle's own copy of the file hash is left out: the file's bytes are not the study.
-    let teaching = serde_json::to_string(&json!({ "engine": bundle.engine, "configurations": bundle.configurations })).expect("bundle serialises");
+    // What participants are shown: each teaching set's demonstrations. The engine's name, the
+    // file's hash and the solver's figures (learner weights, objective) are left out, so that
+    // a new engine that shows the same demonstrations is the same version.
+    let teaching = serde_json::to_string(&json!(
+        bundle
+            .configurations
+            .iter()
+            .map(|c| json!({ "name": c.name, "levels": c.levels.iter().map(|l| json!({ "k": l.k, "demonstrations": l.demonstrations })).collect::<Vec<_>>() }))
+            .collect::<Vec<_>>()
+    ))
+    .expect("bundle serialises");
     json!({
         "kinds": study.kinds.names(),
         "gamma": study.gamma.value(),
@@ -141,5 +150,20 @@ mod tests {
         assert!(c.contains(&"condition hard added".to_string()), "{c:?}");
         assert!(c.iter().any(|l| l.starts_with("survey item q1: text")), "{c:?}");
         assert_ne!(fingerprint_of(&a), fingerprint_of(&b));
+    }
+}
+
+#[cfg(test)]
+mod shipped {
+    use super::*;
+
+    /// The shipped study's fingerprint, pinned: what goes into it may change only on purpose
+    /// (a running study whose fingerprint changes must be registered again as a new version).
+    #[test]
+    fn the_shipped_study_keeps_its_fingerprint() {
+        let study = Study::parse(include_str!("../../study.toml")).unwrap();
+        let (bundle, _) = crate::study::bundle::compute(&study, study.k_max, |_, _| {}).unwrap();
+        let (fingerprint, _) = version(&study, &bundle);
+        assert_eq!(fingerprint, "1a139b38212aa0c90127784ebb9860eca01519146da6fcc31f5a9a128bf22992");
     }
 }

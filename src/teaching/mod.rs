@@ -60,6 +60,11 @@ pub struct Learner {
     /// Total slack of the soft margin: 0 where a hard margin exists, positive when the
     /// demonstrations show tied optimal actions that no `w` separates strictly.
     pub slack: f64,
+    /// The learner's program at its certified optimum: `|w|^2 + 1000 * slack`, before `w`
+    /// is scaled to a unit vector.
+    pub objective: f64,
+    /// How many distinct constraints the demonstrations gave the program.
+    pub constraints: usize,
 }
 
 /// Policy loss of a learner over a family of contexts.
@@ -129,7 +134,9 @@ pub fn contexts_of_complexity(kinds: &Kinds, k: u8) -> Vec<Context> {
 
 /// Unit constraint vectors `mu(s, pi*(s)) - mu(s, b)` of one state, in joint-action order.
 fn state_constraints(table: &PolicyTable, s: &State) -> Vec<Vec<f64>> {
-    let Some(best) = table.policy(s) else { return Vec::new() };
+    let Some(best) = table.policy(s) else {
+        return Vec::new();
+    };
     let mu_best = table.mu_policy(s).to_vec();
     joint_actions(s)
         .into_iter()
@@ -207,35 +214,93 @@ fn demonstration_constraints(table: &PolicyTable, steps: &[RolloutStep]) -> Vec<
 }
 
 /// The learner of Eq. 1 and SPEC 2.5: the soft-margin maximum-margin direction of the
-/// demonstrations' constraints.
+/// demonstrations' constraints, each distinct constraint once (merged as SPEC 2.1 merges
+/// the target's: a constraint shown by two demonstrations, or twice by one, is one
+/// constraint; counted twice, its slack would weigh double and move the optimum).
 pub fn learn(constraints: &[Vec<f64>], dim: usize, effort: &mut Effort) -> Result<Learner, optim::SolverFailure> {
+    learn_distinct(distinct(constraints), dim, effort)
+}
+
+fn learn_distinct(constraints: Vec<Vec<f64>>, dim: usize, effort: &mut Effort) -> Result<Learner, optim::SolverFailure> {
     effort.qps += 1;
-    let optim::SoftMargin { w, slack } = optim::soft_margin_qp(constraints, dim)?;
+    let optim::SoftMargin { w, slack, objective } = optim::soft_margin_qp(&constraints, dim)?;
     let n = optim::norm(&w);
     let weights = if n > ZERO_LEARNER { w.iter().map(|x| x / n).collect() } else { vec![0.0; dim] };
-    Ok(Learner { weights, slack })
+    Ok(Learner { weights, slack, objective, constraints: constraints.len() })
+}
+
+/// Each constraint once, in first-seen order.
+fn distinct<'a>(constraints: impl IntoIterator<Item = &'a Vec<f64>>) -> Vec<Vec<f64>> {
+    let mut out = Vec::new();
+    for d in constraints {
+        push_unique(&mut out, d.clone());
+    }
+    out
 }
 
 fn count_key(c: &Context) -> (u32, &[u8]) {
     (c.counts.total(), &c.counts.0)
 }
 
+/// The contexts of one complexity with what the teaching set is chosen from: the robot's
+/// policy, each context's demonstration and its constraints.
+struct Candidates<'a> {
+    problem: &'a TeachingProblem,
+    contexts: Vec<Context>,
+    solver: Solver,
+    table: PolicyTable,
+    rollouts: Vec<Vec<RolloutStep>>,
+    constraints: Vec<Vec<Vec<f64>>>,
+}
+
+impl<'a> Candidates<'a> {
+    fn new(problem: &'a TeachingProblem, k: u8, effort: &mut Effort) -> Self {
+        let contexts = contexts_of_complexity(&problem.kinds, k);
+        let solver = Solver::covering(contexts.iter().chain(&problem.game_contexts));
+        let table = solver.solve(&problem.weights, problem.gamma, TIE_TOLERANCE);
+        effort.states_solved += solver.state_count() as u64;
+        let rollouts: Vec<Vec<RolloutStep>> = contexts.iter().map(|c| table.rollout(c)).collect();
+        let constraints = rollouts.iter().map(|r| demonstration_constraints(&table, r)).collect();
+        Candidates { problem, contexts, solver, table, rollouts, constraints }
+    }
+
+    /// The constraints a set of demonstrations gives the learner, each distinct one once.
+    fn constraints_of(&self, set: &[usize]) -> Vec<Vec<f64>> {
+        distinct(set.iter().flat_map(|&i| &self.constraints[i]))
+    }
+
+    /// The learner of a set of demonstrations and its loss over `C(k)` and the game contexts.
+    fn evaluate(&self, set: &[usize], effort: &mut Effort) -> Result<(Learner, LossFigures, LossFigures), optim::SolverFailure> {
+        let dim = self.problem.kinds.feature_dim();
+        let learner = learn_distinct(self.constraints_of(set), dim, effort)?;
+        let w_hat = Weights::with_dim(dim, learner.weights.clone()).expect("learner keeps dimension");
+        let hat = self.solver.solve(&w_hat, self.problem.gamma, LEARNER_TIE_TOLERANCE);
+        effort.states_solved += self.solver.state_count() as u64;
+        let loss_of = |c: &Context| {
+            let s = c.start();
+            self.table.value(&s) - hat.value_under(self.table.weights(), &s)
+        };
+        let loss = figures(self.contexts.iter().map(loss_of));
+        let game = figures(self.problem.game_contexts.iter().map(loss_of));
+        Ok((learner, loss, game))
+    }
+
+    #[cfg(test)]
+    fn index_of(&self, counts: &[u8]) -> Option<usize> {
+        self.contexts.iter().position(|c| c.counts.0 == counts)
+    }
+}
+
 /// Solves and verifies the teaching problem for complexity `k`. A learner whose QP no
 /// method could solve is an error, never a quietly different `w_hat`.
 pub fn teach(problem: &TeachingProblem, k: u8) -> Result<TeachingSet, optim::SolverFailure> {
     let mut effort = Effort::default();
-    let dim = problem.kinds.feature_dim();
-    let contexts = contexts_of_complexity(&problem.kinds, k);
-    let solver = Solver::covering(contexts.iter().chain(&problem.game_contexts));
-    let table = solver.solve(&problem.weights, problem.gamma, TIE_TOLERANCE);
-    effort.states_solved += solver.state_count() as u64;
+    let candidates = Candidates::new(problem, k, &mut effort);
+    let Candidates { contexts, table, rollouts, .. } = &candidates;
 
     let states = reachable_states(contexts.iter().map(Context::start));
-    let target = target_constraints(&table, &states, &mut effort);
-
-    let rollouts: Vec<Vec<RolloutStep>> = contexts.iter().map(|c| table.rollout(c)).collect();
-    let demo_constraints: Vec<Vec<Vec<f64>>> = rollouts.iter().map(|r| demonstration_constraints(&table, r)).collect();
-    let covers: Vec<BTreeSet<usize>> = demo_constraints.iter().map(|dc| (0..target.len()).filter(|&t| dc.iter().any(|d| same(d, &target[t]))).collect()).collect();
+    let target = target_constraints(table, &states, &mut effort);
+    let covers: Vec<BTreeSet<usize>> = candidates.constraints.iter().map(|dc| (0..target.len()).filter(|&t| dc.iter().any(|d| same(d, &target[t]))).collect()).collect();
 
     // Greedy set cover. Every pick covers at least one new constraint, so it ends.
     let mut chosen: Vec<usize> = Vec::new();
@@ -254,22 +319,7 @@ pub fn teach(problem: &TeachingProblem, k: u8) -> Result<TeachingSet, optim::Sol
     }
     let greedy = chosen.len();
 
-    let evaluate = |set: &[usize], effort: &mut Effort| {
-        let cons: Vec<Vec<f64>> = set.iter().flat_map(|&i| demo_constraints[i].iter().cloned()).collect();
-        let learner = learn(&cons, dim, effort)?;
-        let w_hat = Weights::with_dim(dim, learner.weights.clone()).expect("learner keeps dimension");
-        let hat = solver.solve(&w_hat, problem.gamma, LEARNER_TIE_TOLERANCE);
-        effort.states_solved += solver.state_count() as u64;
-        let loss_of = |c: &Context| {
-            let s = c.start();
-            table.value(&s) - hat.value_under(table.weights(), &s)
-        };
-        let loss = figures(contexts.iter().map(loss_of));
-        let game = figures(problem.game_contexts.iter().map(loss_of));
-        Ok::<_, optim::SolverFailure>((learner, loss, game))
-    };
-
-    let (mut learner, mut loss, mut game_loss) = evaluate(&chosen, &mut effort)?;
+    let (mut learner, mut loss, mut game_loss) = candidates.evaluate(&chosen, &mut effort)?;
     let greedy_loss = loss;
     // Completion to Loss <= epsilon: plain SCOT can leave uncoverable constraints untaught.
     let mut added = 0;
@@ -281,7 +331,7 @@ pub fn teach(problem: &TeachingProblem, k: u8) -> Result<TeachingSet, optim::Sol
             }
             let mut trial = chosen.clone();
             trial.push(i);
-            let (l, lf, gf) = evaluate(&trial, &mut effort)?;
+            let (l, lf, gf) = candidates.evaluate(&trial, &mut effort)?;
             let better = match &best {
                 None => true,
                 Some((bi, _, bl, _)) => {

@@ -105,42 +105,73 @@ fn min_over_cone_clarabel(target: &[f64], others: &[&[f64]]) -> Result<f64, Stri
     Err(last)
 }
 
-/// The learner's weights before normalisation, with its total slack.
+/// The learner's weights before normalisation, at the certified optimum of its program.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SoftMargin {
     pub w: Vec<f64>,
     /// `sum_i max(0, 1 - d_i . w)`: 0 where a hard margin exists.
     pub slack: f64,
+    /// `|w|^2 + SLACK_PENALTY * slack`: the program's optimal value.
+    pub objective: f64,
 }
+
+/// Directions (unit vectors) and objectives of the two methods must agree this closely.
+const AGREEMENT: f64 = 1e-6;
 
 /// `argmin |w|^2 + SLACK_PENALTY * sum xi` s.t. `d_i . w >= 1 - xi_i`, `xi >= 0` (SPEC 2.5).
-/// Unique in `w` and always feasible. Clarabel on the primal (as posed, rescaled, without
-/// equilibration), then on the dual; each answer is polished on its active set.
+/// Unique in `w` and always feasible. Solved twice, as two different programs: the primal in
+/// `(w, xi)` by clarabel (as posed, rescaled, without equilibration), and the dual in the
+/// multipliers (clarabel, then exact coordinate descent). Each answer counts only once it passes
+/// every optimality condition of the program on its active set ([`certify`]); the two must
+/// then agree within 1e-6, or the answer is a `SolverFailure`, never a number.
+///
+/// The caller passes each constraint once: a duplicate would carry its own slack and so
+/// count twice in the objective.
 pub fn soft_margin_qp(constraints: &[Vec<f64>], dim: usize) -> Result<SoftMargin, SolverFailure> {
     if constraints.is_empty() {
-        return Ok(SoftMargin { w: vec![0.0; dim], slack: 0.0 });
+        return Ok(SoftMargin { w: vec![0.0; dim], slack: 0.0, objective: 0.0 });
     }
-    let mut failures = Vec::new();
-    for (scale, equilibrate) in [(1.0, true), (1.0 / SLACK_PENALTY, true), (1.0, false)] {
-        match soft_margin_clarabel(constraints, dim, scale, equilibrate) {
-            Ok(w) => return Ok(finish(constraints, w)),
-            Err(e) => failures.push(format!("clarabel (objective x {scale}, equilibration {equilibrate}): {e}")),
+    match both_methods(constraints, dim) {
+        (Ok(p), Ok(d)) => {
+            let (up, ud) = (unit(&p.w), unit(&d.w));
+            let apart = up.iter().zip(&ud).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let gap = (p.objective - d.objective).abs() / p.objective.abs().max(1.0);
+            if apart <= AGREEMENT && gap <= AGREEMENT {
+                Ok(p)
+            } else {
+                Err(SolverFailure(format!("the primal and the dual answers disagree (directions {apart:.2e} apart, objectives {} and {})", p.objective, d.objective)))
+            }
         }
-    }
-    match soft_margin_dual_clarabel(constraints, dim) {
-        Ok(w) => Ok(finish(constraints, w)),
-        Err(e) => {
-            failures.push(format!("clarabel on the dual: {e}"));
-            Err(SolverFailure(failures.join("; ")))
-        }
+        (p, d) => Err(SolverFailure([p.err(), d.err()].into_iter().flatten().flatten().collect::<Vec<_>>().join("; "))),
     }
 }
 
-fn finish(constraints: &[Vec<f64>], approx: Vec<f64>) -> SoftMargin {
-    let w = polish(constraints, &approx).unwrap_or(approx);
-    let slack = constraints.iter().map(|d| (1.0 - crate::game::dot(d, &w)).max(0.0)).sum::<f64>();
-    // Below the polish tolerance a slack is solver noise, not a contradiction.
-    SoftMargin { slack: if slack < 1e-7 { 0.0 } else { slack }, w }
+/// The certified answer of the primal methods and of the dual methods, each the first of its
+/// attempts that passes [`certify`], or what went wrong with every attempt.
+pub(crate) fn both_methods(constraints: &[Vec<f64>], dim: usize) -> (Result<SoftMargin, Vec<String>>, Result<SoftMargin, Vec<String>>) {
+    let accept = |failures: &mut Vec<String>, name: String, answer: Result<Vec<f64>, String>| match answer
+        .and_then(|approx| certify(constraints, &approx).ok_or_else(|| "its answer fails the program's optimality conditions".to_string()))
+    {
+        Ok(c) => Some(c),
+        Err(e) => {
+            failures.push(format!("{name}: {e}"));
+            None
+        }
+    };
+    let mut primal_failures = Vec::new();
+    let primal = [(1.0, true), (1.0 / SLACK_PENALTY, true), (1.0, false)].into_iter().find_map(|(scale, equilibrate)| {
+        let answer = soft_margin_clarabel(constraints, dim, scale, equilibrate);
+        accept(&mut primal_failures, format!("clarabel (objective x {scale}, equilibration {equilibrate})"), answer)
+    });
+    let mut dual_failures = Vec::new();
+    let dual = accept(&mut dual_failures, "clarabel on the dual".into(), soft_margin_dual_clarabel(constraints, dim))
+        .or_else(|| accept(&mut dual_failures, "coordinate descent on the dual".into(), dual_coordinate_descent(constraints, dim)));
+    (primal.ok_or(primal_failures), dual.ok_or(dual_failures))
+}
+
+fn unit(w: &[f64]) -> Vec<f64> {
+    let n = norm(w);
+    if n > 1e-9 { w.iter().map(|x| x / n).collect() } else { vec![0.0; w.len()] }
 }
 
 /// Variables `(w, xi)`; the objective times `scale` (same minimiser, other conditioning).
@@ -213,19 +244,81 @@ fn soft_margin_dual_clarabel(constraints: &[Vec<f64>], dim: usize) -> Result<Vec
     Ok(w)
 }
 
-/// The exact optimum on the active set seen at `approx`. Constraints with `d.w = 1` (set A)
-/// carry free multipliers, those with slack (set B) carry the bound `SLACK_PENALTY / 2`:
-/// `w = sum_A l_a d_a + (C/2) sum_B d_b` with `d_a . w = 1` on A. Accepted only when it
-/// satisfies every optimality condition and agrees with the solver's answer.
-fn polish(constraints: &[Vec<f64>], approx: &[f64]) -> Option<Vec<f64>> {
+/// Exact coordinate descent on the dual `min l'Gl - 2 sum l`, `0 <= l <= SLACK_PENALTY / 2`
+/// (the unit constraints make `G_ii = 1`): each step minimises over one multiplier exactly,
+/// keeping `w = sum l_i d_i` current. A method of its own, sharing no code with clarabel.
+fn dual_coordinate_descent(constraints: &[Vec<f64>], dim: usize) -> Result<Vec<f64>, String> {
     use crate::game::dot;
     let cap = SLACK_PENALTY / 2.0;
-    let margin: Vec<f64> = constraints.iter().map(|d| dot(d, approx)).collect();
-    let active: Vec<&Vec<f64>> = constraints.iter().zip(&margin).filter(|(_, m)| (*m - 1.0).abs() < 1e-5).map(|(d, _)| d).collect();
-    let bound: Vec<&Vec<f64>> = constraints.iter().zip(&margin).filter(|(_, m)| **m < 1.0 - 1e-5).map(|(d, _)| d).collect();
+    let mut lambda = vec![0.0; constraints.len()];
+    let mut w = vec![0.0; dim];
+    let sq: Vec<f64> = constraints.iter().map(|d| dot(d, d)).collect();
+    // The answer only has to show the active set: `certify` then solves it exactly.
+    let mut largest = 0.0;
+    for _ in 0..100_000 {
+        let mut worst: f64 = 0.0;
+        for (i, d) in constraints.iter().enumerate() {
+            if sq[i] < 1e-18 {
+                continue;
+            }
+            let gradient = dot(d, &w) - 1.0;
+            // The projected gradient: how far this multiplier is from its own optimum.
+            let pg = if lambda[i] <= 0.0 {
+                gradient.min(0.0)
+            } else if lambda[i] >= cap {
+                gradient.max(0.0)
+            } else {
+                gradient
+            };
+            worst = worst.max(pg.abs());
+            if pg != 0.0 {
+                let next = (lambda[i] - gradient / sq[i]).clamp(0.0, cap);
+                let step = next - lambda[i];
+                lambda[i] = next;
+                for (wk, dk) in w.iter_mut().zip(d) {
+                    *wk += step * dk;
+                }
+            }
+        }
+        // Recomputed each sweep so that rounding in the running updates does not pile up.
+        w = vec![0.0; dim];
+        for (l, d) in lambda.iter().zip(constraints) {
+            for (wk, dk) in w.iter_mut().zip(d) {
+                *wk += l * dk;
+            }
+        }
+        if worst < 1e-10 * w.iter().fold(1.0f64, |m, x| m.max(x.abs())) {
+            return Ok(w);
+        }
+        largest = worst;
+    }
+    // Degenerate problems (more active constraints than dimensions) can make it crawl.
+    Err(format!("not converged in 100000 sweeps (largest projected gradient {largest:.1e})"))
+}
+
+/// The program's exact optimum, when `approx` lies close enough to it to show its active
+/// set; `None` otherwise. Constraints with `d.w = 1` (set A) carry free multipliers, those
+/// with slack (set B) the bound `SLACK_PENALTY / 2`, the others none: `w = sum_A l_a d_a +
+/// (C/2) sum_B d_b` with `d_a . w = 1` on A. The answer is returned only when it meets
+/// every optimality condition (KKT) of the program, which for a convex program with a
+/// unique `w` makes it the minimiser whatever method gave `approx`: each constraint on its
+/// side of the margin, and multipliers within `[0, C/2]` that give back `w` (found by LP
+/// when the active constraints are linearly dependent and the solve's own are outside).
+/// Several widths of "on the margin" are tried, since a solver's answer is only close.
+fn certify(constraints: &[Vec<f64>], approx: &[f64]) -> Option<SoftMargin> {
+    [1e-5, 1e-7, 1e-3].into_iter().find_map(|width| certify_on(constraints, approx, width))
+}
+
+fn certify_on(constraints: &[Vec<f64>], approx: &[f64], width: f64) -> Option<SoftMargin> {
+    use crate::game::dot;
+    let cap = SLACK_PENALTY / 2.0;
     let dim = approx.len();
+    let margin: Vec<f64> = constraints.iter().map(|d| dot(d, approx)).collect();
+    let on: Vec<bool> = margin.iter().map(|m| (m - 1.0).abs() <= width).collect();
+    let inside: Vec<bool> = margin.iter().map(|m| *m < 1.0 - width).collect();
+    let active: Vec<&Vec<f64>> = constraints.iter().zip(&on).filter(|(_, a)| **a).map(|(d, _)| d).collect();
     let mut base = vec![0.0; dim];
-    for d in &bound {
+    for (d, _) in constraints.iter().zip(&inside).filter(|(_, b)| **b) {
         for k in 0..dim {
             base[k] += cap * d[k];
         }
@@ -243,20 +336,65 @@ fn polish(constraints: &[Vec<f64>], approx: &[f64]) -> Option<Vec<f64>> {
         }
         solve_consistent(gram)?
     };
-    let mut w = base;
+    let mut w = base.clone();
     for (l, d) in lambda.iter().zip(&active) {
         for k in 0..dim {
             w[k] += l * d[k];
         }
     }
-    let tol = 1e-9;
-    let multipliers_ok = lambda.iter().all(|&l| (-tol..=cap + tol).contains(&l));
-    let margins_ok = constraints.iter().zip(&margin).all(|(d, &m0)| {
+    if w.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    let tol = 1e-9 * w.iter().fold(1.0f64, |m, x| m.max(x.abs()));
+    // Primal side: on the margin, beyond it, or inside it, as classified.
+    let sides_ok = constraints.iter().enumerate().all(|(i, d)| {
         let m = dot(d, &w);
-        if m0 < 1.0 - 1e-5 { m <= 1.0 + tol } else { m >= 1.0 - tol }
+        if on[i] {
+            (m - 1.0).abs() <= tol
+        } else if inside[i] {
+            m <= 1.0 + tol
+        } else {
+            m >= 1.0 - tol
+        }
     });
-    let close = w.iter().zip(approx).all(|(a, b)| (a - b).abs() < 1e-4);
-    (multipliers_ok && margins_ok && close).then_some(w)
+    if !sides_ok {
+        return None;
+    }
+    // Dual side: multipliers in the box that give back w.
+    let in_box = |l: &[f64]| l.iter().all(|&x| (-1e-9 * cap..=cap * (1.0 + 1e-9)).contains(&x));
+    let multipliers = if in_box(&lambda) {
+        lambda
+    } else {
+        let residual: Vec<f64> = w.iter().zip(&base).map(|(a, b)| a - b).collect();
+        multipliers_in_box(&active, &residual, cap, tol)?
+    };
+    let slack: f64 = constraints.iter().map(|d| (1.0 - dot(d, &w)).max(0.0)).sum();
+    let objective = dot(&w, &w) + SLACK_PENALTY * slack;
+    // Strong duality as a last check: the dual's value at these multipliers is the same.
+    let total: f64 = multipliers.iter().sum::<f64>() + cap * inside.iter().filter(|b| **b).count() as f64;
+    let dual_value = 2.0 * total - dot(&w, &w);
+    if (objective - dual_value).abs() > 1e-7 * objective.abs().max(1.0) {
+        return None;
+    }
+    // Below the certificate's tolerance a slack is arithmetic noise, not a contradiction.
+    Some(SoftMargin { objective, slack: if slack < 1e-7 { 0.0 } else { slack }, w })
+}
+
+/// Multipliers `l` with `0 <= l <= cap` and `sum l_a d_a = target`, by LP (the least total
+/// deviation), when the active constraints are dependent and the elimination chose others.
+fn multipliers_in_box(active: &[&Vec<f64>], target: &[f64], cap: f64, tol: f64) -> Option<Vec<f64>> {
+    let mut vars = variables!();
+    let l: Vec<Variable> = active.iter().map(|_| vars.add(variable().min(0.0).max(cap))).collect();
+    let over: Vec<Variable> = target.iter().map(|_| vars.add(variable().min(0.0))).collect();
+    let under: Vec<Variable> = target.iter().map(|_| vars.add(variable().min(0.0))).collect();
+    let deviation: Expression = over.iter().chain(&under).map(|v| Expression::from(*v)).sum();
+    let mut model = vars.minimise(deviation.clone()).using(microlp);
+    for k in 0..target.len() {
+        let column: Vec<f64> = active.iter().map(|d| d[k]).collect();
+        model = model.with(constraint!(linear(&column, &l) + over[k] - under[k] == target[k]));
+    }
+    let sol = model.solve().ok()?;
+    (sol.eval(&deviation) <= tol).then(|| l.iter().map(|v| sol.value(*v)).collect())
 }
 
 /// Gaussian elimination with partial pivoting on an augmented matrix; dependent rows (a
@@ -362,7 +500,7 @@ mod tests {
                 cons.push(neg);
             }
             let a = soft_margin_qp(&cons, dim).unwrap();
-            let b = finish(&cons, soft_margin_dual_clarabel(&cons, dim).unwrap_or_else(|e| panic!("case {case}: {e}")));
+            let b = certify(&cons, &soft_margin_dual_clarabel(&cons, dim).unwrap()).unwrap_or_else(|| panic!("case {case}"));
             assert!(close(&a.w, &b.w, 1e-6), "case {case}: {a:?} vs {b:?}");
             assert!((a.slack - b.slack).abs() < 1e-5, "case {case}: {a:?} vs {b:?}");
             // The objective is no worse than at w = 0 (slack m there).

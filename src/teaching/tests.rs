@@ -1,5 +1,5 @@
 use super::*;
-use crate::game::{Gamma, Kinds, Weights};
+use crate::game::{Gamma, Kinds, Weights, dot};
 
 fn problem(w: &[f64]) -> TeachingProblem {
     let kinds = Kinds::new(["duck", "lego"]).unwrap();
@@ -146,4 +146,101 @@ fn four_kinds_with_tied_actions_teach_without_loss() {
     // The tie is in the demonstrations: two constraints that cancel, paid for with slack.
     assert!((t.learner.slack - 2.0).abs() < 1e-9, "{}", t.learner.slack);
     assert!((optim::norm(&t.learner.weights) - 1.0).abs() < 1e-12);
+}
+
+/// Issue 26's configuration: tied optimal actions make the learner pay slack, so what the
+/// program minimises decides which demonstration completion adds. Figures of an independent
+/// reference (SLSQP and quadprog on the merged constraints).
+#[test]
+fn the_learner_is_the_programs_optimum_on_issue_26s_case() {
+    let p = four_kind_problem(&[-2., -1., -2., 1., 0.5, -2., 3., 1., -1.]);
+    let t = teach(&p, 1).unwrap();
+    assert_eq!((t.target, t.uncovered, t.greedy, t.added), (12, 6, 4, 0));
+    assert_eq!(shown(&t), vec![vec![0, 1, 0, 1], vec![1, 0, 1, 0], vec![0, 1, 1, 1], vec![1, 1, 1, 1]]);
+    assert_eq!((t.loss.max, t.game_loss.max), (0.0, 0.0));
+    assert!((t.learner.slack - 2.0).abs() < 1e-9, "{:?}", t.learner);
+    assert!((t.learner.objective - 2107.00328).abs() < 1e-4, "{:?}", t.learner);
+
+    let t = teach(&p, 2).unwrap();
+    assert_eq!((t.target, t.uncovered, t.greedy, t.added), (12, 5, 4, 1));
+    assert_eq!(t.greedy_loss.max, 2.0);
+    // The greedy cover (0,2,1,2) (2,0,2,2) (2,2,2,1) (0,2,2,2), then (0,1,1,1) by completion.
+    assert_eq!(shown(&t), vec![vec![0, 1, 1, 1], vec![0, 2, 1, 2], vec![0, 2, 2, 2], vec![2, 0, 2, 2], vec![2, 2, 2, 1]]);
+    assert_eq!((t.loss.max, t.loss.mean, t.game_loss.max), (0.0, 0.0, 0.0));
+    assert!((t.learner.objective - 2337.74).abs() < 5e-3, "{:?}", t.learner);
+    assert!((t.learner.slack - 2.0).abs() < 1e-9, "{:?}", t.learner);
+
+    // What the issue saw shipped: the greedy cover with (1,2,2,2). At its optimum
+    // (objective 2313.31) that learner still loses 2.0, so completion must not take it.
+    let mut effort = Effort::default();
+    let c = Candidates::new(&p, 2, &mut effort);
+    let set: Vec<usize> = [[0, 2, 1, 2], [2, 0, 2, 2], [2, 2, 2, 1], [0, 2, 2, 2], [1, 2, 2, 2]].iter().map(|x| c.index_of(x).unwrap()).collect();
+    assert_eq!(c.constraints_of(&set).len(), 30);
+    let (learner, loss, _) = c.evaluate(&set, &mut effort).unwrap();
+    assert!((learner.objective - 2313.31).abs() < 5e-3, "{learner:?}");
+    assert_eq!(loss.max, 2.0);
+}
+
+/// `min_t t^2 |u|^2 + C sum max(0, 1 - t d.u)` over `t >= 0`: the program's value along
+/// one direction at its best scale (a convex piecewise quadratic in `t`).
+fn best_scaled_objective(constraints: &[Vec<f64>], u: &[f64]) -> f64 {
+    let uu = dot(u, u);
+    let a: Vec<f64> = constraints.iter().map(|d| dot(d, u)).collect();
+    let f = |t: f64| t * t * uu + optim::SLACK_PENALTY * a.iter().map(|ai| (1.0 - t * ai).max(0.0)).sum::<f64>();
+    let mut breaks: Vec<f64> = a.iter().filter(|&&ai| ai > 0.0).map(|ai| 1.0 / ai).collect();
+    breaks.push(0.0);
+    breaks.sort_by(f64::total_cmp);
+    let mut best = breaks.iter().map(|&t| f(t)).fold(f64::INFINITY, f64::min);
+    // Inside each piece the stationary point, where it falls in the piece.
+    for (i, &lo) in breaks.iter().enumerate() {
+        let hi = breaks.get(i + 1).copied().unwrap_or(f64::INFINITY);
+        let mid = if hi.is_finite() { (lo + hi) / 2.0 } else { lo + 1.0 };
+        let pull: f64 = a.iter().filter(|&&ai| mid * ai < 1.0).sum();
+        let t = (optim::SLACK_PENALTY * pull / (2.0 * uu)).clamp(lo, hi);
+        if t.is_finite() {
+            best = best.min(f(t));
+        }
+    }
+    best
+}
+
+mod optimum {
+    use super::*;
+    use proptest::prelude::*;
+    use rand::{Rng, SeedableRng};
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+        /// 4-kind weights from a few values, so ties are frequent: at every complexity's final
+        /// set, no direction at its best scale beats the reported learner's objective, and the
+        /// primal and dual methods agree.
+        #[test]
+        fn no_direction_beats_the_reported_learner(
+            w in proptest::collection::vec(prop::sample::select(vec![-2.0, -1.0, -0.5, 0.0, 1.0, 2.0, 3.0]), 9),
+            seed in 0u64..1000,
+        ) {
+            let p = four_kind_problem(&w);
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            for k in 1..=2u8 {
+                let t = teach(&p, k).unwrap();
+                let mut effort = Effort::default();
+                let c = Candidates::new(&p, k, &mut effort);
+                let set: Vec<usize> = t.demonstrations.iter().map(|d| c.index_of(&d.context.counts.0).unwrap()).collect();
+                let cons = c.constraints_of(&set);
+                let reported = best_scaled_objective(&cons, &t.learner.weights);
+                prop_assert!((reported - t.learner.objective).abs() <= 1e-6 * t.learner.objective.max(1.0),
+                    "{w:?} k={k}: the reported direction at its best scale gives {reported}, the learner says {}", t.learner.objective);
+                for _ in 0..200 {
+                    let u: Vec<f64> = (0..9).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    let other = best_scaled_objective(&cons, &u);
+                    prop_assert!(t.learner.objective <= other + 1e-9 * other.max(1.0), "{w:?} k={k}: {u:?} gives {other} < {}", t.learner.objective);
+                }
+                let (primal, dual) = optim::both_methods(&cons, 9);
+                let (primal, dual) = (primal.unwrap(), dual.unwrap());
+                let apart = primal.w.iter().zip(&dual.w).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                prop_assert!(apart <= 1e-6 * primal.w.iter().fold(1.0f64, |m, x| m.max(x.abs())), "{w:?} k={k}: {primal:?} vs {dual:?}");
+                prop_assert!((primal.objective - dual.objective).abs() <= 1e-6 * primal.objective.max(1.0));
+            }
+        }
+    }
 }
