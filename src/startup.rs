@@ -155,18 +155,19 @@ pub async fn check_version(store: &Store, study: &Study, bundle: &Bundle, db: &P
     let (fingerprint, summary) = crate::study::version::version(study, bundle);
     let versions = store.versions().await?;
     let known = versions.iter().any(|v| v.fingerprint == fingerprint);
-    if !known && !new_version {
-        if let Some(last) = versions.iter().rev().find(|v| v.participants > 0) {
-            let old: serde_json::Value = serde_json::from_str(&last.summary).unwrap_or_default();
-            return Err(VersionChanged {
-                db: db.to_path_buf(),
-                stored: last.fingerprint.clone(),
-                stored_participants: last.participants,
-                current: fingerprint,
-                changes: crate::study::version::changes(&old, &summary),
-            }
-            .into());
+    if !known
+        && !new_version
+        && let Some(last) = versions.iter().rev().find(|v| v.participants > 0)
+    {
+        let old: serde_json::Value = serde_json::from_str(&last.summary).unwrap_or_default();
+        return Err(VersionChanged {
+            db: db.to_path_buf(),
+            stored: last.fingerprint.clone(),
+            stored_participants: last.participants,
+            current: fingerprint,
+            changes: crate::study::version::changes(&old, &summary),
         }
+        .into());
     }
     if !known {
         store.register_version(&fingerprint, &summary.to_string()).await?;

@@ -27,6 +27,10 @@ if ! Rscript -e 'library(lme4); library(jsonlite)' >/dev/null 2>&1; then
   apt_install r-base-core r-cran-lme4 r-cran-jsonlite
 fi
 
+echo "== cargo fmt --check, cargo clippy --all-targets -- -D warnings"
+cargo fmt --check
+cargo clippy --release --all-targets --quiet -- -D warnings
+
 echo "== cargo test (unit + HTTP integration)"
 cargo test --release --no-fail-fast 2>&1
 

@@ -175,10 +175,10 @@ pub async fn participants_and_results(s: &Context, q: &FilterQuery) -> AppResult
         })
         .collect();
     for g in games.iter().filter(|g| g.round >= 0) {
-        if let (Some(r), Some(p)) = (g.performance_ratio, by_id.get_mut(&g.participant_id)) {
-            if r.is_finite() {
-                p.rounds.push(RoundResult { position: g.round as usize, configuration: g.configuration.clone(), performance_ratio: r });
-            }
+        if let (Some(r), Some(p)) = (g.performance_ratio, by_id.get_mut(&g.participant_id))
+            && r.is_finite()
+        {
+            p.rounds.push(RoundResult { position: g.round as usize, configuration: g.configuration.clone(), performance_ratio: r });
         }
     }
     for a in &strategies {

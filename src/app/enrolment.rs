@@ -61,13 +61,13 @@ pub async fn enrol(state: &Context, e: &Enrolment) -> AppResult<Enrolled> {
     let token_hash = hash_token(&token);
 
     let mut tx = state.store.begin().await?;
-    if let Some(pid) = &prolific_pid {
-        if let Some(p) = tx.participant_by_prolific(pid).await? {
-            tx.insert_session(p.id, &token_hash).await?;
-            tx.touch(p.id).await?;
-            tx.commit().await?;
-            return Ok(Enrolled { participant: p, token, created: false });
-        }
+    if let Some(pid) = &prolific_pid
+        && let Some(p) = tx.participant_by_prolific(pid).await?
+    {
+        tx.insert_session(p.id, &token_hash).await?;
+        tx.touch(p.id).await?;
+        tx.commit().await?;
+        return Ok(Enrolled { participant: p, token, created: false });
     }
     // Bots are balanced among bots; people within the study's phase (pilot or live).
     let phase = if e.simulated { "simulated".to_string() } else { tx.phase().await? };

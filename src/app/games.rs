@@ -66,10 +66,10 @@ async fn load_state(state: &Context, p: &ParticipantRow, slot: Slot) -> AppResul
 /// The game of a round (or the practice, `PRACTICE`) as it stands, for the participant
 /// of a token: from memory, without reading the database, while it is being played.
 pub async fn game(state: &Context, token_hash: &str, round: i64) -> AppResult<GameAnswer> {
-    if let Some(entry) = state.store.participant_id_by_token(token_hash).await?.and_then(|id| state.live.existing(id)) {
-        if let Some(l) = entry.lock().await.as_ref().filter(|l| l.game.round == round) {
-            return game_answer(state, &l.game, &l.turns);
-        }
+    if let Some(entry) = state.store.participant_id_by_token(token_hash).await?.and_then(|id| state.live.existing(id))
+        && let Some(l) = entry.lock().await.as_ref().filter(|l| l.game.round == round)
+    {
+        return game_answer(state, &l.game, &l.turns);
     }
     let p = state.store.participant_by_token(token_hash).await?.ok_or(AppError::UnknownParticipant)?;
     load_state(state, &p, Slot { round }).await
@@ -113,7 +113,7 @@ async fn opened_game(tx: &mut WriteTx, participant_id: i64, round: i64) -> AppRe
 /// transaction that opened it, so that no turn of theirs ran meanwhile).
 fn hold_live(s: &Context, held: &mut Option<LiveGame>, p: ParticipantRow, (g, turns): (GameRow, Vec<TurnRow>)) -> AppResult<GameAnswer> {
     let answer = game_answer(s, &g, &turns)?;
-    *held = (!g.done).then(|| LiveGame { participant: p, game: g, turns });
+    *held = (!g.done).then_some(LiveGame { participant: p, game: g, turns });
     Ok(answer)
 }
 
@@ -184,10 +184,10 @@ fn just_finished(p: &ParticipantRow, slot: Slot) -> bool {
 fn parse_request(s: &Context, req: &TurnRequest) -> AppResult<crate::game::Action> {
     let kinds = &s.study.kinds;
     let human = kinds.parse_action(&req.action).map_err(|_| AppError::invalid("invalid_action", format!("action must be \"none\" or one of {}", kinds.names().join(", "))))?;
-    if let Some(ms) = req.decision_ms {
-        if !(ms.is_finite() && (0.0..=3_600_000.0).contains(&ms)) {
-            return Err(AppError::invalid("invalid_body", "decision_ms must be a number of milliseconds between 0 and 3600000"));
-        }
+    if let Some(ms) = req.decision_ms
+        && !(ms.is_finite() && (0.0..=3_600_000.0).contains(&ms))
+    {
+        return Err(AppError::invalid("invalid_body", "decision_ms must be a number of milliseconds between 0 and 3600000"));
     }
     Ok(human)
 }

@@ -650,11 +650,11 @@ fn admin(n: usize, dashboards: usize, seconds: u64) -> anyhow::Result<()> {
                     let mut lat = Vec::new();
                     while Instant::now() < until {
                         let t = Instant::now();
-                        if let Ok(r) = http.get(format!("{base}/admin?simulated=include")).bearer_auth(token).send().await {
-                            if r.status().is_success() {
-                                let _ = r.bytes().await;
-                                lat.push(t.elapsed().as_secs_f64() * 1000.0);
-                            }
+                        if let Ok(r) = http.get(format!("{base}/admin?simulated=include")).bearer_auth(token).send().await
+                            && r.status().is_success()
+                        {
+                            let _ = r.bytes().await;
+                            lat.push(t.elapsed().as_secs_f64() * 1000.0);
                         }
                     }
                     lat

@@ -144,10 +144,12 @@ pub struct Evidence<'a> {
 
 /// The demonstrations turned into likelihood terms over a precomputed graph: per distinct
 /// demonstrated state and rationality, the weight each of its joint actions was shown with.
+/// One demonstrated state: (state index, beta, [(edge offset within the state, weight)]).
+type Term = (usize, f64, Vec<(usize, f64)>);
+
 pub struct Likelihood {
     graph: Graph,
-    /// (state index, beta, [(edge offset within the state, weight)])
-    terms: Vec<(usize, f64, Vec<(usize, f64)>)>,
+    terms: Vec<Term>,
     steps: usize,
     values: Vec<f64>,
     scratch: Vec<f64>,
@@ -163,7 +165,7 @@ impl Likelihood {
     pub fn weighted(parts: &[Evidence], kinds: usize, gamma: f64) -> Likelihood {
         let starts: Vec<State> = parts.iter().flat_map(|p| p.demonstration.steps.iter().map(|(s, _)| s.clone())).collect();
         let graph = Graph::reachable(kinds, gamma, starts);
-        let mut terms: Vec<(usize, f64, Vec<(usize, f64)>)> = Vec::new();
+        let mut terms: Vec<Term> = Vec::new();
         let mut steps = 0;
         for p in parts {
             for (s, a) in &p.demonstration.steps {

@@ -281,7 +281,7 @@ pub struct AuditRow {
 impl Store {
     /// Opens (creating when missing) the database file and applies the migrations.
     pub async fn open(path: &Path) -> StoreResult<Store> {
-        Self::open_with(path, &StoreOptions::default()).await.map_err(StoreError::from)
+        Self::open_with(path, &StoreOptions::default()).await
     }
 
     pub async fn open_with(path: &Path, o: &StoreOptions) -> StoreResult<Store> {

@@ -63,6 +63,7 @@ struct PendingTurn {
 
 /// A turn to store: most end nothing; a game's last one also stores the game's measures
 /// and moves the participant on (`super::store_last_turn`).
+#[allow(clippy::large_enum_variant, reason = "most turns are `Next`: boxing it would allocate on every turn; the rare last turn is boxed")]
 pub(super) enum TurnWrite {
     Next { row: TurnRow, participant_id: i64 },
     Last(Box<LastTurn>),
@@ -286,18 +287,16 @@ impl GroupWriter {
         let writer = self.clone();
         let (slot, batch, outcome) = detached(async move {
             let mut slot = writer.connection(start).await?;
-            if slot.batch.is_none() {
-                if let Err(e) = writer.open_batch(&mut slot, start).await {
-                    writer.release(slot);
-                    return Err(e);
-                }
+            if slot.batch.is_none()
+                && let Err(e) = writer.open_batch(&mut slot, start).await
+            {
+                writer.release(slot);
+                return Err(e);
             }
-            if savepoint {
-                if let Err(e) = run(slot.conn.as_ref().expect("connected"), "SAVEPOINT job") {
-                    writer.lose_batch(&mut slot);
-                    writer.release(slot);
-                    return Err(e);
-                }
+            if savepoint && let Err(e) = run(slot.conn.as_ref().expect("connected"), "SAVEPOINT job") {
+                writer.lose_batch(&mut slot);
+                writer.release(slot);
+                return Err(e);
             }
             let batch = slot.batch.as_mut().expect("opened above");
             batch.jobs += 1;

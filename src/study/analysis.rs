@@ -81,7 +81,8 @@ pub fn contrast(groups: &[&[f64]], c: &[f64]) -> Option<DirectionalTest> {
         var += v;
         df_den += v * v / (n - 1.0);
     }
-    if !(var > 0.0) {
+    // NaN as well as 0: no spread, no test.
+    if var.is_nan() || var <= 0.0 {
         return None;
     }
     let se = var.sqrt();

@@ -248,10 +248,10 @@ impl Bundle {
         }
         for cfg in &study.configurations {
             for cond in &study.conditions {
-                if let Some(k) = cond.complexity {
-                    if self.level(&cfg.name, k).is_none() {
-                        return Err(format!("it has no teaching set for {} at k = {k}", cfg.name));
-                    }
+                if let Some(k) = cond.complexity
+                    && self.level(&cfg.name, k).is_none()
+                {
+                    return Err(format!("it has no teaching set for {} at k = {k}", cfg.name));
                 }
             }
         }

@@ -317,7 +317,7 @@ impl Study {
             None => None,
             Some(b) => {
                 let r = b.get_ref();
-                let ok = |x: f64| x.is_finite() && x >= 0.0 && x <= 10_000.0;
+                let ok = |x: f64| x.is_finite() && (0.0..=10_000.0).contains(&x);
                 if !ok(r.per_ratio_point) {
                     return Err(lines.err(&b.span(), "study.bonus.per_ratio_point", "must be an amount between 0 and 10000"));
                 }

@@ -57,6 +57,7 @@ struct Group {
 }
 
 /// `X'WX`, `X'Wy`, `y'Wy` for `W = blockdiag(I - theta/(1 + n theta) J)` and `sum log(1 + n theta)`.
+#[allow(clippy::needless_range_loop, reason = "matrix code: rows and columns are indexed together")]
 fn weighted(groups: &[Group], p: usize, theta: f64) -> (Vec<Vec<f64>>, Vec<f64>, f64, f64) {
     let mut a = vec![vec![0.0; p]; p];
     let mut b = vec![0.0; p];
@@ -123,7 +124,7 @@ fn profile(groups: &[Group], p: usize, n_obs: usize, theta: f64) -> Option<Profi
     let rss = c - beta.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>();
     let dof = (n_obs - p) as f64;
     let sigma2 = rss / dof;
-    if !(sigma2 > 0.0) {
+    if sigma2.is_nan() || sigma2 <= 0.0 {
         return None;
     }
     let logdet_a: f64 = 2.0 * chol.iter().enumerate().map(|(i, r)| r[i].ln()).sum::<f64>();
@@ -160,10 +161,10 @@ pub fn fit(formula: &str, terms: &[String], data: &[Observation]) -> Option<Mixe
     let grid: Vec<f64> = (0..=60).map(|i| -15.0 + 0.5 * i as f64).collect();
     let mut best: Option<(f64, f64)> = None;
     for &lt in &grid {
-        if let Some(pr) = at(lt) {
-            if best.is_none_or(|(_, c)| pr.criterion < c) {
-                best = Some((lt, pr.criterion));
-            }
+        if let Some(pr) = at(lt)
+            && best.is_none_or(|(_, c)| pr.criterion < c)
+        {
+            best = Some((lt, pr.criterion));
         }
     }
     let boundary = profile(&groups, p, n_obs, 0.0)?;

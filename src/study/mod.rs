@@ -200,6 +200,7 @@ mod tests {
     use super::*;
 
     #[test]
+    #[allow(clippy::needless_range_loop, reason = "a square's cells are indexed by row and column")]
     fn williams_square_is_latin_and_balanced() {
         for n in 2..=7 {
             let sq = balanced_latin_square(n);

@@ -399,6 +399,7 @@ fn multipliers_in_box(active: &[&Vec<f64>], target: &[f64], cap: f64, tol: f64) 
 
 /// Gaussian elimination with partial pivoting on an augmented matrix; dependent rows (a
 /// duplicated or combined constraint) get a zero multiplier when they are consistent.
+#[allow(clippy::needless_range_loop, reason = "matrix code: rows and columns are indexed together")]
 fn solve_consistent(mut m: Vec<Vec<f64>>) -> Option<Vec<f64>> {
     let n = m.len();
     let mut pivot_col_of_row = vec![usize::MAX; n];

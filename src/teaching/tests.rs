@@ -19,7 +19,8 @@ fn shown(t: &TeachingSet) -> Vec<Vec<u8>> {
 /// SPEC section 2's expected figures: (k, demonstrations, target, uncovered).
 #[test]
 fn shipped_study_reproduces_spec_figures() {
-    let cases: [(&str, [f64; 5], [(usize, usize, usize); 4]); 4] = [
+    type Levels = [(usize, usize, usize); 4];
+    let cases: [(&str, [f64; 5], Levels); 4] = [
         ("divide_by_kind", [3., 1., 1., 3., -1.], [(3, 5, 0), (3, 5, 0), (3, 5, 0), (3, 5, 0)]),
         ("robot_leads", [-1., 1., 3., 2., -1.], [(2, 5, 2), (1, 5, 2), (1, 5, 2), (1, 5, 2)]),
         ("human_solo", [2., 2., -2., -2., -0.5], [(1, 6, 3), (1, 7, 4), (1, 7, 4), (1, 7, 4)]),

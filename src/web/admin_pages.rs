@@ -132,10 +132,10 @@ async fn logout(State(s): State<Arc<AppState>>, headers: HeaderMap) -> Response 
     if let Err(e) = super::same_origin(&headers) {
         return e.into_response();
     }
-    if let Some(id) = cookie(&headers, ADMIN_COOKIE) {
-        if let Err(e) = crate::app::sessions::end_admin_session(&s, &id).await {
-            return ApiError::from(e).into_response();
-        }
+    if let Some(id) = cookie(&headers, ADMIN_COOKIE)
+        && let Err(e) = crate::app::sessions::end_admin_session(&s, &id).await
+    {
+        return ApiError::from(e).into_response();
     }
     ([(header::SET_COOKIE, format!("{ADMIN_COOKIE}=; Path=/; HttpOnly; SameSite=Strict; Max-Age=0"))], Redirect::to("/admin/login")).into_response()
 }

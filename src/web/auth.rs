@@ -99,10 +99,10 @@ pub async fn admin_check(parts: &Parts, state: &AppState) -> Result<AdminCheck, 
         }
         return Ok(AdminCheck::Stranger);
     }
-    if let Some(id) = cookie(&parts.headers, ADMIN_COOKIE) {
-        if crate::app::sessions::admin_session_valid(state, &id).await? {
-            return Ok(AdminCheck::Admin);
-        }
+    if let Some(id) = cookie(&parts.headers, ADMIN_COOKIE)
+        && crate::app::sessions::admin_session_valid(state, &id).await?
+    {
+        return Ok(AdminCheck::Admin);
     }
     Ok(AdminCheck::Stranger)
 }

@@ -29,10 +29,10 @@ const PROBE_WAIT: Duration = Duration::from_millis(750);
 
 impl WriteProbe {
     async fn verdict(&self, s: &AppState) -> &'static str {
-        if let Some((at, v)) = *self.0.lock().expect("probe lock") {
-            if at.elapsed() < PROBE_EVERY {
-                return v;
-            }
+        if let Some((at, v)) = *self.0.lock().expect("probe lock")
+            && at.elapsed() < PROBE_EVERY
+        {
+            return v;
         }
         let v = match tokio::time::timeout(PROBE_WAIT, s.store.write_probe()).await.unwrap_or(Err(StoreError::Unavailable(sqlx::Error::PoolTimedOut))) {
             Ok(true) => "ok",

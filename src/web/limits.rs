@@ -102,19 +102,16 @@ pub struct ClientIp(pub Option<IpAddr>);
 
 pub fn client_ip(parts: &axum::http::request::Parts, trust_proxy: bool) -> Option<IpAddr> {
     let peer = parts.extensions.get::<axum::extract::ConnectInfo<std::net::SocketAddr>>().map(|c| c.0.ip());
-    if trust_proxy {
-        if let Some(ip) = forwarded_ip(&parts.headers) {
-            return Some(ip);
-        }
+    if trust_proxy && let Some(ip) = forwarded_ip(&parts.headers) {
+        return Some(ip);
     }
     peer
 }
 
 /// The last hop's client address of `X-Forwarded-For`, else of `Forwarded`.
 pub fn forwarded_ip(headers: &axum::http::HeaderMap) -> Option<IpAddr> {
-    let last = |name: &str, sep: char| {
-        headers.get_all(name).iter().filter_map(|v| v.to_str().ok()).flat_map(|v| v.split(sep)).map(str::trim).filter(|v| !v.is_empty()).last().map(str::to_string)
-    };
+    let last =
+        |name: &str, sep: char| headers.get_all(name).iter().filter_map(|v| v.to_str().ok()).flat_map(|v| v.split(sep)).map(str::trim).rfind(|v| !v.is_empty()).map(str::to_string);
     if let Some(v) = last("x-forwarded-for", ',') {
         return parse_addr(&v);
     }

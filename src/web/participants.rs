@@ -21,12 +21,11 @@ pub fn router() -> Router<Arc<AppState>> {
 async fn create(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, headers: HeaderMap, body: Bytes) -> ApiResult<Response> {
     let e: Enrolment = json_body(&headers, &body)?;
     // A returning platform id resumes a participant: not a new enrolment, not limited.
-    if let Some(ip) = ip {
-        if !crate::app::sessions::is_returning(&state, e.prolific_pid.as_deref()).await {
-            if let Err(wait) = state.limits.participant_creation.allow(ip) {
-                return Err(ApiError::too_many("too many new participants from this address; wait a minute", wait));
-            }
-        }
+    if let Some(ip) = ip
+        && !crate::app::sessions::is_returning(&state, e.prolific_pid.as_deref()).await
+        && let Err(wait) = state.limits.participant_creation.allow(ip)
+    {
+        return Err(ApiError::too_many("too many new participants from this address; wait a minute", wait));
     }
     let done = enrol(&state, &e).await?;
     let p = &done.participant;

@@ -35,7 +35,7 @@ pub fn open_file_limit() -> Option<u64> {
         if libc::getrlimit(libc::RLIMIT_NOFILE, &mut r) != 0 {
             return None;
         }
-        Some(r.rlim_cur as u64)
+        Some(r.rlim_cur)
     }
 }
 

@@ -42,14 +42,11 @@ impl CrashBot {
             if let Some(b) = &body {
                 rb = rb.json(b);
             }
-            match rb.send().await {
-                Ok(r) => {
-                    let st = r.status();
-                    if let Ok(text) = r.text().await {
-                        return (st, if text.is_empty() { Value::Null } else { serde_json::from_str(&text).unwrap_or(Value::Null) });
-                    }
+            if let Ok(r) = rb.send().await {
+                let st = r.status();
+                if let Ok(text) = r.text().await {
+                    return (st, if text.is_empty() { Value::Null } else { serde_json::from_str(&text).unwrap_or(Value::Null) });
                 }
-                Err(_) => {}
             }
             assert!(Instant::now() < deadline, "the server did not come back");
             tokio::time::sleep(Duration::from_millis(30)).await;

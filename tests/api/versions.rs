@@ -287,8 +287,8 @@ async fn deleting_a_participant_removes_every_row_and_writes_the_audit_line() {
         assert_eq!(*n, want, "{t}: {} before, {} with the participant, {n} after", before[t], during[t]);
     }
     let db = app.db().await;
-    let audit: Vec<(String, Option<String>, Option<String>, Option<String>)> =
-        sqlx::query_as("SELECT action, participant, phase, reason FROM audit_log ORDER BY id").fetch_all(&db).await.unwrap();
+    type AuditLine = (String, Option<String>, Option<String>, Option<String>);
+    let audit: Vec<AuditLine> = sqlx::query_as("SELECT action, participant, phase, reason FROM audit_log ORDER BY id").fetch_all(&db).await.unwrap();
     assert_eq!(
         audit,
         vec![

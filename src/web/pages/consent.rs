@@ -180,11 +180,11 @@ pub async fn submit(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, 
         return render(StatusCode::UNPROCESSABLE_ENTITY, &t);
     }
     let returning = crate::app::sessions::is_returning(&state, q.get("prolific_pid").map(String::as_str)).await;
-    if let Some(ip) = ip.filter(|_| !returning) {
-        if let Err(wait) = state.limits.participant_creation.allow(ip) {
-            let t = consent_page(&state, &q, Some("Too many people started the study from this address in the last minute. Please wait a minute and try again.".into()));
-            return super::with_retry_after(render(StatusCode::TOO_MANY_REQUESTS, &t), wait);
-        }
+    if let Some(ip) = ip.filter(|_| !returning)
+        && let Err(wait) = state.limits.participant_creation.allow(ip)
+    {
+        let t = consent_page(&state, &q, Some("Too many people started the study from this address in the last minute. Please wait a minute and try again.".into()));
+        return super::with_retry_after(render(StatusCode::TOO_MANY_REQUESTS, &t), wait);
     }
     let demographics: Map<String, Value> = state
         .study
