@@ -118,7 +118,7 @@ pub fn summary_of(s: &Context, participants: &[ParticipantRow], records: &[Parti
         let accuracy: Vec<f64> = included.iter().filter_map(|r| r.accuracy()).collect();
         out.push(ConditionSummary {
             condition: c.name.clone(),
-            complexity: c.complexity,
+            complexity: c.complexity(),
             total: members.len(),
             completed: count("completed"),
             active: count("active"),

@@ -68,7 +68,7 @@ impl Context {
 
     /// The teaching set a participant sees in a round, or `None` in the explicit condition.
     pub fn teaching_level(&self, p: &ParticipantRow, cfg: &Configuration) -> Option<&Level> {
-        let k = self.study.condition(&p.condition)?.complexity?;
+        let k = self.study.condition(&p.condition)?.complexity()?;
         self.bundle.level(&cfg.name, k)
     }
 }

@@ -279,7 +279,7 @@ pub fn posterior_bench(study: &Study, b: &Bundle, params: &IrlParams, reps: u64)
     let mut lines = String::new();
     for cfg in &study.configurations {
         for cond in &study.conditions {
-            let Some(k) = cond.complexity else { continue };
+            let Some(k) = cond.complexity() else { continue };
             let Some(level) = b.level(&cfg.name, k) else { continue };
             let t = serde_json::json!({"kind": "demonstrations", "demonstrations": level.demonstrations});
             let Ok(crate::simulate::learner::Teaching::Demonstrations(demos)) = driver::parse_teaching(&study.kinds, &t) else { continue };

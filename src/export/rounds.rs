@@ -35,7 +35,7 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
 
 fn row(ex: &Exporter<'_>, r: &RoundExport) -> Vec<String> {
     let g = &r.g;
-    let k = ex.study.condition(&r.who.condition).and_then(|c| c.complexity);
+    let k = ex.study.condition(&r.who.condition).and_then(|c| c.complexity());
     let practice = g.round < 0;
     let level = k.filter(|_| !practice).and_then(|k| ex.bundle.level(&g.configuration, k));
     let options = r.strategy_option_order.as_ref().map(|o| o.0.join("|"));

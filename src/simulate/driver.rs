@@ -463,6 +463,7 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
             scale: i["scale"].as_str().unwrap_or_default().to_string(),
             text: i["text"].as_str().unwrap_or_default().to_string(),
             reverse: i["reverse"].as_bool().unwrap_or(false),
+            attention: None,
         })
         .collect();
     let signal = match bot {

@@ -179,7 +179,7 @@ fn compare(a: &[f64], b: &[f64], pooled: usize) -> Prediction {
 /// learning scale).
 pub fn hypotheses(study: &Study, outcomes: &[ParticipantOutcome]) -> [Prediction; 3] {
     let mut demo: Vec<&crate::study::Condition> = study.conditions.iter().filter(|c| !c.is_explicit()).collect();
-    demo.sort_by_key(|c| c.complexity);
+    demo.sort_by_key(|c| c.complexity());
     let explicit = study.conditions.iter().find(|c| c.is_explicit());
     let of =
         |names: &[&str], f: &dyn Fn(&ParticipantOutcome) -> Option<f64>| -> Vec<f64> { outcomes.iter().filter(|o| names.contains(&o.condition.as_str())).filter_map(f).collect() };

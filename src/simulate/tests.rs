@@ -106,7 +106,7 @@ fn demonstration_learner_recovers_the_strategy() {
     let mut total = 0;
     let mut per: Vec<String> = Vec::new();
     for cfg in &study.configurations {
-        for cond in study.conditions.iter().filter_map(|c| c.complexity) {
+        for cond in study.conditions.iter().filter_map(|c| c.complexity()) {
             let level = b.level(&cfg.name, cond).unwrap();
             let teaching = parse_teaching(&study.kinds, &json!({"kind": "demonstrations", "demonstrations": level.demonstrations})).unwrap();
             let mut h = 0;

@@ -213,7 +213,7 @@ pub struct LossRefused {
 /// set that a condition shows is an error unless the study accepts it; every lossy set
 /// (accepted, or of a complexity no condition shows) comes back as a warning.
 pub fn check_teaching_loss(study: &Study, bundle: &Bundle) -> Result<Vec<TeachingLoss>, LossRefused> {
-    let shown: Vec<u8> = study.conditions.iter().filter_map(|c| c.complexity).collect();
+    let shown: Vec<u8> = study.conditions.iter().filter_map(|c| c.complexity()).collect();
     let losses: Vec<TeachingLoss> = bundle
         .configurations
         .iter()
@@ -248,7 +248,7 @@ impl Bundle {
         }
         for cfg in &study.configurations {
             for cond in &study.conditions {
-                if let Some(k) = cond.complexity
+                if let Some(k) = cond.complexity()
                     && self.level(&cfg.name, k).is_none()
                 {
                     return Err(format!("it has no teaching set for {} at k = {k}", cfg.name));
@@ -363,7 +363,7 @@ text = "t"
     #[test]
     fn a_lossy_level_that_no_condition_shows_is_a_warning_only() {
         let mut study = study_with(vec![3., 1., -2., 2., 1., 1., -2., 2., -1.], false);
-        study.conditions.retain(|c| c.complexity != Some(1));
+        study.conditions.retain(|c| c.complexity() != Some(1));
         let (b, _) = compute(&study, 2, |_, _| {}).unwrap();
         let warnings = check_teaching_loss(&study, &b).unwrap();
         assert_eq!(warnings.iter().map(|w| (w.k, w.shown)).collect::<Vec<_>>(), [(1, false)]);

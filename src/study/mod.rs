@@ -5,6 +5,7 @@ pub mod analysis;
 pub mod bundle;
 pub mod file;
 pub mod mixed;
+pub mod plan;
 pub mod results;
 pub mod scripts;
 pub mod turn;

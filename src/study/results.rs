@@ -200,7 +200,7 @@ pub fn results(study: &Study, people: &[ParticipantResult], filter: SimulatedFil
             let here = |n: &str| n == c.name;
             ConditionResult {
                 condition: c.name.clone(),
-                complexity: c.complexity,
+                complexity: c.complexity(),
                 performance_ratio: describe(&of(&here, &|p| p.mean_ratio())),
                 strategy_accuracy: describe(&of(&here, &|p| p.accuracy())),
                 scales: scales.iter().map(|s| (s.clone(), describe(&of(&here, &|p| p.scales.get(s).copied())))).collect(),

@@ -10,7 +10,8 @@
 //! not start a new version.
 
 use super::bundle::Bundle;
-use super::file::{Configuration, DemographicKind, Study};
+use super::file::{Condition, Configuration, DemographicKind, Study, default_hypotheses};
+use super::plan::{AnalysisPlan, TeachingMethod};
 use serde_json::{Value, json};
 use sha2::{Digest, Sha256};
 
@@ -37,12 +38,12 @@ pub fn summary(study: &Study, bundle: &Bundle) -> Value {
             .collect::<Vec<_>>()
     ))
     .expect("bundle serialises");
-    json!({
+    let mut v = json!({
         "kinds": study.kinds.names(),
         "gamma": study.gamma.value(),
         "epsilon": study.epsilon,
         "k_max": study.k_max,
-        "conditions": study.conditions.iter().map(|c| json!({ "name": c.name, "complexity": c.complexity })).collect::<Vec<_>>(),
+        "conditions": study.conditions.iter().map(condition).collect::<Vec<_>>(),
         "practice": configuration(&study.practice),
         "configurations": study.configurations.iter().map(configuration).collect::<Vec<_>>(),
         "demographics": study.demographics.iter().map(|d| json!({
@@ -52,10 +53,41 @@ pub fn summary(study: &Study, bundle: &Bundle) -> Value {
         "survey": {
             "min": study.survey.min,
             "max": study.survey.max,
-            "items": study.survey.items.iter().map(|i| json!({ "id": i.id, "scale": i.scale, "text": i.text, "reverse": i.reverse })).collect::<Vec<_>>(),
+            "items": study.survey.items.iter().map(|i| {
+                let mut item = json!({ "id": i.id, "scale": i.scale, "text": i.text, "reverse": i.reverse });
+                if let Some(pass) = &i.attention {
+                    item["attention"] = json!(pass);
+                }
+                item
+            }).collect::<Vec<_>>(),
         },
         "teaching_bundle": hex::encode(Sha256::digest(teaching.as_bytes())),
-    })
+    });
+    // The declared plan, each part only where the file has one that differs from what a
+    // file of the second round meant, so that such a file keeps its fingerprint.
+    if let Some(c) = &study.comprehension {
+        v["comprehension"] = json!(c);
+    }
+    if !study.exclusions.is_empty() {
+        v["exclusions"] = json!(study.exclusions);
+    }
+    if study.hypotheses != default_hypotheses(&study.conditions, &study.survey) {
+        v["hypotheses"] = json!(study.hypotheses);
+    }
+    if study.analysis != AnalysisPlan::default() {
+        v["analysis"] = json!(study.analysis);
+    }
+    v
+}
+
+/// A condition as the second round wrote it (name and complexity, null for the score sheet),
+/// with the method named for the methods it did not have.
+fn condition(c: &Condition) -> Value {
+    match c.method {
+        TeachingMethod::Demonstrations { complexity } => json!({ "name": c.name, "complexity": complexity }),
+        TeachingMethod::ScoreSheet => json!({ "name": c.name, "complexity": null }),
+        m => json!({ "name": c.name, "method": m.word(), "complexity": m.complexity() }),
+    }
 }
 
 /// The fingerprint of a summary: sha256 of its JSON text, in hex.
@@ -108,7 +140,7 @@ pub fn changes(old: &Value, new: &Value) -> Vec<String> {
             out.push(format!("{key}: {} -> {}", old[key], new[key]));
         }
     }
-    list_changes(&mut out, "condition", &named(old, "conditions"), &named(new, "conditions"), &["complexity"]);
+    list_changes(&mut out, "condition", &named(old, "conditions"), &named(new, "conditions"), &["method", "complexity"]);
     let cfg_fields = ["weights", "counts", "horizon", "strategy"];
     for f in cfg_fields {
         if old["practice"][f] != new["practice"][f] {
@@ -122,7 +154,15 @@ pub fn changes(old: &Value, new: &Value) -> Vec<String> {
             out.push(format!("survey scale {key}: {} -> {}", old["survey"][key], new["survey"][key]));
         }
     }
-    list_changes(&mut out, "survey item", &named(&old["survey"], "items"), &named(&new["survey"], "items"), &["scale", "text", "reverse"]);
+    list_changes(&mut out, "survey item", &named(&old["survey"], "items"), &named(&new["survey"], "items"), &["scale", "text", "reverse", "attention"]);
+    if old["comprehension"] != new["comprehension"] {
+        out.push("the comprehension check changed".into());
+    }
+    list_changes(&mut out, "exclusion rule", &named(old, "exclusions"), &named(new, "exclusions"), &["reason", "measure", "bound"]);
+    list_changes(&mut out, "hypothesis", &named(old, "hypotheses"), &named(new, "hypotheses"), &["claim", "measure", "better", "than"]);
+    if old["analysis"] != new["analysis"] {
+        out.push(format!("analysis: {} -> {}", old["analysis"], new["analysis"]));
+    }
     if old["teaching_bundle"] != new["teaching_bundle"] && out.is_empty() {
         out.push("the teaching bundle's demonstrations changed".into());
     }
@@ -157,11 +197,18 @@ mod tests {
 mod shipped {
     use super::*;
 
-    /// The shipped study's fingerprint, pinned: what goes into it may change only on purpose
+    /// A study file of the second round (the shipped study as it was then), its fingerprint
+    /// pinned: it parses to the same design under the declared-plan parser, with the paper's
+    /// H1-H3 as its hypotheses, and what goes into a fingerprint may change only on purpose
     /// (a running study whose fingerprint changes must be registered again as a new version).
     #[test]
-    fn the_shipped_study_keeps_its_fingerprint() {
-        let study = Study::parse(include_str!("../../study.toml")).unwrap();
+    fn a_study_file_of_the_second_round_keeps_its_fingerprint() {
+        let study = Study::parse(include_str!("../../tests/fixtures/study_round2.toml")).unwrap();
+        assert!(!study.hypotheses_declared);
+        let ids: Vec<&str> = study.hypotheses.iter().map(|h| h.id.as_str()).collect();
+        assert_eq!(ids, ["H1", "H2", "H3"]);
+        assert_eq!(study.hypotheses[2].measure, crate::study::plan::Measure::Scales(vec!["learning".into()]));
+        assert!(study.comprehension.is_none() && study.exclusions.is_empty());
         let (bundle, _) = crate::study::bundle::compute(&study, study.k_max, |_, _| {}).unwrap();
         let (fingerprint, _) = version(&study, &bundle);
         assert_eq!(fingerprint, "1a139b38212aa0c90127784ebb9860eca01519146da6fcc31f5a9a128bf22992");

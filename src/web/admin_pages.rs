@@ -410,7 +410,7 @@ async fn teaching(State(s): State<Arc<AppState>>, _: AdminPage) -> Result<Teachi
     let mut cells = Vec::new();
     for cfg in &s.study.configurations {
         for cond in s.study.conditions.iter().filter(|c| !c.is_explicit()) {
-            let Some(k) = cond.complexity else { continue };
+            let Some(k) = cond.complexity() else { continue };
             let Some(l) = s.bundle.level(&cfg.name, k) else { continue };
             cells.push(TeachingCell {
                 configuration: cfg.name.clone(),
