@@ -71,20 +71,24 @@ impl Config {
 
 /// The teaching bundle for the study: the file when it fits, else computed and written.
 pub fn load_or_compute_bundle(study: &Study, path: &Path) -> anyhow::Result<Bundle> {
-    let reason = match std::fs::read_to_string(path) {
-        Ok(text) => match serde_json::from_str::<Bundle>(&text) {
-            Ok(b) => match b.fits(study) {
-                Ok(()) => {
-                    tracing::info!(path = %path.display(), "teaching bundle loaded");
-                    return Ok(b);
-                }
-                Err(why) => format!("the teaching bundle {} does not fit the study file: {why}", path.display()),
-            },
-            Err(e) => format!("the teaching bundle {} cannot be read ({e})", path.display()),
-        },
-        Err(_) => format!("there is no teaching bundle at {}", path.display()),
-    };
-    tracing::warn!("{reason}; computing it now");
+    match std::fs::read_to_string(path) {
+        Ok(text) => {
+            let reason = match serde_json::from_str::<Bundle>(&text) {
+                Ok(b) => match b.fits(study) {
+                    Ok(()) => {
+                        tracing::info!(path = %path.display(), "teaching bundle loaded");
+                        return Ok(b);
+                    }
+                    Err(why) => format!("the teaching bundle {} does not fit the study file: {why}", path.display()),
+                },
+                Err(e) => format!("the teaching bundle {} cannot be read ({e})", path.display()),
+            };
+            tracing::warn!("{reason}; computing it now");
+        }
+        // The normal first start, not a problem.
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => tracing::info!(path = %path.display(), "computing the teaching bundle for the first time"),
+        Err(e) => tracing::warn!(path = %path.display(), error = %e, "cannot read the teaching bundle; computing it now"),
+    }
     let (b, _) = bundle::compute(study, study.k_max, |_, _| {})?;
     if let Err(e) = std::fs::write(path, b.to_json()) {
         tracing::warn!(error = %e, "could not write the teaching bundle; serving the computed one from memory");
