@@ -1,31 +1,54 @@
 #!/usr/bin/env bash
-# Runs every test: the Rust unit and HTTP integration tests, then the real-browser test.
-# On a fresh machine it installs what the tests need: pandas and statsmodels (PyPI), R with
-# lme4 (Debian) for the analysis scripts, Debian chromium and the npm packages for the browser.
+# Runs every test: formatting and lints, the Rust unit and HTTP integration tests, then the
+# real-browser test. On a fresh machine it first installs what the tests need:
+#   - Python packages (pandas, scipy, statsmodels, frictionless) into a virtual environment
+#     under target/py, made once from COTEACH_TEST_PYTHON (default: Debian's /usr/bin/python3
+#     when there is one, else python3 on PATH) and reused;
+#   - system packages (R with lme4 and lmerTest, Chromium, python3-venv) with apt-get when
+#     running as root, with sudo when it is available; otherwise it stops before the tests
+#     with one message naming the packages and the command that installs them;
+#   - the npm packages of the browser test (playwright-core, from package-lock.json).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# Debian's package lists are refreshed once, and only when something must be installed.
-apt_updated=""
-apt_install() {
-  [ -n "$apt_updated" ] || { apt-get update -qq; apt_updated=1; }
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$@" >/dev/null
-}
+python_base=${COTEACH_TEST_PYTHON:-}
+if [ -z "$python_base" ]; then
+  if [ -x /usr/bin/python3 ]; then python_base=/usr/bin/python3; else python_base=$(command -v python3 || true); fi
+fi
+[ -n "$python_base" ] || { echo "tests/run.sh: no python3 found; install Python 3 (Debian: apt-get install python3 python3-venv)" >&2; exit 1; }
 
-# The analysis scripts shipped with the exports are run by the HTTP tests (tests/api/scripts.rs).
-if ! python3 -c "import pandas, scipy, statsmodels" 2>/dev/null; then
-  echo "== installing pandas and statsmodels (PyPI) for the analysis-script test"
-  python3 -m pip install --quiet --disable-pip-version-check pandas scipy statsmodels
+# System packages: every missing one is collected first, then installed at once.
+missing=()
+"$python_base" -c "import ensurepip, venv" 2>/dev/null || missing+=(python3-venv)
+Rscript -e 'library(lme4); library(lmerTest); library(jsonlite)' >/dev/null 2>&1 || missing+=(r-base-core r-cran-lme4 r-cran-lmertest r-cran-jsonlite)
+[ -x /usr/bin/chromium ] || missing+=(chromium)
+command -v npm >/dev/null 2>&1 || missing+=(nodejs npm)
+if [ ${#missing[@]} -gt 0 ]; then
+  if [ "$(id -u)" -eq 0 ]; then
+    as_root=()
+  elif command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then
+    as_root=(sudo)
+  else
+    echo "tests/run.sh: the tests need these Debian packages, which are not installed: ${missing[*]}" >&2
+    echo "Install them, then run this again:  sudo apt-get update && sudo apt-get install -y ${missing[*]}" >&2
+    exit 1
+  fi
+  echo "== installing ${missing[*]} (Debian)"
+  "${as_root[@]}" apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive "${as_root[@]}" apt-get install -y -qq "${missing[@]}" >/dev/null
 fi
-# The exported data package is checked by the Frictionless reference validator (tests/api/exports.rs).
-if ! command -v frictionless >/dev/null 2>&1; then
-  echo "== installing frictionless (PyPI) for the data-package test"
-  python3 -m pip install --quiet --disable-pip-version-check frictionless
+
+# The Python tools of the analysis-script and data-package tests, in their own environment.
+venv=target/py
+if ! "$venv/bin/python" -c "import pandas, scipy, statsmodels, frictionless" 2>/dev/null; then
+  echo "== making $venv from $python_base ($("$python_base" --version 2>&1)) with pandas, scipy, statsmodels and frictionless (PyPI)"
+  rm -rf "$venv"
+  "$python_base" -m venv "$venv"
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check pandas scipy statsmodels frictionless
 fi
-if ! Rscript -e 'library(lme4); library(jsonlite)' >/dev/null 2>&1; then
-  echo "== installing R with lme4 (Debian) for the analysis-script test"
-  apt_install r-base-core r-cran-lme4 r-cran-jsonlite
-fi
+# The tests call `python3` and `frictionless`: those of the environment.
+export PATH="$PWD/$venv/bin:$PATH"
+echo "== Python for the tests: $(command -v python3) ($(python3 --version 2>&1), made from $python_base)"
 
 echo "== cargo fmt --check, cargo clippy --all-targets -- -D warnings"
 cargo fmt --check
@@ -36,9 +59,6 @@ cargo test --release --no-fail-fast 2>&1
 
 if [ -f tests/browser/package.json ]; then
   echo "== browser test (chromium + playwright-core)"
-  if [ ! -x /usr/bin/chromium ]; then
-    apt_install chromium
-  fi
   (cd tests/browser && { [ -d node_modules/playwright-core ] || npm ci --no-audit --no-fund --loglevel=error; })
   cargo build --release --quiet
   node --test tests/browser/
