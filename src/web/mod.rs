@@ -3,6 +3,7 @@
 
 pub mod admin;
 pub mod admin_pages;
+pub mod assets;
 pub mod auth;
 pub mod charts;
 pub mod envelope;
