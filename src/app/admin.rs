@@ -9,8 +9,8 @@ use crate::api::{
 };
 use crate::game::{Counts, State as GameState};
 use crate::store::{ParticipantRow, minutes_ago};
-use crate::study::mean_se;
 use crate::study::results::{ParticipantResult, Results, RoundResult, SimulatedFilter, results};
+use crate::study::{Phase, mean_se};
 use serde::Deserialize;
 use serde_json::Value;
 use std::collections::{BTreeMap, HashMap};
@@ -44,11 +44,11 @@ impl FilterQuery {
     }
 
     /// Whether a participant of `phase` is shown.
-    pub fn keeps_phase(&self, phase: &str) -> bool {
+    pub fn keeps_phase(&self, phase: Phase) -> bool {
         match self.phase.as_deref().map(str::trim) {
-            None | Some("") => phase != "pilot",
+            None | Some("") => phase != Phase::Pilot,
             Some("all") => true,
-            Some(x) => x == phase,
+            Some(x) => x == phase.as_str(),
         }
     }
 
@@ -59,7 +59,7 @@ impl FilterQuery {
             // Unknown (a database `serve` has not opened since versions were recorded): shown.
             Some(v) => p.study_version.as_deref().is_none_or(|pv| pv.starts_with(&v)),
         };
-        version_ok && self.keeps_phase(&p.phase)
+        version_ok && self.keeps_phase(p.phase)
     }
 }
 
@@ -86,21 +86,21 @@ pub fn status(p: &ParticipantRow, since: &str) -> &'static str {
 pub async fn summary(s: &Context, q: &FilterQuery) -> AppResult<Summary> {
     let (participants, records) = participants_and_results(s, q).await?;
     let phase = balance_phase(s, q).await?;
-    Ok(summary_of(s, &participants, &records, q.simulated(), &phase))
+    Ok(summary_of(s, &participants, &records, q.simulated(), phase))
 }
 
 /// Balance is what assignment sees: the phase asked for, else the bots when only bots are
 /// shown, else the study's phase now (people are balanced within their phase).
-pub async fn balance_phase(s: &Context, q: &FilterQuery) -> AppResult<String> {
-    Ok(match q.phase.as_deref() {
-        Some(ph @ ("pilot" | "live" | "simulated")) => ph.to_string(),
-        _ if q.simulated() == SimulatedFilter::Only => "simulated".to_string(),
-        _ => s.store.phase().await?,
+pub async fn balance_phase(s: &Context, q: &FilterQuery) -> AppResult<Phase> {
+    Ok(match q.phase.as_deref().and_then(Phase::parse) {
+        Some(ph) => ph,
+        None if q.simulated() == SimulatedFilter::Only => Phase::Simulated,
+        None => s.store.phase().await?,
     })
 }
 
 /// The summary from rows read already (the dashboard reads them once for both).
-pub fn summary_of(s: &Context, participants: &[ParticipantRow], records: &[ParticipantResult], filter: SimulatedFilter, balance_phase: &str) -> Summary {
+pub fn summary_of(s: &Context, participants: &[ParticipantRow], records: &[ParticipantResult], filter: SimulatedFilter, balance_phase: Phase) -> Summary {
     let since = minutes_ago(s.study.active_window_minutes);
     let mut out = Vec::new();
     let mut counted = Vec::new();
@@ -149,7 +149,7 @@ pub async fn participant_results(s: &Context, q: &FilterQuery) -> AppResult<Vec<
 /// The rows and analysis records of the participants of the version and phase asked for,
 /// read on the experimenter's connection.
 pub async fn participants_and_results(s: &Context, q: &FilterQuery) -> AppResult<(Vec<ParticipantRow>, Vec<ParticipantResult>)> {
-    let store = s.store.admin_reads();
+    let store = &s.store;
     let participants: Vec<ParticipantRow> = store.participants().await?.into_iter().filter(|p| q.in_scope(&s.version, p)).collect();
     let games = store.games().await?;
     let strategies = store.strategy_answers().await?;
@@ -216,7 +216,6 @@ pub async fn filtered_participants(s: &Context, q: &FilterQuery) -> AppResult<Ve
     let filter = q.simulated.as_deref().map_or(SimulatedFilter::Include, |f| SimulatedFilter::parse(Some(f)));
     let mut v: Vec<ParticipantRow> = s
         .store
-        .admin_reads()
         .participants()
         .await?
         .into_iter()
@@ -247,7 +246,7 @@ pub async fn participant_detail(s: &Context, code: &str) -> AppResult<Participan
         let rows = turns
             .into_iter()
             .map(|t| {
-                let counts: Vec<u8> = t.counts_before.0.clone();
+                let counts: Vec<u8> = t.counts_before.clone();
                 let state = GameState { counts: Counts(counts.clone()), steps_left: t.steps_left_before as u32 };
                 let optimal = table.filter(|tab| tab.contains(&state)).and_then(|tab| tab.policy(&state).map(|a| (a, tab.q(&state, a))));
                 TurnDetail {
@@ -366,13 +365,13 @@ pub async fn delete_participant(s: &Context, code: &str, reason: Option<&str>) -
 /// Switches the study between pilot and live (new people enrol in the new phase);
 /// `false` when it was in that phase already.
 pub async fn switch_phase(s: &Context, phase: &str) -> AppResult<bool> {
-    if !matches!(phase, "pilot" | "live") {
+    let Some(phase) = Phase::parse(phase).filter(|p| *p != Phase::Simulated) else {
         return Err(AppError::invalid("invalid_body", "the phase is pilot or live"));
-    }
+    };
     let switched = s.store.switch_phase(phase, None).await?;
     if switched {
         s.figures.invalidate();
-        tracing::info!(phase, "study phase switched");
+        tracing::info!(phase = phase.as_str(), "study phase switched");
     }
     Ok(switched)
 }

@@ -4,7 +4,7 @@ use super::tokens::{hash_token, new_token};
 use super::{AppError, AppResult, Context, position};
 use crate::api::{Enrolment, Me, RoundRef};
 use crate::store::{NewParticipant, ParticipantRow, minutes_ago};
-use crate::study::{DemographicKind, assign_condition};
+use crate::study::{DemographicKind, Phase, assign_condition};
 use rand::Rng;
 use serde_json::{Map, Value};
 
@@ -62,7 +62,7 @@ pub async fn enrol(state: &Context, e: &Enrolment) -> AppResult<Enrolled> {
 
     let mut tx = state.store.begin().await?;
     if let Some(pid) = &prolific_pid
-        && let Some(p) = tx.participant_by_prolific(pid).await?
+        && let Some(p) = tx.participant_by_platform_id(pid).await?
     {
         tx.insert_session(p.id, &token_hash).await?;
         tx.touch(p.id).await?;
@@ -70,8 +70,8 @@ pub async fn enrol(state: &Context, e: &Enrolment) -> AppResult<Enrolled> {
         return Ok(Enrolled { participant: p, token, created: false });
     }
     // Bots are balanced among bots; people within the study's phase (pilot or live).
-    let phase = if e.simulated { "simulated".to_string() } else { tx.phase().await? };
-    let counts = tx.balance_counts(&minutes_ago(state.study.active_window_minutes), &state.version, &phase).await?;
+    let phase = if e.simulated { Phase::Simulated } else { tx.phase().await? };
+    let counts = tx.balance_counts(&minutes_ago(state.study.active_window_minutes), &state.version, phase).await?;
     let per_condition: Vec<u64> = state.study.conditions.iter().map(|c| counts.iter().find(|(n, _)| n == &c.name).map_or(0, |(_, k)| *k as u64)).collect();
     let (chosen, option_seed) = {
         let mut rng = state.study_rng.lock().expect("study rng");
@@ -79,7 +79,7 @@ pub async fn enrol(state: &Context, e: &Enrolment) -> AppResult<Enrolled> {
     };
     let condition = &state.study.conditions[chosen].name;
     // Rows of the Latin square go to a condition's participants in turn.
-    let latin_row = tx.assigned_to(condition, &state.version, &phase).await? as usize % state.latin_square.len();
+    let latin_row = tx.assigned_to(condition, &state.version, phase).await? as usize % state.latin_square.len();
     let round_order = state.latin_square[latin_row].iter().map(|&i| state.study.configurations[i].name.clone()).collect();
     let new = NewParticipant {
         code: participant_code(),
@@ -110,7 +110,7 @@ fn participant_code() -> String {
 }
 
 pub fn rounds(p: &ParticipantRow) -> Vec<RoundRef> {
-    p.rounds().into_iter().enumerate().map(|(index, configuration)| RoundRef { index, configuration }).collect()
+    p.rounds().iter().enumerate().map(|(index, configuration)| RoundRef { index, configuration: configuration.clone() }).collect()
 }
 
 pub fn me_of(state: &Context, p: &ParticipantRow) -> Me {
@@ -143,7 +143,7 @@ pub async fn resume(state: &Context, prolific_pid: &str) -> AppResult<Option<Enr
     let Some(pid) = platform_id("prolific_pid", &Some(prolific_pid.to_string()))? else { return Ok(None) };
     let token = new_token();
     let mut tx = state.store.begin().await?;
-    let Some(p) = tx.participant_by_prolific(&pid).await? else { return Ok(None) };
+    let Some(p) = tx.participant_by_platform_id(&pid).await? else { return Ok(None) };
     tx.insert_session(p.id, &hash_token(&token)).await?;
     tx.touch(p.id).await?;
     tx.commit().await?;

@@ -75,7 +75,7 @@ async fn compute(ctx: &Arc<impl AsRef<Context> + Send + Sync + 'static>, key: &F
     let q = key.query();
     let (participants, records) = participants_and_results(c, &q).await?;
     let filter = key.filter();
-    let summary = summary_of(c, &participants, &records, filter, &balance_phase(c, &q).await?);
+    let summary = summary_of(c, &participants, &records, filter, balance_phase(c, &q).await?);
     drop(participants);
     // The fit is CPU work: on its own thread at a lower priority than the server's.
     let (tx, rx) = tokio::sync::oneshot::channel();

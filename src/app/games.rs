@@ -8,7 +8,7 @@ use crate::api::{GameState as GameAnswer, PerKind, TurnAnswer, TurnRequest};
 use crate::game::{Counts, State as GameState, check_action};
 use crate::store::{GameEnd, GameRow, ParticipantRow, StoreError, TurnRow, WriteTx, now};
 use crate::study::turn::turn as play_one;
-use crate::study::{Stage, TurnRecord, fluency, performance_ratio};
+use crate::study::{Position, Stage, TurnRecord, fluency, performance_ratio};
 
 /// The practice game's round number in storage.
 pub const PRACTICE: i64 = -1;
@@ -38,14 +38,14 @@ pub fn game_answer(state: &Context, g: &GameRow, history: &[TurnRow]) -> AppResu
     Ok(GameAnswer {
         round: (g.round != PRACTICE).then_some(g.round),
         configuration: g.configuration.clone(),
-        counts: PerKind::new(state.study.kinds.names(), g.counts()),
+        counts: PerKind::new(state.study.kinds.names(), g.counts.clone()),
         steps_left: g.steps_left,
         turn: g.turn,
         score: g.score,
         done: g.done,
         history: history.iter().map(stored_answer).collect::<AppResult<_>>()?,
         robot_next: if g.round == PRACTICE && !g.done {
-            let now = GameState { counts: Counts(g.counts()), steps_left: g.steps_left as u32 };
+            let now = GameState { counts: Counts(g.counts.clone()), steps_left: g.steps_left as u32 };
             state.robots.get(&g.configuration).and_then(|t| crate::game::robot_reply(t, &now)).map(|a| state.study.kinds.action_name(a).to_string())
         } else {
             None
@@ -78,8 +78,7 @@ pub async fn game(state: &Context, token_hash: &str, round: i64) -> AppResult<Ga
 async fn create_game(state: &Context, tx: &mut WriteTx, p: &ParticipantRow, round: i64) -> AppResult<()> {
     let cfg = if round == PRACTICE { &state.study.practice } else { state.round_configuration(p, round)? };
     let optimal = state.robots[&cfg.name].value(&cfg.game.start());
-    let counts = serde_json::to_string(&cfg.game.counts.0).expect("counts serialise");
-    tx.insert_game(p.id, round, &cfg.name, &counts, cfg.game.horizon as i64, optimal).await?;
+    tx.insert_game(p.id, round, &cfg.name, &cfg.game.counts.0, cfg.game.horizon as i64, optimal).await?;
     Ok(())
 }
 
@@ -158,7 +157,9 @@ pub async fn start_round(s: &Context, p: &ParticipantRow, round: i64) -> AppResu
     if tx.game(p.id, round).await?.is_none() {
         create_game(s, &mut tx, p, round).await?;
     }
-    if !tx.move_on(p.id, (p.stage.as_str(), p.round), (Stage::Game.as_str(), round)).await? {
+    // At the round's teaching (checked above): its game is the next step.
+    let from = position(p);
+    if !tx.move_on(p.id, from, Position { stage: Stage::Game, round: from.round }).await? {
         // A simultaneous start got there first: the game it opened is the answer to both.
         let now = tx.participant(p.id).await?;
         tx.end_read().await?;
@@ -236,7 +237,7 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
     if turn != g.turn {
         return Err(AppError::wrong_turn(format!("turn {turn} cannot be played: the next turn is {}", g.turn)));
     }
-    let before = GameState { counts: Counts(g.counts()), steps_left: g.steps_left as u32 };
+    let before = GameState { counts: Counts(g.counts.clone()), steps_left: g.steps_left as u32 };
     check_action(kinds, &before, "you", human).map_err(|e| AppError::invalid("illegal_action", e.to_string()))?;
     let out = play_one(&before, human, &s.robots[&g.configuration]).ok_or_else(|| AppError::internal("robot", "no robot action in a live state"))?;
     let (robot, reward, done) = (out.robot, out.reward, out.done);
@@ -268,7 +269,7 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
         received_at,
         decision_ms: req.decision_ms,
         answer: serde_json::to_string(&answer).map_err(|e| AppError::internal("turn answer", e))?,
-        counts_after: crate::store::Json(out.next.counts.0.clone()),
+        counts_after: out.next.counts.0.clone(),
         steps_left_after: out.next.steps_left as i64,
         done_after: done,
     };
@@ -300,7 +301,7 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
         mean_decision_ms: f.mean_decision_ms,
     };
     let next = position(p).next(p.rounds().len() as u32);
-    if !s.store.record_last_turn(&new_turn, &end, p.id, (p.stage.as_str(), p.round), (next.stage.as_str(), next.round as i64), started).await? {
+    if !s.store.record_last_turn(&new_turn, &end, p.id, position(p), next, started).await? {
         let game_id = g.id;
         *held = None;
         return replay(s, game_id, turn, &req.action, None).await;

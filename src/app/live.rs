@@ -25,15 +25,10 @@ pub struct LiveGame {
 }
 
 impl LiveGame {
-    /// The game after `t` (committed) was played.
+    /// The game after `t` (committed) was played: it takes the turn's move
+    /// (`TurnRow::game_move`), the one the database took.
     pub fn played(&mut self, t: TurnRow) {
-        let g = &mut self.game;
-        g.counts = t.counts_after.clone();
-        g.steps_left = t.steps_left_after;
-        g.turn = t.turn + 1;
-        g.score = t.score;
-        g.done = t.done_after;
-        g.state_shown_at = t.received_at.clone();
+        self.game.apply(t.game_move());
         self.turns.push(t);
     }
 }

@@ -3,7 +3,7 @@
 use super::{AppError, AppResult, Context, position, require_stage};
 use crate::api::{Completion, StrategyChoice, StrategyOption, StrategyQuestion, Survey, SurveyAnswers, SurveyItem};
 use crate::store::{ParticipantRow, StrategyRow, now};
-use crate::study::{Stage, shuffled_options};
+use crate::study::{Position, Stage, shuffled_options};
 use rand::Rng;
 use serde_json::{Map, Value};
 use std::collections::BTreeMap;
@@ -40,13 +40,13 @@ pub async fn answer_strategy(s: &Context, p: &ParticipantRow, round: i64, choice
         configuration: cfg.name.clone(),
         choice: choice.to_string(),
         correct: choice == cfg.name,
-        option_order: serde_json::to_string(&options.iter().map(|o| &o.0).collect::<Vec<_>>()).expect("serialises"),
+        option_order: options.iter().map(|o| o.0.clone()).collect(),
         answered_at: now(),
     };
     let next = position(p).next(p.rounds().len() as u32);
     let mut tx = s.store.begin().await?;
     // The step moves on first: of two simultaneous answers, the second finds it gone.
-    if !tx.move_on(p.id, (p.stage.as_str(), p.round), (next.stage.as_str(), next.round as i64)).await? {
+    if !tx.move_on(p.id, position(p), next).await? {
         tx.end_read().await?;
         return Err(AppError::wrong_stage("this round's strategy question was answered already"));
     }
@@ -90,7 +90,7 @@ pub fn check_answers(s: &Context, a: &Map<String, Value>) -> AppResult<BTreeMap<
 
 pub async fn store_survey(s: &Context, p: &ParticipantRow, answers: &BTreeMap<String, i64>) -> AppResult<()> {
     let mut tx = s.store.begin().await?;
-    if !tx.move_on(p.id, (p.stage.as_str(), p.round), (Stage::Completion.as_str(), 0)).await? {
+    if !tx.move_on(p.id, position(p), Position { stage: Stage::Completion, round: 0 }).await? {
         tx.end_read().await?;
         return Err(AppError::wrong_stage("the questionnaire was answered already"));
     }

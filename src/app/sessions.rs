@@ -48,7 +48,7 @@ pub async fn end_admin_session(ctx: &Context, id: &str) -> AppResult<()> {
 /// Whether an enrolment names a Prolific id seen before (a resumption, not a new person).
 pub async fn is_returning(ctx: &Context, prolific_pid: Option<&str>) -> bool {
     match prolific_pid.map(str::trim).filter(|p| !p.is_empty() && p.len() <= 64) {
-        Some(pid) => ctx.store.prolific_known(pid).await.unwrap_or(false),
+        Some(pid) => ctx.store.participant_by_platform_id(pid).await.is_ok_and(|p| p.is_some()),
         None => false,
     }
 }

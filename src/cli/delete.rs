@@ -38,7 +38,7 @@ pub fn delete(args: DeleteArgs) -> anyhow::Result<()> {
         let opts = crate::store::StoreOptions { exclusive: true, ..Default::default() };
         let store = Store::open_with(&args.db, &opts).await.with_context(|| format!("cannot open {} (while the server runs, delete from its admin page)", args.db.display()))?;
         let p = match (&args.prolific_pid, &args.participant) {
-            (Some(pid), _) => store.participant_by_prolific(pid).await?,
+            (Some(pid), _) => store.participant_by_platform_id(pid).await?,
             (None, Some(code)) => store.participant_by_code(code).await?,
             (None, None) => None,
         };

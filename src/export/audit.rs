@@ -2,7 +2,7 @@
 //! Never the deleted data: the random participant code, their phase and the reason given.
 
 use super::{Column, Exporter, PAGE, Sink, keyset, opt_text, text};
-use crate::store::AuditRow;
+use crate::store::export_rows::AuditRow;
 
 pub(super) const COLUMNS: &[Column] = &[
     Column("at", "datetime", "when the experimenter did it (ISO-8601, UTC)"),
@@ -17,5 +17,5 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
 }
 
 fn row(r: &AuditRow) -> Vec<String> {
-    vec![text(&r.at), text(&r.action), opt_text(&r.participant), opt_text(&r.phase), opt_text(&r.reason)]
+    vec![text(&r.at), text(&r.action), opt_text(&r.participant), opt_text(&r.phase.map(|p| p.as_str().to_string())), opt_text(&r.reason)]
 }

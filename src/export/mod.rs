@@ -19,6 +19,7 @@ mod teaching_views;
 mod turns;
 
 use crate::game::PolicyTable;
+use crate::store::export_rows::People;
 use crate::store::{Store, StoreResult};
 use crate::study::Study;
 use crate::study::bundle::Bundle;
@@ -151,7 +152,7 @@ fn with_who(cols: &[Column]) -> Vec<(String, &'static str, String)> {
 
 /// The cells of `WHO`.
 fn who(w: &crate::store::export_rows::Who) -> Vec<String> {
-    vec![text(&w.code), text(&w.condition), logical(w.excluded), logical(w.simulated), opt_text(&w.study_version), text(&w.phase)]
+    vec![text(&w.code), text(&w.condition), logical(w.excluded), logical(w.simulated), opt_text(&w.study_version), text(w.phase.as_str())]
 }
 
 /// A table's columns as the header and the codebook name them.
@@ -228,6 +229,11 @@ async fn keyset<R, K: Clone, Page: Future<Output = StoreResult<Vec<R>>>>(
 }
 
 impl Exporter<'_> {
+    /// The participants whose rows are exported.
+    fn people(&self) -> People<'_> {
+        People { simulated: self.simulated, version: self.version.as_deref() }
+    }
+
     /// The header of a table, as its codebook rows name it.
     pub fn columns(&self, table: Table) -> Vec<(String, &'static str, String)> {
         match table {

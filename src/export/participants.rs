@@ -41,41 +41,39 @@ pub(super) fn columns(study: &Study) -> Vec<(String, &'static str, String)> {
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
     let since = crate::store::minutes_ago(ex.study.active_window_minutes);
-    let sim = ex.simulated.as_str();
-    keyset(sink, 0, |after| ex.store.export_participants(after, sim, ex.version.as_deref(), PAGE), |r| r.p.id, |r| row(ex, &since, r)).await
+    keyset(sink, 0, |after| ex.store.export_participants(after, ex.people(), PAGE), |r| r.id, |r| row(ex, &since, r)).await
 }
 
 fn row(ex: &Exporter<'_>, since: &str, r: &ParticipantExport) -> Vec<String> {
-    let p = &r.p;
-    let status = if p.completed_at.is_some() {
+    let status = if r.completed_at.is_some() {
         "completed"
-    } else if p.last_seen_at.as_str() >= since {
+    } else if r.last_seen_at.as_str() >= since {
         "active"
     } else {
         "abandoned"
     };
-    let demo: serde_json::Value = serde_json::from_str(&p.demographics).unwrap_or_default();
-    let in_round = p.stage.has_round();
+    let demo: serde_json::Value = serde_json::from_str(&r.demographics).unwrap_or_default();
+    let in_round = r.stage.has_round();
     let mut row = vec![
-        text(&p.code),
-        text(&p.condition),
-        p.latin_row.to_string(),
-        text(&p.rounds().join("|")),
-        text(p.stage.as_str()),
-        if in_round { p.round.to_string() } else { "NA".into() },
+        text(&r.who.code),
+        text(&r.who.condition),
+        r.latin_row.to_string(),
+        text(&r.round_order.join("|")),
+        text(r.stage.as_str()),
+        if in_round { r.round.to_string() } else { "NA".into() },
         status.into(),
-        logical(p.simulated),
-        logical(p.excluded),
-        opt_text(&p.exclusion_reason),
-        text(&p.created_at),
-        opt_text(&p.completed_at),
-        opt_text(&p.completion_code),
-        text(&p.last_seen_at),
+        logical(r.who.simulated),
+        logical(r.who.excluded),
+        opt_text(&r.exclusion_reason),
+        text(&r.created_at),
+        opt_text(&r.completed_at),
+        opt_text(&r.completion_code),
+        text(&r.last_seen_at),
         r.rounds_finished.to_string(),
         opt_num(r.mean_ratio),
         opt_num(r.strategy_accuracy),
-        text(p.study_version()),
-        text(&p.phase),
+        text(r.who.study_version.as_deref().unwrap_or("NA")),
+        text(r.who.phase.as_str()),
     ];
     for d in &ex.study.demographics {
         row.push(match &demo[&d.id] {

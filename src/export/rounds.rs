@@ -29,44 +29,42 @@ pub(super) const COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    let sim = ex.simulated.as_str();
-    keyset(sink, 0, |after| ex.store.export_rounds(after, sim, ex.version.as_deref(), PAGE), |r| r.g.id, |r| row(ex, r)).await
+    keyset(sink, 0, |after| ex.store.export_rounds(after, ex.people(), PAGE), |r| r.id, |r| row(ex, r)).await
 }
 
 fn row(ex: &Exporter<'_>, r: &RoundExport) -> Vec<String> {
-    let g = &r.g;
     let k = ex.study.condition(&r.who.condition).and_then(|c| c.complexity);
-    let practice = g.round < 0;
-    let level = k.filter(|_| !practice).and_then(|k| ex.bundle.level(&g.configuration, k));
-    let options = r.strategy_option_order.as_ref().map(|o| o.0.join("|"));
-    let answer_ms = match (&g.finished_at, &r.strategy_answered_at) {
+    let practice = r.round < 0;
+    let level = k.filter(|_| !practice).and_then(|k| ex.bundle.level(&r.configuration, k));
+    let options = r.strategy_option_order.as_ref().map(|o| o.join("|"));
+    let answer_ms = match (&r.finished_at, &r.strategy_answered_at) {
         (Some(a), Some(b)) => millis_between(a, b),
         _ => None,
     };
     let mut row = who(&r.who);
     row.extend([
         logical(practice),
-        if practice { "NA".into() } else { g.round.to_string() },
-        text(&g.configuration),
+        if practice { "NA".into() } else { r.round.to_string() },
+        text(&r.configuration),
         k.filter(|_| !practice).map(|k| k.to_string()).unwrap_or_else(|| "NA".into()),
         level.map_or(0, |l| l.demonstrations.len()).to_string(),
         level.map_or(0, |l| l.demonstrated_steps).to_string(),
-        num(g.score),
-        num(g.optimal_score),
-        opt_num(g.performance_ratio),
+        num(r.score),
+        num(r.optimal_score),
+        opt_num(r.performance_ratio),
         r.turns.to_string(),
-        opt_num(g.human_idle_share),
-        opt_num(g.robot_idle_share),
-        opt_num(g.concurrent_share),
-        g.collisions.map(|c| c.to_string()).unwrap_or_else(|| "NA".into()),
-        opt_num(g.mean_decision_ms),
+        opt_num(r.human_idle_share),
+        opt_num(r.robot_idle_share),
+        opt_num(r.concurrent_share),
+        r.collisions.map(|c| c.to_string()).unwrap_or_else(|| "NA".into()),
+        opt_num(r.mean_decision_ms),
         opt_text(&r.strategy_choice),
         r.strategy_correct.map(logical).unwrap_or_else(|| "NA".into()),
         opt_text(&options),
         opt_text(&r.strategy_answered_at),
         opt_num(answer_ms),
-        text(&g.started_at),
-        opt_text(&g.finished_at),
+        text(&r.started_at),
+        opt_text(&r.finished_at),
     ]);
     row
 }

@@ -14,15 +14,13 @@ pub(super) const COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    let sim = ex.simulated.as_str();
-    keyset(sink, 0, |after| ex.store.export_stage_events(after, sim, ex.version.as_deref(), PAGE), |r| r.event.id, row).await
+    keyset(sink, 0, |after| ex.store.export_stage_events(after, ex.people(), PAGE), |r| r.id, row).await
 }
 
 fn row(r: &StageExport) -> Vec<String> {
-    let e = &r.event;
-    let in_round = Stage::parse(&e.stage).is_some_and(Stage::has_round);
-    let ms = r.left_at.as_deref().and_then(|l| millis_between(&e.entered_at, l));
+    let in_round = Stage::parse(&r.stage).is_some_and(Stage::has_round);
+    let ms = r.left_at.as_deref().and_then(|l| millis_between(&r.entered_at, l));
     let mut row = who(&r.who);
-    row.extend([text(&e.stage), if in_round { e.round.to_string() } else { "NA".into() }, text(&e.entered_at), opt_text(&r.left_at), opt_num(ms)]);
+    row.extend([text(&r.stage), if in_round { r.round.to_string() } else { "NA".into() }, text(&r.entered_at), opt_text(&r.left_at), opt_num(ms)]);
     row
 }

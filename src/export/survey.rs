@@ -18,11 +18,10 @@ pub(super) const COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    let sim = ex.simulated.as_str();
     keyset(
         sink,
         (0, String::new()),
-        |after: (i64, String)| async move { ex.store.export_survey((after.0, &after.1), sim, ex.version.as_deref(), PAGE).await },
+        |after: (i64, String)| async move { ex.store.export_survey((after.0, &after.1), ex.people(), PAGE).await },
         |a| (a.participant_id, a.item_id.clone()),
         |a| row(ex, a),
     )

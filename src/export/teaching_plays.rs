@@ -18,17 +18,16 @@ pub(super) const COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    let sim = ex.simulated.as_str();
     // A play's number among the participant's plays of the same demonstration: plays come in
     // id order, so counting the earlier ones on the way is enough, also across pages.
     let counter = std::sync::Mutex::new(std::collections::HashMap::<(i64, i64, i64), u32>::new());
     keyset(
         sink,
         0,
-        |after| ex.store.export_plays(after, sim, ex.version.as_deref(), PAGE),
-        |r| r.play.id,
+        |after| ex.store.export_plays(after, ex.people(), PAGE),
+        |r| r.id,
         |r| {
-            let key = (r.play.participant_id, r.play.round, r.play.demonstration);
+            let key = (r.participant_id, r.round, r.demonstration);
             let n = {
                 let mut c = counter.lock().expect("not poisoned");
                 let n = c.entry(key).or_insert(0);
@@ -42,19 +41,18 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
 }
 
 fn row(r: &PlayExport, n: u32) -> Vec<String> {
-    let pl = &r.play;
     let mut row = who(&r.who);
     row.extend([
-        pl.round.to_string(),
-        r.round_order.0.get(pl.round as usize).map(|c| text(c)).unwrap_or_else(|| "NA".into()),
-        pl.demonstration.to_string(),
+        r.round.to_string(),
+        r.round_order.get(r.round as usize).map(|c| text(c)).unwrap_or_else(|| "NA".into()),
+        r.demonstration.to_string(),
         n.to_string(),
         r.steps.map(|s| s.to_string()).unwrap_or_else(|| "NA".into()),
-        text(&pl.started_at),
-        opt_text(&pl.ended_at),
-        pl.watched_ms.map(|m| m.to_string()).unwrap_or_else(|| "NA".into()),
-        opt_num(pl.speed),
-        logical(pl.complete),
+        text(&r.started_at),
+        opt_text(&r.ended_at),
+        r.watched_ms.map(|m| m.to_string()).unwrap_or_else(|| "NA".into()),
+        opt_num(r.speed),
+        logical(r.complete),
     ]);
     row
 }

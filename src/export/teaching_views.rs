@@ -20,8 +20,7 @@ pub(super) const COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    let sim = ex.simulated.as_str();
-    keyset(sink, (0, -1, -2), |after| ex.store.export_views(after, sim, ex.version.as_deref(), PAGE), |v| (v.participant_id, v.round, v.demonstration), row).await
+    keyset(sink, (0, -1, -2), |after| ex.store.export_views(after, ex.people(), PAGE), |v| (v.participant_id, v.round, v.demonstration), row).await
 }
 
 fn row(v: &ViewExport) -> Vec<String> {
@@ -34,7 +33,7 @@ fn row(v: &ViewExport) -> Vec<String> {
     let mut row = who(&v.who);
     row.extend([
         v.round.to_string(),
-        v.round_order.0.get(v.round as usize).map(|c| text(c)).unwrap_or_else(na),
+        v.round_order.get(v.round as usize).map(|c| text(c)).unwrap_or_else(na),
         if score_sheet { "score_sheet" } else { "demonstration" }.into(),
         if score_sheet { na() } else { v.demonstration.to_string() },
         v.steps.map(|s| s.to_string()).unwrap_or_else(na),

@@ -39,35 +39,33 @@ pub(super) fn columns(study: &Study) -> Vec<(String, &'static str, String)> {
 }
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    let sim = ex.simulated.as_str();
-    keyset(sink, (0, -1), |after| ex.store.export_turns(after, sim, ex.version.as_deref(), PAGE), |r| (r.t.game_id, r.t.turn), |r| row(ex, r)).await
+    keyset(sink, (0, -1), |after| ex.store.export_turns(after, ex.people(), PAGE), |r| (r.game_id, r.turn), |r| row(ex, r)).await
 }
 
 fn row(ex: &Exporter<'_>, r: &TurnExport) -> Vec<String> {
-    let t = &r.t;
-    let counts: Vec<u8> = t.counts_before.0.clone();
-    let state = State { counts: Counts(counts.clone()), steps_left: t.steps_left_before as u32 };
+    let counts: Vec<u8> = r.counts_before.clone();
+    let state = State { counts: Counts(counts.clone()), steps_left: r.steps_left_before as u32 };
     let optimal = ex.robots.get(&r.configuration).filter(|tab| tab.contains(&state)).and_then(|tab| tab.policy(&state)).map(|a| ex.study.kinds.action_name(a.human).to_string());
     let practice = r.round < 0;
     let round = if practice { "NA".into() } else { r.round.to_string() };
     let mut row = who(&r.who);
-    row.extend([logical(practice), round, text(&r.configuration), t.turn.to_string()]);
+    row.extend([logical(practice), round, text(&r.configuration), r.turn.to_string()]);
     for i in 0..ex.study.kinds.len() {
         row.push(counts.get(i).map(|c| c.to_string()).unwrap_or_else(|| "NA".into()));
     }
     row.extend([
-        t.steps_left_before.to_string(),
-        text(&t.human),
-        text(&t.robot),
+        r.steps_left_before.to_string(),
+        text(&r.human),
+        text(&r.robot),
         optimal.clone().unwrap_or_else(|| "NA".into()),
-        optimal.map(|o| logical(o == t.human)).unwrap_or_else(|| "NA".into()),
-        logical(t.collision),
-        num(t.reward),
-        num(t.score),
-        text(&t.shown_at),
-        text(&t.received_at),
-        opt_num(millis_between(&t.shown_at, &t.received_at)),
-        opt_num(t.decision_ms),
+        optimal.map(|o| logical(o == r.human)).unwrap_or_else(|| "NA".into()),
+        logical(r.collision),
+        num(r.reward),
+        num(r.score),
+        text(&r.shown_at),
+        text(&r.received_at),
+        opt_num(millis_between(&r.shown_at, &r.received_at)),
+        opt_num(r.decision_ms),
     ]);
     row
 }

@@ -1,6 +1,7 @@
 //! The participants of the tokens seen, as last committed: every participant request starts
-//! by asking who its token is, and a read of SQLite after each commit (a reader's page
-//! cache is dropped whenever the file changed) cost a fifth of the server's time.
+//! by asking who its token is, and a reader's page cache is dropped whenever the file
+//! changed, so under load (a commit every millisecond or so) each of those reads would read
+//! its pages again from the WAL.
 //!
 //! It stays right because every write goes through this process's one writer (`serve` holds
 //! the file's lock): a batch that touched a participant's row reads it again on the writer
@@ -9,7 +10,7 @@
 //! answered. A read that missed fills an entry only if no commit changed anything since the
 //! read began (`epoch`), so a row read just before a commit is never kept after it.
 
-use super::ParticipantRow;
+use super::participants::{self, ParticipantRow};
 use std::collections::HashMap;
 use std::sync::Mutex;
 
@@ -72,7 +73,7 @@ impl ParticipantCache {
 
     /// The touched participants that have an entry here (each once): the rows a batch reads
     /// again before it commits. Empty when everyone was touched (all are dropped).
-    pub(super) fn kept_of(&self, touched: &mut Touched) -> Vec<i64> {
+    fn kept_of(&self, touched: &mut Touched) -> Vec<i64> {
         if touched.everyone {
             return Vec::new();
         }
@@ -80,6 +81,12 @@ impl ParticipantCache {
         touched.ids.dedup();
         let inner = self.inner.lock().expect("participant cache");
         touched.ids.iter().copied().filter(|id| inner.tokens_of.contains_key(id)).collect()
+    }
+
+    /// The rows of the touched participants kept here, as the batch about to commit on
+    /// `conn` holds them; a row that cannot be read is left out (and dropped at the commit).
+    pub(super) fn read_again(&self, conn: &rusqlite::Connection, touched: &mut Touched) -> Vec<ParticipantRow> {
+        self.kept_of(touched).into_iter().filter_map(|id| participants::by_id(conn, id).ok()).collect()
     }
 
     /// What a committed batch changed: the rows it read again replace the entries, the
@@ -125,7 +132,7 @@ mod tests {
             code: format!("P{id}"),
             condition: "easy".into(),
             latin_row: 0,
-            round_order: crate::store::Json(vec!["a".into()]),
+            round_order: vec!["a".into()],
             option_seed: 1,
             stage: crate::study::Stage::Teaching,
             round,
@@ -138,7 +145,7 @@ mod tests {
             last_seen_at: "t".into(),
             completed_at: None,
             study_version: None,
-            phase: "live".into(),
+            phase: crate::study::Phase::Live,
         }
     }
 

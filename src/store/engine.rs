@@ -5,8 +5,9 @@
 //!
 //! - No memory statistics: SQLite counts every allocation under a global mutex for
 //!   `sqlite3_memory_used`, which nothing here reads.
-//! - Its allocations from mimalloc, as Rust's: glibc's malloc and free for SQLite's pages
-//!   and statements were 4 to 5 % of the server's CPU under load.
+//! - Its allocations from mimalloc, as Rust's: SQLite allocates and frees pages and
+//!   statements at every request, and glibc's malloc takes a lock and walks its bins for
+//!   each, where mimalloc serves the thread from its own free list.
 
 use rusqlite::{Connection, ffi};
 use std::ffi::{c_int, c_void};

@@ -1,18 +1,49 @@
 //! Why a storage call failed, told apart by SQLite's result codes (never by the wording of
-//! a message, which SQLite does not promise to keep).
+//! a message, which SQLite does not promise to keep). Both drivers' errors become a
+//! `Failure` here, so nothing outside the store sees either driver.
+
+/// What SQLite (or the wait before it) said: its extended result code, when there is one,
+/// and its message.
+#[derive(Debug, Clone)]
+pub struct Failure {
+    code: Option<i32>,
+    message: String,
+}
+
+impl Failure {
+    fn new(code: Option<i32>, message: impl Into<String>) -> Self {
+        Failure { code, message: message.into() }
+    }
+
+    /// The primary result code (the low byte of the extended one).
+    fn primary(&self) -> Option<i32> {
+        self.code.map(|c| c & 0xff)
+    }
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.code {
+            Some(code) => write!(f, "{} (code {code})", self.message),
+            None => f.write_str(&self.message),
+        }
+    }
+}
+
+impl std::error::Error for Failure {}
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
     /// Busy or locked beyond the busy timeout, read-only, an I/O error, no connection: the
     /// same request may succeed a moment later.
     #[error("the database is unavailable: {0}")]
-    Unavailable(#[source] sqlx::Error),
+    Unavailable(#[source] Failure),
     /// The page cap or the disk is reached: nothing was written.
     #[error("the database is full: {0}")]
-    Full(#[source] sqlx::Error),
+    Full(#[source] Failure),
     /// A constraint refused the write: another request stored the same thing first.
     #[error("a constraint refused the write: {0}")]
-    Conflict(#[source] sqlx::Error),
+    Conflict(#[source] Failure),
     /// A row the caller relies on is not there.
     #[error("no such row")]
     NotFound,
@@ -27,9 +58,13 @@ pub enum StoreError {
     #[error("{0}")]
     InUse(String),
     #[error("the database schema could not be brought up to date: {0}")]
-    Migration(#[from] sqlx::migrate::MigrateError),
+    Migration(String),
+    /// A write of several statements found the database other than its first statements
+    /// left it: never a refusal told to one request alone, so it undoes the whole batch.
+    #[error("a write was refused half-way: {0}")]
+    HalfWritten(String),
     #[error(transparent)]
-    Other(sqlx::Error),
+    Other(Failure),
 }
 
 pub type StoreResult<T> = Result<T, StoreError>;
@@ -45,65 +80,55 @@ const SQLITE_CANTOPEN: i32 = 14;
 const SQLITE_CONSTRAINT: i32 = 19;
 const SQLITE_CONSTRAINT_PRIMARYKEY: i32 = 1555;
 
-fn extended_code(e: &sqlx::Error) -> Option<i32> {
-    match e {
-        sqlx::Error::Database(d) => d.code().and_then(|c| c.parse().ok()),
-        _ => None,
-    }
-}
-
-impl From<sqlx::Error> for StoreError {
-    fn from(e: sqlx::Error) -> Self {
-        match &e {
-            sqlx::Error::RowNotFound => StoreError::NotFound,
-            sqlx::Error::PoolTimedOut | sqlx::Error::PoolClosed | sqlx::Error::Io(_) => StoreError::Unavailable(e),
-            sqlx::Error::Database(_) => match extended_code(&e).map(|c| c & 0xff) {
-                Some(SQLITE_BUSY | SQLITE_LOCKED | SQLITE_READONLY | SQLITE_IOERR | SQLITE_CANTOPEN) => StoreError::Unavailable(e),
-                Some(SQLITE_FULL) => StoreError::Full(e),
-                Some(SQLITE_CONSTRAINT) => StoreError::Conflict(e),
-                _ => StoreError::Other(e),
-            },
-            _ => StoreError::Other(e),
+impl StoreError {
+    /// A failure that SQLite reported with its result code.
+    fn of_sqlite(f: Failure) -> Self {
+        match f.primary() {
+            Some(SQLITE_BUSY | SQLITE_LOCKED | SQLITE_READONLY | SQLITE_IOERR | SQLITE_CANTOPEN) => StoreError::Unavailable(f),
+            Some(SQLITE_FULL) => StoreError::Full(f),
+            Some(SQLITE_CONSTRAINT) => StoreError::Conflict(f),
+            _ => StoreError::Other(f),
         }
     }
-}
 
-/// An error of SQLite called in-line (rusqlite), carried as sqlx's database error so that
-/// both paths are told apart by the same result codes.
-#[derive(Debug)]
-struct InlineError {
-    extended_code: i32,
-    message: String,
-}
+    /// A refused turn insert: the turn's primary key (game, turn) means that the turn was
+    /// played already; other constraints stay what they are.
+    pub(super) fn of_turn(self) -> Self {
+        match self {
+            StoreError::Conflict(f) if f.code == Some(SQLITE_CONSTRAINT_PRIMARYKEY) => StoreError::StaleTurn,
+            e => e,
+        }
+    }
 
-impl std::fmt::Display for InlineError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{} (code {})", self.message, self.extended_code)
+    /// An error half-way through a write of several statements: the writer answers a
+    /// refusal (a constraint) to its request alone and goes on with the batch, but the batch
+    /// holds this write's first statements, so it must be rolled back instead.
+    pub(super) fn half_way(self) -> Self {
+        match self {
+            StoreError::Conflict(f) => StoreError::HalfWritten(f.to_string()),
+            e => e,
+        }
     }
-}
 
-impl std::error::Error for InlineError {}
+    /// Another connection holds the lock SQLite needed (busy or locked): the writer waits
+    /// and tries again.
+    pub(super) fn is_busy(&self) -> bool {
+        matches!(self, StoreError::Unavailable(f) if matches!(f.primary(), Some(SQLITE_BUSY | SQLITE_LOCKED)))
+    }
 
-impl sqlx::error::DatabaseError for InlineError {
-    fn message(&self) -> &str {
-        &self.message
+    /// An I/O error: the connection is not to be used again.
+    pub(super) fn is_io(&self) -> bool {
+        matches!(self, StoreError::Unavailable(f) if f.primary() == Some(SQLITE_IOERR))
     }
-    fn code(&self) -> Option<std::borrow::Cow<'_, str>> {
-        Some(self.extended_code.to_string().into())
+
+    /// A wait for the writer (or for what comes before it) that ran out of its budget.
+    pub fn timed_out() -> Self {
+        StoreError::Unavailable(Failure::new(None, "timed out waiting for the database"))
     }
-    fn as_error(&self) -> &(dyn std::error::Error + Send + Sync + 'static) {
-        self
-    }
-    fn as_error_mut(&mut self) -> &mut (dyn std::error::Error + Send + Sync + 'static) {
-        self
-    }
-    fn into_error(self: Box<Self>) -> Box<dyn std::error::Error + Send + Sync + 'static> {
-        self
-    }
-    /// The store tells errors apart by their result codes (`From<sqlx::Error>`), never by
-    /// this kind.
-    fn kind(&self) -> sqlx::error::ErrorKind {
-        sqlx::error::ErrorKind::Other
+
+    /// Whether the same request may succeed when sent again later.
+    pub fn is_temporary(&self) -> bool {
+        matches!(self, StoreError::Unavailable(_) | StoreError::Full(_) | StoreError::BatchLost { .. })
     }
 }
 
@@ -113,42 +138,30 @@ impl From<rusqlite::Error> for StoreError {
             rusqlite::Error::QueryReturnedNoRows => StoreError::NotFound,
             rusqlite::Error::SqliteFailure(f, message) => {
                 let message = message.unwrap_or_else(|| f.to_string());
-                StoreError::from(sqlx::Error::Database(Box::new(InlineError { extended_code: f.extended_code, message })))
+                StoreError::of_sqlite(Failure::new(Some(f.extended_code), message))
             }
-            other => StoreError::Other(sqlx::Error::Protocol(other.to_string())),
+            other => StoreError::Other(Failure::new(None, other.to_string())),
         }
     }
 }
 
-impl StoreError {
-    /// A refused turn insert: the turn's primary key (game, turn) means that the turn was
-    /// played already; other constraints stay what they are.
-    pub(super) fn of_turn(self) -> Self {
-        match self {
-            StoreError::Conflict(e) if extended_code(&e) == Some(SQLITE_CONSTRAINT_PRIMARYKEY) => StoreError::StaleTurn,
-            e => e,
+impl From<sqlx::Error> for StoreError {
+    fn from(e: sqlx::Error) -> Self {
+        match e {
+            sqlx::Error::RowNotFound => StoreError::NotFound,
+            sqlx::Error::PoolTimedOut | sqlx::Error::PoolClosed | sqlx::Error::Io(_) => StoreError::Unavailable(Failure::new(None, e.to_string())),
+            sqlx::Error::Database(d) => {
+                let code = d.code().and_then(|c| c.parse().ok());
+                StoreError::of_sqlite(Failure::new(code, d.message()))
+            }
+            other => StoreError::Other(Failure::new(None, other.to_string())),
         }
     }
+}
 
-    /// Another connection holds the lock SQLite needed (busy or locked): the writer waits
-    /// and tries again.
-    pub(super) fn is_busy(&self) -> bool {
-        matches!(self, StoreError::Unavailable(e) if extended_code(e).is_some_and(|c| matches!(c & 0xff, SQLITE_BUSY | SQLITE_LOCKED)))
-    }
-
-    /// An I/O error: the connection is not to be used again.
-    pub(super) fn is_io(&self) -> bool {
-        matches!(self, StoreError::Unavailable(e) if extended_code(e).is_some_and(|c| c & 0xff == SQLITE_IOERR))
-    }
-
-    /// A wait for the writer (or for what comes before it) that ran out of its budget.
-    pub fn timed_out() -> Self {
-        StoreError::Unavailable(sqlx::Error::PoolTimedOut)
-    }
-
-    /// Whether the same request may succeed when sent again later.
-    pub fn is_temporary(&self) -> bool {
-        matches!(self, StoreError::Unavailable(_) | StoreError::Full(_) | StoreError::BatchLost { .. })
+impl From<sqlx::migrate::MigrateError> for StoreError {
+    fn from(e: sqlx::migrate::MigrateError) -> Self {
+        StoreError::Migration(e.to_string())
     }
 }
 
@@ -195,6 +208,8 @@ mod tests {
         assert!(matches!(twice, StoreError::Conflict(_)), "{twice:?}");
         assert!(matches!(twice.of_turn(), StoreError::StaleTurn));
         assert!(matches!(refusal("INSERT INTO t (id, v) VALUES (2, -1)").of_turn(), StoreError::Conflict(_)));
+        // Half-way through a write of several statements, a refusal undoes the batch.
+        assert!(matches!(refusal("INSERT INTO t (id, v) VALUES (1, 0)").half_way(), StoreError::HalfWritten(_)));
         let missing = StoreError::from(db.query_row("SELECT id FROM t WHERE id = 99", [], |r| r.get::<_, i64>(0)).unwrap_err());
         assert!(matches!(missing, StoreError::NotFound));
         db.query_row("PRAGMA max_page_count = 8", [], |_| Ok(())).unwrap();

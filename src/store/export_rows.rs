@@ -1,7 +1,27 @@
 //! Rows of the CSV exports, read a page at a time (keyset pagination) so that a large
-//! study never sits in memory. `simulated` is "exclude", "include" or "only".
+//! study never sits in memory. These are the experimenter's long reads: on sqlx's pool, on
+//! its own threads, with row types of their own. Every query of the participants' files is
+//! built the same way: the participant columns (`WHO`), the table's own, the filter
+//! (`People`), the key the page starts after, the order and the limit; `QueryBuilder`
+//! numbers each parameter as it is bound, so no query counts its placeholders by hand.
 
-use super::*;
+use super::{Store, StoreError, StoreResult};
+use crate::study::results::SimulatedFilter;
+use crate::study::{Phase, Stage};
+use sqlx::sqlite::SqliteRow;
+use sqlx::{FromRow, QueryBuilder, Sqlite};
+
+/// Which participants an export keeps.
+#[derive(Debug, Clone, Copy)]
+pub struct People<'a> {
+    pub simulated: SimulatedFilter,
+    /// A study-version fingerprint or its prefix; `None`: every version (a participant of
+    /// no recorded version is always kept).
+    pub version: Option<&'a str>,
+}
+
+/// The participant columns that lead every per-participant file (`Who`).
+const WHO: &str = "p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase";
 
 /// Who a row of a per-participant file is about: the same six columns lead every file.
 #[derive(Debug, Clone, FromRow)]
@@ -11,39 +31,68 @@ pub struct Who {
     pub excluded: bool,
     pub simulated: bool,
     pub study_version: Option<String>,
-    pub phase: String,
+    pub phase: Phase,
 }
 
-/// Which participants an export keeps: `?2` is the simulated filter (`include`, `exclude`,
-/// `only`), `?N` the study-version prefix (`NULL`: every version), written once for every
-/// export query; `version_param` is the version's parameter number in that query.
-fn people(version_param: u8) -> String {
-    format!(
-        "(?2 = 'include' OR (?2 = 'exclude' AND p.simulated = 0) OR (?2 = 'only' AND p.simulated = 1)) \
-         AND (?{v} IS NULL OR p.study_version IS NULL OR substr(p.study_version, 1, length(?{v})) = ?{v})",
-        v = version_param
-    )
+/// `SELECT` the participant columns and `columns`, `FROM` and joins `from` (where `p` is
+/// the participant), kept by `people`: the caller adds the page's key condition.
+fn select(columns: &str, from: &str, people: People<'_>) -> QueryBuilder<Sqlite> {
+    let mut q = QueryBuilder::new(format!("SELECT {WHO}, {columns} FROM {from} WHERE "));
+    q.push(match people.simulated {
+        SimulatedFilter::Exclude => "p.simulated = 0",
+        SimulatedFilter::Include => "1",
+        SimulatedFilter::Only => "p.simulated = 1",
+    });
+    q.push(" AND (").push_bind(people.version.map(str::to_string));
+    q.push(" IS NULL OR p.study_version IS NULL OR substr(p.study_version, 1, length(").push_bind(people.version.map(str::to_string));
+    q.push(")) = ").push_bind(people.version.map(str::to_string)).push(")");
+    q
 }
 
 #[derive(Debug, Clone, FromRow)]
 pub struct ParticipantExport {
     #[sqlx(flatten)]
-    pub p: ParticipantRow,
+    pub who: Who,
+    pub id: i64,
+    pub latin_row: i64,
+    #[sqlx(json)]
+    pub round_order: Vec<String>,
+    pub stage: Stage,
+    pub round: i64,
+    pub demographics: String,
+    pub exclusion_reason: Option<String>,
+    pub completion_code: Option<String>,
+    pub created_at: String,
+    pub last_seen_at: String,
+    pub completed_at: Option<String>,
     pub rounds_finished: i64,
     pub mean_ratio: Option<f64>,
     pub strategy_accuracy: Option<f64>,
 }
 
+/// A game, with its turns counted and the round's strategy answer.
 #[derive(Debug, Clone, FromRow)]
 pub struct RoundExport {
     #[sqlx(flatten)]
     pub who: Who,
-    #[sqlx(flatten)]
-    pub g: GameRow,
+    pub id: i64,
+    pub round: i64,
+    pub configuration: String,
+    pub score: f64,
+    pub optimal_score: f64,
+    pub performance_ratio: Option<f64>,
+    pub human_idle_share: Option<f64>,
+    pub robot_idle_share: Option<f64>,
+    pub concurrent_share: Option<f64>,
+    pub collisions: Option<i64>,
+    pub mean_decision_ms: Option<f64>,
+    pub started_at: String,
+    pub finished_at: Option<String>,
     pub turns: i64,
     pub strategy_choice: Option<String>,
     pub strategy_correct: Option<bool>,
-    pub strategy_option_order: Option<Json<Vec<String>>>,
+    #[sqlx(json(nullable))]
+    pub strategy_option_order: Option<Vec<String>>,
     pub strategy_answered_at: Option<String>,
 }
 
@@ -51,8 +100,19 @@ pub struct RoundExport {
 pub struct TurnExport {
     #[sqlx(flatten)]
     pub who: Who,
-    #[sqlx(flatten)]
-    pub t: TurnRow,
+    pub game_id: i64,
+    pub turn: i64,
+    #[sqlx(json)]
+    pub counts_before: Vec<u8>,
+    pub steps_left_before: i64,
+    pub human: String,
+    pub robot: String,
+    pub collision: bool,
+    pub reward: f64,
+    pub score: f64,
+    pub shown_at: String,
+    pub received_at: String,
+    pub decision_ms: Option<f64>,
     pub round: i64,
     pub configuration: String,
 }
@@ -82,27 +142,39 @@ pub struct ViewExport {
     pub plays: i64,
     pub complete_plays: i64,
     pub watched_ms: Option<i64>,
-    pub round_order: Json<Vec<String>>,
+    #[sqlx(json)]
+    pub round_order: Vec<String>,
 }
 
-/// One play of a demonstration.
+/// One play of a demonstration; `ended_at` is `None` for a play left before its last step.
 #[derive(Debug, Clone, FromRow)]
 pub struct PlayExport {
     #[sqlx(flatten)]
     pub who: Who,
-    #[sqlx(flatten)]
-    pub play: super::PlayRow,
+    pub id: i64,
+    pub participant_id: i64,
+    pub round: i64,
+    pub demonstration: i64,
+    pub started_at: String,
+    pub ended_at: Option<String>,
+    pub watched_ms: Option<i64>,
+    pub speed: Option<f64>,
+    pub complete: bool,
     pub steps: Option<i64>,
-    pub round_order: Json<Vec<String>>,
+    #[sqlx(json)]
+    pub round_order: Vec<String>,
 }
 
-/// A stage entered, and when the participant entered the next one.
+/// A stage entered (round 0 outside the rounds' stages), and when the participant entered
+/// the next one.
 #[derive(Debug, Clone, FromRow)]
 pub struct StageExport {
     #[sqlx(flatten)]
     pub who: Who,
-    #[sqlx(flatten)]
-    pub event: super::StageEventRow,
+    pub id: i64,
+    pub stage: String,
+    pub round: i64,
+    pub entered_at: String,
     pub left_at: Option<String>,
 }
 
@@ -126,198 +198,157 @@ pub struct PlatformExport {
     pub session_id: Option<String>,
 }
 
+/// One line of the audit log.
+#[derive(Debug, Clone, FromRow)]
+pub struct AuditRow {
+    pub id: i64,
+    pub at: String,
+    pub action: String,
+    pub participant: Option<String>,
+    pub phase: Option<Phase>,
+    pub reason: Option<String>,
+}
+
+/// A participant's mean performance ratio over their finished rounds (not the practice).
+const MEAN_RATIO: &str = "(SELECT AVG(g.performance_ratio) FROM games g WHERE g.participant_id = p.id AND g.round >= 0 AND g.done = 1)";
+
 impl Store {
-    pub async fn export_participants(&self, after: i64, simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<ParticipantExport>> {
-        sqlx::query_as::<_, ParticipantExport>(sqlx::AssertSqlSafe(format!(
-            "SELECT p.*,
-                    (SELECT COUNT(*) FROM games g WHERE g.participant_id = p.id AND g.round >= 0 AND g.done = 1) AS rounds_finished,
-                    (SELECT AVG(g.performance_ratio) FROM games g WHERE g.participant_id = p.id AND g.round >= 0 AND g.done = 1) AS mean_ratio,
-                    (SELECT AVG(s.correct) FROM strategy_answers s WHERE s.participant_id = p.id) AS strategy_accuracy
-                 FROM participants p
-                 WHERE p.id > ?1 AND {people4}
-                 ORDER BY p.id LIMIT ?3",
-            people4 = people(4)
-        )))
-        .bind(after)
-        .bind(simulated)
-        .bind(limit)
-        .bind(version)
-        .fetch_all(&self.read)
-        .await
-        .map_err(StoreError::from)
+    /// A page: `q` in `order`, at most `limit` rows.
+    async fn page<T>(&self, mut q: QueryBuilder<Sqlite>, order: &str, limit: i64) -> StoreResult<Vec<T>>
+    where
+        T: for<'r> FromRow<'r, SqliteRow> + Send + Unpin,
+    {
+        q.push(" ORDER BY ").push(order).push(" LIMIT ").push_bind(limit);
+        q.build_query_as::<T>().fetch_all(&self.long).await.map_err(StoreError::from)
     }
 
-    pub async fn export_rounds(&self, after: i64, simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<RoundExport>> {
-        sqlx::query_as::<_, RoundExport>(sqlx::AssertSqlSafe(format!(
-            "SELECT g.*, p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase,
-                    (SELECT COUNT(*) FROM turns t WHERE t.game_id = g.id) AS turns,
-                    s.choice AS strategy_choice, s.correct AS strategy_correct,
-                    s.option_order AS strategy_option_order, s.answered_at AS strategy_answered_at
-                 FROM games g JOIN participants p ON p.id = g.participant_id
-                 LEFT JOIN strategy_answers s ON s.participant_id = g.participant_id AND s.round = g.round
-                 WHERE g.id > ?1 AND {people4}
-                 ORDER BY g.id LIMIT ?3",
-            people4 = people(4)
-        )))
-        .bind(after)
-        .bind(simulated)
-        .bind(limit)
-        .bind(version)
-        .fetch_all(&self.read)
-        .await
-        .map_err(StoreError::from)
+    /// Participants after participant `after`.
+    pub async fn export_participants(&self, after: i64, people: People<'_>, limit: i64) -> StoreResult<Vec<ParticipantExport>> {
+        let mut q = select(
+            &format!(
+                "p.id, p.latin_row, p.round_order, p.stage, p.round, p.demographics, p.exclusion_reason, p.completion_code, p.created_at, p.last_seen_at, p.completed_at,
+                 (SELECT COUNT(*) FROM games g WHERE g.participant_id = p.id AND g.round >= 0 AND g.done = 1) AS rounds_finished,
+                 {MEAN_RATIO} AS mean_ratio,
+                 (SELECT AVG(s.correct) FROM strategy_answers s WHERE s.participant_id = p.id) AS strategy_accuracy"
+            ),
+            "participants p",
+            people,
+        );
+        q.push(" AND p.id > ").push_bind(after);
+        self.page(q, "p.id", limit).await
+    }
+
+    /// Games after game `after`.
+    pub async fn export_rounds(&self, after: i64, people: People<'_>, limit: i64) -> StoreResult<Vec<RoundExport>> {
+        let mut q = select(
+            "g.id, g.round, g.configuration, g.score, g.optimal_score, g.performance_ratio, g.human_idle_share, g.robot_idle_share, g.concurrent_share,
+             g.collisions, g.mean_decision_ms, g.started_at, g.finished_at,
+             (SELECT COUNT(*) FROM turns t WHERE t.game_id = g.id) AS turns,
+             s.choice AS strategy_choice, s.correct AS strategy_correct, s.option_order AS strategy_option_order, s.answered_at AS strategy_answered_at",
+            "games g JOIN participants p ON p.id = g.participant_id LEFT JOIN strategy_answers s ON s.participant_id = g.participant_id AND s.round = g.round",
+            people,
+        );
+        q.push(" AND g.id > ").push_bind(after);
+        self.page(q, "g.id", limit).await
     }
 
     /// Turns after `(game, turn)` in (game, turn) order.
-    pub async fn export_turns(&self, after: (i64, i64), simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<TurnExport>> {
-        sqlx::query_as::<_, TurnExport>(sqlx::AssertSqlSafe(format!(
-            "SELECT t.*, g.round, g.configuration, p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase
-                 FROM turns t JOIN games g ON g.id = t.game_id JOIN participants p ON p.id = g.participant_id
-                 WHERE (t.game_id > ?1 OR (t.game_id = ?4 AND t.turn > ?5))
-                   AND {people6}
-                 ORDER BY t.game_id, t.turn LIMIT ?3",
-            people6 = people(6)
-        )))
-        .bind(after.0)
-        .bind(simulated)
-        .bind(limit)
-        .bind(after.0)
-        .bind(after.1)
-        .bind(version)
-        .fetch_all(&self.read)
-        .await
-        .map_err(StoreError::from)
+    pub async fn export_turns(&self, after: (i64, i64), people: People<'_>, limit: i64) -> StoreResult<Vec<TurnExport>> {
+        let mut q = select(
+            "t.game_id, t.turn, t.counts_before, t.steps_left_before, t.human, t.robot, t.collision, t.reward, t.score, t.shown_at, t.received_at, t.decision_ms,
+             g.round, g.configuration",
+            "turns t JOIN games g ON g.id = t.game_id JOIN participants p ON p.id = g.participant_id",
+            people,
+        );
+        q.push(" AND (t.game_id > ").push_bind(after.0).push(" OR (t.game_id = ").push_bind(after.0).push(" AND t.turn > ").push_bind(after.1).push("))");
+        self.page(q, "t.game_id, t.turn", limit).await
     }
 
     /// Survey answers after `(participant, item)`.
-    pub async fn export_survey(&self, after: (i64, &str), simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<SurveyExport>> {
-        sqlx::query_as::<_, SurveyExport>(sqlx::AssertSqlSafe(format!(
-            "SELECT a.participant_id, a.item_id, a.value, a.answered_at, o.position AS shown_position, p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase
-                 FROM survey_answers a JOIN participants p ON p.id = a.participant_id
-                 LEFT JOIN survey_item_orders o ON o.participant_id = a.participant_id AND o.item_id = a.item_id
-                 WHERE (a.participant_id > ?1 OR (a.participant_id = ?4 AND a.item_id > ?5))
-                   AND {people6}
-                 ORDER BY a.participant_id, a.item_id LIMIT ?3",
-            people6 = people(6)
-        )))
-        .bind(after.0)
-        .bind(simulated)
-        .bind(limit)
-        .bind(after.0)
-        .bind(after.1)
-        .bind(version)
-        .fetch_all(&self.read)
-        .await
-        .map_err(StoreError::from)
+    pub async fn export_survey(&self, after: (i64, &str), people: People<'_>, limit: i64) -> StoreResult<Vec<SurveyExport>> {
+        let mut q = select(
+            "a.participant_id, a.item_id, a.value, a.answered_at, o.position AS shown_position",
+            "survey_answers a JOIN participants p ON p.id = a.participant_id LEFT JOIN survey_item_orders o ON o.participant_id = a.participant_id AND o.item_id = a.item_id",
+            people,
+        );
+        q.push(" AND (a.participant_id > ")
+            .push_bind(after.0)
+            .push(" OR (a.participant_id = ")
+            .push_bind(after.0)
+            .push(" AND a.item_id > ")
+            .push_bind(after.1.to_string())
+            .push("))");
+        self.page(q, "a.participant_id, a.item_id", limit).await
     }
 
     /// Teaching views after `(participant, round, demonstration)`.
-    pub async fn export_views(&self, after: (i64, i64, i64), simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<ViewExport>> {
-        sqlx::query_as::<_, ViewExport>(
-            sqlx::AssertSqlSafe(format!(
-                "SELECT v.*, p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase, p.round_order,
-                    (SELECT COUNT(*) FROM demonstration_plays pl WHERE (pl.participant_id, pl.round, pl.demonstration) = (v.participant_id, v.round, v.demonstration)) AS plays,
-                    (SELECT COUNT(*) FROM demonstration_plays pl WHERE (pl.participant_id, pl.round, pl.demonstration) = (v.participant_id, v.round, v.demonstration) AND pl.complete = 1) AS complete_plays,
-                    (SELECT SUM(pl.watched_ms) FROM demonstration_plays pl WHERE (pl.participant_id, pl.round, pl.demonstration) = (v.participant_id, v.round, v.demonstration)) AS watched_ms
-                 FROM (
-                     SELECT s.participant_id, s.round, s.demonstration, s.steps, s.served_at, w.viewed_at
-                     FROM demonstration_serves s LEFT JOIN demonstration_views w USING (participant_id, round, demonstration)
-                     UNION ALL
-                     SELECT w.participant_id, w.round, w.demonstration, NULL, NULL, w.viewed_at
-                     FROM demonstration_views w
-                     WHERE NOT EXISTS (SELECT 1 FROM demonstration_serves s WHERE (s.participant_id, s.round, s.demonstration) = (w.participant_id, w.round, w.demonstration))
-                 ) v JOIN participants p ON p.id = v.participant_id
-                 WHERE (v.participant_id, v.round, v.demonstration) > (?1, ?4, ?5)
-                   AND {people6}
-                 ORDER BY v.participant_id, v.round, v.demonstration LIMIT ?3",
-                people6 = people(6)
-            )),
-        )
-        .bind(after.0)
-        .bind(simulated)
-        .bind(limit)
-        .bind(after.1)
-        .bind(after.2)
-        .bind(version)
-        .fetch_all(&self.read)
-        .await
-        .map_err(StoreError::from)
+    pub async fn export_views(&self, after: (i64, i64, i64), people: People<'_>, limit: i64) -> StoreResult<Vec<ViewExport>> {
+        let mut q = select(
+            "v.participant_id, v.round, v.demonstration, v.steps, v.served_at, v.viewed_at, p.round_order,
+             (SELECT COUNT(*) FROM demonstration_plays pl WHERE (pl.participant_id, pl.round, pl.demonstration) = (v.participant_id, v.round, v.demonstration)) AS plays,
+             (SELECT COUNT(*) FROM demonstration_plays pl WHERE (pl.participant_id, pl.round, pl.demonstration) = (v.participant_id, v.round, v.demonstration) AND pl.complete = 1) AS complete_plays,
+             (SELECT SUM(pl.watched_ms) FROM demonstration_plays pl WHERE (pl.participant_id, pl.round, pl.demonstration) = (v.participant_id, v.round, v.demonstration)) AS watched_ms",
+            "(
+                 SELECT s.participant_id, s.round, s.demonstration, s.steps, s.served_at, w.viewed_at
+                 FROM demonstration_serves s LEFT JOIN demonstration_views w USING (participant_id, round, demonstration)
+                 UNION ALL
+                 SELECT w.participant_id, w.round, w.demonstration, NULL, NULL, w.viewed_at
+                 FROM demonstration_views w
+                 WHERE NOT EXISTS (SELECT 1 FROM demonstration_serves s WHERE (s.participant_id, s.round, s.demonstration) = (w.participant_id, w.round, w.demonstration))
+             ) v JOIN participants p ON p.id = v.participant_id",
+            people,
+        );
+        q.push(" AND (v.participant_id, v.round, v.demonstration) > (").push_bind(after.0).push(", ").push_bind(after.1).push(", ").push_bind(after.2).push(")");
+        self.page(q, "v.participant_id, v.round, v.demonstration", limit).await
+    }
+
+    /// Plays of demonstrations after play `after`.
+    pub async fn export_plays(&self, after: i64, people: People<'_>, limit: i64) -> StoreResult<Vec<PlayExport>> {
+        let mut q = select(
+            "pl.id, pl.participant_id, pl.round, pl.demonstration, pl.started_at, pl.ended_at, pl.watched_ms, pl.speed, pl.complete, s.steps, p.round_order",
+            "demonstration_plays pl JOIN participants p ON p.id = pl.participant_id
+             LEFT JOIN demonstration_serves s ON (s.participant_id, s.round, s.demonstration) = (pl.participant_id, pl.round, pl.demonstration)",
+            people,
+        );
+        q.push(" AND pl.id > ").push_bind(after);
+        self.page(q, "pl.id", limit).await
+    }
+
+    /// Stage events after event `after`, each with the time of the participant's next.
+    pub async fn export_stage_events(&self, after: i64, people: People<'_>, limit: i64) -> StoreResult<Vec<StageExport>> {
+        let mut q = select(
+            "e.id, e.stage, e.round, e.entered_at,
+             (SELECT n.entered_at FROM stage_events n WHERE n.participant_id = e.participant_id AND n.id > e.id ORDER BY n.id LIMIT 1) AS left_at",
+            "stage_events e JOIN participants p ON p.id = e.participant_id",
+            people,
+        );
+        q.push(" AND e.id > ").push_bind(after);
+        self.page(q, "e.id", limit).await
     }
 
     /// Finished participants who came with a platform id, after participant `after`.
     pub async fn export_finished_on_platform(&self, after: i64, limit: i64) -> StoreResult<Vec<FinishedExport>> {
-        sqlx::query_as::<_, FinishedExport>(
-            "SELECT p.id, x.prolific_pid, p.excluded, p.exclusion_reason, p.completion_code,
-                (SELECT AVG(g.performance_ratio) FROM games g WHERE g.participant_id = p.id AND g.round >= 0 AND g.done = 1) AS mean_ratio
+        let mut q = QueryBuilder::new(format!(
+            "SELECT p.id, x.prolific_pid, p.excluded, p.exclusion_reason, p.completion_code, {MEAN_RATIO} AS mean_ratio
              FROM platform_ids x JOIN participants p ON p.id = x.participant_id
-             WHERE p.id > ? AND p.completed_at IS NOT NULL AND x.prolific_pid IS NOT NULL
-             ORDER BY p.id LIMIT ?",
-        )
-        .bind(after)
-        .bind(limit)
-        .fetch_all(&self.read)
-        .await
-        .map_err(StoreError::from)
-    }
-
-    /// Plays of demonstrations after play `after`.
-    pub async fn export_plays(&self, after: i64, simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<PlayExport>> {
-        sqlx::query_as::<_, PlayExport>(sqlx::AssertSqlSafe(format!(
-            "SELECT pl.*, s.steps, p.code, p.condition, p.excluded, p.simulated, p.round_order, p.study_version, p.phase
-                 FROM demonstration_plays pl JOIN participants p ON p.id = pl.participant_id
-                 LEFT JOIN demonstration_serves s ON (s.participant_id, s.round, s.demonstration) = (pl.participant_id, pl.round, pl.demonstration)
-                 WHERE pl.id > ?1 AND {people4}
-                 ORDER BY pl.id LIMIT ?3",
-            people4 = people(4)
-        )))
-        .bind(after)
-        .bind(simulated)
-        .bind(limit)
-        .bind(version)
-        .fetch_all(&self.read)
-        .await
-        .map_err(StoreError::from)
-    }
-
-    /// Stage events after event `after`, each with the time of the participant's next.
-    pub async fn export_stage_events(&self, after: i64, simulated: &str, version: Option<&str>, limit: i64) -> StoreResult<Vec<StageExport>> {
-        sqlx::query_as::<_, StageExport>(sqlx::AssertSqlSafe(format!(
-            "SELECT e.*, (SELECT n.entered_at FROM stage_events n WHERE n.participant_id = e.participant_id AND n.id > e.id ORDER BY n.id LIMIT 1) AS left_at,
-                    p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase
-                 FROM stage_events e JOIN participants p ON p.id = e.participant_id
-                 WHERE e.id > ?1 AND {people4}
-                 ORDER BY e.id LIMIT ?3",
-            people4 = people(4)
-        )))
-        .bind(after)
-        .bind(simulated)
-        .bind(limit)
-        .bind(version)
-        .fetch_all(&self.read)
-        .await
-        .map_err(StoreError::from)
+             WHERE p.completed_at IS NOT NULL AND x.prolific_pid IS NOT NULL AND p.id > "
+        ));
+        q.push_bind(after);
+        self.page(q, "p.id", limit).await
     }
 
     /// The audit log after line `after`.
     pub async fn export_audit(&self, after: i64, limit: i64) -> StoreResult<Vec<AuditRow>> {
-        sqlx::query_as::<_, AuditRow>("SELECT id, at, action, participant, phase, reason FROM audit_log WHERE id > ? ORDER BY id LIMIT ?")
-            .bind(after)
-            .bind(limit)
-            .fetch_all(&self.read)
-            .await
-            .map_err(StoreError::from)
+        let mut q = QueryBuilder::new("SELECT id, at, action, participant, phase, reason FROM audit_log WHERE id > ");
+        q.push_bind(after);
+        self.page(q, "id", limit).await
     }
 
+    /// The platform ids after participant `after`.
     pub async fn export_platform_ids(&self, after: i64, limit: i64) -> StoreResult<Vec<PlatformExport>> {
-        sqlx::query_as::<_, PlatformExport>(
-            "SELECT p.id, p.code, x.prolific_pid, x.study_id, x.session_id
-             FROM platform_ids x JOIN participants p ON p.id = x.participant_id
-             WHERE p.id > ? ORDER BY p.id LIMIT ?",
-        )
-        .bind(after)
-        .bind(limit)
-        .fetch_all(&self.read)
-        .await
-        .map_err(StoreError::from)
+        let mut q =
+            QueryBuilder::new("SELECT p.id, p.code, x.prolific_pid, x.study_id, x.session_id FROM platform_ids x JOIN participants p ON p.id = x.participant_id WHERE p.id > ");
+        q.push_bind(after);
+        self.page(q, "p.id", limit).await
     }
 }

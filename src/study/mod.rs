@@ -105,6 +105,32 @@ impl Stage {
     }
 }
 
+/// Which part of the study a participant enrolled in: the pilot or the live study (people,
+/// as the experimenter switched it), or a simulated participant (a bot). Balance is kept
+/// within a phase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    Pilot,
+    Live,
+    Simulated,
+}
+
+impl Phase {
+    pub const ALL: [Phase; 3] = [Phase::Pilot, Phase::Live, Phase::Simulated];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Phase::Pilot => "pilot",
+            Phase::Live => "live",
+            Phase::Simulated => "simulated",
+        }
+    }
+    pub fn parse(s: &str) -> Option<Phase> {
+        Phase::ALL.into_iter().find(|p| p.as_str() == s)
+    }
+}
+
 /// A participant's position: the stage, and the round for round stages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Position {

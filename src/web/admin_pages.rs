@@ -330,7 +330,7 @@ async fn dashboard(State(s): State<Arc<AppState>>, _: AdminPage, Query(q): Query
         let filter = q.simulated();
         let f = crate::app::figures::figures(&s, crate::app::figures::FigureKey::of(&q)).await?;
         let (summary, r) = (&f.summary, &f.results);
-        let phase = s.store.phase().await?;
+        let phase = s.store.phase().await?.as_str().to_string();
         let versions = s
             .store
             .versions()

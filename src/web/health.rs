@@ -34,7 +34,7 @@ impl WriteProbe {
         {
             return v;
         }
-        let v = match tokio::time::timeout(PROBE_WAIT, s.store.write_probe()).await.unwrap_or(Err(StoreError::Unavailable(sqlx::Error::PoolTimedOut))) {
+        let v = match tokio::time::timeout(PROBE_WAIT, s.store.write_probe()).await.unwrap_or_else(|_| Err(StoreError::timed_out())) {
             Ok(true) => "ok",
             Ok(false) => "full",
             Err(StoreError::Unavailable(_)) => "unavailable",
