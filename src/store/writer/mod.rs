@@ -355,6 +355,14 @@ mod tests {
             for t in tasks {
                 t.await.unwrap().unwrap();
             }
+            // A study's participants leave the copier time between their writes; without a
+            // pause a loaded machine can let this loop outrun it and measure the machine.
+            tokio::time::sleep(std::time::Duration::from_millis(2)).await;
+        }
+        // A checkpoint still copying when the writes end finishes on its own thread.
+        let waited = std::time::Instant::now();
+        while store.writer_stats().checkpoints < 2 && waited.elapsed() < std::time::Duration::from_secs(20) {
+            tokio::time::sleep(std::time::Duration::from_millis(20)).await;
         }
         let stats = store.writer_stats();
         assert!(stats.checkpoints >= 2, "{stats:?}");
