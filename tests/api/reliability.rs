@@ -298,8 +298,9 @@ async fn a_locked_database_answers_503_and_recovers() {
 #[tokio::test]
 async fn a_full_database_answers_503_and_keeps_what_it_had() {
     let dir = tempfile::tempdir().unwrap();
-    // Migrations need about 25 pages; 40 leaves room for a few participants only.
-    let mut server = start_server_with(dir.path(), &[], &[("COTEACH_MAX_PAGES", "40")]);
+    // The migrations and the shipped study's version need about 46 pages; 56 leaves room for
+    // a few participants only.
+    let mut server = start_server_with(dir.path(), &[], &[("COTEACH_MAX_PAGES", "56")]);
     let anon = Client { base: server.base.clone(), token: None, http: reqwest::Client::new() };
     let mut created = 0;
     let mut refused = None;
