@@ -1,10 +1,13 @@
 //! coteach: a study server for human-robot machine-teaching studies.
 //!
-//! `game` and `teaching` are pure computation; `study` holds the study file and the plain
-//! study logic; `store` is the only place with SQL; `app` holds the study's use cases over
+//! `game` and `teaching` are pure computation; `study` holds the study as defined (the file,
+//! the bundle, versions, assignment, stages, turns, the measures of one game) as plain
+//! logic; `analysis` holds every statistic across participants (the hypotheses' tests, the
+//! mixed model, the scripts shipped with the exports); `store` is the only place with SQL; `app` holds the study's use cases over
 //! them, answering with the wire types of `api`; `web` turns HTTP and the pages into calls
 //! of the use cases; `startup` builds and starts the server.
 
+pub mod analysis;
 pub mod api;
 pub mod app;
 pub mod cli;

@@ -3,14 +3,14 @@
 
 use super::enrolment::rounds;
 use super::{AppError, AppResult, Context};
+use crate::analysis::descriptive::mean_se;
+use crate::analysis::results::{ParticipantResult, Results, RoundResult, SimulatedFilter, results};
 use crate::api::{
     Balance, ConditionSummary, Exclusion, Fluency, GameDetail, ParticipantDetail, ParticipantEntry, ParticipantList, PerKind, Stat, StrategyDetail, Summary, SurveyDetail,
     TurnDetail,
 };
 use crate::game::{Counts, State as GameState};
 use crate::store::{ParticipantRow, minutes_ago};
-use crate::study::mean_se;
-use crate::study::results::{ParticipantResult, Results, RoundResult, SimulatedFilter, results};
 use serde::Deserialize;
 use serde_json::Value;
 use std::collections::{BTreeMap, HashMap};

@@ -6,8 +6,8 @@
 
 use super::admin::{FilterQuery, balance_phase, participants_and_results, summary_of};
 use super::{AppError, AppResult, Context};
+use crate::analysis::results::{Results, SimulatedFilter, results};
 use crate::api::Summary;
-use crate::study::results::{Results, SimulatedFilter, results};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};

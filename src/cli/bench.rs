@@ -1,6 +1,7 @@
 //! `coteach bench`: the figures behind docs/benchmarks.md. Engine cases run each in a child
 //! process so that each one's peak memory is its own.
 
+use crate::analysis::descriptive::percentile;
 use crate::game::{Counts, Solver, State, TIE_TOLERANCE};
 use crate::startup::{Application, Config};
 use crate::study::{Study, bundle};
@@ -206,13 +207,6 @@ impl Latencies {
             self.0.entry(k).or_default().append(&mut v);
         }
     }
-}
-
-fn pct(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    sorted[((sorted.len() as f64 - 1.0) * p).round() as usize]
 }
 
 struct Bot {
@@ -508,8 +502,8 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
             game_rate,
             n_turns as f64 / wall,
             all.len() as f64 / wall,
-            pct(&all, 0.5),
-            pct(&all, 0.99),
+            percentile(&all, 0.5),
+            percentile(&all, 0.99),
             all.last().cloned().unwrap_or(f64::NAN),
             errors,
             if stored.is_some() { lost.to_string() } else { "n/a".into() }
@@ -517,15 +511,15 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
         for (endpoint, v) in &lat.0 {
             let mut v = v.clone();
             v.sort_by(f64::total_cmp);
-            detail.push(format!("{n:>5} {endpoint:<14} {:>7} {:>7.2} {:>7.2} {:>7.2}", v.len(), pct(&v, 0.5), pct(&v, 0.99), v.last().cloned().unwrap_or(f64::NAN)));
+            detail.push(format!("{n:>5} {endpoint:<14} {:>7} {:>7.2} {:>7.2} {:>7.2}", v.len(), percentile(&v, 0.5), percentile(&v, 0.99), v.last().cloned().unwrap_or(f64::NAN)));
         }
         enrolments.sort_by(f64::total_cmp);
         detail.push(format!(
             "{n:>5} {:<14} {:>7} {:>7.2} {:>7.2} {:>7.2}",
             "enrolment",
             enrolments.len(),
-            pct(&enrolments, 0.5),
-            pct(&enrolments, 0.99),
+            percentile(&enrolments, 0.5),
+            percentile(&enrolments, 0.99),
             enrolments.last().cloned().unwrap_or(f64::NAN)
         ));
         if let Some(state) = state {
@@ -561,14 +555,6 @@ fn pin_to_cpu(cpu: usize) {
         libc::CPU_SET(cpu, &mut set);
         libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
     }
-}
-
-fn pct_of(v: &mut [f64], p: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[((v.len() as f64 - 1.0) * p).round() as usize]
 }
 
 /// `bench admin`: enrols and simulates `n` whole participants, then measures 16 paced
@@ -670,16 +656,18 @@ fn admin(n: usize, dashboards: usize, seconds: u64) -> anyhow::Result<()> {
             for a in admins {
                 adm.extend(a.await?);
             }
+            me.sort_by(f64::total_cmp);
+            adm.sort_by(f64::total_cmp);
             println!(
                 "{with} dashboards: GET /api/v1/me n={} p50 {:.1} ms p99 {:.1} ms max {:.1} ms errors {errors}; GET /admin n={} p50 {:.1} ms p99 {:.1} ms max {:.1} ms",
                 me.len(),
-                pct_of(&mut me, 0.5),
-                pct_of(&mut me, 0.99),
-                pct_of(&mut me, 1.0),
+                percentile(&me, 0.5),
+                percentile(&me, 0.99),
+                percentile(&me, 1.0),
                 adm.len(),
-                pct_of(&mut adm, 0.5),
-                pct_of(&mut adm, 0.99),
-                pct_of(&mut adm, 1.0)
+                percentile(&adm, 0.5),
+                percentile(&adm, 0.99),
+                percentile(&adm, 1.0)
             );
         }
         anyhow::Ok(())

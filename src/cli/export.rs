@@ -1,12 +1,12 @@
 //! `coteach export` and `coteach backup`: work on the database file, no server needed.
 
 use super::StudyArg;
+use crate::analysis::results::SimulatedFilter;
 use crate::export::{Exporter, zip_files};
 use crate::game::{Solver, TIE_TOLERANCE};
 use crate::startup::load_or_compute_bundle;
 use crate::store::Store;
 use crate::study::Study;
-use crate::study::results::SimulatedFilter;
 use anyhow::Context as _;
 use std::path::PathBuf;
 

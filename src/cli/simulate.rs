@@ -3,6 +3,7 @@
 //! of the study's results. See `crate::simulate` for the bots.
 
 use super::StudyArg;
+use crate::analysis::descriptive::{mean, percentile};
 use crate::simulate::bounded::Bounds;
 use crate::simulate::driver::{self, RunReport};
 use crate::simulate::irl::{IrlParams, posterior};
@@ -289,22 +290,20 @@ pub fn posterior_bench(study: &Study, b: &Bundle, params: &IrlParams, reps: u64)
                 here.push(p.elapsed.as_secs_f64() * 1e3);
                 acc.push(p.acceptance);
             }
-            let mean = here.iter().sum::<f64>() / here.len() as f64;
-            lines += &format!("  {:<16} {:<8} k={k} {} steps: {:.1} ms\n", cfg.name, cond.name, level.demonstrated_steps, mean);
+            let here_ms = mean(&here).unwrap_or(f64::NAN);
+            lines += &format!("  {:<16} {:<8} k={k} {} steps: {:.1} ms\n", cfg.name, cond.name, level.demonstrated_steps, here_ms);
             ms.extend(here);
         }
     }
     ms.sort_by(f64::total_cmp);
-    let n = ms.len().max(1);
-    let mean = ms.iter().sum::<f64>() / n as f64;
-    let am = acc.iter().sum::<f64>() / acc.len().max(1) as f64;
+    let (mean_ms, am) = (mean(&ms).unwrap_or(0.0), mean(&acc).unwrap_or(0.0));
     format!(
         "posterior benchmark ({} posteriors, {} burn-in + {} samples, one thread): mean {:.1} ms, median {:.1}, max {:.1}; acceptance mean {:.3}\n{lines}",
         ms.len(),
         params.burn_in,
         params.samples,
-        mean,
-        ms.get(n / 2).copied().unwrap_or(f64::NAN),
+        mean_ms,
+        percentile(&ms, 0.5),
         ms.last().copied().unwrap_or(f64::NAN),
         am
     )

@@ -18,11 +18,11 @@ mod teaching_plays;
 mod teaching_views;
 mod turns;
 
+use crate::analysis::results::SimulatedFilter;
 use crate::game::PolicyTable;
 use crate::store::{Store, StoreResult};
 use crate::study::Study;
 use crate::study::bundle::Bundle;
-use crate::study::results::SimulatedFilter;
 use std::collections::HashMap;
 
 const PAGE: i64 = 500;
@@ -282,7 +282,7 @@ impl Exporter<'_> {
         std::fs::write(&package, serde_json::to_vec_pretty(&self.data_package())?)?;
         written.analysis.push(package);
         // The scripts that reproduce the analysis page from these files travel with them.
-        for (name, text) in crate::study::scripts::ANALYSIS_SCRIPTS {
+        for (name, text) in crate::analysis::scripts::ANALYSIS_SCRIPTS {
             let path = dir.join(name);
             std::fs::write(&path, text)?;
             written.analysis.push(path);

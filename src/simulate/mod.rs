@@ -7,7 +7,7 @@
 //! - [`bounded`]: the bounded learners (complexity noise, memory, limited-depth planning).
 //! - [`learner`]: teaching material in, game values, weight estimate and confidence out.
 //! - [`player`]: softmax play, the strategy answer, the questionnaire rule.
-//! - [`stats`] and [`report`]: intervals, power analysis and the prediction table.
+//! - [`report`]: the prediction table (its statistics are `crate::analysis`'s).
 //! - [`driver`]: the only module that speaks HTTP.
 //!
 //! Reproducibility: every choice a bot makes comes from a `ChaCha8Rng` seeded by the run's
@@ -22,7 +22,6 @@ pub mod learner;
 pub mod model;
 pub mod player;
 pub mod report;
-pub mod stats;
 
 #[cfg(test)]
 mod tests;

@@ -1,15 +1,17 @@
 //! The prediction table `simulate` ends with, and the posterior figures.
 
 use super::driver::{ParticipantOutcome, RunReport};
-use super::stats::{Interval, cohens_d, n_per_condition, n_per_group, t_interval, welch_difference};
+use crate::analysis::descriptive::{Descriptive, describe, mean, percentile};
+use crate::analysis::inference::{cohens_d, welch_difference};
+use crate::analysis::power::{n_per_condition, n_per_group};
 use crate::study::Study;
 use std::fmt::Write as _;
 
-fn interval(i: &Interval) -> String {
-    match i.ci {
-        Some((lo, hi)) => format!("{:.3} [{:.3}, {:.3}]", i.mean, lo, hi),
-        None if i.n == 1 => format!("{:.3} [n = 1]", i.mean),
-        None => "-".into(),
+fn interval(d: &Descriptive) -> String {
+    match (d.mean, d.ci_low, d.ci_high) {
+        (Some(m), Some(lo), Some(hi)) => format!("{m:.3} [{lo:.3}, {hi:.3}]"),
+        (Some(m), ..) if d.n == 1 => format!("{m:.3} [n = 1]"),
+        _ => "-".into(),
     }
 }
 
@@ -31,8 +33,7 @@ pub fn by_condition<'a>(study: &Study, outcomes: &'a [ParticipantOutcome]) -> Ve
 }
 
 fn power_line(label: &str, a_name: &str, a: &[f64], b_name: &str, b: &[f64]) -> String {
-    let ma = a.iter().sum::<f64>() / a.len().max(1) as f64;
-    let mb = b.iter().sum::<f64>() / b.len().max(1) as f64;
+    let (ma, mb) = (mean(a).unwrap_or(0.0), mean(b).unwrap_or(0.0));
     match cohens_d(a, b) {
         None if a.len() < 2 || b.len() < 2 => format!("  {label:<18} needs at least 2 participants in {a_name} and {b_name}\n"),
         None => format!("  {label:<18} {a_name} {ma:.3} = {b_name} {mb:.3}, no variance: no difference to detect\n"),
@@ -59,7 +60,7 @@ pub fn prediction_table(study: &Study, run: &RunReport, seed: u64) -> String {
     for (name, members) in &groups {
         let ratio: Vec<f64> = members.iter().map(|o| o.mean_ratio()).collect();
         let acc: Vec<f64> = members.iter().map(|o| o.accuracy()).collect();
-        let _ = writeln!(out, "{:<12} {:>4}  {:<26} {:<26}", name, members.len(), interval(&t_interval(&ratio, 0.95)), interval(&t_interval(&acc, 0.95)));
+        let _ = writeln!(out, "{:<12} {:>4}  {:<26} {:<26}", name, members.len(), interval(&describe(&ratio)), interval(&describe(&acc)));
     }
     // Which configurations are hard to teach: round-level means, configuration by condition.
     let _ = write!(out, "{:<16}", "ratio by round");
@@ -71,10 +72,13 @@ pub fn prediction_table(study: &Study, run: &RunReport, seed: u64) -> String {
         let _ = write!(out, "{:<16}", cfg.name);
         for (_, members) in &groups {
             let v: Vec<f64> = members.iter().flat_map(|o| &o.rounds).filter(|r| r.configuration == cfg.name).map(|r| r.performance_ratio).collect();
-            if v.is_empty() {
-                let _ = write!(out, " {:>9}", "-");
-            } else {
-                let _ = write!(out, " {:>9.3}", v.iter().sum::<f64>() / v.len() as f64);
+            match mean(&v) {
+                Some(m) => {
+                    let _ = write!(out, " {m:>9.3}");
+                }
+                None => {
+                    let _ = write!(out, " {:>9}", "-");
+                }
             }
         }
         out.push('\n');
@@ -95,14 +99,6 @@ pub fn prediction_table(study: &Study, run: &RunReport, seed: u64) -> String {
     out
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i]
-}
-
 /// Posterior timing and acceptance over every round of the run, and the run's wall time.
 pub fn timing(run: &RunReport) -> String {
     let mut out = String::new();
@@ -114,18 +110,18 @@ pub fn timing(run: &RunReport) -> String {
         ms.sort_by(f64::total_cmp);
         let mut acc: Vec<f64> = posts.iter().map(|p| p.acceptance).collect();
         acc.sort_by(f64::total_cmp);
-        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let avg = |v: &[f64]| mean(v).unwrap_or(f64::NAN);
         let _ = writeln!(
             out,
             "posterior (Bayesian IRL, {} samples kept each): {} posteriors, time per posterior mean {:.1} ms, median {:.1}, p95 {:.1}, max {:.1} ms",
             posts[0].samples,
             posts.len(),
-            mean(&ms),
+            avg(&ms),
             percentile(&ms, 0.5),
             percentile(&ms, 0.95),
             ms[ms.len() - 1]
         );
-        let _ = writeln!(out, "MCMC acceptance rate (after burn-in): mean {:.3}, min {:.3}, max {:.3}", mean(&acc), acc[0], acc[acc.len() - 1]);
+        let _ = writeln!(out, "MCMC acceptance rate (after burn-in): mean {:.3}, min {:.3}, max {:.3}", avg(&acc), acc[0], acc[acc.len() - 1]);
     }
     let n = run.outcomes.len();
     let _ = writeln!(
@@ -142,7 +138,7 @@ pub fn timing(run: &RunReport) -> String {
 /// dashboard's H3 test uses; `None` when the study has no such items.
 pub fn learning_score(study: &Study, o: &ParticipantOutcome) -> Option<f64> {
     let scored: Vec<f64> = study.survey.items.iter().filter(|i| i.scale == "learning").filter_map(|i| o.survey.get(&i.id).map(|&raw| study.survey.scored(i, raw) as f64)).collect();
-    (!scored.is_empty()).then(|| scored.iter().sum::<f64>() / scored.len() as f64)
+    mean(&scored)
 }
 
 /// One hypothesis as a run predicts it.
@@ -168,7 +164,7 @@ fn sign_of(diff: Option<(f64, f64, f64)>) -> &'static str {
 
 /// `a` (pooling `pooled` conditions) against `b` (one condition).
 fn compare(a: &[f64], b: &[f64], pooled: usize) -> Prediction {
-    let difference = welch_difference(a, b, 0.95);
+    let difference = welch_difference(a, b);
     let per_condition = cohens_d(a, b).and_then(|d| if d.is_infinite() { Some(2) } else { n_per_condition(d, pooled, 0.05, 0.8, 1_000_000) });
     Prediction { sign: sign_of(difference), difference, per_condition }
 }
@@ -251,15 +247,8 @@ pub fn sweep_table(study: &Study, points: &[SweepPoint], seed: u64) -> String {
             let ratio: Vec<f64> = members.iter().map(|o| o.mean_ratio()).collect();
             let acc: Vec<f64> = members.iter().map(|o| o.accuracy()).collect();
             let learning: Vec<f64> = members.iter().filter_map(|o| learning_score(study, o)).collect();
-            let _ = writeln!(
-                out,
-                "  {:<10} {:>4}  {:<24} {:<24} {:<24}",
-                name,
-                members.len(),
-                interval(&t_interval(&ratio, 0.95)),
-                interval(&t_interval(&acc, 0.95)),
-                interval(&t_interval(&learning, 0.95))
-            );
+            let _ =
+                writeln!(out, "  {:<10} {:>4}  {:<24} {:<24} {:<24}", name, members.len(), interval(&describe(&ratio)), interval(&describe(&acc)), interval(&describe(&learning)));
         }
     }
     let _ = writeln!(

@@ -1,12 +1,10 @@
-//! The study's own logic, as plain Rust: the study file, condition assignment, the round
-//! order, the stages a participant moves through, and the per-game measures.
+//! The study as defined, as plain Rust: the study file, the teaching bundle and the version
+//! fingerprint, condition assignment, the round order (a balanced Latin square), the stages
+//! a participant moves through, a turn's logic, and the measures of one game (fluency, the
+//! performance ratio). Statistics across participants are in `analysis`.
 
-pub mod analysis;
 pub mod bundle;
 pub mod file;
-pub mod mixed;
-pub mod results;
-pub mod scripts;
 pub mod turn;
 pub mod version;
 
@@ -181,20 +179,6 @@ pub fn performance_ratio(score: f64, optimal: f64) -> f64 {
     score / optimal
 }
 
-/// Mean and standard error of the mean (`None` for the error below two values).
-pub fn mean_se(values: &[f64]) -> Option<(f64, Option<f64>)> {
-    if values.is_empty() {
-        return None;
-    }
-    let n = values.len() as f64;
-    let mean = values.iter().sum::<f64>() / n;
-    if values.len() < 2 {
-        return Some((mean, None));
-    }
-    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    Some((mean, Some((var / n).sqrt())))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -275,12 +259,5 @@ mod tests {
         let mut s = shuffled_options(4, 7);
         s.sort();
         assert_eq!(s, vec![0, 1, 2, 3]);
-    }
-
-    #[test]
-    fn mean_and_standard_error() {
-        let (m, se) = mean_se(&[1.0, 2.0, 3.0, 4.0]).unwrap();
-        assert_eq!(m, 2.5);
-        assert!((se.unwrap() - (1.6666666666666667f64 / 4.0).sqrt()).abs() < 1e-12);
     }
 }

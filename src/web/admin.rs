@@ -4,11 +4,11 @@
 use super::AppState;
 use super::auth::Admin;
 use super::error::{ApiError, ApiResult};
+use crate::analysis::results::{Results, SimulatedFilter};
 use crate::api::{Exclusion, LiveMonitor, ParticipantDetail, ParticipantList, Summary};
 use crate::app::admin::{FilterQuery, participant_detail, participant_list, set_exclusion, study_results, summary};
 use crate::app::monitor::live_monitor;
 use crate::export::{Exporter, Sink, Table, ZIP_NAME, datapackage, zip_files};
-use crate::study::results::{Results, SimulatedFilter};
 use axum::body::{Body, Bytes};
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
@@ -79,7 +79,7 @@ async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<Strin
         let disposition = format!("attachment; filename=\"{}\"", datapackage::FILE_NAME);
         return Ok(([(header::CONTENT_DISPOSITION, disposition)], Json(exporter.data_package())).into_response());
     }
-    if let Some((name, text)) = crate::study::scripts::ANALYSIS_SCRIPTS.iter().find(|(n, _)| *n == file) {
+    if let Some((name, text)) = crate::analysis::scripts::ANALYSIS_SCRIPTS.iter().find(|(n, _)| *n == file) {
         let disposition = format!("attachment; filename=\"{name}\"");
         return Ok(([(header::CONTENT_TYPE, "text/plain; charset=utf-8".to_string()), (header::CONTENT_DISPOSITION, disposition)], *text).into_response());
     }

@@ -6,13 +6,13 @@ use super::auth::{ADMIN_COOKIE, AdminCheck, admin_check, cookie, is_admin_token}
 use super::charts::{Bar, Series, bars, lines};
 use super::error::{ApiError, ApiResult};
 use super::limits::ClientIp;
+use crate::analysis::descriptive::Descriptive;
+use crate::analysis::results::{AttritionRow, Hypothesis, PartialParticipant, Results};
 use crate::api::{Exclusion, LiveMonitor, TurnDetail};
 use crate::app::admin::{FilterQuery, delete_participant, filtered_participants, participant_detail, set_exclusion, status, switch_phase};
 use crate::app::monitor::{idle_for, live_monitor};
 use crate::store::minutes_ago;
-use crate::study::analysis::Descriptive;
 use crate::study::bundle::{DemonstrationJson, StepJson};
-use crate::study::results::{AttritionRow, Hypothesis, PartialParticipant, Results};
 use askama::Template;
 use askama_web::WebTemplate;
 use axum::Router;
@@ -293,7 +293,7 @@ fn figures(s: &AppState, r: &Results) -> (Vec<Figure>, Vec<Figure>) {
             let rows = r
                 .conditions
                 .iter()
-                .map(|c| (c.condition.clone(), c.scales.iter().find(|(n, _)| n == scale).map(|x| x.1).unwrap_or(crate::study::analysis::describe(&[]))))
+                .map(|c| (c.condition.clone(), c.scales.iter().find(|(n, _)| n == scale).map(|x| x.1).unwrap_or(crate::analysis::descriptive::describe(&[]))))
                 .collect();
             figure(
                 &format!("Fig. 6: {} (reverse items scored)", scale.replace('_', " ")),

@@ -1,50 +1,16 @@
-//! The statistics of the paper's hypotheses, on plain numbers: descriptive figures with
-//! 95% t intervals, the hypotheses as one-sided tests in their stated direction (Welch's t,
-//! a Welch-type planned contrast) with Holm's adjustment, and as robustness checks
-//! Mann-Whitney U, one-way ANOVA and Kruskal-Wallis with effect sizes. Distributions come
-//! from statrs.
+//! The tests of the paper's hypotheses, on plain numbers: one-sided tests in their stated
+//! direction (Welch's t, a Welch-type planned contrast) with Holm's adjustment, and as
+//! robustness checks Mann-Whitney U, one-way ANOVA and Kruskal-Wallis with effect sizes;
+//! Cohen's d and Welch's interval of a difference for the simulated prediction.
+//! Distributions come from statrs.
 
+use super::descriptive::{mean, mean_sd};
 use serde::Serialize;
 use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor, Normal, StudentsT};
-
-/// Below this many participants in any group, results are labelled exploratory.
-pub const EXPLORATORY_BELOW: usize = 10;
-
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Descriptive {
-    pub n: usize,
-    pub mean: Option<f64>,
-    pub sd: Option<f64>,
-    pub se: Option<f64>,
-    pub median: Option<f64>,
-    /// 95% confidence interval of the mean (t with n - 1 degrees of freedom).
-    pub ci_low: Option<f64>,
-    pub ci_high: Option<f64>,
-}
 
 /// Two values closer than this are tied: participant means summed in different orders
 /// differ in the last bits, and a rank test must not split them.
 pub const TIE_TOLERANCE: f64 = 1e-9;
-
-/// The two-sided 95% quantile of Student's t.
-fn t975(df: f64) -> Option<f64> {
-    Some(StudentsT::new(0.0, 1.0, df).ok()?.inverse_cdf(0.975))
-}
-
-pub fn describe(v: &[f64]) -> Descriptive {
-    let n = v.len();
-    if n == 0 {
-        return Descriptive { n, mean: None, sd: None, se: None, median: None, ci_low: None, ci_high: None };
-    }
-    let mean = v.iter().sum::<f64>() / n as f64;
-    let sd = (n > 1).then(|| (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n as f64 - 1.0)).sqrt());
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let median = if n % 2 == 1 { s[n / 2] } else { (s[n / 2 - 1] + s[n / 2]) / 2.0 };
-    let se = sd.map(|d| d / (n as f64).sqrt());
-    let half = se.and_then(|se| Some(se * t975(n as f64 - 1.0)?));
-    Descriptive { n, mean: Some(mean), sd, se, median: Some(median), ci_low: half.map(|h| mean - h), ci_high: half.map(|h| mean + h) }
-}
 
 /// A hypothesis "the first is larger" tested one-sided, with the estimate and its 95%
 /// two-sided interval so that a reader sees the size and the sign of the effect.
@@ -74,10 +40,11 @@ pub fn contrast(groups: &[&[f64]], c: &[f64]) -> Option<DirectionalTest> {
     let mut var = 0.0;
     let mut df_den = 0.0;
     for (g, &ci) in groups.iter().zip(c) {
-        let d = describe(g);
-        let n = d.n as f64;
-        let v = ci * ci * d.sd? * d.sd? / n;
-        estimate += ci * d.mean?;
+        let (m, sd) = mean_sd(g)?;
+        let sd = sd?;
+        let n = g.len() as f64;
+        let v = ci * ci * sd * sd / n;
+        estimate += ci * m;
         var += v;
         df_den += v * v / (n - 1.0);
     }
@@ -116,6 +83,40 @@ pub fn holm(p: &[f64]) -> Vec<f64> {
     adjusted
 }
 
+/// Cohen's d with the pooled standard deviation; `None` when it is undefined (fewer than
+/// two values in a group, or no variance and no difference).
+pub fn cohens_d(a: &[f64], b: &[f64]) -> Option<f64> {
+    let ((ma, Some(sa)), (mb, Some(sb))) = (mean_sd(a)?, mean_sd(b)?) else {
+        return None;
+    };
+    let (na, nb) = (a.len() as f64, b.len() as f64);
+    let pooled = (((na - 1.0) * sa * sa + (nb - 1.0) * sb * sb) / (na + nb - 2.0)).sqrt();
+    let diff = ma - mb;
+    if pooled > 0.0 {
+        Some(diff / pooled)
+    } else if diff != 0.0 {
+        Some(f64::INFINITY.copysign(diff))
+    } else {
+        None
+    }
+}
+
+/// `mean(a) - mean(b)` with its 95% Welch interval (Welch's t, two groups); `None` below two
+/// values a group. Without variance in either group the difference is exact: its interval
+/// is the point.
+pub fn welch_difference(a: &[f64], b: &[f64]) -> Option<(f64, f64, f64)> {
+    if a.len() < 2 || b.len() < 2 {
+        return None;
+    }
+    match contrast(&[a, b], &[1.0, -1.0]) {
+        Some(t) => Some((t.estimate, t.ci_low, t.ci_high)),
+        None => {
+            let diff = mean(a)? - mean(b)?;
+            Some((diff, diff, diff))
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TwoGroupTest {
     pub welch_t: f64,
@@ -133,19 +134,18 @@ pub struct TwoGroupTest {
 /// Welch's t-test and the Mann-Whitney U test (normal approximation with tie correction),
 /// both two-sided. `None` when a group has fewer than two values or no variance at all.
 pub fn two_groups(a: &[f64], b: &[f64]) -> Option<TwoGroupTest> {
-    let (da, db) = (describe(a), describe(b));
-    if da.n < 2 || db.n < 2 {
+    if a.len() < 2 || b.len() < 2 {
         return None;
     }
-    let (ma, mb, sa, sb) = (da.mean?, db.mean?, da.sd?, db.sd?);
-    let (na, nb) = (da.n as f64, db.n as f64);
+    let (ma, mb) = (mean(a)?, mean(b)?);
+    let (na, nb) = (a.len() as f64, b.len() as f64);
     // Welch's t is the two-group case of the contrast; here tested two-sided.
     let (welch_t, welch_df, welch_p) = match contrast(&[a, b], &[1.0, -1.0]) {
         Some(c) => (c.t, c.df, 2.0 * (1.0 - StudentsT::new(0.0, 1.0, c.df).ok()?.cdf(c.t.abs()))),
         None => (0.0, na + nb - 2.0, if ma == mb { 1.0 } else { 0.0 }),
     };
-    let pooled = (((na - 1.0) * sa * sa + (nb - 1.0) * sb * sb) / (na + nb - 2.0)).sqrt();
-    let d = if pooled > 0.0 { (ma - mb) / pooled } else { 0.0 };
+    // Without spread in either group there is no standardised difference to report.
+    let d = cohens_d(a, b).filter(|d| d.is_finite()).unwrap_or(0.0);
     let hedges_g = d * (1.0 - 3.0 / (4.0 * (na + nb) - 9.0));
 
     let (ranks, tie_term) = rank(&[a, b].concat());
@@ -195,11 +195,11 @@ pub fn many_groups(groups: &[&[f64]]) -> Option<ManyGroupTest> {
     if n <= k as f64 {
         return None;
     }
-    let grand = all.iter().sum::<f64>() / n;
+    let grand = mean(&all)?;
     let mut ss_between = 0.0;
     let mut ss_within = 0.0;
     for g in groups {
-        let m = g.iter().sum::<f64>() / g.len() as f64;
+        let m = mean(g)?;
         ss_between += g.len() as f64 * (m - grand).powi(2);
         ss_within += g.iter().map(|x| (x - m).powi(2)).sum::<f64>();
     }
@@ -264,6 +264,7 @@ fn rank(v: &[f64]) -> (Vec<f64>, f64) {
 
 #[cfg(test)]
 mod tests {
+    use super::super::descriptive::describe;
     use super::*;
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
@@ -368,5 +369,22 @@ mod tests {
         let exact = two_groups(&[0.2, 0.5, 0.9], &[0.2, 0.1, 0.3]).unwrap();
         assert_eq!(noisy.mann_whitney_u, exact.mann_whitney_u);
         assert!(close(noisy.mann_whitney_p, exact.mann_whitney_p, 1e-12));
+    }
+
+    #[test]
+    fn welch_interval_of_known_values() {
+        // Equal sizes and variances: Welch's df = 2n - 2 = 4, t(0.975, 4) = 2.7764, se = 1.
+        let (d, lo, hi) = welch_difference(&[3.0, 4.0, 5.0], &[1.0, 2.0, 3.0]).unwrap();
+        assert_eq!(d, 2.0);
+        assert!((hi - 2.0 - 2.7764 * (2.0f64 / 3.0).sqrt()).abs() < 1e-3 && (2.0 - lo - (hi - 2.0)).abs() < 1e-12, "{lo} {hi}");
+        assert!(welch_difference(&[1.0], &[1.0, 2.0]).is_none());
+    }
+
+    #[test]
+    fn cohens_d_pooled() {
+        let d = cohens_d(&[1.0, 2.0, 3.0], &[2.0, 3.0, 4.0]).unwrap();
+        assert!((d + 1.0).abs() < 1e-12);
+        assert_eq!(cohens_d(&[1.0, 1.0], &[1.0, 1.0]), None);
+        assert_eq!(cohens_d(&[1.0, 1.0], &[0.0, 0.0]), Some(f64::INFINITY));
     }
 }

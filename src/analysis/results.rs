@@ -3,11 +3,15 @@
 //! (participants who finished every round and the questionnaire); the attrition table
 //! says who stopped where, and the partial participants are listed apart.
 
-use super::analysis::{Descriptive, DirectionalTest, EXPLORATORY_BELOW, ManyGroupTest, TwoGroupTest, contrast, describe, holm, many_groups, two_groups};
-use super::file::Study;
+use super::descriptive::{Descriptive, describe};
+use super::inference::{DirectionalTest, ManyGroupTest, TwoGroupTest, contrast, holm, many_groups, two_groups};
 use super::mixed::{MixedFit, Observation};
+use crate::study::Study;
 use serde::Serialize;
 use std::collections::BTreeMap;
+
+/// Below this many participants in any group, results are labelled exploratory.
+pub const EXPLORATORY_BELOW: usize = 10;
 
 /// What the analysis needs of one participant.
 #[derive(Debug, Clone, PartialEq)]
