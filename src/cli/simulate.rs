@@ -282,8 +282,7 @@ pub fn posterior_bench(study: &Study, b: &Bundle, params: &IrlParams, reps: u64)
         for cond in &study.conditions {
             let Some(k) = cond.complexity else { continue };
             let Some(level) = b.level(&cfg.name, k) else { continue };
-            let t = serde_json::json!({"kind": "demonstrations", "demonstrations": level.demonstrations});
-            let Ok(crate::simulate::learner::Teaching::Demonstrations(demos)) = driver::parse_teaching(&study.kinds, &t) else { continue };
+            let Ok(demos) = driver::demonstrations_of(&study.kinds, &level.demonstrations) else { continue };
             let mut here = Vec::new();
             for seed in 0..reps {
                 let p = posterior(&demos, study.kinds.len(), study.gamma.value(), params, &mut ChaCha8Rng::seed_from_u64(seed));

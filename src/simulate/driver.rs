@@ -13,16 +13,17 @@ use super::model::Graph;
 use super::player::{GameValues, PolicyOption, SurveySignal, closest, closest_policy, survey_answers};
 use super::{BotKind, SimConfig};
 use crate::api;
-use crate::game::{Action, JointAction, Kinds, PolicyTable, Solver, State, TIE_TOLERANCE, legal_actions};
+use crate::api::client::{Client, Game};
+use crate::game::{JointAction, Kinds, PolicyTable, Solver, State, TIE_TOLERANCE, legal_actions};
+use crate::study::bundle::DemonstrationJson;
 use crate::study::{Study, SurveyItem};
 use anyhow::{Context as _, anyhow, bail};
 use futures::StreamExt;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
-use reqwest::{Method, StatusCode};
 use serde::Serialize;
-use serde_json::{Value, json};
+use serde_json::Value;
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -79,68 +80,11 @@ pub struct RunReport {
     pub wall: Duration,
 }
 
-/// The API client with small, safe retries: a refused connection or a 429/503 (which change
-/// nothing on the server) is tried again with backoff; anything else is final.
-#[derive(Clone)]
-pub struct Api {
-    base: String,
-    http: reqwest::Client,
-}
-
-impl Api {
-    pub fn new(base: &str) -> anyhow::Result<Api> {
-        let http = reqwest::Client::builder().timeout(Duration::from_secs(60)).pool_max_idle_per_host(64).build()?;
-        Ok(Api { base: base.trim_end_matches('/').to_string(), http })
-    }
-
-    pub async fn call(&self, method: Method, path: &str, token: Option<&str>, body: Option<&Value>) -> anyhow::Result<(StatusCode, Value)> {
-        let url = format!("{}{path}", self.base);
-        let mut wait = Duration::from_millis(250);
-        for attempt in 0..8 {
-            let mut rb = self.http.request(method.clone(), &url);
-            if let Some(t) = token {
-                rb = rb.bearer_auth(t);
-            }
-            if let Some(b) = body {
-                rb = rb.json(b);
-            }
-            let last = attempt == 7;
-            match rb.send().await {
-                Ok(r) if !last && (r.status() == StatusCode::TOO_MANY_REQUESTS || r.status() == StatusCode::SERVICE_UNAVAILABLE) => {}
-                Ok(r) => {
-                    let st = r.status();
-                    let text = r.text().await.with_context(|| format!("{method} {path}: reading the answer"))?;
-                    let v = if text.is_empty() { Value::Null } else { serde_json::from_str(&text).unwrap_or(Value::String(text)) };
-                    return Ok((st, v));
-                }
-                Err(e) if !last && e.is_connect() => {}
-                Err(e) => return Err(anyhow!(e).context(format!("{method} {url}"))),
-            }
-            tokio::time::sleep(wait).await;
-            wait = (wait * 2).min(Duration::from_secs(32));
-        }
-        unreachable!("the last attempt returns")
-    }
-
-    /// A call that must answer `want`; otherwise an error naming the request and the answer.
-    pub async fn expect(&self, method: Method, path: &str, token: Option<&str>, body: Option<&Value>, want: StatusCode) -> anyhow::Result<Value> {
-        let (st, v) = self.call(method.clone(), path, token, body).await?;
-        if st != want {
-            bail!("{method} {path} answered {st} (expected {want}): {v}");
-        }
-        Ok(v)
-    }
-
-    /// `expect`, the answer read as the API's wire type `T`.
-    pub async fn expect_as<T: serde::de::DeserializeOwned>(&self, method: Method, path: &str, token: Option<&str>, body: Option<&Value>, want: StatusCode) -> anyhow::Result<T> {
-        let v = self.expect(method.clone(), path, token, body, want).await?;
-        serde_json::from_value(v.clone()).with_context(|| format!("{method} {path}: unexpected answer {v}"))
-    }
-}
-
 /// What every bot of a run shares.
 struct Ctx {
-    api: Api,
+    /// Retrying: a refused connection or a 429/503 (which change nothing on the server) is
+    /// tried again with backoff; anything else is final.
+    api: Client,
     study: Study,
     config: SimConfig,
     /// Strategy sentence -> configuration name and weights.
@@ -163,7 +107,8 @@ struct Enrolled {
 /// Runs `config.participants` bots against the server at `base`.
 pub async fn run(base: &str, study: &Study, config: &SimConfig, progress: impl Fn(usize) + Send + Sync + 'static) -> anyhow::Result<RunReport> {
     let started = Instant::now();
-    let api = Api::new(base)?;
+    let http = reqwest::Client::builder().timeout(Duration::from_secs(60)).pool_max_idle_per_host(64).build()?;
+    let api = Client::new(http, base).retrying();
     let by_text = study.configurations.iter().map(|c| (c.strategy.clone(), (c.name.clone(), c.weights.as_slice().to_vec()))).collect();
     let optimal = std::iter::once(&study.practice)
         .chain(&study.configurations)
@@ -216,11 +161,8 @@ pub async fn run(base: &str, study: &Study, config: &SimConfig, progress: impl F
 }
 
 async fn enrol(ctx: &Ctx, index: usize) -> anyhow::Result<Enrolled> {
-    let v: api::Enrolled = ctx
-        .api
-        .expect_as(Method::POST, "/api/v1/participants", None, Some(&json!({"consent": true, "simulated": true})), StatusCode::CREATED)
-        .await
-        .with_context(|| format!("enrolling simulated participant {index}"))?;
+    let v =
+        ctx.api.enrol(&api::Enrolment { consent: Some(true), simulated: true, ..Default::default() }).await.with_context(|| format!("enrolling simulated participant {index}"))?;
     let rounds = v.rounds.into_iter().map(|r| r.configuration).collect();
     Ok(Enrolled { index, token: v.token, participant_id: v.participant_id, condition: v.condition, rounds })
 }
@@ -239,57 +181,48 @@ enum Mind<'a> {
     Optimal(&'a PolicyTable),
 }
 
-fn parse_state(kinds: &Kinds, v: &Value) -> anyhow::Result<State> {
-    let obj = v["counts"].as_object().ok_or_else(|| anyhow!("state without counts: {v}"))?;
-    let pairs: Vec<(&str, i64)> = obj.iter().map(|(k, c)| (k.as_str(), c.as_i64().unwrap_or(-1))).collect();
-    let counts = kinds.counts_from_pairs(pairs)?;
-    let steps_left = v["steps_left"].as_u64().ok_or_else(|| anyhow!("state without steps_left: {v}"))? as u32;
-    Ok(State { counts, steps_left })
-}
-
-fn parse_action(kinds: &Kinds, v: &Value) -> anyhow::Result<Action> {
-    Ok(kinds.parse_action(v.as_str().ok_or_else(|| anyhow!("action is not a word: {v}"))?)?)
-}
-
-/// The teaching JSON turned into what the learner sees.
-pub fn parse_teaching(kinds: &Kinds, t: &Value) -> anyhow::Result<Teaching> {
-    match t["kind"].as_str() {
-        Some("demonstrations") => {
-            let mut demos = Vec::new();
-            for d in t["demonstrations"].as_array().ok_or_else(|| anyhow!("no demonstrations list: {t}"))? {
-                let mut steps = Vec::new();
-                for s in d["steps"].as_array().ok_or_else(|| anyhow!("demonstration without steps: {d}"))? {
-                    let state = parse_state(kinds, s)?;
-                    let a = JointAction { human: parse_action(kinds, &s["human"])?, robot: parse_action(kinds, &s["robot"])? };
-                    steps.push((state, a));
-                }
-                demos.push(Demonstration { steps });
-            }
-            Ok(Teaching::Demonstrations(demos))
-        }
-        Some("score_sheet") => {
-            let per = |agent: &str| -> anyhow::Result<Vec<f64>> {
-                kinds.names().iter().map(|k| t["rewards"][agent][k].as_f64().ok_or_else(|| anyhow!("score sheet without {agent}.{k}: {t}"))).collect()
+/// The round's teaching material turned into what the learner sees.
+pub fn teaching_of(kinds: &Kinds, t: &api::TeachingMaterial) -> anyhow::Result<Teaching> {
+    match t {
+        api::TeachingMaterial::Demonstrations { demonstrations, .. } => Ok(Teaching::Demonstrations(demonstrations_of(kinds, demonstrations)?)),
+        api::TeachingMaterial::ScoreSheet { rewards, step_cost, .. } => {
+            let per = |agent: &str, values: &api::PerKind<f64>| -> anyhow::Result<Vec<f64>> {
+                kinds.names().iter().map(|k| values.get(k).copied().ok_or_else(|| anyhow!("score sheet without {agent}.{k}"))).collect()
             };
-            let mut w = per("human")?;
-            w.extend(per("robot")?);
-            w.push(t["step_cost"].as_f64().ok_or_else(|| anyhow!("score sheet without step_cost: {t}"))?);
+            let mut w = per("human", &rewards.human)?;
+            w.extend(per("robot", &rewards.robot)?);
+            w.push(*step_cost);
             Ok(Teaching::ScoreSheet(w))
         }
-        _ => bail!("unknown teaching material: {t}"),
     }
+}
+
+/// Demonstrations as the server shows them (and the bundle holds them), as states and joint
+/// actions.
+pub fn demonstrations_of(kinds: &Kinds, shown: &[DemonstrationJson]) -> anyhow::Result<Vec<Demonstration>> {
+    let mut demos = Vec::with_capacity(shown.len());
+    for d in shown {
+        let mut steps = Vec::with_capacity(d.steps.len());
+        for s in &d.steps {
+            let counts = kinds.counts_from_pairs(s.counts.iter().map(|(k, c)| (k.as_str(), c.as_i64().unwrap_or(-1))))?;
+            let a = JointAction { human: kinds.parse_action(&s.human)?, robot: kinds.parse_action(&s.robot)? };
+            steps.push((State { counts, steps_left: s.steps_left }, a));
+        }
+        demos.push(Demonstration { steps });
+    }
+    Ok(demos)
 }
 
 /// Plays a started game to its end; returns the human actions, the last answer and, for a
 /// learner, the share of turns whose robot move it expected.
-async fn play(ctx: &Ctx, token: &str, prefix: &str, start: api::GameState, mind: Mind<'_>, rng: &mut ChaCha8Rng) -> anyhow::Result<(Vec<String>, api::TurnAnswer, Option<f64>)> {
+async fn play(ctx: &Ctx, api: &Client, game: Game, start: api::GameState, mind: Mind<'_>, rng: &mut ChaCha8Rng) -> anyhow::Result<(Vec<String>, api::TurnAnswer, Option<f64>)> {
     let kinds = &ctx.study.kinds;
     let mut state = State { counts: counts_of(kinds, &start.counts)?, steps_left: start.steps_left as u32 };
-    let mut turn = start.turn;
+    let mut turn = u32::try_from(start.turn)?;
     let mut actions = Vec::new();
     let (mut expected_right, mut turns) = (0usize, 0usize);
     if start.done {
-        bail!("{prefix}: the game was over before the bot played");
+        bail!("{game:?}: the game was over before the bot played");
     }
     loop {
         let a = match &mind {
@@ -304,12 +237,11 @@ async fn play(ctx: &Ctx, token: &str, prefix: &str, start: api::GameState, mind:
             Mind::Values(v) => v.believed(&state).map(|j| j.robot),
             _ => None,
         };
-        let word = kinds.action_name(a).to_string();
         // A lognormal decision time around the configured median: reported, not waited.
         let ms = (ctx.config.decision_ms * (0.4 * standard_normal(rng)).exp()).round();
-        let body = json!({"turn": turn, "action": word, "decision_ms": ms});
-        let ans: api::TurnAnswer = ctx.api.expect_as(Method::POST, &format!("{prefix}/game/turns"), Some(token), Some(&body), StatusCode::OK).await?;
-        actions.push(word);
+        let request = api::TurnRequest { turn, action: kinds.action_name(a).to_string(), decision_ms: Some(ms) };
+        let ans = api.turn(game, &request).await?;
+        actions.push(request.action);
         turns += 1;
         if let Some(e) = expected_robot {
             expected_right += (kinds.parse_action(&ans.robot)? == e) as usize;
@@ -319,7 +251,7 @@ async fn play(ctx: &Ctx, token: &str, prefix: &str, start: api::GameState, mind:
             return Ok((actions, ans, predicted));
         }
         state = State { counts: counts_of(kinds, &ans.counts)?, steps_left: ans.steps_left };
-        turn = ans.turn + 1;
+        turn = u32::try_from(ans.turn + 1)?;
     }
 }
 
@@ -339,8 +271,7 @@ async fn participant(ctx: Arc<Ctx>, e: Enrolled) -> anyhow::Result<ParticipantOu
 
 async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOutcome> {
     let started = Instant::now();
-    let api = &ctx.api;
-    let tok = Some(e.token.as_str());
+    let api = &ctx.api.with_token(&e.token);
     let study = &ctx.study;
     let k = study.kinds.len();
     let gamma = study.gamma.value();
@@ -348,7 +279,7 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
     let mut rng = participant_rng(ctx.config.seed, e.index);
 
     // Practice: told the practice's scores (the instructions), so learners play them.
-    let start: api::GameState = api.expect_as(Method::POST, "/api/v1/practice/game", tok, None, StatusCode::OK).await?;
+    let start = api.start_game(Game::Practice).await?;
     let practice_values;
     let mind = match bot {
         BotKind::Learner => {
@@ -359,23 +290,22 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
         BotKind::Random => Mind::Random,
         BotKind::Optimal => Mind::Optimal(&ctx.optimal[&study.practice.name]),
     };
-    let (_, last, _) = play(ctx, &e.token, "/api/v1/practice", start, mind, &mut rng).await?;
+    let (_, last, _) = play(ctx, api, Game::Practice, start, mind, &mut rng).await?;
     let practice_ratio = ratio_of(&last)?.2;
 
     let mut rounds = Vec::new();
     let mut confidences = Vec::new();
     for (i, configuration) in e.rounds.iter().enumerate() {
-        let prefix = format!("/api/v1/rounds/{i}");
-        let t = api.expect(Method::GET, &format!("{prefix}/teaching"), tok, None, StatusCode::OK).await?;
-        let teaching = parse_teaching(&study.kinds, &t)?;
+        let t = api.teaching(i).await?;
+        let teaching = teaching_of(&study.kinds, &t)?;
         let shown = match &teaching {
             Teaching::Demonstrations(d) => d.len(),
             Teaching::ScoreSheet(_) => 0,
         };
         for j in 0..shown {
-            api.expect(Method::POST, &format!("{prefix}/teaching/viewed"), tok, Some(&json!({"demonstration": j})), StatusCode::NO_CONTENT).await?;
+            api.viewed(i, &api::Viewed { demonstration: j as i64, watched_ms: None, speed: None }).await?;
         }
-        let start: api::GameState = api.expect_as(Method::POST, &format!("{prefix}/game"), tok, None, StatusCode::OK).await?;
+        let start = api.start_game(Game::Round(i)).await?;
         let learned: Option<Learned> = match bot {
             BotKind::Learner => {
                 let s = State { counts: counts_of(&study.kinds, &start.counts)?, steps_left: start.steps_left as u32 };
@@ -393,18 +323,17 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
             (None, BotKind::Optimal) => Mind::Optimal(table),
             _ => Mind::Random,
         };
-        let (human_actions, last, predicted_robot) = play(ctx, &e.token, &prefix, start, mind, &mut rng).await?;
+        let (human_actions, last, predicted_robot) = play(ctx, api, Game::Round(i), start, mind, &mut rng).await?;
         let (score, optimal_score, performance_ratio) = ratio_of(&last)?;
 
-        let opts = api.expect(Method::GET, &format!("{prefix}/strategy"), tok, None, StatusCode::OK).await?;
+        let question = api.strategy(i).await?;
         let mut options: Vec<(String, Vec<f64>)> = Vec::new();
         let mut named: HashMap<String, String> = HashMap::new();
-        for o in opts["options"].as_array().ok_or_else(|| anyhow!("strategy question without options: {opts}"))? {
-            let id = o["id"].as_str().ok_or_else(|| anyhow!("option without id: {o}"))?.to_string();
-            let text = o["text"].as_str().ok_or_else(|| anyhow!("option without text: {o}"))?;
+        for o in question.options {
+            let text = &o.text;
             let (name, w) = ctx.by_text.get(text).ok_or_else(|| anyhow!("option text {text:?} is no strategy of the study file (is --study the server's?)"))?;
-            named.insert(id.clone(), name.clone());
-            options.push((id, w.clone()));
+            named.insert(o.id.clone(), name.clone());
+            options.push((o.id, w.clone()));
         }
         if options.is_empty() {
             bail!("the strategy question has no options");
@@ -423,7 +352,7 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
             }
             _ => options[rng.random_range(0..options.len())].0.clone(),
         };
-        api.expect(Method::POST, &format!("{prefix}/strategy"), tok, Some(&json!({"choice": choice})), StatusCode::NO_CONTENT).await?;
+        api.choose_strategy(i, &api::StrategyChoice { choice: choice.clone() }).await?;
         let chosen_configuration = named[&choice].clone();
         if let Some(l) = &learned {
             // A bounded learner's confidence also reflects how often the robot surprised it.
@@ -437,7 +366,7 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
         rounds.push(RoundOutcome {
             index: i,
             configuration: configuration.clone(),
-            teaching: t["kind"].as_str().unwrap_or("").to_string(),
+            teaching: t.kind().to_string(),
             demonstrations: shown,
             human_actions,
             score,
@@ -451,20 +380,9 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
         });
     }
 
-    let sv = api.expect(Method::GET, "/api/v1/survey", tok, None, StatusCode::OK).await?;
-    let min = sv["min"].as_i64().ok_or_else(|| anyhow!("survey without min: {sv}"))?;
-    let max = sv["max"].as_i64().ok_or_else(|| anyhow!("survey without max: {sv}"))?;
-    let items: Vec<SurveyItem> = sv["items"]
-        .as_array()
-        .ok_or_else(|| anyhow!("survey without items: {sv}"))?
-        .iter()
-        .map(|i| SurveyItem {
-            id: i["id"].as_str().unwrap_or_default().to_string(),
-            scale: i["scale"].as_str().unwrap_or_default().to_string(),
-            text: i["text"].as_str().unwrap_or_default().to_string(),
-            reverse: i["reverse"].as_bool().unwrap_or(false),
-        })
-        .collect();
+    let sv = api.survey().await?;
+    let (min, max) = (sv.min, sv.max);
+    let items: Vec<SurveyItem> = sv.items.into_iter().map(|i| SurveyItem { id: i.id, scale: i.scale, text: i.text, reverse: i.reverse }).collect();
     let signal = match bot {
         BotKind::Random => SurveySignal::Random,
         _ => {
@@ -474,12 +392,12 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
         }
     };
     let survey = survey_answers(&items, min, max, signal, &mut rng);
-    api.expect(Method::POST, "/api/v1/survey", tok, Some(&json!({"answers": survey})), StatusCode::NO_CONTENT).await?;
-    let done = api.expect(Method::POST, "/api/v1/complete", tok, None, StatusCode::OK).await?;
-    let completion_code = done["completion_code"].as_str().ok_or_else(|| anyhow!("completion without a code: {done}"))?.to_string();
-    let me = api.expect(Method::GET, "/api/v1/me", tok, None, StatusCode::OK).await?;
-    if me["stage"] != "done" {
-        bail!("after completion the participant is at {}, not done", me["stage"]);
+    let answers = survey.iter().map(|(id, &v)| (id.clone(), Value::from(v))).collect();
+    api.answer_survey(&api::SurveyAnswers { answers }).await?;
+    let completion_code = api.complete().await?.completion_code;
+    let me = api.me().await?;
+    if me.stage != "done" {
+        bail!("after completion the participant is at {}, not done", me.stage);
     }
     Ok(ParticipantOutcome {
         index: e.index,

@@ -1,4 +1,4 @@
-use super::driver::parse_teaching;
+use super::driver::demonstrations_of;
 use super::irl::{IrlParams, cosine, posterior};
 use super::learner::{LearnerModel, Teaching, learn};
 use super::model::Graph;
@@ -7,7 +7,6 @@ use crate::game::{Action, Context, Gamma, Kinds, Solver, State, TIE_TOLERANCE, W
 use crate::study::{Study, bundle};
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
-use serde_json::json;
 
 fn shipped() -> Study {
     Study::from_path(&std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("study.toml")).expect("shipped study")
@@ -81,9 +80,7 @@ fn the_sampler_is_seeded() {
     let study = shipped();
     let (b, _) = bundle::compute(&study, 2, |_, _| {}).unwrap();
     let level = b.level("divide_by_kind", 2).unwrap();
-    let Teaching::Demonstrations(demos) = parse_teaching(&study.kinds, &json!({"kind": "demonstrations", "demonstrations": level.demonstrations})).unwrap() else {
-        panic!("demonstrations")
-    };
+    let demos = demonstrations_of(&study.kinds, &level.demonstrations).unwrap();
     let p = IrlParams { samples: 400, burn_in: 200, ..IrlParams::default() };
     let a = posterior(&demos, 2, 1.0, &p, &mut ChaCha8Rng::seed_from_u64(9));
     let b2 = posterior(&demos, 2, 1.0, &p, &mut ChaCha8Rng::seed_from_u64(9));
@@ -108,7 +105,7 @@ fn demonstration_learner_recovers_the_strategy() {
     for cfg in &study.configurations {
         for cond in study.conditions.iter().filter_map(|c| c.complexity) {
             let level = b.level(&cfg.name, cond).unwrap();
-            let teaching = parse_teaching(&study.kinds, &json!({"kind": "demonstrations", "demonstrations": level.demonstrations})).unwrap();
+            let teaching = Teaching::Demonstrations(demonstrations_of(&study.kinds, &level.demonstrations).unwrap());
             let mut h = 0;
             for seed in 0..seeds {
                 let l = learn(&teaching, &cfg.game.start(), 2, 1.0, &IrlParams::default(), &LearnerModel::Ideal, &mut ChaCha8Rng::seed_from_u64(seed));
@@ -173,9 +170,7 @@ fn mcmc_mean_matches_importance_sampling() {
     let (b, _) = bundle::compute(&study, 2, |_, _| {}).unwrap();
     for name in ["robot_leads", "divide_by_kind"] {
         let level = b.level(name, 2).unwrap();
-        let Teaching::Demonstrations(demos) = parse_teaching(&study.kinds, &json!({"kind": "demonstrations", "demonstrations": level.demonstrations})).unwrap() else {
-            panic!("demonstrations")
-        };
+        let demos = demonstrations_of(&study.kinds, &level.demonstrations).unwrap();
         let params = IrlParams { beta: 2.0, burn_in: 2000, samples: 40_000, thin: 2, step: 0.3 };
         let p = posterior(&demos, 2, 1.0, &params, &mut ChaCha8Rng::seed_from_u64(5));
         let mut lik = Likelihood::new(&demos, 2, 1.0, 2.0);
