@@ -2,6 +2,7 @@
 //! process so that each one's peak memory is its own.
 
 use crate::analysis::descriptive::percentile;
+use crate::api::{self, client::Call, client::Client, client::ClientError, client::Game};
 use crate::game::{Counts, Solver, State, TIE_TOLERANCE};
 use crate::startup::{Application, Config};
 use crate::study::{Study, bundle};
@@ -45,6 +46,14 @@ pub enum BenchWhat {
         /// The running server's process id (with --url): its CPU time per turn is reported.
         #[arg(long)]
         server_pid: Option<u32>,
+        /// Steady state instead of one whole study per bot: N bots, each enrolling a new
+        /// participant whenever its participant finishes, for a warm-up of 2 s (connections
+        /// open, the server's caches and WAL warm, the bots out of step) and then SECONDS
+        /// measured seconds; the figures cover those seconds only. Against --url, start the
+        /// server with COTEACH_CREATE_PER_MINUTE above the enrolments a minute (in process
+        /// it is raised).
+        #[arg(long)]
+        seconds: Option<u64>,
     },
     /// Participants' `GET /api/v1/me` while experimenters reload the dashboard, on a
     /// database of simulated completers.
@@ -66,14 +75,14 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     match args.what {
         None => {
             engine()?;
-            load("1,16,64,256", 0, None)?;
-            load("500", 0, None)?;
-            load("500", 100, None)
+            load("1,16,64,256", 0, None, None)?;
+            load("500", 0, None, None)?;
+            load("500", 100, None, None)
         }
         Some(BenchWhat::Engine) => engine(),
-        Some(BenchWhat::Load { participants, think_ms, url, study, admin_token, server_pid }) => {
+        Some(BenchWhat::Load { participants, think_ms, url, study, admin_token, server_pid, seconds }) => {
             let remote = url.map(|url| Remote { url: url.trim_end_matches('/').to_string(), study, admin_token, server_pid });
-            load(&participants, think_ms, remote.as_ref())
+            load(&participants, think_ms, remote.as_ref(), seconds)
         }
         Some(BenchWhat::EngineCase { name }) => engine_case(&name),
         Some(BenchWhat::Admin { participants, dashboards, seconds }) => admin(participants, dashboards, seconds),
@@ -209,65 +218,128 @@ impl Latencies {
     }
 }
 
+/// The warm-up of a steady-state run before its measured seconds: the bots' connections are
+/// open, the server's caches and its WAL are warm, and the bots, which all enrol at once,
+/// have drifted out of step (at N = 256 a participant takes well under a second).
+const STEADY_WARM_UP: Duration = Duration::from_secs(2);
+
+/// The measured seconds of a steady-state run: what is answered within them counts, and
+/// the bots send nothing after them.
+#[derive(Clone, Copy)]
+struct Window {
+    from: Instant,
+    to: Instant,
+}
+
+impl Window {
+    fn covers(&self, t: Instant) -> bool {
+        self.from <= t && t <= self.to
+    }
+}
+
+/// A bot that stopped because the measured seconds are over (not an error).
+#[derive(Debug)]
+struct Stopped;
+
+impl std::fmt::Display for Stopped {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("the measured seconds are over")
+    }
+}
+
+impl std::error::Error for Stopped {}
+
+fn bench_enrolment() -> api::Enrolment {
+    api::Enrolment { consent: Some(true), simulated: true, ..Default::default() }
+}
+
+/// The turns a participant was answered, as (round, turn, human); the practice's round is -1.
+type Answered = Vec<(i64, u64, String)>;
+
 struct Bot {
-    http: reqwest::Client,
-    base: String,
-    token: String,
+    /// The participant API as the bot's participant (the token set once enrolled).
+    client: Client,
     lat: Latencies,
-    acknowledged: Vec<(i64, u64, String)>,
-    /// Per round game: start, end, turns played.
+    acknowledged: Answered,
+    /// Per round game: start, end, turns played (rounds mode).
     windows: Vec<(Instant, Instant, usize)>,
     errors: u64,
     think_ms: u64,
     rng: rand_chacha::ChaCha8Rng,
+    /// Steady state: the measured seconds, and the turns answered within them.
+    window: Option<Window>,
+    window_turns: usize,
 }
 
 impl Bot {
-    async fn call(&mut self, endpoint: &'static str, method: reqwest::Method, path: &str, body: Option<Value>) -> anyhow::Result<Value> {
+    fn new(client: Client, think_ms: u64, seed: u64, window: Option<Window>) -> Bot {
+        use rand_chacha::rand_core::SeedableRng;
+        Bot {
+            client,
+            lat: Latencies::default(),
+            acknowledged: Vec::new(),
+            windows: Vec::new(),
+            errors: 0,
+            think_ms,
+            rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+            window,
+            window_turns: 0,
+        }
+    }
+
+    async fn call<T: serde::de::DeserializeOwned>(&mut self, endpoint: &'static str, call: Call<'_>) -> anyhow::Result<T> {
         if self.think_ms > 0 {
             use rand::Rng;
             // Exponential pauses: participants act independently of each other.
             let u: f64 = self.rng.random_range(1e-9..1.0);
             tokio::time::sleep(Duration::from_secs_f64(-u.ln() * self.think_ms as f64 / 1000.0)).await;
         }
-        let mut rb = self.http.request(method, format!("{}{path}", self.base)).bearer_auth(&self.token);
-        if let Some(b) = body {
-            rb = rb.json(&b);
+        if self.window.is_some_and(|w| Instant::now() >= w.to) {
+            return Err(Stopped.into());
         }
         let t = Instant::now();
-        let r = rb.send().await?;
-        let status = r.status();
-        let text = r.text().await?;
-        self.lat.add(endpoint, t.elapsed());
-        if !status.is_success() {
-            self.errors += 1;
-            anyhow::bail!("{endpoint}: {status} {text}");
+        let answer = self.client.send(call).await?;
+        let answered = Instant::now();
+        if self.window.is_none_or(|w| w.covers(answered)) {
+            self.lat.add(endpoint, answered - t);
         }
-        Ok(if text.is_empty() { Value::Null } else { serde_json::from_str(&text)? })
+        match answer.decode(&call) {
+            Ok(v) => Ok(v),
+            Err(e) => {
+                if matches!(e, ClientError::Refused { .. }) {
+                    self.errors += 1;
+                }
+                Err(e.into())
+            }
+        }
     }
 
-    async fn play(&mut self, study: &Study, round: i64, prefix: &str, configuration: &str) -> anyhow::Result<()> {
+    async fn play(&mut self, study: &Study, round: i64, game: Game, configuration: &str) -> anyhow::Result<()> {
         let cfg = study.configuration(configuration).expect("configuration from the server");
         let table = Solver::covering([&cfg.game]).solve(&cfg.weights, study.gamma, TIE_TOLERANCE);
-        let mut g = self.call("GET game", reqwest::Method::GET, &format!("{prefix}/game"), None).await?;
+        let g: api::GameState = self.call("GET game", Call::Game(game)).await?;
+        let (mut counts, mut steps_left, mut turn) = (g.counts, g.steps_left as u32, g.turn as u32);
         loop {
-            let counts: Vec<u8> = study.kinds.names().iter().map(|k| g["counts"][k].as_u64().unwrap_or(0) as u8).collect();
-            let s = State { counts: Counts(counts), steps_left: g["steps_left"].as_u64().unwrap_or(0) as u32 };
+            let c: Vec<u8> = study.kinds.names().iter().map(|k| counts.get(k).copied().unwrap_or(0)).collect();
+            let s = State { counts: Counts(c), steps_left };
             let action = study.kinds.action_name(table.policy(&s).expect("live state").human).to_string();
-            let turn = g["turn"].as_u64().unwrap_or(0);
-            let a = self.call("POST turn", reqwest::Method::POST, &format!("{prefix}/game/turns"), Some(json!({"turn": turn, "action": action, "decision_ms": 500}))).await?;
-            self.acknowledged.push((round, turn, action));
-            if a["done"] == true {
+            let request = api::TurnRequest { turn, action, decision_ms: Some(500.0) };
+            let a: api::TurnAnswer = self.call("POST turn", Call::Turn(game, &request)).await?;
+            if self.window.is_some_and(|w| w.covers(Instant::now())) {
+                self.window_turns += 1;
+            }
+            self.acknowledged.push((round, u64::from(turn), request.action));
+            if a.done {
                 return Ok(());
             }
-            g = json!({"counts": a["counts"], "steps_left": a["steps_left"], "turn": turn + 1});
+            (counts, steps_left, turn) = (a.counts, a.steps_left, turn + 1);
         }
     }
 
     /// The whole study. Each round's game starts behind `barrier` for every bot at once, and
     /// its start and end are kept, so that turn throughput can be measured over games alone.
     async fn whole_study(&mut self, study: &Study, barrier: &tokio::sync::Barrier, rounds: usize) -> anyhow::Result<()> {
-        let result = self.study_steps(study, barrier).await;
+        let result = self.study_steps(study, Some(barrier)).await;
         // A failed bot still passes the remaining barriers so that the others go on.
         for _ in self.windows.len()..rounds {
             barrier.wait().await;
@@ -275,33 +347,38 @@ impl Bot {
         result
     }
 
-    async fn study_steps(&mut self, study: &Study, barrier: &tokio::sync::Barrier) -> anyhow::Result<()> {
-        use reqwest::Method;
-        self.call("GET me", Method::GET, "/api/v1/me", None).await?;
-        self.call("start game", Method::POST, "/api/v1/practice/game", None).await?;
-        self.play(study, -1, "/api/v1/practice", "practice").await?;
-        let me = self.call("GET me", Method::GET, "/api/v1/me", None).await?;
-        let rounds: Vec<String> = me["rounds"].as_array().into_iter().flatten().filter_map(|r| r["configuration"].as_str().map(String::from)).collect();
-        for (i, cfg) in rounds.iter().enumerate() {
-            let p = format!("/api/v1/rounds/{i}");
-            let t = self.call("GET teaching", Method::GET, &format!("{p}/teaching"), None).await?;
-            let n = t["demonstrations"].as_array().map_or(0, |d| d.len());
-            for j in 0..n {
-                self.call("POST viewed", Method::POST, &format!("{p}/teaching/viewed"), Some(json!({"demonstration": j}))).await?;
+    /// The study from the first look at `me` to the completion; with a barrier, each round's
+    /// game starts behind it and its start, end and turns are kept.
+    async fn study_steps(&mut self, study: &Study, barrier: Option<&tokio::sync::Barrier>) -> anyhow::Result<()> {
+        let _: api::Me = self.call("GET me", Call::Me).await?;
+        let _: api::GameState = self.call("start game", Call::StartGame(Game::Practice)).await?;
+        self.play(study, -1, Game::Practice, "practice").await?;
+        let me: api::Me = self.call("GET me", Call::Me).await?;
+        for (i, r) in me.rounds.iter().enumerate() {
+            let t: api::TeachingMaterial = self.call("GET teaching", Call::Teaching(i)).await?;
+            for j in 0..t.demonstrations().len() {
+                let viewed = api::Viewed { demonstration: j as i64, watched_ms: None, speed: None };
+                self.call::<()>("POST viewed", Call::Viewed(i, &viewed)).await?;
             }
-            self.call("start game", Method::POST, &format!("{p}/game"), None).await?;
-            barrier.wait().await;
-            let start = Instant::now();
-            let before = self.acknowledged.len();
-            self.play(study, i as i64, &p, cfg).await?;
-            self.windows.push((start, Instant::now(), self.acknowledged.len() - before));
-            self.call("GET strategy", Method::GET, &format!("{p}/strategy"), None).await?;
-            self.call("POST strategy", Method::POST, &format!("{p}/strategy"), Some(json!({"choice": cfg}))).await?;
+            let _: api::GameState = self.call("start game", Call::StartGame(Game::Round(i))).await?;
+            match barrier {
+                Some(barrier) => {
+                    barrier.wait().await;
+                    let start = Instant::now();
+                    let before = self.acknowledged.len();
+                    self.play(study, i as i64, Game::Round(i), &r.configuration).await?;
+                    self.windows.push((start, Instant::now(), self.acknowledged.len() - before));
+                }
+                None => self.play(study, i as i64, Game::Round(i), &r.configuration).await?,
+            }
+            let _: api::StrategyQuestion = self.call("GET strategy", Call::Strategy(i)).await?;
+            let choice = api::StrategyChoice { choice: r.configuration.clone() };
+            self.call::<()>("POST strategy", Call::ChooseStrategy(i, &choice)).await?;
         }
-        self.call("GET survey", Method::GET, "/api/v1/survey", None).await?;
-        let answers: serde_json::Map<String, Value> = study.survey.items.iter().map(|i| (i.id.clone(), json!(4))).collect();
-        self.call("POST survey", Method::POST, "/api/v1/survey", Some(json!({"answers": answers}))).await?;
-        self.call("POST complete", Method::POST, "/api/v1/complete", None).await?;
+        let _: api::Survey = self.call("GET survey", Call::Survey).await?;
+        let answers = study.survey.items.iter().map(|i| (i.id.clone(), json!(4))).collect();
+        self.call::<()>("POST survey", Call::AnswerSurvey(&api::SurveyAnswers { answers })).await?;
+        let _: api::Completion = self.call("POST complete", Call::Complete).await?;
         Ok(())
     }
 }
@@ -344,25 +421,204 @@ async fn stored_turns(http: &reqwest::Client, base: &str, token: &str) -> anyhow
     Ok(out)
 }
 
-fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()> {
+/// What one N's run measured.
+struct Measured {
+    lat: Latencies,
+    /// Per participant: its code and the turns it was answered.
+    acknowledged: Vec<(String, Answered)>,
+    errors: u64,
+    /// Enrolment times, ms (steady state: those answered in the measured seconds).
+    enrolments: Vec<f64>,
+    /// Rounds: the turns of the round games over the time all N bots spent in them.
+    game_rate: f64,
+    /// Steady state: participants enrolled over the whole run, those who finished the study,
+    /// the turns answered in the measured seconds and the server's CPU time in them.
+    started: usize,
+    finished: usize,
+    window_turns: usize,
+    window_cpu: Option<Duration>,
+}
+
+/// Rounds: `n` bots through one whole study each, every round's game started behind a
+/// barrier for all of them at once.
+async fn rounds_run(http: &reqwest::Client, base: &str, study: &Study, n: usize, think_ms: u64) -> anyhow::Result<Measured> {
+    let rounds = study.configurations.len();
+    let barrier = Arc::new(tokio::sync::Barrier::new(n));
+    let mut tasks = Vec::new();
+    for i in 0..n {
+        let barrier = barrier.clone();
+        let client = Client::new(http.clone(), base);
+        let study = study.clone();
+        tasks.push(tokio::spawn(async move {
+            let asked = Instant::now();
+            let enrolled = client.enrol(&bench_enrolment()).await;
+            let enrolment_ms = asked.elapsed().as_secs_f64() * 1e3;
+            let mut bot = Bot::new(client, think_ms, i as u64, None);
+            let code = match enrolled {
+                Ok(e) => {
+                    bot.client.set_token(Some(e.token));
+                    if bot.whole_study(&study, &barrier, rounds).await.is_err() && bot.errors == 0 {
+                        bot.errors += 1;
+                    }
+                    e.participant_id
+                }
+                Err(_) => {
+                    bot.errors += 1;
+                    for _ in 0..rounds {
+                        barrier.wait().await;
+                    }
+                    String::new()
+                }
+            };
+            (code, bot, enrolment_ms)
+        }));
+    }
+    let mut m = Measured {
+        lat: Latencies::default(),
+        acknowledged: Vec::new(),
+        errors: 0,
+        enrolments: Vec::new(),
+        game_rate: 0.0,
+        started: n,
+        finished: 0,
+        window_turns: 0,
+        window_cpu: None,
+    };
+    let mut windows: Vec<Vec<(Instant, Instant, usize)>> = vec![Vec::new(); rounds];
+    for task in tasks {
+        let (code, bot, enrolment_ms) = task.await?;
+        m.enrolments.push(enrolment_ms);
+        m.errors += bot.errors;
+        m.lat.merge(bot.lat);
+        for (r, w) in bot.windows.iter().enumerate() {
+            windows[r].push(*w);
+        }
+        m.acknowledged.push((code, bot.acknowledged));
+    }
+    // Round games: from the first start to the last end, summed over rounds.
+    let mut game_secs = 0.0;
+    let mut game_turns = 0;
+    for w in &windows {
+        if let (Some(a), Some(b)) = (w.iter().map(|x| x.0).min(), w.iter().map(|x| x.1).max()) {
+            game_secs += (b - a).as_secs_f64();
+            game_turns += w.iter().map(|x| x.2).sum::<usize>();
+        }
+    }
+    m.game_rate = game_turns as f64 / game_secs;
+    Ok(m)
+}
+
+/// Steady state: `n` bots, each enrolling a new participant whenever its participant
+/// finishes, for the warm-up and then `measured`; the figures count what is answered in
+/// the measured seconds, and the bots stop sending when they end.
+async fn steady_run(http: &reqwest::Client, base: &str, study: &Study, n: usize, think_ms: u64, measured: Duration, server_pid: Option<u32>) -> anyhow::Result<Measured> {
+    let from = Instant::now() + STEADY_WARM_UP;
+    let window = Window { from, to: from + measured };
+    let cpu = tokio::spawn(async move {
+        tokio::time::sleep_until(window.from.into()).await;
+        let before = server_pid.and_then(process_cpu);
+        tokio::time::sleep_until(window.to.into()).await;
+        Some(server_pid.and_then(process_cpu)?.saturating_sub(before?))
+    });
+    let mut tasks = Vec::new();
+    for i in 0..n {
+        let client = Client::new(http.clone(), base);
+        let study = study.clone();
+        tasks.push(tokio::spawn(async move {
+            let mut bot = Bot::new(client, think_ms, i as u64, Some(window));
+            let (mut participants, mut enrolments, mut finished) = (Vec::new(), Vec::new(), 0);
+            while Instant::now() < window.to {
+                let asked = Instant::now();
+                let enrolled = bot.client.enrol(&bench_enrolment()).await;
+                let answered = Instant::now();
+                let Ok(e) = enrolled else {
+                    bot.errors += 1;
+                    break;
+                };
+                if window.covers(answered) {
+                    enrolments.push((answered - asked).as_secs_f64() * 1e3);
+                }
+                bot.client.set_token(Some(e.token));
+                let result = bot.study_steps(&study, None).await;
+                participants.push((e.participant_id, std::mem::take(&mut bot.acknowledged)));
+                match result {
+                    Ok(()) => finished += 1,
+                    Err(e) if e.is::<Stopped>() => break,
+                    // As in rounds, a bot that failed stops, and counts one error at least.
+                    Err(_) => {
+                        bot.errors = bot.errors.max(1);
+                        break;
+                    }
+                }
+            }
+            (participants, bot, enrolments, finished)
+        }));
+    }
+    let mut m = Measured {
+        lat: Latencies::default(),
+        acknowledged: Vec::new(),
+        errors: 0,
+        enrolments: Vec::new(),
+        game_rate: 0.0,
+        started: 0,
+        finished: 0,
+        window_turns: 0,
+        window_cpu: None,
+    };
+    for task in tasks {
+        let (participants, bot, enrolments, finished) = task.await?;
+        m.started += participants.len();
+        m.finished += finished;
+        m.errors += bot.errors;
+        m.window_turns += bot.window_turns;
+        m.lat.merge(bot.lat);
+        m.enrolments.extend(enrolments);
+        m.acknowledged.extend(participants);
+    }
+    m.window_cpu = cpu.await?;
+    Ok(m)
+}
+
+fn load(list: &str, think_ms: u64, remote: Option<&Remote>, seconds: Option<u64>) -> anyhow::Result<()> {
     let counts: Vec<usize> = list.split(',').map(|s| s.trim().parse()).collect::<Result<_, _>>()?;
+    if seconds.is_some() && remote.is_none() {
+        // SAFETY: no other thread runs yet. Every bot enrols a participant after the other,
+        // all from loopback: far more than a real address a minute.
+        unsafe { std::env::set_var("COTEACH_CREATE_PER_MINUTE", "100000000") };
+    }
     let dir = std::env::temp_dir().join(format!("coteach-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let server_rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     let client_rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    let what = match seconds {
+        None => "whole studies".to_string(),
+        Some(s) => format!("steady state (each bot enrols a new participant when its participant finishes; {} s warm-up, then {s} s measured)", STEADY_WARM_UP.as_secs()),
+    };
     match remote {
-        None => println!("load: simulated participants over loopback, whole studies, server in-process (2 worker threads), think time {think_ms} ms"),
-        Some(r) => {
-            println!("load: simulated participants over loopback, whole studies, against the running server {} (study {}), think time {think_ms} ms", r.url, r.study.display())
+        None => println!("load: simulated participants over loopback, {what}, server in-process (2 worker threads), think time {think_ms} ms"),
+        Some(r) => println!("load: simulated participants over loopback, {what}, against the running server {} (study {}), think time {think_ms} ms", r.url, r.study.display()),
+    }
+    match seconds {
+        None => {
+            println!("turns/s (games): turns of the round games over the time all N bots spent in them;");
+            println!("turns/s (study): every turn over the whole run, teaching and questions included.");
+            println!("requests/s, p50, p99, max: every request after the enrolment (the enrolments have a row of their own below).");
+            println!(
+                "{:>5} {:>7} {:>8} {:>15} {:>15} {:>10} {:>7} {:>7} {:>7} {:>6} {:>5}",
+                "N", "turns", "wall_s", "turns/s(games)", "turns/s(study)", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost"
+            );
+        }
+        Some(_) => {
+            println!("N: bots, each with one participant at a time; participants: enrolled over the whole run, finished: of those, through the whole study;");
+            println!("turns, turns/s: turns answered in the measured seconds, teaching and questions going on around them;");
+            println!("requests/s, p50, p99, max: the requests after the enrolments answered in the measured seconds (the enrolments have a row of their own below);");
+            println!("errors and lost: over the whole run.");
+            println!(
+                "{:>5} {:>12} {:>8} {:>7} {:>8} {:>9} {:>10} {:>7} {:>7} {:>7} {:>6} {:>5}",
+                "N", "participants", "finished", "turns", "window_s", "turns/s", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost"
+            );
         }
     }
-    println!("turns/s (games): turns of the round games over the time all N bots spent in them;");
-    println!("turns/s (study): every turn over the whole run, teaching and questions included.");
-    println!("requests/s, p50, p99, max: every request after the enrolment (the enrolments have a row of their own below).");
-    println!(
-        "{:>5} {:>7} {:>8} {:>15} {:>15} {:>10} {:>7} {:>7} {:>7} {:>6} {:>5}",
-        "N", "turns", "wall_s", "turns/s(games)", "turns/s(study)", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost"
-    );
     let mut detail = Vec::new();
     let mut server_cpu_lines: Vec<String> = Vec::new();
     for &n in &counts {
@@ -380,80 +636,23 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
                 })?
             }
         };
-        let cpu_before = remote.and_then(|r| r.server_pid).and_then(process_cpu);
-        let (wall, lat, acknowledged, errors, game_rate, mut enrolments) = client_rt.block_on(async {
+        let server_pid = remote.and_then(|r| r.server_pid);
+        let cpu_before = server_pid.and_then(process_cpu);
+        let (m, wall) = client_rt.block_on(async {
             let http = reqwest::Client::builder().pool_max_idle_per_host(512).build()?;
             let t = Instant::now();
-            let rounds = study.configurations.len();
-            let barrier = Arc::new(tokio::sync::Barrier::new(n));
-            let mut tasks = Vec::new();
-            for i in 0..n {
-                let barrier = barrier.clone();
-                let http = http.clone();
-                let base = base.clone();
-                let study = study.clone();
-                tasks.push(tokio::spawn(async move {
-                    let asked = Instant::now();
-                    let r = http.post(format!("{base}/api/v1/participants")).json(&json!({"consent": true, "simulated": true})).send().await;
-                    let v: Value = match r {
-                        Ok(r) => r.json().await.unwrap_or(Value::Null),
-                        Err(_) => Value::Null,
-                    };
-                    let enrolment_ms = asked.elapsed().as_secs_f64() * 1e3;
-                    let mut bot = Bot {
-                        http,
-                        base,
-                        token: v["token"].as_str().unwrap_or("").to_string(),
-                        lat: Latencies::default(),
-                        acknowledged: Vec::new(),
-                        windows: Vec::new(),
-                        errors: 0,
-                        think_ms,
-                        rng: {
-                            use rand_chacha::rand_core::SeedableRng;
-                            rand_chacha::ChaCha8Rng::seed_from_u64(i as u64)
-                        },
-                    };
-                    if bot.token.is_empty() {
-                        bot.errors += 1;
-                        for _ in 0..rounds {
-                            barrier.wait().await;
-                        }
-                    } else if bot.whole_study(&study, &barrier, rounds).await.is_err() && bot.errors == 0 {
-                        bot.errors += 1;
-                    }
-                    (v["participant_id"].as_str().unwrap_or("").to_string(), bot, enrolment_ms)
-                }));
-            }
-            let mut lat = Latencies::default();
-            let mut acknowledged = Vec::new();
-            let mut errors = 0;
-            let mut windows: Vec<Vec<(Instant, Instant, usize)>> = vec![Vec::new(); rounds];
-            let mut enrolments = Vec::new();
-            for task in tasks {
-                let (code, bot, enrolment_ms) = task.await?;
-                enrolments.push(enrolment_ms);
-                errors += bot.errors;
-                lat.merge(bot.lat);
-                for (r, w) in bot.windows.iter().enumerate() {
-                    windows[r].push(*w);
-                }
-                acknowledged.push((code, bot.acknowledged));
-            }
-            // Round games: from the first start to the last end, summed over rounds.
-            let mut game_secs = 0.0;
-            let mut game_turns = 0;
-            for w in &windows {
-                if let (Some(a), Some(b)) = (w.iter().map(|x| x.0).min(), w.iter().map(|x| x.1).max()) {
-                    game_secs += (b - a).as_secs_f64();
-                    game_turns += w.iter().map(|x| x.2).sum::<usize>();
-                }
-            }
-            anyhow::Ok((t.elapsed().as_secs_f64(), lat, acknowledged, errors, game_turns as f64 / game_secs, enrolments))
+            let m = match seconds {
+                None => rounds_run(&http, &base, &study, n, think_ms).await?,
+                Some(s) => steady_run(&http, &base, &study, n, think_ms, Duration::from_secs(s), server_pid).await?,
+            };
+            anyhow::Ok((m, t.elapsed().as_secs_f64()))
         })?;
-        let server_cpu = match (cpu_before, remote.and_then(|r| r.server_pid).and_then(process_cpu)) {
-            (Some(a), Some(b)) => Some(b.saturating_sub(a)),
-            _ => None,
+        let server_cpu = match seconds {
+            None => match (cpu_before, server_pid.and_then(process_cpu)) {
+                (Some(a), Some(b)) => Some(b.saturating_sub(a)),
+                _ => None,
+            },
+            Some(_) => m.window_cpu,
         };
         // Every acknowledged turn must be stored, exactly as answered: read from the
         // database in process, from the running server's turns export otherwise.
@@ -479,7 +678,7 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
         };
         let mut lost = 0;
         let mut n_turns = 0;
-        for (code, acks) in &acknowledged {
+        for (code, acks) in &m.acknowledged {
             for (round, turn, action) in acks {
                 n_turns += 1;
                 if stored.as_ref().is_some_and(|s| !s.contains(&(code.clone(), *round, *turn, action.clone()))) {
@@ -487,32 +686,57 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
                 }
             }
         }
-        if let Some(cpu) = server_cpu {
-            server_cpu_lines.push(format!("{n:>5} {:>8.2} {:>13.3}", cpu.as_secs_f64(), cpu.as_secs_f64() * 1000.0 / n_turns.max(1) as f64));
-        }
-        let mut all: Vec<f64> = lat.0.values().flatten().cloned().collect();
+        let lost = if stored.is_some() { lost.to_string() } else { "n/a".into() };
+        let mut all: Vec<f64> = m.lat.0.values().flatten().cloned().collect();
         all.sort_by(f64::total_cmp);
-        let mut turn_lat = lat.0.get("POST turn").cloned().unwrap_or_default();
-        turn_lat.sort_by(f64::total_cmp);
-        println!(
-            "{:>5} {:>7} {:>8.2} {:>15.0} {:>15.0} {:>10.0} {:>7.2} {:>7.2} {:>7.2} {:>6} {:>5}",
-            n,
-            n_turns,
-            wall,
-            game_rate,
-            n_turns as f64 / wall,
-            all.len() as f64 / wall,
-            percentile(&all, 0.5),
-            percentile(&all, 0.99),
-            all.last().cloned().unwrap_or(f64::NAN),
-            errors,
-            if stored.is_some() { lost.to_string() } else { "n/a".into() }
-        );
-        for (endpoint, v) in &lat.0 {
+        match seconds {
+            None => {
+                if let Some(cpu) = server_cpu {
+                    server_cpu_lines.push(format!("{n:>5} {:>8.2} {:>13.3}", cpu.as_secs_f64(), cpu.as_secs_f64() * 1000.0 / n_turns.max(1) as f64));
+                }
+                println!(
+                    "{:>5} {:>7} {:>8.2} {:>15.0} {:>15.0} {:>10.0} {:>7.2} {:>7.2} {:>7.2} {:>6} {:>5}",
+                    n,
+                    n_turns,
+                    wall,
+                    m.game_rate,
+                    n_turns as f64 / wall,
+                    all.len() as f64 / wall,
+                    percentile(&all, 0.5),
+                    percentile(&all, 0.99),
+                    all.last().cloned().unwrap_or(f64::NAN),
+                    m.errors,
+                    lost
+                );
+            }
+            Some(s) => {
+                let secs = s as f64;
+                if let Some(cpu) = server_cpu {
+                    server_cpu_lines.push(format!("{n:>5} {:>8.2} {:>13.3}", cpu.as_secs_f64(), cpu.as_secs_f64() * 1000.0 / m.window_turns.max(1) as f64));
+                }
+                println!(
+                    "{:>5} {:>12} {:>8} {:>7} {:>8.2} {:>9.0} {:>10.0} {:>7.2} {:>7.2} {:>7.2} {:>6} {:>5}",
+                    n,
+                    m.started,
+                    m.finished,
+                    m.window_turns,
+                    secs,
+                    m.window_turns as f64 / secs,
+                    all.len() as f64 / secs,
+                    percentile(&all, 0.5),
+                    percentile(&all, 0.99),
+                    all.last().cloned().unwrap_or(f64::NAN),
+                    m.errors,
+                    lost
+                );
+            }
+        }
+        for (endpoint, v) in &m.lat.0 {
             let mut v = v.clone();
             v.sort_by(f64::total_cmp);
             detail.push(format!("{n:>5} {endpoint:<14} {:>7} {:>7.2} {:>7.2} {:>7.2}", v.len(), percentile(&v, 0.5), percentile(&v, 0.99), v.last().cloned().unwrap_or(f64::NAN)));
         }
+        let mut enrolments = m.enrolments;
         enrolments.sort_by(f64::total_cmp);
         detail.push(format!(
             "{n:>5} {:<14} {:>7} {:>7.2} {:>7.2} {:>7.2}",
@@ -530,7 +754,8 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>) -> anyhow::Result<()
         }
     }
     if !server_cpu_lines.is_empty() {
-        println!("\nserver CPU (user + system, from /proc):\n{:>5} {:>8} {:>13}", "N", "cpu_s", "cpu_ms/turn");
+        let when = if seconds.is_some() { ", in the measured seconds" } else { "" };
+        println!("\nserver CPU (user + system, from /proc{when}):\n{:>5} {:>8} {:>13}", "N", "cpu_s", "cpu_ms/turn");
         for l in &server_cpu_lines {
             println!("{l}");
         }
