@@ -1,6 +1,7 @@
 //! `spawn_app()`: the study server in-process on a free port with a fresh temp database.
 
-use coteach::api;
+pub use coteach::api;
+pub use coteach::api::client::{Call, Game};
 use coteach::game::{Counts, Solver, State, TIE_TOLERANCE};
 use coteach::startup::{Application, Config};
 use coteach::study::Study;
@@ -77,23 +78,27 @@ impl TestApp {
     }
 
     pub fn client(&self, token: Option<&str>) -> Client {
-        Client { base: self.base.clone(), token: token.map(str::to_string), http: self.http.clone() }
+        Client::new(self.base.clone(), token.map(str::to_string), self.http.clone())
     }
 
     pub async fn enrol(&self) -> (Client, Value) {
         let c = self.client(None);
-        let (st, v) = c.post("/api/v1/participants", json!({"consent": true})).await;
+        let (st, v) = c.call(Call::Enrol(&consenting())).await;
         assert_eq!(st, StatusCode::CREATED, "{v}");
         let enrolled: api::Enrolled = wire(&v);
         (self.client(Some(&enrolled.token)), v)
     }
 }
 
+/// The server as one participant (or nobody): the participant API's well-formed calls
+/// through the crate's typed client (`call`, `api`), and raw requests (`get`, `post`, ...)
+/// for the admin side and for what is malformed on purpose.
 #[derive(Clone)]
 pub struct Client {
     pub base: String,
     pub token: Option<String>,
     pub http: reqwest::Client,
+    pub api: api::client::Client,
 }
 
 /// An answer read as the API's wire type: a field renamed on either side fails here.
@@ -109,6 +114,20 @@ async fn read(r: reqwest::Response) -> (StatusCode, Value) {
 }
 
 impl Client {
+    pub fn new(base: String, token: Option<String>, http: reqwest::Client) -> Client {
+        let mut api = api::client::Client::new(http.clone(), &base);
+        api.set_token(token.clone());
+        Client { base, token, http, api }
+    }
+    /// The same server as another participant (or nobody).
+    pub fn with_token(&self, token: Option<String>) -> Client {
+        Client::new(self.base.clone(), token, self.http.clone())
+    }
+    /// A call of the participant API: the answer's status and its body as JSON.
+    pub async fn call(&self, call: Call<'_>) -> (StatusCode, Value) {
+        let a = self.api.send(call).await.unwrap();
+        (a.status, a.json())
+    }
     fn auth(&self, rb: reqwest::RequestBuilder) -> reqwest::RequestBuilder {
         match &self.token {
             Some(t) => rb.bearer_auth(t),
@@ -121,11 +140,44 @@ impl Client {
     pub async fn post(&self, path: &str, body: Value) -> (StatusCode, Value) {
         read(self.auth(self.http.post(format!("{}{path}", self.base))).json(&body).send().await.unwrap()).await
     }
-    pub async fn post_empty(&self, path: &str) -> (StatusCode, Value) {
-        read(self.auth(self.http.post(format!("{}{path}", self.base))).send().await.unwrap()).await
-    }
     pub async fn post_raw(&self, path: &str, content_type: &str, body: impl Into<reqwest::Body>) -> (StatusCode, Value) {
         read(self.auth(self.http.post(format!("{}{path}", self.base))).header("content-type", content_type).body(body).send().await.unwrap()).await
+    }
+}
+
+/// The enrolment of a person who consents, and nothing else.
+pub fn consenting() -> api::Enrolment {
+    api::Enrolment { consent: Some(true), ..Default::default() }
+}
+
+/// The enrolment of a person who consents with a platform id.
+pub fn consenting_as(prolific_pid: &str) -> api::Enrolment {
+    api::Enrolment { prolific_pid: Some(prolific_pid.into()), ..consenting() }
+}
+
+/// A turn without a decision time.
+pub fn a_turn<T: TryInto<u32, Error: std::fmt::Debug>>(turn: T, action: impl Into<String>) -> api::TurnRequest {
+    api::TurnRequest { turn: turn.try_into().unwrap(), action: action.into(), decision_ms: None }
+}
+
+pub fn a_turn_ms<T: TryInto<u32, Error: std::fmt::Debug>>(turn: T, action: impl Into<String>, decision_ms: f64) -> api::TurnRequest {
+    api::TurnRequest { decision_ms: Some(decision_ms), ..a_turn(turn, action) }
+}
+
+/// A demonstration watched to its end, without its time and speed.
+pub fn viewing(demonstration: i64) -> api::Viewed {
+    api::Viewed { demonstration, watched_ms: None, speed: None }
+}
+
+pub fn choosing(choice: impl Into<String>) -> api::StrategyChoice {
+    api::StrategyChoice { choice: choice.into() }
+}
+
+/// Questionnaire answers from a JSON object of item id to answer.
+pub fn answering(answers: impl serde::Serialize) -> api::SurveyAnswers {
+    match serde_json::to_value(answers).unwrap() {
+        Value::Object(answers) => api::SurveyAnswers { answers },
+        other => panic!("answers are an object, not {other}"),
     }
 }
 
@@ -156,14 +208,14 @@ pub fn choose(study: &Study, configuration: &str, counts: &api::PerKind<u8>, ste
 }
 
 /// Plays a started game to its end; returns the last answer.
-pub async fn play_game(c: &Client, study: &Study, prefix: &str, configuration: &str, play: Play) -> Value {
-    let (st, g) = c.get(&format!("{prefix}/game")).await;
+pub async fn play_game(c: &Client, study: &Study, game: Game, configuration: &str, play: Play) -> Value {
+    let (st, g) = c.call(Call::Game(game)).await;
     assert_eq!(st, StatusCode::OK, "{g}");
     let g: api::GameState = wire(&g);
     let (mut counts, mut steps_left, mut turn) = (g.counts, g.steps_left as u32, g.turn as u64);
     loop {
         let action = choose(study, configuration, &counts, steps_left, play);
-        let (st, a) = c.post(&format!("{prefix}/game/turns"), json!({"turn": turn, "action": action, "decision_ms": 800})).await;
+        let (st, a) = c.call(Call::Turn(game, &a_turn_ms(turn, action, 800.0))).await;
         assert_eq!(st, StatusCode::OK, "{a}");
         assert_eq!(a["turn"], turn);
         let answer: api::TurnAnswer = wire(&a);
@@ -176,11 +228,11 @@ pub async fn play_game(c: &Client, study: &Study, prefix: &str, configuration: &
 
 /// Watches a round's teaching as its condition requires.
 pub async fn watch_teaching(c: &Client, round: usize) -> Value {
-    let (st, t) = c.get(&format!("/api/v1/rounds/{round}/teaching")).await;
+    let (st, t) = c.call(Call::Teaching(round)).await;
     assert_eq!(st, StatusCode::OK, "{t}");
     if t["kind"] == "demonstrations" {
         for j in 0..wire::<api::TeachingMaterial>(&t).demonstrations().len() {
-            let (st, v) = c.post(&format!("/api/v1/rounds/{round}/teaching/viewed"), json!({"demonstration": j})).await;
+            let (st, v) = c.call(Call::Viewed(round, &viewing(j as i64))).await;
             assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
         }
     }
@@ -188,9 +240,9 @@ pub async fn watch_teaching(c: &Client, round: usize) -> Value {
 }
 
 pub async fn finish_practice(c: &Client, study: &Study) {
-    let (st, _) = c.post_empty("/api/v1/practice/game").await;
+    let (st, _) = c.call(Call::StartGame(Game::Practice)).await;
     assert_eq!(st, StatusCode::OK);
-    let last = play_game(c, study, "/api/v1/practice", "practice", Play::Optimal).await;
+    let last = play_game(c, study, Game::Practice, "practice", Play::Optimal).await;
     assert_eq!(last["performance_ratio"], 1.0);
 }
 
@@ -201,32 +253,32 @@ pub fn all_answers(study: &Study, value: i64) -> Value {
 /// Runs a participant from the practice to the completion step (survey answered).
 pub async fn run_to_completion_step(c: &Client, study: &Study, play: Play) {
     finish_practice(c, study).await;
-    let (_, me) = c.get("/api/v1/me").await;
+    let (_, me) = c.call(Call::Me).await;
     for r in me["rounds"].as_array().unwrap() {
         let i = r["index"].as_u64().unwrap() as usize;
         let cfg = r["configuration"].as_str().unwrap();
         watch_teaching(c, i).await;
-        let (st, g) = c.post_empty(&format!("/api/v1/rounds/{i}/game")).await;
+        let (st, g) = c.call(Call::StartGame(Game::Round(i))).await;
         assert_eq!(st, StatusCode::OK, "{g}");
-        play_game(c, study, &format!("/api/v1/rounds/{i}"), cfg, play).await;
-        let (st, opts) = c.get(&format!("/api/v1/rounds/{i}/strategy")).await;
+        play_game(c, study, Game::Round(i), cfg, play).await;
+        let (st, opts) = c.call(Call::Strategy(i)).await;
         assert_eq!(st, StatusCode::OK, "{opts}");
-        let (st, v) = c.post(&format!("/api/v1/rounds/{i}/strategy"), json!({"choice": cfg})).await;
+        let (st, v) = c.call(Call::ChooseStrategy(i, &choosing(cfg))).await;
         assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
     }
-    let (st, _) = c.get("/api/v1/survey").await;
+    let (st, _) = c.call(Call::Survey).await;
     assert_eq!(st, StatusCode::OK);
-    let (st, v) = c.post("/api/v1/survey", json!({"answers": all_answers(study, 5)})).await;
+    let (st, v) = c.call(Call::AnswerSurvey(&answering(all_answers(study, 5)))).await;
     assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
 }
 
 /// Runs a participant through the whole study with the given play; returns the /me at the end.
 pub async fn run_participant(c: &Client, study: &Study, play: Play) -> Value {
     run_to_completion_step(c, study, play).await;
-    let (st, done) = c.post_empty("/api/v1/complete").await;
+    let (st, done) = c.call(Call::Complete).await;
     assert_eq!(st, StatusCode::OK, "{done}");
     assert_eq!(wire::<api::Completion>(&done).completion_code.len(), 8);
-    let (_, me) = c.get("/api/v1/me").await;
+    let (_, me) = c.call(Call::Me).await;
     let _: api::Me = wire(&me);
     assert_eq!(me["stage"], "done");
     assert_eq!(me["completion_code"], done["completion_code"]);

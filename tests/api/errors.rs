@@ -20,8 +20,8 @@ async fn enrolment_without_consent_or_with_a_bad_body_is_refused() {
     refused(anon.post_raw("/api/v1/participants", "application/json", "{\"consent\": tru").await, INVALID, "invalid_body");
     refused(anon.post_raw("/api/v1/participants", "text/plain", "{\"consent\": true}").await, StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type");
     refused(anon.post("/api/v1/participants", json!({"consent": true, "demographics": {"age": 400}})).await, INVALID, "invalid_body");
-    refused(anon.get("/api/v1/me").await, StatusCode::UNAUTHORIZED, "unauthorized");
-    refused(app.client(Some("forged-token")).get("/api/v1/me").await, StatusCode::UNAUTHORIZED, "unauthorized");
+    refused(anon.call(Call::Me).await, StatusCode::UNAUTHORIZED, "unauthorized");
+    refused(app.client(Some("forged-token")).call(Call::Me).await, StatusCode::UNAUTHORIZED, "unauthorized");
     refused(anon.get("/api/v1/admin/summary").await, StatusCode::UNAUTHORIZED, "unauthorized");
     refused(app.client(Some("not-the-admin-token")).get("/api/v1/admin/summary").await, StatusCode::UNAUTHORIZED, "unauthorized");
     assert_eq!(snapshot(&app).await, before);
@@ -33,29 +33,29 @@ async fn steps_out_of_order_are_wrong_stage() {
     let (c, _) = app.enrol().await;
     let before = snapshot(&app).await;
     // In the practice: nothing of the rounds, the survey or completion.
-    refused(c.get("/api/v1/rounds/0/teaching").await, CONFLICT, "wrong_stage");
-    refused(c.post_empty("/api/v1/rounds/0/game").await, CONFLICT, "wrong_stage");
-    refused(c.get("/api/v1/rounds/0/game").await, CONFLICT, "wrong_stage");
-    refused(c.post("/api/v1/rounds/0/teaching/viewed", json!({"demonstration": 0})).await, CONFLICT, "wrong_stage");
-    refused(c.get("/api/v1/rounds/0/strategy").await, CONFLICT, "wrong_stage");
-    refused(c.post("/api/v1/rounds/0/strategy", json!({"choice": "divide_by_kind"})).await, CONFLICT, "wrong_stage");
-    refused(c.get("/api/v1/survey").await, CONFLICT, "wrong_stage");
-    refused(c.post("/api/v1/survey", json!({"answers": {}})).await, CONFLICT, "wrong_stage");
-    refused(c.post_empty("/api/v1/complete").await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::Teaching(0)).await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::StartGame(Game::Round(0))).await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::Game(Game::Round(0))).await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::Viewed(0, &viewing(0))).await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::Strategy(0)).await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::ChooseStrategy(0, &choosing("divide_by_kind"))).await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::Survey).await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::AnswerSurvey(&answering(json!({})))).await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::Complete).await, CONFLICT, "wrong_stage");
     // The stage is checked before the body: garbage for a step that is not current is 409.
     refused(c.post_raw("/api/v1/rounds/0/game/turns", "application/json", "not json").await, CONFLICT, "wrong_stage");
-    refused(c.post("/api/v1/rounds/0/game/turns", json!({"turn": 0, "action": "duck"})).await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::Turn(Game::Round(0), &a_turn(0, "duck"))).await, CONFLICT, "wrong_stage");
     // The practice game must be started before a turn.
-    refused(c.post("/api/v1/practice/game/turns", json!({"turn": 0, "action": "duck"})).await, CONFLICT, "wrong_stage");
-    refused(c.get("/api/v1/practice/game").await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::Turn(Game::Practice, &a_turn(0, "duck"))).await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::Game(Game::Practice)).await, CONFLICT, "wrong_stage");
     assert_eq!(snapshot(&app).await, before);
 
     finish_practice(&c, &app.study).await;
     let before = snapshot(&app).await;
     // Round 1 before round 0; the practice once it is over.
-    refused(c.get("/api/v1/rounds/1/teaching").await, CONFLICT, "wrong_stage");
-    refused(c.post_empty("/api/v1/practice/game").await, CONFLICT, "wrong_stage");
-    refused(c.post_empty("/api/v1/rounds/0/game").await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::Teaching(1)).await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::StartGame(Game::Practice)).await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::StartGame(Game::Round(0))).await, CONFLICT, "wrong_stage");
     refused(c.get("/api/v1/rounds/abc/teaching").await, StatusCode::NOT_FOUND, "not_found");
     assert_eq!(snapshot(&app).await, before);
 }
@@ -64,8 +64,9 @@ async fn steps_out_of_order_are_wrong_stage() {
 async fn turns_are_refused_in_spec_order() {
     let app = spawn_app().await;
     let (c, _) = app.enrol().await;
-    c.post_empty("/api/v1/practice/game").await;
+    c.call(Call::StartGame(Game::Practice)).await;
     let t = "/api/v1/practice/game/turns";
+    let g = Game::Practice;
     let before = snapshot(&app).await;
     // Body shape and action word: 422, whatever the turn number.
     refused(c.post_raw(t, "application/json", "{").await, INVALID, "invalid_body");
@@ -73,19 +74,19 @@ async fn turns_are_refused_in_spec_order() {
     refused(c.post(t, json!({"turn": "0", "action": "duck"})).await, INVALID, "invalid_body");
     refused(c.post(t, json!({"turn": -1, "action": "duck"})).await, INVALID, "invalid_body");
     refused(c.post(t, json!({"turn": 0, "action": "duck", "cheat": 1})).await, INVALID, "invalid_body");
-    refused(c.post(t, json!({"turn": 7, "action": "cup"})).await, INVALID, "invalid_action");
-    refused(c.post(t, json!({"turn": 0, "action": "DUCK"})).await, INVALID, "invalid_action");
-    refused(c.post(t, json!({"turn": 0, "action": "duck", "decision_ms": -5})).await, INVALID, "invalid_body");
+    refused(c.call(Call::Turn(g, &a_turn(7, "cup"))).await, INVALID, "invalid_action");
+    refused(c.call(Call::Turn(g, &a_turn(0, "DUCK"))).await, INVALID, "invalid_action");
+    refused(c.call(Call::Turn(g, &a_turn_ms(0, "duck", -5.0))).await, INVALID, "invalid_body");
     refused(c.post_raw(t, "text/plain", "{\"turn\":0,\"action\":\"duck\"}").await, StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type");
     // Then the turn number, then legality.
-    refused(c.post(t, json!({"turn": 5, "action": "duck"})).await, CONFLICT, "wrong_turn");
+    refused(c.call(Call::Turn(g, &a_turn(5, "duck"))).await, CONFLICT, "wrong_turn");
     assert_eq!(snapshot(&app).await, before);
     // The practice has 1 lego: after the robot's or the human's lego is gone, lego is illegal.
-    let (st, a) = c.post(t, json!({"turn": 0, "action": "lego"})).await;
+    let (st, a) = c.call(Call::Turn(g, &a_turn(0, "lego"))).await;
     assert_eq!(st, StatusCode::OK, "{a}");
     let before = snapshot(&app).await;
     if a["counts"]["lego"] == 0 {
-        refused(c.post(t, json!({"turn": 1, "action": "lego"})).await, INVALID, "illegal_action");
+        refused(c.call(Call::Turn(g, &a_turn(1, "lego"))).await, INVALID, "illegal_action");
     }
     assert_eq!(snapshot(&app).await, before);
 }
@@ -102,58 +103,58 @@ async fn teaching_strategy_and_survey_refuse_what_is_not_allowed() {
     };
     finish_practice(&c, &app.study).await;
     let before = snapshot(&app).await;
-    refused(c.post("/api/v1/rounds/0/teaching/viewed", json!({"demonstration": 99})).await, INVALID, "invalid_body");
-    refused(c.post("/api/v1/rounds/0/teaching/viewed", json!({"demonstration": -1})).await, INVALID, "invalid_body");
+    refused(c.call(Call::Viewed(0, &viewing(99))).await, INVALID, "invalid_body");
+    refused(c.call(Call::Viewed(0, &viewing(-1))).await, INVALID, "invalid_body");
     refused(c.post("/api/v1/rounds/0/teaching/viewed", json!({"demo": 0})).await, INVALID, "invalid_body");
     assert_eq!(snapshot(&app).await, before);
     watch_teaching(&c, 0).await;
-    c.post_empty("/api/v1/rounds/0/game").await;
-    let (_, me) = c.get("/api/v1/me").await;
+    c.call(Call::StartGame(Game::Round(0))).await;
+    let (_, me) = c.call(Call::Me).await;
     let cfg = me["rounds"][0]["configuration"].as_str().unwrap().to_string();
     // Mid-game, the strategy question is not open yet.
-    refused(c.get("/api/v1/rounds/0/strategy").await, CONFLICT, "wrong_stage");
-    play_game(&c, &app.study, "/api/v1/rounds/0", &cfg, Play::Optimal).await;
+    refused(c.call(Call::Strategy(0)).await, CONFLICT, "wrong_stage");
+    play_game(&c, &app.study, Game::Round(0), &cfg, Play::Optimal).await;
     let before = snapshot(&app).await;
-    refused(c.post("/api/v1/rounds/0/strategy", json!({"choice": "nonsense"})).await, INVALID, "invalid_choice");
+    refused(c.call(Call::ChooseStrategy(0, &choosing("nonsense"))).await, INVALID, "invalid_choice");
     refused(c.post("/api/v1/rounds/0/strategy", json!({"choice": 3})).await, INVALID, "invalid_body");
-    refused(c.post("/api/v1/rounds/0/strategy", json!({"choice": "practice"})).await, INVALID, "invalid_choice");
+    refused(c.call(Call::ChooseStrategy(0, &choosing("practice"))).await, INVALID, "invalid_choice");
     assert_eq!(snapshot(&app).await, before);
     // Through the remaining rounds to the survey.
-    c.post("/api/v1/rounds/0/strategy", json!({"choice": cfg})).await;
+    c.call(Call::ChooseStrategy(0, &choosing(cfg))).await;
     for i in 1..4 {
         let cfg = me["rounds"][i]["configuration"].as_str().unwrap();
         watch_teaching(&c, i).await;
-        c.post_empty(&format!("/api/v1/rounds/{i}/game")).await;
-        play_game(&c, &app.study, &format!("/api/v1/rounds/{i}"), cfg, Play::Optimal).await;
-        c.post(&format!("/api/v1/rounds/{i}/strategy"), json!({"choice": cfg})).await;
+        c.call(Call::StartGame(Game::Round(i))).await;
+        play_game(&c, &app.study, Game::Round(i), cfg, Play::Optimal).await;
+        c.call(Call::ChooseStrategy(i, &choosing(cfg))).await;
     }
     let before = snapshot(&app).await;
     let mut answers = all_answers(&app.study, 4);
     let first = app.study.survey.items[0].id.clone();
     let mut missing = answers.clone();
     missing.as_object_mut().unwrap().remove(&first);
-    refused(c.post("/api/v1/survey", json!({"answers": missing})).await, INVALID, "invalid_answers");
+    refused(c.call(Call::AnswerSurvey(&answering(&missing))).await, INVALID, "invalid_answers");
     answers[&first] = json!(8);
-    refused(c.post("/api/v1/survey", json!({"answers": answers})).await, INVALID, "invalid_answers");
+    refused(c.call(Call::AnswerSurvey(&answering(&answers))).await, INVALID, "invalid_answers");
     answers[&first] = json!(0);
-    refused(c.post("/api/v1/survey", json!({"answers": answers})).await, INVALID, "invalid_answers");
+    refused(c.call(Call::AnswerSurvey(&answering(&answers))).await, INVALID, "invalid_answers");
     answers[&first] = json!(3.5);
-    refused(c.post("/api/v1/survey", json!({"answers": answers})).await, INVALID, "invalid_answers");
+    refused(c.call(Call::AnswerSurvey(&answering(&answers))).await, INVALID, "invalid_answers");
     answers[&first] = json!(3);
     answers["no_such_item"] = json!(3);
-    refused(c.post("/api/v1/survey", json!({"answers": answers})).await, INVALID, "invalid_answers");
-    refused(c.post_empty("/api/v1/complete").await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::AnswerSurvey(&answering(&answers))).await, INVALID, "invalid_answers");
+    refused(c.call(Call::Complete).await, CONFLICT, "wrong_stage");
     assert_eq!(snapshot(&app).await, before);
-    let (st, _) = c.post("/api/v1/survey", json!({"answers": all_answers(&app.study, 4)})).await;
+    let (st, _) = c.call(Call::AnswerSurvey(&answering(all_answers(&app.study, 4)))).await;
     assert_eq!(st, StatusCode::NO_CONTENT);
-    let (st, done) = c.post_empty("/api/v1/complete").await;
+    let (st, done) = c.call(Call::Complete).await;
     assert_eq!(st, StatusCode::OK);
     // A replayed completion changes nothing; the code stays readable from /me.
     let before = snapshot(&app).await;
-    refused(c.post_empty("/api/v1/complete").await, CONFLICT, "wrong_stage");
-    refused(c.post("/api/v1/survey", json!({"answers": all_answers(&app.study, 1)})).await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::Complete).await, CONFLICT, "wrong_stage");
+    refused(c.call(Call::AnswerSurvey(&answering(all_answers(&app.study, 1)))).await, CONFLICT, "wrong_stage");
     assert_eq!(snapshot(&app).await, before);
-    let (_, me) = c.get("/api/v1/me").await;
+    let (_, me) = c.call(Call::Me).await;
     assert_eq!(me["completion_code"], done["completion_code"]);
 }
 
@@ -162,13 +163,13 @@ async fn participants_cannot_touch_each_other() {
     let app = spawn_app().await;
     let (a, va) = app.enrol().await;
     let (b, vb) = app.enrol().await;
-    a.post_empty("/api/v1/practice/game").await;
-    a.post("/api/v1/practice/game/turns", json!({"turn": 0, "action": "duck"})).await;
+    a.call(Call::StartGame(Game::Practice)).await;
+    a.call(Call::Turn(Game::Practice, &a_turn(0, "duck"))).await;
     // B sees only its own state and its own (unstarted) practice.
-    let (_, me) = b.get("/api/v1/me").await;
+    let (_, me) = b.call(Call::Me).await;
     assert_eq!(me["participant_id"], vb["participant_id"]);
-    refused(b.get("/api/v1/practice/game").await, CONFLICT, "wrong_stage");
-    let (_, ga) = a.get("/api/v1/practice/game").await;
+    refused(b.call(Call::Game(Game::Practice)).await, CONFLICT, "wrong_stage");
+    let (_, ga) = a.call(Call::Game(Game::Practice)).await;
     assert_eq!(ga["turn"], 1);
     assert_ne!(va["token"], vb["token"]);
 }

@@ -10,7 +10,8 @@ use std::path::Path;
 
 /// Enrols a participant with a platform id and returns their client and participant code.
 async fn enrol_with_pid(app: &TestApp, pid: &str) -> (Client, String) {
-    let (st, v) = app.client(None).post("/api/v1/participants", json!({"consent": true, "prolific_pid": pid, "study_id": "STUDY1", "session_id": format!("SESSION{pid}")})).await;
+    let enrolment = api::Enrolment { study_id: Some("STUDY1".into()), session_id: Some(format!("SESSION{pid}")), ..consenting_as(pid) };
+    let (st, v) = app.client(None).call(Call::Enrol(&enrolment)).await;
     assert_eq!(st, StatusCode::CREATED, "{v}");
     (app.client(v["token"].as_str()), v["participant_id"].as_str().unwrap().to_string())
 }
@@ -86,16 +87,16 @@ async fn the_data_package_validates_against_its_own_files_and_platform_ids_stay_
             continue;
         }
         finish_practice(&c, study).await;
-        let (st, _) = c.get("/api/v1/rounds/0/teaching").await;
+        let (st, _) = c.call(Call::Teaching(0)).await;
         assert_eq!(st, StatusCode::OK);
         // Left after a second, then played again to its last step (which `viewed` reports).
-        for (event, extra) in [("start", json!({})), ("end", json!({"watched_ms": 1000, "speed": 1.0})), ("start", json!({"speed": 1.5}))] {
-            let mut body = json!({"demonstration": 0, "event": event});
-            body.as_object_mut().unwrap().extend(extra.as_object().unwrap().clone());
-            let (st, v) = c.post("/api/v1/rounds/0/teaching/plays", body).await;
+        use api::PlayEventKind::{End, Start};
+        let play = |event, watched_ms, speed| api::PlayEvent { demonstration: 0, event, watched_ms, speed };
+        for event in [play(Start, None, None), play(End, Some(1000), Some(1.0)), play(Start, None, Some(1.5))] {
+            let (st, v) = c.call(Call::Play(0, &event)).await;
             assert!(st.is_success(), "{st} {v}");
         }
-        let (st, viewed) = c.post("/api/v1/rounds/0/teaching/viewed", json!({"demonstration": 0, "watched_ms": 2400, "speed": 1.5})).await;
+        let (st, viewed) = c.call(Call::Viewed(0, &api::Viewed { demonstration: 0, watched_ms: Some(2400), speed: Some(1.5) })).await;
         assert_eq!(st, StatusCode::NO_CONTENT, "{viewed}");
         break v["participant_id"].as_str().unwrap().to_string();
     };

@@ -2,7 +2,6 @@
 
 use crate::common::*;
 use reqwest::StatusCode;
-use serde_json::json;
 use std::collections::BTreeMap;
 
 #[tokio::test]
@@ -76,7 +75,7 @@ async fn forty_concurrent_arrivals_stay_balanced() {
     let mut tasks = Vec::new();
     for _ in 0..40 {
         let c = app.client(None);
-        tasks.push(tokio::spawn(async move { c.post("/api/v1/participants", json!({"consent": true})).await }));
+        tasks.push(tokio::spawn(async move { c.call(Call::Enrol(&consenting())).await }));
     }
     let mut by_condition: BTreeMap<String, usize> = BTreeMap::new();
     for t in tasks {
@@ -116,8 +115,8 @@ async fn bad_play_scores_below_optimal() {
     let rounds = v["rounds"].as_array().unwrap();
     let first = rounds[0]["configuration"].as_str().unwrap();
     watch_teaching(&c, 0).await;
-    c.post_empty("/api/v1/rounds/0/game").await;
-    let last = play_game(&c, &app.study, "/api/v1/rounds/0", first, Play::Idle).await;
+    c.call(Call::StartGame(Game::Round(0))).await;
+    let last = play_game(&c, &app.study, Game::Round(0), first, Play::Idle).await;
     assert!(last["performance_ratio"].as_f64().unwrap() < 1.0, "{last}");
 }
 
@@ -125,24 +124,24 @@ async fn bad_play_scores_below_optimal() {
 async fn duplicate_and_out_of_order_turns_are_answered_as_spec_says() {
     let app = spawn_app().await;
     let (c, _) = app.enrol().await;
-    c.post_empty("/api/v1/practice/game").await;
-    let t = "/api/v1/practice/game/turns";
+    c.call(Call::StartGame(Game::Practice)).await;
+    let g = Game::Practice;
     // A future turn.
-    let (st, e) = c.post(t, json!({"turn": 1, "action": "duck"})).await;
+    let (st, e) = c.call(Call::Turn(g, &a_turn(1, "duck"))).await;
     assert_eq!((st, e["error"]["code"].as_str()), (StatusCode::CONFLICT, Some("wrong_turn")));
-    let (st, first) = c.post(t, json!({"turn": 0, "action": "duck", "decision_ms": 1200})).await;
+    let (st, first) = c.call(Call::Turn(g, &a_turn_ms(0, "duck", 1200.0))).await;
     assert_eq!(st, StatusCode::OK);
     // The same turn again: the same answer, nothing stored twice.
-    let (st, again) = c.post(t, json!({"turn": 0, "action": "duck", "decision_ms": 999})).await;
+    let (st, again) = c.call(Call::Turn(g, &a_turn_ms(0, "duck", 999.0))).await;
     assert_eq!(st, StatusCode::OK);
     assert_eq!(first, again);
     // The same turn with another action: refused.
-    let (st, e) = c.post(t, json!({"turn": 0, "action": "lego"})).await;
+    let (st, e) = c.call(Call::Turn(g, &a_turn(0, "lego"))).await;
     assert_eq!((st, e["error"]["code"].as_str()), (StatusCode::CONFLICT, Some("wrong_turn")));
     // A stale turn two behind. (Turn 1: the robot reaches for the last duck too: a collision.)
-    let (_, collided) = c.post(t, json!({"turn": 1, "action": "duck"})).await;
+    let (_, collided) = c.call(Call::Turn(g, &a_turn(1, "duck"))).await;
     assert_eq!(collided["collision"], true, "{collided}");
-    let (st, e) = c.post(t, json!({"turn": 0, "action": "duck"})).await;
+    let (st, e) = c.call(Call::Turn(g, &a_turn(0, "duck"))).await;
     assert_eq!((st, e["error"]["code"].as_str()), (StatusCode::CONFLICT, Some("wrong_turn")));
     let db = app.db().await;
     let rows: Vec<(i64, String, Option<f64>)> = sqlx::query_as("SELECT turn, human, decision_ms FROM turns ORDER BY turn").fetch_all(&db).await.unwrap();
@@ -155,7 +154,7 @@ async fn duplicate_and_out_of_order_turns_are_answered_as_spec_says() {
     let mut tasks = Vec::new();
     for _ in 0..8 {
         let c = c.clone();
-        tasks.push(tokio::spawn(async move { c.post("/api/v1/practice/game/turns", json!({"turn": 2, "action": "none"})).await }));
+        tasks.push(tokio::spawn(async move { c.call(Call::Turn(Game::Practice, &a_turn(2, "none"))).await }));
     }
     let mut answers = Vec::new();
     for task in tasks {
@@ -170,10 +169,10 @@ async fn duplicate_and_out_of_order_turns_are_answered_as_spec_says() {
     // resend after the stage moved on still gets it.
     assert_eq!(answers[0]["done"], true);
     assert!(answers[0]["performance_ratio"].is_number());
-    let (st, again) = c.post(t, json!({"turn": 2, "action": "none"})).await;
+    let (st, again) = c.call(Call::Turn(g, &a_turn(2, "none"))).await;
     assert_eq!(st, StatusCode::OK);
     assert_eq!(again, answers[0]);
-    let (st, e) = c.post(t, json!({"turn": 3, "action": "none"})).await;
+    let (st, e) = c.call(Call::Turn(g, &a_turn(3, "none"))).await;
     assert_eq!((st, e["error"]["code"].as_str()), (StatusCode::CONFLICT, Some("wrong_stage")));
 }
 
@@ -181,19 +180,19 @@ async fn duplicate_and_out_of_order_turns_are_answered_as_spec_says() {
 async fn a_returning_prolific_participant_resumes() {
     let app = spawn_app().await;
     let anon = app.client(None);
-    let body = json!({"consent": true, "prolific_pid": "5f1a2b3c4d", "study_id": "S1", "session_id": "X9"});
-    let (st, first) = anon.post("/api/v1/participants", body.clone()).await;
+    let body = api::Enrolment { study_id: Some("S1".into()), session_id: Some("X9".into()), ..consenting_as("5f1a2b3c4d") };
+    let (st, first) = anon.call(Call::Enrol(&body)).await;
     assert_eq!(st, StatusCode::CREATED);
     let c = app.client(first["token"].as_str());
-    c.post_empty("/api/v1/practice/game").await;
-    c.post("/api/v1/practice/game/turns", json!({"turn": 0, "action": "duck"})).await;
-    let (st, back) = anon.post("/api/v1/participants", body).await;
+    c.call(Call::StartGame(Game::Practice)).await;
+    c.call(Call::Turn(Game::Practice, &a_turn(0, "duck"))).await;
+    let (st, back) = anon.call(Call::Enrol(&body)).await;
     assert_eq!(st, StatusCode::OK, "{back}");
     assert_eq!(back["participant_id"], first["participant_id"]);
     assert_eq!(back["condition"], first["condition"]);
     assert_eq!(back["rounds"], first["rounds"]);
     let c2 = app.client(back["token"].as_str());
-    let (_, g) = c2.get("/api/v1/practice/game").await;
+    let (_, g) = c2.call(Call::Game(Game::Practice)).await;
     assert_eq!(g["turn"], 1);
     let db = app.db().await;
     let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM participants").fetch_one(&db).await.unwrap();
@@ -217,7 +216,7 @@ async fn teaching_matches_the_bundle_and_opens_the_game() {
     let (c, v) = &seen["easy"];
     finish_practice(c, &app.study).await;
     let cfg = v["rounds"][0]["configuration"].as_str().unwrap();
-    let (_, t) = c.get("/api/v1/rounds/0/teaching").await;
+    let (_, t) = c.call(Call::Teaching(0)).await;
     assert_eq!(t["kind"], "demonstrations");
     let n = t["demonstrations"].as_array().unwrap().len();
     let expect = if cfg == "divide_by_kind" { 3 } else { 1 };
@@ -225,28 +224,28 @@ async fn teaching_matches_the_bundle_and_opens_the_game() {
     let d0 = &t["demonstrations"][0];
     assert!(d0["counts"]["duck"].is_u64() && d0["steps"][0]["human"].is_string());
     // The game stays shut until every demonstration was watched.
-    let (st, e) = c.post_empty("/api/v1/rounds/0/game").await;
+    let (st, e) = c.call(Call::StartGame(Game::Round(0))).await;
     assert_eq!((st, e["error"]["code"].as_str()), (StatusCode::CONFLICT, Some("wrong_stage")));
     watch_teaching(c, 0).await;
-    let (st, g) = c.post_empty("/api/v1/rounds/0/game").await;
+    let (st, g) = c.call(Call::StartGame(Game::Round(0))).await;
     assert_eq!(st, StatusCode::OK);
-    let (st, g2) = c.post_empty("/api/v1/rounds/0/game").await;
+    let (st, g2) = c.call(Call::StartGame(Game::Round(0))).await;
     assert_eq!((st, &g2), (StatusCode::OK, &g), "starting twice is the same game");
 
     let (c, v) = &seen["explicit"];
     finish_practice(c, &app.study).await;
-    let (st, e) = c.post_empty("/api/v1/rounds/0/game").await;
+    let (st, e) = c.call(Call::StartGame(Game::Round(0))).await;
     assert_eq!(st, StatusCode::CONFLICT, "{e}");
-    let (_, t) = c.get("/api/v1/rounds/0/teaching").await;
+    let (_, t) = c.call(Call::Teaching(0)).await;
     assert_eq!(t["kind"], "score_sheet");
     let cfg = app.study.configuration(v["rounds"][0]["configuration"].as_str().unwrap()).unwrap();
     assert_eq!(t["rewards"]["human"]["duck"], cfg.weights.human(0));
     assert_eq!(t["rewards"]["robot"]["lego"], cfg.weights.robot(1));
     assert_eq!(t["step_cost"], cfg.weights.step_cost());
-    let (st, _) = c.post_empty("/api/v1/rounds/0/game").await;
+    let (st, _) = c.call(Call::StartGame(Game::Round(0))).await;
     assert_eq!(st, StatusCode::OK);
     // The sheet stays available during the game.
-    let (st, _) = c.get("/api/v1/rounds/0/teaching").await;
+    let (st, _) = c.call(Call::Teaching(0)).await;
     assert_eq!(st, StatusCode::OK);
 }
 
@@ -256,12 +255,12 @@ async fn strategy_options_are_shuffled_per_participant_and_stable() {
     let (c, _) = app.enrol().await;
     finish_practice(&c, &app.study).await;
     watch_teaching(&c, 0).await;
-    c.post_empty("/api/v1/rounds/0/game").await;
-    let (_, me) = c.get("/api/v1/me").await;
+    c.call(Call::StartGame(Game::Round(0))).await;
+    let (_, me) = c.call(Call::Me).await;
     let cfg = me["rounds"][0]["configuration"].as_str().unwrap();
-    play_game(&c, &app.study, "/api/v1/rounds/0", cfg, Play::Optimal).await;
-    let (_, a) = c.get("/api/v1/rounds/0/strategy").await;
-    let (_, b) = c.get("/api/v1/rounds/0/strategy").await;
+    play_game(&c, &app.study, Game::Round(0), cfg, Play::Optimal).await;
+    let (_, a) = c.call(Call::Strategy(0)).await;
+    let (_, b) = c.call(Call::Strategy(0)).await;
     assert_eq!(a, b);
     let texts: Vec<&str> = a["options"].as_array().unwrap().iter().map(|o| o["text"].as_str().unwrap()).collect();
     assert_eq!(texts.len(), 4);
@@ -271,7 +270,7 @@ async fn strategy_options_are_shuffled_per_participant_and_stable() {
     expect.sort();
     assert_eq!(sorted, expect);
     let wrong = app.study.configurations.iter().find(|c| c.name != cfg).unwrap().name.clone();
-    let (st, _) = c.post("/api/v1/rounds/0/strategy", json!({"choice": wrong})).await;
+    let (st, _) = c.call(Call::ChooseStrategy(0, &choosing(&wrong))).await;
     assert_eq!(st, StatusCode::NO_CONTENT);
     let db = app.db().await;
     let (choice, correct, order): (String, bool, String) = sqlx::query_as("SELECT choice, correct, option_order FROM strategy_answers").fetch_one(&db).await.unwrap();
@@ -279,6 +278,6 @@ async fn strategy_options_are_shuffled_per_participant_and_stable() {
     let ids: Vec<String> = serde_json::from_str(&order).unwrap();
     let shown: Vec<&str> = a["options"].as_array().unwrap().iter().map(|o| o["id"].as_str().unwrap()).collect();
     assert_eq!(ids, shown);
-    let (_, me) = c.get("/api/v1/me").await;
+    let (_, me) = c.call(Call::Me).await;
     assert_eq!((me["stage"].as_str(), me["round"].as_u64()), (Some("teaching"), Some(1)));
 }

@@ -55,7 +55,7 @@ async fn consent(app: &TestApp, cookie: Option<&str>, pid: &str) -> String {
 }
 
 async fn code_of(app: &TestApp, token: &str) -> String {
-    let (st, me) = app.client(Some(token)).get("/api/v1/me").await;
+    let (st, me) = app.client(Some(token)).call(Call::Me).await;
     assert_eq!(st, StatusCode::OK, "{me}");
     me["participant_id"].as_str().unwrap().to_string()
 }
@@ -97,22 +97,23 @@ async fn a_demonstration_reported_watched_sooner_than_it_plays_is_refused_too_fa
 
 async fn too_fast_case(app: &TestApp, c: &Client) {
     finish_practice(c, &app.study).await;
-    let (st, t) = c.get("/api/v1/rounds/0/teaching").await;
+    let (st, t) = c.call(Call::Teaching(0)).await;
     assert_eq!(st, StatusCode::OK);
     let demos = t["demonstrations"].as_array().unwrap().clone();
     assert!(count(app, "SELECT COUNT(*) FROM demonstration_serves").await == demos.len() as i64);
     // A play starts; the report comes at once: refused, nothing stored as watched.
-    let (st, v) = c.post("/api/v1/rounds/0/teaching/plays", json!({"demonstration": 0, "event": "start", "speed": 1.0})).await;
+    let start = |demonstration, speed| api::PlayEvent { demonstration, event: api::PlayEventKind::Start, speed, watched_ms: None };
+    let (st, v) = c.call(Call::Play(0, &start(0, Some(1.0)))).await;
     assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
-    refused(c.post("/api/v1/rounds/0/teaching/viewed", json!({"demonstration": 0, "watched_ms": 10, "speed": 1.0})).await, StatusCode::CONFLICT, "too_fast");
+    refused(c.call(Call::Viewed(0, &api::Viewed { demonstration: 0, watched_ms: Some(10), speed: Some(1.0) })).await, StatusCode::CONFLICT, "too_fast");
     assert_eq!(count(app, "SELECT COUNT(*) FROM demonstration_views WHERE demonstration >= 0").await, 0);
     // Bad play events keep their JSON errors.
-    refused(c.post("/api/v1/rounds/0/teaching/plays", json!({"demonstration": 99, "event": "start"})).await, StatusCode::UNPROCESSABLE_ENTITY, "invalid_body");
+    refused(c.call(Call::Play(0, &start(99, None))).await, StatusCode::UNPROCESSABLE_ENTITY, "invalid_body");
     refused(c.post("/api/v1/rounds/0/teaching/plays", json!({"demonstration": 0, "event": "rewind"})).await, StatusCode::UNPROCESSABLE_ENTITY, "invalid_body");
     // After steps x min_step_ms it counts, and the play is closed with its time.
     let steps = demos[0]["steps"].as_array().unwrap().len() as u64;
     tokio::time::sleep(std::time::Duration::from_millis(steps * 500 + 100)).await;
-    let (st, v) = c.post("/api/v1/rounds/0/teaching/viewed", json!({"demonstration": 0, "watched_ms": steps * 1950, "speed": 1.0})).await;
+    let (st, v) = c.call(Call::Viewed(0, &api::Viewed { demonstration: 0, watched_ms: Some((steps * 1950) as i64), speed: Some(1.0) })).await;
     assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
     let db = app.db().await;
     let (ended, ms, complete): (Option<String>, Option<i64>, bool) =
@@ -122,7 +123,7 @@ async fn too_fast_case(app: &TestApp, c: &Client) {
     assert_eq!(ms, Some((steps * 1950) as i64));
     // A simulated participant is exempt.
     let anon = app.client(None);
-    let (_, e) = anon.post("/api/v1/participants", json!({"consent": true, "simulated": true})).await;
+    let (_, e) = anon.call(Call::Enrol(&api::Enrolment { simulated: true, ..consenting() })).await;
     let bot = app.client(e["token"].as_str());
     finish_practice(&bot, &app.study).await;
     let t = watch_teaching(&bot, 0).await;
@@ -143,14 +144,14 @@ async fn with_a_platform_code_in_the_completion_url_that_code_is_shown_and_answe
     assert!(page.body.contains("<output class=\"code\" id=\"completion-code\">C1ABCDEF</output>"), "{}", page.body);
     // The debrief comes before any redirect: on the page, with the way back.
     assert!(page.body.contains("id=\"debrief\"") && page.body.contains("four ways of teaching"), "{}", page.body);
-    let (_, me) = c.get("/api/v1/me").await;
+    let (_, me) = c.call(Call::Me).await;
     assert_eq!(me["completion_code"], "C1ABCDEF");
-    let (st, again) = c.post_empty("/api/v1/complete").await;
+    let (st, again) = c.call(Call::Complete).await;
     assert!(st == StatusCode::CONFLICT || again["completion_code"] == "C1ABCDEF", "{again}");
     // Through the API too.
     let (c2, _) = app.enrol().await;
     run_to_completion_step(&c2, &app.study, Play::Greedy).await;
-    let (st, done) = c2.post_empty("/api/v1/complete").await;
+    let (st, done) = c2.call(Call::Complete).await;
     assert_eq!(st, StatusCode::OK, "{done}");
     assert_eq!(done["completion_code"], "C1ABCDEF");
     assert_eq!(done["redirect_url"], "https://app.prolific.example/submissions/complete?cc=C1ABCDEF");
@@ -265,13 +266,13 @@ async fn questionnaire_items_come_in_a_stored_seeded_order_per_participant() {
         let token = c.token.clone().unwrap();
         // Up to the questionnaire.
         finish_practice(&c, &app.study).await;
-        let (_, me) = c.get("/api/v1/me").await;
+        let (_, me) = c.call(Call::Me).await;
         for r in me["rounds"].as_array().unwrap() {
             let i = r["index"].as_u64().unwrap() as usize;
             watch_teaching(&c, i).await;
-            c.post_empty(&format!("/api/v1/rounds/{i}/game")).await;
-            play_game(&c, &app.study, &format!("/api/v1/rounds/{i}"), r["configuration"].as_str().unwrap(), Play::Greedy).await;
-            c.post(&format!("/api/v1/rounds/{i}/strategy"), json!({"choice": r["configuration"]})).await;
+            c.call(Call::StartGame(Game::Round(i))).await;
+            play_game(&c, &app.study, Game::Round(i), r["configuration"].as_str().unwrap(), Play::Greedy).await;
+            c.call(Call::ChooseStrategy(i, &choosing(r["configuration"].as_str().unwrap()))).await;
         }
         let shown = |body: &str| -> Vec<String> { body.match_indices("id=\"item-").map(|(i, _)| body[i + 9..].split('"').next().unwrap().to_string()).collect() };
         let first = get(&app, Some(&token), "/study/survey").await;
@@ -334,7 +335,7 @@ async fn static_files_are_versioned_cached_for_good_and_compressed() {
     // A participant's game answers are a few hundred bytes, sent at every turn: not worth
     // compressing. Their teaching sets are.
     let (c, _) = app.enrol().await;
-    let game = http().post(format!("{}/api/v1/practice/game", app.base)).bearer_auth(c.token.as_deref().unwrap()).header("accept-encoding", "gzip, br").send().await.unwrap();
+    let game = c.api.request(Call::StartGame(Game::Practice)).header("accept-encoding", "gzip, br").send().await.unwrap();
     assert_eq!(game.status(), 200);
     assert!(game.headers().get("content-encoding").is_none(), "{:?}", game.headers());
     let admin = http().get(format!("{}/api/v1/admin/summary", app.base)).bearer_auth(ADMIN_TOKEN).header("accept-encoding", "gzip").send().await.unwrap();
@@ -360,10 +361,10 @@ async fn the_explicit_condition_is_asked_about_the_score_sheet_not_the_robot_s_t
         let (c, e) = app.enrol().await;
         finish_practice(&c, &app.study).await;
         watch_teaching(&c, 0).await;
-        c.post_empty("/api/v1/rounds/0/game").await;
-        let (_, me) = c.get("/api/v1/me").await;
-        play_game(&c, &app.study, "/api/v1/rounds/0", me["rounds"][0]["configuration"].as_str().unwrap(), Play::Greedy).await;
-        let (st, q) = c.get("/api/v1/rounds/0/strategy").await;
+        c.call(Call::StartGame(Game::Round(0))).await;
+        let (_, me) = c.call(Call::Me).await;
+        play_game(&c, &app.study, Game::Round(0), me["rounds"][0]["configuration"].as_str().unwrap(), Play::Greedy).await;
+        let (st, q) = c.call(Call::Strategy(0)).await;
         assert_eq!(st, StatusCode::OK, "{q}");
         let asks_robot = q["question"].as_str().unwrap().contains("the robot teaching");
         assert_eq!(asks_robot, e["condition"] != "explicit", "{q}");
@@ -374,19 +375,19 @@ async fn the_explicit_condition_is_asked_about_the_score_sheet_not_the_robot_s_t
 async fn the_practice_game_says_what_the_robot_goes_for_so_it_can_show_a_bump_a_wait_and_a_pick() {
     let app = spawn_app().await;
     let (c, _) = app.enrol().await;
-    let (st, g) = c.post_empty("/api/v1/practice/game").await;
+    let (st, g) = c.call(Call::StartGame(Game::Practice)).await;
     assert_eq!(st, StatusCode::OK, "{g}");
     let next = g["robot_next"].as_str().expect("the robot's next move in the practice").to_string();
     // Following the practice's hints: the same kind (a bump), a wait, then another kind.
     if next != "none" {
-        let (_, a) = c.post("/api/v1/practice/game/turns", json!({"turn": 0, "action": next, "decision_ms": 500})).await;
+        let (_, a) = c.call(Call::Turn(Game::Practice, &a_turn_ms(0, next, 500.0))).await;
         assert_eq!(a["collision"], true, "{a}");
     } else {
-        c.post("/api/v1/practice/game/turns", json!({"turn": 0, "action": "none", "decision_ms": 500})).await;
+        c.call(Call::Turn(Game::Practice, &a_turn_ms(0, "none", 500.0))).await;
     }
-    let (_, a) = c.post("/api/v1/practice/game/turns", json!({"turn": 1, "action": "none", "decision_ms": 500})).await;
+    let (_, a) = c.call(Call::Turn(Game::Practice, &a_turn_ms(1, "none", 500.0))).await;
     assert_eq!(a["human"], "none");
-    let (_, g) = c.get("/api/v1/practice/game").await;
+    let (_, g) = c.call(Call::Game(Game::Practice)).await;
     if g["done"] == false {
         assert!(g["robot_next"].is_string(), "{g}");
     }
@@ -394,6 +395,6 @@ async fn the_practice_game_says_what_the_robot_goes_for_so_it_can_show_a_bump_a_
     let (c2, _) = app.enrol().await;
     finish_practice(&c2, &app.study).await;
     watch_teaching(&c2, 0).await;
-    let (_, g) = c2.post_empty("/api/v1/rounds/0/game").await;
+    let (_, g) = c2.call(Call::StartGame(Game::Round(0))).await;
     assert!(g.get("robot_next").is_none(), "{g}");
 }

@@ -5,7 +5,7 @@
 use crate::common::*;
 use crate::restart::{serve_command, start_server, start_server_with};
 use reqwest::StatusCode;
-use serde_json::{Value, json};
+use serde_json::Value;
 use sqlx::sqlite::{SqliteConnectOptions, SqlitePool};
 use std::collections::HashMap;
 
@@ -28,10 +28,10 @@ fn a_second_server_on_the_same_database_is_refused() {
 
 /// One participant's practice game, played until the server refuses a turn.
 async fn play_until_refused(c: Client, study: coteach::study::Study) -> (String, Vec<(u64, String)>, Option<(StatusCode, Value)>) {
-    let (_, me) = c.get("/api/v1/me").await;
+    let (_, me) = c.call(Call::Me).await;
     let code = me["participant_id"].as_str().unwrap_or_default().to_string();
     let mut acked = Vec::new();
-    let (st, g) = c.post_empty("/api/v1/practice/game").await;
+    let (st, g) = c.call(Call::StartGame(Game::Practice)).await;
     if st != StatusCode::OK {
         return (code, acked, Some((st, g)));
     }
@@ -39,7 +39,7 @@ async fn play_until_refused(c: Client, study: coteach::study::Study) -> (String,
     let (mut counts, mut steps_left, mut turn) = (g.counts, g.steps_left as u32, g.turn as u64);
     loop {
         let action = choose(&study, "practice", &counts, steps_left, Play::Optimal);
-        let (st, a) = c.post("/api/v1/practice/game/turns", json!({"turn": turn, "action": action, "decision_ms": 700})).await;
+        let (st, a) = c.call(Call::Turn(Game::Practice, &a_turn_ms(turn, &action, 700.0))).await;
         if st != StatusCode::OK {
             return (code, acked, Some((st, a)));
         }
@@ -57,16 +57,16 @@ async fn a_batch_that_cannot_commit_leaves_nothing_in_the_database_or_in_memory(
     let dir = tempfile::tempdir().unwrap();
     // Room for the schema and a few dozen participants' rows, not for all their turns.
     let mut server = start_server_with(dir.path(), &[], &[("COTEACH_MAX_PAGES", "60")]);
-    let anon = Client { base: server.base.clone(), token: None, http: reqwest::Client::new() };
+    let anon = Client::new(server.base.clone(), None, reqwest::Client::new());
     let study = coteach::study::Study::from_path(&repo_file("study.toml")).unwrap();
     let mut clients = Vec::new();
     for _ in 0..400 {
-        let (st, v) = anon.post("/api/v1/participants", json!({"consent": true})).await;
+        let (st, v) = anon.call(Call::Enrol(&consenting())).await;
         if st != StatusCode::CREATED {
             assert_eq!(st, StatusCode::SERVICE_UNAVAILABLE, "{v}");
             break;
         }
-        clients.push(Client { token: Some(v["token"].as_str().unwrap().to_string()), ..anon.clone() });
+        clients.push(anon.with_token(Some(v["token"].as_str().unwrap().to_string())));
     }
     assert!(clients.len() >= 8, "the cap leaves room for some participants ({})", clients.len());
     // Everyone plays at once, so that the refused turns share batches with others.
@@ -94,7 +94,7 @@ async fn a_batch_that_cannot_commit_leaves_nothing_in_the_database_or_in_memory(
         // Acknowledged means stored; refused means not stored (the lost batch undid it).
         assert_eq!(&s, acked, "participant {code}: stored turns are exactly the acknowledged ones");
         // The game as the server holds it in memory agrees with the database.
-        let (st, g) = c.get("/api/v1/practice/game").await;
+        let (st, g) = c.call(Call::Game(Game::Practice)).await;
         if st == StatusCode::OK && g["done"] == false {
             assert_eq!(g["turn"].as_u64(), Some(acked.len() as u64), "participant {code}: the live game did not move on a turn that was not stored: {g}");
             assert_eq!(g["history"].as_array().map(|h| h.len()), Some(acked.len()), "{g}");

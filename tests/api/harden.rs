@@ -5,7 +5,7 @@
 use crate::common::*;
 use crate::restart::{ServerProcess, start_server_with};
 use reqwest::StatusCode;
-use serde_json::{Value, json};
+use serde_json::Value;
 use sha2::Digest;
 use std::net::IpAddr;
 use std::time::{Duration, Instant};
@@ -183,21 +183,21 @@ async fn next_is_followed_only_as_a_same_site_path() {
 async fn a_returning_prolific_id_is_not_counted_as_a_new_enrolment() {
     let app = spawn_app().await;
     let c = app.client(None);
-    let (st, first) = c.post("/api/v1/participants", json!({"consent": true, "prolific_pid": "RETURNING1"})).await;
+    let (st, first) = c.call(Call::Enrol(&consenting_as("RETURNING1"))).await;
     assert_eq!(st, StatusCode::CREATED, "{first}");
     // 599 more new participants use up the address's 600 a minute.
     let mut refused = 0;
     for _ in 0..600 {
-        let (st, _) = c.post("/api/v1/participants", json!({"consent": true})).await;
+        let (st, _) = c.call(Call::Enrol(&consenting())).await;
         if st == StatusCode::TOO_MANY_REQUESTS {
             refused += 1;
         }
     }
     assert_eq!(refused, 1, "the 601st new participant is refused");
-    let (st, again) = c.post("/api/v1/participants", json!({"consent": true, "prolific_pid": "RETURNING1"})).await;
+    let (st, again) = c.call(Call::Enrol(&consenting_as("RETURNING1"))).await;
     assert_eq!(st, StatusCode::OK, "{again}");
     assert_eq!(again["participant_id"], first["participant_id"]);
-    let (st, _) = c.post("/api/v1/participants", json!({"consent": true, "prolific_pid": "NEWCOMER2"})).await;
+    let (st, _) = c.call(Call::Enrol(&consenting_as("NEWCOMER2"))).await;
     assert_eq!(st, StatusCode::TOO_MANY_REQUESTS, "a new platform id is a new enrolment");
 }
 
@@ -207,7 +207,7 @@ async fn a_returning_prolific_id_is_not_counted_as_a_new_enrolment() {
 async fn a_lock_held_12_s_gives_503s_within_the_busy_timeout_and_waits_do_not_add_up() {
     let app = spawn_app().await;
     let (player, _) = app.enrol().await;
-    let (st, _) = player.post_empty("/api/v1/practice/game").await;
+    let (st, _) = player.call(Call::StartGame(Game::Practice)).await;
     assert_eq!(st, StatusCode::OK);
     let mut locker = hold_lock(&app.db_path(), 12);
     let start = Instant::now();
@@ -216,21 +216,14 @@ async fn a_lock_held_12_s_gives_503s_within_the_busy_timeout_and_waits_do_not_ad
     for i in 0..100u64 {
         let delay = if i < 40 { Duration::ZERO } else { Duration::from_millis(100 * (i - 40)) };
         let anon = app.client(None);
-        let player = Client { base: player.base.clone(), token: player.token.clone(), http: player.http.clone() };
+        let player = player.clone();
         tasks.push(tokio::spawn(async move {
             tokio::time::sleep(delay).await;
             let t = Instant::now();
             let r = if i % 2 == 0 {
-                anon.http.post(format!("{}/api/v1/participants", anon.base)).json(&json!({"consent": true})).send().await.unwrap()
+                anon.api.request(Call::Enrol(&consenting())).send().await.unwrap()
             } else {
-                player
-                    .http
-                    .post(format!("{}/api/v1/practice/game/turns", player.base))
-                    .bearer_auth(player.token.as_ref().unwrap())
-                    .json(&json!({"turn": 0, "action": "none"}))
-                    .send()
-                    .await
-                    .unwrap()
+                player.api.request(Call::Turn(Game::Practice, &a_turn(0, "none"))).send().await.unwrap()
             };
             let retry = r.headers().get("retry-after").and_then(|v| v.to_str().ok()).map(str::to_string);
             let status = r.status();
@@ -251,7 +244,7 @@ async fn a_lock_held_12_s_gives_503s_within_the_busy_timeout_and_waits_do_not_ad
     eprintln!("lock held 12 s: first 503 after {first_503:?}, longest wait {worst:?}");
     // Health says so quickly, not after the busy timeout (its probe waits at most 750 ms).
     let t = Instant::now();
-    let r = app.http.get(format!("{}/healthz", app.base)).send().await.unwrap();
+    let r = app.client(None).api.request(Call::Health).send().await.unwrap();
     let health_took = t.elapsed();
     assert_eq!(r.status(), StatusCode::SERVICE_UNAVAILABLE);
     let h: Value = r.json().await.unwrap();
@@ -262,7 +255,7 @@ async fn a_lock_held_12_s_gives_503s_within_the_busy_timeout_and_waits_do_not_ad
     assert!(worst <= Duration::from_secs(7), "a request waited {worst:?}");
     locker.kill().unwrap();
     locker.wait().unwrap();
-    let (st, _) = app.client(None).post("/api/v1/participants", json!({"consent": true})).await;
+    let (st, _) = app.client(None).call(Call::Enrol(&consenting())).await;
     assert_eq!(st, StatusCode::CREATED, "works again once the lock is gone");
 }
 
@@ -281,14 +274,14 @@ async fn more_waiting_requests_than_can_be_served_in_time_get_503_at_once() {
         let anon = app.client(None);
         tasks.push(tokio::spawn(async move {
             let t = Instant::now();
-            let r = anon.http.post(format!("{}/api/v1/participants", anon.base)).json(&json!({"consent": true})).send().await.unwrap();
+            let r = anon.api.request(Call::Enrol(&consenting())).send().await.unwrap();
             (r.status(), r.headers().contains_key("retry-after"), t.elapsed())
         }));
     }
     tokio::time::sleep(Duration::from_millis(400)).await;
     // Health is never queued behind them.
     let t = Instant::now();
-    let r = app.http.get(format!("{}/healthz", app.base)).send().await.unwrap();
+    let r = app.client(None).api.request(Call::Health).send().await.unwrap();
     let health_took = t.elapsed();
     assert!(r.status().is_server_error() || r.status().is_success());
     let mut shed = 0;
@@ -319,11 +312,11 @@ async fn reads_are_answered_while_state_changes_wait_for_another_processs_lock()
     let mut waiting = Vec::new();
     for _ in 0..8 {
         let anon = app.client(None);
-        waiting.push(tokio::spawn(async move { anon.http.post(format!("{}/api/v1/participants", anon.base)).json(&json!({"consent": true})).send().await.unwrap().status() }));
+        waiting.push(tokio::spawn(async move { anon.api.request(Call::Enrol(&consenting())).send().await.unwrap().status() }));
     }
     tokio::time::sleep(Duration::from_millis(300)).await;
     let t = Instant::now();
-    let (status, me) = participant.get("/api/v1/me").await;
+    let (status, me) = participant.call(Call::Me).await;
     let took = t.elapsed();
     assert_eq!(status, StatusCode::OK, "{me}");
     assert!(took < Duration::from_millis(200), "a read waited {took:?} behind state changes");
@@ -350,19 +343,20 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
 /// One participant playing practice games over and over, timing each turn.
 async fn timed_player(base: String, until: Instant) -> (Vec<f64>, usize) {
     let http = reqwest::Client::builder().timeout(Duration::from_secs(5)).build().unwrap();
+    let anon = api::client::Client::new(http, &base);
     let mut times = Vec::new();
     let mut errors = 0;
     while Instant::now() < until {
-        let r = http.post(format!("{base}/api/v1/participants")).json(&json!({"consent": true})).send().await.unwrap();
-        let status = r.status();
-        let v = r.json::<Value>().await.unwrap();
-        let token = v["token"].as_str().unwrap_or_else(|| panic!("enrolment: {status} {v}")).to_string();
-        let r = http.post(format!("{base}/api/v1/practice/game")).bearer_auth(&token).send().await.unwrap();
+        let enrolled = anon.send(Call::Enrol(&consenting())).await.unwrap();
+        let v = enrolled.json();
+        let token = v["token"].as_str().unwrap_or_else(|| panic!("enrolment: {} {v}", enrolled.status)).to_string();
+        let c = anon.with_token(&token);
+        let r = c.request(Call::StartGame(Game::Practice)).send().await.unwrap();
         assert_eq!(r.status(), StatusCode::OK);
         let mut turn = 0u64;
         while Instant::now() < until {
             let t = Instant::now();
-            let r = http.post(format!("{base}/api/v1/practice/game/turns")).bearer_auth(&token).json(&json!({"turn": turn, "action": "none", "decision_ms": 500})).send().await;
+            let r = c.request(Call::Turn(Game::Practice, &a_turn_ms(turn, "none", 500.0))).send().await;
             let ms = t.elapsed().as_secs_f64() * 1000.0;
             let Ok(r) = r else {
                 errors += 1;
@@ -423,7 +417,7 @@ async fn half_sent_requests_do_not_lock_out_participants_or_health_checks() {
     let mut health = Vec::new();
     while Instant::now() + Duration::from_secs(1) < until {
         let t = Instant::now();
-        let r = reqwest::Client::new().get(format!("{base}/healthz")).timeout(Duration::from_secs(3)).send().await;
+        let r = api::client::Client::new(reqwest::Client::new(), &base).request(Call::Health).timeout(Duration::from_secs(3)).send().await;
         health.push((r.map(|r| r.status().as_u16()).unwrap_or(0), t.elapsed().as_secs_f64() * 1000.0));
         tokio::time::sleep(Duration::from_millis(500)).await;
     }

@@ -23,7 +23,7 @@ async fn refused_json(app: &TestApp, c: &Client, path: &str, body: Value, status
 async fn malformed_and_hostile_bodies_change_nothing() {
     let app = spawn_app().await;
     let (c, _) = app.enrol().await;
-    c.post_empty("/api/v1/practice/game").await;
+    c.call(Call::StartGame(Game::Practice)).await;
     let invalid = StatusCode::UNPROCESSABLE_ENTITY;
     let turns = "/api/v1/practice/game/turns";
     for body in ["", "{", "[]", "null", "\"turn\"", "{\"turn\":0,\"action\":\"duck\"", "{\"turn\":0,,}", "\u{feff}{\"turn\":0}"] {
@@ -76,7 +76,7 @@ async fn a_chunked_body_past_the_limit_is_refused_with_the_json_error() {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let app = spawn_app().await;
     let (c, _) = app.enrol().await;
-    c.post_empty("/api/v1/practice/game").await;
+    c.call(Call::StartGame(Game::Practice)).await;
     let before = snapshot(&app).await;
     let addr = app.base.trim_start_matches("http://");
     let mut s = tokio::net::TcpStream::connect(addr).await.unwrap();
@@ -106,7 +106,7 @@ async fn tokens_missing_forged_or_someone_elses() {
     let app = spawn_app().await;
     let (a, va) = app.enrol().await;
     let (b, _) = app.enrol().await;
-    a.post_empty("/api/v1/practice/game").await;
+    a.call(Call::StartGame(Game::Practice)).await;
     let before = snapshot(&app).await;
     for token in [None, Some(""), Some("x"), Some("Bearer"), Some(&"A".repeat(500)[..]), Some("' OR 1=1 --")] {
         let c = app.client(token);
@@ -120,12 +120,12 @@ async fn tokens_missing_forged_or_someone_elses() {
         }
     }
     // B's token only ever reaches B: B has no practice game, A's is untouched.
-    let (st, e) = b.post("/api/v1/practice/game/turns", json!({"turn": 0, "action": "duck"})).await;
+    let (st, e) = b.call(Call::Turn(Game::Practice, &a_turn(0, "duck"))).await;
     assert_eq!((st, e["error"]["code"].as_str()), (StatusCode::CONFLICT, Some("wrong_stage")));
     assert_eq!(snapshot(&app).await, before);
     // A participant id is no credential.
     let c = app.client(va["participant_id"].as_str());
-    let (st, _) = c.get("/api/v1/me").await;
+    let (st, _) = c.call(Call::Me).await;
     assert_eq!(st, StatusCode::UNAUTHORIZED);
     let _ = a;
 }
@@ -181,12 +181,12 @@ async fn answers_carry_security_headers_and_safe_cookies() {
         assert!(tag.contains("src=") || tag.contains("application/json"), "inline script: <script{tag}>");
     }
     assert!(!html.contains(" style=\"") && !html.contains(" onclick="));
-    let r = http.post(format!("{}/api/v1/participants", app.base)).json(&json!({"consent": true})).send().await.unwrap();
+    let r = app.client(None).api.request(Call::Enrol(&consenting())).send().await.unwrap();
     let cookie = r.headers()["set-cookie"].to_str().unwrap().to_string();
     assert!(cookie.contains("HttpOnly") && cookie.contains("SameSite=Lax") && !cookie.contains("Secure"), "{cookie}");
     // Behind HTTPS the cookies are Secure.
     let secure = spawn_app_with(|a| a.secure_cookies = true).await;
-    let r = http.post(format!("{}/api/v1/participants", secure.base)).json(&json!({"consent": true})).send().await.unwrap();
+    let r = secure.client(None).api.request(Call::Enrol(&consenting())).send().await.unwrap();
     assert!(r.headers()["set-cookie"].to_str().unwrap().contains("; Secure"));
 }
 
@@ -231,9 +231,9 @@ fn logs_hold_no_tokens_or_platform_ids() {
     let token = rt.block_on(async {
         let http = reqwest::Client::new();
         http.get(format!("{base}/?PROLIFIC_PID=pidsecret42&STUDY_ID=s1&SESSION_ID=x1")).send().await.unwrap();
-        let v: Value = http.post(format!("{base}/api/v1/participants")).json(&json!({"consent": true, "prolific_pid": "pidsecret42"})).send().await.unwrap().json().await.unwrap();
-        let t = v["token"].as_str().unwrap().to_string();
-        http.get(format!("{base}/api/v1/me")).bearer_auth(&t).send().await.unwrap();
+        let participant = api::client::Client::new(http.clone(), &base);
+        let t = participant.enrol(&consenting_as("pidsecret42")).await.unwrap().token;
+        participant.with_token(&t).send(Call::Me).await.unwrap();
         http.get(format!("{base}/api/v1/admin/summary")).bearer_auth(ADMIN_TOKEN).send().await.unwrap();
         t
     });
@@ -324,19 +324,19 @@ fn random_turn_requests_never_fail_and_refusals_change_nothing() {
     let rt = tokio::runtime::Runtime::new().unwrap();
     let app = rt.block_on(spawn_app());
     let (c, _) = rt.block_on(app.enrol());
-    rt.block_on(c.post_empty("/api/v1/practice/game"));
+    rt.block_on(c.call(Call::StartGame(Game::Practice)));
     let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig { cases: 120, ..ProptestConfig::default() });
     runner
         .run(&turn_body(), |body| {
             rt.block_on(async {
                 let before = snapshot(&app).await;
-                let (_, g) = c.get("/api/v1/practice/game").await;
+                let (_, g) = c.call(Call::Game(Game::Practice)).await;
                 let (st, v) = c.post("/api/v1/practice/game/turns", body.clone()).await;
                 assert!(!st.is_server_error(), "{body} -> {st} {v}");
                 let after = snapshot(&app).await;
                 match st {
                     StatusCode::OK => {
-                        let (_, g2) = c.get("/api/v1/practice/game").await;
+                        let (_, g2) = c.call(Call::Game(Game::Practice)).await;
                         let fresh = v["turn"] == g["turn"];
                         if fresh {
                             assert_eq!(g2["turn"].as_u64(), g["turn"].as_u64().map(|t| t + 1), "{body}");
@@ -363,7 +363,7 @@ async fn simultaneous_completions_issue_one_code() {
     let tasks: Vec<_> = (0..8)
         .map(|_| {
             let c = c.clone();
-            tokio::spawn(async move { c.post_empty("/api/v1/complete").await })
+            tokio::spawn(async move { c.call(Call::Complete).await })
         })
         .collect();
     let mut codes = Vec::new();
@@ -377,6 +377,6 @@ async fn simultaneous_completions_issue_one_code() {
         }
     }
     assert_eq!((codes.len(), refused), (1, 7));
-    let (_, me) = c.get("/api/v1/me").await;
+    let (_, me) = c.call(Call::Me).await;
     assert_eq!(me["completion_code"].as_str(), Some(codes[0].as_str()));
 }

@@ -182,7 +182,7 @@ async fn consent_form_enrols_sets_the_cookie_and_resumes_a_returning_prolific_id
     let p = get(&app, Some(&token), "/").await;
     assert_eq!(p.location.as_deref(), Some("/study/instructions/1"));
     // The cookie is a session for the JSON API too.
-    let me: Value = http().get(format!("{}/api/v1/me", app.base)).header("cookie", format!("coteach_session={token}")).send().await.unwrap().json().await.unwrap();
+    let me: Value = app.client(None).api.request(Call::Me).header("cookie", format!("coteach_session={token}")).send().await.unwrap().json().await.unwrap();
     assert_eq!(me["stage"], "practice");
 
     // Same Prolific id on another device: the same participant, a new session.
@@ -190,7 +190,7 @@ async fn consent_form_enrols_sets_the_cookie_and_resumes_a_returning_prolific_id
     assert_eq!(again.status, StatusCode::SEE_OTHER);
     let token2 = again.cookie.unwrap().trim_start_matches("coteach_session=").split(';').next().unwrap().to_string();
     assert_ne!(token, token2);
-    let me2: Value = http().get(format!("{}/api/v1/me", app.base)).header("cookie", format!("coteach_session={token2}")).send().await.unwrap().json().await.unwrap();
+    let me2: Value = app.client(None).api.request(Call::Me).header("cookie", format!("coteach_session={token2}")).send().await.unwrap().json().await.unwrap();
     assert_eq!(me2["participant_id"], me["participant_id"]);
     assert_eq!(participants(&app).await, 1);
 
@@ -227,13 +227,13 @@ async fn walk(app: &TestApp) -> String {
     let data = json_block(&body, "game-data");
     assert_eq!(data["api"], "/api/v1/practice/game");
     assert_eq!(data["kinds"], json!(["duck", "lego"]));
-    let (st, _) = c.post_empty("/api/v1/practice/game").await;
+    let (st, _) = c.call(Call::StartGame(Game::Practice)).await;
     assert_eq!(st, StatusCode::OK);
     assert_eq!(step(app, &token).await, "/study/practice", "a started practice game is where one resumes");
-    let last = play_game(&c, &app.study, "/api/v1/practice", "practice", Play::Optimal).await;
+    let last = play_game(&c, &app.study, Game::Practice, "practice", Play::Optimal).await;
     assert_eq!(last["done"], true);
 
-    let (_, me) = c.get("/api/v1/me").await;
+    let (_, me) = c.call(Call::Me).await;
     let rounds = me["rounds"].as_array().unwrap().len();
     for r in me["rounds"].as_array().unwrap() {
         let i = r["index"].as_u64().unwrap() as usize;
@@ -253,14 +253,14 @@ async fn walk(app: &TestApp) -> String {
             assert_eq!(data["viewed"], json!([]));
             let n = data["demonstrations"].as_array().unwrap().len();
             assert!(n >= 1);
-            let (st, _) = c.post_empty(&format!("/api/v1/rounds/{i}/game")).await;
+            let (st, _) = c.call(Call::StartGame(Game::Round(i))).await;
             assert_eq!(st, StatusCode::CONFLICT, "the game waits for the demonstrations");
             watch_teaching(&c, i).await;
             // On reload the watched demonstrations are known to the page.
             let body = renders(app, t, &teaching, &[]).await;
             assert_eq!(json_block(&body, "teaching-data")["viewed"], json!((0..n).collect::<Vec<_>>()));
         }
-        let (st, g) = c.post_empty(&format!("/api/v1/rounds/{i}/game")).await;
+        let (st, g) = c.call(Call::StartGame(Game::Round(i))).await;
         assert_eq!(st, StatusCode::OK, "{g}");
         let game = format!("/study/rounds/{i}/game");
         assert_eq!(step(app, &token).await, game);
@@ -268,7 +268,7 @@ async fn walk(app: &TestApp) -> String {
         let body = renders(app, t, &game, &["Play with the robot", "id=\"retry-button\""]).await;
         assert_eq!(body.contains("id=\"score-sheet\""), explicit, "the score sheet stays beside the game in the explicit condition");
         assert_eq!(json_block(&body, "game-data")["api"], format!("/api/v1/rounds/{i}/game"));
-        play_game(&c, &app.study, &format!("/api/v1/rounds/{i}"), cfg, Play::Optimal).await;
+        play_game(&c, &app.study, Game::Round(i), cfg, Play::Optimal).await;
 
         let strategy = format!("/study/rounds/{i}/strategy");
         assert_eq!(step(app, &token).await, strategy);
@@ -312,7 +312,7 @@ async fn walk(app: &TestApp) -> String {
     // Completion: the code, the same on every visit.
     assert_eq!(step(app, &token).await, "/study/complete");
     let body = renders(app, t, "/study/complete", &["you are done", "id=\"copy-code\"", "100% done"]).await;
-    let (_, me) = c.get("/api/v1/me").await;
+    let (_, me) = c.call(Call::Me).await;
     assert_eq!(me["stage"], "done");
     let code = me["completion_code"].as_str().unwrap().to_string();
     assert!(body.contains(&code));
@@ -370,7 +370,7 @@ async fn completion_sends_back_to_the_platform_when_a_url_is_configured() {
     let page = http().get(format!("{base}/study/complete")).header("cookie", format!("coteach_session={token}")).send().await.unwrap();
     assert_eq!(page.status(), StatusCode::OK);
     let body = page.text().await.unwrap();
-    let (_, me) = c.get("/api/v1/me").await;
+    let (_, me) = c.call(Call::Me).await;
     let code = me["completion_code"].as_str().unwrap();
     let url = format!("https://app.prolific.example/submissions/complete?cc={code}");
     assert!(body.contains(&format!("href=\"{url}\"")), "{body}");

@@ -34,14 +34,11 @@ struct CrashBot {
 }
 
 impl CrashBot {
-    async fn send(&self, method: reqwest::Method, path: &str, body: Option<Value>) -> (StatusCode, Value) {
+    async fn send(&self, call: Call<'_>) -> (StatusCode, Value) {
         let deadline = Instant::now() + Duration::from_secs(60);
         loop {
             let base = self.base.read().unwrap().clone();
-            let mut rb = self.http.request(method.clone(), format!("{base}{path}")).bearer_auth(&self.token).timeout(Duration::from_secs(5));
-            if let Some(b) = &body {
-                rb = rb.json(b);
-            }
+            let rb = api::client::Client::new(self.http.clone(), &base).with_token(&self.token).request(call).timeout(Duration::from_secs(5));
             if let Ok(r) = rb.send().await {
                 let st = r.status();
                 if let Ok(text) = r.text().await {
@@ -53,10 +50,10 @@ impl CrashBot {
         }
     }
 
-    async fn play_game(&mut self, prefix: &str, round: i64) {
-        let (_, mut g) = self.send(reqwest::Method::POST, &format!("{prefix}/game"), None).await;
+    async fn play_game(&mut self, game: Game, round: i64) {
+        let (_, mut g) = self.send(Call::StartGame(game)).await;
         if !g["turn"].is_u64() {
-            let (_, got) = self.send(reqwest::Method::GET, &format!("{prefix}/game"), None).await;
+            let (_, got) = self.send(Call::Game(game)).await;
             g = got;
         }
         while g["done"] == false {
@@ -64,47 +61,46 @@ impl CrashBot {
                 std::iter::once("none".to_string()).chain(g["counts"].as_object().unwrap().iter().filter(|(_, c)| c.as_u64().unwrap() > 0).map(|(k, _)| k.clone())).collect();
             let action = legal[self.rng.random_range(0..legal.len())].clone();
             let turn = g["turn"].as_u64().unwrap();
-            let (st, a) = self.send(reqwest::Method::POST, &format!("{prefix}/game/turns"), Some(json!({"turn": turn, "action": action}))).await;
+            let (st, a) = self.send(Call::Turn(game, &a_turn(turn, action))).await;
             if st == StatusCode::OK {
                 self.acks.push(Ack { code: self.code.clone(), round, turn, answer: a.clone() });
             }
             // Whatever happened (a lost answer, a restart), the game state says where we are.
-            let (st, now) = self.send(reqwest::Method::GET, &format!("{prefix}/game"), None).await;
+            let (st, now) = self.send(Call::Game(game)).await;
             assert_eq!(st, StatusCode::OK, "{now}");
             g = now;
         }
     }
 
     async fn run(mut self) -> Vec<Ack> {
-        use reqwest::Method;
         loop {
-            let (st, me) = self.send(Method::GET, "/api/v1/me", None).await;
+            let (st, me) = self.send(Call::Me).await;
             assert_eq!(st, StatusCode::OK, "{me}");
             let round = me["round"].as_i64().unwrap_or(0);
-            let p = format!("/api/v1/rounds/{round}");
+            let (i, game) = (round as usize, Game::Round(round as usize));
             match me["stage"].as_str().unwrap() {
-                "practice" => self.play_game("/api/v1/practice", -1).await,
+                "practice" => self.play_game(Game::Practice, -1).await,
                 "teaching" => {
-                    let (_, t) = self.send(Method::GET, &format!("{p}/teaching"), None).await;
+                    let (_, t) = self.send(Call::Teaching(i)).await;
                     for j in 0..t["demonstrations"].as_array().map_or(0, |d| d.len()) {
-                        self.send(Method::POST, &format!("{p}/teaching/viewed"), Some(json!({"demonstration": j}))).await;
+                        self.send(Call::Viewed(i, &viewing(j as i64))).await;
                     }
-                    self.play_game(&p, round).await;
+                    self.play_game(game, round).await;
                 }
-                "game" => self.play_game(&p, round).await,
+                "game" => self.play_game(game, round).await,
                 "strategy" => {
-                    let (_, o) = self.send(Method::GET, &format!("{p}/strategy"), None).await;
+                    let (_, o) = self.send(Call::Strategy(i)).await;
                     if let Some(id) = o["options"][0]["id"].as_str() {
-                        self.send(Method::POST, &format!("{p}/strategy"), Some(json!({"choice": id}))).await;
+                        self.send(Call::ChooseStrategy(i, &choosing(id))).await;
                     }
                 }
                 "survey" => {
-                    let (_, s) = self.send(Method::GET, "/api/v1/survey", None).await;
+                    let (_, s) = self.send(Call::Survey).await;
                     let answers: serde_json::Map<String, Value> = s["items"].as_array().into_iter().flatten().map(|i| (i["id"].as_str().unwrap().to_string(), json!(4))).collect();
-                    self.send(Method::POST, "/api/v1/survey", Some(json!({"answers": answers}))).await;
+                    self.send(Call::AnswerSurvey(&answering(answers))).await;
                 }
                 "completion" => {
-                    self.send(Method::POST, "/api/v1/complete", None).await;
+                    self.send(Call::Complete).await;
                 }
                 "done" => return self.acks,
                 other => panic!("unknown stage {other}"),
@@ -127,7 +123,7 @@ async fn kill_9_under_load_loses_no_acknowledged_turn() {
     let http = reqwest::Client::new();
     let mut bots = Vec::new();
     for i in 0..64u64 {
-        let (st, v) = Client { base: server.base.clone(), token: None, http: http.clone() }.post("/api/v1/participants", json!({"consent": true, "simulated": true})).await;
+        let (st, v) = Client::new(server.base.clone(), None, http.clone()).call(Call::Enrol(&api::Enrolment { simulated: true, ..consenting() })).await;
         assert_eq!(st, StatusCode::CREATED);
         bots.push(CrashBot {
             base: base.clone(),
@@ -244,7 +240,7 @@ async fn a_stale_teaching_bundle_is_recomputed() {
     let b: coteach::study::bundle::Bundle = serde_json::from_str(&text).unwrap();
     assert_eq!(b.study_hash, study.hash);
     assert_eq!(b.configurations.len(), 4);
-    let (st, _) = Client { base: server.base.clone(), token: None, http: reqwest::Client::new() }.get("/healthz").await;
+    let (st, _) = Client::new(server.base.clone(), None, reqwest::Client::new()).call(Call::Health).await;
     assert_eq!(st, StatusCode::OK);
     server.child.kill().unwrap();
     server.child.wait().unwrap();
@@ -254,19 +250,19 @@ async fn a_stale_teaching_bundle_is_recomputed() {
 async fn a_locked_database_answers_503_and_recovers() {
     let dir = tempfile::tempdir().unwrap();
     let mut server = start_server_with(dir.path(), &[], &[("COTEACH_BUSY_TIMEOUT_MS", "300")]);
-    let anon = Client { base: server.base.clone(), token: None, http: reqwest::Client::new() };
-    let (st, _) = anon.post("/api/v1/participants", json!({"consent": true})).await;
+    let anon = Client::new(server.base.clone(), None, reqwest::Client::new());
+    let (st, _) = anon.call(Call::Enrol(&consenting())).await;
     assert_eq!(st, StatusCode::CREATED);
     // Another process takes the write lock and holds it.
     let mut locker = hold_lock(&dir.path().join("study.db"), 3);
-    let (st, e) = anon.post("/api/v1/participants", json!({"consent": true})).await;
+    let (st, e) = anon.call(Call::Enrol(&consenting())).await;
     assert_eq!(st, StatusCode::SERVICE_UNAVAILABLE, "{e}");
     assert_eq!(e["error"]["code"], "unavailable");
-    let again = reqwest::Client::new().post(format!("{}/api/v1/participants", server.base)).json(&json!({"consent": true})).send().await.unwrap();
+    let again = anon.api.request(Call::Enrol(&consenting())).send().await.unwrap();
     assert_eq!(again.status(), StatusCode::SERVICE_UNAVAILABLE);
     assert!(again.headers().contains_key(reqwest::header::RETRY_AFTER), "a temporary refusal says when to try again");
     // Health is honest: reads work, writes do not.
-    let (st, h) = anon.get("/healthz").await;
+    let (st, h) = anon.call(Call::Health).await;
     assert_eq!(
         (st, h["status"].as_str(), h["reads"].as_str(), h["writes"].as_str()),
         (StatusCode::SERVICE_UNAVAILABLE, Some("unavailable"), Some("ok"), Some("unavailable")),
@@ -274,12 +270,12 @@ async fn a_locked_database_answers_503_and_recovers() {
     );
     locker.kill().unwrap();
     locker.wait().unwrap();
-    let (st, _) = anon.post("/api/v1/participants", json!({"consent": true})).await;
+    let (st, _) = anon.call(Call::Enrol(&consenting())).await;
     assert_eq!(st, StatusCode::CREATED, "works again once the lock is gone");
     // The probe runs at most once a second: ask until its next run sees the lock gone.
     let mut healthy = false;
     for _ in 0..30 {
-        let (st, h) = anon.get("/healthz").await;
+        let (st, h) = anon.call(Call::Health).await;
         if st == StatusCode::OK {
             assert_eq!((h["status"].as_str(), h["writes"].as_str()), (Some("ok"), Some("ok")), "{h}");
             healthy = true;
@@ -300,11 +296,11 @@ async fn a_full_database_answers_503_and_keeps_what_it_had() {
     let dir = tempfile::tempdir().unwrap();
     // Migrations need about 25 pages; 40 leaves room for a few participants only.
     let mut server = start_server_with(dir.path(), &[], &[("COTEACH_MAX_PAGES", "40")]);
-    let anon = Client { base: server.base.clone(), token: None, http: reqwest::Client::new() };
+    let anon = Client::new(server.base.clone(), None, reqwest::Client::new());
     let mut created = 0;
     let mut refused = None;
     for _ in 0..2000 {
-        let (st, e) = anon.post("/api/v1/participants", json!({"consent": true})).await;
+        let (st, e) = anon.call(Call::Enrol(&consenting())).await;
         match st {
             StatusCode::CREATED => created += 1,
             _ => {
@@ -317,7 +313,7 @@ async fn a_full_database_answers_503_and_keeps_what_it_had() {
     assert_eq!(st, StatusCode::SERVICE_UNAVAILABLE, "{e}");
     assert_eq!(e["error"]["code"], "unavailable");
     assert!(created > 0);
-    let (st, h) = anon.get("/healthz").await;
+    let (st, h) = anon.call(Call::Health).await;
     assert_eq!((st, h["writes"].as_str()), (StatusCode::SERVICE_UNAVAILABLE, Some("full")), "{h}");
     let db = SqlitePool::connect_with(SqliteConnectOptions::new().filename(dir.path().join("study.db")).read_only(true)).await.unwrap();
     let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM participants").fetch_one(&db).await.unwrap();

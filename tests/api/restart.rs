@@ -2,7 +2,6 @@
 
 use crate::common::*;
 use reqwest::StatusCode;
-use serde_json::json;
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 
@@ -53,34 +52,34 @@ async fn a_killed_server_resumes_mid_game() {
     let study = coteach::study::Study::from_path(&repo_file("study.toml")).unwrap();
     let http = reqwest::Client::new();
     let mut server = start_server(dir.path());
-    let anon = Client { base: server.base.clone(), token: None, http: http.clone() };
-    let (st, v) = anon.post("/api/v1/participants", json!({"consent": true})).await;
+    let anon = Client::new(server.base.clone(), None, http.clone());
+    let (st, v) = anon.call(Call::Enrol(&consenting())).await;
     assert_eq!(st, StatusCode::CREATED);
     let token = v["token"].as_str().unwrap().to_string();
-    let c = Client { token: Some(token.clone()), ..anon.clone() };
+    let c = anon.with_token(Some(token.clone()));
     finish_practice(&c, &study).await;
     watch_teaching(&c, 0).await;
-    c.post_empty("/api/v1/rounds/0/game").await;
-    let (_, a) = c.post("/api/v1/rounds/0/game/turns", json!({"turn": 0, "action": "none"})).await;
-    let (_, before) = c.get("/api/v1/rounds/0/game").await;
+    c.call(Call::StartGame(Game::Round(0))).await;
+    let (_, a) = c.call(Call::Turn(Game::Round(0), &a_turn(0, "none"))).await;
+    let (_, before) = c.call(Call::Game(Game::Round(0))).await;
     // SIGKILL: no shutdown, no flush beyond what each commit did.
     server.child.kill().unwrap();
     server.child.wait().unwrap();
 
     let mut server = start_server(dir.path());
-    let c = Client { base: server.base.clone(), token: Some(token), http };
-    let (st, me) = c.get("/api/v1/me").await;
+    let c = Client::new(server.base.clone(), Some(token), http);
+    let (st, me) = c.call(Call::Me).await;
     assert_eq!(st, StatusCode::OK);
     assert_eq!((me["stage"].as_str(), me["round"].as_u64()), (Some("game"), Some(0)));
     assert_eq!(me["condition"], v["condition"]);
-    let (_, after) = c.get("/api/v1/rounds/0/game").await;
+    let (_, after) = c.call(Call::Game(Game::Round(0))).await;
     assert_eq!(after, before);
     assert_eq!(after["turn"], 1);
     // The acknowledged turn is replayed from storage, and the game goes on to the end.
-    let (_, again) = c.post("/api/v1/rounds/0/game/turns", json!({"turn": 0, "action": "none"})).await;
+    let (_, again) = c.call(Call::Turn(Game::Round(0), &a_turn(0, "none"))).await;
     assert_eq!(again, a);
     let cfg = me["rounds"][0]["configuration"].as_str().unwrap();
-    let last = play_game(&c, &study, "/api/v1/rounds/0", cfg, Play::Optimal).await;
+    let last = play_game(&c, &study, Game::Round(0), cfg, Play::Optimal).await;
     assert_eq!(last["done"], true);
     server.child.kill().unwrap();
     server.child.wait().unwrap();

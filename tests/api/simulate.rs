@@ -95,7 +95,7 @@ async fn random_bot_data_pass_the_summary_and_exports() {
     let app = seeded_app(8).await;
     let report = app.simulate(&config(BotKind::Random, 12, 2)).await;
     assert_eq!(report.outcomes.len(), 12);
-    let admin = Client { base: app.base.clone(), token: Some(ADMIN_TOKEN.into()), http: reqwest::Client::new() };
+    let admin = Client::new(app.base.clone(), Some(ADMIN_TOKEN.into()), reqwest::Client::new());
     let (st, s) = admin.get("/api/v1/admin/summary?simulated=include").await;
     assert_eq!(st, StatusCode::OK, "{s}");
     assert_eq!(s["participants"], 12);

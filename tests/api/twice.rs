@@ -4,7 +4,7 @@
 
 use crate::common::*;
 use reqwest::StatusCode;
-use serde_json::{Value, json};
+use serde_json::Value;
 
 const PARTICIPANTS: usize = 20;
 
@@ -29,38 +29,33 @@ fn one_success(what: &str, pair: [(StatusCode, Value); 2], ok: StatusCode) -> Va
     }
 }
 
-async fn post_twice(c: &Client, path: &str, body: Value, ok: StatusCode) -> Value {
-    let pair = tokio::join!(c.post(path, body.clone()), c.post(path, body.clone()));
-    one_success(path, [pair.0, pair.1], ok)
-}
-
-async fn post_empty_twice(c: &Client, path: &str, ok: StatusCode) -> Value {
-    let pair = tokio::join!(c.post_empty(path), c.post_empty(path));
-    one_success(path, [pair.0, pair.1], ok)
+async fn call_twice(c: &Client, call: Call<'_>, ok: StatusCode) -> Value {
+    let pair = tokio::join!(c.call(call), c.call(call));
+    one_success(&call.path(), [pair.0, pair.1], ok)
 }
 
 /// A whole run with every state-changing request doubled; returns the completion code.
 async fn run_doubled(c: &Client, study: &coteach::study::Study) -> String {
-    post_empty_twice(c, "/api/v1/practice/game", StatusCode::OK).await;
-    let last = play_game(c, study, "/api/v1/practice", "practice", Play::Optimal).await;
+    call_twice(c, Call::StartGame(Game::Practice), StatusCode::OK).await;
+    let last = play_game(c, study, Game::Practice, "practice", Play::Optimal).await;
     assert_eq!(last["performance_ratio"], 1.0);
-    let (_, me) = c.get("/api/v1/me").await;
+    let (_, me) = c.call(Call::Me).await;
     for r in me["rounds"].as_array().unwrap() {
-        let i = r["index"].as_u64().unwrap();
+        let i = r["index"].as_u64().unwrap() as usize;
         let cfg = r["configuration"].as_str().unwrap();
-        let (st, t) = c.get(&format!("/api/v1/rounds/{i}/teaching")).await;
+        let (st, t) = c.call(Call::Teaching(i)).await;
         assert_eq!(st, StatusCode::OK, "{t}");
         if t["kind"] == "demonstrations" {
             for j in 0..t["demonstrations"].as_array().unwrap().len() {
-                post_twice(c, &format!("/api/v1/rounds/{i}/teaching/viewed"), json!({"demonstration": j}), StatusCode::NO_CONTENT).await;
+                call_twice(c, Call::Viewed(i, &viewing(j as i64)), StatusCode::NO_CONTENT).await;
             }
         }
-        post_empty_twice(c, &format!("/api/v1/rounds/{i}/game"), StatusCode::OK).await;
-        play_game(c, study, &format!("/api/v1/rounds/{i}"), cfg, Play::Optimal).await;
-        post_twice(c, &format!("/api/v1/rounds/{i}/strategy"), json!({"choice": cfg}), StatusCode::NO_CONTENT).await;
+        call_twice(c, Call::StartGame(Game::Round(i)), StatusCode::OK).await;
+        play_game(c, study, Game::Round(i), cfg, Play::Optimal).await;
+        call_twice(c, Call::ChooseStrategy(i, &choosing(cfg)), StatusCode::NO_CONTENT).await;
     }
-    post_twice(c, "/api/v1/survey", json!({"answers": all_answers(study, 5)}), StatusCode::NO_CONTENT).await;
-    let done = post_empty_twice(c, "/api/v1/complete", StatusCode::OK).await;
+    call_twice(c, Call::AnswerSurvey(&answering(all_answers(study, 5))), StatusCode::NO_CONTENT).await;
+    let done = call_twice(c, Call::Complete, StatusCode::OK).await;
     done["completion_code"].as_str().unwrap().to_string()
 }
 

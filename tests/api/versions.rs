@@ -7,7 +7,7 @@ use serde_json::{Value, json};
 use std::collections::BTreeMap;
 
 fn admin(app: &TestApp) -> Client {
-    Client { base: app.base.clone(), token: Some(ADMIN_TOKEN.into()), http: reqwest::Client::new() }
+    Client::new(app.base.clone(), Some(ADMIN_TOKEN.into()), reqwest::Client::new())
 }
 
 /// The study file with one questionnaire item's text changed.
@@ -68,10 +68,10 @@ async fn a_changed_study_file_is_refused_and_new_version_accepted() {
     let versions: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM study_versions").fetch_one(&db).await.unwrap();
     assert_eq!(versions, 2);
     // New participants run the new version; the dashboard's default is the current version.
-    let c2 = Client { base: format!("http://{addr}"), token: None, http: reqwest::Client::new() };
-    let (st, _) = c2.post("/api/v1/participants", json!({"consent": true})).await;
+    let c2 = Client::new(format!("http://{addr}"), None, reqwest::Client::new());
+    let (st, _) = c2.call(Call::Enrol(&consenting())).await;
     assert_eq!(st, StatusCode::CREATED);
-    let adm = Client { base: format!("http://{addr}"), token: Some(ADMIN_TOKEN.into()), http: reqwest::Client::new() };
+    let adm = Client::new(format!("http://{addr}"), Some(ADMIN_TOKEN.into()), reqwest::Client::new());
     let (_, now) = adm.get("/api/v1/admin/summary").await;
     assert_eq!(now["participants"], 1, "{now}");
     let (_, all) = adm.get("/api/v1/admin/summary?version=all").await;
@@ -98,7 +98,7 @@ async fn app_version(app: &TestApp) -> String {
 }
 
 async fn enrol_as(app: &TestApp, simulated: bool) -> Value {
-    let (st, v) = app.client(None).post("/api/v1/participants", json!({"consent": true, "simulated": simulated})).await;
+    let (st, v) = app.client(None).call(Call::Enrol(&api::Enrolment { simulated, ..consenting() })).await;
     assert_eq!(st, StatusCode::CREATED, "{v}");
     v
 }
@@ -226,12 +226,12 @@ async fn row_counts(app: &TestApp) -> BTreeMap<String, i64> {
 
 /// Enrols a person with a platform id who plays everything to the end.
 async fn full_participant(app: &TestApp, pid: &str) -> (Client, String) {
-    let (st, v) = app.client(None).post("/api/v1/participants", json!({"consent": true, "prolific_pid": pid, "study_id": "S1", "session_id": "X1"})).await;
+    let (st, v) = app.client(None).call(Call::Enrol(&api::Enrolment { study_id: Some("S1".into()), session_id: Some("X1".into()), ..consenting_as(pid) })).await;
     assert_eq!(st, StatusCode::CREATED, "{v}");
     let enrolled: coteach::api::Enrolled = wire(&v);
     let c = app.client(Some(&enrolled.token));
     // A second session of the same platform id: a second token row.
-    let (st, _) = app.client(None).post("/api/v1/participants", json!({"consent": true, "prolific_pid": pid})).await;
+    let (st, _) = app.client(None).call(Call::Enrol(&consenting_as(pid))).await;
     assert_eq!(st, StatusCode::OK);
     run_participant(&c, &app.study, Play::Optimal).await;
     (c, v["participant_id"].as_str().unwrap().to_string())
@@ -314,11 +314,11 @@ async fn deleting_a_participant_removes_every_row_and_writes_the_audit_line() {
     assert_eq!(st, StatusCode::NOT_FOUND);
     // Their token, known to the server's memory of tokens since their first request, is no
     // one's any more.
-    let (st, _) = c.get("/api/v1/me").await;
+    let (st, _) = c.call(Call::Me).await;
     assert_eq!(st, StatusCode::UNAUTHORIZED, "a deleted participant's token is refused");
 
     // The same platform id coming back is a new participant.
-    let (st, v) = app.client(None).post("/api/v1/participants", json!({"consent": true, "prolific_pid": "PID_WITHDRAWS"})).await;
+    let (st, v) = app.client(None).call(Call::Enrol(&consenting_as("PID_WITHDRAWS"))).await;
     assert_eq!(st, StatusCode::CREATED, "{v}");
     assert_ne!(v["participant_id"].as_str().unwrap(), code);
 }
