@@ -6,7 +6,7 @@
 //! numbers each parameter as it is bound, so no query counts its placeholders by hand.
 
 use super::{Store, StoreError, StoreResult};
-use crate::study::results::SimulatedFilter;
+use crate::analysis::results::SimulatedFilter;
 use crate::study::{Phase, Stage};
 use sqlx::sqlite::SqliteRow;
 use sqlx::{FromRow, QueryBuilder, Sqlite};
