@@ -8,8 +8,8 @@
 //! the caller.
 
 use super::{
-    Completion, Enrolled, Enrolment, ErrorBody, GameState, Health, Me, PlayEvent, StrategyChoice, StrategyQuestion, Survey, SurveyAnswers, TeachingMaterial, TurnAnswer,
-    TurnRequest, Viewed,
+    Completion, ComprehensionAnswers, ComprehensionCheck, ComprehensionResult, Enrolled, Enrolment, ErrorBody, GameState, Health, Me, PlayEvent, StrategyChoice, StrategyQuestion,
+    Survey, SurveyAnswers, TeachingMaterial, TurnAnswer, TurnRequest, Viewed,
 };
 use bytes::Bytes;
 use reqwest::{Method, StatusCode};
@@ -43,6 +43,9 @@ pub enum Call<'a> {
     Turn(Game, &'a TurnRequest),
     Strategy(usize),
     ChooseStrategy(usize, &'a StrategyChoice),
+    /// `GET /api/v1/checks/comprehension`.
+    Comprehension,
+    AnswerComprehension(&'a ComprehensionAnswers),
     Survey,
     AnswerSurvey(&'a SurveyAnswers),
     Complete,
@@ -51,7 +54,7 @@ pub enum Call<'a> {
 impl Call<'_> {
     pub fn method(&self) -> Method {
         match self {
-            Call::Health | Call::Me | Call::Teaching(_) | Call::Game(_) | Call::Strategy(_) | Call::Survey => Method::GET,
+            Call::Health | Call::Me | Call::Teaching(_) | Call::Game(_) | Call::Strategy(_) | Call::Comprehension | Call::Survey => Method::GET,
             _ => Method::POST,
         }
     }
@@ -80,6 +83,7 @@ impl Call<'_> {
                 write!(out, "/turns")
             }
             Call::Strategy(i) | Call::ChooseStrategy(i, _) => write!(out, "/api/v1/rounds/{i}/strategy"),
+            Call::Comprehension | Call::AnswerComprehension(_) => write!(out, "/api/v1/checks/comprehension"),
             Call::Survey | Call::AnswerSurvey(_) => write!(out, "/api/v1/survey"),
             Call::Complete => write!(out, "/api/v1/complete"),
         };
@@ -236,6 +240,7 @@ impl Client {
             Call::Turn(_, b) => rb.json(b),
             Call::ChooseStrategy(_, b) => rb.json(b),
             Call::AnswerSurvey(b) => rb.json(b),
+            Call::AnswerComprehension(b) => rb.json(b),
             _ => rb,
         }
     }
@@ -299,6 +304,12 @@ impl Client {
     pub async fn choose_strategy(&self, round: usize, choice: &StrategyChoice) -> Result<(), ClientError> {
         self.call(Call::ChooseStrategy(round, choice)).await
     }
+    pub async fn comprehension(&self) -> Result<ComprehensionCheck, ClientError> {
+        self.call(Call::Comprehension).await
+    }
+    pub async fn answer_comprehension(&self, answers: &ComprehensionAnswers) -> Result<ComprehensionResult, ClientError> {
+        self.call(Call::AnswerComprehension(answers)).await
+    }
     pub async fn survey(&self) -> Result<Survey, ClientError> {
         self.call(Call::Survey).await
     }
@@ -308,6 +319,13 @@ impl Client {
     pub async fn complete(&self) -> Result<Completion, ClientError> {
         self.call(Call::Complete).await
     }
+}
+
+/// The right answers to an attempt of the comprehension check, from the study's plan: what
+/// simulated participants, the benchmark's bots and the tests answer, who know the rules.
+pub fn right_answers(check: &ComprehensionCheck, plan: &crate::study::plan::Comprehension) -> ComprehensionAnswers {
+    let answers = check.items.iter().filter_map(|q| plan.items.iter().find(|i| i.id == q.id).map(|i| (q.id.clone(), i.correct as u32))).collect();
+    ComprehensionAnswers { attempt: check.attempt, answers }
 }
 
 #[cfg(test)]

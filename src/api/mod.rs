@@ -226,6 +226,63 @@ pub struct StrategyQuestion {
     pub options: Vec<StrategyOption>,
 }
 
+/// `GET /api/v1/checks/comprehension`: the attempt to answer now.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ComprehensionCheck {
+    /// 1 for the first attempt; send it back with the answers.
+    pub attempt: u32,
+    /// Attempts left, this one included.
+    pub attempts_left: u32,
+    /// The questions of this attempt: all of them at first, then those not yet answered
+    /// right, each with the instructions' section that explains it.
+    pub items: Vec<ComprehensionQuestion>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ComprehensionQuestion {
+    pub id: String,
+    pub question: String,
+    /// The answer is an option's index.
+    pub options: Vec<String>,
+    /// After a wrong answer: the section of the instructions to read again.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub section: Option<InstructionSection>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InstructionSection {
+    pub id: String,
+    pub title: String,
+    /// Its screen of the instructions (`/study/instructions/{screen}`).
+    pub screen: u32,
+}
+
+/// `POST /api/v1/checks/comprehension`: an option index for every question of the attempt.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ComprehensionAnswers {
+    pub attempt: u32,
+    pub answers: BTreeMap<String, u32>,
+}
+
+/// The answer to an attempt. The same attempt sent again with the same answers gets it again.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ComprehensionResult {
+    pub attempt: u32,
+    /// Every question answered right by now: the study goes on to its first round.
+    pub passed: bool,
+    /// The questions this attempt answered wrongly.
+    pub wrong: Vec<String>,
+    pub attempts_left: u32,
+    /// No attempt left: the participant is asked to return the submission.
+    pub screened_out: bool,
+    /// The platform's code for screened-out participants, when the study gives one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub completion_code: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub redirect_url: Option<String>,
+}
+
 /// `POST /api/v1/rounds/{i}/strategy`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -178,7 +178,11 @@ pub async fn start_round(s: &Context, p: &ParticipantRow, round: i64) -> AppResu
 /// (whose answer may have been lost) can still be answered.
 fn just_finished(p: &ParticipantRow, slot: Slot) -> bool {
     let here = position(p);
-    if slot.round == PRACTICE { here.stage == Stage::Teaching && here.round == 0 } else { here.stage == Stage::Strategy && here.round as i64 == slot.round }
+    if slot.round == PRACTICE {
+        matches!(here.stage, Stage::Comprehension | Stage::ScreenedOut) || (here.stage == Stage::Teaching && here.round == 0)
+    } else {
+        here.stage == Stage::Strategy && here.round as i64 == slot.round
+    }
 }
 
 /// The action of a turn request, refused when it is not one at all.
@@ -300,7 +304,7 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
         collisions: f.collisions as i64,
         mean_decision_ms: f.mean_decision_ms,
     };
-    let next = position(p).next(p.rounds().len() as u32);
+    let next = position(p).next(s.study.flow(p.rounds().len()));
     if !s.store.record_last_turn(&new_turn, &end, p.id, position(p), next, started).await? {
         let game_id = g.id;
         *held = None;

@@ -4,6 +4,7 @@
 //! and HTML pages both call them, so a page and the JSON API cannot drift apart.
 
 pub mod admin;
+pub mod checks;
 pub mod enrolment;
 pub mod figures;
 pub mod games;
@@ -85,6 +86,10 @@ pub enum AppError {
     /// A turn number that is neither the next turn nor the last one played.
     #[error("{0}")]
     WrongTurn(String),
+    /// An attempt of the comprehension check that is neither the next one nor the last one
+    /// sent again with the same answers.
+    #[error("{0}")]
+    WrongAttempt(String),
     /// The request's content is not an allowed answer; `field` names the study file's
     /// question (a demographic) it is about, when it is about one.
     #[error("{message}")]

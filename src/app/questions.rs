@@ -43,7 +43,7 @@ pub async fn answer_strategy(s: &Context, p: &ParticipantRow, round: i64, choice
         option_order: options.iter().map(|o| o.0.clone()).collect(),
         answered_at: now(),
     };
-    let next = position(p).next(p.rounds().len() as u32);
+    let next = position(p).next(s.study.flow(p.rounds().len()));
     let mut tx = s.store.begin().await?;
     // The step moves on first: of two simultaneous answers, the second finds it gone.
     if !tx.move_on(p.id, position(p), next).await? {

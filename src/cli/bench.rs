@@ -353,6 +353,11 @@ impl Bot {
         let _: api::Me = self.call("GET me", Call::Me).await?;
         let _: api::GameState = self.call("start game", Call::StartGame(Game::Practice)).await?;
         self.play(study, -1, Game::Practice, "practice").await?;
+        if let Some(plan) = &study.comprehension {
+            let check: api::ComprehensionCheck = self.call("GET comprehension", Call::Comprehension).await?;
+            let answers = crate::api::client::right_answers(&check, plan);
+            let _: api::ComprehensionResult = self.call("POST comprehension", Call::AnswerComprehension(&answers)).await?;
+        }
         let me: api::Me = self.call("GET me", Call::Me).await?;
         for (i, r) in me.rounds.iter().enumerate() {
             let t: api::TeachingMaterial = self.call("GET teaching", Call::Teaching(i)).await?;

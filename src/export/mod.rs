@@ -21,7 +21,7 @@ mod turns;
 use crate::analysis::results::SimulatedFilter;
 use crate::game::PolicyTable;
 use crate::store::export_rows::People;
-use crate::store::{Store, StoreResult};
+use crate::store::{Store, StoreResult, millis_between};
 use crate::study::Study;
 use crate::study::bundle::Bundle;
 use std::collections::HashMap;
@@ -179,13 +179,6 @@ fn num(x: f64) -> String {
 }
 fn opt_num(x: Option<f64>) -> String {
     x.map(num).unwrap_or_else(|| "NA".into())
-}
-/// Milliseconds from one stored time to another; None when either does not parse.
-fn millis_between(a: &str, b: &str) -> Option<f64> {
-    use time::format_description::well_known::Rfc3339;
-    let a = time::OffsetDateTime::parse(a, &Rfc3339).ok()?;
-    let b = time::OffsetDateTime::parse(b, &Rfc3339).ok()?;
-    Some((b - a).as_seconds_f64() * 1000.0)
 }
 fn logical(b: bool) -> String {
     if b { "TRUE".into() } else { "FALSE".into() }

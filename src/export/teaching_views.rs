@@ -27,7 +27,7 @@ fn row(v: &ViewExport) -> Vec<String> {
     let score_sheet = v.demonstration < 0;
     let na = || "NA".to_string();
     let gap = match (&v.served_at, &v.viewed_at) {
-        (Some(a), Some(b)) => super::millis_between(a, b),
+        (Some(a), Some(b)) => crate::store::millis_between(a, b),
         _ => None,
     };
     let mut row = who(&v.who);

@@ -292,6 +292,11 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
     };
     let (_, last, _) = play(ctx, api, Game::Practice, start, mind, &mut rng).await?;
     let practice_ratio = ratio_of(&last)?.2;
+    // The bots know the rules they play by: they pass the comprehension check.
+    if let Some(plan) = &study.comprehension {
+        let check = api.comprehension().await?;
+        api.answer_comprehension(&crate::api::client::right_answers(&check, plan)).await?;
+    }
 
     let mut rounds = Vec::new();
     let mut confidences = Vec::new();

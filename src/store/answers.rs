@@ -1,6 +1,7 @@
-//! What participants answered (tables `strategy_answers`, `survey_answers`,
-//! `survey_item_orders`): the strategy question after each game, and the questionnaire
-//! with the item order each participant saw.
+//! What participants answered (tables `comprehension_answers`, `strategy_answers`,
+//! `survey_answers`, `survey_item_orders`): the comprehension check after the practice, the
+//! strategy question after each game, and the questionnaire with the item order each
+//! participant saw.
 
 use super::time::now;
 use super::types::{json, to_json};
@@ -47,6 +48,42 @@ impl SurveyRow {
     }
 }
 
+/// One answer to one item of the comprehension check, in one attempt.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ComprehensionRow {
+    pub participant_id: i64,
+    /// 1 for the first attempt.
+    pub attempt: i64,
+    pub item_id: String,
+    /// The index of the option chosen.
+    pub answer: i64,
+    pub correct: bool,
+    pub answered_at: String,
+    /// From the attempt's start (the check's first page, or the answer before) to the answer.
+    pub ms: Option<i64>,
+}
+
+impl ComprehensionRow {
+    fn read(r: &Row) -> rusqlite::Result<ComprehensionRow> {
+        Ok(ComprehensionRow { participant_id: r.get(0)?, attempt: r.get(1)?, item_id: r.get(2)?, answer: r.get(3)?, correct: r.get(4)?, answered_at: r.get(5)?, ms: r.get(6)? })
+    }
+}
+
+/// The columns of a comprehension answer, in the order `ComprehensionRow::read` takes them.
+macro_rules! comprehension_columns {
+    () => {
+        "participant_id, attempt, item_id, answer, correct, answered_at, ms"
+    };
+}
+
+const COMPREHENSION_SQL: &str = concat!("SELECT ", comprehension_columns!(), " FROM comprehension_answers ORDER BY participant_id, attempt, item_id");
+const COMPREHENSION_OF_SQL: &str = concat!("SELECT ", comprehension_columns!(), " FROM comprehension_answers WHERE participant_id = ? ORDER BY attempt, item_id");
+const INSERT_COMPREHENSION_SQL: &str = concat!("INSERT INTO comprehension_answers (", comprehension_columns!(), ") VALUES (?, ?, ?, ?, ?, ?, ?)");
+
+fn comprehension_of(conn: &rusqlite::Connection, participant_id: i64) -> rusqlite::Result<Vec<ComprehensionRow>> {
+    conn.prepare_cached(COMPREHENSION_OF_SQL)?.query_map([participant_id], ComprehensionRow::read)?.collect()
+}
+
 /// The columns of a strategy answer, in the order `StrategyRow::read` takes them.
 macro_rules! strategy_columns {
     () => {
@@ -74,6 +111,15 @@ fn item_order(conn: &rusqlite::Connection, participant_id: i64) -> rusqlite::Res
 }
 
 impl Store {
+    pub async fn comprehension_answers(&self) -> StoreResult<Vec<ComprehensionRow>> {
+        self.reads.experimenter(|c| c.prepare_cached(COMPREHENSION_SQL)?.query_map([], ComprehensionRow::read)?.collect()).await
+    }
+
+    /// One participant's answers to the comprehension check, by attempt.
+    pub async fn comprehension_answers_of(&self, participant_id: i64) -> StoreResult<Vec<ComprehensionRow>> {
+        self.reads.point("comprehension_answers_of", move |c| comprehension_of(c, participant_id)).await
+    }
+
     pub async fn strategy_answers(&self) -> StoreResult<Vec<StrategyRow>> {
         self.reads.experimenter(|c| c.prepare_cached(STRATEGY_SQL)?.query_map([], StrategyRow::read)?.collect()).await
     }
@@ -98,6 +144,20 @@ impl Store {
 }
 
 impl WriteTx {
+    /// The participant's answers to the comprehension check as the transaction sees them:
+    /// of two attempts sent at once, the second sees the first's.
+    pub async fn comprehension_answers_of(&mut self, participant_id: i64) -> StoreResult<Vec<ComprehensionRow>> {
+        Ok(comprehension_of(self.conn(), participant_id)?)
+    }
+
+    pub async fn insert_comprehension(&mut self, rows: &[ComprehensionRow]) -> StoreResult<()> {
+        let mut q = self.conn().prepare_cached(INSERT_COMPREHENSION_SQL)?;
+        for r in rows {
+            q.execute(rusqlite::params![r.participant_id, r.attempt, r.item_id, r.answer, r.correct, r.answered_at, r.ms])?;
+        }
+        Ok(())
+    }
+
     pub async fn insert_strategy(&mut self, r: &StrategyRow) -> StoreResult<()> {
         self.conn().prepare_cached(INSERT_STRATEGY_SQL)?.execute(rusqlite::params![
             r.participant_id,

@@ -1,6 +1,7 @@
 //! Balanced assignment's counts (tables `balance_completed` and `assigned_counts`, kept by
-//! the triggers of migrations 0007 and 0009): per condition, the participants who count for
-//! balance, and everyone ever assigned (the Latin-square row).
+//! the triggers of migrations 0007, 0009 and 0011): per condition, the participants who
+//! count for balance, and everyone ever assigned (the Latin-square row); a participant
+//! screened out by the comprehension check counts in neither.
 
 use super::{StoreResult, WriteTx};
 use crate::study::Phase;
@@ -11,7 +12,7 @@ pub(super) const BALANCE_COUNTS_SQL: &str = "SELECT condition, SUM(n) FROM (
         SELECT condition, n FROM balance_completed WHERE study_version = ?2 AND phase = ?3
         UNION ALL
         SELECT a.condition, (SELECT COUNT(*) FROM participants p WHERE p.study_version = ?2 AND p.phase = ?3
-            AND p.completed_at IS NULL AND p.condition = a.condition AND p.last_seen_at >= ?1)
+            AND p.completed_at IS NULL AND p.condition = a.condition AND p.last_seen_at >= ?1 AND p.stage <> 'screened_out')
         FROM assigned_counts a WHERE a.study_version = ?2 AND a.phase = ?3
     ) GROUP BY condition HAVING SUM(n) > 0";
 /// The same counts as everyone assigned minus the stale: ?1: since, ?2: version, ?3: phase.
@@ -19,7 +20,7 @@ pub(super) const BALANCE_COUNTS_SQL: &str = "SELECT condition, SUM(n) FROM (
 /// count), from the first entry they count to the last.
 pub(super) const BALANCE_BY_STALE_SQL: &str = "WITH balance(condition, n) AS MATERIALIZED (
         SELECT a.condition, a.n - (SELECT COUNT(*) FROM participants p WHERE p.study_version = ?2 AND p.phase = ?3
-            AND p.completed_at IS NULL AND p.condition = a.condition AND p.last_seen_at < ?1)
+            AND p.completed_at IS NULL AND p.condition = a.condition AND p.last_seen_at < ?1 AND p.stage <> 'screened_out')
         FROM assigned_counts a WHERE a.study_version = ?2 AND a.phase = ?3
     ) SELECT condition, n FROM balance WHERE n > 0";
 /// Everyone assigned and everyone completed in version ?1 and phase ?2 (both kept).
@@ -79,10 +80,10 @@ mod tests {
 
     /// The count as migration 0006 read it, from every participant.
     const BY_EVERY_ROW: &str = "SELECT condition, COUNT(*) FROM participants
-        WHERE (completed_at IS NOT NULL OR last_seen_at >= ?1) AND study_version IS ?2 AND phase = ?3 GROUP BY condition";
+        WHERE (completed_at IS NOT NULL OR last_seen_at >= ?1) AND study_version IS ?2 AND phase = ?3 AND stage <> 'screened_out' GROUP BY condition";
 
     /// The Latin-square count as it was read before migration 0009, from every participant.
-    const ASSIGNED_BY_EVERY_ROW: &str = "SELECT COUNT(*) FROM participants WHERE condition = ?1 AND study_version IS ?2 AND phase = ?3";
+    const ASSIGNED_BY_EVERY_ROW: &str = "SELECT COUNT(*) FROM participants WHERE condition = ?1 AND study_version IS ?2 AND phase = ?3 AND stage <> 'screened_out'";
 
     fn counts(db: &rusqlite::Connection, sql: &str, since: &str, version: &str, phase: &str) -> Vec<(String, i64)> {
         let mut v: Vec<(String, i64)> = db.prepare(sql).unwrap().query_map((since, version, phase), |r| Ok((r.get(0)?, r.get(1)?))).unwrap().collect::<Result<_, _>>().unwrap();
@@ -146,6 +147,13 @@ mod tests {
         same("some moved to another condition");
         db.execute("UPDATE participants SET last_seen_at = '2026-12-15T23:00:00.000Z' WHERE id % 3 = 0", []).unwrap();
         same("seen again");
+        db.execute("UPDATE participants SET stage = 'screened_out' WHERE id % 13 = 2 AND completed_at IS NULL", []).unwrap();
+        same("some screened out");
+        db.execute("UPDATE participants SET condition = 'easy' WHERE stage = 'screened_out' AND id % 2 = 0", []).unwrap();
+        db.execute("DELETE FROM participants WHERE stage = 'screened_out' AND id % 3 = 0", []).unwrap();
+        same("screened-out ones moved and deleted");
+        db.execute("UPDATE participants SET stage = 'practice' WHERE stage = 'screened_out' AND id % 2 = 1", []).unwrap();
+        same("some let back in");
         // The kept count reads the counts and the participants not completed, not every row,
         // already grouped by condition (no sort of them at every enrolment).
         // So does the other way, from the stale ones.

@@ -35,14 +35,14 @@ mod time;
 mod types;
 mod writer;
 
-pub use answers::{StrategyRow, SurveyRow};
+pub use answers::{ComprehensionRow, StrategyRow, SurveyRow};
 pub use engine::configure_sqlite;
 pub use error::{Failure, StoreError, StoreResult};
 pub use games::{GameEnd, GameMove, GameRow, TurnRow};
 pub use meta::VersionRow;
 pub use participants::{NewParticipant, ParticipantRow};
 pub use teaching::ServeRow;
-pub use time::{minutes_ago, now};
+pub use time::{millis_between, minutes_ago, now};
 pub use writer::WriterStats;
 
 /// The writer, storing the turns it queues.

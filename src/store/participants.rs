@@ -105,6 +105,7 @@ const PLATFORM_ID_OF_SQL: &str = "SELECT prolific_pid FROM platform_ids WHERE pa
 /// A participant's last request.
 const SEEN_SQL: &str = "UPDATE participants SET last_seen_at = ? WHERE id = ?";
 const MOVE_ON_SQL: &str = "UPDATE participants SET stage = ?, round = ?, last_seen_at = ? WHERE id = ? AND stage = ? AND round = ?";
+const STAGE_ENTERED_SQL: &str = "SELECT entered_at FROM stage_events WHERE participant_id = ? AND stage = ? ORDER BY id DESC LIMIT 1";
 const INSERT_STAGE_EVENT_SQL: &str = "INSERT INTO stage_events (participant_id, stage, round, entered_at) VALUES (?, ?, ?, ?)";
 
 pub(super) fn by_id(conn: &Connection, id: i64) -> rusqlite::Result<ParticipantRow> {
@@ -277,6 +278,12 @@ impl WriteTx {
     pub async fn move_on(&mut self, participant_id: i64, from: Position, to: Position) -> StoreResult<bool> {
         self.job.touched().participant(participant_id);
         Ok(move_on(self.conn(), participant_id, from, to, &now())?)
+    }
+
+    /// When the participant last entered a stage (`None` for a stage never entered).
+    pub async fn stage_entered_at(&mut self, participant_id: i64, stage: Stage) -> StoreResult<Option<String>> {
+        use rusqlite::OptionalExtension;
+        Ok(self.conn().prepare_cached(STAGE_ENTERED_SQL)?.query_row((participant_id, stage), |r| r.get(0)).optional()?)
     }
 
     pub async fn touch(&mut self, participant_id: i64) -> StoreResult<()> {

@@ -16,3 +16,11 @@ pub fn now() -> String {
 pub fn minutes_ago(m: u32) -> String {
     format_time(time::OffsetDateTime::now_utc() - time::Duration::minutes(m as i64))
 }
+
+/// Milliseconds from one stored time to another; `None` when either does not parse.
+pub fn millis_between(a: &str, b: &str) -> Option<f64> {
+    use time::format_description::well_known::Rfc3339;
+    let a = time::OffsetDateTime::parse(a, &Rfc3339).ok()?;
+    let b = time::OffsetDateTime::parse(b, &Rfc3339).ok()?;
+    Some((b - a).as_seconds_f64() * 1000.0)
+}

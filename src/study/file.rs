@@ -535,6 +535,11 @@ impl Study {
         })
     }
 
+    /// The steps a participant of this study goes through, for one who plays `rounds` rounds.
+    pub fn flow(&self, rounds: usize) -> super::Flow {
+        super::Flow { rounds: rounds as u32, comprehension: self.comprehension.is_some() }
+    }
+
     /// The platform's completion code when the completion URL carries one (`cc=`).
     pub fn platform_completion_code(&self) -> Option<String> {
         let url = self.completion_url.as_ref()?;

@@ -63,44 +63,59 @@ pub fn shuffled_options(n: usize, seed: u64) -> Vec<usize> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Stage {
+    Instructions,
     Practice,
+    /// The comprehension check after the practice, when the study declares one.
+    Comprehension,
     Teaching,
     Game,
     Strategy,
     Survey,
     Completion,
     Done,
+    /// Failed every attempt of the comprehension check: asked to return the submission.
+    ScreenedOut,
 }
 
 impl Stage {
-    /// Every stage, in the order a participant goes through them.
-    pub const ALL: [Stage; 7] = [Stage::Practice, Stage::Teaching, Stage::Game, Stage::Strategy, Stage::Survey, Stage::Completion, Stage::Done];
+    /// Every stage, in the order a participant goes through them (a screened-out participant
+    /// leaves after the comprehension check).
+    pub const ALL: [Stage; 10] = [
+        Stage::Instructions,
+        Stage::Practice,
+        Stage::Comprehension,
+        Stage::Teaching,
+        Stage::Game,
+        Stage::Strategy,
+        Stage::Survey,
+        Stage::Completion,
+        Stage::Done,
+        Stage::ScreenedOut,
+    ];
 
     pub fn as_str(self) -> &'static str {
         match self {
+            Stage::Instructions => "instructions",
             Stage::Practice => "practice",
+            Stage::Comprehension => "comprehension",
             Stage::Teaching => "teaching",
             Stage::Game => "game",
             Stage::Strategy => "strategy",
             Stage::Survey => "survey",
             Stage::Completion => "completion",
             Stage::Done => "done",
+            Stage::ScreenedOut => "screened_out",
         }
     }
     pub fn parse(s: &str) -> Option<Stage> {
-        Some(match s {
-            "practice" => Stage::Practice,
-            "teaching" => Stage::Teaching,
-            "game" => Stage::Game,
-            "strategy" => Stage::Strategy,
-            "survey" => Stage::Survey,
-            "completion" => Stage::Completion,
-            "done" => Stage::Done,
-            _ => return None,
-        })
+        Stage::ALL.into_iter().find(|st| st.as_str() == s)
     }
     pub fn has_round(self) -> bool {
         matches!(self, Stage::Teaching | Stage::Game | Stage::Strategy)
+    }
+    /// Whether the participant left the study for good at this stage (finished or screened out).
+    pub fn is_final(self) -> bool {
+        matches!(self, Stage::Done | Stage::ScreenedOut)
     }
 }
 
@@ -137,32 +152,47 @@ pub struct Position {
     pub round: u32,
 }
 
+/// The steps of a study that vary with its file: how many rounds each participant plays, and
+/// whether a comprehension check follows the practice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Flow {
+    pub rounds: u32,
+    pub comprehension: bool,
+}
+
 impl Position {
     /// Where the participant goes after finishing the current step.
-    pub fn next(self, rounds: u32) -> Position {
+    pub fn next(self, flow: Flow) -> Position {
         let at = |stage, round| Position { stage, round };
         match self.stage {
-            Stage::Practice => at(Stage::Teaching, 0),
+            Stage::Instructions => at(Stage::Practice, 0),
+            Stage::Practice if flow.comprehension => at(Stage::Comprehension, 0),
+            Stage::Practice | Stage::Comprehension => at(Stage::Teaching, 0),
             Stage::Teaching => at(Stage::Game, self.round),
             Stage::Game => at(Stage::Strategy, self.round),
-            Stage::Strategy if self.round + 1 < rounds => at(Stage::Teaching, self.round + 1),
+            Stage::Strategy if self.round + 1 < flow.rounds => at(Stage::Teaching, self.round + 1),
             Stage::Strategy => at(Stage::Survey, 0),
             Stage::Survey => at(Stage::Completion, 0),
             Stage::Completion | Stage::Done => at(Stage::Done, 0),
+            Stage::ScreenedOut => at(Stage::ScreenedOut, 0),
         }
     }
 
     /// How far through the study, 0..=1, for the progress bar.
-    pub fn progress(self, rounds: u32) -> f64 {
-        let total = 2 + 3 * rounds + 2;
+    pub fn progress(self, flow: Flow) -> f64 {
+        let before = 2 + u32::from(flow.comprehension);
+        let rounds = flow.rounds;
+        let total = before + 3 * rounds + 2;
         let done = match self.stage {
+            Stage::Instructions => 0,
             Stage::Practice => 1,
-            Stage::Teaching => 2 + 3 * self.round,
-            Stage::Game => 3 + 3 * self.round,
-            Stage::Strategy => 4 + 3 * self.round,
-            Stage::Survey => 2 + 3 * rounds,
-            Stage::Completion => 3 + 3 * rounds,
-            Stage::Done => total,
+            Stage::Comprehension => 2,
+            Stage::Teaching => before + 3 * self.round,
+            Stage::Game => before + 1 + 3 * self.round,
+            Stage::Strategy => before + 2 + 3 * self.round,
+            Stage::Survey => before + 3 * rounds,
+            Stage::Completion => before + 1 + 3 * rounds,
+            Stage::Done | Stage::ScreenedOut => total,
         };
         done as f64 / total as f64
     }
@@ -264,9 +294,27 @@ mod tests {
         let mut seen = vec![];
         while p.stage != Stage::Done {
             seen.push((p.stage.as_str(), p.round));
-            p = p.next(2);
+            p = p.next(Flow { rounds: 2, comprehension: false });
         }
         assert_eq!(seen, [("practice", 0), ("teaching", 0), ("game", 0), ("strategy", 0), ("teaching", 1), ("game", 1), ("strategy", 1), ("survey", 0), ("completion", 0)]);
+    }
+
+    #[test]
+    fn a_comprehension_check_comes_between_the_practice_and_the_first_round() {
+        let flow = Flow { rounds: 1, comprehension: true };
+        let mut p = Position { stage: Stage::Instructions, round: 0 };
+        let mut seen = vec![];
+        while p.stage != Stage::Done {
+            seen.push(p.stage.as_str());
+            let next = p.next(flow);
+            assert!(next.progress(flow) > p.progress(flow), "{p:?} -> {next:?}");
+            p = next;
+        }
+        assert_eq!(seen, ["instructions", "practice", "comprehension", "teaching", "game", "strategy", "survey", "completion"]);
+        let out = Position { stage: Stage::ScreenedOut, round: 0 };
+        assert_eq!(out.next(flow), out);
+        assert!(Stage::ScreenedOut.is_final() && Stage::Done.is_final() && !Stage::Comprehension.is_final());
+        assert_eq!(Stage::parse("screened_out"), Some(Stage::ScreenedOut));
     }
 
     #[test]

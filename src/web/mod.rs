@@ -6,6 +6,7 @@ pub mod admin_pages;
 pub mod assets;
 pub mod auth;
 pub mod charts;
+pub mod checks;
 pub mod envelope;
 pub mod error;
 pub mod games;
@@ -78,6 +79,7 @@ pub fn app(state: Arc<AppState>) -> Router {
         .merge(participants::router())
         .merge(games::router())
         .merge(questions::router())
+        .merge(checks::router())
         .merge(teaching::router().layer(compression()))
         .merge(admin::router().layer(compression()))
         .merge(admin_pages::router().layer(compression()))

@@ -45,6 +45,15 @@ pub fn shipped_study() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("study.toml")
 }
 
+/// The shipped study with some lines changed, served by a fresh app.
+pub async fn app_with_study(edit: impl Fn(String) -> String) -> (TestApp, tempfile::TempDir) {
+    let dir = tempfile::tempdir().unwrap();
+    let text = edit(std::fs::read_to_string(shipped_study()).unwrap());
+    let path = dir.path().join("study.toml");
+    std::fs::write(&path, text).unwrap();
+    (spawn_app_with(|a| a.study = path).await, dir)
+}
+
 pub fn config(dir: &std::path::Path) -> Config {
     Config::local(repo_file("study.toml"), dir.join("study.db"), dir.join("teaching.json"), ADMIN_TOKEN.into())
 }
@@ -244,6 +253,17 @@ pub async fn finish_practice(c: &Client, study: &Study) {
     assert_eq!(st, StatusCode::OK);
     let last = play_game(c, study, Game::Practice, "practice", Play::Optimal).await;
     assert_eq!(last["performance_ratio"], 1.0);
+    pass_comprehension(c, study).await;
+}
+
+/// Answers the comprehension check right, when the study has one (the tests know the rules).
+pub async fn pass_comprehension(c: &Client, study: &Study) {
+    let Some(plan) = &study.comprehension else { return };
+    let (st, check) = c.call(Call::Comprehension).await;
+    assert_eq!(st, StatusCode::OK, "{check}");
+    let check: coteach::api::ComprehensionCheck = serde_json::from_value(check).unwrap();
+    let (st, r) = c.call(Call::AnswerComprehension(&coteach::api::client::right_answers(&check, plan))).await;
+    assert_eq!((st, r["passed"].as_bool()), (StatusCode::OK, Some(true)), "{r}");
 }
 
 pub fn all_answers(study: &Study, value: i64) -> Value {

@@ -67,15 +67,6 @@ async fn count(app: &TestApp, sql: &'static str) -> i64 {
     n
 }
 
-/// The shipped study with some lines changed, served by a fresh app.
-async fn app_with_study(edit: impl Fn(String) -> String) -> (TestApp, tempfile::TempDir) {
-    let dir = tempfile::tempdir().unwrap();
-    let text = edit(std::fs::read_to_string(shipped_study()).unwrap());
-    let path = dir.path().join("study.toml");
-    std::fs::write(&path, text).unwrap();
-    (spawn_app_with(|a| a.study = path).await, dir)
-}
-
 #[tokio::test]
 async fn a_demonstration_reported_watched_sooner_than_it_plays_is_refused_too_fast() {
     // The shipped study: min_step_ms = 500.
@@ -245,7 +236,7 @@ async fn every_stage_change_is_stored_with_its_time() {
     let rows: Vec<(String, i64, String)> = sqlx::query_as("SELECT stage, round, entered_at FROM stage_events ORDER BY id").fetch_all(&db).await.unwrap();
     db.close().await;
     let stages: Vec<String> = rows.iter().map(|(s, r, _)| format!("{s}{r}")).collect();
-    let mut want = vec!["practice0".to_string()];
+    let mut want = vec!["practice0".to_string(), "comprehension0".to_string()];
     for r in 0..4 {
         for s in ["teaching", "game", "strategy"] {
             want.push(format!("{s}{r}"));

@@ -3,6 +3,7 @@
 mod admin;
 mod analysis;
 mod bench;
+mod checks;
 mod common;
 mod errors;
 mod exports;

@@ -233,6 +233,36 @@ async fn walk(app: &TestApp) -> String {
     let last = play_game(&c, &app.study, Game::Practice, "practice", Play::Optimal).await;
     assert_eq!(last["done"], true);
 
+    // The comprehension check: a wrong first attempt shows the section that explains the
+    // question again, with the attempts left; the second attempt passes.
+    let plan = app.study.comprehension.as_ref().expect("the shipped study has a comprehension check");
+    assert_eq!(step(app, &token).await, "/study/comprehension");
+    redirects(app, &token, "/study/rounds/0/teaching", "/study/comprehension").await;
+    // As the page escapes them.
+    let html = |s: &str| s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;").replace('\'', "&#39;");
+    let questions: Vec<String> = plan.items.iter().map(|i| html(&i.question)).collect();
+    let mut needles = vec!["attempt 1", "You have 2 attempts.", "name=\"attempt\" value=\"1\""];
+    needles.extend(questions.iter().map(String::as_str));
+    renders(app, t, "/study/comprehension", &needles).await;
+    let wrong = |i: &coteach::study::plan::ComprehensionItem| ((i.correct + 1) % i.options.len()).to_string();
+    let first: Vec<(String, String)> = plan.items.iter().enumerate().map(|(n, i)| (i.id.clone(), if n == 0 { wrong(i) } else { i.correct.to_string() })).collect();
+    let mut fields: Vec<(&str, &str)> = first.iter().map(|(k, v)| (k.as_str(), v.as_str())).collect();
+    fields.push(("attempt", "1"));
+    let p = post_form(app, t, "/study/comprehension", &fields[1..], true).await;
+    assert_eq!(p.status, StatusCode::UNPROCESSABLE_ENTITY, "an unanswered question is asked again: {}", p.body);
+    let p = post_form(app, t, "/study/comprehension", &fields, true).await;
+    assert_eq!(p.location.as_deref(), Some("/study"));
+    assert_eq!(step(app, &token).await, "/study/comprehension");
+    let item = &plan.items[0];
+    let section = coteach::study::plan::INSTRUCTION_SECTIONS.iter().find(|(id, _)| *id == item.section).unwrap().1;
+    let body = renders(app, t, "/study/comprehension", &["attempt 2", "This is your last attempt.", "From the instructions", &html(section), &html(&item.question)]).await;
+    for other in &plan.items[1..] {
+        assert!(!body.contains(&html(&other.question)), "a question answered right is not asked again: {}", other.question);
+    }
+    let right = item.correct.to_string();
+    let p = post_form(app, t, "/study/comprehension", &[(item.id.as_str(), right.as_str()), ("attempt", "2")], true).await;
+    assert_eq!(p.location.as_deref(), Some("/study"));
+
     let (_, me) = c.call(Call::Me).await;
     let rounds = me["rounds"].as_array().unwrap().len();
     for r in me["rounds"].as_array().unwrap() {
@@ -291,7 +321,7 @@ async fn walk(app: &TestApp) -> String {
 
     // The questionnaire: every item, grouped by scale.
     assert_eq!(step(app, &token).await, "/study/survey");
-    let body = renders(app, t, "/study/survey", &["Part 1 of 7", "Strongly disagree", "Strongly agree", "/static/js/survey.js"]).await;
+    let body = renders(app, t, "/study/survey", &["Part 1 of 8", "Strongly disagree", "Strongly agree", "/static/js/survey.js"]).await;
     for item in &app.study.survey.items {
         assert!(body.contains(&format!("name=\"{}\" value=\"7\"", item.id)), "{}", item.id);
     }

@@ -31,6 +31,8 @@ struct CrashBot {
     code: String,
     rng: rand_chacha::ChaCha8Rng,
     acks: Vec<Ack>,
+    /// The shipped study's comprehension check, answered right.
+    check: Option<coteach::study::plan::Comprehension>,
 }
 
 impl CrashBot {
@@ -102,6 +104,12 @@ impl CrashBot {
                 "completion" => {
                     self.send(Call::Complete).await;
                 }
+                "comprehension" => {
+                    let (_, q) = self.send(Call::Comprehension).await;
+                    if let (Ok(q), Some(plan)) = (serde_json::from_value::<api::ComprehensionCheck>(q), &self.check) {
+                        self.send(Call::AnswerComprehension(&api::client::right_answers(&q, plan))).await;
+                    }
+                }
                 "done" => return self.acks,
                 other => panic!("unknown stage {other}"),
             }
@@ -132,6 +140,7 @@ async fn kill_9_under_load_loses_no_acknowledged_turn() {
             code: v["participant_id"].as_str().unwrap().into(),
             rng: rand_chacha::ChaCha8Rng::seed_from_u64(i),
             acks: vec![],
+            check: coteach::study::Study::from_path(&repo_file("study.toml")).unwrap().comprehension,
         });
     }
     let tasks: Vec<_> = bots.into_iter().map(|b| tokio::spawn(b.run())).collect();

@@ -39,6 +39,12 @@ async fn run_doubled(c: &Client, study: &coteach::study::Study) -> String {
     call_twice(c, Call::StartGame(Game::Practice), StatusCode::OK).await;
     let last = play_game(c, study, Game::Practice, "practice", Play::Optimal).await;
     assert_eq!(last["performance_ratio"], 1.0);
+    if let Some(plan) = &study.comprehension {
+        let (_, check) = c.call(Call::Comprehension).await;
+        let answers = coteach::api::client::right_answers(&serde_json::from_value(check).unwrap(), plan);
+        let r = call_twice(c, Call::AnswerComprehension(&answers), StatusCode::OK).await;
+        assert_eq!(r["passed"], true, "{r}");
+    }
     let (_, me) = c.call(Call::Me).await;
     for r in me["rounds"].as_array().unwrap() {
         let i = r["index"].as_u64().unwrap() as usize;

@@ -102,7 +102,10 @@ fn resume_at(state: &AppState, p: &ParticipantRow) -> String {
     let pos = crate::web::position(p);
     let rounds = p.rounds().len() as u32;
     let what = match pos.stage {
-        Stage::Practice => "the instructions and the practice game".to_string(),
+        Stage::Instructions => "the instructions".to_string(),
+        Stage::Practice => "the practice game".to_string(),
+        Stage::Comprehension => "the questions on the game's rules".to_string(),
+        Stage::ScreenedOut => "the end of the study".to_string(),
         Stage::Teaching => format!("round {} of {rounds}, before its game", pos.round + 1),
         Stage::Game => format!("the game of round {} of {rounds}", pos.round + 1),
         Stage::Strategy => format!("the question after round {} of {rounds}", pos.round + 1),

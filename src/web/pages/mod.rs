@@ -7,6 +7,7 @@
 //! (consent, strategy, questionnaire) are plain HTML forms handled here, so they work
 //! without JavaScript.
 
+mod checks;
 mod consent;
 mod study;
 
@@ -32,6 +33,8 @@ pub fn router() -> Router<Arc<AppState>> {
         .route("/study/instructions", get(|| async { Redirect::to("/study/instructions/1") }))
         .route("/study/instructions/{screen}", get(study::instructions))
         .route("/study/practice", get(study::practice))
+        .route("/study/comprehension", get(checks::comprehension).post(checks::comprehension_submit))
+        .route("/study/screened-out", get(checks::screened_out))
         .route("/study/rounds/{round}/teaching", get(study::teaching))
         .route("/study/rounds/{round}/game", get(study::game))
         .route("/study/rounds/{round}/strategy", get(study::strategy).post(study::strategy_submit))
@@ -63,9 +66,9 @@ impl PageMeta {
     }
     /// Moves the progress bar on through the steps of the practice stage (the
     /// instructions' screens, then the practice game) instead of leaving it at their start.
-    pub fn with_progress_within(mut self, part: f64, rounds: u32) -> Self {
+    pub fn with_progress_within(mut self, part: f64, flow: crate::study::Flow) -> Self {
         if let Some(pct) = self.progress {
-            let next = Position { stage: Stage::Teaching, round: 0 }.progress(rounds) * 100.0;
+            let next = Position { stage: Stage::Teaching, round: 0 }.progress(flow) * 100.0;
             let p = pct as f64 + (next - pct as f64) * part.clamp(0.0, 1.0);
             self.progress = Some(p.round().clamp(0.0, 100.0) as u32);
         }
@@ -79,7 +82,7 @@ impl PageMeta {
             Some(p) => {
                 let pos = position(p);
                 let rounds = p.rounds().len() as u32;
-                let pct = (pos.progress(rounds) * 100.0).round().clamp(0.0, 100.0) as u32;
+                let pct = (pos.progress(state.study.flow(rounds as usize)) * 100.0).round().clamp(0.0, 100.0) as u32;
                 (Some(pct), step_label(pos, rounds))
             }
             None => (None, String::new()),
@@ -90,7 +93,8 @@ impl PageMeta {
 
 pub fn step_label(pos: Position, rounds: u32) -> String {
     match pos.stage {
-        Stage::Practice => "Getting started".into(),
+        Stage::Instructions | Stage::Practice | Stage::Comprehension => "Getting started".into(),
+        Stage::ScreenedOut => "Finished".into(),
         Stage::Teaching | Stage::Game | Stage::Strategy => format!("Round {} of {rounds}", pos.round + 1),
         Stage::Survey => "Questionnaire".into(),
         Stage::Completion | Stage::Done => "Finished".into(),
@@ -143,6 +147,9 @@ pub async fn cookie_participant(state: &AppState, headers: &HeaderMap) -> Result
 pub async fn step_url(state: &AppState, p: &ParticipantRow) -> Result<String, ApiError> {
     let pos = position(p);
     Ok(match pos.stage {
+        Stage::Instructions => "/study/instructions/1".into(),
+        Stage::Comprehension => "/study/comprehension".into(),
+        Stage::ScreenedOut => "/study/screened-out".into(),
         Stage::Practice => {
             if crate::app::games::practice_started(state, p).await? {
                 "/study/practice".into()

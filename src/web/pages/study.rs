@@ -35,7 +35,7 @@ fn in_round(stage: Stage, round: i64) -> impl Fn(Position) -> bool {
     move |pos| pos.stage == stage && pos.round as i64 == round
 }
 
-fn kinds(state: &AppState) -> Vec<String> {
+pub(super) fn kinds(state: &AppState) -> Vec<String> {
     state.study.kinds.names().to_vec()
 }
 
@@ -47,23 +47,44 @@ fn figure(state: &AppState, kind: &str) -> String {
     }
 }
 
-fn rounds(p: &ParticipantRow) -> usize {
+pub(super) fn rounds(p: &ParticipantRow) -> usize {
     p.rounds().len()
 }
 
-fn is_explicit(state: &AppState, p: &ParticipantRow) -> bool {
+pub(super) fn is_explicit(state: &AppState, p: &ParticipantRow) -> bool {
     state.study.condition(&p.condition).is_none_or(|c| c.is_explicit())
 }
 
 // ---------------------------------------------------------------- instructions
 
-pub const INSTRUCTION_SCREENS: u32 = 5;
+/// A screen of the instructions, 1-based, as the templates compare it (through references).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Screen(pub u32);
+
+impl Screen {
+    pub fn is(&self, n: u32) -> bool {
+        self.0 == n
+    }
+    /// Whether this screen comes after screen `n`.
+    pub fn after(&self, n: u32) -> bool {
+        n < self.0
+    }
+}
+
+impl std::fmt::Display for Screen {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+pub const INSTRUCTION_SCREENS: u32 = crate::study::plan::INSTRUCTION_SECTIONS.len() as u32;
 
 #[derive(Template)]
 #[template(path = "participant/instructions.html")]
 pub struct InstructionsPage {
     pub page: PageMeta,
-    pub screen: u32,
+    pub title: &'static str,
+    pub screen: Screen,
     pub screens: u32,
     pub rounds: usize,
     pub explicit: bool,
@@ -75,7 +96,7 @@ pub struct InstructionsPage {
 }
 
 pub async fn instructions(State(state): State<Arc<AppState>>, headers: HeaderMap, Path(screen): Path<String>) -> Response {
-    let p = match participant_at(&state, &headers, |pos| pos.stage == Stage::Practice).await {
+    let p = match participant_at(&state, &headers, |pos| matches!(pos.stage, Stage::Instructions | Stage::Practice)).await {
         Ok(p) => p,
         Err(r) => return r,
     };
@@ -86,8 +107,9 @@ pub async fn instructions(State(state): State<Arc<AppState>>, headers: HeaderMap
     let last = screen == INSTRUCTION_SCREENS;
     let t = InstructionsPage {
         page: PageMeta::new(&state, Some(&p), format!("How the game works ({screen} of {INSTRUCTION_SCREENS})"))
-            .with_progress_within((screen - 1) as f64 / (INSTRUCTION_SCREENS + 1) as f64, rounds(&p) as u32),
-        screen,
+            .with_progress_within((screen - 1) as f64 / (INSTRUCTION_SCREENS + 1) as f64, state.study.flow(rounds(&p))),
+        title: crate::study::plan::INSTRUCTION_SECTIONS[screen as usize - 1].1,
+        screen: Screen(screen),
         screens: INSTRUCTION_SCREENS,
         rounds: rounds(&p),
         explicit: is_explicit(&state, &p),
@@ -275,7 +297,7 @@ fn game_page(state: &AppState, p: &ParticipantRow, round: i64) -> Response {
     let title = if practice { "Practice game".to_string() } else { format!("Round {}: the game", round + 1) };
     let mut page = PageMeta::new(state, Some(p), title);
     if practice {
-        page = page.with_progress_within(INSTRUCTION_SCREENS as f64 / (INSTRUCTION_SCREENS + 1) as f64, rounds(p) as u32);
+        page = page.with_progress_within(INSTRUCTION_SCREENS as f64 / (INSTRUCTION_SCREENS + 1) as f64, state.study.flow(rounds(p)));
     }
     let t = GamePage { page, practice, round_number: round + 1, rounds: rounds(p), sheet, kinds, data: script_json(&data) };
     render(StatusCode::OK, &t)
@@ -385,14 +407,18 @@ pub struct SurveyPage {
 fn survey_page(state: &AppState, p: &ParticipantRow, order: &[String], given: Option<&Map<String, Value>>, error: Option<String>) -> SurveyPage {
     let sv = &state.study.survey;
     // The items in this participant's order, in parts as large as the scales (so the page
-    // keeps its rhythm) but not grouped by scale.
+    // keeps its rhythm) but not grouped by scale; the attention items, which belong to no
+    // scale, make the last part longer.
     let mut items: Vec<&crate::study::SurveyItem> = order.iter().filter_map(|id| sv.items.iter().find(|i| &i.id == id)).collect();
     for i in &sv.items {
         if !items.iter().any(|x| x.id == i.id) {
             items.push(i);
         }
     }
-    let sizes: Vec<usize> = sv.scales().iter().map(|s| sv.items.iter().filter(|i| &i.scale == s).count()).collect();
+    let mut sizes: Vec<usize> = sv.scales().iter().map(|s| sv.items.iter().filter(|i| !i.is_attention() && &i.scale == s).count()).collect();
+    if let Some(last) = sizes.last_mut() {
+        *last += sv.items.iter().filter(|i| i.is_attention()).count();
+    }
     let mut groups: Vec<SurveyGroup> = Vec::new();
     let mut number = 0;
     let mut rest = items.into_iter();
