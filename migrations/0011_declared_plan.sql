@@ -121,6 +121,8 @@ CREATE TABLE IF NOT EXISTS comprehension_answers (
 CREATE TABLE IF NOT EXISTS rule_exclusions (
     participant_id  INTEGER NOT NULL REFERENCES participants(id) ON DELETE CASCADE,
     rule            TEXT NOT NULL,
+    -- The rule's position in the study file: a participant is counted under the first.
+    rank            INTEGER NOT NULL CHECK (rank >= 0),
     value           REAL NOT NULL,
     bound           TEXT NOT NULL,
     applied_at      TEXT NOT NULL CHECK (applied_at GLOB '[0-9][0-9][0-9][0-9]-[0-9][0-9]-[0-9][0-9]T[0-9][0-9]:[0-9][0-9]:[0-9][0-9].[0-9][0-9][0-9]Z'),

@@ -6,6 +6,7 @@
 //! - [`inference`]: the hypotheses' tests (one-sided Welch's t and planned contrast, Holm's
 //!   adjustment) and their robustness checks, Cohen's d, Welch's interval of a difference.
 //! - [`power`]: power and sample size of a two-sample t test.
+//! - [`flow`]: the participant flow (CONSORT) and differential attrition.
 //! - [`mixed`]: the primary model, a linear mixed model fitted by REML.
 //! - [`results`]: the results by condition and the tests of H1-H3 from one record per
 //!   participant.
@@ -16,6 +17,7 @@
 //! in `study`.
 
 pub mod descriptive;
+pub mod flow;
 pub mod inference;
 pub mod mixed;
 pub mod power;

@@ -21,7 +21,10 @@ pub struct ParticipantResult {
     /// The participant's public code (the admin pages' address of the participant).
     pub code: String,
     pub condition: String,
+    /// Left out of every statistic: by a declared rule or by the experimenter.
     pub excluded: bool,
+    /// Why: the rules broken, in the study file's order, then `manual`.
+    pub exclusions: Vec<String>,
     pub simulated: bool,
     /// Where the participant is, or stopped: the stage and round.
     pub stage: String,
@@ -61,40 +64,7 @@ impl ParticipantResult {
     }
 }
 
-/// Which participants count: never the excluded; simulated ones as asked.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SimulatedFilter {
-    /// People only (the default for the paper's figures).
-    #[default]
-    Exclude,
-    Include,
-    Only,
-}
-
-impl SimulatedFilter {
-    pub fn parse(s: Option<&str>) -> SimulatedFilter {
-        match s {
-            Some("include") => SimulatedFilter::Include,
-            Some("only") => SimulatedFilter::Only,
-            _ => SimulatedFilter::Exclude,
-        }
-    }
-    pub fn keeps(self, simulated: bool) -> bool {
-        match self {
-            SimulatedFilter::Exclude => !simulated,
-            SimulatedFilter::Include => true,
-            SimulatedFilter::Only => simulated,
-        }
-    }
-    pub fn as_str(self) -> &'static str {
-        match self {
-            SimulatedFilter::Exclude => "exclude",
-            SimulatedFilter::Include => "include",
-            SimulatedFilter::Only => "only",
-        }
-    }
-}
+pub use crate::study::selection::SimulatedFilter;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct ConditionResult {
@@ -329,6 +299,7 @@ mod tests {
             code: format!("P{id}"),
             condition: condition.into(),
             excluded: false,
+            exclusions: vec![],
             simulated: false,
             stage: stage.into(),
             round: ratios.len() as i64,

@@ -153,17 +153,23 @@ pub async fn participants_and_results(s: &Context, q: &FilterQuery) -> AppResult
     let store = &s.store;
     let participants: Vec<ParticipantRow> = store.participants().await?.into_iter().filter(|p| q.in_scope(&s.version, p)).collect();
     let games = store.games().await?;
+    let by_rule = store.rule_exclusions().await?;
     let strategies = store.strategy_answers().await?;
     let answers = store.survey_answers().await?;
     let since = minutes_ago(s.study.active_window_minutes);
     let mut by_id: HashMap<i64, ParticipantResult> = participants
         .iter()
         .map(|p| {
+            let mut exclusions: Vec<String> = by_rule.iter().filter(|r| r.participant_id == p.id).map(|r| r.rule.clone()).collect();
+            if p.excluded {
+                exclusions.push("manual".into());
+            }
             let record = ParticipantResult {
                 id: p.id,
                 code: p.code.clone(),
                 condition: p.condition.clone(),
-                excluded: p.excluded,
+                excluded: !exclusions.is_empty(),
+                exclusions,
                 simulated: p.simulated,
                 stage: p.stage.as_str().to_string(),
                 round: p.round,

@@ -6,6 +6,7 @@
 pub mod admin;
 pub mod checks;
 pub mod enrolment;
+pub mod exclusions;
 pub mod figures;
 pub mod games;
 pub mod live;

@@ -115,6 +115,8 @@ pub async fn finish(s: &Context, p: &ParticipantRow) -> AppResult<Completion> {
         tx.end_read().await?;
         return Err(AppError::wrong_stage("the study is already complete"));
     }
+    // The declared rules, with the completion: applied to everyone alike, never later by hand.
+    super::exclusions::apply(&mut tx, &s.study, p.id).await?;
     tx.commit().await?;
     let redirect_url = s.study.completion_url.as_ref().map(|u| u.replace("{code}", &code));
     Ok(Completion { completion_code: code, redirect_url })

@@ -82,16 +82,25 @@ impl Exporter<'_> {
         let actions = || std::iter::once("none".to_string()).chain(study.kinds.names().iter().cloned()).collect();
         let owned = |v: &[&str]| v.iter().map(|s| s.to_string()).collect();
         Some(match column {
+            "condition" if table == Table::Flow => study.conditions.iter().map(|c| c.name.clone()).chain(std::iter::once("all".to_string())).collect(),
             "condition" => study.conditions.iter().map(|c| c.name.clone()).collect(),
             // Practice games are in rounds.csv and turns.csv, flagged.
             "configuration" => configurations().chain(std::iter::once(study.practice.name.clone())).collect(),
             "strategy_choice" => configurations().collect(),
             "stage" => Stage::ALL.iter().map(|s| s.as_str().to_string()).collect(),
-            "status" if table == Table::ProlificApprovals => owned(&["APPROVE", "REVIEW"]),
+            "status" if table == Table::ProlificApprovals => owned(&["APPROVE", "RETURN", "REVIEW"]),
             "status" => owned(&["completed", "active", "abandoned"]),
             "human" | "robot" | "optimal_human" => actions(),
             "item" => study.survey.items.iter().map(|i| i.id.clone()).collect(),
             "scale" => study.survey.scales(),
+            "check" => study
+                .comprehension
+                .iter()
+                .flat_map(|c| c.items.iter().map(|i| i.id.clone()))
+                .chain(study.survey.items.iter().filter(|i| i.is_attention()).map(|i| i.id.clone()))
+                .collect(),
+            "kind" if table == Table::Checks => owned(&["comprehension", "attention"]),
+            "table" if table == Table::Flow => owned(&["flow", "broken"]),
             "material" => owned(&["demonstration", "score_sheet"]),
             "phase" => owned(&["pilot", "live", "simulated"]),
             "action" if table == Table::Audit => owned(&["exclude", "include", "delete", "phase"]),

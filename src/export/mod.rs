@@ -5,8 +5,10 @@
 //! command holds a whole table in memory.
 
 mod audit;
+mod checks;
 mod codebook;
 pub mod datapackage;
+pub mod flow;
 mod items;
 mod participants;
 mod platform_ids;
@@ -45,6 +47,8 @@ pub enum Table {
     TeachingViews,
     TeachingPlays,
     StageEvents,
+    Checks,
+    Flow,
     Codebook,
     Audit,
     PlatformIds,
@@ -54,7 +58,7 @@ pub enum Table {
 
 impl Table {
     /// The analysis tables and the codebook, as the zip holds them.
-    pub const ANALYSIS: [Table; 10] = [
+    pub const ANALYSIS: [Table; 12] = [
         Table::Participants,
         Table::Rounds,
         Table::Turns,
@@ -63,6 +67,8 @@ impl Table {
         Table::TeachingViews,
         Table::TeachingPlays,
         Table::StageEvents,
+        Table::Checks,
+        Table::Flow,
         Table::Audit,
         Table::Codebook,
     ];
@@ -87,6 +93,8 @@ impl Table {
             Table::TeachingViews => "teaching_views.csv",
             Table::TeachingPlays => "teaching_plays.csv",
             Table::StageEvents => "stage_events.csv",
+            Table::Checks => "checks.csv",
+            Table::Flow => "flow.csv",
             Table::Codebook => "codebook.csv",
             Table::Audit => "audit.csv",
             Table::PlatformIds => "platform_ids_CONFIDENTIAL.csv",
@@ -197,7 +205,8 @@ pub struct Exporter<'a> {
 
 fn rows_to_csv(rows: Vec<Vec<String>>) -> anyhow::Result<Vec<u8>> {
     let mut w = csv::WriterBuilder::new().from_writer(Vec::new());
-    for r in rows {
+    // A writer's row of nothing stands for a row it leaves out.
+    for r in rows.into_iter().filter(|r| !r.is_empty()) {
         w.write_record(&r)?;
     }
     w.into_inner().map_err(|e| anyhow::anyhow!("csv: {e}"))
@@ -227,6 +236,11 @@ impl Exporter<'_> {
         People { simulated: self.simulated, version: self.version.as_deref() }
     }
 
+    /// The same participants, as the one definition of a selection says it.
+    pub fn selection(&self) -> crate::study::selection::Selection {
+        crate::study::selection::Selection { version: self.version.clone(), phase: crate::study::selection::PhaseChoice::All, simulated: self.simulated }
+    }
+
     /// The header of a table, as its codebook rows name it.
     pub fn columns(&self, table: Table) -> Vec<(String, &'static str, String)> {
         match table {
@@ -238,6 +252,8 @@ impl Exporter<'_> {
             Table::TeachingViews => with_who(teaching_views::COLUMNS),
             Table::TeachingPlays => with_who(teaching_plays::COLUMNS),
             Table::StageEvents => with_who(stage_events::COLUMNS),
+            Table::Checks => with_who(checks::COLUMNS),
+            Table::Flow => fixed(flow::COLUMNS),
             Table::Codebook => fixed(codebook::COLUMNS),
             Table::Audit => fixed(audit::COLUMNS),
             Table::PlatformIds => fixed(platform_ids::COLUMNS),
@@ -260,6 +276,8 @@ impl Exporter<'_> {
             Table::TeachingViews => teaching_views::write(self, sink).await,
             Table::TeachingPlays => teaching_plays::write(self, sink).await,
             Table::StageEvents => stage_events::write(self, sink).await,
+            Table::Checks => checks::write(self, sink).await,
+            Table::Flow => flow::write(self, sink).await,
             Table::Codebook => codebook::write(self, sink).await,
             Table::Audit => audit::write(self, sink).await,
             Table::PlatformIds => platform_ids::write(self, sink).await,

@@ -8,8 +8,12 @@ use crate::store::export_rows::FinishedExport;
 
 pub(super) const APPROVAL_COLUMNS: &[Column] = &[
     Column("participant_id", "string", "recruiting-platform participant id: CONFIDENTIAL"),
-    Column("status", "factor", "APPROVE, or REVIEW when the experimenter excluded the participant"),
-    Column("reason", "string", "why the submission needs a review (the exclusion reason); NA for APPROVE"),
+    Column(
+        "status",
+        "factor",
+        "APPROVE; RETURN for a participant screened out by the comprehension check (asked to return the submission, not rejected); REVIEW for one excluded by a declared rule or by the experimenter",
+    ),
+    Column("reason", "string", "why: the rule broken with what was measured and the bound, the experimenter's reason, or the screening; NA for APPROVE"),
     Column("completion_code", "string", "the completion code the participant was given"),
 ];
 
@@ -20,11 +24,17 @@ pub(super) const BONUS_COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write_approvals(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    keyset(sink, 0, |after| ex.store.export_finished_on_platform(after, PAGE), |r| r.id, approval).await
+    keyset(sink, 0, |after| ex.store.export_finished_on_platform(after, PAGE), |r| r.id, |r| approval(ex, r)).await
 }
 
-fn approval(r: &FinishedExport) -> Vec<String> {
-    let (status, reason) = if r.excluded {
+fn approval(ex: &Exporter<'_>, r: &FinishedExport) -> Vec<String> {
+    let (status, reason) = if r.stage == crate::study::Stage::ScreenedOut {
+        ("RETURN", Some("screened out by the comprehension check: asked to return the submission".to_string()))
+    } else if let Some(rule) = &r.rule {
+        let why = ex.study.exclusions.iter().find(|x| &x.id == rule).map(|x| x.reason.clone()).unwrap_or_default();
+        let measured = r.rule_value.map(|v| format!(", measured {v}, bound {}", r.rule_bound.as_deref().unwrap_or("?"))).unwrap_or_default();
+        ("REVIEW", Some(format!("exclusion rule {rule}: {why}{measured}")))
+    } else if r.excluded {
         ("REVIEW", Some(r.exclusion_reason.clone().filter(|s| !s.trim().is_empty()).unwrap_or_else(|| "excluded by the experimenter".into())))
     } else {
         ("APPROVE", None)
@@ -42,7 +52,8 @@ pub(super) async fn write_bonuses(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow:
         after = last.id;
         let rows: Vec<Vec<String>> = page
             .iter()
-            .filter(|r| !r.excluded)
+            // Excluded or screened-out participants are reviewed or returned, not rewarded.
+            .filter(|r| !r.excluded && r.rule.is_none() && r.stage != crate::study::Stage::ScreenedOut)
             .filter_map(|r| {
                 let amount = rule.amount(r.mean_ratio.unwrap_or(0.0));
                 (amount > 0.0).then(|| vec![text(&r.prolific_pid), format!("{amount:.2}")])

@@ -387,7 +387,10 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
 
     let sv = api.survey().await?;
     let (min, max) = (sv.min, sv.max);
-    let items: Vec<SurveyItem> = sv.items.into_iter().map(|i| SurveyItem { id: i.id, scale: i.scale, text: i.text, reverse: i.reverse, attention: None }).collect();
+    // An attention item's passing answers come from the study file (the page does not send
+    // them): every bot reads the instruction and follows it.
+    let passing = |id: &str| study.survey.items.iter().find(|i| i.id == id).and_then(|i| i.attention.clone());
+    let items: Vec<SurveyItem> = sv.items.into_iter().map(|i| SurveyItem { attention: passing(&i.id), id: i.id, scale: i.scale, text: i.text, reverse: i.reverse }).collect();
     let signal = match bot {
         BotKind::Random => SurveySignal::Random,
         _ => {

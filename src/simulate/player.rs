@@ -214,6 +214,9 @@ pub fn survey_answers(items: &[SurveyItem], min: i64, max: i64, signal: SurveySi
     items
         .iter()
         .map(|item| {
+            if let Some(pass) = item.attention.as_ref().and_then(|p| p.first()) {
+                return (item.id.clone(), *pass);
+            }
             let x = match signal {
                 SurveySignal::Random => rng.random_range(min..=max),
                 SurveySignal::Learner { confidence, performance } => {

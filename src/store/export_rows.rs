@@ -6,7 +6,7 @@
 //! numbers each parameter as it is bound, so no query counts its placeholders by hand.
 
 use super::{Store, StoreError, StoreResult};
-use crate::analysis::results::SimulatedFilter;
+use crate::study::selection::SimulatedFilter;
 use crate::study::{Phase, Stage};
 use sqlx::sqlite::SqliteRow;
 use sqlx::{FromRow, QueryBuilder, Sqlite};
@@ -20,8 +20,13 @@ pub struct People<'a> {
     pub version: Option<&'a str>,
 }
 
-/// The participant columns that lead every per-participant file (`Who`).
-const WHO: &str = "p.code, p.condition, p.excluded, p.simulated, p.study_version, p.phase";
+/// The participant columns that lead every per-participant file (`Who`). `excluded`: left
+/// out of the analysis, by the experimenter or by a declared rule.
+const WHO: &str = "p.code, p.condition, (p.excluded OR EXISTS (SELECT 1 FROM rule_exclusions r WHERE r.participant_id = p.id)) AS excluded, p.simulated, p.study_version, p.phase";
+
+/// The first declared rule that excluded participant `p`, else `manual` for the
+/// experimenter's exclusion; NULL when included.
+const EXCLUDED_BY: &str = "COALESCE((SELECT r.rule FROM rule_exclusions r WHERE r.participant_id = p.id ORDER BY r.rank LIMIT 1), CASE WHEN p.excluded THEN 'manual' END)";
 
 /// Who a row of a per-participant file is about: the same six columns lead every file.
 #[derive(Debug, Clone, FromRow)]
@@ -61,6 +66,9 @@ pub struct ParticipantExport {
     pub round: i64,
     pub demographics: String,
     pub exclusion_reason: Option<String>,
+    pub excluded_by: Option<String>,
+    /// Every declared rule broken, in the study file's order, `|`-separated.
+    pub rules_broken: Option<String>,
     pub completion_code: Option<String>,
     pub created_at: String,
     pub last_seen_at: String,
@@ -128,6 +136,20 @@ pub struct SurveyExport {
     pub shown_position: Option<i64>,
 }
 
+/// An answer to the comprehension check, by attempt.
+#[derive(Debug, Clone, FromRow)]
+pub struct ComprehensionExport {
+    #[sqlx(flatten)]
+    pub who: Who,
+    pub participant_id: i64,
+    pub attempt: i64,
+    pub item_id: String,
+    pub answer: i64,
+    pub correct: bool,
+    pub answered_at: String,
+    pub ms: Option<i64>,
+}
+
 /// A demonstration served (or the score sheet shown) in a round, with its plays.
 #[derive(Debug, Clone, FromRow)]
 pub struct ViewExport {
@@ -178,13 +200,19 @@ pub struct StageExport {
     pub left_at: Option<String>,
 }
 
-/// A participant who finished, as the platform must hear of them to pay.
+/// A participant who finished or was screened out, as the platform must hear of them to pay.
 #[derive(Debug, Clone, FromRow)]
 pub struct FinishedExport {
     pub id: i64,
     pub prolific_pid: String,
+    pub stage: Stage,
+    /// By the experimenter.
     pub excluded: bool,
     pub exclusion_reason: Option<String>,
+    /// The first declared rule broken, with what was measured and the bound.
+    pub rule: Option<String>,
+    pub rule_value: Option<f64>,
+    pub rule_bound: Option<String>,
     pub completion_code: Option<String>,
     pub mean_ratio: Option<f64>,
 }
@@ -226,7 +254,9 @@ impl Store {
     pub async fn export_participants(&self, after: i64, people: People<'_>, limit: i64) -> StoreResult<Vec<ParticipantExport>> {
         let mut q = select(
             &format!(
-                "p.id, p.latin_row, p.round_order, p.stage, p.round, p.demographics, p.exclusion_reason, p.completion_code, p.created_at, p.last_seen_at, p.completed_at,
+                "p.id, p.latin_row, p.round_order, p.stage, p.round, p.demographics, p.exclusion_reason, {EXCLUDED_BY} AS excluded_by,
+                 (SELECT group_concat(rule, '|') FROM (SELECT r.rule FROM rule_exclusions r WHERE r.participant_id = p.id ORDER BY r.rank)) AS rules_broken,
+                 p.completion_code, p.created_at, p.last_seen_at, p.completed_at,
                  (SELECT COUNT(*) FROM games g WHERE g.participant_id = p.id AND g.round >= 0 AND g.done = 1) AS rounds_finished,
                  {MEAN_RATIO} AS mean_ratio,
                  (SELECT AVG(s.correct) FROM strategy_answers s WHERE s.participant_id = p.id) AS strategy_accuracy"
@@ -281,6 +311,17 @@ impl Store {
         self.page(q, "a.participant_id, a.item_id", limit).await
     }
 
+    /// Comprehension answers after `(participant, attempt, item)`.
+    pub async fn export_comprehension(&self, after: (i64, i64, &str), people: People<'_>, limit: i64) -> StoreResult<Vec<ComprehensionExport>> {
+        let mut q = select(
+            "a.participant_id, a.attempt, a.item_id, a.answer, a.correct, a.answered_at, a.ms",
+            "comprehension_answers a JOIN participants p ON p.id = a.participant_id",
+            people,
+        );
+        q.push(" AND (a.participant_id, a.attempt, a.item_id) > (").push_bind(after.0).push(", ").push_bind(after.1).push(", ").push_bind(after.2.to_string()).push(")");
+        self.page(q, "a.participant_id, a.attempt, a.item_id", limit).await
+    }
+
     /// Teaching views after `(participant, round, demonstration)`.
     pub async fn export_views(&self, after: (i64, i64, i64), people: People<'_>, limit: i64) -> StoreResult<Vec<ViewExport>> {
         let mut q = select(
@@ -329,9 +370,10 @@ impl Store {
     /// Finished participants who came with a platform id, after participant `after`.
     pub async fn export_finished_on_platform(&self, after: i64, limit: i64) -> StoreResult<Vec<FinishedExport>> {
         let mut q = QueryBuilder::new(format!(
-            "SELECT p.id, x.prolific_pid, p.excluded, p.exclusion_reason, p.completion_code, {MEAN_RATIO} AS mean_ratio
+            "SELECT p.id, x.prolific_pid, p.stage, p.excluded, p.exclusion_reason, r.rule, r.value AS rule_value, r.bound AS rule_bound, p.completion_code, {MEAN_RATIO} AS mean_ratio
              FROM platform_ids x JOIN participants p ON p.id = x.participant_id
-             WHERE p.completed_at IS NOT NULL AND x.prolific_pid IS NOT NULL AND p.id > "
+             LEFT JOIN rule_exclusions r ON r.participant_id = p.id AND r.rank = (SELECT MIN(rank) FROM rule_exclusions m WHERE m.participant_id = p.id)
+             WHERE (p.completed_at IS NOT NULL OR p.stage = 'screened_out') AND x.prolific_pid IS NOT NULL AND p.id > "
         ));
         q.push_bind(after);
         self.page(q, "p.id", limit).await

@@ -4,8 +4,10 @@
 //! performance ratio). Statistics across participants are in `analysis`.
 
 pub mod bundle;
+pub mod exclusions;
 pub mod file;
 pub mod plan;
+pub mod selection;
 pub mod turn;
 pub mod version;
 

@@ -251,7 +251,9 @@ async fn results_exclusion_and_exports_match_the_database() {
             let raw = header.iter().position(|c| c == "raw").unwrap();
             let scored = header.iter().position(|c| c == "scored").unwrap();
             let rev = header.iter().position(|c| c == "reverse").unwrap();
-            for r in &rows {
+            let attention = header.iter().position(|c| c == "attention").unwrap();
+            // An attention item is scored in no scale.
+            for r in rows.iter().filter(|r| r[attention] == *"FALSE") {
                 let (a, b): (i64, i64) = (r[raw].parse().unwrap(), r[scored].parse().unwrap());
                 assert_eq!(b, if &r[rev] == "TRUE" { 8 - a } else { a });
             }

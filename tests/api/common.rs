@@ -21,8 +21,9 @@ pub struct TestApp {
 }
 
 /// A file of the repository. `study.toml` is the shipped study with `min_step_ms = 0`
-/// added (written once per test run): the tests post `viewed` without watching, so the
-/// too-fast check is off for them, except where a test turns it on in its own copy.
+/// and without its exclusion rules (written once per test run): the tests post `viewed`
+/// without watching and finish in milliseconds, so the too-fast check and the rules are
+/// off for them, except where a test turns them on in its own copy.
 pub fn repo_file(name: &str) -> PathBuf {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(name);
     if name != "study.toml" {
@@ -32,12 +33,29 @@ pub fn repo_file(name: &str) -> PathBuf {
     COPY.get_or_init(|| {
         let text = std::fs::read_to_string(&path).unwrap();
         assert!(text.contains("\nmin_step_ms = 500\n"), "the shipped study sets min_step_ms = 500");
-        let text = text.replacen("\nmin_step_ms = 500\n", "\nmin_step_ms = 0\n", 1);
+        let text = without_exclusions(&text.replacen("\nmin_step_ms = 500\n", "\nmin_step_ms = 0\n", 1));
         let copy = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("study-min-step-0-{}.toml", std::process::id()));
         std::fs::write(&copy, text).unwrap();
         copy
     })
     .clone()
+}
+
+/// A study file's text without its `[[exclusions]]` tables.
+pub fn without_exclusions(text: &str) -> String {
+    let mut out = String::new();
+    let mut skipping = false;
+    for line in text.lines() {
+        if line.starts_with('[') {
+            skipping = line.trim() == "[[exclusions]]";
+        }
+        if !skipping {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    assert!(!out.contains("[[exclusions]]"));
+    out
 }
 
 /// The shipped study file itself, as it is in the repository.
