@@ -14,6 +14,7 @@ macro_rules! embedded {
 
 /// Every file under `static/`, by its path there, in byte order of the path.
 static FILES: &[(&str, &[u8])] = embedded![
+    "admin-dashboard.js",
     "admin.css",
     "admin.js",
     "css/site.css",

@@ -2,7 +2,6 @@
 //! Each module owns one resource and its `Router`; `app` merges them.
 
 pub mod admin;
-pub mod admin_pages;
 pub mod assets;
 pub mod auth;
 pub mod charts;
@@ -82,7 +81,6 @@ pub fn app(state: Arc<AppState>) -> Router {
         .merge(checks::router())
         .merge(teaching::router().layer(compression()))
         .merge(admin::router().layer(compression()))
-        .merge(admin_pages::router().layer(compression()))
         .merge(pages::router().layer(compression()))
         .fallback(not_found)
         .layer(axum::middleware::from_fn_with_state(state.clone(), envelope::envelope))

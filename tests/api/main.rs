@@ -5,6 +5,7 @@ mod analysis;
 mod bench;
 mod checks;
 mod common;
+mod dashboard;
 mod errors;
 mod exports;
 mod flow;

@@ -41,6 +41,18 @@ test("the dashboard's tables fit their figures and the live monitor shows who is
     assert.match(await live.textContent(), new RegExp(enrolled.participant_id));
     assert.match(await live.textContent(), /practice/);
 
+    // Someone enrols after the page loaded: the script shows them within its 20 s, in place
+    // (the page is not loaded again), and the status line says what changed.
+    assert.equal(await page.locator("meta[http-equiv]").count(), 0, "no meta refresh");
+    await page.evaluate(() => { window.notReloaded = true; });
+    const later = await (await fetch(`${base}/api/v1/participants`, {
+      method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify({ consent: true }),
+    })).json();
+    await page.waitForFunction((code) => document.getElementById("live").textContent.includes(code), later.participant_id, { timeout: 30000 });
+    assert.equal(await page.evaluate(() => window.notReloaded), true, "refreshed in place");
+    assert.match(await page.locator("#figures-status").textContent(), /Live monitor: 2 active, 0 idle/);
+    assert.match(await page.locator("#figures-note").textContent(), /last at/);
+
     // Monitor, laptops and a small laptop.
     for (const [width, height] of [[1440, 900], [1366, 768], [1280, 800], [1024, 768]]) {
       await page.setViewportSize({ width, height });

@@ -1,69 +1,30 @@
-//! The experimenter's JSON side and the streamed CSV exports. The HTML dashboard is in
-//! `admin_pages`; both call the use cases of `app::admin`.
+//! `GET /admin/export/{file}`: one CSV streamed as it is read, the data package, an analysis
+//! script, or the zip of all analysis tables with the scripts, under the dashboard's filter.
+//! Errors are SPEC's JSON: scripts and tools download these.
 
-use super::AppState;
-use super::auth::Admin;
-use super::error::{ApiError, ApiResult};
-use crate::analysis::results::{Results, SimulatedFilter};
-use crate::api::{Exclusion, LiveMonitor, ParticipantDetail, ParticipantList, Summary};
-use crate::app::admin::{FilterQuery, participant_detail, participant_list, set_exclusion, study_results, summary};
-use crate::app::monitor::live_monitor;
+use crate::analysis::results::SimulatedFilter;
+use crate::app::admin::FilterQuery;
 use crate::export::{Exporter, Sink, Table, ZIP_NAME, datapackage, zip_files};
-use axum::body::{Body, Bytes};
+use crate::web::AppState;
+use crate::web::auth::Admin;
+use crate::web::error::{ApiError, ApiResult};
+use axum::Json;
+use axum::body::Body;
 use axum::extract::{Path, Query, State};
-use axum::http::{HeaderMap, StatusCode, header};
+use axum::http::header;
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post};
-use axum::{Json, Router};
 use std::sync::Arc;
-
-pub fn router() -> Router<Arc<AppState>> {
-    Router::new()
-        .route("/api/v1/admin/summary", get(summary_api))
-        .route("/api/v1/admin/results", get(results_api))
-        .route("/api/v1/admin/live", get(live_api))
-        .route("/api/v1/admin/participants", get(participants_api))
-        .route("/api/v1/admin/participants/{code}", get(participant_api))
-        .route("/api/v1/admin/participants/{code}/exclusion", post(exclusion_api))
-        .route("/admin/export/{file}", get(export))
-}
-
-async fn summary_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Summary>> {
-    Ok(Json(summary(&s, &q).await?))
-}
-
-async fn results_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Results>> {
-    Ok(Json(study_results(&s, &q).await?))
-}
-
-async fn participants_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<ParticipantList>> {
-    Ok(Json(participant_list(&s, &q).await?))
-}
-
-async fn live_api(State(s): State<Arc<AppState>>, _: Admin) -> ApiResult<Json<LiveMonitor>> {
-    Ok(Json(live_monitor(&s).await?))
-}
-
-async fn participant_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Path<String>) -> ApiResult<Json<ParticipantDetail>> {
-    Ok(Json(participant_detail(&s, &code).await?))
-}
-
-async fn exclusion_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
-    let e: Exclusion = super::json_body(&headers, &body)?;
-    set_exclusion(&s, &code, &e).await?;
-    Ok(StatusCode::NO_CONTENT)
-}
 
 fn exporter(s: &AppState, simulated: SimulatedFilter, version: Option<String>) -> Exporter<'_> {
     Exporter { store: &s.store, study: &s.study, bundle: &s.bundle, robots: &s.robots, simulated, version }
 }
 
 /// Streams one CSV (or the zip of all analysis tables) to the client.
-async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<String>, Query(q): Query<FilterQuery>) -> ApiResult<Response> {
+pub(super) async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<String>, Query(q): Query<FilterQuery>) -> ApiResult<Response> {
     let filter = q.simulated();
     let version = q.version(&s.version);
     if file == ZIP_NAME {
-        let dir = std::env::temp_dir().join(format!("coteach-export-{}", super::auth::new_token()));
+        let dir = std::env::temp_dir().join(format!("coteach-export-{}", crate::web::auth::new_token()));
         let exporter = exporter(&s, filter, version.clone());
         let files = exporter.write_dir(&dir, false).await.map_err(|e| ApiError::internal("export", e))?;
         let zip_path = dir.join(ZIP_NAME);

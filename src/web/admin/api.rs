@@ -1,0 +1,52 @@
+//! The experimenter's JSON API (`/api/v1/admin/...`): the summary, results, live monitor,
+//! participant list and detail, and exclusion, each answering SPEC's JSON.
+
+use crate::analysis::results::Results;
+use crate::api::{Exclusion, LiveMonitor, ParticipantDetail, ParticipantList, Summary};
+use crate::app::admin::{FilterQuery, participant_detail, participant_list, set_exclusion, study_results, summary};
+use crate::app::monitor::live_monitor;
+use crate::web::AppState;
+use crate::web::auth::Admin;
+use crate::web::error::ApiResult;
+use axum::body::Bytes;
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, StatusCode};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use std::sync::Arc;
+
+pub(super) fn router() -> Router<Arc<AppState>> {
+    Router::new()
+        .route("/api/v1/admin/summary", get(summary_api))
+        .route("/api/v1/admin/results", get(results_api))
+        .route("/api/v1/admin/live", get(live_api))
+        .route("/api/v1/admin/participants", get(participants_api))
+        .route("/api/v1/admin/participants/{code}", get(participant_api))
+        .route("/api/v1/admin/participants/{code}/exclusion", post(exclusion_api))
+}
+
+async fn summary_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Summary>> {
+    Ok(Json(summary(&s, &q).await?))
+}
+
+async fn results_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Results>> {
+    Ok(Json(study_results(&s, &q).await?))
+}
+
+async fn participants_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<ParticipantList>> {
+    Ok(Json(participant_list(&s, &q).await?))
+}
+
+async fn live_api(State(s): State<Arc<AppState>>, _: Admin) -> ApiResult<Json<LiveMonitor>> {
+    Ok(Json(live_monitor(&s).await?))
+}
+
+async fn participant_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Path<String>) -> ApiResult<Json<ParticipantDetail>> {
+    Ok(Json(participant_detail(&s, &code).await?))
+}
+
+async fn exclusion_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
+    let e: Exclusion = crate::web::json_body(&headers, &body)?;
+    set_exclusion(&s, &code, &e).await?;
+    Ok(StatusCode::NO_CONTENT)
+}

@@ -1,0 +1,63 @@
+//! `GET /admin/participants`: the participants under the list's filters, newest first.
+
+use super::AdminPage;
+use crate::app::admin::{FilterQuery, filtered_participants, status};
+use crate::store::minutes_ago;
+use crate::web::AppState;
+use crate::web::error::ApiError;
+use askama::Template;
+use askama_web::WebTemplate;
+use axum::extract::{Query, State};
+use axum::response::{IntoResponse, Response};
+use std::sync::Arc;
+
+struct ListRow {
+    code: String,
+    condition: String,
+    stage: String,
+    status: String,
+    excluded: bool,
+    reason: String,
+    simulated: bool,
+    created_at: String,
+}
+
+#[derive(Template, WebTemplate)]
+#[template(path = "admin/participants.html")]
+struct ParticipantsPage {
+    title: String,
+    rows: Vec<ListRow>,
+    conditions: Vec<String>,
+    condition: String,
+    stage: String,
+    excluded: String,
+    simulated: String,
+}
+
+pub(super) async fn participants(State(s): State<Arc<AppState>>, _: AdminPage, Query(q): Query<FilterQuery>) -> Result<Response, ApiError> {
+    let since = minutes_ago(s.study.active_window_minutes);
+    let list = filtered_participants(&s, &q).await?;
+    let rows = list
+        .iter()
+        .map(|p| ListRow {
+            code: p.code.clone(),
+            condition: p.condition.clone(),
+            stage: if p.stage.has_round() { format!("{} (round {})", p.stage.as_str(), p.round) } else { p.stage.as_str().to_string() },
+            status: status(p, &since).into(),
+            excluded: p.excluded,
+            reason: p.exclusion_reason.clone().unwrap_or_default(),
+            simulated: p.simulated,
+            created_at: p.created_at.clone(),
+        })
+        .collect();
+    Ok(ParticipantsPage {
+        title: s.study.title.clone(),
+        rows,
+        conditions: s.study.conditions.iter().map(|c| c.name.clone()).collect(),
+        condition: q.condition.clone().unwrap_or_default(),
+        stage: q.stage.clone().unwrap_or_default(),
+        excluded: q.excluded.clone().unwrap_or_default(),
+        simulated: q.simulated.clone().unwrap_or_else(|| "include".into()),
+    }
+    .into_response())
+}
