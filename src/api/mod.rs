@@ -383,11 +383,25 @@ pub struct ParticipantEntry {
     pub stage: String,
     pub round: i64,
     pub status: String,
+    /// Excluded by the experimenter (`exclusion_reason` says why).
     pub excluded: bool,
     pub exclusion_reason: Option<String>,
+    /// Every exclusion, in the study file's order of its rules: rule ids, then `manual`.
+    #[serde(default)]
+    pub excluded_by: Vec<String>,
     pub simulated: bool,
     pub created_at: String,
     pub completed_at: Option<String>,
+}
+
+/// A declared exclusion rule a participant broke: what was measured against the bound.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RuleBreach {
+    pub rule: String,
+    pub reason: String,
+    pub value: f64,
+    pub bound: String,
+    pub applied_at: String,
 }
 
 /// `GET /api/v1/admin/participants/{code}`.
@@ -401,8 +415,12 @@ pub struct ParticipantDetail {
     pub rounds: Vec<RoundRef>,
     pub latin_row: i64,
     pub simulated: bool,
+    /// Excluded by the experimenter (`exclusion_reason` says why).
     pub excluded: bool,
     pub exclusion_reason: Option<String>,
+    /// The study's exclusion rules this participant broke, when they finished.
+    #[serde(default)]
+    pub rule_exclusions: Vec<RuleBreach>,
     /// As stored: the study file decides the answers' names and types.
     pub demographics: Value,
     pub created_at: String,

@@ -6,12 +6,13 @@ use super::{AppError, AppResult, Context};
 use crate::analysis::descriptive::mean_se;
 use crate::analysis::results::{ParticipantResult, Results, RoundResult, SimulatedFilter, results};
 use crate::api::{
-    Balance, ConditionSummary, Exclusion, Fluency, GameDetail, ParticipantDetail, ParticipantEntry, ParticipantList, PerKind, Stat, StrategyDetail, Summary, SurveyDetail,
-    TurnDetail,
+    Balance, ConditionSummary, Exclusion, Fluency, GameDetail, ParticipantDetail, ParticipantEntry, ParticipantList, PerKind, RuleBreach, Stat, StrategyDetail, Summary,
+    SurveyDetail, TurnDetail,
 };
 use crate::game::{Counts, State as GameState};
 use crate::store::{ParticipantRow, minutes_ago};
 use crate::study::Phase;
+use crate::study::selection::{PhaseChoice, Selection};
 use serde::Deserialize;
 use serde_json::Value;
 use std::collections::{BTreeMap, HashMap};
@@ -51,6 +52,19 @@ impl FilterQuery {
             Some("all") => true,
             Some(x) => x == phase.as_str(),
         }
+    }
+
+    /// The page's filter as a `Selection` (the flow's and the export's terms): the phase
+    /// `simulated` is the simulated participants of every phase.
+    pub fn selection(&self, current_version: &str) -> Selection {
+        let phase = self.phase.as_deref().map(str::trim);
+        let simulated = if phase == Some("simulated") { SimulatedFilter::Only } else { self.simulated() };
+        let phase = match phase {
+            None | Some("") => PhaseChoice::Live,
+            Some("pilot") => PhaseChoice::Pilot,
+            _ => PhaseChoice::All,
+        };
+        Selection { version: self.version(current_version), phase, simulated }
     }
 
     /// Whether a participant is in the version and phase shown.
@@ -221,6 +235,7 @@ pub async fn filtered_participants(s: &Context, q: &FilterQuery) -> AppResult<Ve
     let since = minutes_ago(s.study.active_window_minutes);
     // The list shows everyone unless asked otherwise; statistics default to people only.
     let filter = q.simulated.as_deref().map_or(SimulatedFilter::Include, |f| SimulatedFilter::parse(Some(f)));
+    let by_rule: std::collections::HashSet<i64> = s.store.rule_exclusions().await?.into_iter().map(|r| r.participant_id).collect();
     let mut v: Vec<ParticipantRow> = s
         .store
         .participants()
@@ -232,8 +247,8 @@ pub async fn filtered_participants(s: &Context, q: &FilterQuery) -> AppResult<Ve
         .filter(|p| q.condition.as_deref().is_none_or(|c| c.is_empty() || p.condition == c))
         .filter(|p| q.stage.as_deref().is_none_or(|st| st.is_empty() || p.stage.as_str() == st || status(p, &since) == st))
         .filter(|p| match q.excluded.as_deref() {
-            Some("only") => p.excluded,
-            Some("hide") => !p.excluded,
+            Some("only") => p.excluded || by_rule.contains(&p.id),
+            Some("hide") => !p.excluded && !by_rule.contains(&p.id),
             _ => true,
         })
         .collect();
@@ -329,6 +344,20 @@ pub async fn participant_detail(s: &Context, code: &str) -> AppResult<Participan
         simulated: p.simulated,
         excluded: p.excluded,
         exclusion_reason: p.exclusion_reason,
+        rule_exclusions: s
+            .store
+            .rule_exclusions()
+            .await?
+            .into_iter()
+            .filter(|r| r.participant_id == p.id)
+            .map(|r| RuleBreach {
+                reason: s.study.exclusions.iter().find(|x| x.id == r.rule).map(|x| x.reason.clone()).unwrap_or_default(),
+                rule: r.rule,
+                value: r.value,
+                bound: r.bound,
+                applied_at: r.applied_at,
+            })
+            .collect(),
         created_at: p.created_at,
         completed_at: p.completed_at,
         completion_code: p.completion_code,
@@ -387,9 +416,11 @@ pub async fn switch_phase(s: &Context, phase: &str) -> AppResult<bool> {
 pub async fn participant_list(s: &Context, q: &FilterQuery) -> AppResult<ParticipantList> {
     let since = minutes_ago(s.study.active_window_minutes);
     let list = filtered_participants(s, q).await?;
+    let rules = s.store.rule_exclusions().await?;
     let participants = list
         .into_iter()
         .map(|p| ParticipantEntry {
+            excluded_by: rules.iter().filter(|r| r.participant_id == p.id).map(|r| r.rule.clone()).chain(p.excluded.then(|| "manual".to_string())).collect(),
             status: status(&p, &since).to_string(),
             participant_id: p.code,
             condition: p.condition,

@@ -6,6 +6,7 @@
 
 use super::admin::{FilterQuery, balance_phase, participants_and_results, summary_of};
 use super::{AppError, AppResult, Context};
+use crate::analysis::flow::Flow;
 use crate::analysis::results::{Results, SimulatedFilter, results};
 use crate::api::Summary;
 use crate::store::{ParticipantRow, millis_between};
@@ -44,6 +45,7 @@ pub struct Figures {
     /// The seconds from enrolment to completion code of the finished participants the
     /// filter keeps, sorted; excluded ones count, since they took the time too.
     pub finish_seconds: Vec<f64>,
+    pub flow: Flow,
     pub computed_at: Instant,
     /// How long reading and fitting took.
     pub took: Duration,
@@ -82,6 +84,7 @@ async fn compute(ctx: &Arc<impl AsRef<Context> + Send + Sync + 'static>, key: &F
     let summary = summary_of(c, &participants, &records, filter, balance_phase(c, &q).await?);
     let finish_seconds = finish_seconds(&participants, filter);
     drop(participants);
+    let flow = super::flow::compute(&c.store, &c.study, &q.selection(&c.version)).await?;
     // The fit is CPU work: on its own thread at a lower priority than the server's.
     let (tx, rx) = tokio::sync::oneshot::channel();
     let owner = ctx.clone();
@@ -94,7 +97,7 @@ async fn compute(ctx: &Arc<impl AsRef<Context> + Send + Sync + 'static>, key: &F
         })
         .map_err(|e| AppError::internal("figures thread", e))?;
     let results = rx.await.map_err(|e| AppError::internal("figures thread", e))?;
-    Ok(Figures { summary, results, finish_seconds, computed_at: Instant::now(), took: started.elapsed() })
+    Ok(Figures { summary, results, finish_seconds, flow, computed_at: Instant::now(), took: started.elapsed() })
 }
 
 /// The time to finish of the participants in scope (the caller filtered version and phase)

@@ -8,6 +8,7 @@ pub mod checks;
 pub mod enrolment;
 pub mod exclusions;
 pub mod figures;
+pub mod flow;
 pub mod games;
 pub mod live;
 pub mod monitor;

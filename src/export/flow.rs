@@ -1,11 +1,8 @@
-//! `flow.csv`: the participant flow (CONSORT style) by condition, as the dashboard shows it,
-//! and the function that computes it from the stored participants for every caller.
+//! `flow.csv`: the participant flow (CONSORT style) by condition, as the dashboard shows it.
 
 use super::{Column, Exporter, Sink, text};
-use crate::analysis::flow::{Flow, FlowParticipant, FlowRow, flow};
-use crate::store::{Store, StoreResult, minutes_ago};
-use crate::study::Study;
-use crate::study::selection::Selection;
+use crate::analysis::flow::FlowRow;
+use crate::app::flow::compute;
 
 pub(super) const COLUMNS: &[Column] = &[
     Column("table", "factor", "flow: each participant counted once, under the first exclusion rule they broke; broken: every rule each finished participant broke"),
@@ -18,34 +15,6 @@ pub(super) const COLUMNS: &[Column] = &[
     Column("condition", "factor", "a condition, or all for the total"),
     Column("n", "integer", "participants"),
 ];
-
-/// The flow of the selected participants.
-pub async fn compute(store: &Store, study: &Study, selection: &Selection) -> StoreResult<Flow> {
-    let since = minutes_ago(study.active_window_minutes);
-    let rules = store.rule_exclusions().await?;
-    let people: Vec<FlowParticipant> = store
-        .participants()
-        .await?
-        .into_iter()
-        .filter(|p| selection.keeps(p.study_version.as_deref(), p.phase, p.simulated))
-        .map(|p| {
-            let mut exclusions: Vec<String> = rules.iter().filter(|r| r.participant_id == p.id).map(|r| r.rule.clone()).collect();
-            if p.excluded {
-                exclusions.push("manual".into());
-            }
-            FlowParticipant {
-                active: p.completed_at.is_none() && p.last_seen_at.as_str() >= since.as_str(),
-                condition: p.condition,
-                stage: p.stage,
-                round: p.round.max(0) as u32,
-                exclusions,
-            }
-        })
-        .collect();
-    let conditions: Vec<String> = study.conditions.iter().map(|c| c.name.clone()).collect();
-    let rules: Vec<(String, String)> = study.exclusions.iter().map(|r| (r.id.clone(), r.reason.clone())).collect();
-    Ok(flow(&conditions, study.configurations.len(), &rules, &people))
-}
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
     let f = compute(ex.store, ex.study, &ex.selection()).await?;

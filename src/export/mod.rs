@@ -145,7 +145,7 @@ pub(super) const PHASE: Column = Column("phase", "factor", "pilot or live (the s
 const WHO: &[Column] = &[
     Column("participant", "string", "random participant code"),
     Column("condition", "factor", "between-subjects condition"),
-    Column("excluded", "logical", "participant excluded by the experimenter; statistics leave them out"),
+    Column("excluded", "logical", "participant excluded by a declared exclusion rule or by the experimenter (participants.csv says which); statistics leave them out"),
     Column("simulated", "logical", "simulated participant (bot)"),
     STUDY_VERSION,
     PHASE,

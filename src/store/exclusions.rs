@@ -1,6 +1,7 @@
 //! Exclusions by the study's declared rules (table `rule_exclusions`), and the facts about a
 //! participant that the rules measure, read from the tables that hold them.
 
+use super::meta::audit_participant;
 use super::time::{millis_between, now};
 use super::{Store, StoreResult, WriteTx};
 use rusqlite::{Connection, OptionalExtension};
@@ -101,8 +102,8 @@ impl WriteTx {
     }
 
     /// Replaces a participant's exclusions by rule with `breaches` (rule, rank, value,
-    /// bound). No audit line: the rules are the study's, applied alike to everyone, and the
-    /// table keeps when each was applied. Returns whether anything changed.
+    /// bound), with an audit line for each rule newly broken (`exclude`) and each no longer
+    /// broken (`include`). Returns whether anything changed.
     pub async fn set_rule_exclusions(&mut self, participant_id: i64, breaches: &[(String, i64, f64, String)]) -> StoreResult<bool> {
         let before: Vec<RuleExclusionRow> = self.conn().prepare_cached(OF_SQL)?.query_map([participant_id], RuleExclusionRow::read)?.collect::<Result<_, _>>()?;
         let same = before.len() == breaches.len() && before.iter().zip(breaches).all(|(b, n)| b.rule == n.0 && b.value == n.2 && b.bound == n.3);
@@ -113,6 +114,12 @@ impl WriteTx {
         let at = now();
         for (rule, rank, value, bound) in breaches {
             self.conn().prepare_cached(INSERT_SQL)?.execute(rusqlite::params![participant_id, rule, rank, value, bound, at])?;
+            if !before.iter().any(|b| &b.rule == rule) {
+                audit_participant(self.conn(), "exclude", participant_id, Some(&format!("rule {rule}: measured {value}, bound {bound}")))?;
+            }
+        }
+        for b in before.iter().filter(|b| !breaches.iter().any(|n| n.0 == b.rule)) {
+            audit_participant(self.conn(), "include", participant_id, Some(&format!("rule {} no longer broken", b.rule)))?;
         }
         Ok(true)
     }

@@ -172,6 +172,52 @@ pub fn lines(title: &str, x_label: &str, y_label: &str, series: &[Series]) -> St
     s
 }
 
+/// A box of the participant flow: its label and how many participants it holds.
+pub struct FlowBox {
+    pub label: String,
+    pub n: usize,
+    /// A box beside the main column: those who left it at this point.
+    pub aside: bool,
+}
+
+/// The participant flow as a CONSORT-style diagram: the main column of boxes top to bottom
+/// with arrows, and those who left (screened out, dropped out, excluded) in boxes to the
+/// right of the step they left at.
+pub fn flow(title: &str, boxes: &[FlowBox]) -> String {
+    let (w, bw, aw, bh, gap, top) = (620.0, 300.0, 280.0, 34.0, 14.0, 30.0);
+    let main_rows = boxes.iter().filter(|b| !b.aside).count();
+    let asides = boxes.iter().filter(|b| b.aside).count();
+    let h = top + (main_rows + asides) as f64 * (bh + gap) + 8.0;
+    let mut s = String::new();
+    let _ = write!(s, r#"<svg class="chart flow" viewBox="0 0 {w} {h:.0}" role="img" aria-label="{}"><title>{}</title>"#, esc(title), esc(title));
+    let _ = write!(s, r##"<text x="{}" y="16" text-anchor="middle" font-size="13" font-weight="600" fill="#222">{}</text>"##, w / 2.0, esc(title));
+    let mut y = top;
+    let mut last_main: Option<f64> = None;
+    for b in boxes {
+        let text = format!("{}: {}", b.label, b.n);
+        if b.aside {
+            let x = 8.0 + bw + 24.0;
+            let _ = write!(s, r##"<rect x="{x}" y="{y:.1}" width="{aw}" height="{bh}" rx="4" fill="#fff4e5" stroke="#E69F00"/>"##);
+            let _ = write!(s, r##"<text x="{:.1}" y="{:.1}" font-size="10" fill="#222" text-anchor="middle">{}</text>"##, x + aw / 2.0, y + bh / 2.0 + 3.5, esc(&text));
+            if let Some(my) = last_main {
+                let _ =
+                    write!(s, r##"<path d="M{:.1} {:.1} H{:.1} V{:.1} H{x:.1}" fill="none" stroke="#999"/>"##, 8.0 + bw / 2.0, my + bh + gap / 2.0, 8.0 + bw + 12.0, y + bh / 2.0);
+            }
+        } else {
+            let x = 8.0;
+            if let Some(my) = last_main {
+                let _ = write!(s, r##"<line x1="{:.1}" x2="{:.1}" y1="{:.1}" y2="{:.1}" stroke="#999"/>"##, x + bw / 2.0, x + bw / 2.0, my + bh, y);
+            }
+            let _ = write!(s, r##"<rect x="{x}" y="{y:.1}" width="{bw}" height="{bh}" rx="4" fill="#e8f1f8" stroke="#0072B2"/>"##);
+            let _ = write!(s, r##"<text x="{:.1}" y="{:.1}" font-size="11" fill="#222" text-anchor="middle">{}</text>"##, x + bw / 2.0, y + bh / 2.0 + 4.0, esc(&text));
+            last_main = Some(y);
+        }
+        y += bh + gap;
+    }
+    s.push_str("</svg>");
+    s
+}
+
 fn trim(v: f64) -> String {
     let r = (v * 100.0).round() / 100.0;
     if r.fract() == 0.0 { format!("{}", r as i64) } else { format!("{r}") }

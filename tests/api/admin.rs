@@ -59,6 +59,7 @@ async fn every_admin_route_refuses_strangers() {
         "/api/v1/admin/summary".to_string(),
         "/api/v1/admin/results".into(),
         "/api/v1/admin/participants".into(),
+        "/api/v1/admin/flow".into(),
         format!("/api/v1/admin/participants/{code}"),
         "/admin/export/participants.csv".into(),
         "/admin/export/rounds.csv".into(),

@@ -236,13 +236,18 @@ pub fn choose(study: &Study, configuration: &str, counts: &api::PerKind<u8>, ste
 
 /// Plays a started game to its end; returns the last answer.
 pub async fn play_game(c: &Client, study: &Study, game: Game, configuration: &str, play: Play) -> Value {
+    play_game_ms(c, study, game, configuration, play, 800.0).await
+}
+
+/// Plays a started game to its end, reporting `decision_ms` for every turn.
+pub async fn play_game_ms(c: &Client, study: &Study, game: Game, configuration: &str, play: Play, decision_ms: f64) -> Value {
     let (st, g) = c.call(Call::Game(game)).await;
     assert_eq!(st, StatusCode::OK, "{g}");
     let g: api::GameState = wire(&g);
     let (mut counts, mut steps_left, mut turn) = (g.counts, g.steps_left as u32, g.turn as u64);
     loop {
         let action = choose(study, configuration, &counts, steps_left, play);
-        let (st, a) = c.call(Call::Turn(game, &a_turn_ms(turn, action, 800.0))).await;
+        let (st, a) = c.call(Call::Turn(game, &a_turn_ms(turn, action, decision_ms))).await;
         assert_eq!(st, StatusCode::OK, "{a}");
         assert_eq!(a["turn"], turn);
         let answer: api::TurnAnswer = wire(&a);

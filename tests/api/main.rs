@@ -7,6 +7,7 @@ mod checks;
 mod common;
 mod dashboard;
 mod errors;
+mod exclusion_rules;
 mod exports;
 mod flow;
 mod front;

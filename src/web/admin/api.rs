@@ -1,6 +1,7 @@
 //! The experimenter's JSON API (`/api/v1/admin/...`): the summary, results, live monitor,
 //! participant list and detail, and exclusion, each answering SPEC's JSON.
 
+use crate::analysis::flow::Flow;
 use crate::analysis::results::Results;
 use crate::api::{Exclusion, LiveMonitor, ParticipantDetail, ParticipantList, Summary};
 use crate::app::admin::{FilterQuery, participant_detail, participant_list, set_exclusion, study_results, summary};
@@ -20,6 +21,8 @@ pub(super) fn router() -> Router<Arc<AppState>> {
         .route("/api/v1/admin/summary", get(summary_api))
         .route("/api/v1/admin/results", get(results_api))
         .route("/api/v1/admin/live", get(live_api))
+        .route("/api/v1/admin/flow", get(flow_api))
+        .route("/api/v1/admin/exclusions/apply", post(apply_rules_api))
         .route("/api/v1/admin/participants", get(participants_api))
         .route("/api/v1/admin/participants/{code}", get(participant_api))
         .route("/api/v1/admin/participants/{code}/exclusion", post(exclusion_api))
@@ -31,6 +34,17 @@ async fn summary_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<F
 
 async fn results_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Results>> {
     Ok(Json(study_results(&s, &q).await?))
+}
+
+/// The participant flow of the filter's selection (version, phase, simulated), fresh.
+async fn flow_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Flow>> {
+    Ok(Json(crate::app::flow::compute(&s.store, &s.study, &q.selection(&s.version)).await?))
+}
+
+/// Applies the study's exclusion rules again to everyone who finished; how many changed.
+async fn apply_rules_api(State(s): State<Arc<AppState>>, _: Admin) -> ApiResult<Json<serde_json::Value>> {
+    let changed = crate::app::exclusions::reapply(&s).await?;
+    Ok(Json(serde_json::json!({ "changed": changed })))
 }
 
 async fn participants_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<ParticipantList>> {

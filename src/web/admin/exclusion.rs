@@ -25,3 +25,11 @@ pub(super) async fn exclusion(State(s): State<Arc<AppState>>, _: Admin, headers:
     set_exclusion(&s, &code, &e).await?;
     Ok(Redirect::to(&format!("/admin/participants/{}", url_escape(&code))).into_response())
 }
+
+/// `POST /admin/exclusions/apply`: the dashboard's button that applies the study's exclusion
+/// rules again to everyone who finished (after a version changed them).
+pub(super) async fn apply_rules(State(s): State<Arc<AppState>>, _: Admin, headers: HeaderMap) -> Result<Response, ApiError> {
+    crate::web::same_origin(&headers)?;
+    crate::app::exclusions::reapply(&s).await?;
+    Ok(Redirect::to("/admin#flow").into_response())
+}

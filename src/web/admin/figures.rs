@@ -5,13 +5,14 @@
 
 use super::FigureRow;
 use crate::analysis::descriptive::{Descriptive, describe, percentile};
+use crate::analysis::flow::{Flow, FlowRow};
 use crate::analysis::results::Results;
 use crate::api::LiveMonitor;
 use crate::app::admin::FilterQuery;
 use crate::app::monitor::{idle_for, live_monitor};
 use crate::web::AppState;
 use crate::web::auth::Admin;
-use crate::web::charts::{Bar, bars};
+use crate::web::charts::{Bar, FlowBox, bars, flow};
 use crate::web::error::{ApiError, ApiResult};
 use askama::Template;
 use askama_web::WebTemplate;
@@ -31,6 +32,53 @@ pub(super) struct DashboardFigures {
     figures: Vec<Figure>,
     scale_figures: Vec<Figure>,
     n: usize,
+    flow: FlowView,
+}
+
+/// The participant flow as the dashboard shows it: the diagram, the table by condition
+/// (each participant once, then every rule each broke) and the attrition test.
+struct FlowView {
+    svg: String,
+    conditions: Vec<String>,
+    rows: Vec<(String, Vec<usize>, usize)>,
+    broken: Vec<(String, Vec<usize>, usize)>,
+    attrition: String,
+    flagged: bool,
+}
+
+/// The steps that leave the main column of the diagram.
+const ASIDE: [&str; 4] = ["screened_out", "in_progress", "left_before_check", "dropped_out"];
+
+fn flow_view(f: &Flow) -> FlowView {
+    let boxes: Vec<FlowBox> = f
+        .rows
+        .iter()
+        .filter(|r| !r.step.starts_with("excluded_") || r.total > 0)
+        .map(|r| FlowBox { label: r.label.clone(), n: r.total, aside: ASIDE.contains(&r.step.as_str()) || r.step.starts_with("excluded_") })
+        .collect();
+    let table = |rows: &[FlowRow]| rows.iter().map(|r| (r.label.clone(), r.by_condition.clone(), r.total)).collect();
+    let a = &f.attrition;
+    let attrition = match (a.test, a.statistic, a.p) {
+        ("chi_square", Some(x), Some(p)) => format!(
+            "Dropouts by condition: {:?} of {:?} who went on to the rounds; chi-square({}) = {x:.2}, p = {}",
+            a.dropped,
+            a.dropped.iter().zip(&a.finished).map(|(d, f)| d + f).collect::<Vec<_>>(),
+            a.df.unwrap_or(0.0),
+            p_text(p)
+        ),
+        ("fisher_exact", _, Some(p)) => format!(
+            "Dropouts by condition: {:?} of {:?} who went on to the rounds; an expected count is below 5, so Fisher's exact test: p = {}",
+            a.dropped,
+            a.dropped.iter().zip(&a.finished).map(|(d, f)| d + f).collect::<Vec<_>>(),
+            p_text(p)
+        ),
+        _ => "Dropouts by condition: nothing to compare yet (no dropouts, or fewer than two conditions with participants).".into(),
+    };
+    FlowView { svg: flow("Participant flow", &boxes), conditions: f.conditions.clone(), rows: table(&f.rows), broken: table(&f.broken), attrition, flagged: a.flagged }
+}
+
+fn p_text(p: f64) -> String {
+    if p < 0.001 { "< .001".into() } else { format!("{p:.3}") }
 }
 
 impl DashboardFigures {
@@ -174,6 +222,7 @@ pub(super) async fn shown(s: &Arc<AppState>, q: &FilterQuery) -> ApiResult<Dashb
         figures,
         scale_figures,
         n: r.n,
+        flow: flow_view(&f.flow),
     })
 }
 

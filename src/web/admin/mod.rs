@@ -36,6 +36,7 @@ pub fn router() -> Router<Arc<AppState>> {
         .route("/admin/participants/{code}", get(participant::participant))
         .route("/admin/participants/{code}/exclusion", post(exclusion::exclusion))
         .route("/admin/participants/{code}/delete", get(deletion::delete_page).post(deletion::delete))
+        .route("/admin/exclusions/apply", post(exclusion::apply_rules))
         .route("/admin/phase", post(phase::phase))
         .route("/admin/analysis", get(analysis::analysis))
         .route("/admin/export/{file}", get(export::export))

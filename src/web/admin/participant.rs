@@ -50,6 +50,8 @@ struct ParticipantPage {
     simulated: bool,
     excluded: bool,
     reason: String,
+    /// The declared rules broken: rule, reason, measured value, bound.
+    rules: Vec<(String, String, String, String)>,
     created_at: String,
     completed_at: String,
     demographics: String,
@@ -140,6 +142,7 @@ pub(super) async fn participant(State(s): State<Arc<AppState>>, _: AdminPage, Pa
         simulated: d.simulated,
         excluded: d.excluded,
         reason: d.exclusion_reason.clone().unwrap_or_default(),
+        rules: d.rule_exclusions.iter().map(|b| (b.rule.clone(), b.reason.clone(), format!("{}", (b.value * 1000.0).round() / 1000.0), b.bound.clone())).collect(),
         created_at: d.created_at.clone(),
         completed_at: d.completed_at.clone().unwrap_or_default(),
         demographics: d.demographics.as_object().map(|m| m.iter().map(|(k, v)| format!("{k}: {v}")).collect::<Vec<_>>().join(", ")).unwrap_or_default(),

@@ -37,17 +37,22 @@ struct ParticipantsPage {
 pub(super) async fn participants(State(s): State<Arc<AppState>>, _: AdminPage, Query(q): Query<FilterQuery>) -> Result<Response, ApiError> {
     let since = minutes_ago(s.study.active_window_minutes);
     let list = filtered_participants(&s, &q).await?;
+    let rules = s.store.rule_exclusions().await?;
     let rows = list
         .iter()
-        .map(|p| ListRow {
-            code: p.code.clone(),
-            condition: p.condition.clone(),
-            stage: if p.stage.has_round() { format!("{} (round {})", p.stage.as_str(), p.round) } else { p.stage.as_str().to_string() },
-            status: status(p, &since).into(),
-            excluded: p.excluded,
-            reason: p.exclusion_reason.clone().unwrap_or_default(),
-            simulated: p.simulated,
-            created_at: p.created_at.clone(),
+        .map(|p| {
+            let broken: Vec<String> = rules.iter().filter(|r| r.participant_id == p.id).map(|r| format!("rule {}", r.rule)).collect();
+            ListRow {
+                code: p.code.clone(),
+                condition: p.condition.clone(),
+                stage: if p.stage.has_round() { format!("{} (round {})", p.stage.as_str(), p.round) } else { p.stage.as_str().to_string() },
+                status: status(p, &since).into(),
+                excluded: p.excluded || !broken.is_empty(),
+                // The rules first, then the experimenter's own reason.
+                reason: broken.into_iter().chain(p.exclusion_reason.clone().filter(|_| p.excluded)).collect::<Vec<_>>().join("; "),
+                simulated: p.simulated,
+                created_at: p.created_at.clone(),
+            }
         })
         .collect();
     Ok(ParticipantsPage {
