@@ -160,12 +160,23 @@ fn fixed(cols: &[Column]) -> Vec<(String, &'static str, String)> {
     cols.iter().map(|c| (c.0.to_string(), c.1, c.2.to_string())).collect()
 }
 
-/// A text cell a spreadsheet would evaluate gets a leading apostrophe.
+/// A text cell a spreadsheet would evaluate gets a leading apostrophe. Invisible characters
+/// before the formula's sign (a zero-width space, a byte-order mark) do not stop every
+/// spreadsheet from evaluating it, and some fold the full-width and small forms of the signs
+/// to ASCII, so the sign is looked for past the invisible ones and in those forms too. NUL
+/// bytes are dropped: no participant types one, and some readers end the cell there.
 pub fn neutralise(s: &str) -> String {
-    match s.chars().next() {
-        Some('=' | '+' | '-' | '@' | '\t' | '\r' | '|' | '%') => format!("'{s}"),
-        _ => s.to_string(),
+    let s = if s.contains('\0') { s.replace('\0', "") } else { s.to_string() };
+    match s.chars().find(|c| !is_invisible(*c)) {
+        Some('=' | '+' | '-' | '@' | '\t' | '\r' | '|' | '%' | '＝' | '＋' | '－' | '＠' | '｜' | '％' | '﹦' | '﹢' | '﹣' | '﹫' | '﹪') => format!("'{s}"),
+        _ => s,
     }
+}
+
+/// Characters that show nothing: zero-width spaces and joiners, direction marks and
+/// overrides, word joiners and the byte-order mark, the soft hyphen.
+fn is_invisible(c: char) -> bool {
+    matches!(c, '\u{00AD}' | '\u{200B}'..='\u{200F}' | '\u{202A}'..='\u{202E}' | '\u{2060}'..='\u{2064}' | '\u{2066}'..='\u{2069}' | '\u{FEFF}')
 }
 
 fn text(s: &str) -> String {
@@ -337,6 +348,15 @@ mod tests {
         assert_eq!(neutralise("+1"), "'+1");
         assert_eq!(neutralise("@SUM(A1)"), "'@SUM(A1)");
         assert_eq!(neutralise("duck"), "duck");
+        // Past invisible characters, in full-width and small forms, and without NUL bytes.
+        for hidden in ["\u{200B}=1+1", "\u{FEFF}=HYPERLINK(\"x\")", "\u{200D}\u{2060}+1", "＝1+1", "＠SUM(A1)", "﹦1", "\u{200B}－1"] {
+            assert_eq!(neutralise(hidden), format!("'{hidden}"), "{hidden:?}");
+        }
+        assert_eq!(neutralise("=1\0+1"), "'=1+1");
+        assert_eq!(neutralise("\0=1"), "'=1");
+        assert_eq!(neutralise("du\0ck"), "duck");
+        assert_eq!(neutralise("\u{200B}duck"), "\u{200B}duck");
+        assert_eq!(neutralise("a=1"), "a=1");
         assert_eq!(num(-1.0), "-1");
         assert_eq!(num(0.1 + 0.2), "0.3");
     }
