@@ -600,38 +600,41 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>, seconds: Option<u64>
         Some(s) => format!("steady state (each bot enrols a new participant when its participant finishes; {} s warm-up, then {s} s measured)", STEADY_WARM_UP.as_secs()),
     };
     match remote {
-        None => println!("load: simulated participants over loopback, {what}, server in-process (2 worker threads), think time {think_ms} ms"),
+        None => println!(
+            "load: simulated participants over loopback, {what}, server in-process (2 worker threads), think time {think_ms} ms; each N runs with COTEACH_SYNC=full and with =lose-on-power-cut, one after the other, alternating which goes first"
+        ),
         Some(r) => println!("load: simulated participants over loopback, {what}, against the running server {} (study {}), think time {think_ms} ms", r.url, r.study.display()),
     }
-    match seconds {
-        None => {
-            println!("turns/s (games): turns of the round games over the time all N bots spent in them;");
-            println!("turns/s (study): every turn over the whole run, teaching and questions included.");
-            println!("requests/s, p50, p99, max: every request after the enrolment (the enrolments have a row of their own below).");
-            println!(
-                "{:>5} {:>7} {:>8} {:>15} {:>15} {:>10} {:>7} {:>7} {:>7} {:>6} {:>5}",
-                "N", "turns", "wall_s", "turns/s(games)", "turns/s(study)", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost"
-            );
-        }
-        Some(_) => {
-            println!("N: bots, each with one participant at a time; participants: enrolled over the whole run, finished: of those, through the whole study;");
-            println!("turns, turns/s: turns answered in the measured seconds, teaching and questions going on around them;");
-            println!("requests/s, p50, p99, max: the requests after the enrolments answered in the measured seconds (the enrolments have a row of their own below);");
-            println!("errors and lost: over the whole run.");
-            println!(
-                "{:>5} {:>12} {:>8} {:>7} {:>8} {:>9} {:>10} {:>7} {:>7} {:>7} {:>6} {:>5}",
-                "N", "participants", "finished", "turns", "window_s", "turns/s", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost"
-            );
-        }
-    }
-    let mut detail = Vec::new();
-    let mut server_cpu_lines: Vec<String> = Vec::new();
-    for &n in &counts {
-        let db = dir.join(format!("load-{n}.db"));
+    // In process, each N runs under both sync settings, the order alternating from one N to
+    // the next, so that a machine that slows down (or warms up) during the run favours
+    // neither. A running server's setting is its own.
+    let runs: Vec<(usize, Option<bool>)> = counts
+        .iter()
+        .enumerate()
+        .flat_map(|(i, &n)| match remote {
+            Some(_) => vec![(n, None)],
+            None if i % 2 == 0 => vec![(n, Some(true)), (n, Some(false))],
+            None => vec![(n, Some(false)), (n, Some(true))],
+        })
+        .collect();
+    let mut rows: BTreeMap<&'static str, Vec<String>> = BTreeMap::new();
+    let mut detail: BTreeMap<&'static str, Vec<String>> = BTreeMap::new();
+    let mut server_cpu_lines: BTreeMap<&'static str, Vec<String>> = BTreeMap::new();
+    for &(n, sync_full) in &runs {
+        let sync = match sync_full {
+            Some(true) => "full",
+            Some(false) => "lose-on-power-cut",
+            None => "as the running server",
+        };
+        let db = dir.join(format!("load-{n}-{sync}.db"));
         let (state, base, study) = match remote {
             Some(r) => (None, r.url.clone(), Study::from_path(&r.study)?),
             None => {
-                let config = Config { seed: Some(1), ..Config::local(PathBuf::from("study.toml"), db.clone(), dir.join("teaching.json"), "bench-admin-token-0123456789".into()) };
+                let config = Config {
+                    seed: Some(1),
+                    sync_full: sync_full.unwrap_or(true),
+                    ..Config::local(PathBuf::from("study.toml"), db.clone(), dir.join("teaching.json"), "bench-admin-token-0123456789".into())
+                };
                 server_rt.block_on(async {
                     let application = Application::build(config).await?;
                     let (state, addr) = (application.state(), application.address());
@@ -697,9 +700,9 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>, seconds: Option<u64>
         match seconds {
             None => {
                 if let Some(cpu) = server_cpu {
-                    server_cpu_lines.push(format!("{n:>5} {:>8.2} {:>13.3}", cpu.as_secs_f64(), cpu.as_secs_f64() * 1000.0 / n_turns.max(1) as f64));
+                    server_cpu_lines.entry(sync).or_default().push(format!("{n:>5} {:>8.2} {:>13.3}", cpu.as_secs_f64(), cpu.as_secs_f64() * 1000.0 / n_turns.max(1) as f64));
                 }
-                println!(
+                rows.entry(sync).or_default().push(format!(
                     "{:>5} {:>7} {:>8.2} {:>15.0} {:>15.0} {:>10.0} {:>7.2} {:>7.2} {:>7.2} {:>6} {:>5}",
                     n,
                     n_turns,
@@ -712,14 +715,18 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>, seconds: Option<u64>
                     all.last().cloned().unwrap_or(f64::NAN),
                     m.errors,
                     lost
-                );
+                ));
             }
             Some(s) => {
                 let secs = s as f64;
                 if let Some(cpu) = server_cpu {
-                    server_cpu_lines.push(format!("{n:>5} {:>8.2} {:>13.3}", cpu.as_secs_f64(), cpu.as_secs_f64() * 1000.0 / m.window_turns.max(1) as f64));
+                    server_cpu_lines.entry(sync).or_default().push(format!(
+                        "{n:>5} {:>8.2} {:>13.3}",
+                        cpu.as_secs_f64(),
+                        cpu.as_secs_f64() * 1000.0 / m.window_turns.max(1) as f64
+                    ));
                 }
-                println!(
+                rows.entry(sync).or_default().push(format!(
                     "{:>5} {:>12} {:>8} {:>7} {:>8.2} {:>9.0} {:>10.0} {:>7.2} {:>7.2} {:>7.2} {:>6} {:>5}",
                     n,
                     m.started,
@@ -733,9 +740,10 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>, seconds: Option<u64>
                     all.last().cloned().unwrap_or(f64::NAN),
                     m.errors,
                     lost
-                );
+                ));
             }
         }
+        let detail = detail.entry(sync).or_default();
         for (endpoint, v) in &m.lat.0 {
             let mut v = v.clone();
             v.sort_by(f64::total_cmp);
@@ -758,16 +766,50 @@ fn load(list: &str, think_ms: u64, remote: Option<&Remote>, seconds: Option<u64>
             }
         }
     }
-    if !server_cpu_lines.is_empty() {
-        let when = if seconds.is_some() { ", in the measured seconds" } else { "" };
-        println!("\nserver CPU (user + system, from /proc{when}):\n{:>5} {:>8} {:>13}", "N", "cpu_s", "cpu_ms/turn");
-        for l in &server_cpu_lines {
-            println!("{l}");
+    // A table per sync setting, `full` (the default) first.
+    let mut syncs: Vec<&'static str> = rows.keys().copied().collect();
+    syncs.sort_by_key(|s| (*s != "full", *s));
+    for sync in &syncs {
+        println!("\nsync: {sync}");
+        match seconds {
+            None => {
+                println!("turns/s (games): turns of the round games over the time all N bots spent in them;");
+                println!("turns/s (study): every turn over the whole run, teaching and questions included.");
+                println!("requests/s, p50, p99, max: every request after the enrolment (the enrolments have a row of their own below).");
+                println!(
+                    "{:>5} {:>7} {:>8} {:>15} {:>15} {:>10} {:>7} {:>7} {:>7} {:>6} {:>5}",
+                    "N", "turns", "wall_s", "turns/s(games)", "turns/s(study)", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost"
+                );
+            }
+            Some(_) => {
+                println!("N: bots, each with one participant at a time; participants: enrolled over the whole run, finished: of those, through the whole study;");
+                println!("turns, turns/s: turns answered in the measured seconds, teaching and questions going on around them;");
+                println!("requests/s, p50, p99, max: the requests after the enrolments answered in the measured seconds (the enrolments have a row of their own below);");
+                println!("errors and lost: over the whole run.");
+                println!(
+                    "{:>5} {:>12} {:>8} {:>7} {:>8} {:>9} {:>10} {:>7} {:>7} {:>7} {:>6} {:>5}",
+                    "N", "participants", "finished", "turns", "window_s", "turns/s", "requests/s", "p50_ms", "p99_ms", "max_ms", "errors", "lost"
+                );
+            }
+        }
+        for row in &rows[sync] {
+            println!("{row}");
         }
     }
-    println!("\nper endpoint:\n{:>5} {:<14} {:>7} {:>7} {:>7} {:>7}", "N", "endpoint", "count", "p50_ms", "p99_ms", "max_ms");
-    for d in detail {
-        println!("{d}");
+    for sync in &syncs {
+        if let Some(lines) = server_cpu_lines.get(sync) {
+            let when = if seconds.is_some() { ", in the measured seconds" } else { "" };
+            println!("\nserver CPU (user + system, from /proc{when}), sync {sync}:\n{:>5} {:>8} {:>13}", "N", "cpu_s", "cpu_ms/turn");
+            for l in lines {
+                println!("{l}");
+            }
+        }
+    }
+    for sync in &syncs {
+        println!("\nper endpoint, sync {sync}:\n{:>5} {:<14} {:>7} {:>7} {:>7} {:>7}", "N", "endpoint", "count", "p50_ms", "p99_ms", "max_ms");
+        for d in detail.get(sync).into_iter().flatten() {
+            println!("{d}");
+        }
     }
     if let Some(mb) = peak_rss_mb() {
         println!("\npeak RSS of the bench process (server + clients): {mb:.1} MB");
