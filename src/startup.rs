@@ -26,7 +26,8 @@ pub struct Config {
     pub seed: Option<u64>,
     pub busy_timeout_ms: u64,
     pub max_pages: Option<u64>,
-    /// fsync every commit (`COTEACH_SYNC=full`).
+    /// fsync every commit (`COTEACH_SYNC=full`, the default): an acknowledged answer survives
+    /// a power cut too, not only a killed process.
     pub sync_full: bool,
     /// Hold the lock beside the database file while serving, so that a second server on
     /// the same file is refused at start (`serve` does; in-process test servers need not).
@@ -34,14 +35,16 @@ pub struct Config {
     /// Register the study as a new version even when the database's participants ran
     /// another one (`--new-version`).
     pub new_version: bool,
-    /// Take the client address (for rate limits) from `X-Forwarded-For` / `Forwarded`:
-    /// only behind a reverse proxy that sets them.
-    pub trust_proxy: bool,
+    /// The reverse proxies (addresses or networks) whose `X-Forwarded-For` / `Forwarded` give
+    /// the client address (for rate limits) and whose `X-Forwarded-Proto` says HTTPS.
+    pub trust_proxy: crate::web::limits::TrustedProxies,
     /// Requests handled at once; one that cannot start within `queue_wait_ms` gets 503.
     pub max_in_flight: usize,
     pub queue_wait_ms: u64,
     /// Seconds a client has to send a request head (also the idle keep-alive timeout).
     pub header_read_timeout_s: u64,
+    /// Seconds a client has to send a request's body once its head arrived (then 408).
+    pub body_timeout_s: u64,
 }
 
 impl Config {
@@ -58,13 +61,14 @@ impl Config {
             seed: None,
             busy_timeout_ms: 5000,
             max_pages: None,
-            sync_full: false,
+            sync_full: true,
             exclusive: false,
             new_version: false,
-            trust_proxy: false,
+            trust_proxy: Default::default(),
             max_in_flight: crate::web::overload::DEFAULT_MAX_IN_FLIGHT,
             queue_wait_ms: 1000,
             header_read_timeout_s: 10,
+            body_timeout_s: crate::web::envelope::DEFAULT_BODY_TIMEOUT.as_secs(),
         }
     }
 }
@@ -204,12 +208,27 @@ pub async fn build_state(config: &Config) -> anyhow::Result<(Arc<AppState>, Opti
     check_version(&store, &study, &bundle, &config.db, config.new_version).await?;
     let (hash, printed) = admin_token_hash(&store, config.admin_token.clone()).await?;
     let mut state = AppState::new(study, bundle, store, hash, config.secure_cookies, config.seed);
-    state.trust_proxy = config.trust_proxy;
+    state.trust_proxy = config.trust_proxy.clone();
+    state.body_timeout = std::time::Duration::from_secs(config.body_timeout_s.max(1));
     state.in_flight = crate::web::overload::InFlight::new(config.max_in_flight, std::time::Duration::from_millis(config.queue_wait_ms));
-    if config.trust_proxy {
-        tracing::info!("client addresses are taken from X-Forwarded-For / Forwarded (COTEACH_TRUST_PROXY)");
+    if !config.trust_proxy.is_empty() {
+        tracing::info!(proxies = %config.trust_proxy, "from these peers only, client addresses are taken from X-Forwarded-For / Forwarded and HTTPS from X-Forwarded-Proto (COTEACH_TRUST_PROXY)");
+    }
+    if !config.sync_full {
+        tracing::warn!("COTEACH_SYNC=lose-on-power-cut: a power cut or an operating-system crash can lose the answers acknowledged in the last moments before it");
     }
     Ok((Arc::new(state), printed))
+}
+
+/// A write past the file-size limit (`ulimit -f`, a container's) raises SIGXFSZ, whose default
+/// action kills the process: every participant would lose the server over one write. Ignored,
+/// the write fails with EFBIG instead, SQLite reports an I/O error, and the batch's requests
+/// are answered 503 like those of a full disk.
+fn ignore_file_size_signal() {
+    // SAFETY: setting a signal's disposition to SIG_IGN runs no handler code.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
 }
 
 /// A built server: its state and a bound listener, not yet serving.
@@ -223,10 +242,11 @@ pub struct Application {
 
 impl Application {
     pub async fn build(config: Config) -> anyhow::Result<Application> {
+        ignore_file_size_signal();
         let (state, new_admin_token) = build_state(&config).await?;
         let listener = tokio::net::TcpListener::bind(&config.bind).await.with_context(|| format!("cannot listen on {}", config.bind))?;
         let address = listener.local_addr()?;
-        let files = crate::web::serve::open_file_limit();
+        let files = crate::web::serve::raise_open_file_limit();
         let limits = crate::web::serve::ConnLimits::from_file_limit(files, std::time::Duration::from_secs(config.header_read_timeout_s.max(1)));
         tracing::info!(open_file_limit = ?files, max_connections = limits.max_connections, "open connections capped below the open-file limit");
         Ok(Application { listener, address, state, new_admin_token, limits })

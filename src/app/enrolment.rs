@@ -1,19 +1,106 @@
-//! Enrolment (consent, condition assignment, round order) and the participant's own view.
+//! Enrolment (consent, who may enrol, condition assignment, round order), the return of a
+//! platform id, and the participant's own view.
 
 use super::tokens::{hash_token, new_token};
 use super::{AppError, AppResult, Context, position};
 use crate::api::{Enrolment, Me, RoundRef};
-use crate::store::{NewParticipant, ParticipantRow, minutes_ago};
-use crate::study::{DemographicKind, Phase, assign_condition};
+use crate::store::{NewParticipant, ParticipantRow, PlatformHolder, minutes_ago};
+use crate::study::{DemographicKind, Phase, Study, assign_condition};
 use rand::Rng;
 use serde_json::{Map, Value};
+use subtle::ConstantTimeEq;
 
-fn platform_id(field: &str, v: &Option<String>) -> AppResult<Option<String>> {
-    match v.as_deref().map(str::trim) {
+/// A platform field as sent: trimmed, at most 64 letters, digits, '_' or '-'; `None` when empty.
+fn platform_field(field: &str, v: Option<&str>) -> AppResult<Option<String>> {
+    match v.map(str::trim) {
         None | Some("") => Ok(None),
         Some(s) if s.len() <= 64 && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') => Ok(Some(s.to_string())),
         Some(_) => Err(AppError::invalid("invalid_body", format!("{field} must be at most 64 letters, digits, '_' or '-'"))),
     }
+}
+
+/// A platform participant id as it is stored and looked up: trimmed and case-folded, so that
+/// `ABC` and `abc` are one person (Prolific's ids are lower-case hexadecimal).
+pub fn normalised_platform_id(v: Option<&str>) -> AppResult<Option<String>> {
+    Ok(platform_field("prolific_pid", v)?.map(|s| s.to_ascii_lowercase()))
+}
+
+/// Prolific's participant ids: 24 hexadecimal digits.
+pub fn is_prolific_id(id: &str) -> bool {
+    id.len() == 24 && id.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+}
+
+/// The platform id a new participant enrols with, normalised, or why they may not enrol: in
+/// the live phase a study that requires one admits only people with one, in the platform's
+/// format (Prolific's, when it recruits there). Pilots, the lab and bots enter as they are.
+pub fn admitted_platform_id(study: &Study, phase: Phase, v: Option<&str>) -> AppResult<Option<String>> {
+    let id = normalised_platform_id(v)?;
+    if phase == Phase::Live {
+        match &id {
+            None if study.require_platform_id => {
+                return Err(AppError::invalid("platform_id_required", "this study is entered from the recruiting platform: enrol with its participant id (prolific_pid)"));
+            }
+            Some(id) if study.on_prolific() && !is_prolific_id(id) => {
+                return Err(AppError::invalid("invalid_platform_id", "prolific_pid is not a Prolific ID (24 characters, 0-9 and a-f)"));
+            }
+            _ => {}
+        }
+    }
+    Ok(id)
+}
+
+/// What a request shows of who is returning with a platform id: the platform session of its
+/// entry link, and the participant token it holds (bearer or cookie), as a hash.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Proof<'a> {
+    pub session_id: Option<&'a str>,
+    pub token_hash: Option<&'a str>,
+}
+
+/// A platform id that comes back.
+pub enum Return {
+    /// Nobody enrolled with it.
+    Unknown,
+    /// Its participant, proven to be the same submission.
+    Proven(Box<ParticipantRow>),
+    /// Someone enrolled with it, and nothing shows that this is them.
+    Unproven,
+}
+
+/// The refusal of a platform id that took part already, to someone who does not prove to be
+/// its participant: nothing of that participant is shown or changed.
+pub fn already_taken_part() -> AppError {
+    AppError::AlreadyTakenPart(
+        "this platform id has already taken part in this study; to continue, open the study from the same platform session, or send the participant's own token".into(),
+    )
+}
+
+/// The participant whose token the request holds, if any (read before a write transaction
+/// begins, so that the writer never waits for it).
+async fn token_owner(state: &Context, proof: Proof<'_>) -> AppResult<Option<i64>> {
+    match proof.token_hash {
+        Some(h) => Ok(state.store.participant_id_by_token(h).await?),
+        None => Ok(None),
+    }
+}
+
+/// Whether a request proves to be the submission that enrolled: the same platform session
+/// (compared as hashes, in constant time), or a token of that participant.
+fn proves(holder: &PlatformHolder, proof: Proof<'_>, token_owner: Option<i64>) -> bool {
+    if let (Some(stored), Some(Ok(Some(given)))) = (&holder.session_hash, proof.session_id.map(|s| platform_field("session_id", Some(s))))
+        && bool::from(hash_token(&given).as_bytes().ct_eq(stored.as_bytes()))
+    {
+        return true;
+    }
+    token_owner == Some(holder.participant.id)
+}
+
+/// A platform id coming back, as it stands now (for the entry page and the enrolment limit).
+pub async fn returning(state: &Context, prolific_pid: &str, proof: Proof<'_>) -> AppResult<Return> {
+    let Some(pid) = normalised_platform_id(Some(prolific_pid))? else { return Ok(Return::Unknown) };
+    let Some(holder) = state.store.platform_holder(&pid).await? else { return Ok(Return::Unknown) };
+    let owner = token_owner(state, proof).await?;
+    Ok(if proves(&holder, proof, owner) { Return::Proven(Box::new(holder.participant)) } else { Return::Unproven })
 }
 
 fn demographics(state: &Context, given: &Map<String, Value>) -> AppResult<String> {
@@ -46,31 +133,46 @@ pub struct Enrolled {
     pub created: bool,
 }
 
-/// Consent, then either the returning participant of a platform id or a new one assigned
-/// to the least-filled condition, inside one write transaction so that simultaneous
-/// arrivals see each other.
-pub async fn enrol(state: &Context, e: &Enrolment) -> AppResult<Enrolled> {
+/// Consent, then either the returning participant of a platform id (who proves to be them)
+/// or a new one, admitted by the study's rule and assigned to the least-filled condition,
+/// inside one write transaction so that simultaneous arrivals see each other. `token_hash`
+/// is the participant token the request holds, if any.
+pub async fn enrol(state: &Context, e: &Enrolment, token_hash: Option<&str>) -> AppResult<Enrolled> {
     if e.consent != Some(true) {
         return Err(AppError::invalid("consent_required", "taking part needs consent: send \"consent\": true"));
     }
-    let prolific_pid = platform_id("prolific_pid", &e.prolific_pid)?;
-    let study_id = platform_id("study_id", &e.study_id)?;
-    let session_id = platform_id("session_id", &e.session_id)?;
+    let prolific_pid = normalised_platform_id(e.prolific_pid.as_deref())?;
+    let study_id = platform_field("study_id", e.study_id.as_deref())?;
+    let session_id = platform_field("session_id", e.session_id.as_deref())?;
     let demographics = demographics(state, &e.demographics)?;
     let token = new_token();
-    let token_hash = hash_token(&token);
+    let token_hash_new = hash_token(&token);
+    let proof = Proof { session_id: session_id.as_deref(), token_hash };
+    let owner = token_owner(state, proof).await?;
 
     let mut tx = state.store.begin().await?;
     if let Some(pid) = &prolific_pid
-        && let Some(p) = tx.participant_by_platform_id(pid).await?
+        && let Some(holder) = tx.platform_holder(pid).await?
     {
-        tx.insert_session(p.id, &token_hash).await?;
+        if !proves(&holder, proof, owner) {
+            tx.end_read().await?;
+            return Err(already_taken_part());
+        }
+        let p = holder.participant;
+        tx.insert_session(p.id, &token_hash_new).await?;
         tx.touch(p.id).await?;
         tx.commit().await?;
         return Ok(Enrolled { participant: p, token, created: false });
     }
     // Bots are balanced among bots; people within the study's phase (pilot or live).
     let phase = if e.simulated { Phase::Simulated } else { tx.phase().await? };
+    let prolific_pid = match admitted_platform_id(&state.study, phase, prolific_pid.as_deref()) {
+        Ok(id) => id,
+        Err(refused) => {
+            tx.end_read().await?;
+            return Err(refused);
+        }
+    };
     let counts = tx.balance_counts(&minutes_ago(state.study.active_window_minutes), &state.version, phase).await?;
     let per_condition: Vec<u64> = state.study.conditions.iter().map(|c| counts.iter().find(|(n, _)| n == &c.name).map_or(0, |(_, k)| *k as u64)).collect();
     let (chosen, option_seed) = {
@@ -83,14 +185,14 @@ pub async fn enrol(state: &Context, e: &Enrolment) -> AppResult<Enrolled> {
     let round_order = state.latin_square[latin_row].iter().map(|&i| state.study.configurations[i].name.clone()).collect();
     let new = NewParticipant {
         code: participant_code(),
-        token_hash,
+        token_hash: token_hash_new,
         round_order,
         option_seed,
         demographics,
         simulated: e.simulated,
         prolific_pid,
         study_id,
-        session_id,
+        session_hash: session_id.as_deref().map(hash_token),
         study_version: state.version.clone(),
         phase,
     };
@@ -137,15 +239,80 @@ pub async fn participant_now(state: &Context, p: &ParticipantRow) -> AppResult<P
     state.store.participant_by_code(&p.code).await?.ok_or_else(|| AppError::not_found("no such participant"))
 }
 
-/// A returning participant of a platform id gets a new session (a new browser); `None`
-/// when no participant holds the id.
-pub async fn resume(state: &Context, prolific_pid: &str) -> AppResult<Option<Enrolled>> {
-    let Some(pid) = platform_id("prolific_pid", &Some(prolific_pid.to_string()))? else { return Ok(None) };
+/// A returning participant of a platform id gets a new session (a new browser), once the
+/// request proves to be them; `None` when no participant holds the id.
+pub async fn resume(state: &Context, prolific_pid: &str, proof: Proof<'_>) -> AppResult<Option<Enrolled>> {
+    let Some(pid) = normalised_platform_id(Some(prolific_pid))? else { return Ok(None) };
     let token = new_token();
+    let owner = token_owner(state, proof).await?;
     let mut tx = state.store.begin().await?;
-    let Some(p) = tx.participant_by_platform_id(&pid).await? else { return Ok(None) };
+    let Some(holder) = tx.platform_holder(&pid).await? else {
+        tx.end_read().await?;
+        return Ok(None);
+    };
+    if !proves(&holder, proof, owner) {
+        tx.end_read().await?;
+        return Err(already_taken_part());
+    }
+    let p = holder.participant;
     tx.insert_session(p.id, &hash_token(&token)).await?;
     tx.touch(p.id).await?;
     tx.commit().await?;
     Ok(Some(Enrolled { participant: p, token, created: false }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn study(completion_url: &str, extra: &str) -> Study {
+        let text = include_str!("../../study.toml")
+            .replace("completion_url = \"\"", &format!("completion_url = \"{completion_url}\""))
+            .replace("lab_mode = false", &format!("lab_mode = false\n{extra}"));
+        Study::parse(&text).unwrap()
+    }
+
+    #[test]
+    fn platform_ids_are_trimmed_and_case_folded() {
+        assert_eq!(normalised_platform_id(Some("  5F1A2B3C4D5E6F7A8B9C0D1E ")).unwrap().as_deref(), Some("5f1a2b3c4d5e6f7a8b9c0d1e"));
+        assert_eq!(normalised_platform_id(Some("PIDabc")).unwrap(), normalised_platform_id(Some("pidABC")).unwrap());
+        assert_eq!(normalised_platform_id(Some("  ")).unwrap(), None);
+        assert_eq!(normalised_platform_id(None).unwrap(), None);
+        for bad in ["a b", "x\u{200b}", "<script>", &"a".repeat(65)] {
+            assert!(normalised_platform_id(Some(bad)).is_err(), "{bad:?}");
+        }
+        assert!(is_prolific_id("5f1a2b3c4d5e6f7a8b9c0d1e"));
+        for not in ["5f1a2b3c4d5e6f7a8b9c0d1e_x", "5f1a2b3c4d5e6f7a8b9c0d1", "5f1a2b3c4d5e6f7a8b9c0d1g", "5F1A2B3C4D5E6F7A8B9C0D1E"] {
+            assert!(!is_prolific_id(not), "{not}");
+        }
+    }
+
+    #[test]
+    fn the_live_phase_admits_by_the_study_files_rule() {
+        let prolific = study("https://app.prolific.com/submissions/complete?cc=C1", "");
+        let code = |r: AppResult<Option<String>>| match r {
+            Ok(id) => Ok(id),
+            Err(AppError::Invalid { code, .. }) => Err(code),
+            Err(e) => panic!("{e}"),
+        };
+        assert_eq!(code(admitted_platform_id(&prolific, Phase::Live, None)), Err("platform_id_required"));
+        assert_eq!(code(admitted_platform_id(&prolific, Phase::Live, Some("5F1A2B3C4D5E6F7A8B9C0D1E"))), Ok(Some("5f1a2b3c4d5e6f7a8b9c0d1e".into())));
+        // An id with something appended, or not Prolific's at all, is no Prolific id.
+        assert_eq!(code(admitted_platform_id(&prolific, Phase::Live, Some("5f1a2b3c4d5e6f7a8b9c0d1e_x"))), Err("invalid_platform_id"));
+        assert_eq!(code(admitted_platform_id(&prolific, Phase::Live, Some("tester"))), Err("invalid_platform_id"));
+        // Pilots and bots enter as they are.
+        assert_eq!(code(admitted_platform_id(&prolific, Phase::Pilot, None)), Ok(None));
+        assert_eq!(code(admitted_platform_id(&prolific, Phase::Pilot, Some("Tester"))), Ok(Some("tester".into())));
+        assert_eq!(code(admitted_platform_id(&prolific, Phase::Simulated, None)), Ok(None));
+        // The lab: anonymous entry, by the file's choice.
+        let lab = study("https://app.prolific.com/submissions/complete?cc=C1", "require_platform_id = false");
+        assert_eq!(code(admitted_platform_id(&lab, Phase::Live, None)), Ok(None));
+        // Without a platform nothing is required, and any id of the general form is taken.
+        let plain = study("", "");
+        assert_eq!(code(admitted_platform_id(&plain, Phase::Live, None)), Ok(None));
+        assert_eq!(code(admitted_platform_id(&plain, Phase::Live, Some("Worker_7"))), Ok(Some("worker_7".into())));
+        let other = study("https://sona.example/complete", "require_platform_id = true");
+        assert_eq!(code(admitted_platform_id(&other, Phase::Live, None)), Err("platform_id_required"));
+        assert_eq!(code(admitted_platform_id(&other, Phase::Live, Some("Worker_7"))), Ok(Some("worker_7".into())));
+    }
 }

@@ -4,6 +4,7 @@
 //! and HTML pages both call them, so a page and the JSON API cannot drift apart.
 
 pub mod admin;
+pub mod body;
 pub mod checks;
 pub mod enrolment;
 pub mod figures;
@@ -90,6 +91,10 @@ pub enum AppError {
     /// sent again with the same answers.
     #[error("{0}")]
     WrongAttempt(String),
+    /// A platform id that took part already, sent by someone who does not prove to be its
+    /// participant (neither its platform session nor its token).
+    #[error("{0}")]
+    AlreadyTakenPart(String),
     /// The request's content is not an allowed answer; `field` names the study file's
     /// question (a demographic) it is about, when it is about one.
     #[error("{message}")]

@@ -1,7 +1,9 @@
 //! The experimenter's login sessions: a random id in the cookie, its hash in the database,
 //! 12 hours from the last use (extended at most once a minute), gone at logout. And whether
-//! an enrolment is a returning platform id (not counted against the enrolment limit).
+//! an enrolment is a platform id returning with its proof (not counted against the enrolment
+//! limit).
 
+use super::enrolment::{Proof, Return, returning};
 use super::tokens::{hash_token, new_token};
 use super::{AppResult, Context};
 
@@ -45,10 +47,12 @@ pub async fn end_admin_session(ctx: &Context, id: &str) -> AppResult<()> {
     Ok(())
 }
 
-/// Whether an enrolment names a Prolific id seen before (a resumption, not a new person).
-pub async fn is_returning(ctx: &Context, prolific_pid: Option<&str>) -> bool {
-    match prolific_pid.map(str::trim).filter(|p| !p.is_empty() && p.len() <= 64) {
-        Some(pid) => ctx.store.participant_by_platform_id(pid).await.is_ok_and(|p| p.is_some()),
+/// Whether an enrolment is the return of a platform id by its own participant (a new browser,
+/// not a new person): not counted against the enrolment limit. A platform id sent by anyone
+/// else is counted like a new enrolment (and refused as one that took part already).
+pub async fn is_returning(ctx: &Context, prolific_pid: Option<&str>, proof: Proof<'_>) -> bool {
+    match prolific_pid {
+        Some(pid) => matches!(returning(ctx, pid, proof).await, Ok(Return::Proven(_))),
         None => false,
     }
 }

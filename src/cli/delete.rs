@@ -38,7 +38,16 @@ pub fn delete(args: DeleteArgs) -> anyhow::Result<()> {
         let opts = crate::store::StoreOptions { exclusive: true, ..Default::default() };
         let store = Store::open_with(&args.db, &opts).await.with_context(|| format!("cannot open {} (while the server runs, delete from its admin page)", args.db.display()))?;
         let p = match (&args.prolific_pid, &args.participant) {
-            (Some(pid), _) => store.participant_by_platform_id(pid).await?,
+            // As enrolment stores it (trimmed, case-folded); an id stored before ids were
+            // normalised as it was given.
+            (Some(pid), _) => match crate::app::enrolment::normalised_platform_id(Some(pid)).ok().flatten() {
+                Some(id) => match store.platform_holder(&id).await? {
+                    Some(h) => Some(h),
+                    None => store.platform_holder(pid.trim()).await?,
+                },
+                None => store.platform_holder(pid.trim()).await?,
+            }
+            .map(|h| h.participant),
             (None, Some(code)) => store.participant_by_code(code).await?,
             (None, None) => None,
         };

@@ -19,7 +19,8 @@ pub struct ServeArgs {
     /// The admin token; when unset one is generated on first start, stored hashed, printed once.
     #[arg(long, env = "COTEACH_ADMIN_TOKEN", hide_env_values = true)]
     pub admin_token: Option<String>,
-    /// Mark cookies Secure (set when the server is behind HTTPS).
+    /// Take every request as sent over HTTPS: cookies Secure, HSTS. Behind a proxy named in
+    /// COTEACH_TRUST_PROXY that sets X-Forwarded-Proto, each request says so itself.
     #[arg(long, env = "COTEACH_SECURE_COOKIES")]
     pub secure_cookies: bool,
     /// Seed for condition tie-breaks and strategy-option orders (reproducible pilots and bots).
@@ -31,18 +32,21 @@ pub struct ServeArgs {
     /// Cap on the database size in 4 KiB pages (beyond it, writes answer 503).
     #[arg(long, env = "COTEACH_MAX_PAGES")]
     pub max_pages: Option<u64>,
-    /// `full`: every commit waits until it is on disk (fsync), so acknowledged answers
-    /// survive a power cut too; `normal` (default): they survive a killed process.
-    #[arg(long, env = "COTEACH_SYNC", default_value = "normal", value_parser = ["normal", "full"])]
+    /// `full` (default): every commit waits until it is on disk (fsync), so an acknowledged
+    /// answer survives a power cut or an operating-system crash too. `lose-on-power-cut`:
+    /// commits are synced at checkpoints only; they survive a killed process, but the answers
+    /// acknowledged in the last moments before a power cut can be lost.
+    #[arg(long, env = "COTEACH_SYNC", default_value = "full", value_parser = ["full", "lose-on-power-cut"])]
     pub sync: String,
     /// Register a changed study file as a new version in this database (else `serve`
     /// refuses a database whose participants ran another version, with status 2).
     #[arg(long, env = "COTEACH_NEW_VERSION")]
     pub new_version: bool,
-    /// Behind a reverse proxy: rate limits use the client address it forwards
-    /// (last X-Forwarded-For entry, or Forwarded: for=). Never set this without one.
-    #[arg(long, env = "COTEACH_TRUST_PROXY")]
-    pub trust_proxy: bool,
+    /// The reverse proxy's address or network (e.g. 127.0.0.1, 10.0.0.0/8; comma-separated
+    /// for several): from it only, rate limits use the client address it forwards (last
+    /// X-Forwarded-For entry, or Forwarded: for=) and X-Forwarded-Proto: https marks HTTPS.
+    #[arg(long, env = "COTEACH_TRUST_PROXY", default_value = "")]
+    pub trust_proxy: crate::web::limits::TrustedProxies,
     /// Requests handled at once; beyond, a request waits at most --queue-wait-ms, then 503.
     #[arg(long, env = "COTEACH_MAX_IN_FLIGHT", default_value_t = crate::web::overload::DEFAULT_MAX_IN_FLIGHT)]
     pub max_in_flight: usize,
@@ -52,6 +56,10 @@ pub struct ServeArgs {
     /// connection stays open.
     #[arg(long, env = "COTEACH_HEADER_TIMEOUT_S", default_value_t = 10)]
     pub header_timeout_s: u64,
+    /// Seconds a client has to send a request's body once its head arrived (then 408): a
+    /// request takes one of the places in flight only once its body is in.
+    #[arg(long, env = "COTEACH_BODY_TIMEOUT_S", default_value_t = crate::web::envelope::DEFAULT_BODY_TIMEOUT.as_secs())]
+    pub body_timeout_s: u64,
 }
 
 impl ServeArgs {
@@ -69,10 +77,11 @@ impl ServeArgs {
             sync_full: self.sync == "full",
             exclusive: true,
             new_version: self.new_version,
-            trust_proxy: self.trust_proxy,
+            trust_proxy: self.trust_proxy.clone(),
             max_in_flight: self.max_in_flight,
             queue_wait_ms: self.queue_wait_ms,
             header_read_timeout_s: self.header_timeout_s,
+            body_timeout_s: self.body_timeout_s,
         }
     }
 }

@@ -40,7 +40,7 @@ pub use engine::configure_sqlite;
 pub use error::{Failure, StoreError, StoreResult};
 pub use games::{GameEnd, GameMove, GameRow, TurnRow};
 pub use meta::VersionRow;
-pub use participants::{NewParticipant, ParticipantRow};
+pub use participants::{NewParticipant, ParticipantRow, PlatformHolder};
 pub use teaching::ServeRow;
 pub use time::{millis_between, minutes_ago, now};
 pub use writer::WriterStats;
@@ -93,6 +93,25 @@ fn lock_beside(path: &Path) -> StoreResult<std::fs::File> {
     }
 }
 
+/// The rest of migration 0012, which SQLite cannot do itself: the platform session ids
+/// stored before it become their SHA-256 (as `app::tokens::hash_token` hashes), and the ids
+/// themselves go. Nothing to do on every later start.
+async fn hash_platform_sessions(db: &SqlitePool) -> StoreResult<()> {
+    use sha2::Digest;
+    let rows: Vec<(i64, String)> = sqlx::query_as("SELECT participant_id, session_id FROM platform_ids WHERE session_id IS NOT NULL").fetch_all(db).await?;
+    if rows.is_empty() {
+        return Ok(());
+    }
+    let mut tx = db.begin().await?;
+    for (participant, session) in &rows {
+        let hash = hex::encode(sha2::Sha256::digest(session.trim().as_bytes()));
+        sqlx::query("UPDATE platform_ids SET session_hash = ?, session_id = NULL WHERE participant_id = ?").bind(hash).bind(participant).execute(&mut *tx).await?;
+    }
+    tx.commit().await?;
+    tracing::info!(participants = rows.len(), "platform session ids stored before migration 0012 replaced by their hashes");
+    Ok(())
+}
+
 /// One file: a single writer (so writes never contend and assignment is serialised), the
 /// reads beside it, and an sqlx pool for the exports and backups (WAL lets them all read
 /// while the writer writes).
@@ -136,6 +155,7 @@ impl Store {
         {
             let migrator = SqlitePoolOptions::new().max_connections(1).connect_with(opts.clone()).await?;
             sqlx::migrate!("./migrations").run(&migrator).await?;
+            hash_platform_sessions(&migrator).await?;
             migrator.close().await;
         }
         if let Some(pages) = o.max_pages {

@@ -87,9 +87,12 @@ pub struct NewParticipant {
     pub option_seed: i64,
     pub demographics: String,
     pub simulated: bool,
+    /// Normalised (trimmed, case-folded) by the study logic.
     pub prolific_pid: Option<String>,
     pub study_id: Option<String>,
-    pub session_id: Option<String>,
+    /// The SHA-256 (hex) of the platform's session id: what a return in a fresh browser must
+    /// show again. The session id itself is not stored.
+    pub session_hash: Option<String>,
     pub study_version: String,
     pub phase: Phase,
 }
@@ -97,7 +100,8 @@ pub struct NewParticipant {
 const BY_TOKEN_SQL: &str = concat!("SELECT ", participant_columns!(), " FROM sessions s JOIN participants p ON p.id = s.participant_id WHERE s.token_hash = ?");
 const BY_ID_SQL: &str = concat!("SELECT ", participant_columns!(), " FROM participants p WHERE p.id = ?");
 const BY_CODE_SQL: &str = concat!("SELECT ", participant_columns!(), " FROM participants p WHERE p.code = ?");
-const BY_PLATFORM_ID_SQL: &str = concat!("SELECT ", participant_columns!(), " FROM platform_ids x JOIN participants p ON p.id = x.participant_id WHERE x.prolific_pid = ?");
+const BY_PLATFORM_ID_SQL: &str =
+    concat!("SELECT ", participant_columns!(), ", x.session_hash FROM platform_ids x JOIN participants p ON p.id = x.participant_id WHERE x.prolific_pid = ?");
 const UNFINISHED_SINCE_SQL: &str =
     concat!("SELECT ", participant_columns!(), " FROM participants p WHERE p.completed_at IS NULL AND p.last_seen_at >= ? ORDER BY p.last_seen_at DESC, p.id DESC LIMIT ?");
 const EVERYONE_SQL: &str = concat!("SELECT ", participant_columns!(), " FROM participants p ORDER BY p.id");
@@ -110,6 +114,18 @@ const INSERT_STAGE_EVENT_SQL: &str = "INSERT INTO stage_events (participant_id, 
 
 pub(super) fn by_id(conn: &Connection, id: i64) -> rusqlite::Result<ParticipantRow> {
     conn.prepare_cached(BY_ID_SQL)?.query_row([id], ParticipantRow::read)
+}
+
+/// The participant who enrolled with a platform id, and the hash of the platform session
+/// they enrolled with.
+#[derive(Debug, Clone)]
+pub struct PlatformHolder {
+    pub participant: ParticipantRow,
+    pub session_hash: Option<String>,
+}
+
+fn holder(conn: &Connection, prolific_pid: &str) -> rusqlite::Result<Option<PlatformHolder>> {
+    conn.prepare_cached(BY_PLATFORM_ID_SQL)?.query_row([prolific_pid], |r| Ok(PlatformHolder { participant: ParticipantRow::read(r)?, session_hash: r.get(WIDTH)? })).optional()
 }
 
 fn one(conn: &Connection, sql: &'static str, key: &str) -> rusqlite::Result<Option<ParticipantRow>> {
@@ -169,10 +185,10 @@ impl Store {
         self.reads.point("participant_by_code", move |c| one(c, BY_CODE_SQL, &code)).await
     }
 
-    /// The participant who enrolled with a recruiting-platform id, if any.
-    pub async fn participant_by_platform_id(&self, prolific_pid: &str) -> StoreResult<Option<ParticipantRow>> {
+    /// The participant who enrolled with a (normalised) recruiting-platform id, if any.
+    pub async fn platform_holder(&self, prolific_pid: &str) -> StoreResult<Option<PlatformHolder>> {
         let pid = prolific_pid.to_string();
-        self.reads.point("participant_by_platform_id", move |c| one(c, BY_PLATFORM_ID_SQL, &pid)).await
+        self.reads.point("platform_holder", move |c| holder(c, &pid)).await
     }
 
     /// The platform id a participant enrolled with, if any.
@@ -233,8 +249,8 @@ impl Store {
 
 impl WriteTx {
     /// The participant who enrolled with a platform id, as this transaction sees it.
-    pub async fn participant_by_platform_id(&mut self, prolific_pid: &str) -> StoreResult<Option<ParticipantRow>> {
-        Ok(one(self.conn(), BY_PLATFORM_ID_SQL, prolific_pid)?)
+    pub async fn platform_holder(&mut self, prolific_pid: &str) -> StoreResult<Option<PlatformHolder>> {
+        Ok(holder(self.conn(), prolific_pid)?)
     }
 
     pub async fn participant(&mut self, id: i64) -> StoreResult<ParticipantRow> {
@@ -254,12 +270,12 @@ impl WriteTx {
                 rusqlite::params![p.code, condition, latin_row, to_json(&p.round_order), p.option_seed, start.stage, start.round, p.demographics, p.simulated, now, now, p.study_version, p.phase],
                 |r| r.get(0),
             )?;
-        if p.prolific_pid.is_some() || p.study_id.is_some() || p.session_id.is_some() {
-            self.conn().prepare_cached("INSERT INTO platform_ids (participant_id, prolific_pid, study_id, session_id) VALUES (?, ?, ?, ?)")?.execute(rusqlite::params![
+        if p.prolific_pid.is_some() || p.study_id.is_some() || p.session_hash.is_some() {
+            self.conn().prepare_cached("INSERT INTO platform_ids (participant_id, prolific_pid, study_id, session_hash) VALUES (?, ?, ?, ?)")?.execute(rusqlite::params![
                 id,
                 p.prolific_pid,
                 p.study_id,
-                p.session_id
+                p.session_hash
             ])?;
         }
         self.insert_session(id, &p.token_hash).await?;

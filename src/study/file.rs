@@ -110,6 +110,8 @@ struct RawHeader {
     debrief: String,
     #[serde(default)]
     lab_mode: bool,
+    /// Absent: required when the completion URL is a platform's (Prolific's).
+    require_platform_id: Option<Spanned<toml::Value>>,
     bonus: Option<Spanned<RawBonus>>,
 }
 
@@ -325,6 +327,9 @@ pub struct Study {
     /// A shared lab computer: the completion page ends the browser's session and shows the
     /// consent page to the next person after a short countdown.
     pub lab_mode: bool,
+    /// In the live phase only people with a valid platform id may enrol (anonymous entry
+    /// stays for pilots and the lab). By default when the completion URL is Prolific's.
+    pub require_platform_id: bool,
     /// In `TeachingMethod::rank` order: machine-taught sets by complexity, then the controls.
     pub conditions: Vec<Condition>,
     pub practice: Configuration,
@@ -404,6 +409,11 @@ impl Study {
             "" => None,
             u if u.starts_with("https://") || u.starts_with("http://") => Some(u.to_string()),
             _ => return Err(lines.err(&(0..0), "study.completion_url", "must start with https:// or http://")),
+        };
+
+        let require_platform_id = match &h.require_platform_id {
+            None => completion_url.as_deref().is_some_and(is_prolific),
+            Some(v) => v.get_ref().as_bool().ok_or_else(|| lines.err(&v.span(), "study.require_platform_id", "must be true or false"))?,
         };
 
         let bonus = match &h.bonus {
@@ -521,6 +531,7 @@ impl Study {
             min_step_ms: min_step_ms as u32,
             debrief: h.debrief.trim().to_string(),
             lab_mode: h.lab_mode,
+            require_platform_id,
             conditions,
             practice,
             configurations,
@@ -545,6 +556,16 @@ impl Study {
         let url = self.completion_url.as_ref()?;
         let query = url.split_once('?')?.1.split('#').next().unwrap_or("");
         query.split('&').find_map(|kv| kv.strip_prefix("cc=")).filter(|c| !c.is_empty() && !c.contains('{')).map(str::to_string)
+    }
+
+    /// Whether participants come from Prolific (its completion URL): their ids have its format.
+    pub fn on_prolific(&self) -> bool {
+        self.completion_url.as_deref().is_some_and(is_prolific)
+    }
+
+    /// `require_platform_id` when the file does not say.
+    pub fn requires_platform_id_by_default(&self) -> bool {
+        self.on_prolific()
     }
 
     pub fn condition(&self, name: &str) -> Option<&Condition> {
@@ -1062,6 +1083,22 @@ mod tests {
         let e = Study::parse(&prolific.replace("at_least = 2", "at_least = 1")).unwrap_err();
         assert_eq!(e.field, "exclusions.attention.at_least");
         assert!(e.message.contains("two failed attention checks"), "{e}");
+    }
+
+    #[test]
+    fn a_platform_id_is_required_on_prolific_unless_the_file_says_otherwise() {
+        assert!(!Study::parse(SHIPPED).unwrap().require_platform_id, "no platform: anonymous entry");
+        let prolific = SHIPPED.replace("completion_url = \"\"", "completion_url = \"https://app.prolific.com/submissions/complete?cc=C1\"");
+        let s = Study::parse(&prolific).unwrap();
+        assert!(s.require_platform_id && s.on_prolific() && s.requires_platform_id_by_default());
+        let lab = prolific.replace("lab_mode = false", "lab_mode = false\nrequire_platform_id = false");
+        assert!(!Study::parse(&lab).unwrap().require_platform_id);
+        let other = SHIPPED.replace("lab_mode = false", "lab_mode = false\nrequire_platform_id = true");
+        let s = Study::parse(&other).unwrap();
+        assert!(s.require_platform_id && !s.on_prolific());
+        let e = Study::parse(&SHIPPED.replace("lab_mode = false", "lab_mode = false\nrequire_platform_id = \"yes\"")).unwrap_err();
+        assert_eq!((e.field.as_str(), e.line), ("study.require_platform_id", Some(line_of("lab_mode = false") + 1)));
+        assert!(e.message.contains("true or false"), "{e}");
     }
 
     #[test]

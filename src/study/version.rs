@@ -77,6 +77,11 @@ pub fn summary(study: &Study, bundle: &Bundle) -> Value {
     if study.analysis != AnalysisPlan::default() {
         v["analysis"] = json!(study.analysis);
     }
+    // Who may enrol changes who is in the data; a file that leaves it at its default (all of
+    // the second round's) keeps its fingerprint.
+    if study.require_platform_id != study.requires_platform_id_by_default() {
+        v["require_platform_id"] = json!(study.require_platform_id);
+    }
     v
 }
 

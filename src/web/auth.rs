@@ -85,7 +85,7 @@ pub enum AdminCheck {
 /// The admin token as bearer (each wrong one counted against the client's address; a
 /// limited address is refused before the token is looked at), or a live session cookie.
 pub async fn admin_check(parts: &Parts, state: &AppState) -> Result<AdminCheck, ApiError> {
-    let ip = super::limits::client_ip(parts, state.trust_proxy);
+    let ip = super::limits::client_ip(parts, &state.trust_proxy);
     if let Some(token) = bearer(&parts.headers) {
         if let Some(Err(wait)) = ip.map(|ip| state.limits.admin_bearer.check(ip)) {
             return Ok(AdminCheck::Limited(wait));

@@ -1,13 +1,12 @@
 //! The comprehension check after the practice.
 
+use super::AppState;
 use super::auth::Participant;
 use super::error::ApiResult;
-use super::{AppState, json_body};
 use crate::api::{ComprehensionCheck, ComprehensionResult};
+use crate::app::body::RequestBody;
 use crate::app::checks;
-use axum::body::Bytes;
 use axum::extract::State;
-use axum::http::HeaderMap;
 use axum::routing::get;
 use axum::{Json, Router};
 use std::sync::Arc;
@@ -20,6 +19,6 @@ async fn get_check(State(s): State<Arc<AppState>>, Participant(p): Participant) 
     Ok(Json(checks::check(&s, &p).await?))
 }
 
-async fn post_check(State(s): State<Arc<AppState>>, Participant(p): Participant, headers: HeaderMap, body: Bytes) -> ApiResult<Json<ComprehensionResult>> {
-    Ok(Json(checks::answer(&s, &p, || json_body(&headers, &body)).await?))
+async fn post_check(State(s): State<Arc<AppState>>, Participant(p): Participant, body: RequestBody) -> ApiResult<Json<ComprehensionResult>> {
+    Ok(Json(checks::answer(&s, &p, || body.json()).await?))
 }

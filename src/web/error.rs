@@ -82,6 +82,7 @@ impl From<AppError> for ApiError {
             AppError::WrongTurn(m) => Self::wrong_turn(m),
             AppError::TooFast(m) => Self::new(StatusCode::CONFLICT, "too_fast", m),
             AppError::WrongAttempt(m) => Self::new(StatusCode::CONFLICT, "wrong_attempt", m),
+            AppError::AlreadyTakenPart(m) => Self::new(StatusCode::CONFLICT, "already_taken_part", m),
             AppError::Invalid { code, message, .. } => Self::invalid(code, message),
             AppError::NotJson(m) => Self::new(StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type", m),
             AppError::NotFound(m) => Self::not_found(m),

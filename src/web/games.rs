@@ -2,12 +2,11 @@
 
 use super::auth::{Participant, Token, hash_token};
 use super::error::ApiResult;
-use super::{AppState, json_body, round_param};
+use super::{AppState, round_param};
 use crate::api::{GameState, TurnAnswer};
+use crate::app::body::RequestBody;
 use crate::app::games::{self, PRACTICE};
-use axum::body::Bytes;
 use axum::extract::{Path, State};
-use axum::http::HeaderMap;
 use axum::routing::post;
 use axum::{Json, Router};
 use std::sync::Arc;
@@ -37,11 +36,11 @@ async fn start_round(State(s): State<Arc<AppState>>, Participant(p): Participant
     Ok(Json(games::start_round(&s, &p, round_param(&round)?).await?))
 }
 
-async fn turn_practice(State(s): State<Arc<AppState>>, Token(token): Token, headers: HeaderMap, body: Bytes) -> ApiResult<Json<TurnAnswer>> {
-    Ok(Json(games::play(&s, &hash_token(&token), PRACTICE, || json_body(&headers, &body)).await?))
+async fn turn_practice(State(s): State<Arc<AppState>>, Token(token): Token, body: RequestBody) -> ApiResult<Json<TurnAnswer>> {
+    Ok(Json(games::play(&s, &hash_token(&token), PRACTICE, || body.json()).await?))
 }
 
-async fn turn_round(State(s): State<Arc<AppState>>, Token(token): Token, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<Json<TurnAnswer>> {
+async fn turn_round(State(s): State<Arc<AppState>>, Token(token): Token, Path(round): Path<String>, body: RequestBody) -> ApiResult<Json<TurnAnswer>> {
     let round = round_param(&round)?;
-    Ok(Json(games::play(&s, &hash_token(&token), round, || json_body(&headers, &body)).await?))
+    Ok(Json(games::play(&s, &hash_token(&token), round, || body.json()).await?))
 }

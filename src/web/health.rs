@@ -1,6 +1,9 @@
 //! `/healthz`: honest about writes. A study server that can read but not commit is not
 //! healthy; the answer says which part fails. The write probe runs at most once a second,
-//! so a health checker cannot load the writer.
+//! so a health checker cannot load the writer, and it is a state change like the
+//! participants': it waits for one of their places (`overload`) before it writes, so a server
+//! whose state changes all wait (every place held) is unhealthy too, not only one whose
+//! database refuses.
 
 use super::AppState;
 use crate::api::Health;
@@ -34,7 +37,11 @@ impl WriteProbe {
         {
             return v;
         }
-        let v = match tokio::time::timeout(PROBE_WAIT, s.store.write_probe()).await.unwrap_or_else(|_| Err(StoreError::timed_out())) {
+        let probe = async {
+            let _place = s.in_flight.change_place(PROBE_WAIT).await.ok_or_else(StoreError::timed_out)?;
+            s.store.write_probe().await
+        };
+        let v = match tokio::time::timeout(PROBE_WAIT, probe).await.unwrap_or_else(|_| Err(StoreError::timed_out())) {
             Ok(true) => "ok",
             Ok(false) => "full",
             Err(StoreError::Unavailable(_)) => "unavailable",

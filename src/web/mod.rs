@@ -19,7 +19,7 @@ pub mod questions;
 pub mod serve;
 pub mod teaching;
 
-use crate::app::{AppError, AppResult, Context};
+use crate::app::{AppResult, Context};
 use crate::store::Store;
 use crate::study::Study;
 use crate::study::bundle::Bundle;
@@ -34,9 +34,12 @@ pub use envelope::{BODY_LIMIT, CONTENT_SECURITY_POLICY};
 pub struct AppState {
     pub app: Context,
     pub admin_token_hash: String,
+    /// Every request is taken to have come over HTTPS (`Secure` cookies, HSTS).
     pub secure_cookies: bool,
-    /// Behind a reverse proxy: the client address comes from its forwarded header.
-    pub trust_proxy: bool,
+    /// The reverse proxies whose forwarded headers (client address, protocol) are believed.
+    pub trust_proxy: limits::TrustedProxies,
+    /// Time a request's body has to arrive (`COTEACH_BODY_TIMEOUT_S`).
+    pub body_timeout: std::time::Duration,
     pub limits: limits::RateLimits,
     pub health: health::WriteProbe,
     pub in_flight: overload::InFlight,
@@ -48,7 +51,8 @@ impl AppState {
             app: Context::new(study, bundle, store, seed),
             admin_token_hash,
             secure_cookies,
-            trust_proxy: false,
+            trust_proxy: limits::TrustedProxies::default(),
+            body_timeout: envelope::DEFAULT_BODY_TIMEOUT,
             limits: limits::RateLimits::default(),
             health: health::WriteProbe::default(),
             in_flight: overload::InFlight::default(),
@@ -124,14 +128,11 @@ pub fn same_origin(headers: &axum::http::HeaderMap) -> Result<(), ApiError> {
 }
 
 /// Parses a JSON body into `T`, refusing other content types (415) and malformed or
-/// ill-typed JSON (422) with a JSON error that says what was wrong.
+/// ill-typed JSON (422), for handlers that take the body as `Bytes`; the participant API
+/// takes it as `RequestBody` and interprets it after its stage check.
 pub fn json_body<T: serde::de::DeserializeOwned>(headers: &axum::http::HeaderMap, body: &[u8]) -> AppResult<T> {
-    let ct = headers.get(axum::http::header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).unwrap_or("");
-    let is_json = ct.split(';').next().is_some_and(|m| m.trim().eq_ignore_ascii_case("application/json"));
-    if !is_json {
-        return Err(AppError::NotJson("send the body as Content-Type: application/json".into()));
-    }
-    serde_json::from_slice(body).map_err(|e| AppError::invalid("invalid_body", format!("the request body is not valid: {e}")))
+    let ct = headers.get(axum::http::header::CONTENT_TYPE).and_then(|v| v.to_str().ok());
+    crate::app::body::RequestBody::new(ct, axum::body::Bytes::copy_from_slice(body)).json()
 }
 
 /// A round number from the path; anything but a small non-negative integer is no round.

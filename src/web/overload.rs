@@ -1,7 +1,9 @@
 //! A bounded in-flight count: at most `max` reads and `max` state changes are handled at
 //! once; a request that cannot start within `wait` is answered 503 `unavailable` with
-//! `Retry-After` instead of joining a queue that only grows. `/healthz` is never held back,
-//! so health answers.
+//! `Retry-After` instead of joining a queue that only grows. A request takes its place only
+//! once its body has arrived (`envelope`). `/healthz` is never held back, so health answers;
+//! its write probe takes a state change's place like any other state change, so that a
+//! server whose state changes all wait says so.
 
 use super::AppState;
 use super::error::ApiError;
@@ -35,6 +37,17 @@ impl InFlight {
     }
 }
 
+impl InFlight {
+    /// A state change's place, when one frees up within `wait` (in arrival order with the
+    /// requests waiting for one).
+    pub async fn change_place(&self, wait: Duration) -> Option<tokio::sync::SemaphorePermit<'_>> {
+        match self.changes.try_acquire() {
+            Ok(p) => Some(p),
+            Err(_) => tokio::time::timeout(wait, self.changes.acquire()).await.ok()?.ok(),
+        }
+    }
+}
+
 impl Default for InFlight {
     fn default() -> Self {
         InFlight::new(DEFAULT_MAX_IN_FLIGHT, Duration::from_millis(1000))
@@ -63,4 +76,23 @@ pub async fn in_turn(s: &AppState, req: axum::extract::Request, next: axum::midd
     let r = next.run(req).await;
     drop(permit);
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn a_place_is_had_only_when_one_frees_up_in_time() {
+        let places = InFlight::new(1, Duration::from_millis(10));
+        let held = places.change_place(Duration::ZERO).await.expect("a free place");
+        let t = std::time::Instant::now();
+        assert!(places.change_place(Duration::from_millis(100)).await.is_none(), "every place held");
+        assert!(t.elapsed() >= Duration::from_millis(100));
+        drop(held);
+        assert!(places.change_place(Duration::ZERO).await.is_some());
+        // Reads have places of their own.
+        let _read = places.reads.try_acquire().unwrap();
+        assert!(places.change_place(Duration::ZERO).await.is_some());
+    }
 }

@@ -1,12 +1,12 @@
 //! Enrolment and the participant's own view.
 
-use super::auth::{PARTICIPANT_COOKIE, Participant, set_cookie};
+use super::AppState;
+use super::auth::{PARTICIPANT_COOKIE, Participant, bearer, cookie, hash_token, set_cookie};
 use super::error::{ApiError, ApiResult};
 use super::limits::ClientIp;
-use super::{AppState, json_body};
 use crate::api::{Enrolled, Enrolment, Me};
-use crate::app::enrolment::{enrol, me_of, rounds};
-use axum::body::Bytes;
+use crate::app::body::RequestBody;
+use crate::app::enrolment::{Proof, enrol, me_of, rounds};
 use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -18,16 +18,23 @@ pub fn router() -> Router<Arc<AppState>> {
     Router::new().route("/api/v1/participants", post(create)).route("/api/v1/me", get(me))
 }
 
-async fn create(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, headers: HeaderMap, body: Bytes) -> ApiResult<Response> {
-    let e: Enrolment = json_body(&headers, &body)?;
-    // A returning platform id resumes a participant: not a new enrolment, not limited.
+/// The hash of the participant token a request holds (bearer, else the session cookie).
+pub fn held_token_hash(headers: &HeaderMap) -> Option<String> {
+    bearer(headers).or_else(|| cookie(headers, PARTICIPANT_COOKIE)).filter(|t| !t.is_empty() && t.len() <= 128).map(|t| hash_token(&t))
+}
+
+async fn create(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, headers: HeaderMap, body: RequestBody) -> ApiResult<Response> {
+    let e: Enrolment = body.json()?;
+    let token_hash = held_token_hash(&headers);
+    let proof = Proof { session_id: e.session_id.as_deref(), token_hash: token_hash.as_deref() };
+    // A platform id returning with its proof resumes a participant: not a new enrolment, not limited.
     if let Some(ip) = ip
-        && !crate::app::sessions::is_returning(&state, e.prolific_pid.as_deref()).await
+        && !crate::app::sessions::is_returning(&state, e.prolific_pid.as_deref(), proof).await
         && let Err(wait) = state.limits.participant_creation.allow(ip)
     {
         return Err(ApiError::too_many("too many new participants from this address; wait a minute", wait));
     }
-    let done = enrol(&state, &e).await?;
+    let done = enrol(&state, &e, token_hash.as_deref()).await?;
     let p = &done.participant;
     let body = Enrolled { participant_id: p.code.clone(), token: done.token.clone(), condition: p.condition.clone(), rounds: rounds(p) };
     let status = if done.created { StatusCode::CREATED } else { StatusCode::OK };

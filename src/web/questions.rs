@@ -2,12 +2,12 @@
 
 use super::auth::Participant;
 use super::error::ApiResult;
-use super::{AppState, json_body, round_param};
+use super::{AppState, round_param};
 use crate::api::{Completion, StrategyQuestion, Survey};
+use crate::app::body::RequestBody;
 use crate::app::questions;
-use axum::body::Bytes;
 use axum::extract::{Path, State};
-use axum::http::{HeaderMap, StatusCode};
+use axum::http::StatusCode;
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use std::sync::Arc;
@@ -23,8 +23,8 @@ async fn get_strategy(State(s): State<Arc<AppState>>, Participant(p): Participan
     Ok(Json(questions::strategy_question(&s, &p, round_param(&round)?).await?))
 }
 
-async fn post_strategy(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
-    questions::post_strategy(&s, &p, round_param(&round)?, || json_body(&headers, &body)).await?;
+async fn post_strategy(State(s): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>, body: RequestBody) -> ApiResult<StatusCode> {
+    questions::post_strategy(&s, &p, round_param(&round)?, || body.json()).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -32,8 +32,8 @@ async fn get_survey(State(s): State<Arc<AppState>>, Participant(p): Participant)
     Ok(Json(questions::questionnaire(&s, &p).await?))
 }
 
-async fn post_survey(State(s): State<Arc<AppState>>, Participant(p): Participant, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
-    questions::post_survey(&s, &p, || json_body(&headers, &body)).await?;
+async fn post_survey(State(s): State<Arc<AppState>>, Participant(p): Participant, body: RequestBody) -> ApiResult<StatusCode> {
+    questions::post_survey(&s, &p, || body.json()).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 

@@ -2,12 +2,12 @@
 
 use super::auth::Participant;
 use super::error::ApiResult;
-use super::{AppState, json_body, round_param};
+use super::{AppState, round_param};
 use crate::api::TeachingMaterial;
+use crate::app::body::RequestBody;
 use crate::app::teaching::{read_teaching, record_play, record_viewed};
-use axum::body::Bytes;
 use axum::extract::{Path, State};
-use axum::http::{HeaderMap, StatusCode};
+use axum::http::StatusCode;
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use std::sync::Arc;
@@ -23,12 +23,12 @@ async fn teaching(State(state): State<Arc<AppState>>, Participant(p): Participan
     Ok(Json(read_teaching(&state, &p, round_param(&round)?).await?))
 }
 
-async fn viewed(State(state): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
-    record_viewed(&state, &p, round_param(&round)?, || json_body(&headers, &body)).await?;
+async fn viewed(State(state): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>, body: RequestBody) -> ApiResult<StatusCode> {
+    record_viewed(&state, &p, round_param(&round)?, || body.json()).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
-async fn plays(State(state): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
-    record_play(&state, &p, round_param(&round)?, || json_body(&headers, &body)).await?;
+async fn plays(State(state): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>, body: RequestBody) -> ApiResult<StatusCode> {
+    record_play(&state, &p, round_param(&round)?, || body.json()).await?;
     Ok(StatusCode::NO_CONTENT)
 }

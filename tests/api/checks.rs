@@ -76,11 +76,10 @@ async fn a_participant_who_answers_wrongly_once_passes_on_the_second_attempt() {
 #[tokio::test]
 async fn a_participant_who_fails_every_attempt_is_screened_out_and_never_counts_for_balance() {
     let (app, _dir) = app_with_study(|s| {
-        s.replacen("completion_url = \"\"", "completion_url = \"https://app.prolific.com/submissions/complete?cc=DONE42\"", 1).replacen(
-            "max_attempts = 2",
-            "max_attempts = 2\nscreened_out_code = \"SCREEN7\"",
-            1,
-        )
+        s.replacen("completion_url = \"\"", "completion_url = \"https://app.prolific.com/submissions/complete?cc=DONE42\"", 1)
+            .replacen("max_attempts = 2", "max_attempts = 2\nscreened_out_code = \"SCREEN7\"", 1)
+            // Anonymous participants, as in a lab: on Prolific a platform id is required by default.
+            .replacen("lab_mode = false", "lab_mode = false\nrequire_platform_id = false", 1)
     })
     .await;
     let c = practised(&app).await;

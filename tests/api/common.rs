@@ -326,6 +326,12 @@ pub async fn snapshot(app: &TestApp) -> Vec<Option<String>> {
     out
 }
 
+/// SHA-256 in hex, as the server hashes tokens and platform sessions.
+pub fn sha256_hex(s: &str) -> String {
+    use sha2::Digest;
+    hex::encode(sha2::Sha256::digest(s.as_bytes()))
+}
+
 /// Asserts the status and error code of a refused request.
 pub fn refused(got: (StatusCode, Value), status: StatusCode, code: &str) {
     assert_eq!(got.0, status, "{}", got.1);

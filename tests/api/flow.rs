@@ -197,8 +197,9 @@ async fn a_returning_prolific_participant_resumes() {
     let db = app.db().await;
     let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM participants").fetch_one(&db).await.unwrap();
     assert_eq!(n, 1);
-    let ids: (String, String, String) = sqlx::query_as("SELECT prolific_pid, study_id, session_id FROM platform_ids").fetch_one(&db).await.unwrap();
-    assert_eq!(ids, ("5f1a2b3c4d".into(), "S1".into(), "X9".into()));
+    let ids: (String, String, Option<String>, String) = sqlx::query_as("SELECT prolific_pid, study_id, session_id, session_hash FROM platform_ids").fetch_one(&db).await.unwrap();
+    // The platform session is kept only as its hash: what proves a return is never stored.
+    assert_eq!(ids, ("5f1a2b3c4d".into(), "S1".into(), None, sha256_hex("X9")));
     // The participant's own row holds no platform id.
     let code: String = sqlx::query_scalar("SELECT code FROM participants").fetch_one(&db).await.unwrap();
     assert_ne!(code, "5f1a2b3c4d");

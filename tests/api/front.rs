@@ -54,6 +54,13 @@ async fn consent(app: &TestApp, cookie: Option<&str>, pid: &str) -> String {
     token_of(&p)
 }
 
+/// Consents as `consent` does, with the platform session of the entry link too.
+async fn consent_in_session(app: &TestApp, cookie: Option<&str>, pid: &str, session: &str) -> String {
+    let p = post_form(app, cookie, "/consent", &[("adult", "yes"), ("read", "yes"), ("agree", "yes"), ("prolific_pid", pid), ("session_id", session)]).await;
+    assert_eq!((p.status, p.location.as_deref()), (StatusCode::SEE_OTHER, Some("/study")), "{}", p.body);
+    token_of(&p)
+}
+
 async fn code_of(app: &TestApp, token: &str) -> String {
     let (st, me) = app.client(Some(token)).call(Call::Me).await;
     assert_eq!(st, StatusCode::OK, "{me}");
@@ -151,7 +158,7 @@ async fn with_a_platform_code_in_the_completion_url_that_code_is_shown_and_answe
 #[tokio::test]
 async fn an_entry_link_with_another_platform_id_never_continues_the_session() {
     let app = spawn_app().await;
-    let a = consent(&app, None, "PIDAAAA").await;
+    let a = consent_in_session(&app, None, "PIDAAAA", "SESSA").await;
     let code_a = code_of(&app, &a).await;
     // The same id (or none) continues the session.
     for path in ["/?PROLIFIC_PID=PIDAAAA", "/"] {
@@ -166,11 +173,19 @@ async fn an_entry_link_with_another_platform_id_never_continues_the_session() {
     let code_b = code_of(&app, &b).await;
     assert_ne!(code_a, code_b);
     assert_eq!(count(&app, "SELECT COUNT(*) FROM participants").await, 2);
-    // Back to A's link in B's browser: A is welcomed back, B's session is not continued.
+    // A's id alone in B's browser is no proof of being A: refused, nothing of A shown.
     let p = get(&app, Some(&b), "/?PROLIFIC_PID=PIDAAAA").await;
+    assert_eq!(p.status, StatusCode::CONFLICT);
+    assert!(p.body.contains("already taken part") && !p.body.contains("resuming at"), "{}", p.body);
+    let p = post_form(&app, Some(&b), "/resume", &[("prolific_pid", "PIDAAAA")]).await;
+    assert_eq!(p.status, StatusCode::CONFLICT);
+    assert!(p.cookie.is_none());
+    // Back to A's link (with A's platform session) in B's browser: A is welcomed back, B's
+    // session is not continued.
+    let p = get(&app, Some(&b), "/?PROLIFIC_PID=PIDAAAA&SESSION_ID=SESSA").await;
     assert_eq!(p.status, StatusCode::OK);
     assert!(p.body.contains("you are resuming at"), "{}", p.body);
-    let p = post_form(&app, Some(&b), "/resume", &[("prolific_pid", "PIDAAAA")]).await;
+    let p = post_form(&app, Some(&b), "/resume", &[("prolific_pid", "PIDAAAA"), ("session_id", "SESSA")]).await;
     assert_eq!((p.status, p.location.as_deref()), (StatusCode::SEE_OTHER, Some("/study")));
     assert_eq!(code_of(&app, &token_of(&p)).await, code_a);
     assert_eq!(count(&app, "SELECT COUNT(*) FROM participants").await, 2);
@@ -179,21 +194,39 @@ async fn an_entry_link_with_another_platform_id_never_continues_the_session() {
 #[tokio::test]
 async fn a_returning_platform_id_in_a_fresh_browser_resumes_without_consenting_again() {
     let app = spawn_app().await;
-    let a = consent(&app, None, "PIDRETURN").await;
+    let a = consent_in_session(&app, None, "PIDRETURN", "X1").await;
     let c = app.client(Some(&a));
     finish_practice(&c, &app.study).await;
-    // A fresh browser: no cookie.
+    // A fresh browser (no cookie), with the link of the same platform session.
     let p = get(&app, None, "/?PROLIFIC_PID=PIDRETURN&STUDY_ID=S1&SESSION_ID=X1").await;
     assert_eq!(p.status, StatusCode::OK);
     assert!(p.body.contains("Welcome back") && p.body.contains("you are resuming at round 1 of 4"), "{}", p.body);
     assert!(!p.body.contains("name=\"agree\""), "no consent form again");
-    let p = post_form(&app, None, "/resume", &[("prolific_pid", "PIDRETURN")]).await;
+    assert!(p.body.contains("name=\"session_id\" value=\"X1\""), "the proof goes with the form: {}", p.body);
+    let p = post_form(&app, None, "/resume", &[("prolific_pid", "PIDRETURN"), ("session_id", "X1")]).await;
     assert_eq!((p.status, p.location.as_deref()), (StatusCode::SEE_OTHER, Some("/study")));
     let t = token_of(&p);
     assert_ne!(t, a);
     let p = get(&app, Some(&t), "/study").await;
     assert_eq!(p.location.as_deref(), Some("/study/rounds/0/teaching"));
     assert_eq!(count(&app, "SELECT COUNT(*) FROM participants").await, 1);
+    // The id in another case is the same person (ids are case-folded).
+    let p = get(&app, None, "/?PROLIFIC_PID=pidreturn&SESSION_ID=X1").await;
+    assert!(p.body.contains("Welcome back"), "{}", p.body);
+    // Without the platform session, or with another one, it is no return: nothing of the
+    // participant is shown, nothing is stored.
+    for link in ["/?PROLIFIC_PID=PIDRETURN", "/?PROLIFIC_PID=PIDRETURN&STUDY_ID=S1&SESSION_ID=X2", "/?PROLIFIC_PID=PIDRETURN&STUDY_ID=OTHER&SESSION_ID=OTHER"] {
+        let p = get(&app, None, link).await;
+        assert_eq!(p.status, StatusCode::CONFLICT, "{link}");
+        assert!(p.body.contains("already taken part") && !p.body.contains("round 1 of 4") && !p.body.contains("name=\"agree\""), "{link}: {}", p.body);
+    }
+    let sessions = count(&app, "SELECT COUNT(*) FROM sessions").await;
+    for fields in [&[("prolific_pid", "PIDRETURN")][..], &[("prolific_pid", "PIDRETURN"), ("session_id", "X2")]] {
+        let p = post_form(&app, None, "/resume", fields).await;
+        assert_eq!(p.status, StatusCode::CONFLICT, "{fields:?}");
+        assert!(p.cookie.is_none());
+    }
+    assert_eq!(count(&app, "SELECT COUNT(*) FROM sessions").await, sessions);
     // An unknown id is no resume: back to the consent page, nothing stored.
     let p = post_form(&app, None, "/resume", &[("prolific_pid", "NOBODY")]).await;
     assert_eq!((p.status, p.location.as_deref()), (StatusCode::SEE_OTHER, Some("/")));

@@ -10,7 +10,7 @@ use sha2::Digest;
 use std::net::IpAddr;
 use std::time::{Duration, Instant};
 
-fn no_redirects_from(addr: &str) -> reqwest::Client {
+pub fn no_redirects_from(addr: &str) -> reqwest::Client {
     let ip: IpAddr = addr.parse().unwrap();
     reqwest::Client::builder().redirect(reqwest::redirect::Policy::none()).local_address(ip).build().unwrap()
 }
@@ -130,7 +130,7 @@ async fn login_guesses_lock_out_only_the_guessing_address() {
 
 #[tokio::test]
 async fn behind_a_trusted_proxy_the_forwarded_address_is_limited_not_the_proxy() {
-    let app = spawn_app_with(|c| c.trust_proxy = true).await;
+    let app = spawn_app_with(|c| c.trust_proxy = "127.0.0.1".parse().unwrap()).await;
     let proxy = no_redirects_from("127.0.0.1");
     let via = |who: &'static str, token: &'static str| {
         proxy.post(format!("{}/admin/login", app.base)).header("origin", &app.base).header("x-forwarded-for", format!("10.9.9.9, {who}")).form(&[("token", token)]).send()
@@ -183,20 +183,26 @@ async fn next_is_followed_only_as_a_same_site_path() {
 async fn a_returning_prolific_id_is_not_counted_as_a_new_enrolment() {
     let app = spawn_app().await;
     let c = app.client(None);
-    let (st, first) = c.call(Call::Enrol(&consenting_as("RETURNING1"))).await;
+    let returning = api::Enrolment { session_id: Some("SESSION1".into()), ..consenting_as("RETURNING1") };
+    let (st, first) = c.call(Call::Enrol(&returning)).await;
     assert_eq!(st, StatusCode::CREATED, "{first}");
-    // 599 more new participants use up the address's 600 a minute.
+    // The rest of the address's minute (what one lab with one shared address needs), and one more.
+    let limit = coteach::web::limits::DEFAULT_ENROLMENTS_PER_MINUTE as usize;
+    assert_eq!(limit, 60);
     let mut refused = 0;
-    for _ in 0..600 {
+    for _ in 0..limit {
         let (st, _) = c.call(Call::Enrol(&consenting())).await;
         if st == StatusCode::TOO_MANY_REQUESTS {
             refused += 1;
         }
     }
-    assert_eq!(refused, 1, "the 601st new participant is refused");
-    let (st, again) = c.call(Call::Enrol(&consenting_as("RETURNING1"))).await;
+    assert_eq!(refused, 1, "the 61st new participant is refused");
+    let (st, again) = c.call(Call::Enrol(&returning)).await;
     assert_eq!(st, StatusCode::OK, "{again}");
     assert_eq!(again["participant_id"], first["participant_id"]);
+    // The same id without its platform session is not a return: counted, so refused here.
+    let (st, _) = c.call(Call::Enrol(&consenting_as("RETURNING1"))).await;
+    assert_eq!(st, StatusCode::TOO_MANY_REQUESTS);
     let (st, _) = c.call(Call::Enrol(&consenting_as("NEWCOMER2"))).await;
     assert_eq!(st, StatusCode::TOO_MANY_REQUESTS, "a new platform id is a new enrolment");
 }
@@ -330,18 +336,18 @@ async fn reads_are_answered_while_state_changes_wait_for_another_processs_lock()
 
 /// The built server as a child process whose open-file limit is lowered to 1,024 (the
 /// attacking client, this test process, keeps its own higher limit).
-fn start_limited(dir: &std::path::Path) -> ServerProcess {
+pub fn start_limited(dir: &std::path::Path) -> ServerProcess {
     // The players enrol again after each practice game: not what this test limits.
     start_server_with(dir, &["prlimit", "--nofile=1024:1024", "--"], &[("COTEACH_CREATE_PER_MINUTE", "100000")])
 }
 
-fn percentile(v: &mut [f64], p: f64) -> f64 {
+pub fn percentile(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(|a, b| a.partial_cmp(b).unwrap());
     v[((v.len() as f64 - 1.0) * p).round() as usize]
 }
 
 /// One participant playing practice games over and over, timing each turn.
-async fn timed_player(base: String, until: Instant) -> (Vec<f64>, usize) {
+pub async fn timed_player(base: String, until: Instant) -> (Vec<f64>, usize) {
     let http = reqwest::Client::builder().timeout(Duration::from_secs(5)).build().unwrap();
     let anon = api::client::Client::new(http, &base);
     let mut times = Vec::new();

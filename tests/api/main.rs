@@ -2,6 +2,7 @@
 
 mod admin;
 mod analysis;
+mod attacks;
 mod bench;
 mod checks;
 mod common;

@@ -185,7 +185,7 @@ async fn consent_form_enrols_sets_the_cookie_and_resumes_a_returning_prolific_id
     let me: Value = app.client(None).api.request(Call::Me).header("cookie", format!("coteach_session={token}")).send().await.unwrap().json().await.unwrap();
     assert_eq!(me["stage"], "practice");
 
-    // Same Prolific id on another device: the same participant, a new session.
+    // Same Prolific id and platform session on another device: the same participant, a new session.
     let again = post_form(&app, None, "/consent", &fields, true).await;
     assert_eq!(again.status, StatusCode::SEE_OTHER);
     let token2 = again.cookie.unwrap().trim_start_matches("coteach_session=").split(';').next().unwrap().to_string();
@@ -197,8 +197,10 @@ async fn consent_form_enrols_sets_the_cookie_and_resumes_a_returning_prolific_id
     let db = app.db().await;
     let (demo,): (String,) = sqlx::query_as("SELECT demographics FROM participants").fetch_one(&db).await.unwrap();
     assert_eq!(serde_json::from_str::<Value>(&demo).unwrap(), json!({"age": 29, "gender": "Man"}));
-    let (pid, sid, sess): (String, String, String) = sqlx::query_as("SELECT prolific_pid, study_id, session_id FROM platform_ids").fetch_one(&db).await.unwrap();
-    assert_eq!((pid.as_str(), sid.as_str(), sess.as_str()), ("PIDabc", "S1", "X1"));
+    // The platform id as normalised (case-folded); the platform session only as its hash.
+    let (pid, sid, sess, hash): (String, String, Option<String>, String) =
+        sqlx::query_as("SELECT prolific_pid, study_id, session_id, session_hash FROM platform_ids").fetch_one(&db).await.unwrap();
+    assert_eq!((pid.as_str(), sid.as_str(), sess, hash), ("pidabc", "S1", None, sha256_hex("X1")));
 }
 
 /// One participant through every page, checking that each step's page renders and that

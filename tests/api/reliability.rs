@@ -126,7 +126,9 @@ fn kill9(server: &mut ServerProcess) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn kill_9_under_load_loses_no_acknowledged_turn() {
     let dir = tempfile::tempdir().unwrap();
-    let mut server = start_server(dir.path());
+    // 64 bots enrol from one address at once: more than one lab's minute (the default limit).
+    let bots_allowed = [("COTEACH_CREATE_PER_MINUTE", "1000")];
+    let mut server = start_server_with(dir.path(), &[], &bots_allowed);
     let base = Arc::new(RwLock::new(server.base.clone()));
     let http = reqwest::Client::new();
     let mut bots = Vec::new();
@@ -152,7 +154,7 @@ async fn kill_9_under_load_loses_no_acknowledged_turn() {
         kills += 1;
         server = tokio::task::spawn_blocking({
             let d = dir.path().to_path_buf();
-            move || start_server(&d)
+            move || start_server_with(&d, &[], &bots_allowed)
         })
         .await
         .unwrap();

@@ -230,8 +230,9 @@ async fn full_participant(app: &TestApp, pid: &str) -> (Client, String) {
     assert_eq!(st, StatusCode::CREATED, "{v}");
     let enrolled: coteach::api::Enrolled = wire(&v);
     let c = app.client(Some(&enrolled.token));
-    // A second session of the same platform id: a second token row.
-    let (st, _) = app.client(None).call(Call::Enrol(&consenting_as(pid))).await;
+    // A second session of the same platform id (the same platform session, in another
+    // browser): a second token row.
+    let (st, _) = app.client(None).call(Call::Enrol(&api::Enrolment { session_id: Some("X1".into()), ..consenting_as(pid) })).await;
     assert_eq!(st, StatusCode::OK);
     run_participant(&c, &app.study, Play::Optimal).await;
     (c, v["participant_id"].as_str().unwrap().to_string())

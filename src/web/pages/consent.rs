@@ -1,15 +1,19 @@
 //! The consent page: the study file's text, three checkboxes, optional demographics and the
-//! recruiting platform's ids in hidden fields; the form enrols the participant.
+//! recruiting platform's ids in hidden fields; the form enrols the participant. A platform id
+//! that took part already continues only in the browser of its session, or with the link of
+//! its platform session; a study that requires a platform id in the live phase explains that
+//! it is entered from the platform instead of showing the form.
 
 use super::{PageMeta, cookie_participant, error_page, render, step_url};
 use crate::api::Enrolment;
 use crate::app::AppError;
-use crate::app::enrolment::enrol;
+use crate::app::enrolment::{Proof, Return, admitted_platform_id, enrol, normalised_platform_id, returning};
 use crate::store::ParticipantRow;
 use crate::study::{DemographicKind, Stage};
 use crate::web::AppState;
 use crate::web::auth::{PARTICIPANT_COOKIE, set_cookie};
 use crate::web::limits::ClientIp;
+use crate::web::participants::held_token_hash;
 use askama::Template;
 use axum::extract::{Form, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
@@ -40,6 +44,15 @@ pub struct ConsentPage {
     pub read: bool,
     pub agree: bool,
     pub error: Option<String>,
+    /// Why this visitor cannot consent here, shown instead of the form.
+    pub entry: Option<Entry>,
+}
+
+/// Why the consent form is not shown: in the study's words, with what to do.
+pub struct Entry {
+    pub id: &'static str,
+    pub heading: String,
+    pub message: String,
 }
 
 /// A returning participant of a platform id, in a browser that does not hold their session.
@@ -48,6 +61,8 @@ pub struct ConsentPage {
 pub struct ResumePage {
     pub page: PageMeta,
     pub prolific_pid: String,
+    /// The platform session of the entry link: the proof, sent again with the form.
+    pub session_id: String,
     /// Where they resume, in words ("Round 2 of 4: the game").
     pub at: String,
 }
@@ -94,7 +109,51 @@ fn consent_page(state: &AppState, q: &HashMap<String, String>, error: Option<Str
         read: on("read"),
         agree: on("agree"),
         error,
+        entry: None,
     }
+}
+
+/// The recruiting platform, as a participant knows it.
+fn platform(state: &AppState) -> &'static str {
+    if state.study.on_prolific() { "Prolific" } else { "the recruiting platform" }
+}
+
+/// The page for a platform id that took part already, to a visitor who does not prove to be
+/// its participant: nothing of that participant is shown, nothing is changed.
+fn taken_part(state: &AppState) -> Response {
+    let entry = Entry {
+        id: "taken-part",
+        heading: "This ID has already taken part".into(),
+        message: format!(
+            "The participant ID in this link has already been used to take part in this study, in another session. Each person takes part once. If you started the study and want to continue, open it again from {} in the browser you started it in. If that does not work, or you think this is a mistake, contact the researchers through {}'s message system and name this study, “{}”.",
+            platform(state),
+            platform(state),
+            state.study.title
+        ),
+    };
+    render(StatusCode::CONFLICT, &ConsentPage { entry: Some(entry), ..consent_page(state, &HashMap::new(), None) })
+}
+
+/// The page instead of the form when the study admits nobody without a valid platform id.
+fn entry_refused(state: &AppState, code: &str) -> Response {
+    let entry = if code == "platform_id_required" {
+        Entry {
+            id: "enter-from-platform",
+            heading: format!("Please start from {}", platform(state)),
+            message: format!(
+                "This study must be entered from its page on {}: the link there tells us who you are, so that you can be paid. Please go back to {} and open the study from there.",
+                platform(state),
+                platform(state)
+            ),
+        }
+    } else {
+        Entry {
+            id: "invalid-platform-id",
+            heading: "This link is not valid".into(),
+            message: format!("The participant ID in this link is not a valid {} ID. Please go back to {} and open the study from there again.", platform(state), platform(state)),
+        }
+    };
+    render(StatusCode::FORBIDDEN, &ConsentPage { entry: Some(entry), ..consent_page(state, &HashMap::new(), None) })
 }
 
 /// Where a participant stands, in words for the welcome back.
@@ -118,9 +177,12 @@ fn resume_at(state: &AppState, p: &ParticipantRow) -> String {
 
 /// `GET /` and `GET /consent`: a participant who already has a session goes to their step,
 /// unless the entry link names another platform id: one browser never merges two people.
-/// A known platform id without its session is welcomed back; an unknown one gets consent.
+/// A known platform id is welcomed back only with the proof of its own session (the entry
+/// link's platform session, or this browser's participant token); without it, the page says
+/// the id took part already. An unknown one gets consent, if the study admits it.
 pub async fn page(State(state): State<Arc<AppState>>, headers: HeaderMap, Query(q): Query<HashMap<String, String>>) -> Response {
     let pid = field(&q, &["PROLIFIC_PID", "prolific_pid"]).trim().to_string();
+    let session_id = field(&q, &["SESSION_ID", "session_id"]).trim().to_string();
     let session = match cookie_participant(&state, &headers).await {
         Ok(s) => s,
         Err(e) => return error_page(&state, e),
@@ -130,7 +192,7 @@ pub async fn page(State(state): State<Arc<AppState>>, headers: HeaderMap, Query(
             true
         } else {
             match state.store.platform_id_of(p.id).await {
-                Ok(own) => own.as_deref() == Some(pid.as_str()),
+                Ok(own) => own.is_some() && own == normalised_platform_id(Some(&pid)).ok().flatten(),
                 Err(e) => return error_page(&state, e),
             }
         };
@@ -142,31 +204,46 @@ pub async fn page(State(state): State<Arc<AppState>>, headers: HeaderMap, Query(
         }
     }
     if !pid.is_empty() {
-        match state.store.participant_by_platform_id(&pid).await {
-            Ok(Some(p)) => {
-                let t = ResumePage { page: PageMeta::new(&state, None, "Welcome back"), prolific_pid: pid, at: resume_at(&state, &p) };
+        let token_hash = held_token_hash(&headers);
+        let proof = Proof { session_id: Some(session_id.as_str()).filter(|s| !s.is_empty()), token_hash: token_hash.as_deref() };
+        match returning(&state, &pid, proof).await {
+            Ok(Return::Proven(p)) => {
+                let t = ResumePage { page: PageMeta::new(&state, None, "Welcome back"), prolific_pid: pid, session_id, at: resume_at(&state, &p) };
                 return render(StatusCode::OK, &t);
             }
-            Ok(None) => {}
+            Ok(Return::Unproven) => return taken_part(&state),
+            // A malformed id is refused below, as the study's rule says.
+            Ok(Return::Unknown) | Err(AppError::Invalid { .. }) => {}
             Err(e) => return error_page(&state, e),
         }
+    }
+    let phase = match state.store.phase().await {
+        Ok(phase) => phase,
+        Err(e) => return error_page(&state, e),
+    };
+    if let Err(AppError::Invalid { code, .. }) = admitted_platform_id(&state.study, phase, Some(&pid)) {
+        return entry_refused(&state, code);
     }
     render(StatusCode::OK, &consent_page(&state, &q, None))
 }
 
 /// `POST /resume`: a returning platform id continues where they left off, with a new
-/// session in this browser and without consenting again.
+/// session in this browser and without consenting again, once the form shows the proof again.
 pub async fn resume(State(state): State<Arc<AppState>>, headers: HeaderMap, Form(fields): Form<Vec<(String, String)>>) -> Response {
     if let Err(e) = crate::web::same_origin(&headers) {
         return error_page(&state, e);
     }
-    let pid = fields.iter().find(|(k, _)| k == "prolific_pid").map(|(_, v)| v.trim().to_string()).unwrap_or_default();
-    match crate::app::enrolment::resume(&state, &pid).await {
+    let value = |k: &str| fields.iter().find(|(n, _)| n == k).map(|(_, v)| v.trim().to_string()).unwrap_or_default();
+    let (pid, session_id) = (value("prolific_pid"), value("session_id"));
+    let token_hash = held_token_hash(&headers);
+    let proof = Proof { session_id: Some(session_id.as_str()).filter(|s| !s.is_empty()), token_hash: token_hash.as_deref() };
+    match crate::app::enrolment::resume(&state, &pid, proof).await {
         Ok(Some(done)) => {
             let cookie = set_cookie(PARTICIPANT_COOKIE, &done.token, state.secure_cookies, 30);
             ([(header::SET_COOKIE, cookie)], Redirect::to("/study")).into_response()
         }
         Ok(None) => Redirect::to("/").into_response(),
+        Err(AppError::AlreadyTakenPart(_)) => taken_part(&state),
         Err(e) => error_page(&state, e),
     }
 }
@@ -182,7 +259,9 @@ pub async fn submit(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, 
         let t = consent_page(&state, &q, Some("To take part, please tick all three boxes. If you do not want to take part, choose “No, I do not want to take part”.".into()));
         return render(StatusCode::UNPROCESSABLE_ENTITY, &t);
     }
-    let returning = crate::app::sessions::is_returning(&state, q.get("prolific_pid").map(String::as_str)).await;
+    let token_hash = held_token_hash(&headers);
+    let proof = Proof { session_id: q.get("session_id").map(String::as_str), token_hash: token_hash.as_deref() };
+    let returning = crate::app::sessions::is_returning(&state, q.get("prolific_pid").map(String::as_str), proof).await;
     if let Some(ip) = ip.filter(|_| !returning)
         && let Err(wait) = state.limits.participant_creation.allow(ip)
     {
@@ -200,11 +279,13 @@ pub async fn submit(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, 
         .collect();
     let given = |k: &str| Some(q.get(k).cloned().unwrap_or_default()).filter(|s| !s.is_empty());
     let e = Enrolment { consent: Some(true), prolific_pid: given("prolific_pid"), study_id: given("study_id"), session_id: given("session_id"), demographics, simulated: false };
-    match enrol(&state, &e).await {
+    match enrol(&state, &e, token_hash.as_deref()).await {
         Ok(done) => {
             let cookie = set_cookie(PARTICIPANT_COOKIE, &done.token, state.secure_cookies, 30);
             ([(header::SET_COOKIE, cookie)], Redirect::to("/study")).into_response()
         }
+        Err(AppError::AlreadyTakenPart(_)) => taken_part(&state),
+        Err(AppError::Invalid { code: code @ ("platform_id_required" | "invalid_platform_id"), .. }) => entry_refused(&state, code),
         Err(AppError::Invalid { message, field, .. }) => {
             let msg = match field.and_then(|id| state.study.demographics.iter().find(|d| d.id == id)) {
                 Some(d) => format!("Please check “{}”: that answer is not possible. You may also leave it empty.", d.label),
