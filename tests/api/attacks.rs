@@ -402,13 +402,19 @@ async fn under_a_file_size_limit_writes_get_503_and_the_server_lives() {
     let (st, e) = refusal.expect("the file-size limit was reached");
     eprintln!("file-size limit 1 MiB: {acknowledged} turns acknowledged, then {st} {e}");
     refused((st, e), StatusCode::SERVICE_UNAVAILABLE, "unavailable");
-    // Alive: no SIGXFSZ; health says that writes fail, reads still answer.
+    // Alive: no SIGXFSZ. Reads still answer; health's small write probe may fit again (a
+    // checkpoint can start the write-ahead log from its beginning), and health says which.
     std::thread::sleep(Duration::from_millis(300));
     assert!(server.child.try_wait().unwrap().is_none(), "the server died under the file-size limit");
     let (st, h) = anon.call(Call::Health).await;
-    assert_eq!(st, StatusCode::SERVICE_UNAVAILABLE, "{h}");
     assert_eq!(h["reads"], "ok", "{h}");
-    assert_ne!(h["writes"], "ok", "{h}");
+    assert_eq!(st == StatusCode::OK, h["writes"] == "ok", "{st} {h}");
+    // More writes past the limit: each refused or stored, and the server lives on.
+    for _ in 0..20 {
+        let (st, v) = anon.call(Call::Enrol(&consenting())).await;
+        assert!(st == StatusCode::CREATED || st == StatusCode::SERVICE_UNAVAILABLE, "{st} {v}");
+    }
+    assert!(server.child.try_wait().unwrap().is_none(), "the server died under the file-size limit");
     server.child.kill().unwrap();
     server.child.wait().unwrap();
 }
