@@ -8,6 +8,7 @@ use super::admin::{FilterQuery, balance_phase, participants_and_results, summary
 use super::{AppError, AppResult, Context};
 use crate::analysis::results::{Results, SimulatedFilter, results};
 use crate::api::Summary;
+use crate::store::{ParticipantRow, millis_between};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -40,6 +41,9 @@ impl FigureKey {
 pub struct Figures {
     pub summary: Summary,
     pub results: Results,
+    /// The seconds from enrolment to completion code of the finished participants the
+    /// filter keeps, sorted; excluded ones count, since they took the time too.
+    pub finish_seconds: Vec<f64>,
     pub computed_at: Instant,
     /// How long reading and fitting took.
     pub took: Duration,
@@ -76,6 +80,7 @@ async fn compute(ctx: &Arc<impl AsRef<Context> + Send + Sync + 'static>, key: &F
     let (participants, records) = participants_and_results(c, &q).await?;
     let filter = key.filter();
     let summary = summary_of(c, &participants, &records, filter, balance_phase(c, &q).await?);
+    let finish_seconds = finish_seconds(&participants, filter);
     drop(participants);
     // The fit is CPU work: on its own thread at a lower priority than the server's.
     let (tx, rx) = tokio::sync::oneshot::channel();
@@ -89,7 +94,16 @@ async fn compute(ctx: &Arc<impl AsRef<Context> + Send + Sync + 'static>, key: &F
         })
         .map_err(|e| AppError::internal("figures thread", e))?;
     let results = rx.await.map_err(|e| AppError::internal("figures thread", e))?;
-    Ok(Figures { summary, results, computed_at: Instant::now(), took: started.elapsed() })
+    Ok(Figures { summary, results, finish_seconds, computed_at: Instant::now(), took: started.elapsed() })
+}
+
+/// The time to finish of the participants in scope (the caller filtered version and phase)
+/// whom the simulated filter keeps, in seconds, sorted.
+pub fn finish_seconds(in_scope: &[ParticipantRow], filter: SimulatedFilter) -> Vec<f64> {
+    let mut seconds: Vec<f64> =
+        in_scope.iter().filter(|p| filter.keeps(p.simulated)).filter_map(|p| millis_between(&p.created_at, p.completed_at.as_deref()?)).map(|ms| ms / 1000.0).collect();
+    seconds.sort_by(f64::total_cmp);
+    seconds
 }
 
 fn lower_priority() {

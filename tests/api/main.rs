@@ -6,6 +6,7 @@ mod attacks;
 mod bench;
 mod checks;
 mod common;
+mod dashboard;
 mod errors;
 mod exports;
 mod flow;
