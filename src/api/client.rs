@@ -321,6 +321,30 @@ impl Client {
     }
 }
 
+/// A play of a demonstration of `steps` steps from its first step to its last at normal
+/// speed, as its start and end events: what simulated participants, the benchmark's bots and
+/// the tests send before `viewed`. The end reports the play's time by the player's clock at
+/// 1x (`watched_ms`): bots are timed by it, not by the server's clock.
+pub fn whole_play(demonstration: i64, steps: usize) -> (super::PlayEvent, super::PlayEvent) {
+    use super::{PlayEvent, PlayEventKind};
+    let ms = steps as i64 * (crate::app::teaching::PLAYER_STEP_MS + crate::app::teaching::PLAYER_GAP_MS);
+    (
+        PlayEvent { demonstration, event: PlayEventKind::Start, speed: Some(1.0), watched_ms: None, reached_end: None },
+        PlayEvent { demonstration, event: PlayEventKind::End, speed: Some(1.0), watched_ms: Some(ms), reached_end: Some(true) },
+    )
+}
+
+impl Client {
+    /// Watches demonstration `demonstration` (of `steps` steps) of a round: its whole play
+    /// (`whole_play`), then `viewed`.
+    pub async fn watch(&self, round: usize, demonstration: i64, steps: usize) -> Result<(), ClientError> {
+        let (start, end) = whole_play(demonstration, steps);
+        self.play_event(round, &start).await?;
+        self.play_event(round, &end).await?;
+        self.viewed(round, &Viewed { demonstration, watched_ms: None, speed: None }).await
+    }
+}
+
 /// The right answers to an attempt of the comprehension check, from the study's plan: what
 /// simulated participants, the benchmark's bots and the tests answer, who know the rules.
 pub fn right_answers(check: &ComprehensionCheck, plan: &crate::study::plan::Comprehension) -> ComprehensionAnswers {
@@ -337,7 +361,7 @@ mod tests {
         let (e, v, p, t, c, a) = (
             Enrolment::default(),
             Viewed { demonstration: 0, watched_ms: None, speed: None },
-            PlayEvent { demonstration: 0, event: super::super::PlayEventKind::Start, speed: None, watched_ms: None },
+            PlayEvent { demonstration: 0, event: super::super::PlayEventKind::Start, speed: None, watched_ms: None, reached_end: None },
             TurnRequest { turn: 0, action: "none".into(), decision_ms: None },
             StrategyChoice { choice: "x".into() },
             SurveyAnswers { answers: Default::default() },

@@ -57,10 +57,21 @@ pub struct Enrolment {
     pub simulated: bool,
 }
 
+/// A round and the configuration it plays, on the experimenter's side.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RoundRef {
     pub index: usize,
     pub configuration: String,
+}
+
+/// A round as a participant's answers list it: numbered, and named only for a simulated
+/// participant (a bot that plays or checks by the configuration). A person's answers never
+/// name it: the name would give away the answer to the round's strategy question.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParticipantRound {
+    pub index: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub configuration: Option<String>,
 }
 
 /// The answer to enrolment.
@@ -69,7 +80,7 @@ pub struct Enrolled {
     pub participant_id: String,
     pub token: String,
     pub condition: String,
-    pub rounds: Vec<RoundRef>,
+    pub rounds: Vec<ParticipantRound>,
 }
 
 /// `GET /api/v1/me`.
@@ -80,7 +91,7 @@ pub struct Me {
     pub stage: String,
     /// `null` outside the rounds.
     pub round: Option<u32>,
-    pub rounds: Vec<RoundRef>,
+    pub rounds: Vec<ParticipantRound>,
     pub progress: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub completion_code: Option<String>,
@@ -90,12 +101,13 @@ pub struct Me {
 
 // ---------------------------------------------------------------- teaching
 
-/// `GET /api/v1/rounds/{i}/teaching`: what the participant's condition shows.
+/// `GET /api/v1/rounds/{i}/teaching`: what the participant's condition shows (never the
+/// configuration's name).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum TeachingMaterial {
-    Demonstrations { configuration: String, k: u8, demonstrations: Vec<DemonstrationJson> },
-    ScoreSheet { configuration: String, rewards: Rewards, step_cost: f64 },
+    Demonstrations { k: u8, demonstrations: Vec<DemonstrationJson> },
+    ScoreSheet { rewards: Rewards, step_cost: f64 },
 }
 
 impl TeachingMaterial {
@@ -122,30 +134,39 @@ pub struct Rewards {
     pub robot: PerKind<f64>,
 }
 
-/// `POST /api/v1/rounds/{i}/teaching/viewed`.
+/// `POST /api/v1/rounds/{i}/teaching/viewed`: demonstration `j` (numbered from 0) counts as
+/// watched once a complete play of it was recorded through `.../teaching/plays`; otherwise
+/// 409 `not_watched` (or `too_fast`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Viewed {
     pub demonstration: i64,
-    /// Milliseconds the play that reached the last step ran (pauses not counted).
+    /// Accepted from clients of the second round and not used: the play's end event carries
+    /// its time and speed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub watched_ms: Option<i64>,
-    /// The playback speed of that play (1 is normal).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub speed: Option<f64>,
 }
 
-/// `POST /api/v1/rounds/{i}/teaching/plays`: a play of a demonstration started, or ended
-/// before its last step (a play that reaches it is reported by `viewed`).
+/// `POST /api/v1/rounds/{i}/teaching/plays`: a play of a demonstration started, or it ended
+/// (at its last step, or before it). The server stamps each event when it arrives; a play
+/// counts as watching when it started at the first step, ended at the last, at 2x or slower,
+/// and lasted at least the demonstration's steps at the player's fastest speed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlayEvent {
     pub demonstration: i64,
     pub event: PlayEventKind,
+    /// The play's speed (1 is normal): at its start, and its fastest at its end.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub speed: Option<f64>,
+    /// End only: the milliseconds it ran by the player's own clock, pauses not counted.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub watched_ms: Option<i64>,
+    /// End only: the play reached the demonstration's last step.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reached_end: Option<bool>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -162,7 +183,6 @@ pub enum PlayEventKind {
 pub struct GameState {
     /// `null` for the practice game.
     pub round: Option<i64>,
-    pub configuration: String,
     pub counts: PerKind<u8>,
     pub steps_left: i64,
     /// Turns played so far: the index of the next turn.
@@ -174,10 +194,25 @@ pub struct GameState {
     /// practice can show a pick, a wait and a collision on purpose.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub robot_next: Option<String>,
+    /// The practice game only, while it runs: what to try next.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub practice_hint: Option<PracticeHint>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub optimal_score: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub performance_ratio: Option<f64>,
+}
+
+/// The practice's suggestion for the next move, made from the game as it stands: the robot's
+/// next choice and what the participant has already tried (a bump, a wait, a pick of their
+/// own). Every move it suggests is legal in that state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PracticeHint {
+    /// `bump`, `wait`, `pick`, or `free` once everything was tried.
+    pub try_next: String,
+    /// The moves that do it (action words, as a turn sends them).
+    pub actions: Vec<String>,
+    pub text: String,
 }
 
 /// `POST .../game/turns`.
@@ -203,6 +238,10 @@ pub struct TurnAnswer {
     pub counts: PerKind<u8>,
     pub steps_left: u32,
     pub done: bool,
+    /// The practice game only, after a turn that did not end it: the next move's hint, so
+    /// that it shows together with the buttons.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub practice_hint: Option<PracticeHint>,
     /// With `performance_ratio`, only on the game's last turn.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub optimal_score: Option<f64>,
@@ -519,13 +558,9 @@ mod tests {
     #[test]
     fn teaching_material_carries_its_kind_and_kinds_keep_the_study_order() {
         let names = ["lego".to_string(), "duck".to_string()];
-        let sheet = TeachingMaterial::ScoreSheet {
-            configuration: "c".into(),
-            rewards: Rewards { human: PerKind::new(&names, [3.0, 1.0]), robot: PerKind::new(&names, [1.0, 3.0]) },
-            step_cost: -1.0,
-        };
+        let sheet = TeachingMaterial::ScoreSheet { rewards: Rewards { human: PerKind::new(&names, [3.0, 1.0]), robot: PerKind::new(&names, [1.0, 3.0]) }, step_cost: -1.0 };
         let text = serde_json::to_string(&sheet).unwrap();
-        assert_eq!(text, r#"{"kind":"score_sheet","configuration":"c","rewards":{"human":{"lego":3.0,"duck":1.0},"robot":{"lego":1.0,"duck":3.0}},"step_cost":-1.0}"#);
+        assert_eq!(text, r#"{"kind":"score_sheet","rewards":{"human":{"lego":3.0,"duck":1.0},"robot":{"lego":1.0,"duck":3.0}},"step_cost":-1.0}"#);
         assert_eq!(serde_json::from_str::<TeachingMaterial>(&text).unwrap(), sheet);
     }
 
@@ -541,6 +576,7 @@ mod tests {
             counts: PerKind::default(),
             steps_left: 1,
             done: false,
+            practice_hint: None,
             optimal_score: None,
             performance_ratio: None,
         };

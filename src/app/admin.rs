@@ -1,7 +1,7 @@
 //! The experimenter's use cases: summary, results with the tests of H1-H3, the participant
 //! list and detail, and exclusion.
 
-use super::enrolment::rounds;
+use super::enrolment::rounds_named;
 use super::{AppError, AppResult, Context};
 use crate::analysis::descriptive::mean_se;
 use crate::analysis::results::{ParticipantResult, Results, RoundResult, SimulatedFilter, results};
@@ -313,7 +313,7 @@ pub async fn participant_detail(s: &Context, code: &str) -> AppResult<Participan
     let since = minutes_ago(s.study.active_window_minutes);
     Ok(ParticipantDetail {
         status: status(&p, &since).to_string(),
-        rounds: rounds(&p),
+        rounds: rounds_named(&p),
         demographics: serde_json::from_str::<Value>(&p.demographics).unwrap_or_default(),
         participant_id: p.code,
         condition: p.condition,

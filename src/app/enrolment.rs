@@ -2,9 +2,9 @@
 
 use super::tokens::{hash_token, new_token};
 use super::{AppError, AppResult, Context, position};
-use crate::api::{Enrolment, Me, RoundRef};
+use crate::api::{Enrolment, Me, ParticipantRound, RoundRef};
 use crate::store::{NewParticipant, ParticipantRow, minutes_ago};
-use crate::study::{DemographicKind, Phase, assign_condition};
+use crate::study::{DEMOGRAPHIC_DESCRIPTION_MAX_CHARS, DemographicKind, Phase, asks_for_description, assign_condition, description_key};
 use rand::Rng;
 use serde_json::{Map, Value};
 
@@ -18,7 +18,24 @@ fn platform_id(field: &str, v: &Option<String>) -> AppResult<Option<String>> {
 
 fn demographics(state: &Context, given: &Map<String, Value>) -> AppResult<String> {
     let mut out = Map::new();
+    // Self-descriptions beside a choice that asks for one, kept only with that choice.
+    let mut described = Vec::new();
     for (k, v) in given {
+        if let Some(d) = state.study.demographics.iter().find(|d| !state.study.demographics.iter().any(|x| &x.id == k) && description_key(&d.id) == *k)
+            && matches!(&d.kind, DemographicKind::Choice(c) if c.iter().any(|x| asks_for_description(x)))
+        {
+            let Some(text) = v.as_str() else {
+                return Err(AppError::Invalid { code: "invalid_body", message: format!("{k}: a description is text"), field: Some(d.id.clone()) });
+            };
+            let text: String = text.chars().map(|c| if c.is_control() { ' ' } else { c }).collect::<String>().split_whitespace().collect::<Vec<_>>().join(" ");
+            if text.chars().count() > DEMOGRAPHIC_DESCRIPTION_MAX_CHARS {
+                return Err(AppError::Invalid { code: "invalid_body", message: format!("{k}: at most {DEMOGRAPHIC_DESCRIPTION_MAX_CHARS} characters"), field: Some(d.id.clone()) });
+            }
+            if !text.is_empty() {
+                described.push((d.id.clone(), k.clone(), text));
+            }
+            continue;
+        }
         let Some(d) = state.study.demographics.iter().find(|d| &d.id == k) else {
             return Err(AppError::invalid("invalid_body", format!("unknown demographic {k:?}")));
         };
@@ -34,6 +51,11 @@ fn demographics(state: &Context, given: &Map<String, Value>) -> AppResult<String
                 out.insert(k.clone(), v);
             }
             None => return Err(AppError::Invalid { code: "invalid_body", message: format!("{k}: not an allowed answer"), field: Some(k.clone()) }),
+        }
+    }
+    for (id, key, text) in described {
+        if out.get(&id).and_then(Value::as_str).is_some_and(asks_for_description) {
+            out.insert(key, Value::from(text));
         }
     }
     Ok(Value::Object(out).to_string())
@@ -109,7 +131,14 @@ fn participant_code() -> String {
     format!("P{s}")
 }
 
-pub fn rounds(p: &ParticipantRow) -> Vec<RoundRef> {
+/// The rounds as the participant's own answers list them: numbered; named only for a
+/// simulated participant, since a name gives away the answer to the strategy question.
+pub fn rounds(p: &ParticipantRow) -> Vec<ParticipantRound> {
+    p.rounds().iter().enumerate().map(|(index, configuration)| ParticipantRound { index, configuration: p.simulated.then(|| configuration.clone()) }).collect()
+}
+
+/// The rounds with their configurations, for the experimenter.
+pub fn rounds_named(p: &ParticipantRow) -> Vec<RoundRef> {
     p.rounds().iter().enumerate().map(|(index, configuration)| RoundRef { index, configuration: configuration.clone() }).collect()
 }
 

@@ -2,7 +2,8 @@
 //! is `pi*` of the state alone, and the turn is stored in one transaction with the game.
 
 use super::live::LiveGame;
-use super::teaching::SCORE_SHEET;
+use super::practice::{self, Played};
+use super::teaching::{SCORE_SHEET, demonstration_list};
 use super::{AppError, AppResult, Context, position, require_stage};
 use crate::api::{GameState as GameAnswer, PerKind, TurnAnswer, TurnRequest};
 use crate::game::{Counts, State as GameState, check_action};
@@ -34,22 +35,33 @@ fn stored_answer(t: &TurnRow) -> AppResult<TurnAnswer> {
     serde_json::from_str(&t.answer).map_err(|e| AppError::internal("stored answer", e))
 }
 
+/// A game's stored turns as the practice's hints read them.
+fn played_of(state: &Context, history: &[TurnRow]) -> Vec<Played> {
+    let kinds = &state.study.kinds;
+    history.iter().filter_map(|t| Some(Played { human: kinds.parse_action(&t.human).ok()?, robot: kinds.parse_action(&t.robot).ok()?, collision: t.collision })).collect()
+}
+
+/// The practice's hint for the next move of a practice game in `now` after `played`.
+fn practice_hint(state: &Context, configuration: &str, now: &GameState, played: &[Played]) -> Option<crate::api::PracticeHint> {
+    practice::hint(&state.study.kinds, state.robots.get(configuration)?, now, played)
+}
+
+/// A game as the participant's answers show it: never the configuration's name.
 pub fn game_answer(state: &Context, g: &GameRow, history: &[TurnRow]) -> AppResult<GameAnswer> {
+    let practice_now = (g.round == PRACTICE && !g.done).then(|| GameState { counts: Counts(g.counts.clone()), steps_left: g.steps_left as u32 });
     Ok(GameAnswer {
         round: (g.round != PRACTICE).then_some(g.round),
-        configuration: g.configuration.clone(),
         counts: PerKind::new(state.study.kinds.names(), g.counts.clone()),
         steps_left: g.steps_left,
         turn: g.turn,
         score: g.score,
         done: g.done,
         history: history.iter().map(stored_answer).collect::<AppResult<_>>()?,
-        robot_next: if g.round == PRACTICE && !g.done {
-            let now = GameState { counts: Counts(g.counts.clone()), steps_left: g.steps_left as u32 };
-            state.robots.get(&g.configuration).and_then(|t| crate::game::robot_reply(t, &now)).map(|a| state.study.kinds.action_name(a).to_string())
-        } else {
-            None
-        },
+        robot_next: practice_now
+            .as_ref()
+            .and_then(|now| state.robots.get(&g.configuration).and_then(|t| crate::game::robot_reply(t, now)))
+            .map(|a| state.study.kinds.action_name(a).to_string()),
+        practice_hint: practice_now.as_ref().and_then(|now| practice_hint(state, &g.configuration, now, &played_of(state, history))),
         optimal_score: g.done.then_some(g.optimal_score),
         performance_ratio: g.done.then(|| performance_ratio(g.score, g.optimal_score)),
     })
@@ -82,19 +94,32 @@ async fn create_game(state: &Context, tx: &mut WriteTx, p: &ParticipantRow, roun
     Ok(())
 }
 
-/// Opens the practice game (once; calling it again returns the game).
+/// Opens the practice game (once; calling it again returns the game). At the instructions
+/// it is their next step: the practice page opens it, and API clients that start with the
+/// practice keep working.
 pub async fn start_practice(s: &Context, p: &ParticipantRow) -> AppResult<GameAnswer> {
-    require_stage(p, Stage::Practice, None)?;
+    let from_instructions = p.stage == Stage::Instructions;
+    if !from_instructions {
+        require_stage(p, Stage::Practice, None)?;
+    }
     let entry = s.live.entry(p.id);
     let mut held = entry.lock().await;
     let mut tx = s.store.begin().await?;
+    if from_instructions && !tx.move_on(p.id, position(p), Position { stage: Stage::Practice, round: 0 }).await? {
+        // A simultaneous start moved the participant first: its practice is this one's too.
+        let now = tx.participant(p.id).await?;
+        if let Err(e) = require_stage(&now, Stage::Practice, None) {
+            tx.end_read().await?;
+            return Err(e);
+        }
+    }
     if tx.game(p.id, PRACTICE).await?.is_none() {
         create_game(s, &mut tx, p, PRACTICE).await?;
     }
     tx.touch(p.id).await?;
     let opened = opened_game(&mut tx, p.id, PRACTICE).await?;
     tx.commit().await?;
-    hold_live(s, &mut held, p.clone(), opened)
+    hold_live(s, &mut held, ParticipantRow { stage: Stage::Practice, round: 0, ..p.clone() }, opened)
 }
 
 /// The game of a round and its turns as the open write transaction has them (on the
@@ -142,12 +167,13 @@ pub async fn start_round(s: &Context, p: &ParticipantRow, round: i64) -> AppResu
     let views = s.store.views(p.id, round).await?;
     match s.teaching_level(p, cfg) {
         Some(level) => {
-            let missing: Vec<String> = (0..level.demonstrations.len() as i64).filter(|d| !views.contains(d)).map(|d| d.to_string()).collect();
+            let missing: Vec<i64> = (0..level.demonstrations.len() as i64).filter(|d| !views.contains(d)).collect();
             if !missing.is_empty() {
-                return Err(AppError::wrong_stage(format!("watch every demonstration first; not yet watched: {}", missing.join(", "))));
+                let verb = if missing.len() == 1 { "is" } else { "are" };
+                return Err(AppError::wrong_stage(format!("please watch every demonstration to its end first: {} {verb} not watched yet", demonstration_list(&missing))));
             }
         }
-        None if !views.contains(&SCORE_SHEET) => return Err(AppError::wrong_stage("read the score sheet first (GET the round's teaching)")),
+        None if !views.contains(&SCORE_SHEET) => return Err(AppError::wrong_stage("please read the score sheet first (the API: GET the round's teaching)")),
         None => {}
     }
     // The participant's turns wait until the game is in memory.
@@ -246,6 +272,14 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
     let out = play_one(&before, human, &s.robots[&g.configuration]).ok_or_else(|| AppError::internal("robot", "no robot action in a live state"))?;
     let (robot, reward, done) = (out.robot, out.reward, out.done);
     let score = g.score + reward;
+    // The practice's next hint comes with the answer, so that it shows with the buttons.
+    let hint = if g.round == PRACTICE && !done {
+        let mut played = played_of(s, &live.turns);
+        played.push(Played { human, robot, collision: out.collision });
+        practice_hint(s, &g.configuration, &out.next, &played)
+    } else {
+        None
+    };
     let answer = TurnAnswer {
         turn,
         human: kinds.action_name(human).to_string(),
@@ -256,6 +290,7 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
         counts: PerKind::new(kinds.names(), out.next.counts.0.iter().copied()),
         steps_left: out.next.steps_left,
         done,
+        practice_hint: hint,
         optimal_score: done.then_some(g.optimal_score),
         performance_ratio: done.then(|| performance_ratio(score, g.optimal_score)),
     };

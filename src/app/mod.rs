@@ -10,6 +10,7 @@ pub mod figures;
 pub mod games;
 pub mod live;
 pub mod monitor;
+pub mod practice;
 pub mod questions;
 pub mod sessions;
 pub mod teaching;
@@ -83,6 +84,10 @@ pub enum AppError {
     /// A demonstration reported watched sooner than it can be played at a normal speed.
     #[error("{0}")]
     TooFast(String),
+    /// A demonstration reported watched without a recorded play of it from its first step
+    /// to its last (or a play's end without its start).
+    #[error("{0}")]
+    NotWatched(String),
     /// A turn number that is neither the next turn nor the last one played.
     #[error("{0}")]
     WrongTurn(String),

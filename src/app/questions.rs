@@ -20,27 +20,41 @@ pub fn strategy_wording(state: &Context, p: &ParticipantRow) -> &'static str {
 /// The strategy question of the explicit condition.
 pub const EXPLICIT_STRATEGY_QUESTION: &str = "Which strategy did the score sheet of this round reward most?";
 
-/// The configurations' sentences in this participant's order (same order on every reload).
+/// A strategy option's id as participants see it: its place in the study file ("s1"), not
+/// the configuration's name, which the participant's answers never show.
+fn option_id(index: usize) -> String {
+    format!("s{}", index + 1)
+}
+
+/// The configurations' sentences in this participant's order (same order on every reload),
+/// as (option id, sentence).
 pub fn strategy_options(state: &Context, p: &ParticipantRow) -> Vec<(String, String)> {
     let cfgs = &state.study.configurations;
-    shuffled_options(cfgs.len(), p.option_seed as u64).into_iter().map(|i| (cfgs[i].name.clone(), cfgs[i].strategy.clone())).collect()
+    shuffled_options(cfgs.len(), p.option_seed as u64).into_iter().map(|i| (option_id(i), cfgs[i].strategy.clone())).collect()
+}
+
+/// The configurations in this participant's option order, by name (as stored).
+fn option_configurations(state: &Context, p: &ParticipantRow) -> Vec<String> {
+    let cfgs = &state.study.configurations;
+    shuffled_options(cfgs.len(), p.option_seed as u64).into_iter().map(|i| cfgs[i].name.clone()).collect()
 }
 
 /// Stores the strategy answer of a round (the stage already checked) and moves on.
-/// Shared by the JSON API and the participant's form.
+/// Shared by the JSON API and the participant's form. The answer is stored by the chosen
+/// configuration's name, for the analysis.
 pub async fn answer_strategy(s: &Context, p: &ParticipantRow, round: i64, choice: &str) -> AppResult<()> {
-    let options = strategy_options(s, p);
-    if !options.iter().any(|(id, _)| id == choice) {
+    let cfgs = &s.study.configurations;
+    let Some(chosen) = (0..cfgs.len()).find(|&i| option_id(i) == choice).map(|i| cfgs[i].name.clone()) else {
         return Err(AppError::invalid("invalid_choice", "choice must be the id of one of the options"));
-    }
+    };
     let cfg = s.round_configuration(p, round)?;
     let row = StrategyRow {
         participant_id: p.id,
         round,
         configuration: cfg.name.clone(),
-        choice: choice.to_string(),
-        correct: choice == cfg.name,
-        option_order: options.iter().map(|o| o.0.clone()).collect(),
+        correct: chosen == cfg.name,
+        choice: chosen,
+        option_order: option_configurations(s, p),
         answered_at: now(),
     };
     let next = position(p).next(s.study.flow(p.rounds().len()));

@@ -1,19 +1,47 @@
 //! A round's teaching: the demonstrations of the participant's complexity, or the score
-//! sheet in the explicit condition; and the record of which demonstrations were watched.
+//! sheet in the explicit condition; the plays of a demonstration as their start and end
+//! events arrive, and the record of which demonstrations were watched.
+//!
+//! A demonstration counts as watched only through a recorded play of it: started at its
+//! first step, ended at its last, at 2x or slower, and lasting, on the server's clock from
+//! the start event's arrival to the end event's, at least its steps at the player's fastest
+//! speed. The player plays one demonstration at a time (a new start replaces a play still
+//! open), so each demonstration is timed on its own stretch of the clock.
 
 use super::{AppError, AppResult, Context, position, require_stage};
 use crate::api::{PerKind, PlayEvent, PlayEventKind, Rewards, TeachingMaterial, Viewed};
-use crate::store::ParticipantRow;
+use crate::store::{ParticipantRow, PlayEnd, PlayRow, millis_between, now};
 use crate::study::{Configuration, Stage, Study};
 
 /// The score sheet's marker in `demonstration_views`.
 pub const SCORE_SHEET: i64 = -1;
 
+/// The player's step at normal speed: the step's animation, then the pause before the next
+/// (static/js/player.js takes them from the teaching page's data).
+pub const PLAYER_STEP_MS: i64 = 1500;
+pub const PLAYER_GAP_MS: i64 = 450;
+/// The fastest speed the player offers, and the fastest a play may run to count.
+pub const FASTEST_SPEED: f64 = 2.0;
+
+/// One step at the player's fastest speed.
+pub fn fastest_step_ms() -> i64 {
+    ((PLAYER_STEP_MS + PLAYER_GAP_MS) as f64 / FASTEST_SPEED).round() as i64
+}
+
+/// The shortest a play of `steps` steps may last, on the server's clock, to count as
+/// watching: its steps at the player's fastest speed, or at the study's `min_step_ms` when
+/// that is longer; 0 when the study turns the check off (`min_step_ms = 0`).
+pub fn shortest_play_ms(study: &Study, steps: usize) -> i64 {
+    if study.min_step_ms == 0 {
+        return 0;
+    }
+    steps as i64 * fastest_step_ms().max(study.min_step_ms as i64)
+}
+
 pub fn score_sheet(study: &Study, cfg: &Configuration) -> TeachingMaterial {
     let names = study.kinds.names();
     let per_agent = |f: &dyn Fn(usize) -> f64| PerKind::new(names, (0..names.len()).map(f));
     TeachingMaterial::ScoreSheet {
-        configuration: cfg.name.clone(),
         rewards: Rewards { human: per_agent(&|i| cfg.weights.human(i)), robot: per_agent(&|i| cfg.weights.robot(i)) },
         step_cost: cfg.weights.step_cost(),
     }
@@ -23,7 +51,7 @@ pub fn score_sheet(study: &Study, cfg: &Configuration) -> TeachingMaterial {
 pub fn material(state: &Context, p: &ParticipantRow, round: i64) -> AppResult<TeachingMaterial> {
     let cfg = state.round_configuration(p, round)?;
     Ok(match state.teaching_level(p, cfg) {
-        Some(level) => TeachingMaterial::Demonstrations { configuration: cfg.name.clone(), k: level.k, demonstrations: level.demonstrations.clone() },
+        Some(level) => TeachingMaterial::Demonstrations { k: level.k, demonstrations: level.demonstrations.clone() },
         None => score_sheet(&state.study, cfg),
     })
 }
@@ -42,81 +70,147 @@ pub async fn read_teaching(state: &Context, p: &ParticipantRow, round: i64) -> A
         tx.commit().await?;
     }
     if let TeachingMaterial::Demonstrations { demonstrations, .. } = &m {
-        // The first serve starts the clock of `min_step_ms`; later serves keep it.
+        // When each was first sent, for the exports (`served_at`).
         let steps: Vec<(i64, i64)> = demonstrations.iter().enumerate().map(|(i, d)| (i as i64, d.steps.len() as i64)).collect();
         state.store.record_serves(p.id, round, &steps).await?;
     }
     Ok(m)
 }
 
-/// Records that a demonstration was watched to its end; `body` is read after the stage check.
-pub async fn record_viewed(state: &Context, p: &ParticipantRow, round: i64, body: impl FnOnce() -> AppResult<Viewed>) -> AppResult<()> {
-    require_stage(p, Stage::Teaching, Some(round))?;
-    let v = body()?;
+/// The steps of demonstration `j` of the round, refused when the round shows none or has no
+/// such demonstration.
+fn steps_of(state: &Context, p: &ParticipantRow, round: i64, j: i64) -> AppResult<usize> {
     let cfg = state.round_configuration(p, round)?;
     let Some(level) = state.teaching_level(p, cfg) else {
         return Err(AppError::invalid("no_demonstrations", "this condition shows a score sheet, not demonstrations"));
     };
-    if v.demonstration < 0 || v.demonstration as usize >= level.demonstrations.len() {
-        return Err(AppError::invalid("invalid_body", format!("demonstration must be between 0 and {}", level.demonstrations.len() - 1)));
+    match usize::try_from(j).ok().and_then(|j| level.demonstrations.get(j)) {
+        Some(d) => Ok(d.steps.len()),
+        None => Err(AppError::invalid("invalid_body", format!("demonstration must be between 0 and {}", level.demonstrations.len().saturating_sub(1)))),
     }
-    let speed = v.speed.filter(|s| s.is_finite() && *s > 0.0 && *s <= 16.0);
-    let watched_ms = v.watched_ms.filter(|&ms| (0..=86_400_000).contains(&ms));
-    let mut tx = state.store.begin().await?;
-    if !p.simulated && state.study.min_step_ms > 0 {
-        let steps = level.demonstrations[v.demonstration as usize].steps.len() as i64;
-        let need = steps * state.study.min_step_ms as i64;
-        let since = match tx.serve(p.id, round, v.demonstration).await? {
-            Some(s) => millis_since(&s.served_at),
-            None => None,
-        };
-        if since.is_none_or(|ms| ms < need) {
-            return Err(AppError::TooFast(format!(
-                "demonstration {} has {steps} steps: it cannot have been watched in less than {need} ms after the teaching was served",
-                v.demonstration
-            )));
-        }
-    }
-    tx.record_view(p.id, round, v.demonstration).await?;
-    tx.end_play(p.id, round, v.demonstration, watched_ms, speed, true).await?;
-    tx.commit().await?;
-    Ok(())
 }
 
-/// Milliseconds from a stored time to now; `None` for a time that does not parse.
-fn millis_since(at: &str) -> Option<i64> {
-    let t = time::OffsetDateTime::parse(at, &time::format_description::well_known::Rfc3339).ok()?;
-    Some(((time::OffsetDateTime::now_utc() - t).whole_milliseconds()) as i64)
+fn speed_of(s: Option<f64>) -> Option<f64> {
+    s.filter(|s| s.is_finite() && *s > 0.0 && *s <= 16.0)
 }
 
-/// Records that a play of a demonstration started, or ended before its last step.
+/// Seconds for a participant: "5.9 s".
+fn seconds(ms: i64) -> String {
+    format!("{:.1} s", ms as f64 / 1000.0)
+}
+
+/// Whether a play that ended at `ended_at` counts as watching: it reached the last step at
+/// 2x or slower (as reported) and lasted long enough: on the server's clock for people, on
+/// the bot's own (`watched_ms`) for a simulated participant.
+fn counts(p: &ParticipantRow, play: &PlayRow, ended_at: &str, reached_end: bool, watched_ms: Option<i64>, speed: Option<f64>, need: i64) -> bool {
+    if !reached_end || speed.is_some_and(|s| s > FASTEST_SPEED) {
+        return false;
+    }
+    if need == 0 {
+        return true;
+    }
+    if p.simulated {
+        return watched_ms.is_some_and(|ms| ms >= need);
+    }
+    millis_between(&play.started_at, ended_at).is_some_and(|ms| ms >= need as f64)
+}
+
+/// Records a play's start, or its end (at the last step or before). Plays are recorded
+/// during the round's teaching and, when a participant watches again, during its game.
 pub async fn record_play(state: &Context, p: &ParticipantRow, round: i64, body: impl FnOnce() -> AppResult<PlayEvent>) -> AppResult<()> {
     if require_stage(p, Stage::Teaching, Some(round)).is_err() {
         // Rewatching during the game is recorded too.
         require_stage(p, Stage::Game, Some(round))?;
     }
     let e = body()?;
-    let cfg = state.round_configuration(p, round)?;
-    let Some(level) = state.teaching_level(p, cfg) else {
-        return Err(AppError::invalid("no_demonstrations", "this condition shows a score sheet, not demonstrations"));
-    };
-    if e.demonstration < 0 || e.demonstration as usize >= level.demonstrations.len() {
-        return Err(AppError::invalid("invalid_body", format!("demonstration must be between 0 and {}", level.demonstrations.len() - 1)));
-    }
-    let speed = e.speed.filter(|s| s.is_finite() && *s > 0.0 && *s <= 16.0);
+    let steps = steps_of(state, p, round, e.demonstration)?;
+    let speed = speed_of(e.speed);
     let watched_ms = e.watched_ms.filter(|&ms| (0..=86_400_000).contains(&ms));
+    let at = now();
     let mut tx = state.store.begin().await?;
     match e.event {
         PlayEventKind::Start => {
-            tx.start_play(p.id, round, e.demonstration, speed).await?;
+            tx.start_play(p.id, round, e.demonstration, speed, &at).await?;
         }
-        PlayEventKind::End => tx.end_play(p.id, round, e.demonstration, watched_ms, speed, false).await?,
+        PlayEventKind::End => {
+            let plays = tx.plays(p.id, round, e.demonstration).await?;
+            let Some(open) = plays.iter().find(|pl| pl.is_open()) else {
+                tx.end_read().await?;
+                return Err(AppError::NotWatched(format!(
+                    "demonstration {} is not playing now (its start was not recorded, or another demonstration started since): play it again from the start",
+                    e.demonstration + 1
+                )));
+            };
+            let reached_end = e.reached_end.unwrap_or(false);
+            let top = speed.or(open.speed).map(|s| s.max(open.speed.unwrap_or(s)));
+            let complete = counts(p, open, &at, reached_end, watched_ms, top, shortest_play_ms(&state.study, steps));
+            tx.end_play(open.id, PlayEnd { ended_at: &at, reached_end, watched_ms, speed: top, complete }).await?;
+        }
     }
     tx.commit().await?;
     Ok(())
 }
 
+/// Records that a demonstration was watched, when a complete play of it was recorded;
+/// `body` is read after the stage check. Otherwise 409 `not_watched`, or `too_fast` for a
+/// play that reached (or is still short of) the end in less time than it takes at 2x.
+pub async fn record_viewed(state: &Context, p: &ParticipantRow, round: i64, body: impl FnOnce() -> AppResult<Viewed>) -> AppResult<()> {
+    require_stage(p, Stage::Teaching, Some(round))?;
+    let v = body()?;
+    let steps = steps_of(state, p, round, v.demonstration)?;
+    let need = shortest_play_ms(&state.study, steps);
+    let number = v.demonstration + 1;
+    let mut tx = state.store.begin().await?;
+    let plays = tx.plays(p.id, round, v.demonstration).await?;
+    if plays.iter().any(|pl| pl.complete) {
+        tx.record_view(p.id, round, v.demonstration).await?;
+        tx.commit().await?;
+        return Ok(());
+    }
+    tx.end_read().await?;
+    let at = now();
+    let refusal = match plays.first() {
+        Some(pl) if pl.is_open() => match millis_between(&pl.started_at, &at) {
+            Some(ms) if (ms as i64) < need => {
+                AppError::TooFast(format!("demonstration {number} has played for {} of the {} it takes even at 2x: let it play to its end", seconds(ms as i64), seconds(need)))
+            }
+            _ => AppError::NotWatched(format!("demonstration {number} is still playing: let it play to its end")),
+        },
+        Some(pl) if pl.reached_end == Some(true) && pl.speed.is_some_and(|s| s > FASTEST_SPEED) => {
+            AppError::NotWatched(format!("demonstration {number} played faster than 2x: play it again at 2x or slower"))
+        }
+        Some(pl) if pl.reached_end == Some(true) && !p.simulated => {
+            let ms = pl.ended_at.as_deref().and_then(|e| millis_between(&pl.started_at, e)).unwrap_or(0.0) as i64;
+            AppError::TooFast(format!("demonstration {number} reached its end after {}, sooner than it can play even at 2x ({}): play it again", seconds(ms), seconds(need)))
+        }
+        _ => AppError::NotWatched(format!("demonstration {number} is not watched yet: play it from its start to its end with \u{25b6} Play")),
+    };
+    Err(refusal)
+}
+
 /// The demonstrations of a round the participant watched to their end.
 pub async fn watched(state: &Context, p: &ParticipantRow, round: i64) -> AppResult<Vec<i64>> {
     Ok(state.store.views(p.id, round).await?.into_iter().filter(|&v| v != SCORE_SHEET).collect())
+}
+
+/// "demonstration 2" or "demonstrations 1, 2 and 4", numbered from 1 as the page numbers them.
+pub fn demonstration_list(missing: &[i64]) -> String {
+    let n: Vec<String> = missing.iter().map(|d| (d + 1).to_string()).collect();
+    match n.as_slice() {
+        [] => String::new(),
+        [one] => format!("demonstration {one}"),
+        [rest @ .., last] => format!("demonstrations {} and {last}", rest.join(", ")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_fastest_step_is_the_players_step_and_pause_at_2x() {
+        assert_eq!(fastest_step_ms(), 975);
+        assert_eq!(demonstration_list(&[0]), "demonstration 1");
+        assert_eq!(demonstration_list(&[0, 1, 3]), "demonstrations 1, 2 and 4");
+    }
 }

@@ -360,8 +360,14 @@ impl Bot {
         }
         let me: api::Me = self.call("GET me", Call::Me).await?;
         for (i, r) in me.rounds.iter().enumerate() {
+            // The bots are simulated participants: the server names their rounds' configurations.
+            let configuration = r.configuration.clone().ok_or_else(|| anyhow::anyhow!("round {i} without its configuration"))?;
             let t: api::TeachingMaterial = self.call("GET teaching", Call::Teaching(i)).await?;
-            for j in 0..t.demonstrations().len() {
+            for (j, d) in t.demonstrations().iter().enumerate() {
+                // A whole play by the bot's own clock, then `viewed`.
+                let (start, end) = crate::api::client::whole_play(j as i64, d.steps.len());
+                self.call::<()>("POST play", Call::Play(i, &start)).await?;
+                self.call::<()>("POST play", Call::Play(i, &end)).await?;
                 let viewed = api::Viewed { demonstration: j as i64, watched_ms: None, speed: None };
                 self.call::<()>("POST viewed", Call::Viewed(i, &viewed)).await?;
             }
@@ -371,13 +377,15 @@ impl Bot {
                     barrier.wait().await;
                     let start = Instant::now();
                     let before = self.acknowledged.len();
-                    self.play(study, i as i64, Game::Round(i), &r.configuration).await?;
+                    self.play(study, i as i64, Game::Round(i), &configuration).await?;
                     self.windows.push((start, Instant::now(), self.acknowledged.len() - before));
                 }
-                None => self.play(study, i as i64, Game::Round(i), &r.configuration).await?,
+                None => self.play(study, i as i64, Game::Round(i), &configuration).await?,
             }
-            let _: api::StrategyQuestion = self.call("GET strategy", Call::Strategy(i)).await?;
-            let choice = api::StrategyChoice { choice: r.configuration.clone() };
+            let question: api::StrategyQuestion = self.call("GET strategy", Call::Strategy(i)).await?;
+            let sentence = &study.configuration(&configuration).expect("configuration from the server").strategy;
+            let id = question.options.iter().find(|o| &o.text == sentence).map(|o| o.id.clone()).ok_or_else(|| anyhow::anyhow!("round {i}: no option reads {sentence:?}"))?;
+            let choice = api::StrategyChoice { choice: id };
             self.call::<()>("POST strategy", Call::ChooseStrategy(i, &choice)).await?;
         }
         let _: api::Survey = self.call("GET survey", Call::Survey).await?;

@@ -2,14 +2,14 @@
 
 use super::{Column, Exporter, PAGE, Sink, keyset, logical, opt_num, opt_text, text};
 use crate::store::export_rows::ParticipantExport;
-use crate::study::{DemographicKind, Study};
+use crate::study::{DemographicKind, Study, asks_for_description, description_key};
 
 pub(super) const COLUMNS: &[Column] = &[
     Column("participant", "string", "random participant code (never a recruiting-platform id)"),
     Column("condition", "factor", "between-subjects condition: a demonstration complexity (e.g. easy, medium, hard) or explicit (score sheet)"),
     Column("latin_row", "integer", "row of the balanced Latin square that ordered the rounds (0-based)"),
     Column("round_order", "string", "configurations in the order played, separated by |"),
-    Column("stage", "factor", "where the participant is or ended: practice, teaching, game, strategy, survey, completion, done"),
+    Column("stage", "factor", "where the participant is or ended: instructions, practice, comprehension, teaching, game, strategy, survey, completion, done, screened_out"),
     Column("current_round", "integer", "round of the current stage (0-based); NA outside rounds"),
     Column("status", "factor", "completed, active (seen within the active window) or abandoned"),
     Column("simulated", "logical", "TRUE for a simulated participant (bot)"),
@@ -35,8 +35,23 @@ pub(super) fn columns(study: &Study) -> Vec<(String, &'static str, String)> {
             DemographicKind::Choice(_) => "factor",
         };
         v.push((format!("demographic_{}", d.id), ty, format!("{} (optional; NA when not given)", d.label)));
+        if let Some(choice) = describing_choice(d) {
+            v.push((
+                format!("demographic_{}", description_key(&d.id)),
+                "string",
+                format!("{}: the participant's own words with “{choice}” (optional; NA when not given)", d.label),
+            ));
+        }
     }
     v
+}
+
+/// The choice of a demographic that asks for a self-description, if any.
+fn describing_choice(d: &crate::study::file::Demographic) -> Option<&str> {
+    match &d.kind {
+        DemographicKind::Choice(c) => c.iter().find(|c| asks_for_description(c)).map(String::as_str),
+        DemographicKind::Number => None,
+    }
 }
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
@@ -75,12 +90,16 @@ fn row(ex: &Exporter<'_>, since: &str, r: &ParticipantExport) -> Vec<String> {
         text(r.who.study_version.as_deref().unwrap_or("NA")),
         text(r.who.phase.as_str()),
     ];
+    let cell = |v: &serde_json::Value| match v {
+        serde_json::Value::Null => "NA".into(),
+        serde_json::Value::String(s) => text(s),
+        v => text(&v.to_string()),
+    };
     for d in &ex.study.demographics {
-        row.push(match &demo[&d.id] {
-            serde_json::Value::Null => "NA".into(),
-            serde_json::Value::String(s) => text(s),
-            v => text(&v.to_string()),
-        });
+        row.push(cell(&demo[&d.id]));
+        if describing_choice(d).is_some() {
+            row.push(cell(&demo[&description_key(&d.id)]));
+        }
     }
     row
 }

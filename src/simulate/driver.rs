@@ -163,7 +163,12 @@ pub async fn run(base: &str, study: &Study, config: &SimConfig, progress: impl F
 async fn enrol(ctx: &Ctx, index: usize) -> anyhow::Result<Enrolled> {
     let v =
         ctx.api.enrol(&api::Enrolment { consent: Some(true), simulated: true, ..Default::default() }).await.with_context(|| format!("enrolling simulated participant {index}"))?;
-    let rounds = v.rounds.into_iter().map(|r| r.configuration).collect();
+    // A simulated participant is told each round's configuration (a person never is).
+    let rounds = v
+        .rounds
+        .into_iter()
+        .map(|r| r.configuration.ok_or_else(|| anyhow!("the server did not name round {}'s configuration to simulated participant {index}", r.index)))
+        .collect::<anyhow::Result<_>>()?;
     Ok(Enrolled { index, token: v.token, participant_id: v.participant_id, condition: v.condition, rounds })
 }
 
@@ -307,8 +312,9 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
             Teaching::Demonstrations(d) => d.len(),
             Teaching::ScoreSheet(_) => 0,
         };
-        for j in 0..shown {
-            api.viewed(i, &api::Viewed { demonstration: j as i64, watched_ms: None, speed: None }).await?;
+        // Each demonstration played from its first step to its last, by the bot's own clock.
+        for (j, d) in t.demonstrations().iter().enumerate() {
+            api.watch(i, j as i64, d.steps.len()).await?;
         }
         let start = api.start_game(Game::Round(i)).await?;
         let learned: Option<Learned> = match bot {

@@ -15,7 +15,7 @@ pub struct StrategyRow {
     pub configuration: String,
     pub choice: String,
     pub correct: bool,
-    /// The options' ids in the order shown.
+    /// The options' configurations in the order shown (participants see neutral ids).
     pub option_order: Vec<String>,
     pub answered_at: String,
 }

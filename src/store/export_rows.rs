@@ -146,7 +146,7 @@ pub struct ViewExport {
     pub round_order: Vec<String>,
 }
 
-/// One play of a demonstration; `ended_at` is `None` for a play left before its last step.
+/// One play of a demonstration; `ended_at` is `None` while no end event arrived.
 #[derive(Debug, Clone, FromRow)]
 pub struct PlayExport {
     #[sqlx(flatten)]
@@ -157,16 +157,18 @@ pub struct PlayExport {
     pub demonstration: i64,
     pub started_at: String,
     pub ended_at: Option<String>,
+    pub reached_end: Option<bool>,
     pub watched_ms: Option<i64>,
     pub speed: Option<f64>,
+    pub replaced_at: Option<String>,
     pub complete: bool,
     pub steps: Option<i64>,
     #[sqlx(json)]
     pub round_order: Vec<String>,
 }
 
-/// A stage entered (round 0 outside the rounds' stages), and when the participant entered
-/// the next one.
+/// A stage entered (round 0 outside the rounds' stages): when the participant reached it
+/// and when its page was first shown, and the same of the participant's next stage.
 #[derive(Debug, Clone, FromRow)]
 pub struct StageExport {
     #[sqlx(flatten)]
@@ -174,8 +176,10 @@ pub struct StageExport {
     pub id: i64,
     pub stage: String,
     pub round: i64,
-    pub entered_at: String,
-    pub left_at: Option<String>,
+    pub reached_at: String,
+    pub shown_at: Option<String>,
+    pub next_reached_at: Option<String>,
+    pub next_shown_at: Option<String>,
 }
 
 /// A participant who finished, as the platform must hear of them to pay.
@@ -305,7 +309,7 @@ impl Store {
     /// Plays of demonstrations after play `after`.
     pub async fn export_plays(&self, after: i64, people: People<'_>, limit: i64) -> StoreResult<Vec<PlayExport>> {
         let mut q = select(
-            "pl.id, pl.participant_id, pl.round, pl.demonstration, pl.started_at, pl.ended_at, pl.watched_ms, pl.speed, pl.complete, s.steps, p.round_order",
+            "pl.id, pl.participant_id, pl.round, pl.demonstration, pl.started_at, pl.ended_at, pl.reached_end, pl.watched_ms, pl.speed, pl.replaced_at, pl.complete, s.steps, p.round_order",
             "demonstration_plays pl JOIN participants p ON p.id = pl.participant_id
              LEFT JOIN demonstration_serves s ON (s.participant_id, s.round, s.demonstration) = (pl.participant_id, pl.round, pl.demonstration)",
             people,
@@ -317,9 +321,12 @@ impl Store {
     /// Stage events after event `after`, each with the time of the participant's next.
     pub async fn export_stage_events(&self, after: i64, people: People<'_>, limit: i64) -> StoreResult<Vec<StageExport>> {
         let mut q = select(
-            "e.id, e.stage, e.round, e.entered_at,
-             (SELECT n.entered_at FROM stage_events n WHERE n.participant_id = e.participant_id AND n.id > e.id ORDER BY n.id LIMIT 1) AS left_at",
-            "stage_events e JOIN participants p ON p.id = e.participant_id",
+            "e.id, e.stage, e.round, e.entered_at AS reached_at, sp.shown_at,
+             n.entered_at AS next_reached_at,
+             (SELECT np.shown_at FROM stage_pages np WHERE (np.participant_id, np.stage, np.round) = (n.participant_id, n.stage, n.round)) AS next_shown_at",
+            "stage_events e JOIN participants p ON p.id = e.participant_id
+             LEFT JOIN stage_pages sp ON (sp.participant_id, sp.stage, sp.round) = (e.participant_id, e.stage, e.round)
+             LEFT JOIN stage_events n ON n.id = (SELECT m.id FROM stage_events m WHERE m.participant_id = e.participant_id AND m.id > e.id ORDER BY m.id LIMIT 1)",
             people,
         );
         q.push(" AND e.id > ").push_bind(after);

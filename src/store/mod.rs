@@ -8,7 +8,7 @@
 //! of their own (`export_rows.rs`), so no row type or query belongs to both.
 //!
 //! By table: `participants` (participants, sessions, platform ids, stage events), `games`
-//! (games, turns), `teaching` (demonstrations served, played, watched), `answers` (strategy,
+//! (games, turns), `teaching` (demonstrations served, played, watched), `pages` (a stage's page first shown), `answers` (strategy,
 //! questionnaire), `balance` (assignment's counts), `meta` (settings, versions, phases,
 //! audit, experimenter sessions). Each row type is read by one function from one column
 //! list; each question is one query under one name, asked on the writer inside a
@@ -27,6 +27,7 @@ mod error;
 pub mod export_rows;
 mod games;
 mod meta;
+mod pages;
 mod participants;
 mod reads;
 mod tasks;
@@ -41,7 +42,7 @@ pub use error::{Failure, StoreError, StoreResult};
 pub use games::{GameEnd, GameMove, GameRow, TurnRow};
 pub use meta::VersionRow;
 pub use participants::{NewParticipant, ParticipantRow};
-pub use teaching::ServeRow;
+pub use teaching::{PlayEnd, PlayRow, ServeRow};
 pub use time::{millis_between, minutes_ago, now};
 pub use writer::WriterStats;
 

@@ -243,7 +243,8 @@ impl WriteTx {
 
     pub async fn insert_participant(&mut self, p: &NewParticipant, condition: &str, latin_row: i64) -> StoreResult<i64> {
         let now = now();
-        let start = Position { stage: Stage::Practice, round: 0 };
+        // Everyone starts at the instructions (their own stage, timed apart from the practice).
+        let start = Position { stage: Stage::Instructions, round: 0 };
         let id: i64 = self
             .conn()
             .prepare_cached(

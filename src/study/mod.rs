@@ -17,6 +17,22 @@ use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
 use serde::{Deserialize, Serialize};
 
+/// A demographic choice that asks the participant to describe themselves ("Prefer to
+/// self-describe"): the consent page shows a text box with it, whose answer is stored beside
+/// the choice as `<id>_description`.
+pub fn asks_for_description(choice: &str) -> bool {
+    let c = choice.to_ascii_lowercase();
+    c.contains("self-describe") || c.contains("self describe")
+}
+
+/// The key of a self-description beside the answer of demographic `id`.
+pub fn description_key(id: &str) -> String {
+    format!("{id}_description")
+}
+
+/// The longest self-description kept, in characters.
+pub const DEMOGRAPHIC_DESCRIPTION_MAX_CHARS: usize = 100;
+
 /// Picks the condition with the fewest counted participants; ties at random.
 /// `counts[i]` is the number of completed or recently active participants in condition `i`.
 pub fn assign_condition(counts: &[u64], rng: &mut impl Rng) -> usize {

@@ -81,6 +81,7 @@ impl From<AppError> for ApiError {
             AppError::WrongStage(m) => Self::wrong_stage(m),
             AppError::WrongTurn(m) => Self::wrong_turn(m),
             AppError::TooFast(m) => Self::new(StatusCode::CONFLICT, "too_fast", m),
+            AppError::NotWatched(m) => Self::new(StatusCode::CONFLICT, "not_watched", m),
             AppError::WrongAttempt(m) => Self::new(StatusCode::CONFLICT, "wrong_attempt", m),
             AppError::Invalid { code, message, .. } => Self::invalid(code, message),
             AppError::NotJson(m) => Self::new(StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type", m),

@@ -1,6 +1,6 @@
-/* The completion page: copy the code; go back to the recruiting platform automatically
-   (after the time to read the debriefing); on a lab computer, count down to the next
-   person's consent page. */
+/* The completion page: copy the code; on a lab computer, count down to the next person's
+   consent page. The return to the recruiting platform is the participant's own click: the
+   page never leaves before they have read it. */
 {
   try {
     Object.keys(localStorage).forEach(function (k) { if (k.indexOf("coteach-survey-") === 0) localStorage.removeItem(k); });
@@ -27,25 +27,6 @@
         manual();
       }
     });
-  }
-  var link = document.getElementById("redirect-link");
-  if (link) {
-    var status = document.getElementById("redirect-status");
-    var left = parseInt(link.getAttribute("data-seconds"), 10) || 10;
-    var stopped = false;
-    var stop = document.createElement("button");
-    stop.type = "button";
-    stop.className = "button link small";
-    stop.textContent = "Stay on this page";
-    stop.addEventListener("click", function () { stopped = true; status.textContent = "You stay on this page. Use the button above when you are ready."; });
-    status.parentNode.appendChild(stop);
-    (function tick() {
-      if (stopped) { stop.remove(); return; }
-      if (left <= 0) { location.href = link.getAttribute("data-redirect"); return; }
-      status.textContent = "Taking you back automatically in " + left + " s.";
-      left--;
-      setTimeout(tick, 1000);
-    })();
   }
   var lab = document.getElementById("lab-status");
   if (lab) {

@@ -15,3 +15,16 @@
   form.addEventListener("submit", function () { button.disabled = true; button.textContent = "Starting…"; });
   update();
 })();
+
+/* A choice that asks for a self-description shows its text box (without JavaScript the box
+   is always there). */
+(function () {
+  "use strict";
+  Array.prototype.forEach.call(document.querySelectorAll(".self-describe"), function (box) {
+    var select = document.getElementById(box.getAttribute("data-for"));
+    if (!select) return;
+    function update() { box.hidden = select.value !== box.getAttribute("data-choice"); }
+    select.addEventListener("change", update);
+    update();
+  });
+})();

@@ -2,7 +2,9 @@
    move with the robot's choice and the new state. A failed request shows Retry, which sends
    the SAME turn again; the server answers a resent turn with the stored answer.
    A step's outcome is said only once its animation has ended, also after a reload (the last
-   step is played again first); focus goes back to the choice buttons after each move. */
+   step is played again first); focus goes back to the choice buttons after each move. The
+   practice's hint for the next move comes with the server's answer and shows together with
+   the buttons. */
 import { data, api, errorCode, errorMessage } from "./common.js";
 import { createTable, apply } from "./table.js";
 import { describeStep, points, choicesText, article, pointsWords } from "./words.js";
@@ -35,6 +37,17 @@ import { describeStep, points, choicesText, article, pointsWords } from "./words
     stepsEl.textContent = game.steps_left + " of " + game.horizon;
   }
 
+  // On a short window (a phone, 200% zoom) the page keeps the row of the outcome line, the
+  // hint and the buttons in view: scrolled to when the game is ready and when the window
+  // changes size, never while the participant scrolls.
+  var dock = document.getElementById("dock");
+  function keepDockInView() {
+    if (!dock) return;
+    var r = dock.getBoundingClientRect();
+    if (r.bottom > window.innerHeight + 0.5 || r.top < -0.5) dock.scrollIntoView({ block: "nearest" });
+  }
+  window.addEventListener("resize", keepDockInView);
+
   function enable(on) {
     busy = !on;
     buttons.forEach(function (b) {
@@ -60,22 +73,11 @@ import { describeStep, points, choicesText, article, pointsWords } from "./words
 
   var history = [];
   var hintEl = document.getElementById("practice-hint");
-  /** The practice shows the controls on purpose: a bump, a wait, then a pick. */
-  function practiceHint(turn, robotNext) {
+  /** The practice's hint for the next move, as the server made it from the game's state
+      (the robot's next choice, what was tried): shown when the buttons are enabled. */
+  function showHint(h) {
     if (!hintEl) return;
-    if (!robotNext || game.done) { hintEl.textContent = ""; return; }
-    var goes = robotNext === "none" ? "The robot waits this step" : "The robot is going for " + article(robotNext);
-    if (turn === 0) {
-      hintEl.textContent = robotNext === "none" ? goes + ": pick anything." : "Try a bump first. " + goes + ": pick " + article(robotNext) + " too and see what happens.";
-    } else if (turn === 1) {
-      hintEl.textContent = "Now wait (W) and watch the robot pick on its own.";
-    } else {
-      hintEl.textContent = "Now pick something yourself. " + goes + (robotNext === "none" ? "." : ": pick a different kind to avoid a bump.");
-    }
-  }
-  function refreshHint() {
-    if (!hintEl) return;
-    api("GET", cfg.api).then(function (r) { if (r.ok && !r.body.done) practiceHint(r.body.turn, r.body.robot_next); }, function () {});
+    hintEl.textContent = h && !game.done ? h.text : "";
   }
   /** Why the practice scored what it did, in one sentence. */
   function practiceWhy() {
@@ -94,7 +96,7 @@ import { describeStep, points, choicesText, article, pointsWords } from "./words
 
   /** Rebuilds the table from a game state and its history (after a reload too); the last
       step is played again before its outcome shows. */
-  function load(g) {
+  function load(g, note) {
     history = (g.history || []).slice();
     var last = history.length ? history[history.length - 1] : null;
     if (last && !load.replayed) {
@@ -108,9 +110,9 @@ import { describeStep, points, choicesText, article, pointsWords } from "./words
       reveal(last);
       return;
     }
-    loadState(g, false);
+    loadState(g, false, note);
   }
-  function loadState(g, quiet) {
+  function loadState(g, quiet, note) {
     var initial = {}, trays = { human: [], robot: [] };
     kinds.forEach(function (k) { initial[k] = g.counts[k] || 0; });
     (g.history || []).forEach(function (t) {
@@ -131,12 +133,23 @@ import { describeStep, points, choicesText, article, pointsWords } from "./words
       said.textContent = "This game is finished.";
       finish();
     } else {
-      practiceHint(g.turn, g.robot_next);
-      said.textContent = g.turn === 0 ? "Your move: choose " + choicesText(kinds) + ". The robot chooses at the same time."
+      showHint(g.practice_hint);
+      said.textContent = note ? note + " Your move: step " + (g.turn + 1) + "."
+        : g.turn === 0 ? "Your move: choose " + choicesText(kinds) + ". The robot chooses at the same time."
         : "Welcome back. Your move: step " + (g.turn + 1) + ".";
       enable(true);
       shownAt = performance.now();
+      focusChoice();
+      keepDockInView();
     }
+  }
+
+  /** Focus on a choice button (the one chosen last when it can be chosen again), so that the
+      next move is one key or one Tab away; the buttons stay on screen, so nothing scrolls. */
+  function focusChoice() {
+    var again = buttons.filter(function (b) { return b.getAttribute("data-action") === lastChosen && !b.disabled; })[0] ||
+      buttons.filter(function (b) { return !b.disabled; })[0];
+    if (again) again.focus({ preventScroll: true });
   }
 
   function start() {
@@ -166,10 +179,19 @@ import { describeStep, points, choicesText, article, pointsWords } from "./words
       var code = errorCode(res);
       if (code === "wrong_stage") { location.href = "/study"; return; }
       if (code === "wrong_turn" || code === "illegal_action") {
-        // Out of step with the server (e.g. another tab): take the server's state.
+        // Out of step with the server (the game went on in another tab or window): say that
+        // this move was not played, and show the game as it stands.
+        var lost = req.action;
         pendingTurn = null;
         hideRetry();
-        api("GET", cfg.api).then(function (r) { if (r.ok) load(r.body); else location.reload(); }, function () { location.reload(); });
+        buttons.forEach(function (b) { b.classList.remove("chosen"); });
+        api("GET", cfg.api).then(function (r) {
+          if (!r.ok) { location.reload(); return; }
+          load.replayed = true;
+          var note = "This game went on in another tab or window, so your choice (" + (lost === "none" ? "to wait" : article(lost)) + ") was not played. This is the game as it stands now.";
+          if (r.body.done) { loadState(r.body, false); said.textContent = note + " It is finished."; return; }
+          loadState(r.body, false, note);
+        }, function () { location.reload(); });
         return;
       }
       showRetry(errorMessage(res) + " Your choice was kept; press Retry to send it again.", send);
@@ -210,13 +232,11 @@ import { describeStep, points, choicesText, article, pointsWords } from "./words
       said.textContent = describeStep(a) + (a.done ? "" : " Your move.");
       buttons.forEach(function (b) { b.classList.remove("chosen"); });
       if (a.done) { if (hintEl) hintEl.textContent = ""; finish(); return; }
-      refreshHint();
+      // The next hint and the buttons together.
+      showHint(a.practice_hint);
       enable(true);
       shownAt = performance.now();
-      // Back to the buttons: the next move is one key or one Tab away.
-      var again = buttons.filter(function (b) { return b.getAttribute("data-action") === lastChosen && !b.disabled; })[0] ||
-        buttons.filter(function (b) { return !b.disabled; })[0];
-      if (again) again.focus({ preventScroll: true });
+      focusChoice();
     });
   }
 

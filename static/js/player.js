@@ -5,16 +5,20 @@
  *   const player = mountPlayer(element, demonstrations, {
  *       kinds,                         // kind names, in the study's order (from the page's data)
  *       viewed: [0],                   // demonstrations already watched (shown as watched)
+ *       stepMs: 1500, gapMs: 450,      // a step's animation and the pause after it, at 1x
  *       onPlayStart: (j, speed) => {}, // a play from the first step started
  *       onPlayEnd: (j, ms, speed) => {},   // that play stopped counting (stepped by hand, left)
- *       onFinished: (j, first, {watchedMs, speed}) => {},  // j was played first to last step
+ *       onFinished: (j, first, {watchedMs, speed}) => {},  // j was played first to last step;
+ *                                      // with it, the page says when j counts (setWatched)
  *       humanLabel: "You"});           // the name under the human figure
  *     player.watched()  -> indices watched to the end (including `viewed`)
+ *     player.setWatched(j, on, note) marks j watched or not (note: the caption's sentence)
  *     player.show(j)    switches to demonstration j
  *     player.destroy()
  *
  * A demonstration counts as watched only when one play ran from its first step to its last
- * at 2x or slower, pauses allowed; stepping by hand stays for rewatching.
+ * at 2x or slower, pauses allowed, and the server recorded it so; stepping by hand stays for
+ * rewatching.
  * Each demonstration is as the server sends it:
  *   {counts: {duck: 2, lego: 1}, horizon: 3, steps: [{counts, steps_left, human, robot, collision, reward, score}]}
  */
@@ -25,7 +29,6 @@ const global = window;
 
   // A play counts as watching at these speeds (2x at most); faster is not offered.
   var SPEEDS = [0.5, 1, 1.5, 2];
-  var STEP_MS = 1500, GAP_MS = 450;
 
   function loadSpeed() {
     try { var s = parseFloat(global.localStorage.getItem("coteach-speed")); if (SPEEDS.indexOf(s) >= 0) return s; } catch (e) { /* storage off */ }
@@ -49,6 +52,10 @@ const global = window;
     opts = opts || {};
     var kinds = opts.kinds || Object.keys((demos[0] || {}).counts || {});
     var humanLabel = opts.humanLabel || "You";
+    var STEP_MS = opts.stepMs || 1500, GAP_MS = opts.gapMs || 450;
+    // With onFinished the page confirms each watch with the server before it counts.
+    var confirms = typeof opts.onFinished === "function";
+    var saving = {};
     var watched = {};
     (opts.viewed || []).forEach(function (j) { watched[j] = true; });
     var d = 0, i = 0, playing = false, pending = null, token = 0, speed = opts.speed || loadSpeed();
@@ -57,6 +64,8 @@ const global = window;
     // {demo, from0, clean, ms (run time so far), since (when it last resumed), top speed}
     var run = null;
     var states = [];
+    // What the page said about a play that did not count, per demonstration.
+    var notes = {};
 
     host.innerHTML = "";
     var root = html("div", { "class": "player card" }, host);
@@ -85,8 +94,12 @@ const global = window;
     var scoreEl = stat("Team score"), stepsEl = stat("Steps left"), stepEl = stat("Step");
     var tableHost = html("div", { "class": "table-host" }, root);
     var table = createTable(tableHost, { kinds: kinds, humanLabel: humanLabel });
-    var caption = html("p", { "class": "player-caption", "aria-live": "polite" }, root, "");
-    var controls = html("div", { "class": "player-controls", role: "toolbar", "aria-label": "Playback" }, root);
+    // The caption and the controls stay together at the bottom of the window while the
+    // player is on screen (a short screen or 200% zoom): Play and what it says are never
+    // below the fold.
+    var dock = html("div", { "class": "player-dock" }, root);
+    var caption = html("p", { "class": "player-caption", "aria-live": "polite" }, dock, "");
+    var controls = html("div", { "class": "player-controls", role: "toolbar", "aria-label": "Playback" }, dock);
     var replayBtn = html("button", { type: "button", "class": "button", "data-role": "replay", title: "Watch from the start" }, controls, "\u21ba Replay");
     var backBtn = html("button", { type: "button", "class": "button", "data-role": "back", title: "One step back" }, controls, "\u25c0 Step");
     var playBtn = html("button", { type: "button", "class": "button primary play", "data-role": "play" }, controls, "\u25b6 Play");
@@ -110,10 +123,13 @@ const global = window;
       // Only real changes, so that screen readers do not repeat the title.
       var title = "Demonstration " + (d + 1) + " of " + demos.length;
       if (titleEl.textContent !== title) titleEl.textContent = title;
-      badge.textContent = watched[d] ? "\u2713 Watched" : "Not watched yet";
+      badge.textContent = watched[d] ? "\u2713 Watched" : (saving[d] ? "Saving\u2026" : "Not watched yet");
       badge.className = "badge" + (watched[d] ? " ok" : "");
+      var navFocused = document.activeElement === nextBtn || document.activeElement === prevBtn ? document.activeElement : null;
       prevBtn.disabled = d === 0;
       nextBtn.disabled = d === demos.length - 1;
+      // A button that goes disabled under the keyboard hands focus on to Play, not to the page.
+      if (navFocused && navFocused.disabled) playBtn.focus();
       nextBtn.classList.toggle("primary", i >= n() && d < demos.length - 1);
       dotBtns.forEach(function (b, j) {
         b.classList.toggle("on", j === d);
@@ -129,7 +145,8 @@ const global = window;
         caption.textContent = "Start: " + kinds.map(function (k) { return countText(k, demo().counts[k] || 0); }).join(" and ") + ", " + demo().horizon + " steps allowed. Press Play.";
       } else if (i >= n() && pending === null) {
         var end = kinds.every(function (k) { return (states[i].state.counts[k] || 0) === 0; }) ? "the table is clear" : "no steps are left";
-        caption.textContent = "End of demonstration " + (d + 1) + ": " + end + ". Team score " + points(states[i].score).replace("+", "") + "." + (d < demos.length - 1 ? " Go on to the next demonstration." : "");
+        caption.textContent = "End of demonstration " + (d + 1) + ": " + end + ". Team score " + points(states[i].score).replace("+", "") + "." +
+          (saving[d] ? " Saving that you watched it\u2026" : (notes[d] ? " " + notes[d] : (d < demos.length - 1 ? " Go on to the next demonstration." : "")));
       }
     }
 
@@ -147,12 +164,20 @@ const global = window;
       var counted = run && run.demo === d && run.clean && run.from0 && run.top <= 2;
       if (counted) {
         var first = !watched[d];
-        watched[d] = true;
-        if (typeof opts.onFinished === "function") opts.onFinished(d, first, { watchedMs: Math.round(run.ms), speed: run.top });
+        notes[d] = "";
+        if (confirms) {
+          if (first) saving[d] = true;
+          opts.onFinished(d, first, { watchedMs: Math.round(run.ms), speed: run.top });
+        } else {
+          watched[d] = true;
+        }
       } else if (!watched[d]) {
-        caption.textContent = "To count as watched, play this demonstration from the start with ▶ Play.";
+        notes[d] = "To count as watched, play it from the start with \u25b6 Play.";
       }
       run = null;
+      // The next useful control after a play that reached the end is the next demonstration
+      // (on the last one, the page hands focus on to "Start the game" once all count).
+      if (document.activeElement === playBtn && d < demos.length - 1) nextBtn.focus({ preventScroll: true });
     }
 
     function stop() {
@@ -270,12 +295,30 @@ const global = window;
       dots.hidden = true;
     }
     show(0);
+    // On a short window (a phone, 200% zoom) the caption and Play are kept in view: scrolled
+    // to when the player appears and when the window changes size.
+    function keepDockInView() {
+      var r = dock.getBoundingClientRect();
+      if (r.bottom > global.innerHeight + 0.5 || r.top < -0.5) dock.scrollIntoView({ block: "nearest" });
+    }
+    keepDockInView();
+    global.addEventListener("resize", keepDockInView);
+    function setWatched(j, on, note) {
+      saving[j] = false;
+      if (on) watched[j] = true; else delete watched[j];
+      notes[j] = note || "";
+      if (!playing && pending === null) render();
+      else if (j === d) badge.textContent = watched[d] ? "\u2713 Watched" : "Not watched yet";
+    }
+
     return {
       watched: function () { return Object.keys(watched).map(Number).sort(function (a, b) { return a - b; }); },
+      setWatched: setWatched,
+      keepInView: keepDockInView,
       show: show,
       play: play,
       pause: pause,
-      destroy: function () { stop(); host.innerHTML = ""; }
+      destroy: function () { stop(); global.removeEventListener("resize", keepDockInView); host.innerHTML = ""; }
     };
   }
 

@@ -72,6 +72,7 @@ pub async fn comprehension(State(state): State<Arc<AppState>>, headers: HeaderMa
         Ok(p) => p,
         Err(r) => return r,
     };
+    super::study::shown(&state, &p).await;
     match checks::check(&state, &p).await {
         Ok(c) => render(StatusCode::OK, &page(&state, &p, c, &BTreeMap::new(), None)),
         Err(e) => error_page(&state, e),

@@ -6,7 +6,7 @@ use crate::api::Enrolment;
 use crate::app::AppError;
 use crate::app::enrolment::enrol;
 use crate::store::ParticipantRow;
-use crate::study::{DemographicKind, Stage};
+use crate::study::{DemographicKind, Stage, asks_for_description, description_key};
 use crate::web::AppState;
 use crate::web::auth::{PARTICIPANT_COOKIE, set_cookie};
 use crate::web::limits::ClientIp;
@@ -24,6 +24,9 @@ pub struct DemographicField {
     pub number: bool,
     pub choices: Vec<(String, bool)>,
     pub value: String,
+    /// The choice that asks for a self-description, when one does; and its text so far.
+    pub describe: Option<String>,
+    pub description: String,
 }
 
 #[derive(Template)]
@@ -74,11 +77,12 @@ fn consent_page(state: &AppState, q: &HashMap<String, String>, error: Option<Str
         .iter()
         .map(|d| {
             let value = q.get(&format!("demo_{}", d.id)).cloned().unwrap_or_default();
-            let (number, choices) = match &d.kind {
-                DemographicKind::Number => (true, Vec::new()),
-                DemographicKind::Choice(c) => (false, c.iter().map(|c| (c.clone(), *c == value)).collect()),
+            let (number, choices, describe) = match &d.kind {
+                DemographicKind::Number => (true, Vec::new(), None),
+                DemographicKind::Choice(c) => (false, c.iter().map(|c| (c.clone(), *c == value)).collect(), c.iter().find(|c| asks_for_description(c)).cloned()),
             };
-            DemographicField { id: d.id.clone(), label: d.label.clone(), number, choices, value }
+            let description = q.get(&format!("demo_{}", description_key(&d.id))).cloned().unwrap_or_default();
+            DemographicField { id: d.id.clone(), label: d.label.clone(), number, choices, value, describe, description }
         })
         .collect();
     let on = |k: &str| q.get(k).is_some_and(|v| !v.is_empty());
@@ -193,9 +197,10 @@ pub async fn submit(State(state): State<Arc<AppState>>, ClientIp(ip): ClientIp, 
         .study
         .demographics
         .iter()
-        .filter_map(|d| {
-            let v = q.get(&format!("demo_{}", d.id))?.trim();
-            (!v.is_empty()).then(|| (d.id.clone(), Value::from(v)))
+        .flat_map(|d| [d.id.clone(), description_key(&d.id)])
+        .filter_map(|id| {
+            let v = q.get(&format!("demo_{id}"))?.trim();
+            (!v.is_empty()).then(|| (id, Value::from(v)))
         })
         .collect();
     let given = |k: &str| Some(q.get(k).cloned().unwrap_or_default()).filter(|s| !s.is_empty());

@@ -6,7 +6,7 @@ use crate::api::{Completion, TeachingMaterial};
 use crate::app::AppError;
 use crate::app::games::PRACTICE;
 use crate::app::questions::{answer_strategy, check_answers, finish, store_survey, strategy_options};
-use crate::app::teaching::{material, read_teaching};
+use crate::app::teaching::{PLAYER_GAP_MS, PLAYER_STEP_MS, material, read_teaching, shortest_play_ms};
 use crate::store::ParticipantRow;
 use crate::study::bundle::DemonstrationJson;
 use crate::study::{Position, Stage};
@@ -104,6 +104,9 @@ pub async fn instructions(State(state): State<Arc<AppState>>, headers: HeaderMap
         Ok(n) if (1..=INSTRUCTION_SCREENS).contains(&n) => n,
         _ => return Redirect::to("/study/instructions/1").into_response(),
     };
+    if p.stage == Stage::Instructions {
+        shown(&state, &p).await;
+    }
     let last = screen == INSTRUCTION_SCREENS;
     let t = InstructionsPage {
         page: PageMeta::new(&state, Some(&p), format!("How the game works ({screen} of {INSTRUCTION_SCREENS})"))
@@ -190,10 +193,23 @@ struct TeachingData<'a> {
     kind: &'static str,
     demonstrations: &'a [DemonstrationJson],
     viewed: Vec<i64>,
+    /// The player's step and the pause after it at normal speed (the server times plays by them).
+    step_ms: i64,
+    gap_ms: i64,
+    /// Per demonstration: the shortest a play may last on the server's clock to count.
+    shortest_play_ms: Vec<i64>,
     start_api: String,
     viewed_api: String,
     plays_api: String,
     game_url: String,
+}
+
+/// Records that the page of the participant's current stage was shown (the stage's time on
+/// the page starts there); a failure is logged and the page shown all the same.
+pub(super) async fn shown(state: &AppState, p: &ParticipantRow) {
+    if let Err(e) = state.store.page_shown(p.id, p.stage, p.round).await {
+        tracing::warn!(error = %e, participant = %p.code, "the page's first showing was not recorded");
+    }
 }
 
 pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Path(round): Path<String>) -> Response {
@@ -212,7 +228,10 @@ pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Pa
         Ok(v) => v,
         Err(e) => return error_page(&state, e),
     };
+    shown(&state, &p).await;
     let demonstrations = m.demonstrations().len();
+    // Simulated participants go by their own clock; a person's plays by the server's.
+    let shortest = |d: &DemonstrationJson| if p.simulated { 0 } else { shortest_play_ms(&state.study, d.steps.len()) };
     let data = TeachingData {
         round,
         rounds: rounds(&p),
@@ -220,6 +239,9 @@ pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Pa
         kind: m.kind(),
         demonstrations: m.demonstrations(),
         viewed,
+        step_ms: PLAYER_STEP_MS,
+        gap_ms: PLAYER_GAP_MS,
+        shortest_play_ms: m.demonstrations().iter().map(shortest).collect(),
         start_api: format!("/api/v1/rounds/{round}/game"),
         viewed_api: format!("/api/v1/rounds/{round}/teaching/viewed"),
         plays_api: format!("/api/v1/rounds/{round}/teaching/plays"),
@@ -304,7 +326,8 @@ fn game_page(state: &AppState, p: &ParticipantRow, round: i64) -> Response {
 }
 
 pub async fn practice(State(state): State<Arc<AppState>>, headers: HeaderMap) -> Response {
-    match participant_at(&state, &headers, |pos| pos.stage == Stage::Practice).await {
+    // At the instructions too: the page's start of the practice game moves the participant on.
+    match participant_at(&state, &headers, |pos| matches!(pos.stage, Stage::Instructions | Stage::Practice)).await {
         Ok(p) => game_page(&state, &p, PRACTICE),
         Err(r) => r,
     }
@@ -313,7 +336,10 @@ pub async fn practice(State(state): State<Arc<AppState>>, headers: HeaderMap) ->
 pub async fn game(State(state): State<Arc<AppState>>, headers: HeaderMap, Path(round): Path<String>) -> Response {
     let Ok(round) = round_param(&round) else { return Redirect::to("/study").into_response() };
     match participant_at(&state, &headers, in_round(Stage::Game, round)).await {
-        Ok(p) => game_page(&state, &p, round),
+        Ok(p) => {
+            shown(&state, &p).await;
+            game_page(&state, &p, round)
+        }
         Err(r) => r,
     }
 }
@@ -347,16 +373,36 @@ fn strategy_page(state: &AppState, p: &ParticipantRow, round: i64, error: Option
 pub async fn strategy(State(state): State<Arc<AppState>>, headers: HeaderMap, Path(round): Path<String>) -> Response {
     let Ok(round) = round_param(&round) else { return Redirect::to("/study").into_response() };
     match participant_at(&state, &headers, in_round(Stage::Strategy, round)).await {
-        Ok(p) => render(StatusCode::OK, &strategy_page(&state, &p, round, None)),
+        Ok(p) => {
+            shown(&state, &p).await;
+            render(StatusCode::OK, &strategy_page(&state, &p, round, None))
+        }
         Err(r) => r,
     }
+}
+
+/// A second answer to a strategy question already answered (a page left open in another
+/// tab, or sent twice): the participant is told that the first one was kept.
+async fn answered_already(state: &AppState, headers: &HeaderMap, round: i64) -> Option<Response> {
+    let p = cookie_participant(state, headers).await.ok()??;
+    let answers = state.store.strategy_answers_of(p.id).await.ok()?;
+    answers.iter().any(|a| a.round == round).then(|| {
+        let heading = format!("Round {}: you had answered this question already", round + 1);
+        let t = super::ErrorPage {
+            page: PageMeta::new(state, Some(&p), heading.clone()),
+            heading,
+            message: "Your first answer to this question (perhaps in another tab or window) is the one kept; this second answer was not saved. The study goes on where you are."
+                .into(),
+        };
+        render(StatusCode::CONFLICT, &t)
+    })
 }
 
 pub async fn strategy_submit(State(state): State<Arc<AppState>>, headers: HeaderMap, Path(round): Path<String>, Form(f): Form<Vec<(String, String)>>) -> Response {
     let Ok(round) = round_param(&round) else { return Redirect::to("/study").into_response() };
     let p = match participant_at(&state, &headers, in_round(Stage::Strategy, round)).await {
         Ok(p) => p,
-        Err(r) => return r,
+        Err(r) => return answered_already(&state, &headers, round).await.unwrap_or(r),
     };
     if let Err(e) = same_origin(&headers) {
         return error_page(&state, e);
@@ -367,6 +413,10 @@ pub async fn strategy_submit(State(state): State<Arc<AppState>>, headers: Header
     match answer_strategy(&state, &p, round, &choice).await {
         Ok(()) => Redirect::to("/study").into_response(),
         Err(AppError::Invalid { .. }) => render(StatusCode::UNPROCESSABLE_ENTITY, &strategy_page(&state, &p, round, Some("Please choose one of the answers.".into()))),
+        Err(e @ AppError::WrongStage(_)) => match answered_already(&state, &headers, round).await {
+            Some(r) => r,
+            None => error_page(&state, e),
+        },
         Err(e) => error_page(&state, e),
     }
 }
@@ -457,6 +507,7 @@ pub async fn survey(State(state): State<Arc<AppState>>, headers: HeaderMap) -> R
         Ok(p) => p,
         Err(r) => return r,
     };
+    shown(&state, &p).await;
     match crate::app::questions::item_order(&state, &p).await {
         Ok(order) => render(StatusCode::OK, &survey_page(&state, &p, &order, None, None)),
         Err(e) => error_page(&state, e),
@@ -505,14 +556,14 @@ pub struct CompletePage {
     pub debrief: Vec<String>,
     /// Seconds before the next person's consent page, on a lab computer.
     pub lab_countdown: Option<u32>,
-    /// Seconds before the automatic return to the platform.
-    pub redirect_seconds: u32,
 }
 
 /// Seconds a lab computer shows the completion page before the next person's consent page.
 pub const LAB_COUNTDOWN_SECONDS: u32 = 30;
 
 /// Arriving here at the completion step completes the study; afterwards it shows the code.
+/// The page waits for the participant to leave (no automatic return to the platform: the
+/// debrief takes longer to read than any countdown a page could guess).
 pub async fn complete(State(state): State<Arc<AppState>>, headers: HeaderMap) -> Response {
     let p = match participant_at(&state, &headers, |pos| matches!(pos.stage, Stage::Completion | Stage::Done)).await {
         Ok(p) => p,
@@ -530,14 +581,7 @@ pub async fn complete(State(state): State<Arc<AppState>>, headers: HeaderMap) ->
         _ => p,
     };
     let debrief = super::consent::paragraphs(&state.study.debrief);
-    let t = CompletePage {
-        page: PageMeta::new(&state, Some(&p), "Thank you!"),
-        code,
-        redirect_url,
-        redirect_seconds: if debrief.is_empty() { 10 } else { 45 },
-        debrief,
-        lab_countdown: state.study.lab_mode.then_some(LAB_COUNTDOWN_SECONDS),
-    };
+    let t = CompletePage { page: PageMeta::new(&state, Some(&p), "Thank you!"), code, redirect_url, debrief, lab_countdown: state.study.lab_mode.then_some(LAB_COUNTDOWN_SECONDS) };
     let r = render(StatusCode::OK, &t);
     if state.study.lab_mode {
         // The next person at this computer starts afresh: the session ends with this page.
