@@ -99,6 +99,9 @@ impl TestApp {
     }
 }
 
+/// The answers a recording client keeps: the call, and its JSON answer.
+pub type Answers = std::sync::Arc<std::sync::Mutex<Vec<(String, Value)>>>;
+
 /// The server as one participant (or nobody): the participant API's well-formed calls
 /// through the crate's typed client (`call`, `api`), and raw requests (`get`, `post`, ...)
 /// for the admin side and for what is malformed on purpose.
@@ -108,6 +111,8 @@ pub struct Client {
     pub token: Option<String>,
     pub http: reqwest::Client,
     pub api: api::client::Client,
+    /// When set, every answer of `call` is kept here (a test reads what the participant was told).
+    pub answers: Option<Answers>,
 }
 
 /// An answer read as the API's wire type: a field renamed on either side fails here.
@@ -126,7 +131,11 @@ impl Client {
     pub fn new(base: String, token: Option<String>, http: reqwest::Client) -> Client {
         let mut api = api::client::Client::new(http.clone(), &base);
         api.set_token(token.clone());
-        Client { base, token, http, api }
+        Client { base, token, http, api, answers: None }
+    }
+    /// The same participant, keeping every answer of `call` in `answers`.
+    pub fn recording(&self) -> Client {
+        Client { answers: Some(Default::default()), ..self.clone() }
     }
     /// The same server as another participant (or nobody).
     pub fn with_token(&self, token: Option<String>) -> Client {
@@ -134,8 +143,13 @@ impl Client {
     }
     /// A call of the participant API: the answer's status and its body as JSON.
     pub async fn call(&self, call: Call<'_>) -> (StatusCode, Value) {
+        let what = format!("{call:?}");
         let a = self.api.send(call).await.unwrap();
-        (a.status, a.json())
+        let (st, v) = (a.status, a.json());
+        if let Some(kept) = &self.answers {
+            kept.lock().unwrap().push((what, v.clone()));
+        }
+        (st, v)
     }
     fn auth(&self, rb: reqwest::RequestBuilder) -> reqwest::RequestBuilder {
         match &self.token {
@@ -235,12 +249,18 @@ pub async fn play_game(c: &Client, study: &Study, game: Game, configuration: &st
     }
 }
 
-/// Watches a round's teaching as its condition requires.
+/// Watches a round's teaching as its condition requires: each demonstration played from its
+/// first step to its last (its start and end events), then reported viewed.
 pub async fn watch_teaching(c: &Client, round: usize) -> Value {
     let (st, t) = c.call(Call::Teaching(round)).await;
     assert_eq!(st, StatusCode::OK, "{t}");
     if t["kind"] == "demonstrations" {
-        for j in 0..wire::<api::TeachingMaterial>(&t).demonstrations().len() {
+        for (j, d) in wire::<api::TeachingMaterial>(&t).demonstrations().iter().enumerate() {
+            let (start, end) = api::client::whole_play(j as i64, d.steps.len());
+            for e in [start, end] {
+                let (st, v) = c.call(Call::Play(round, &e)).await;
+                assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
+            }
             let (st, v) = c.call(Call::Viewed(round, &viewing(j as i64))).await;
             assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
         }
@@ -248,9 +268,29 @@ pub async fn watch_teaching(c: &Client, round: usize) -> Value {
     t
 }
 
+/// The configuration of each of a participant's rounds, from the experimenter's side (a
+/// participant's own answers do not name them).
+pub async fn configurations(c: &Client) -> Vec<String> {
+    let (st, me) = c.call(Call::Me).await;
+    assert_eq!(st, StatusCode::OK, "{me}");
+    let admin = c.with_token(Some(ADMIN_TOKEN.into()));
+    let (st, d) = admin.get(&format!("/api/v1/admin/participants/{}", me["participant_id"].as_str().unwrap())).await;
+    assert_eq!(st, StatusCode::OK, "{d}");
+    wire::<api::ParticipantDetail>(&d).rounds.into_iter().map(|r| r.configuration).collect()
+}
+
+/// The id of the strategy option that reads `configuration`'s sentence, at the round's
+/// strategy question.
+pub async fn option_for(c: &Client, study: &Study, round: usize, configuration: &str) -> String {
+    let (st, q) = c.call(Call::Strategy(round)).await;
+    assert_eq!(st, StatusCode::OK, "{q}");
+    let sentence = &study.configuration(configuration).unwrap_or_else(|| panic!("no configuration {configuration}")).strategy;
+    wire::<api::StrategyQuestion>(&q).options.into_iter().find(|o| &o.text == sentence).unwrap_or_else(|| panic!("no option reads {sentence:?}: {q}")).id
+}
+
 pub async fn finish_practice(c: &Client, study: &Study) {
-    let (st, _) = c.call(Call::StartGame(Game::Practice)).await;
-    assert_eq!(st, StatusCode::OK);
+    let (st, g) = c.call(Call::StartGame(Game::Practice)).await;
+    assert_eq!(st, StatusCode::OK, "{g}");
     let last = play_game(c, study, Game::Practice, "practice", Play::Optimal).await;
     assert_eq!(last["performance_ratio"], 1.0);
     pass_comprehension(c, study).await;
@@ -274,16 +314,17 @@ pub fn all_answers(study: &Study, value: i64) -> Value {
 pub async fn run_to_completion_step(c: &Client, study: &Study, play: Play) {
     finish_practice(c, study).await;
     let (_, me) = c.call(Call::Me).await;
+    let configurations = configurations(c).await;
     for r in me["rounds"].as_array().unwrap() {
         let i = r["index"].as_u64().unwrap() as usize;
-        let cfg = r["configuration"].as_str().unwrap();
+        let cfg = configurations[i].as_str();
         watch_teaching(c, i).await;
         let (st, g) = c.call(Call::StartGame(Game::Round(i))).await;
         assert_eq!(st, StatusCode::OK, "{g}");
         play_game(c, study, Game::Round(i), cfg, play).await;
         let (st, opts) = c.call(Call::Strategy(i)).await;
         assert_eq!(st, StatusCode::OK, "{opts}");
-        let (st, v) = c.call(Call::ChooseStrategy(i, &choosing(cfg))).await;
+        let (st, v) = c.call(Call::ChooseStrategy(i, &choosing(option_for(c, study, i, cfg).await))).await;
         assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
     }
     let (st, _) = c.call(Call::Survey).await;

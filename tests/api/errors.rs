@@ -109,8 +109,8 @@ async fn teaching_strategy_and_survey_refuse_what_is_not_allowed() {
     assert_eq!(snapshot(&app).await, before);
     watch_teaching(&c, 0).await;
     c.call(Call::StartGame(Game::Round(0))).await;
-    let (_, me) = c.call(Call::Me).await;
-    let cfg = me["rounds"][0]["configuration"].as_str().unwrap().to_string();
+    let configurations = configurations(&c).await;
+    let cfg = configurations[0].clone();
     // Mid-game, the strategy question is not open yet.
     refused(c.call(Call::Strategy(0)).await, CONFLICT, "wrong_stage");
     play_game(&c, &app.study, Game::Round(0), &cfg, Play::Optimal).await;
@@ -120,13 +120,12 @@ async fn teaching_strategy_and_survey_refuse_what_is_not_allowed() {
     refused(c.call(Call::ChooseStrategy(0, &choosing("practice"))).await, INVALID, "invalid_choice");
     assert_eq!(snapshot(&app).await, before);
     // Through the remaining rounds to the survey.
-    c.call(Call::ChooseStrategy(0, &choosing(cfg))).await;
-    for i in 1..4 {
-        let cfg = me["rounds"][i]["configuration"].as_str().unwrap();
+    c.call(Call::ChooseStrategy(0, &choosing(option_for(&c, &app.study, 0, &cfg).await))).await;
+    for (i, cfg) in configurations.iter().enumerate().skip(1) {
         watch_teaching(&c, i).await;
         c.call(Call::StartGame(Game::Round(i))).await;
         play_game(&c, &app.study, Game::Round(i), cfg, Play::Optimal).await;
-        c.call(Call::ChooseStrategy(i, &choosing(cfg))).await;
+        c.call(Call::ChooseStrategy(i, &choosing(option_for(&c, &app.study, i, cfg).await))).await;
     }
     let before = snapshot(&app).await;
     let mut answers = all_answers(&app.study, 4);

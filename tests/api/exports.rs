@@ -89,10 +89,12 @@ async fn the_data_package_validates_against_its_own_files_and_platform_ids_stay_
         finish_practice(&c, study).await;
         let (st, _) = c.call(Call::Teaching(0)).await;
         assert_eq!(st, StatusCode::OK);
-        // Left after a second, then played again to its last step (which `viewed` reports).
+        // Left after a second, then played again to its last step, then reported viewed.
         use api::PlayEventKind::{End, Start};
-        let play = |event, watched_ms, speed| api::PlayEvent { demonstration: 0, event, watched_ms, speed };
-        for event in [play(Start, None, None), play(End, Some(1000), Some(1.0)), play(Start, None, Some(1.5))] {
+        let play = |event, watched_ms, speed, reached_end| api::PlayEvent { demonstration: 0, event, watched_ms, speed, reached_end };
+        for event in
+            [play(Start, None, None, None), play(End, Some(1000), Some(1.0), Some(false)), play(Start, None, Some(1.5), None), play(End, Some(2400), Some(1.5), Some(true))]
+        {
             let (st, v) = c.call(Call::Play(0, &event)).await;
             assert!(st.is_success(), "{st} {v}");
         }
@@ -199,7 +201,7 @@ async fn the_data_package_validates_against_its_own_files_and_platform_ids_stay_
     assert_eq!((played[col(&vh, "complete_plays")].as_str(), played[col(&vh, "watched_ms")].as_str()), ("1", "3400"));
     assert!(played[col(&vh, "served_to_viewed_ms")].parse::<f64>().unwrap() >= 0.0);
     let (ph_, plays) = read_csv(&out.join("teaching_plays.csv"));
-    // Every `viewed` closes a complete play; the replayer's first play was left.
+    // Every `viewed` follows a complete play; the replayer's first play was left.
     let stored_plays: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM demonstration_plays").fetch_one(&db).await.unwrap();
     assert_eq!(plays.len() as i64, stored_plays);
     let plays: Vec<&Vec<String>> = plays.iter().filter(|p| p[0] == replayer && p[col(&ph_, "round")] == "0" && p[col(&ph_, "demonstration")] == "0").collect();
@@ -213,7 +215,8 @@ async fn the_data_package_validates_against_its_own_files_and_platform_ids_stay_
         .filter(|e| &e[0] == finisher)
         .map(|e| format!("{}{}", e[col(&sh, "stage")], if e[col(&sh, "round")] == "NA" { String::new() } else { e[col(&sh, "round")].clone() }))
         .collect();
-    assert_eq!(path.first().map(String::as_str), Some("practice"));
+    // Issue 30: the instructions are a stage of their own, the first.
+    assert_eq!(path.first().map(String::as_str), Some("instructions"));
     assert_eq!(path.last().map(String::as_str), Some("done"));
     assert!(path.contains(&"teaching0".to_string()) && path.contains(&"strategy3".to_string()) && path.contains(&"survey".to_string()), "{path:?}");
     // The questionnaire's order as shown.

@@ -110,10 +110,10 @@ async fn bad_play_scores_below_optimal() {
     assert!(ratios.iter().any(|r| r.2 < 0.99), "{ratios:?}");
     // An idle human scores below optimal in round 0, whichever configuration the Latin
     // square puts first: no configuration is won by waiting.
-    let (c, v) = app.enrol().await;
+    let (c, _) = app.enrol().await;
     finish_practice(&c, &app.study).await;
-    let rounds = v["rounds"].as_array().unwrap();
-    let first = rounds[0]["configuration"].as_str().unwrap();
+    let rounds = configurations(&c).await;
+    let first = rounds[0].as_str();
     watch_teaching(&c, 0).await;
     c.call(Call::StartGame(Game::Round(0))).await;
     let last = play_game(&c, &app.study, Game::Round(0), first, Play::Idle).await;
@@ -213,9 +213,10 @@ async fn teaching_matches_the_bundle_and_opens_the_game() {
         let (c, v) = app.enrol().await;
         seen.insert(v["condition"].as_str().unwrap().to_string(), (c, v));
     }
-    let (c, v) = &seen["easy"];
+    let (c, _) = &seen["easy"];
     finish_practice(c, &app.study).await;
-    let cfg = v["rounds"][0]["configuration"].as_str().unwrap();
+    let configs = configurations(c).await;
+    let cfg = configs[0].as_str();
     let (_, t) = c.call(Call::Teaching(0)).await;
     assert_eq!(t["kind"], "demonstrations");
     let n = t["demonstrations"].as_array().unwrap().len();
@@ -232,13 +233,13 @@ async fn teaching_matches_the_bundle_and_opens_the_game() {
     let (st, g2) = c.call(Call::StartGame(Game::Round(0))).await;
     assert_eq!((st, &g2), (StatusCode::OK, &g), "starting twice is the same game");
 
-    let (c, v) = &seen["explicit"];
+    let (c, _) = &seen["explicit"];
     finish_practice(c, &app.study).await;
     let (st, e) = c.call(Call::StartGame(Game::Round(0))).await;
     assert_eq!(st, StatusCode::CONFLICT, "{e}");
     let (_, t) = c.call(Call::Teaching(0)).await;
     assert_eq!(t["kind"], "score_sheet");
-    let cfg = app.study.configuration(v["rounds"][0]["configuration"].as_str().unwrap()).unwrap();
+    let cfg = app.study.configuration(&configurations(c).await[0]).unwrap();
     assert_eq!(t["rewards"]["human"]["duck"], cfg.weights.human(0));
     assert_eq!(t["rewards"]["robot"]["lego"], cfg.weights.robot(1));
     assert_eq!(t["step_cost"], cfg.weights.step_cost());
@@ -256,8 +257,8 @@ async fn strategy_options_are_shuffled_per_participant_and_stable() {
     finish_practice(&c, &app.study).await;
     watch_teaching(&c, 0).await;
     c.call(Call::StartGame(Game::Round(0))).await;
-    let (_, me) = c.call(Call::Me).await;
-    let cfg = me["rounds"][0]["configuration"].as_str().unwrap();
+    let configs = configurations(&c).await;
+    let cfg = configs[0].as_str();
     play_game(&c, &app.study, Game::Round(0), cfg, Play::Optimal).await;
     let (_, a) = c.call(Call::Strategy(0)).await;
     let (_, b) = c.call(Call::Strategy(0)).await;
@@ -270,13 +271,15 @@ async fn strategy_options_are_shuffled_per_participant_and_stable() {
     expect.sort();
     assert_eq!(sorted, expect);
     let wrong = app.study.configurations.iter().find(|c| c.name != cfg).unwrap().name.clone();
-    let (st, _) = c.call(Call::ChooseStrategy(0, &choosing(&wrong))).await;
+    let (st, _) = c.call(Call::ChooseStrategy(0, &choosing(option_for(&c, &app.study, 0, &wrong).await))).await;
     assert_eq!(st, StatusCode::NO_CONTENT);
     let db = app.db().await;
     let (choice, correct, order): (String, bool, String) = sqlx::query_as("SELECT choice, correct, option_order FROM strategy_answers").fetch_one(&db).await.unwrap();
     assert_eq!((choice, correct), (wrong, false));
+    // The order stored is the order shown (stored by configuration, shown by sentence).
     let ids: Vec<String> = serde_json::from_str(&order).unwrap();
-    let shown: Vec<&str> = a["options"].as_array().unwrap().iter().map(|o| o["id"].as_str().unwrap()).collect();
+    let named = |text: &str| app.study.configurations.iter().find(|c| c.strategy == text).unwrap().name.clone();
+    let shown: Vec<String> = a["options"].as_array().unwrap().iter().map(|o| named(o["text"].as_str().unwrap())).collect();
     assert_eq!(ids, shown);
     let (_, me) = c.call(Call::Me).await;
     assert_eq!((me["stage"].as_str(), me["round"].as_u64()), (Some("teaching"), Some(1)));

@@ -93,7 +93,7 @@ async fn too_fast_case(app: &TestApp, c: &Client) {
     let demos = t["demonstrations"].as_array().unwrap().clone();
     assert!(count(app, "SELECT COUNT(*) FROM demonstration_serves").await == demos.len() as i64);
     // A play starts; the report comes at once: refused, nothing stored as watched.
-    let start = |demonstration, speed| api::PlayEvent { demonstration, event: api::PlayEventKind::Start, speed, watched_ms: None };
+    let start = |demonstration, speed| api::PlayEvent { demonstration, event: api::PlayEventKind::Start, speed, watched_ms: None, reached_end: None };
     let (st, v) = c.call(Call::Play(0, &start(0, Some(1.0)))).await;
     assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
     refused(c.call(Call::Viewed(0, &api::Viewed { demonstration: 0, watched_ms: Some(10), speed: Some(1.0) })).await, StatusCode::CONFLICT, "too_fast");
@@ -101,9 +101,15 @@ async fn too_fast_case(app: &TestApp, c: &Client) {
     // Bad play events keep their JSON errors.
     refused(c.call(Call::Play(0, &start(99, None))).await, StatusCode::UNPROCESSABLE_ENTITY, "invalid_body");
     refused(c.post("/api/v1/rounds/0/teaching/plays", json!({"demonstration": 0, "event": "rewind"})).await, StatusCode::UNPROCESSABLE_ENTITY, "invalid_body");
-    // After steps x min_step_ms it counts, and the play is closed with its time.
+    // After its steps at the player's fastest speed (2x: 975 ms a step, longer than
+    // min_step_ms) a play may count, once its end at the last step is recorded; a report
+    // without that end is not watching.
     let steps = demos[0]["steps"].as_array().unwrap().len() as u64;
-    tokio::time::sleep(std::time::Duration::from_millis(steps * 500 + 100)).await;
+    tokio::time::sleep(std::time::Duration::from_millis(steps * 975 + 100)).await;
+    refused(c.call(Call::Viewed(0, &api::Viewed { demonstration: 0, watched_ms: Some((steps * 1950) as i64), speed: Some(1.0) })).await, StatusCode::CONFLICT, "not_watched");
+    let end = api::PlayEvent { demonstration: 0, event: api::PlayEventKind::End, speed: Some(1.0), watched_ms: Some((steps * 1950) as i64), reached_end: Some(true) };
+    let (st, v) = c.call(Call::Play(0, &end)).await;
+    assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
     let (st, v) = c.call(Call::Viewed(0, &api::Viewed { demonstration: 0, watched_ms: Some((steps * 1950) as i64), speed: Some(1.0) })).await;
     assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
     let db = app.db().await;
@@ -119,6 +125,145 @@ async fn too_fast_case(app: &TestApp, c: &Client) {
     finish_practice(&bot, &app.study).await;
     let t = watch_teaching(&bot, 0).await;
     assert!(t["kind"].is_string());
+}
+
+/// A participant in a demonstration condition at round 0's teaching, of the shipped study
+/// (`min_step_ms = 500`), and the teaching's demonstrations.
+async fn at_teaching(app: &TestApp) -> (Client, Vec<Value>) {
+    for _ in 0..5 {
+        let (c, e) = app.enrol().await;
+        if e["condition"] != "explicit" {
+            finish_practice(&c, &app.study).await;
+            let (st, t) = c.call(Call::Teaching(0)).await;
+            assert_eq!(st, StatusCode::OK, "{t}");
+            return (c, t["demonstrations"].as_array().unwrap().clone());
+        }
+    }
+    panic!("no demonstration condition");
+}
+
+#[tokio::test]
+async fn the_console_attacks_on_watching_are_refused_not_watched() {
+    use api::PlayEventKind::{End, Start};
+    let (app, _dir) = app_with_study(|t| t).await;
+    let (c, demos) = at_teaching(&app).await;
+    assert!(demos.len() >= 2, "the attack needs two demonstrations: {}", demos.len());
+    let steps = |j: usize| demos[j]["steps"].as_array().unwrap().len() as u64;
+    let play = |demonstration: i64, event, reached_end| api::PlayEvent { demonstration, event, speed: Some(2.0), watched_ms: None, reached_end };
+    let ms = |d: u64| std::time::Duration::from_millis(d);
+
+    // Attack 1 (the issue's): wait steps x 500 ms, then post `viewed` for every demonstration.
+    let longest = (0..demos.len()).map(steps).max().unwrap();
+    tokio::time::sleep(ms(longest * 500 + 100)).await;
+    for j in 0..demos.len() {
+        let (st, v) = c.call(Call::Viewed(0, &viewing(j as i64))).await;
+        assert_eq!((st, v["error"]["code"].as_str()), (StatusCode::CONFLICT, Some("not_watched")), "{v}");
+        // Named as the page numbers it.
+        assert!(v["error"]["message"].as_str().unwrap().contains(&format!("demonstration {}", j + 1)), "{v}");
+    }
+    refused(c.call(Call::StartGame(Game::Round(0))).await, StatusCode::CONFLICT, "wrong_stage");
+
+    // Attack 2: one clock for all. Start every demonstration at once, wait for the longest
+    // at 2x, then end them all at their last step: only the last start's play is open; the
+    // others were replaced by the next start, their ends are refused, and they do not count.
+    for j in 0..demos.len() {
+        let (st, v) = c.call(Call::Play(0, &play(j as i64, Start, None))).await;
+        assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
+    }
+    tokio::time::sleep(ms(longest * 975 + 100)).await;
+    let last = demos.len() - 1;
+    for j in 0..demos.len() {
+        let got = c.call(Call::Play(0, &play(j as i64, End, Some(true)))).await;
+        if j == last {
+            assert_eq!(got.0, StatusCode::NO_CONTENT, "{}", got.1);
+        } else {
+            refused(got, StatusCode::CONFLICT, "not_watched");
+            refused(c.call(Call::Viewed(0, &viewing(j as i64))).await, StatusCode::CONFLICT, "not_watched");
+        }
+    }
+    let (st, v) = c.call(Call::Viewed(0, &viewing(last as i64))).await;
+    assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
+
+    // A play whose end comes at once (1 ms on the server's clock) is recorded as it was and
+    // does not count: too fast.
+    for e in [play(0, Start, None), play(0, End, Some(true))] {
+        let (st, v) = c.call(Call::Play(0, &e)).await;
+        assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
+    }
+    refused(c.call(Call::Viewed(0, &viewing(0))).await, StatusCode::CONFLICT, "too_fast");
+    // A play at 4x does not count however long it lasts.
+    let fast = api::PlayEvent { speed: Some(4.0), ..play(0, Start, None) };
+    c.call(Call::Play(0, &fast)).await;
+    tokio::time::sleep(ms(steps(0) * 975 + 100)).await;
+    c.call(Call::Play(0, &api::PlayEvent { speed: Some(4.0), ..play(0, End, Some(true)) })).await;
+    refused(c.call(Call::Viewed(0, &viewing(0))).await, StatusCode::CONFLICT, "not_watched");
+    // Only the demonstration played on its own clock counts.
+    let db = app.db().await;
+    let views: Vec<i64> = sqlx::query_scalar("SELECT demonstration FROM demonstration_views WHERE demonstration >= 0").fetch_all(&db).await.unwrap();
+    assert_eq!(views, vec![last as i64]);
+    // The plays as recorded: the replaced ones without an end, the instant one not complete.
+    type Recorded = (i64, Option<String>, Option<String>, Option<bool>, bool);
+    let rows: Vec<Recorded> =
+        sqlx::query_as("SELECT demonstration, ended_at, replaced_at, reached_end, complete FROM demonstration_plays ORDER BY id").fetch_all(&db).await.unwrap();
+    db.close().await;
+    for (j, row) in rows.iter().enumerate().take(last) {
+        assert_eq!((row.0, row.1.is_none(), row.2.is_some(), row.4), (j as i64, true, true, false), "{rows:?}");
+    }
+    assert_eq!((rows[last].1.is_some(), rows[last].3, rows[last].4), (true, Some(true), true), "{rows:?}");
+    let instant = &rows[last + 1];
+    assert_eq!((instant.1.is_some(), instant.3, instant.4), (true, Some(true), false), "{rows:?}");
+    assert!(!rows[last + 2].4, "{rows:?}");
+}
+
+#[tokio::test]
+async fn no_answer_to_a_participant_names_a_configuration_or_a_round_s_strategy() {
+    let app = spawn_app().await;
+    let names: Vec<&str> = app.study.configurations.iter().map(|c| c.name.as_str()).collect();
+    let mut conditions = std::collections::BTreeSet::new();
+    // One participant per condition (assignment balances), each through the whole study,
+    // with a few refusals on the way; every JSON answer they get is read.
+    for _ in 0..4 {
+        let anon = app.client(None).recording();
+        let (st, e) = anon.call(Call::Enrol(&consenting())).await;
+        assert_eq!(st, StatusCode::CREATED, "{e}");
+        conditions.insert(e["condition"].as_str().unwrap().to_string());
+        let c = Client { answers: anon.answers.clone(), ..anon.with_token(e["token"].as_str().map(str::to_string)) };
+        c.call(Call::Me).await;
+        c.call(Call::Teaching(0)).await;
+        c.call(Call::StartGame(Game::Round(0))).await;
+        c.call(Call::Strategy(0)).await;
+        finish_practice(&c, &app.study).await;
+        c.call(Call::Teaching(0)).await;
+        c.call(Call::StartGame(Game::Round(0))).await;
+        c.call(Call::Viewed(0, &viewing(9))).await;
+        let configurations = configurations(&c).await;
+        for (i, cfg) in configurations.iter().enumerate() {
+            watch_teaching(&c, i).await;
+            c.call(Call::StartGame(Game::Round(i))).await;
+            play_game(&c, &app.study, Game::Round(i), cfg, Play::Greedy).await;
+            let option = option_for(&c, &app.study, i, cfg).await;
+            c.call(Call::ChooseStrategy(i, &choosing(option))).await;
+        }
+        c.call(Call::Survey).await;
+        c.call(Call::AnswerSurvey(&answering(all_answers(&app.study, 5)))).await;
+        let (st, done) = c.call(Call::Complete).await;
+        assert_eq!(st, StatusCode::OK, "{done}");
+        c.call(Call::ChooseStrategy(0, &choosing("robot_solo"))).await;
+        let answers = c.answers.as_ref().unwrap().lock().unwrap().clone();
+        assert!(answers.len() > 30, "{}", answers.len());
+        for (call, answer) in &answers {
+            let text = answer.to_string();
+            for n in &names {
+                assert!(!text.contains(n), "{call}: the answer names configuration {n}: {text}");
+            }
+            assert!(answer.get("configuration").is_none(), "{call}: {text}");
+        }
+        // Rounds are numbered, in order.
+        let (_, me) = c.call(Call::Me).await;
+        let rounds: Vec<Value> = me["rounds"].as_array().unwrap().clone();
+        assert_eq!(rounds, (0..rounds.len()).map(|i| json!({"index": i})).collect::<Vec<_>>());
+    }
+    assert_eq!(conditions.len(), 4, "{conditions:?}");
 }
 
 #[tokio::test]
@@ -236,7 +381,7 @@ async fn every_stage_change_is_stored_with_its_time() {
     let rows: Vec<(String, i64, String)> = sqlx::query_as("SELECT stage, round, entered_at FROM stage_events ORDER BY id").fetch_all(&db).await.unwrap();
     db.close().await;
     let stages: Vec<String> = rows.iter().map(|(s, r, _)| format!("{s}{r}")).collect();
-    let mut want = vec!["practice0".to_string(), "comprehension0".to_string()];
+    let mut want = vec!["instructions0".to_string(), "practice0".to_string(), "comprehension0".to_string()];
     for r in 0..4 {
         for s in ["teaching", "game", "strategy"] {
             want.push(format!("{s}{r}"));
@@ -258,12 +403,13 @@ async fn questionnaire_items_come_in_a_stored_seeded_order_per_participant() {
         // Up to the questionnaire.
         finish_practice(&c, &app.study).await;
         let (_, me) = c.call(Call::Me).await;
+        let configurations = configurations(&c).await;
         for r in me["rounds"].as_array().unwrap() {
             let i = r["index"].as_u64().unwrap() as usize;
             watch_teaching(&c, i).await;
             c.call(Call::StartGame(Game::Round(i))).await;
-            play_game(&c, &app.study, Game::Round(i), r["configuration"].as_str().unwrap(), Play::Greedy).await;
-            c.call(Call::ChooseStrategy(i, &choosing(r["configuration"].as_str().unwrap()))).await;
+            play_game(&c, &app.study, Game::Round(i), &configurations[i], Play::Greedy).await;
+            c.call(Call::ChooseStrategy(i, &choosing(option_for(&c, &app.study, i, &configurations[i]).await))).await;
         }
         let shown = |body: &str| -> Vec<String> { body.match_indices("id=\"item-").map(|(i, _)| body[i + 9..].split('"').next().unwrap().to_string()).collect() };
         let first = get(&app, Some(&token), "/study/survey").await;
@@ -353,8 +499,7 @@ async fn the_explicit_condition_is_asked_about_the_score_sheet_not_the_robot_s_t
         finish_practice(&c, &app.study).await;
         watch_teaching(&c, 0).await;
         c.call(Call::StartGame(Game::Round(0))).await;
-        let (_, me) = c.call(Call::Me).await;
-        play_game(&c, &app.study, Game::Round(0), me["rounds"][0]["configuration"].as_str().unwrap(), Play::Greedy).await;
+        play_game(&c, &app.study, Game::Round(0), &configurations(&c).await[0], Play::Greedy).await;
         let (st, q) = c.call(Call::Strategy(0)).await;
         assert_eq!(st, StatusCode::OK, "{q}");
         let asks_robot = q["question"].as_str().unwrap().contains("the robot teaching");

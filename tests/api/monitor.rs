@@ -37,7 +37,8 @@ async fn the_live_monitor_shows_who_is_in_the_study_and_flags_the_idle() {
     let (now, idle) = (&m.participants[0], &m.participants[1]);
     assert_eq!((now.stage.as_str(), now.round, now.idle), ("teaching", Some(0), false));
     assert!(now.seconds_since_last_action < 60);
-    assert_eq!((idle.stage.as_str(), idle.round, idle.idle), ("practice", None, true));
+    // Just enrolled: at the instructions, the first stage (issue 30).
+    assert_eq!((idle.stage.as_str(), idle.round, idle.idle), ("instructions", None, true));
     assert!((75 * 60..76 * 60).contains(&idle.seconds_since_last_action), "{}", idle.seconds_since_last_action);
 
     // The dashboard shows the same, and the monitor is the experimenter's only.

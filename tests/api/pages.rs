@@ -183,7 +183,8 @@ async fn consent_form_enrols_sets_the_cookie_and_resumes_a_returning_prolific_id
     assert_eq!(p.location.as_deref(), Some("/study/instructions/1"));
     // The cookie is a session for the JSON API too.
     let me: Value = app.client(None).api.request(Call::Me).header("cookie", format!("coteach_session={token}")).send().await.unwrap().json().await.unwrap();
-    assert_eq!(me["stage"], "practice");
+    // Everyone starts at the instructions (issue 30: a stage of their own).
+    assert_eq!(me["stage"], "instructions");
 
     // Same Prolific id on another device: the same participant, a new session.
     let again = post_form(&app, None, "/consent", &fields, true).await;
@@ -265,9 +266,10 @@ async fn walk(app: &TestApp) -> String {
 
     let (_, me) = c.call(Call::Me).await;
     let rounds = me["rounds"].as_array().unwrap().len();
+    let configurations = configurations(&c).await;
     for r in me["rounds"].as_array().unwrap() {
         let i = r["index"].as_u64().unwrap() as usize;
-        let cfg = r["configuration"].as_str().unwrap();
+        let cfg = configurations[i].as_str();
         let teaching = format!("/study/rounds/{i}/teaching");
         assert_eq!(step(app, &token).await, teaching);
         redirects(app, &token, "/study/practice", &teaching).await;
@@ -308,14 +310,16 @@ async fn walk(app: &TestApp) -> String {
         for c in &app.study.configurations {
             assert!(body.contains(&c.strategy.replace('\'', "&#39;")) || body.contains(&c.strategy), "{}", c.strategy);
         }
-        let p = post_form(app, t, &strategy, &[("choice", cfg)], false).await;
+        let option = option_for(&c, &app.study, i, cfg).await;
+        assert!(body.contains(&format!("value=\"{option}\"")), "{option}");
+        let p = post_form(app, t, &strategy, &[("choice", &option)], false).await;
         assert_eq!(p.status, StatusCode::FORBIDDEN, "no Origin, no answer");
         let p = post_form(app, t, &strategy, &[], true).await;
         assert_eq!(p.status, StatusCode::UNPROCESSABLE_ENTITY);
         assert!(p.body.contains("Please choose one of the answers"));
         let p = post_form(app, t, &strategy, &[("choice", "no_such_strategy")], true).await;
         assert_eq!(p.status, StatusCode::UNPROCESSABLE_ENTITY);
-        let p = post_form(app, t, &strategy, &[("choice", cfg)], true).await;
+        let p = post_form(app, t, &strategy, &[("choice", &option)], true).await;
         assert_eq!((p.status, p.location.as_deref()), (StatusCode::SEE_OTHER, Some("/study")));
     }
 
@@ -406,4 +410,45 @@ async fn completion_sends_back_to_the_platform_when_a_url_is_configured() {
     assert!(body.contains(&format!("href=\"{url}\"")), "{body}");
     assert!(body.contains("id=\"redirect-link\"") && body.contains("/static/js/complete.js"));
     assert!(body.contains(code));
+    // The page waits for the participant to leave: no countdown, no automatic redirect.
+    assert!(body.contains("This page waits for you") && !body.contains("data-seconds") && !body.contains("http-equiv=\"refresh\""), "{body}");
+    let js = http().get(format!("{base}/static/js/complete.js")).send().await.unwrap().text().await.unwrap();
+    assert!(!js.contains("location.href = link") && !js.contains("data-redirect"), "complete.js leaves the page by itself");
+}
+
+#[tokio::test]
+async fn prefer_to_self_describe_has_a_text_box_whose_words_are_kept_with_that_choice_only() {
+    let app = spawn_app().await;
+    let page = get(&app, None, "/").await;
+    assert!(page.body.contains("name=\"demo_gender_description\""), "the consent page has the text box");
+    let fields = [AGREE[0], AGREE[1], AGREE[2], ("demo_gender", "Prefer to self-describe"), ("demo_gender_description", "agender")];
+    let p = post_form(&app, None, "/consent", &fields, true).await;
+    assert_eq!(p.status, StatusCode::SEE_OTHER, "{}", p.body);
+    // With another choice, the words are not kept.
+    let fields = [AGREE[0], AGREE[1], AGREE[2], ("demo_gender", "Woman"), ("demo_gender_description", "left over")];
+    let p = post_form(&app, None, "/consent", &fields, true).await;
+    assert_eq!(p.status, StatusCode::SEE_OTHER, "{}", p.body);
+    let db = app.db().await;
+    let demo: Vec<String> = sqlx::query_scalar("SELECT demographics FROM participants ORDER BY id").fetch_all(&db).await.unwrap();
+    let demo: Vec<Value> = demo.iter().map(|d| serde_json::from_str(d).unwrap()).collect();
+    assert_eq!(demo, [json!({"gender": "Prefer to self-describe", "gender_description": "agender"}), json!({"gender": "Woman"})]);
+}
+
+#[tokio::test]
+async fn a_strategy_answer_sent_again_from_another_tab_says_the_first_was_kept() {
+    let app = spawn_app().await;
+    let (c, _) = app.enrol().await;
+    let token = c.token.clone().unwrap();
+    finish_practice(&c, &app.study).await;
+    watch_teaching(&c, 0).await;
+    c.call(Call::StartGame(Game::Round(0))).await;
+    let cfg = configurations(&c).await[0].clone();
+    play_game(&c, &app.study, Game::Round(0), &cfg, Play::Optimal).await;
+    let option = option_for(&c, &app.study, 0, &cfg).await;
+    let p = post_form(&app, Some(&token), "/study/rounds/0/strategy", &[("choice", &option)], true).await;
+    assert_eq!((p.status, p.location.as_deref()), (StatusCode::SEE_OTHER, Some("/study")));
+    // The same form, left open in a second tab, sent again.
+    let p = post_form(&app, Some(&token), "/study/rounds/0/strategy", &[("choice", &option)], true).await;
+    assert_eq!(p.status, StatusCode::CONFLICT, "{}", p.body);
+    assert!(p.body.contains("Round 1: you had answered this question already") && p.body.contains("is the one kept"), "{}", p.body);
 }

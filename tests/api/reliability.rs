@@ -81,10 +81,14 @@ impl CrashBot {
             let round = me["round"].as_i64().unwrap_or(0);
             let (i, game) = (round as usize, Game::Round(round as usize));
             match me["stage"].as_str().unwrap() {
-                "practice" => self.play_game(Game::Practice, -1).await,
+                // Starting the practice at the instructions moves on to it.
+                "instructions" | "practice" => self.play_game(Game::Practice, -1).await,
                 "teaching" => {
                     let (_, t) = self.send(Call::Teaching(i)).await;
-                    for j in 0..t["demonstrations"].as_array().map_or(0, |d| d.len()) {
+                    for (j, d) in t["demonstrations"].as_array().into_iter().flatten().enumerate() {
+                        let (start, end) = api::client::whole_play(j as i64, d["steps"].as_array().map_or(0, |s| s.len()));
+                        self.send(Call::Play(i, &start)).await;
+                        self.send(Call::Play(i, &end)).await;
                         self.send(Call::Viewed(i, &viewing(j as i64))).await;
                     }
                     self.play_game(game, round).await;

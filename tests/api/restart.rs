@@ -78,7 +78,8 @@ async fn a_killed_server_resumes_mid_game() {
     // The acknowledged turn is replayed from storage, and the game goes on to the end.
     let (_, again) = c.call(Call::Turn(Game::Round(0), &a_turn(0, "none"))).await;
     assert_eq!(again, a);
-    let cfg = me["rounds"][0]["configuration"].as_str().unwrap();
+    let configs = configurations(&c).await;
+    let cfg = configs[0].as_str();
     let last = play_game(&c, &study, Game::Round(0), cfg, Play::Optimal).await;
     assert_eq!(last["done"], true);
     server.child.kill().unwrap();

@@ -46,19 +46,27 @@ async fn run_doubled(c: &Client, study: &coteach::study::Study) -> String {
         assert_eq!(r["passed"], true, "{r}");
     }
     let (_, me) = c.call(Call::Me).await;
+    let configurations = configurations(c).await;
     for r in me["rounds"].as_array().unwrap() {
         let i = r["index"].as_u64().unwrap() as usize;
-        let cfg = r["configuration"].as_str().unwrap();
+        let cfg = configurations[i].as_str();
         let (st, t) = c.call(Call::Teaching(i)).await;
         assert_eq!(st, StatusCode::OK, "{t}");
         if t["kind"] == "demonstrations" {
-            for j in 0..t["demonstrations"].as_array().unwrap().len() {
+            for (j, d) in wire::<api::TeachingMaterial>(&t).demonstrations().iter().enumerate() {
+                // A play's events happen once each (a second start would be a second play).
+                let (start, end) = api::client::whole_play(j as i64, d.steps.len());
+                for e in [start, end] {
+                    let (st, v) = c.call(Call::Play(i, &e)).await;
+                    assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
+                }
                 call_twice(c, Call::Viewed(i, &viewing(j as i64)), StatusCode::NO_CONTENT).await;
             }
         }
         call_twice(c, Call::StartGame(Game::Round(i)), StatusCode::OK).await;
         play_game(c, study, Game::Round(i), cfg, Play::Optimal).await;
-        call_twice(c, Call::ChooseStrategy(i, &choosing(cfg)), StatusCode::NO_CONTENT).await;
+        let option = option_for(c, study, i, cfg).await;
+        call_twice(c, Call::ChooseStrategy(i, &choosing(option)), StatusCode::NO_CONTENT).await;
     }
     call_twice(c, Call::AnswerSurvey(&answering(all_answers(study, 5))), StatusCode::NO_CONTENT).await;
     let done = call_twice(c, Call::Complete, StatusCode::OK).await;
