@@ -39,7 +39,8 @@ test("the dashboard's tables fit their figures and the live monitor shows who is
     const live = page.locator("#live");
     await live.waitFor();
     assert.match(await live.textContent(), new RegExp(enrolled.participant_id));
-    assert.match(await live.textContent(), /practice/);
+    // Just enrolled: at the instructions, a stage of their own (issue 30).
+    assert.match(await live.textContent(), /instructions/);
 
     // Someone enrols after the page loaded: the script shows them within its 20 s, in place
     // (the page is not loaded again), and the status line says what changed.

@@ -119,6 +119,42 @@ async function assertInView(page, label, explicit) {
   return out;
 }
 
+/** What the participant needs (`needed`, selectors) is inside the window and, unless it is
+    in the sticky row itself, above that row (`sticky`), at 390x844, 1280x800 and 1280x800 at
+    200% (640x400), with the page at its top and at its bottom (`scrolls`). */
+async function assertNeededInView(page, label, what, needed, { sticky = null, scrolls = ["page", "bottom"] } = {}) {
+  const original = page.viewportSize();
+  for (const [w, h, name] of [[390, 844, "390x844"], [1280, 800, "1280x800"], [640, 400, "1280x800 at 200%"]]) {
+    await page.setViewportSize({ width: w, height: h });
+    for (const at of scrolls) {
+      // "page": where the page itself keeps it after the window changed size.
+      if (at !== "page") await page.evaluate((top) => window.scrollTo(0, top ? 0 : document.documentElement.scrollHeight), at === "top");
+      await page.waitForTimeout(150);
+      const l = await page.evaluate(([sels, st]) => {
+        const box = (e) => { const b = e.getBoundingClientRect(); return { top: b.top, bottom: b.bottom, left: b.left, right: b.right, height: b.height }; };
+        const row = st ? document.querySelector(st) : null;
+        const out = { vw: innerWidth, vh: innerHeight, sticky: row ? box(row) : null, boxes: {} };
+        for (const s of sels) {
+          const e = document.querySelector(s);
+          out.boxes[s] = e && e.getClientRects().length && e.textContent.trim() !== "" ? { ...box(e), inRow: !!(row && row.contains(e) && row !== e) || row === e } : null;
+        }
+        return out;
+      }, [needed, sticky]);
+      for (const s of needed) {
+        const b = l.boxes[s];
+        assert.ok(b, `${label} ${what} ${name} (${at}): ${s} is shown ${JSON.stringify(l)}`);
+        assert.ok(b.top >= -0.5 && b.bottom <= l.vh + 0.5 && b.left >= -0.5 && b.right <= l.vw + 0.5, `${label} ${what} ${name} (${at}): ${s} in the window ${JSON.stringify(l)}`);
+        if (l.sticky && !b.inRow) {
+          const apart = b.bottom <= l.sticky.top + 0.5 || b.top >= l.sticky.bottom - 0.5;
+          assert.ok(apart, `${label} ${what} ${name} (${at}): ${s} is not under the sticky row ${JSON.stringify(l)}`);
+        }
+      }
+    }
+    await page.screenshot({ path: path.join(SHOTS, `${label}-inview-${what}-${w}x${h}.png`) });
+  }
+  await page.setViewportSize(original);
+}
+
 /** Plays the game on the page with clicks until it ends; returns the number of moves. */
 async function playGame(page, { prefer = [], check = null } = {}) {
   await page.waitForSelector(".choice:not([disabled])");
@@ -208,7 +244,7 @@ async function enrol(browser, base, pid, { screenshots = false, demographics = f
 
 async function progress(page) { return Number(await page.getAttribute("#study-progress", "value")); }
 
-async function runParticipant(e, base, label, { screenshots, testRetry, testResume, handStep, throttled }) {
+async function runParticipant(e, base, label, { screenshots, testRetry, testResume, testSecondTab, handStep, throttled }) {
   const page = e.page;
   const tag = (n) => `${label}-${n}`;
   const explicit = e.me.condition === "explicit";
@@ -225,6 +261,12 @@ async function runParticipant(e, base, label, { screenshots, testRetry, testResu
   assert.ok(bar.every((v, k) => k === 0 || v > bar[k - 1]), `the progress bar moves: ${bar}`);
   await page.waitForSelector(".choice:not([disabled])");
   if (screenshots) await shot(page, tag("03-practice-start"));
+  if (screenshots) {
+    // The outcome line ("Your move"), the hint and the buttons together, on screen.
+    assert.match(await page.textContent("#robot-said"), /Your move/);
+    assert.match(await page.textContent("#practice-hint"), /bump/i);
+    await assertNeededInView(page, label, "practice", ["#robot-said", "#practice-hint", "#choices"], { sticky: "#choices" });
+  }
   if (testRetry) {
     // The first move's request fails: Retry sends the same turn again.
     let failed = false;
@@ -250,6 +292,14 @@ async function runParticipant(e, base, label, { screenshots, testRetry, testResu
   assert.match(await page.textContent("#game-over-why"), /scored .* because/);
   if (screenshots) await shot(page, tag("03-practice-end"));
   await page.click("#continue");
+  // The comprehension check of the shipped study, answered right (the options are shuffled).
+  await page.waitForURL((u) => !/\/study\/practice$/.test(u.pathname) && !/\/study$/.test(u.pathname));
+  if (/comprehension/.test(page.url())) {
+    for (const right of ["Nobody picks anything, and the step is used up", "It still costs points", "The highest team score"]) {
+      await page.locator("label.option", { hasText: right }).locator("input").check();
+    }
+    await page.click("#comprehension-submit");
+  }
 
   const me = await (await page.request.get(`${base}/api/v1/me`)).json();
   const boxes = [];
@@ -265,6 +315,7 @@ async function runParticipant(e, base, label, { screenshots, testRetry, testResu
       assert.ok(await page.isDisabled("#continue"), "Continue waits for the demonstrations");
       await page.waitForSelector(".table-svg");
       if (screenshots && i === 0) await shot(page, tag("04-teaching-start"));
+      if (i === 0) await assertNeededInView(page, label, "teaching", ['[data-role="play"]', ".player-caption"], { scrolls: ["page"] });
       const check = i === 0 ? async () => {
         const from = Date.now();
         await assertEverythingDrawn(page, "#player", `${label} demonstration`);
@@ -277,6 +328,12 @@ async function runParticipant(e, base, label, { screenshots, testRetry, testResu
       assert.deepEqual(during, [], `${label} round ${i}: fetched during the demonstrations`);
       e.demoRequests = (e.demoRequests || 0) + during.length;
       assert.ok(n >= 1);
+      if (i === 0) {
+        // The last demonstration counted: "Start the game" is on screen, with the focus.
+        const c = await page.evaluate(() => { const b = document.getElementById("continue").getBoundingClientRect(); return { top: b.top, bottom: b.bottom, vh: innerHeight, focused: document.activeElement && document.activeElement.id }; });
+        assert.ok(c.top >= 0 && c.bottom <= c.vh, `${label}: Start the game on screen ${JSON.stringify(c)}`);
+        assert.equal(c.focused, "continue", `${label}: focus on Start the game`);
+      }
       if (screenshots && i === 0) await shot(page, tag(`04-teaching-watched`));
       if (i === 0) {
         // A reload keeps the watched demonstrations watched.
@@ -293,6 +350,8 @@ async function runParticipant(e, base, label, { screenshots, testRetry, testResu
     if (i === 0) {
       if (screenshots) await shot(page, tag("05-game-start"));
       boxes.push(...await assertInView(page, label, explicit));
+      assert.match(await page.textContent("#robot-said"), /Your move/);
+      await assertNeededInView(page, label, "game", ["#robot-said", "#choices"], { sticky: "#choices" });
     }
     if (testResume && i === 1) {
       // One move, then a reload while it plays: the outcome is not said before the
@@ -305,6 +364,23 @@ async function runParticipant(e, base, label, { screenshots, testRetry, testResu
       await page.waitForSelector(".choice:not([disabled])");
       assert.match(await page.textContent("#robot-said"), /point/);
       assert.ok((await page.textContent("#steps-left")).startsWith("5 "));
+    }
+    if (testSecondTab && i === 1) {
+      // The same game in a second tab, left behind: a move there is not dropped silently;
+      // the tab says so and shows the game as it stands.
+      const other = await e.context.newPage();
+      await other.goto(page.url());
+      await other.waitForSelector(".choice:not([disabled])");
+      await page.click('.choice[data-action="none"]');
+      await page.waitForFunction(() => document.getElementById("steps-left").textContent.startsWith("5 ") && document.querySelector(".choice:not([disabled])"), null, { timeout: 30000 });
+      const stale = await other.$$eval(".choice:not([disabled])", (bs) => bs.map((b) => b.dataset.action).filter((a) => a !== "none")[0]);
+      await other.click(`.choice[data-action="${stale}"]`);
+      await other.waitForFunction(() => /another tab or window/.test(document.getElementById("robot-said").textContent), null, { timeout: 30000 });
+      assert.match(await other.textContent("#robot-said"), /was not played/);
+      await other.waitForSelector(".choice:not([disabled])");
+      assert.equal(await other.textContent("#steps-left"), await page.textContent("#steps-left"), "the stale tab shows the game as it stands");
+      if (screenshots) await other.screenshot({ path: path.join(SHOTS, `${label}-05-game-second-tab-1280.png`) });
+      await other.close();
     }
     const check = i === 0 ? () => assertEverythingDrawn(page, "#table", `${label} game`) : null;
     const from = e.requests.length;
@@ -396,7 +472,7 @@ test("four participants, one per condition, go from consent to completion in the
     const plans = {
       easy: { screenshots: true, testRetry: false, testResume: true, handStep: true },
       medium: { screenshots: true, testRetry: false, testResume: false, throttled: true },
-      hard: { screenshots: true, testRetry: false, testResume: false },
+      hard: { screenshots: true, testRetry: false, testResume: false, testSecondTab: true },
       explicit: { screenshots: true, testRetry: true, testResume: false },
     };
     const results = Object.fromEntries(await Promise.all(Object.entries(plans).map(async ([c, plan]) => [c, await runParticipant(byCondition[c], base, c, plan)])));
@@ -479,7 +555,8 @@ test("four participants, one per condition, go from consent to completion in the
       assert.deepEqual(order, done.groups, `${who}: item order stored as shown`);
       const views = sql(db, "SELECT COUNT(*) FROM demonstration_views WHERE participant_id = ?", [id])[0][0];
       const stages = sql(db, "SELECT COUNT(*) FROM stage_events WHERE participant_id = ?", [id])[0][0];
-      assert.equal(stages, 16, `${who}: every stage entered is stored`);
+      // instructions, practice, comprehension, 4 x (teaching, game, strategy), survey, completion, done
+      assert.equal(stages, 18, `${who}: every stage entered is stored`);
       if (who === "explicit") {
         assert.equal(views, 4, "one score-sheet view per round");
       } else {
