@@ -2,7 +2,7 @@
 
 use super::{Column, Exporter, PAGE, Sink, keyset, logical, opt_num, opt_text, text};
 use crate::store::export_rows::ParticipantExport;
-use crate::study::{DemographicKind, Study};
+use crate::study::{DemographicKind, Study, asks_for_description, description_key};
 
 pub(super) const COLUMNS: &[Column] = &[
     Column("participant", "string", "random participant code (never a recruiting-platform id)"),
@@ -41,8 +41,23 @@ pub(super) fn columns(study: &Study) -> Vec<(String, &'static str, String)> {
             DemographicKind::Choice(_) => "factor",
         };
         v.push((format!("demographic_{}", d.id), ty, format!("{} (optional; NA when not given)", d.label)));
+        if let Some(choice) = describing_choice(d) {
+            v.push((
+                format!("demographic_{}", description_key(&d.id)),
+                "string",
+                format!("{}: the participant's own words with “{choice}” (optional; NA when not given)", d.label),
+            ));
+        }
     }
     v
+}
+
+/// The choice of a demographic that asks for a self-description, if any.
+fn describing_choice(d: &crate::study::file::Demographic) -> Option<&str> {
+    match &d.kind {
+        DemographicKind::Choice(c) => c.iter().find(|c| asks_for_description(c)).map(String::as_str),
+        DemographicKind::Number => None,
+    }
 }
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
@@ -83,12 +98,16 @@ fn row(ex: &Exporter<'_>, since: &str, r: &ParticipantExport) -> Vec<String> {
         text(r.who.study_version.as_deref().unwrap_or("NA")),
         text(r.who.phase.as_str()),
     ];
+    let cell = |v: &serde_json::Value| match v {
+        serde_json::Value::Null => "NA".into(),
+        serde_json::Value::String(s) => text(s),
+        v => text(&v.to_string()),
+    };
     for d in &ex.study.demographics {
-        row.push(match &demo[&d.id] {
-            serde_json::Value::Null => "NA".into(),
-            serde_json::Value::String(s) => text(s),
-            v => text(&v.to_string()),
-        });
+        row.push(cell(&demo[&d.id]));
+        if describing_choice(d).is_some() {
+            row.push(cell(&demo[&description_key(&d.id)]));
+        }
     }
     row
 }

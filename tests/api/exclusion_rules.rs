@@ -73,16 +73,17 @@ async fn participant(app: &TestApp, n: u32, decision_ms: f64, answers: Value) ->
     let c = app.client(Some(v["token"].as_str().unwrap()));
     finish_practice(&c, &app.study).await;
     let (_, me) = c.call(Call::Me).await;
+    let configurations = configurations(&c).await;
     for r in me["rounds"].as_array().unwrap() {
         let i = r["index"].as_u64().unwrap() as usize;
-        let cfg = r["configuration"].as_str().unwrap();
+        let cfg = configurations[i].as_str();
         watch_teaching(&c, i).await;
         let (st, g) = c.call(Call::StartGame(Game::Round(i))).await;
         assert_eq!(st, StatusCode::OK, "{g}");
         play_game_ms(&c, &app.study, Game::Round(i), cfg, Play::Optimal, decision_ms).await;
         let (st, _) = c.call(Call::Strategy(i)).await;
         assert_eq!(st, StatusCode::OK);
-        let (st, v) = c.call(Call::ChooseStrategy(i, &choosing(cfg))).await;
+        let (st, v) = c.call(Call::ChooseStrategy(i, &choosing(option_for(&c, &app.study, i, cfg).await))).await;
         assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
     }
     let (st, _) = c.call(Call::Survey).await;

@@ -81,10 +81,14 @@ impl CrashBot {
             let round = me["round"].as_i64().unwrap_or(0);
             let (i, game) = (round as usize, Game::Round(round as usize));
             match me["stage"].as_str().unwrap() {
-                "practice" => self.play_game(Game::Practice, -1).await,
+                // Starting the practice at the instructions moves on to it.
+                "instructions" | "practice" => self.play_game(Game::Practice, -1).await,
                 "teaching" => {
                     let (_, t) = self.send(Call::Teaching(i)).await;
-                    for j in 0..t["demonstrations"].as_array().map_or(0, |d| d.len()) {
+                    for (j, d) in t["demonstrations"].as_array().into_iter().flatten().enumerate() {
+                        let (start, end) = api::client::whole_play(j as i64, d["steps"].as_array().map_or(0, |s| s.len()));
+                        self.send(Call::Play(i, &start)).await;
+                        self.send(Call::Play(i, &end)).await;
                         self.send(Call::Viewed(i, &viewing(j as i64))).await;
                     }
                     self.play_game(game, round).await;
@@ -305,9 +309,9 @@ async fn a_locked_database_answers_503_and_recovers() {
 #[tokio::test]
 async fn a_full_database_answers_503_and_keeps_what_it_had() {
     let dir = tempfile::tempdir().unwrap();
-    // The migrations and the shipped study's version need about 46 pages; 56 leaves room for
+    // The migrations and the shipped study's version need about 58 pages; 68 leaves room for
     // a few participants only.
-    let mut server = start_server_with(dir.path(), &[], &[("COTEACH_MAX_PAGES", "56")]);
+    let mut server = start_server_with(dir.path(), &[], &[("COTEACH_MAX_PAGES", "68")]);
     let anon = Client::new(server.base.clone(), None, reqwest::Client::new());
     let mut created = 0;
     let mut refused = None;
