@@ -5,6 +5,7 @@
 //! Distributions come from statrs.
 
 use super::descriptive::{mean, mean_sd};
+use crate::study::plan::Correction;
 use serde::Serialize;
 use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor, Normal, StudentsT};
 
@@ -24,8 +25,8 @@ pub struct DirectionalTest {
     pub df: f64,
     /// One-sided p of "the estimate is positive".
     pub p_one_sided: f64,
-    /// Holm-adjusted over the study's primary hypotheses; set by `holm`.
-    pub p_holm: Option<f64>,
+    /// Adjusted over the study's hypotheses by its declared correction; set by `adjust`.
+    pub p_adjusted: Option<f64>,
     /// Whether the estimate has the predicted sign.
     pub as_predicted: bool,
 }
@@ -63,10 +64,96 @@ pub fn contrast(groups: &[&[f64]], c: &[f64]) -> Option<DirectionalTest> {
         ci_high: estimate + half,
         t,
         df,
-        p_one_sided: (1.0 - dist.cdf(t)).clamp(0.0, 1.0),
-        p_holm: None,
+        p_one_sided: dist.sf(t).clamp(0.0, 1.0),
+        p_adjusted: None,
         as_predicted: estimate > 0.0,
     })
+}
+
+/// A family of p values adjusted by the study's correction, in the given order.
+pub fn adjust(correction: Correction, p: &[f64]) -> Vec<f64> {
+    match correction {
+        Correction::Holm => holm(p),
+        Correction::Bonferroni => p.iter().map(|x| (x * p.len() as f64).min(1.0)).collect(),
+        Correction::None => p.to_vec(),
+    }
+}
+
+/// A standardised effect with its 95% interval: Hedges' g for one condition against one, the
+/// standardised contrast for a contrast of condition means (its estimate over the pooled
+/// within-condition SD of the conditions it weighs), both with Hedges' small-sample factor
+/// `J = 1 - 3 / (4 df - 1)`, df = N - k. The interval is the normal approximation of
+/// Hedges and Olkin: `se = J sqrt(sum c_i^2 / n_i + delta^2 / (2 df))`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StandardisedEffect {
+    /// `hedges_g` or `standardised_contrast`.
+    pub kind: &'static str,
+    pub estimate: f64,
+    pub se: f64,
+    pub ci_low: f64,
+    pub ci_high: f64,
+    /// Degrees of freedom of the pooled SD.
+    pub df: f64,
+}
+
+/// The standardised effect of `sum c_i mean_i` (weights of each side summing to 1 and -1, so
+/// that the contrast is a difference of group means); `None` without spread or below two
+/// values a condition.
+pub fn standardised_contrast(groups: &[&[f64]], c: &[f64]) -> Option<StandardisedEffect> {
+    if groups.len() != c.len() || groups.iter().any(|g| g.len() < 2) {
+        return None;
+    }
+    let (mut psi, mut ss, mut n, mut sum_c2_n) = (0.0, 0.0, 0.0, 0.0);
+    for (g, &ci) in groups.iter().zip(c) {
+        let (m, sd) = mean_sd(g)?;
+        let k = g.len() as f64;
+        psi += ci * m;
+        ss += (k - 1.0) * sd? * sd?;
+        n += k;
+        sum_c2_n += ci * ci / k;
+    }
+    let df = n - groups.len() as f64;
+    let sd = (ss / df).sqrt();
+    if sd.is_nan() || sd <= 0.0 {
+        return None;
+    }
+    let delta = psi / sd;
+    let j = 1.0 - 3.0 / (4.0 * df - 1.0);
+    let se = j * (sum_c2_n + delta * delta / (2.0 * df)).sqrt();
+    let z = Normal::new(0.0, 1.0).ok()?.inverse_cdf(0.975);
+    let g = j * delta;
+    let two = groups.len() == 2 && c[0] == 1.0 && c[1] == -1.0;
+    Some(StandardisedEffect { kind: if two { "hedges_g" } else { "standardised_contrast" }, estimate: g, se, ci_low: g - z * se, ci_high: g + z * se, df })
+}
+
+/// Cronbach's alpha with Feldt's 95% interval: with n respondents and k items,
+/// `(1 - alpha) / (1 - alpha_true)` follows F(n - 1, (n - 1)(k - 1)).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CronbachAlpha {
+    pub alpha: f64,
+    pub ci_low: f64,
+    pub ci_high: f64,
+}
+
+/// Alpha of rows of item scores (one row a respondent, every row the same items); `None`
+/// below two items or three respondents, or without variance in the total.
+pub fn cronbach_alpha(rows: &[Vec<f64>]) -> Option<CronbachAlpha> {
+    let k = rows.first()?.len();
+    let n = rows.len();
+    if k < 2 || n < 3 || rows.iter().any(|r| r.len() != k) {
+        return None;
+    }
+    let variance = |v: &[f64]| mean_sd(v).and_then(|(_, sd)| sd).map(|sd| sd * sd);
+    let item_variances: f64 = (0..k).map(|j| variance(&rows.iter().map(|r| r[j]).collect::<Vec<_>>())).sum::<Option<f64>>()?;
+    let total = variance(&rows.iter().map(|r| r.iter().sum()).collect::<Vec<f64>>())?;
+    if total.is_nan() || total <= 0.0 {
+        return None;
+    }
+    let kf = k as f64;
+    let alpha = kf / (kf - 1.0) * (1.0 - item_variances / total);
+    let (df1, df2) = (n as f64 - 1.0, (n as f64 - 1.0) * (kf - 1.0));
+    let f = FisherSnedecor::new(df1, df2).ok()?;
+    Some(CronbachAlpha { alpha, ci_low: 1.0 - (1.0 - alpha) * f.inverse_cdf(0.975), ci_high: 1.0 - (1.0 - alpha) * f.inverse_cdf(0.025) })
 }
 
 /// Holm's step-down adjustment of a family of p values, in the given order.
@@ -141,7 +228,7 @@ pub fn two_groups(a: &[f64], b: &[f64]) -> Option<TwoGroupTest> {
     let (na, nb) = (a.len() as f64, b.len() as f64);
     // Welch's t is the two-group case of the contrast; here tested two-sided.
     let (welch_t, welch_df, welch_p) = match contrast(&[a, b], &[1.0, -1.0]) {
-        Some(c) => (c.t, c.df, 2.0 * (1.0 - StudentsT::new(0.0, 1.0, c.df).ok()?.cdf(c.t.abs()))),
+        Some(c) => (c.t, c.df, 2.0 * StudentsT::new(0.0, 1.0, c.df).ok()?.sf(c.t.abs())),
         None => (0.0, na + nb - 2.0, if ma == mb { 1.0 } else { 0.0 }),
     };
     // Without spread in either group there is no standardised difference to report.
@@ -156,7 +243,7 @@ pub fn two_groups(a: &[f64], b: &[f64]) -> Option<TwoGroupTest> {
     let sigma = (na * nb / 12.0 * ((n + 1.0) - tie_term / (n * (n - 1.0)))).sqrt();
     let mann_whitney_p = if sigma > 0.0 {
         let z = ((u - mu).abs() - 0.5).max(0.0) / sigma;
-        2.0 * (1.0 - Normal::new(0.0, 1.0).ok()?.cdf(z))
+        2.0 * Normal::new(0.0, 1.0).ok()?.sf(z)
     } else {
         1.0
     };
@@ -207,7 +294,7 @@ pub fn many_groups(groups: &[&[f64]]) -> Option<ManyGroupTest> {
     let df_w = n - k as f64;
     let (f, p) = if ss_within > 0.0 {
         let f = (ss_between / df_b) / (ss_within / df_w);
-        (f, 1.0 - FisherSnedecor::new(df_b, df_w).ok()?.cdf(f))
+        (f, FisherSnedecor::new(df_b, df_w).ok()?.sf(f))
     } else {
         (if ss_between > 0.0 { f64::INFINITY } else { 0.0 }, if ss_between > 0.0 { 0.0 } else { 1.0 })
     };
@@ -225,7 +312,7 @@ pub fn many_groups(groups: &[&[f64]]) -> Option<ManyGroupTest> {
     h = 12.0 / (n * (n + 1.0)) * h - 3.0 * (n + 1.0);
     let correction = 1.0 - tie_term / (n * n * n - n);
     let h = if correction > 0.0 { h / correction } else { 0.0 };
-    let kp = if h > 0.0 { 1.0 - ChiSquared::new(df_b).ok()?.cdf(h) } else { 1.0 };
+    let kp = if h > 0.0 { ChiSquared::new(df_b).ok()?.sf(h) } else { 1.0 };
     Some(ManyGroupTest {
         anova_f: f,
         anova_df_between: df_b,

@@ -9,7 +9,7 @@
 //! statsmodels' `MixedLM` reports them.
 
 use serde::Serialize;
-use statrs::distribution::{ContinuousCDF, Normal};
+use statrs::distribution::{ChiSquared, ContinuousCDF, Normal, StudentsT};
 
 /// One observation: its participant (group), its design row and its response.
 #[derive(Debug, Clone, PartialEq)]
@@ -28,6 +28,11 @@ pub struct FixedEffect {
     pub p: f64,
     pub ci_low: f64,
     pub ci_high: f64,
+    /// Satterthwaite's degrees of freedom (as lmerTest computes them) and the two-sided t
+    /// test's p; `None` when the participant variance is on its boundary (0), where the
+    /// approximation is undefined.
+    pub df: Option<f64>,
+    pub p_satterthwaite: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -44,6 +49,13 @@ pub struct MixedFit {
     pub icc: f64,
     /// The REML criterion `-2 log L_R` at the optimum (lme4's "REML criterion at convergence").
     pub reml_criterion: f64,
+    /// The ML fit's deviance `-2 log L` and participant variance: the likelihood-ratio test's.
+    pub ml_deviance: f64,
+    pub ml_tau2: f64,
+    /// (fitted, residual) per observation, the fitted value with the participant's predicted
+    /// intercept: the residual-vs-fitted figure's points.
+    #[serde(skip)]
+    pub residuals: Vec<(f64, f64)>,
 }
 
 /// Sufficient statistics of one participant's rows.
@@ -117,17 +129,19 @@ struct Profile {
     chol: Vec<Vec<f64>>,
 }
 
-fn profile(groups: &[Group], p: usize, n_obs: usize, theta: f64) -> Option<Profile> {
+/// The REML criterion `-2 log L_R` (or with `reml` false the ML deviance `-2 log L`) at
+/// `theta`, sigma^2 and the fixed effects profiled out.
+fn profile(groups: &[Group], p: usize, n_obs: usize, theta: f64, reml: bool) -> Option<Profile> {
     let (a, b, c, logdet_v) = weighted(groups, p, theta);
     let chol = cholesky(&a)?;
     let beta = cholesky_solve(&chol, &b);
     let rss = c - beta.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>();
-    let dof = (n_obs - p) as f64;
+    let dof = if reml { (n_obs - p) as f64 } else { n_obs as f64 };
     let sigma2 = rss / dof;
     if sigma2.is_nan() || sigma2 <= 0.0 {
         return None;
     }
-    let logdet_a: f64 = 2.0 * chol.iter().enumerate().map(|(i, r)| r[i].ln()).sum::<f64>();
+    let logdet_a: f64 = if reml { 2.0 * chol.iter().enumerate().map(|(i, r)| r[i].ln()).sum::<f64>() } else { 0.0 };
     let criterion = dof * (2.0 * std::f64::consts::PI * sigma2).ln() + dof + logdet_v + logdet_a;
     Some(Profile { criterion, beta, sigma2, chol })
 }
@@ -155,7 +169,174 @@ pub fn fit(formula: &str, terms: &[String], data: &[Observation]) -> Option<Mixe
         g.sy += o.y;
     }
     let groups: Vec<Group> = by_group.into_values().collect();
-    let at = |log_theta: f64| profile(&groups, p, n_obs, log_theta.exp());
+    let (theta, pr) = optimum(&groups, p, n_obs, true)?;
+    let sat = if theta > 0.0 { satterthwaite(&groups, p, n_obs, pr.sigma2, theta * pr.sigma2) } else { None };
+
+    let normal = Normal::new(0.0, 1.0).ok()?;
+    let z975 = normal.inverse_cdf(0.975);
+    let fixed = (0..p)
+        .map(|i| {
+            let mut e = vec![0.0; p];
+            e[i] = 1.0;
+            let var = pr.sigma2 * cholesky_solve(&pr.chol, &e)[i];
+            let se = var.sqrt();
+            let est = pr.beta[i];
+            let z = est / se;
+            let df = sat.as_ref().map(|d| d[i]);
+            let p_satterthwaite = df.and_then(|df| StudentsT::new(0.0, 1.0, df).ok()).map(|t| (2.0 * t.sf(z.abs())).clamp(0.0, 1.0));
+            FixedEffect {
+                term: terms[i].clone(),
+                estimate: est,
+                se,
+                z,
+                p: (2.0 * normal.sf(z.abs())).clamp(0.0, 1.0),
+                ci_low: est - z975 * se,
+                ci_high: est + z975 * se,
+                df,
+                p_satterthwaite,
+            }
+        })
+        .collect();
+    let tau2 = theta * pr.sigma2;
+    let (ml_theta, ml) = optimum(&groups, p, n_obs, false)?;
+    Some(MixedFit {
+        formula: formula.into(),
+        n_observations: n_obs,
+        n_groups: groups.len(),
+        fixed,
+        tau2,
+        sigma2: pr.sigma2,
+        icc: tau2 / (tau2 + pr.sigma2),
+        reml_criterion: pr.criterion,
+        ml_deviance: ml.criterion,
+        ml_tau2: ml_theta * ml.sigma2,
+        residuals: residuals(data, &by_index(data), &pr.beta, theta),
+    })
+}
+
+/// The participants' indices in `groups` order (`BTreeMap` order of their ids).
+fn by_index(data: &[Observation]) -> std::collections::BTreeMap<i64, usize> {
+    let ids: std::collections::BTreeSet<i64> = data.iter().map(|o| o.group).collect();
+    ids.into_iter().enumerate().map(|(i, g)| (g, i)).collect()
+}
+
+/// Fitted values (fixed part plus the participant's predicted intercept) and residuals.
+fn residuals(data: &[Observation], index: &std::collections::BTreeMap<i64, usize>, beta: &[f64], theta: f64) -> Vec<(f64, f64)> {
+    let mut sum = vec![0.0; index.len()];
+    let mut n = vec![0.0; index.len()];
+    let fixed = |o: &Observation| o.x.iter().zip(beta).map(|(x, b)| x * b).sum::<f64>();
+    for o in data {
+        sum[index[&o.group]] += o.y - fixed(o);
+        n[index[&o.group]] += 1.0;
+    }
+    data.iter()
+        .map(|o| {
+            let g = index[&o.group];
+            let u = theta / (1.0 + n[g] * theta) * sum[g];
+            let fitted = fixed(o) + u;
+            (fitted, o.y - fitted)
+        })
+        .collect()
+}
+
+/// REML's (or ML's) deviance at the variances `exp(ls2)` (residual) and `exp(lt2)`
+/// (participant), with the variance of each fixed effect there.
+fn deviance_at(groups: &[Group], p: usize, n_obs: usize, ls2: f64, lt2: f64) -> Option<(f64, Vec<f64>)> {
+    let (s2, t2) = (ls2.exp(), lt2.exp());
+    let (a, b, c, logdet_v) = weighted(groups, p, t2 / s2);
+    let chol = cholesky(&a)?;
+    let beta = cholesky_solve(&chol, &b);
+    let rss = c - beta.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>();
+    let logdet_a: f64 = 2.0 * chol.iter().enumerate().map(|(i, r)| r[i].ln()).sum::<f64>();
+    let dof = (n_obs - p) as f64;
+    let dev = dof * (2.0 * std::f64::consts::PI).ln() + dof * ls2 + logdet_v + logdet_a + rss / s2;
+    let var = (0..p)
+        .map(|i| {
+            let mut e = vec![0.0; p];
+            e[i] = 1.0;
+            s2 * cholesky_solve(&chol, &e)[i]
+        })
+        .collect();
+    Some((dev, var))
+}
+
+/// Satterthwaite's degrees of freedom of each fixed effect: `2 V^2 / (g' A g)`, `V` the
+/// effect's variance, `g` its gradient in the variance parameters and `A = 2 H^-1` their
+/// covariance from the Hessian `H` of the REML deviance. The derivatives are taken in the
+/// logarithms of the variances (the result does not depend on the parametrisation away from
+/// the boundary), by central differences with one Richardson step.
+fn satterthwaite(groups: &[Group], p: usize, n_obs: usize, sigma2: f64, tau2: f64) -> Option<Vec<f64>> {
+    let x0 = [sigma2.ln(), tau2.ln()];
+    let at = |dx: [f64; 2]| deviance_at(groups, p, n_obs, x0[0] + dx[0], x0[1] + dx[1]);
+    let second = |i: usize, j: usize, h: f64| -> Option<f64> {
+        let shift = |si: f64, sj: f64| {
+            let mut d = [0.0; 2];
+            d[i] += si * h;
+            d[j] += sj * h;
+            at(d).map(|r| r.0)
+        };
+        Some((shift(1.0, 1.0)? - shift(1.0, -1.0)? - shift(-1.0, 1.0)? + shift(-1.0, -1.0)?) / (4.0 * h * h))
+    };
+    let h = 1e-3;
+    let mut hess = [[0.0; 2]; 2];
+    for i in 0..2 {
+        for j in 0..2 {
+            hess[i][j] = (4.0 * second(i, j, h / 2.0)? - second(i, j, h)?) / 3.0;
+        }
+    }
+    let det = hess[0][0] * hess[1][1] - hess[0][1] * hess[1][0];
+    if !(det.is_finite() && det > 0.0) {
+        return None;
+    }
+    let cov = [[2.0 * hess[1][1] / det, -2.0 * hess[0][1] / det], [-2.0 * hess[1][0] / det, 2.0 * hess[0][0] / det]];
+    let first = |k: usize, h: f64| -> Option<Vec<f64>> {
+        let mut up = [0.0; 2];
+        up[k] = h;
+        let mut down = [0.0; 2];
+        down[k] = -h;
+        let (a, b) = (at(up)?.1, at(down)?.1);
+        Some(a.iter().zip(&b).map(|(a, b)| (a - b) / (2.0 * h)).collect())
+    };
+    let grad: Vec<Vec<f64>> = (0..2)
+        .map(|k| {
+            let (fine, coarse) = (first(k, h / 2.0)?, first(k, h)?);
+            Some(fine.iter().zip(&coarse).map(|(f, c)| (4.0 * f - c) / 3.0).collect())
+        })
+        .collect::<Option<_>>()?;
+    let (_, var) = at([0.0, 0.0])?;
+    Some(
+        (0..p)
+            .map(|i| {
+                let g = [grad[0][i], grad[1][i]];
+                let q = g[0] * (cov[0][0] * g[0] + cov[0][1] * g[1]) + g[1] * (cov[1][0] * g[0] + cov[1][1] * g[1]);
+                2.0 * var[i] * var[i] / q
+            })
+            .collect(),
+    )
+}
+
+/// The likelihood-ratio test of a model against a larger one that contains it, from their
+/// ML fits (as lme4's `anova` refits REML models).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LikelihoodRatio {
+    pub chi2: f64,
+    pub df: f64,
+    pub p: f64,
+}
+
+pub fn likelihood_ratio(smaller: &MixedFit, larger: &MixedFit) -> Option<LikelihoodRatio> {
+    let df = larger.fixed.len() as f64 - smaller.fixed.len() as f64;
+    if df <= 0.0 || smaller.n_observations != larger.n_observations {
+        return None;
+    }
+    let chi2 = (smaller.ml_deviance - larger.ml_deviance).max(0.0);
+    Some(LikelihoodRatio { chi2, df, p: ChiSquared::new(df).ok()?.sf(chi2).clamp(0.0, 1.0) })
+}
+
+/// The optimum of REML (`reml`) or ML over theta = tau2 / sigma2: a coarse grid over
+/// log(theta), then golden-section refinement, against the boundary theta = 0.
+fn optimum(groups: &[Group], p: usize, n_obs: usize, reml: bool) -> Option<(f64, Profile)> {
+    let at = |log_theta: f64| profile(groups, p, n_obs, log_theta.exp(), reml);
     // A coarse grid over log(theta), then golden-section refinement around its best point;
     // theta = 0 (no participant variance) is the boundary lme4 also allows.
     let grid: Vec<f64> = (0..=60).map(|i| -15.0 + 0.5 * i as f64).collect();
@@ -167,7 +348,7 @@ pub fn fit(formula: &str, terms: &[String], data: &[Observation]) -> Option<Mixe
             best = Some((lt, pr.criterion));
         }
     }
-    let boundary = profile(&groups, p, n_obs, 0.0)?;
+    let boundary = profile(groups, p, n_obs, 0.0, reml)?;
     let (mut lo, mut hi) = {
         let (lt, _) = best?;
         (lt - 0.5, lt + 0.5)
@@ -192,33 +373,8 @@ pub fn fit(formula: &str, terms: &[String], data: &[Observation]) -> Option<Mixe
         }
     }
     let interior_theta = ((lo + hi) / 2.0).exp();
-    let interior = profile(&groups, p, n_obs, interior_theta)?;
-    let (theta, pr) = if boundary.criterion <= interior.criterion { (0.0, boundary) } else { (interior_theta, interior) };
-
-    let normal = Normal::new(0.0, 1.0).ok()?;
-    let z975 = normal.inverse_cdf(0.975);
-    let fixed = (0..p)
-        .map(|i| {
-            let mut e = vec![0.0; p];
-            e[i] = 1.0;
-            let var = pr.sigma2 * cholesky_solve(&pr.chol, &e)[i];
-            let se = var.sqrt();
-            let est = pr.beta[i];
-            let z = est / se;
-            FixedEffect { term: terms[i].clone(), estimate: est, se, z, p: (2.0 * (1.0 - normal.cdf(z.abs()))).clamp(0.0, 1.0), ci_low: est - z975 * se, ci_high: est + z975 * se }
-        })
-        .collect();
-    let tau2 = theta * pr.sigma2;
-    Some(MixedFit {
-        formula: formula.into(),
-        n_observations: n_obs,
-        n_groups: groups.len(),
-        fixed,
-        tau2,
-        sigma2: pr.sigma2,
-        icc: tau2 / (tau2 + pr.sigma2),
-        reml_criterion: pr.criterion,
-    })
+    let interior = profile(groups, p, n_obs, interior_theta, reml)?;
+    Some(if boundary.criterion <= interior.criterion { (0.0, boundary) } else { (interior_theta, interior) })
 }
 
 #[cfg(test)]

@@ -4,9 +4,10 @@
 //! says who stopped where, and the partial participants are listed apart.
 
 use super::descriptive::{Descriptive, describe};
-use super::inference::{DirectionalTest, ManyGroupTest, TwoGroupTest, contrast, holm, many_groups, two_groups};
+use super::inference::{DirectionalTest, ManyGroupTest, StandardisedEffect, TwoGroupTest, adjust, contrast, many_groups, standardised_contrast, two_groups};
 use super::mixed::{MixedFit, Observation};
 use crate::study::Study;
+use crate::study::plan::{Correction, Hypothesis as Declared, Measure};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -37,6 +38,8 @@ pub struct ParticipantResult {
     pub strategy_correct: Vec<bool>,
     /// Mean scored answer per questionnaire scale (reverse items already reversed).
     pub scales: BTreeMap<String, f64>,
+    /// Scored answer per questionnaire item (reverse items reversed): the reliability's data.
+    pub items: BTreeMap<String, f64>,
 }
 
 /// One finished round game.
@@ -47,6 +50,10 @@ pub struct RoundResult {
     pub configuration: String,
     pub performance_ratio: f64,
 }
+
+/// A round at or above this performance ratio is at the ceiling: the team scored the optimum
+/// (the ratio is a quotient of sums of rewards, which can miss 1 in the last bits).
+pub const CEILING: f64 = 1.0 - 1e-9;
 
 /// Stages after every round and the questionnaire.
 const FINISHED_STAGES: [&str; 2] = ["completion", "done"];
@@ -76,24 +83,56 @@ pub struct ConditionResult {
     pub strategy_accuracy: Descriptive,
     /// Scale means (Fig. 6), in the study file's scale order.
     pub scales: Vec<(String, Descriptive)>,
+    /// Finished round games of the condition's completers, and the share at the ceiling
+    /// (performance ratio 1): a measure that piles up there hides differences.
+    pub rounds: usize,
+    pub ceiling_share: Option<f64>,
+}
+
+/// A scale's internal consistency over the completers who answered all its items.
+#[derive(Debug, Clone, Serialize)]
+pub struct Reliability {
+    pub scale: String,
+    pub items: usize,
+    pub n: usize,
+    pub alpha: Option<super::inference::CronbachAlpha>,
+}
+
+/// One directional comparison of a hypothesis: the equally weighted mean of the `better`
+/// conditions' means against that of one group's conditions.
+#[derive(Debug, Clone, Serialize)]
+pub struct Comparison {
+    /// e.g. "easy > medium" or "mean(easy, medium, hard) > explicit".
+    pub test: String,
+    /// The contrast's weight per condition: +1/|better| each, -1/|group| each.
+    pub weights: Vec<(String, f64)>,
+    /// The one-sided Welch-type contrast with Satterthwaite df.
+    pub contrast: Option<DirectionalTest>,
+    /// Hedges' g (one condition a side) or the standardised contrast, with its 95% interval.
+    pub effect: Option<StandardisedEffect>,
+    /// Robustness, two-sided: Welch and Mann-Whitney on the participants of each side pooled.
+    pub two_groups: Option<TwoGroupTest>,
 }
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Hypothesis {
-    pub id: &'static str,
-    pub claim: &'static str,
-    pub measure: &'static str,
-    /// The test in the hypothesis's direction, e.g. "demonstrations - explicit > 0".
-    pub test: &'static str,
+    pub id: String,
+    pub claim: String,
+    pub measure: String,
+    /// The test in the hypothesis's direction, from the study file's declaration.
+    pub test: String,
+    /// Each condition the hypothesis names, in the declaration's order.
     pub groups: Vec<(String, Descriptive)>,
-    /// The primary, one-sided test (Welch's t, or the Welch-type planned contrast for H2),
-    /// with the Holm-adjusted p over H1-H3.
+    pub comparisons: Vec<Comparison>,
+    /// The hypothesis's test: its one comparison, or of several (an intersection-union test)
+    /// the one with the largest one-sided p; `p_adjusted` by the study's correction.
     pub primary: Option<DirectionalTest>,
-    /// Robustness checks, two-sided: Welch and Mann-Whitney, or ANOVA and Kruskal-Wallis.
-    pub two_groups: Option<TwoGroupTest>,
+    /// Robustness over three or more conditions, two-sided: ANOVA and Kruskal-Wallis.
     pub many_groups: Option<ManyGroupTest>,
     /// True when any group has fewer than `EXPLORATORY_BELOW` participants.
     pub exploratory: bool,
+    /// Whether the adjusted p is below alpha (and the estimate has the predicted sign).
+    pub supported: bool,
 }
 
 impl Hypothesis {
@@ -102,7 +141,7 @@ impl Hypothesis {
         match &self.primary {
             None => "not enough data",
             Some(t) if !t.as_predicted => "opposite to the prediction",
-            Some(t) if t.p_holm.unwrap_or(t.p_one_sided) < 0.05 => "supported (Holm-adjusted p < .05)",
+            Some(_) if self.supported => "supported (adjusted p below alpha)",
             Some(_) => "in the predicted direction, not significant",
         }
     }
@@ -135,10 +174,15 @@ pub struct PartialParticipant {
 #[derive(Debug, Clone, Serialize)]
 pub struct Results {
     pub filter: SimulatedFilter,
+    /// The study's family-wise level and correction (`[analysis]`).
+    pub alpha: f64,
+    pub correction: Correction,
     /// Completers: the participants every figure and test uses.
     pub n: usize,
     pub conditions: Vec<ConditionResult>,
     pub hypotheses: Vec<Hypothesis>,
+    /// Cronbach's alpha of each scale, in the study file's scale order.
+    pub reliability: Vec<Reliability>,
     /// The primary model: `ratio ~ condition + configuration + position + (1 | participant)`.
     pub model: Option<MixedFit>,
     pub attrition: Vec<AttritionRow>,
@@ -172,62 +216,113 @@ pub fn results(study: &Study, people: &[ParticipantResult], filter: SimulatedFil
         .iter()
         .map(|c| {
             let here = |n: &str| n == c.name;
+            let rounds: Vec<f64> = kept.iter().filter(|p| p.condition == c.name).flat_map(|p| p.rounds.iter().map(|r| r.performance_ratio)).collect();
             ConditionResult {
                 condition: c.name.clone(),
                 complexity: c.complexity(),
                 performance_ratio: describe(&of(&here, &|p| p.mean_ratio())),
                 strategy_accuracy: describe(&of(&here, &|p| p.accuracy())),
                 scales: scales.iter().map(|s| (s.clone(), describe(&of(&here, &|p| p.scales.get(s).copied())))).collect(),
+                rounds: rounds.len(),
+                ceiling_share: (!rounds.is_empty()).then(|| rounds.iter().filter(|r| **r >= CEILING).count() as f64 / rounds.len() as f64),
             }
         })
         .collect();
 
-    let is_demo = |n: &str| study.condition(n).is_some_and(|c| !c.is_explicit());
-    let is_explicit = |n: &str| study.condition(n).is_some_and(|c| c.is_explicit());
-    let ratio = |p: &ParticipantResult| p.mean_ratio();
-    let learning = |p: &ParticipantResult| p.scales.get("learning").copied();
-
-    let demo_vs_explicit = |id, claim, measure, f: &dyn Fn(&ParticipantResult) -> Option<f64>| {
-        let a = of(&is_demo, f);
-        let b = of(&is_explicit, f);
-        Hypothesis {
-            id,
-            claim,
-            measure,
-            test: "demonstrations - explicit > 0 (Welch, one-sided)",
-            groups: vec![("demonstrations".into(), describe(&a)), ("explicit".into(), describe(&b))],
-            primary: contrast(&[&a, &b], &[1.0, -1.0]),
-            two_groups: two_groups(&a, &b),
-            many_groups: None,
-            exploratory: a.len().min(b.len()) < EXPLORATORY_BELOW,
-        }
-    };
-    let h1 = demo_vs_explicit("H1", "Participants collaborate more optimally after demonstrations than after explicit rewards.", "performance ratio", &ratio);
-    let demo_groups: Vec<(String, Vec<f64>)> = study.conditions.iter().filter(|c| !c.is_explicit()).map(|c| (c.name.clone(), of(&|n: &str| n == c.name, &ratio))).collect();
-    let refs: Vec<&[f64]> = demo_groups.iter().map(|(_, v)| v.as_slice()).collect();
-    // The planned contrast: the simplest demonstrations against the mean of the others.
-    let weights: Vec<f64> = (0..refs.len()).map(|i| if i == 0 { 1.0 } else { -1.0 / (refs.len() as f64 - 1.0) }).collect();
-    let h2 = Hypothesis {
-        id: "H2",
-        claim: "Participants who see easy demonstrations perform better than those who see medium or hard ones.",
-        measure: "performance ratio",
-        test: "easy - mean(medium, hard) > 0 (Welch-type planned contrast, one-sided)",
-        groups: demo_groups.iter().map(|(n, v)| (n.clone(), describe(v))).collect(),
-        primary: if refs.len() >= 2 { contrast(&refs, &weights) } else { None },
-        two_groups: None,
-        many_groups: many_groups(&refs),
-        exploratory: demo_groups.iter().any(|(_, v)| v.len() < EXPLORATORY_BELOW),
-    };
-    let h3 = demo_vs_explicit("H3", "Participants are more confident in a robot teacher after demonstrations than after explicit rewards.", "learning scale", &learning);
-    let mut hypotheses = vec![h1, h2, h3];
+    let mut hypotheses: Vec<Hypothesis> = study.hypotheses.iter().map(|h| test_hypothesis(h, &kept)).collect();
     let tested: Vec<usize> = (0..hypotheses.len()).filter(|&i| hypotheses[i].primary.is_some()).collect();
-    let adjusted = holm(&tested.iter().map(|&i| hypotheses[i].primary.map_or(1.0, |t| t.p_one_sided)).collect::<Vec<_>>());
+    let adjusted = adjust(study.analysis.correction, &tested.iter().map(|&i| hypotheses[i].primary.map_or(1.0, |t| t.p_one_sided)).collect::<Vec<_>>());
     for (&i, p) in tested.iter().zip(adjusted) {
-        if let Some(t) = hypotheses[i].primary.as_mut() {
-            t.p_holm = Some(p);
+        let h = &mut hypotheses[i];
+        if let Some(t) = h.primary.as_mut() {
+            t.p_adjusted = Some(p);
+            h.supported = t.as_predicted && p < study.analysis.alpha;
         }
     }
-    Results { filter, n: kept.len(), conditions, hypotheses, model: ratio_model(study, &kept), attrition, partial }
+    let reliability = scales
+        .iter()
+        .map(|scale| {
+            let items: Vec<&str> = study.survey.items.iter().filter(|i| !i.is_attention() && &i.scale == scale).map(|i| i.id.as_str()).collect();
+            let rows: Vec<Vec<f64>> = kept.iter().filter_map(|p| items.iter().map(|i| p.items.get(*i).copied()).collect::<Option<Vec<f64>>>()).collect();
+            Reliability { scale: scale.clone(), items: items.len(), n: rows.len(), alpha: super::inference::cronbach_alpha(&rows) }
+        })
+        .collect();
+    Results {
+        filter,
+        reliability,
+        alpha: study.analysis.alpha,
+        correction: study.analysis.correction,
+        n: kept.len(),
+        conditions,
+        hypotheses,
+        model: ratio_model(study, &kept),
+        attrition,
+        partial,
+    }
+}
+
+/// A participant's value of a hypothesis's measure; `None` when they have none (no round, no
+/// strategy answer, or a scale of the mean unanswered).
+pub fn measure_of(measure: &Measure, p: &ParticipantResult) -> Option<f64> {
+    match measure {
+        Measure::PerformanceRatio => p.mean_ratio(),
+        Measure::StrategyAccuracy => p.accuracy(),
+        Measure::Scales(scales) => {
+            let values: Option<Vec<f64>> = scales.iter().map(|s| p.scales.get(s).copied()).collect();
+            values.and_then(|v| super::descriptive::mean(&v))
+        }
+    }
+}
+
+fn group_text(g: &[String]) -> String {
+    if g.len() == 1 { g[0].clone() } else { format!("mean({})", g.join(", ")) }
+}
+
+/// A declared hypothesis tested on the completers: each comparison a one-sided contrast of
+/// equally weighted condition means, the hypothesis's p the largest of them.
+pub fn test_hypothesis(h: &Declared, kept: &[&ParticipantResult]) -> Hypothesis {
+    let values = |condition: &str| -> Vec<f64> { kept.iter().filter(|p| p.condition == condition).filter_map(|p| measure_of(&h.measure, p)).collect() };
+    let mut names: Vec<String> = h.better.clone();
+    for g in &h.than {
+        names.extend(g.iter().filter(|c| !names.contains(c)).cloned().collect::<Vec<_>>());
+    }
+    let data: Vec<(String, Vec<f64>)> = names.iter().map(|c| (c.clone(), values(c))).collect();
+    let of = |c: &str| data.iter().find(|(n, _)| n == c).map(|(_, v)| v.as_slice()).unwrap_or(&[]);
+    let comparisons: Vec<Comparison> = h
+        .than
+        .iter()
+        .map(|group| {
+            let mut weights: Vec<(String, f64)> = h.better.iter().map(|c| (c.clone(), 1.0 / h.better.len() as f64)).collect();
+            weights.extend(group.iter().map(|c| (c.clone(), -1.0 / group.len() as f64)));
+            let groups: Vec<&[f64]> = weights.iter().map(|(c, _)| of(c)).collect();
+            let c: Vec<f64> = weights.iter().map(|(_, w)| *w).collect();
+            let pooled = |side: &[String]| -> Vec<f64> { side.iter().flat_map(|c| of(c).iter().copied()).collect() };
+            Comparison {
+                test: format!("{} > {}", group_text(&h.better), group_text(group)),
+                contrast: contrast(&groups, &c),
+                effect: standardised_contrast(&groups, &c),
+                two_groups: two_groups(&pooled(&h.better), &pooled(group)),
+                weights,
+            }
+        })
+        .collect();
+    // Intersection-union: the hypothesis holds only if every comparison does, so its p is the
+    // largest; a comparison without a test leaves the hypothesis untested.
+    let primary =
+        if comparisons.iter().all(|c| c.contrast.is_some()) { comparisons.iter().filter_map(|c| c.contrast).max_by(|a, b| a.p_one_sided.total_cmp(&b.p_one_sided)) } else { None };
+    let refs: Vec<&[f64]> = data.iter().map(|(_, v)| v.as_slice()).collect();
+    Hypothesis {
+        id: h.id.clone(),
+        claim: h.claim.clone(),
+        measure: h.measure.describe(),
+        test: h.test_text(),
+        groups: data.iter().map(|(n, v)| (n.clone(), describe(v))).collect(),
+        primary,
+        many_groups: if refs.len() >= 3 { many_groups(&refs) } else { None },
+        exploratory: data.iter().any(|(_, v)| v.len() < EXPLORATORY_BELOW),
+        supported: false,
+        comparisons,
+    }
 }
 
 fn attrition(study: &Study, counted: &[&ParticipantResult]) -> Vec<AttritionRow> {
@@ -291,6 +386,7 @@ pub fn ratio_model(study: &Study, completers: &[&ParticipantResult]) -> Option<M
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::analysis::inference::holm;
 
     fn person(id: i64, condition: &str, stage: &str, active: bool, ratios: &[f64]) -> ParticipantResult {
         let configurations = ["divide_by_kind", "robot_leads", "human_solo", "robot_solo"];
@@ -310,7 +406,8 @@ mod tests {
                 .map(|(i, &r)| RoundResult { position: i, configuration: configurations[(i + id as usize) % 4].into(), performance_ratio: r })
                 .collect(),
             strategy_correct: vec![true; ratios.len()],
-            scales: if FINISHED_STAGES.contains(&stage) { [("learning".to_string(), 5.0 + id as f64 % 3.0)].into() } else { BTreeMap::new() },
+            scales: if FINISHED_STAGES.contains(&stage) { [("teacher_confidence".to_string(), 5.0 + id as f64 % 3.0)].into() } else { BTreeMap::new() },
+            items: BTreeMap::new(),
         }
     }
 
@@ -337,13 +434,15 @@ mod tests {
         let explicit = row("explicit");
         assert_eq!((explicit.started, explicit.in_progress, explicit.finished), (2, 1, 1));
         assert_eq!(r.partial.iter().map(|p| (p.code.as_str(), p.rounds_finished, p.active)).collect::<Vec<_>>(), [("P3", 2, false), ("P4", 0, true)]);
-        // H1 and H3 count the same people.
-        assert_eq!(r.hypotheses[0].groups.iter().map(|g| g.1.n).collect::<Vec<_>>(), [2, 1]);
-        assert_eq!(r.hypotheses[2].groups.iter().map(|g| g.1.n).collect::<Vec<_>>(), [2, 1]);
+        // H1 and H3 count the same people, by condition in the declaration's order.
+        let groups = |h: &Hypothesis| h.groups.iter().map(|g| (g.0.clone(), g.1.n)).collect::<Vec<_>>();
+        let want: Vec<(String, usize)> = [("easy", 2), ("medium", 0), ("hard", 0), ("explicit", 1)].map(|(c, n)| (c.to_string(), n)).into();
+        assert_eq!(groups(&r.hypotheses[0]), want);
+        assert_eq!(groups(&r.hypotheses[2]), want);
     }
 
     #[test]
-    fn hypotheses_are_one_sided_with_holm_and_the_model_has_the_designed_terms() {
+    fn declared_hypotheses_are_one_sided_contrasts_with_the_declared_correction_and_the_model_has_the_designed_terms() {
         let study = Study::parse(include_str!("../../study.toml")).unwrap();
         let mut people = Vec::new();
         let mut id = 0;
@@ -355,16 +454,33 @@ mod tests {
             }
         }
         let r = results(&study, &people, SimulatedFilter::Exclude);
+        assert_eq!(r.hypotheses.iter().map(|h| h.id.as_str()).collect::<Vec<_>>(), ["H1", "H2", "H3"]);
         let h1 = r.hypotheses[0].primary.unwrap();
         // Explicit is better here: the wrong direction for H1, and said so.
         assert!(!h1.as_predicted && h1.p_one_sided > 0.5);
         assert_eq!(r.hypotheses[0].verdict(), "opposite to the prediction");
-        let h2 = r.hypotheses[1].primary.unwrap();
-        assert!(h2.as_predicted && h2.estimate > 0.0);
+        // H1's estimate: the equally weighted mean of the three demonstration means minus explicit's.
+        let cond_mean = |c: &str| r.conditions.iter().find(|x| x.condition == c).unwrap().performance_ratio.mean.unwrap();
+        let want = (cond_mean("easy") + cond_mean("medium") + cond_mean("hard")) / 3.0 - cond_mean("explicit");
+        assert!((h1.estimate - want).abs() < 1e-12, "{} vs {want}", h1.estimate);
+        // H2 against each of medium and hard: two one-sided comparisons, p the larger.
+        let h2 = &r.hypotheses[1];
+        assert_eq!(h2.comparisons.iter().map(|c| c.test.as_str()).collect::<Vec<_>>(), ["easy > medium", "easy > hard"]);
+        let ps: Vec<f64> = h2.comparisons.iter().map(|c| c.contrast.unwrap().p_one_sided).collect();
+        assert_eq!(h2.primary.unwrap().p_one_sided, ps[0].max(ps[1]));
+        assert!(h2.primary.unwrap().as_predicted && ps[0] > ps[1], "easy is nearer medium than hard");
+        assert!((h2.comparisons[0].contrast.unwrap().estimate - (cond_mean("easy") - cond_mean("medium"))).abs() < 1e-12);
+        assert_eq!(h2.comparisons[0].effect.unwrap().kind, "hedges_g");
+        assert_eq!(r.hypotheses[0].comparisons[0].effect.unwrap().kind, "standardised_contrast");
         let ps: Vec<f64> = r.hypotheses.iter().filter_map(|h| h.primary).map(|t| t.p_one_sided).collect();
         let adjusted = holm(&ps);
-        let got: Vec<f64> = r.hypotheses.iter().filter_map(|h| h.primary).map(|t| t.p_holm.unwrap()).collect();
+        let got: Vec<f64> = r.hypotheses.iter().filter_map(|h| h.primary).map(|t| t.p_adjusted.unwrap()).collect();
         assert_eq!(got, adjusted);
+        // Bonferroni when the study says so.
+        let bonferroni = Study::parse(&include_str!("../../study.toml").replace("correction = \"holm\"", "correction = \"bonferroni\"")).unwrap();
+        let b = results(&bonferroni, &people, SimulatedFilter::Exclude);
+        let got: Vec<f64> = b.hypotheses.iter().filter_map(|h| h.primary).map(|t| t.p_adjusted.unwrap()).collect();
+        assert_eq!(got, ps.iter().map(|p| (p * 3.0).min(1.0)).collect::<Vec<_>>());
         let m = r.model.unwrap();
         let terms: Vec<&str> = m.fixed.iter().map(|f| f.term.as_str()).collect();
         assert_eq!(

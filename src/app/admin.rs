@@ -114,7 +114,9 @@ pub fn summary_of(s: &Context, participants: &[ParticipantRow], records: &[Parti
         }
         let count = |st: &str| members.iter().filter(|p| status(p, &since) == st).count();
         counted.push(all.iter().filter(|p| p.phase == balance_phase && status(p, &since) != "abandoned").count());
-        let included: Vec<&ParticipantResult> = records.iter().filter(|r| r.condition == c.name && !r.excluded && filter.keeps(r.simulated)).collect();
+        // The condition means are of finishers, as on the analysis page: a participant who stopped
+        // after one round would weigh as much as one who played every round.
+        let included: Vec<&ParticipantResult> = records.iter().filter(|r| r.condition == c.name && !r.excluded && r.finished() && filter.keeps(r.simulated)).collect();
         let per_participant: Vec<f64> = included.iter().filter_map(|r| r.mean_ratio()).collect();
         let accuracy: Vec<f64> = included.iter().filter_map(|r| r.accuracy()).collect();
         out.push(ConditionSummary {
@@ -177,6 +179,7 @@ pub async fn participants_and_results(s: &Context, q: &FilterQuery) -> AppResult
                 rounds: vec![],
                 strategy_correct: vec![],
                 scales: BTreeMap::new(),
+                items: BTreeMap::new(),
             };
             (p.id, record)
         })
@@ -196,6 +199,9 @@ pub async fn participants_and_results(s: &Context, q: &FilterQuery) -> AppResult
     let mut sums: HashMap<(i64, String), (f64, f64)> = HashMap::new();
     for a in &answers {
         if let Some(item) = s.study.survey.items.iter().find(|i| i.id == a.item_id) {
+            if let Some(p) = by_id.get_mut(&a.participant_id) {
+                p.items.insert(item.id.clone(), s.study.survey.scored(item, a.value) as f64);
+            }
             let e = sums.entry((a.participant_id, item.scale.clone())).or_default();
             e.0 += s.study.survey.scored(item, a.value) as f64;
             e.1 += 1.0;

@@ -37,11 +37,12 @@ pub struct ServeArgs {
     pub sync: String,
     /// Register a changed study file as a new version in this database (else `serve`
     /// refuses a database whose participants ran another version, with status 2).
-    #[arg(long, env = "COTEACH_NEW_VERSION")]
+    /// The variable takes 1/0, true/false, yes/no (on/off).
+    #[arg(long, env = "COTEACH_NEW_VERSION", value_parser = clap::builder::BoolishValueParser::new())]
     pub new_version: bool,
     /// Behind a reverse proxy: rate limits use the client address it forwards
     /// (last X-Forwarded-For entry, or Forwarded: for=). Never set this without one.
-    #[arg(long, env = "COTEACH_TRUST_PROXY")]
+    #[arg(long, env = "COTEACH_TRUST_PROXY", value_parser = clap::builder::BoolishValueParser::new())]
     pub trust_proxy: bool,
     /// Requests handled at once; beyond, a request waits at most --queue-wait-ms, then 503.
     #[arg(long, env = "COTEACH_MAX_IN_FLIGHT", default_value_t = crate::web::overload::DEFAULT_MAX_IN_FLIGHT)]

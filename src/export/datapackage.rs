@@ -17,6 +17,18 @@ pub struct DataPackage {
     pub description: String,
     pub created: String,
     pub resources: Vec<Resource>,
+    /// The study's declared hypotheses and their analysis plan (a custom property, which the
+    /// Data Package standard allows): the shipped scripts test exactly these.
+    pub analysis: DeclaredAnalysis,
+}
+
+#[derive(Debug, Serialize)]
+pub struct DeclaredAnalysis {
+    pub alpha: f64,
+    pub correction: &'static str,
+    /// False when the study file declares none and these are the paper's H1-H3.
+    pub declared: bool,
+    pub hypotheses: Vec<crate::study::plan::Hypothesis>,
 }
 
 #[derive(Debug, Serialize)]
@@ -139,6 +151,12 @@ impl Exporter<'_> {
                     .into(),
             created: crate::store::now(),
             resources,
+            analysis: DeclaredAnalysis {
+                alpha: self.study.analysis.alpha,
+                correction: self.study.analysis.correction.word(),
+                declared: self.study.hypotheses_declared,
+                hypotheses: self.study.hypotheses.clone(),
+            },
         }
     }
 

@@ -182,8 +182,10 @@ fn text(s: &str) -> String {
 fn opt_text(s: &Option<String>) -> String {
     s.as_deref().map(neutralise).unwrap_or_else(|| "NA".into())
 }
+/// Full precision (the shortest text that reads back as the same number): a rank test on
+/// the CSV must find the ties the server finds in the database.
 fn num(x: f64) -> String {
-    if x.is_finite() { format!("{}", (x * 1e9).round() / 1e9) } else { "NA".into() }
+    if x.is_finite() { format!("{x}") } else { "NA".into() }
 }
 fn opt_num(x: Option<f64>) -> String {
     x.map(num).unwrap_or_else(|| "NA".into())

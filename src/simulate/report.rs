@@ -2,9 +2,10 @@
 
 use super::driver::{ParticipantOutcome, RunReport};
 use crate::analysis::descriptive::{Descriptive, describe, mean, percentile};
-use crate::analysis::inference::{cohens_d, welch_difference};
+use crate::analysis::inference::{cohens_d, contrast};
 use crate::analysis::power::{n_per_condition, n_per_group};
 use crate::study::Study;
+use crate::study::plan::{Hypothesis as Declared, Measure};
 use std::fmt::Write as _;
 
 fn interval(d: &Descriptive) -> String {
@@ -91,11 +92,13 @@ pub fn prediction_table(study: &Study, run: &RunReport, seed: u64) -> String {
         out += &power_line("performance ratio", &a, &get(&a, ParticipantOutcome::mean_ratio), &b, &get(&b, ParticipantOutcome::mean_ratio));
         out += &power_line("strategy accuracy", &a, &get(&a, ParticipantOutcome::accuracy), &b, &get(&b, ParticipantOutcome::accuracy));
     }
-    let [h1, h2, h3] = hypotheses(study, &run.outcomes);
-    let _ = writeln!(out, "hypotheses (sign: + as hypothesised, - opposite, ? interval includes 0; difference with its 95 % Welch interval; n per condition for 80 % power):");
-    let _ = writeln!(out, "  H1 demonstrations > explicit, performance ratio: {}", prediction_cell(&h1));
-    let _ = writeln!(out, "  H2 easy > medium and > hard, performance ratio:  {}", prediction_cell(&h2));
-    let _ = writeln!(out, "  H3 demonstrations > explicit, learning scale:    {}", prediction_cell(&h3));
+    let _ = writeln!(
+        out,
+        "hypotheses (sign: + as hypothesised, - opposite, ? interval includes 0; difference of condition means with its 95 % Welch-type interval; n per condition for 80 % power):"
+    );
+    for (h, (_, p)) in study.hypotheses.iter().zip(hypotheses(study, &run.outcomes)) {
+        let _ = writeln!(out, "  {} {}, {}: {}", h.id, h.test_text(), h.measure.describe(), prediction_cell(&p));
+    }
     out
 }
 
@@ -137,8 +140,7 @@ pub fn timing(run: &RunReport) -> String {
 /// A participant's score on the `learning` scale (reverse items turned), the scale the
 /// dashboard's H3 test uses; `None` when the study has no such items.
 pub fn learning_score(study: &Study, o: &ParticipantOutcome) -> Option<f64> {
-    let scored: Vec<f64> = study.survey.items.iter().filter(|i| i.scale == "learning").filter_map(|i| o.survey.get(&i.id).map(|&raw| study.survey.scored(i, raw) as f64)).collect();
-    mean(&scored)
+    scale_score(study, "learning", o)
 }
 
 /// One hypothesis as a run predicts it.
@@ -162,55 +164,77 @@ fn sign_of(diff: Option<(f64, f64, f64)>) -> &'static str {
     }
 }
 
-/// `a` (pooling `pooled` conditions) against `b` (one condition).
-fn compare(a: &[f64], b: &[f64], pooled: usize) -> Prediction {
-    let difference = welch_difference(a, b);
-    let per_condition = cohens_d(a, b).and_then(|d| if d.is_infinite() { Some(2) } else { n_per_condition(d, pooled, 0.05, 0.8, 1_000_000) });
+/// A participant's value of a hypothesis's measure, as the server computes it from the same
+/// answers (scale means of the scored items).
+pub fn measure_of(study: &Study, measure: &Measure, o: &ParticipantOutcome) -> Option<f64> {
+    match measure {
+        Measure::PerformanceRatio => Some(o.mean_ratio()),
+        Measure::StrategyAccuracy => Some(o.accuracy()),
+        Measure::Scales(scales) => {
+            let means: Option<Vec<f64>> = scales.iter().map(|s| scale_score(study, s, o)).collect();
+            means.and_then(|m| mean(&m))
+        }
+    }
+}
+
+/// A participant's mean on one scale (reverse items turned); `None` when they answered none.
+pub fn scale_score(study: &Study, scale: &str, o: &ParticipantOutcome) -> Option<f64> {
+    let scored: Vec<f64> = study.survey.items.iter().filter(|i| i.scale == scale).filter_map(|i| o.survey.get(&i.id).map(|&raw| study.survey.scored(i, raw) as f64)).collect();
+    mean(&scored)
+}
+
+/// One comparison of a declared hypothesis: the contrast of equally weighted condition means
+/// with its 95 % Welch-type interval, and the participants per condition for 80 % power at
+/// the effect of the two sides pooled.
+fn compare(study: &Study, h: &Declared, group: &[String], outcomes: &[ParticipantOutcome]) -> Prediction {
+    let values = |c: &str| -> Vec<f64> { outcomes.iter().filter(|o| o.condition == c).filter_map(|o| measure_of(study, &h.measure, o)).collect() };
+    let mut weights: Vec<(&String, f64)> = h.better.iter().map(|c| (c, 1.0 / h.better.len() as f64)).collect();
+    weights.extend(group.iter().map(|c| (c, -1.0 / group.len() as f64)));
+    let groups: Vec<Vec<f64>> = weights.iter().map(|(c, _)| values(c)).collect();
+    let refs: Vec<&[f64]> = groups.iter().map(|g| g.as_slice()).collect();
+    let c: Vec<f64> = weights.iter().map(|(_, w)| *w).collect();
+    let difference = if refs.iter().any(|g| g.len() < 2) {
+        None
+    } else {
+        match contrast(&refs, &c) {
+            Some(t) => Some((t.estimate, t.ci_low, t.ci_high)),
+            // Without spread the difference is exact: its interval is the point.
+            None => {
+                let d: Option<f64> = refs.iter().zip(&c).map(|(g, w)| mean(g).map(|m| w * m)).sum();
+                d.map(|d| (d, d, d))
+            }
+        }
+    };
+    let pooled = |side: &[String]| -> Vec<f64> { side.iter().flat_map(|c| values(c)).collect() };
+    let (a, b) = (pooled(&h.better), pooled(group));
+    let per_condition = cohens_d(&a, &b).and_then(|d| if d.is_infinite() { Some(2) } else { n_per_condition(d, h.better.len().max(group.len()), 0.05, 0.8, 1_000_000) });
     Prediction { sign: sign_of(difference), difference, per_condition }
 }
 
-/// H1 (demonstrations > explicit, performance ratio), H2 (the easiest demonstration condition >
-/// each other demonstration condition, performance ratio; both comparisons must agree, and the
-/// participants needed are those of the harder one) and H3 (demonstrations > explicit,
-/// learning scale).
-pub fn hypotheses(study: &Study, outcomes: &[ParticipantOutcome]) -> [Prediction; 3] {
-    let mut demo: Vec<&crate::study::Condition> = study.conditions.iter().filter(|c| !c.is_explicit()).collect();
-    demo.sort_by_key(|c| c.complexity());
-    let explicit = study.conditions.iter().find(|c| c.is_explicit());
-    let of =
-        |names: &[&str], f: &dyn Fn(&ParticipantOutcome) -> Option<f64>| -> Vec<f64> { outcomes.iter().filter(|o| names.contains(&o.condition.as_str())).filter_map(f).collect() };
-    let demo_names: Vec<&str> = demo.iter().map(|c| c.name.as_str()).collect();
-    let ratio = |o: &ParticipantOutcome| Some(o.mean_ratio());
-    let learning = |o: &ParticipantOutcome| learning_score(study, o);
-    let na = Prediction { sign: "n/a", difference: None, per_condition: None };
-    let (h1, h3) = match explicit {
-        Some(e) => {
-            let ex = [e.name.as_str()];
-            (compare(&of(&demo_names, &ratio), &of(&ex, &ratio), demo.len()), compare(&of(&demo_names, &learning), &of(&ex, &learning), demo.len()))
-        }
-        None => (na.clone(), na.clone()),
-    };
-    let h2 = match demo.split_first() {
-        Some((easy, rest)) if !rest.is_empty() => {
-            let e = of(&[easy.name.as_str()], &ratio);
-            let parts: Vec<Prediction> = rest.iter().map(|c| compare(&e, &of(&[c.name.as_str()], &ratio), 1)).collect();
+/// The study's declared hypotheses as a run predicts them, in the study file's order. With
+/// several comparisons (`than_each`) all must agree on the sign, the difference shown is the
+/// smallest and the participants needed are those of the hardest comparison.
+pub fn hypotheses(study: &Study, outcomes: &[ParticipantOutcome]) -> Vec<(String, Prediction)> {
+    study
+        .hypotheses
+        .iter()
+        .map(|h| {
+            let parts: Vec<Prediction> = h.than.iter().map(|g| compare(study, h, g, outcomes)).collect();
             let signs: Vec<&str> = parts.iter().map(|p| p.sign).collect();
-            let sign = if signs.iter().all(|s| *s == "+") {
+            let sign = if signs.contains(&"n/a") || signs.is_empty() {
+                "n/a"
+            } else if signs.iter().all(|s| *s == "+") {
                 "+"
             } else if signs.iter().all(|s| *s == "-") {
                 "-"
-            } else if signs.contains(&"n/a") {
-                "n/a"
             } else {
                 "?"
             };
             let difference = parts.iter().filter_map(|p| p.difference).min_by(|a, b| a.0.total_cmp(&b.0));
             let per_condition = if parts.iter().all(|p| p.per_condition.is_some()) { parts.iter().filter_map(|p| p.per_condition).max() } else { None };
-            Prediction { sign, difference, per_condition }
-        }
-        _ => na,
-    };
-    [h1, h2, h3]
+            (h.id.clone(), Prediction { sign, difference, per_condition })
+        })
+        .collect()
 }
 
 fn prediction_cell(p: &Prediction) -> String {
@@ -255,15 +279,20 @@ pub fn sweep_table(study: &Study, points: &[SweepPoint], seed: u64) -> String {
         out,
         "hypotheses (sign: + as hypothesised, - opposite, ? interval includes 0; difference with its 95 % Welch interval; n = participants per condition for 80 % power, alpha 0.05 two-sided, at the observed effect):"
     );
-    let _ = writeln!(out, "  H1 demonstrations > explicit, performance; H2 easy > medium and > hard, performance (n: the larger of the two tests);");
-    let _ = writeln!(
-        out,
-        "  H3 demonstrations > explicit, learning scale (the explicit learner's confidence: the share of robot moves it foresaw, its weights being read, not inferred)"
-    );
-    let _ = writeln!(out, "  {:<3} {:<32} {:<36} {:<36} {:<36}", "#", "grid point", "H1", "H2", "H3");
+    for h in &study.hypotheses {
+        let _ = writeln!(out, "  {}: {}, {} (several comparisons: n of the hardest)", h.id, h.test_text(), h.measure.describe());
+    }
+    let _ = write!(out, "  {:<3} {:<32}", "#", "grid point");
+    for h in &study.hypotheses {
+        let _ = write!(out, " {:<36}", h.id);
+    }
+    out.push('\n');
     for (i, p) in points.iter().enumerate() {
-        let [h1, h2, h3] = hypotheses(study, &p.run.outcomes);
-        let _ = writeln!(out, "  {:<3} {:<32} {:<36} {:<36} {:<36}", i + 1, p.label, prediction_cell(&h1), prediction_cell(&h2), prediction_cell(&h3));
+        let _ = write!(out, "  {:<3} {:<32}", i + 1, p.label);
+        for (_, h) in hypotheses(study, &p.run.outcomes) {
+            let _ = write!(out, " {:<36}", prediction_cell(&h));
+        }
+        out.push('\n');
     }
     out
 }

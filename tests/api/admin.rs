@@ -12,6 +12,15 @@ async fn the_summary_counts_participants_and_their_performance() {
         if i < 3 {
             run_participant(&c, &app.study, if i == 0 { Play::Greedy } else { Play::Optimal }).await;
             done.push(v["condition"].as_str().unwrap().to_string());
+        } else {
+            // Stops after one round game, played badly: not a finisher, so not in the means.
+            finish_practice(&c, &app.study).await;
+            let (_, me) = c.call(Call::Me).await;
+            let cfg = me["rounds"][0]["configuration"].as_str().unwrap().to_string();
+            watch_teaching(&c, 0).await;
+            let (st, g) = c.call(Call::StartGame(Game::Round(0))).await;
+            assert_eq!(st, StatusCode::OK, "{g}");
+            play_game(&c, &app.study, Game::Round(0), &cfg, Play::Greedy).await;
         }
     }
     let admin = app.client(Some(ADMIN_TOKEN));
@@ -25,13 +34,13 @@ async fn the_summary_counts_participants_and_their_performance() {
     let active: u64 = conds.iter().map(|c| c["active"].as_u64().unwrap()).sum();
     assert_eq!((total, completed, active), (5, 3, 2));
     assert!(s["balance"]["spread"].as_u64().unwrap() <= 1);
-    // The ratios the summary reports are those of the stored games.
+    // The ratios the summary reports are those of the finishers' stored games.
     let db = app.db().await;
     for c in conds {
         let name = c["condition"].as_str().unwrap();
         let ratios: Vec<f64> = sqlx::query_scalar(
             "SELECT AVG(g.performance_ratio) FROM games g JOIN participants p ON p.id = g.participant_id
-             WHERE p.condition = ? AND g.round >= 0 AND g.performance_ratio IS NOT NULL GROUP BY p.id",
+             WHERE p.condition = ? AND p.stage IN ('completion', 'done') AND g.round >= 0 AND g.performance_ratio IS NOT NULL GROUP BY p.id",
         )
         .bind(name)
         .fetch_all(&db)

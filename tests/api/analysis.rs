@@ -37,7 +37,7 @@ async fn results_use_completers_and_list_the_partial_participants_apart() {
     for h in r["hypotheses"].as_array().unwrap() {
         assert!(h["test"].as_str().unwrap().contains("one-sided"), "{h}");
         if let Some(p) = h["primary"].as_object() {
-            assert!(p["p_holm"].as_f64().unwrap() >= p["p_one_sided"].as_f64().unwrap());
+            assert!(p["p_adjusted"].as_f64().unwrap() >= p["p_one_sided"].as_f64().unwrap());
         }
     }
     let model = &r["model"];

@@ -24,6 +24,8 @@ fn same_descriptive(script: &Value, server: &Value, what: &str) {
 
 fn compare(script: &Value, server: &Value, who: &str) {
     assert_eq!(script["n"], server["n"], "{who}: completers");
+    let (ha, hb) = (script["hypotheses"].as_array().unwrap(), server["hypotheses"].as_array().unwrap());
+    assert_eq!(ha.len(), hb.len(), "{who}: the declared hypotheses");
     for (a, b) in script["conditions"].as_array().unwrap().iter().zip(server["conditions"].as_array().unwrap()) {
         assert_eq!(a["condition"], b["condition"], "{who}: condition order");
         let c = b["condition"].as_str().unwrap();
@@ -42,20 +44,41 @@ fn compare(script: &Value, server: &Value, who: &str) {
         }
         assert_eq!(a["primary"].is_null(), b["primary"].is_null(), "{who} {id}: primary test");
         if !b["primary"].is_null() {
-            for k in ["estimate", "ci_low", "ci_high", "t", "df", "p_one_sided", "p_holm"] {
+            for k in ["estimate", "ci_low", "ci_high", "t", "df", "p_one_sided", "p_adjusted"] {
                 close(&a["primary"][k], &b["primary"][k], 1e-6, &format!("{who} {id} primary {k}"));
             }
             assert_eq!(a["primary"]["as_predicted"], b["primary"]["as_predicted"]);
         }
-        for (test, keys) in [
-            ("two_groups", &["welch_t", "welch_df", "welch_p", "hedges_g", "mann_whitney_u", "mann_whitney_p", "rank_biserial"][..]),
-            ("many_groups", &["anova_f", "anova_p", "eta_squared", "kruskal_h", "kruskal_p", "epsilon_squared"][..]),
-        ] {
-            assert_eq!(a[test].is_null(), b[test].is_null(), "{who} {id}: {test}");
-            for k in keys {
-                if !b[test].is_null() {
-                    close(&a[test][k], &b[test][k], 1e-6, &format!("{who} {id} {test}.{k}"));
+        assert_eq!(a["supported"], b["supported"], "{who} {id}: supported");
+        let (ca, cb) = (a["comparisons"].as_array().unwrap(), b["comparisons"].as_array().unwrap());
+        assert_eq!(ca.len(), cb.len(), "{who} {id}: comparisons");
+        for (x, y) in ca.iter().zip(cb) {
+            let test = y["test"].as_str().unwrap();
+            assert_eq!(x["test"], y["test"], "{who} {id}");
+            let (wa, wb) = (x["weights"].as_array().unwrap(), y["weights"].as_array().unwrap());
+            assert_eq!(wa.len(), wb.len(), "{who} {id} {test}: weights");
+            for (u, v) in wa.iter().zip(wb) {
+                assert_eq!(u[0], v[0], "{who} {id} {test}: weighted condition");
+                close(&u[1], &v[1], 1e-12, &format!("{who} {id} {test}: weight"));
+            }
+            for (part, keys) in [
+                ("contrast", &["estimate", "ci_low", "ci_high", "t", "df", "p_one_sided"][..]),
+                ("effect", &["estimate", "se", "ci_low", "ci_high", "df"][..]),
+                ("two_groups", &["welch_t", "welch_df", "welch_p", "hedges_g", "mann_whitney_u", "mann_whitney_p", "rank_biserial"][..]),
+            ] {
+                assert_eq!(x[part].is_null(), y[part].is_null(), "{who} {id} {test}: {part}");
+                for k in keys {
+                    if !y[part].is_null() {
+                        close(&x[part][k], &y[part][k], 1e-6, &format!("{who} {id} {test} {part}.{k}"));
+                    }
                 }
+            }
+            assert_eq!(x["effect"]["kind"], y["effect"]["kind"], "{who} {id} {test}");
+        }
+        assert_eq!(a["many_groups"].is_null(), b["many_groups"].is_null(), "{who} {id}: many_groups");
+        if !b["many_groups"].is_null() {
+            for k in ["anova_f", "anova_p", "eta_squared", "kruskal_h", "kruskal_p", "epsilon_squared"] {
+                close(&a["many_groups"][k], &b["many_groups"][k], 1e-6, &format!("{who} {id} many_groups.{k}"));
             }
         }
     }
@@ -71,6 +94,13 @@ fn compare(script: &Value, server: &Value, who: &str) {
         for k in ["estimate", "se", "ci_low", "ci_high"] {
             close(&fa[k], &fb[k], 1e-4, &format!("{who} model {term}.{k}"));
         }
+        // Satterthwaite's df as lmerTest computes them (R only; statsmodels has none).
+        if who == "analysis.R" {
+            assert_eq!(fa["df"].is_null(), fb["df"].is_null(), "{who} model {term}.df: {} vs {}", fa["df"], fb["df"]);
+            for k in ["df", "p_satterthwaite"] {
+                close(&fa[k], &fb[k], 1e-4, &format!("{who} model {term}.{k}"));
+            }
+        }
     }
     for k in ["tau2", "sigma2", "icc"] {
         close(&ma[k], &mb[k], 1e-4, &format!("{who} model {k}"));
@@ -84,7 +114,7 @@ async fn scripts_agree_with_the_server(app: &TestApp, simulated: &str) -> Value 
     let (_, server) = admin.get(&format!("/api/v1/admin/results?simulated={simulated}")).await;
     let dir = tempfile::tempdir().unwrap();
     let http = reqwest::Client::new();
-    for name in ["participants.csv", "rounds.csv", "survey.csv", "analysis.py", "analysis.R"] {
+    for name in ["participants.csv", "rounds.csv", "survey.csv", "datapackage.json", "analysis.py", "analysis.R"] {
         let r = http.get(format!("{}/admin/export/{name}?simulated=include", app.base)).bearer_auth(ADMIN_TOKEN).send().await.unwrap();
         assert_eq!(r.status(), 200, "{name}");
         std::fs::write(dir.path().join(name), r.bytes().await.unwrap()).unwrap();

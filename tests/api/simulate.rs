@@ -226,12 +226,16 @@ fn sweep_through_the_api_repeats_and_varies_only_what_its_parameters_touch() {
         let block = table.split(&format!("[{}] ", i + 1)).nth(1).unwrap();
         let easy_line = block.lines().find(|l| l.trim_start().starts_with("easy")).unwrap();
         assert!(easy_line.contains(&format!("{mean:.3} [")), "point {}: {easy_line} vs {mean:.3}", i + 1);
-        let [h1, h2, h3] = hypotheses(&study, &run.outcomes);
-        for h in [&h1, &h2, &h3] {
+        let predicted = hypotheses(&study, &run.outcomes);
+        assert_eq!(predicted.iter().map(|(id, _)| id.as_str()).collect::<Vec<_>>(), ["H1", "H2", "H3"], "the study file's hypotheses, in its order");
+        for (_, h) in &predicted {
             assert!(["+", "-", "?", "n/a"].contains(&h.sign));
         }
+        let h1 = &predicted[0].1;
         let demo: Vec<f64> = run.outcomes.iter().filter(|o| o.condition != "explicit").map(|o| o.mean_ratio()).collect();
         let expl: Vec<f64> = run.outcomes.iter().filter(|o| o.condition == "explicit").map(|o| o.mean_ratio()).collect();
+        // Two participants a condition: the equally weighted mean of the condition means is the
+        // mean of the demonstration participants.
         let diff = demo.iter().sum::<f64>() / demo.len() as f64 - expl.iter().sum::<f64>() / expl.len() as f64;
         assert!((h1.difference.unwrap().0 - diff).abs() < 1e-12, "H1 difference of point {}", i + 1);
     }

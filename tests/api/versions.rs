@@ -56,6 +56,33 @@ async fn a_changed_study_file_is_refused_and_new_version_accepted() {
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains(&format!("survey item {item}: text")) && stderr.contains("--new-version"), "{stderr}");
+    // COTEACH_NEW_VERSION takes 1/0, true/false, yes/no: a false value refuses as above, a
+    // true one gets past the flags (here to a study file that is not there).
+    let serve_with = |value: &str, study: &std::path::Path| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_coteach"))
+            .args(["serve", "--bind", "127.0.0.1:0", "--admin-token", ADMIN_TOKEN])
+            .arg("--db")
+            .arg(app.db_path())
+            .arg("--study")
+            .arg(study)
+            .arg("--bundle")
+            .arg(app.dir.path().join("changed.json"))
+            .env("COTEACH_NEW_VERSION", value)
+            .output()
+            .unwrap()
+    };
+    for value in ["0", "false", "no"] {
+        let out = serve_with(value, &changed);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{value}: {stderr}");
+        assert!(stderr.contains(&format!("survey item {item}: text")), "COTEACH_NEW_VERSION={value}: {stderr}");
+    }
+    let missing = app.dir.path().join("no-such-study.toml");
+    for value in ["1", "true", "yes"] {
+        let out = serve_with(value, &missing);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && !stderr.contains("invalid value") && stderr.contains("no-such-study.toml"), "COTEACH_NEW_VERSION={value}: {stderr}");
+    }
 
     // --new-version registers the new version in the same database.
     config.new_version = true;

@@ -2,19 +2,21 @@
 # The analysis of a coteach study, from its exported CSV files.
 #
 # Prints what the server's analysis page shows: the descriptive table by condition with 95%
-# intervals, H1-H3 one-sided in the paper's direction with Holm's adjustment, the robustness
+# intervals, the study's declared hypotheses (read from datapackage.json) one-sided in their
+# declared direction with the declared correction and effect sizes, the robustness
 # checks (Welch, Mann-Whitney U, ANOVA, Kruskal-Wallis) and the primary linear mixed model
 #     performance_ratio ~ condition + configuration + position + (1 | participant)
-# fitted by REML with lme4. The unit of H1-H3 is the participant; only completers
+# fitted by REML with lme4. The unit of the hypotheses is the participant; only completers
 # (participants who finished every round and the questionnaire, stage `completion` or
 # `done`) and no excluded participant count, as on the server.
 #
 #     Rscript analysis.R EXPORT_DIR [--simulated exclude|include|only] [--json]
 #
-# Needs lme4 (and jsonlite for --json): install.packages(c("lme4", "jsonlite")), or on
-# Debian apt-get install r-cran-lme4 r-cran-jsonlite.
+# Needs lme4, lmerTest and jsonlite: install.packages(c("lme4", "lmerTest", "jsonlite")), or
+# on Debian apt-get install r-cran-lme4 r-cran-lmertest r-cran-jsonlite.
 
 suppressPackageStartupMessages(library(lme4))
+suppressPackageStartupMessages(library(lmerTest))
 
 args <- commandArgs(trailingOnly = TRUE)
 if (length(args) < 1) stop("usage: Rscript analysis.R EXPORT_DIR [--simulated exclude|include|only] [--json]")
@@ -59,7 +61,26 @@ contrast <- function(groups, c) {
   t <- est / sqrt(se2)
   half <- sqrt(se2) * qt(0.975, df)
   list(estimate = est, ci_low = est - half, ci_high = est + half, t = t, df = df,
-       p_one_sided = min(max(pt(t, df, lower.tail = FALSE), 0), 1), p_holm = NULL, as_predicted = est > 0)
+       p_one_sided = min(max(pt(t, df, lower.tail = FALSE), 0), 1), p_adjusted = NULL, as_predicted = est > 0)
+}
+
+# Hedges' g (one condition against one) or the standardised contrast: the contrast over the
+# pooled within-condition SD, times J = 1 - 3/(4 df - 1); 95% normal-approximation interval
+# with se = J sqrt(sum c^2/n + delta^2/(2 df)) (Hedges and Olkin).
+standardised_contrast <- function(groups, c) {
+  if (length(groups) != length(c) || any(sapply(groups, length) < 2)) return(NULL)
+  n <- sapply(groups, length)
+  psi <- sum(mapply(function(g, ci) ci * mean(g), groups, c))
+  df <- sum(n) - length(groups)
+  sd <- sqrt(sum(sapply(groups, function(g) (length(g) - 1) * var(g))) / df)
+  if (!(sd > 0)) return(NULL)
+  delta <- psi / sd
+  j <- 1 - 3 / (4 * df - 1)
+  se <- j * sqrt(sum(c^2 / n) + delta^2 / (2 * df))
+  g <- j * delta
+  z <- qnorm(0.975)
+  kind <- if (length(groups) == 2 && c[1] == 1 && c[2] == -1) "hedges_g" else "standardised_contrast"
+  list(kind = kind, estimate = g, se = se, ci_low = g - z * se, ci_high = g + z * se, df = df)
 }
 
 snap_ties <- function(v) {
@@ -159,20 +180,52 @@ result <- list(n = nrow(per), conditions = lapply(conditions, function(c) {
   list(condition = c, performance_ratio = describe(values(c, "ratio")), strategy_accuracy = describe(values(c, "accuracy")),
        scales = setNames(lapply(scales, function(s) describe(values(c, s))), scales))
 }))
-demo_vs_explicit <- function(id, column) {
-  a <- values(demos, column); b <- values("explicit", column)
-  list(id = id, groups = list(describe(a), describe(b)), primary = contrast(list(a, b), c(1, -1)),
-       two_groups = two_groups(a, b), many_groups = NULL)
+# The study's declared hypotheses and analysis plan, from datapackage.json.
+package <- jsonlite::fromJSON(file.path(directory, "datapackage.json"), simplifyVector = FALSE)
+if (!is.null(package$selection)) message("selection: ", jsonlite::toJSON(package$selection, auto_unbox = TRUE))
+plan <- package$analysis
+measure_values <- function(measure) {
+  if (measure$kind == "performance_ratio") return(per$ratio)
+  if (measure$kind == "strategy_accuracy") return(per$accuracy)
+  scales <- unlist(measure$scales)
+  if (!all(scales %in% names(per))) return(rep(NA_real_, nrow(per)))
+  rowMeans(as.matrix(per[, scales, drop = FALSE]))
 }
-h2_groups <- lapply(demos, function(c) values(c, "ratio"))
-weights <- if (length(demos) >= 2) c(1, rep(-1 / (length(demos) - 1), length(demos) - 1)) else numeric(0)
-h2 <- list(id = "H2", groups = lapply(h2_groups, describe), primary = if (length(demos) >= 2) contrast(h2_groups, weights) else NULL,
-           two_groups = NULL, many_groups = many_groups(h2_groups))
-hypotheses <- list(demo_vs_explicit("H1", "ratio"), h2, demo_vs_explicit("H3", "learning"))
+group_text <- function(g) if (length(g) == 1) g[[1]] else sprintf("mean(%s)", paste(g, collapse = ", "))
+# Each comparison a one-sided contrast of equally weighted condition means; with several
+# (than_each) an intersection-union test, the hypothesis's p the largest.
+test_hypothesis <- function(h) {
+  column <- measure_values(h$measure)
+  of <- function(cond) { v <- column[per$condition == cond]; v[!is.na(v)] }
+  better <- unlist(h$better)
+  names <- better
+  for (g in h$than) names <- c(names, setdiff(unlist(g), names))
+  data <- setNames(lapply(names, of), names)
+  comparisons <- lapply(h$than, function(g) {
+    g <- unlist(g)
+    conds <- c(better, g)
+    w <- c(rep(1 / length(better), length(better)), rep(-1 / length(g), length(g)))
+    gs <- unname(data[conds])
+    list(test = sprintf("%s > %s", group_text(better), group_text(g)), weights = mapply(function(cn, wi) list(cn, wi), conds, w, SIMPLIFY = FALSE, USE.NAMES = FALSE),
+         contrast = contrast(gs, w), effect = standardised_contrast(gs, w),
+         two_groups = two_groups(unlist(data[better], use.names = FALSE), unlist(data[g], use.names = FALSE)))
+  })
+  tests <- lapply(comparisons, function(x) x$contrast)
+  primary <- NULL
+  if (length(tests) > 0 && all(!sapply(tests, is.null))) primary <- tests[[which.max(sapply(tests, function(t) t$p_one_sided))]]
+  groups <- unname(data)
+  list(id = h$id, groups = lapply(groups, describe), comparisons = comparisons, primary = primary,
+       many_groups = if (length(groups) >= 3) many_groups(groups) else NULL, supported = FALSE)
+}
+hypotheses <- lapply(plan$hypotheses, test_hypothesis)
 tested <- which(!sapply(hypotheses, function(h) is.null(h$primary)))
 if (length(tested) > 0) {
-  adjusted <- p.adjust(sapply(hypotheses[tested], function(h) h$primary$p_one_sided), method = "holm")
-  for (i in seq_along(tested)) hypotheses[[tested[i]]]$primary$p_holm <- adjusted[i]
+  p <- sapply(hypotheses[tested], function(h) h$primary$p_one_sided)
+  adjusted <- if (plan$correction == "none") p else p.adjust(p, method = plan$correction)
+  for (i in seq_along(tested)) {
+    hypotheses[[tested[i]]]$primary$p_adjusted <- adjusted[i]
+    hypotheses[[tested[i]]]$supported <- hypotheses[[tested[i]]]$primary$as_predicted && adjusted[i] < plan$alpha
+  }
 }
 result$hypotheses <- hypotheses
 
@@ -183,7 +236,10 @@ present <- conditions[conditions %in% d$condition]
 d$condition <- factor(d$condition, levels = c(present[present == "explicit"], present[present != "explicit"]))
 d$configuration <- factor(d$configuration, levels = sort(unique(d$configuration), method = "radix"))
 d$position <- factor(d$position, levels = sort(unique(d$position)))
-fit <- lmer(ratio ~ condition + configuration + position + (1 | participant), data = d, REML = TRUE)
+fit <- lmerTest::lmer(ratio ~ condition + configuration + position + (1 | participant), data = d, REML = TRUE)
+# Satterthwaite's degrees of freedom (lmerTest); on the boundary (no participant variance)
+# the server reports none.
+coefs <- summary(fit, ddf = "Satterthwaite")$coefficients
 est <- fixef(fit)
 se <- sqrt(diag(as.matrix(vcov(fit))))
 vc <- as.data.frame(VarCorr(fit))
@@ -193,7 +249,8 @@ z975 <- qnorm(0.975)
 result$model <- list(n_observations = nrow(d), n_groups = length(unique(d$participant)),
   fixed = lapply(seq_along(est), function(i) list(term = names(est)[i], estimate = unname(est[i]), se = unname(se[i]),
     z = unname(est[i] / se[i]), p = 2 * pnorm(-abs(unname(est[i] / se[i]))),
-    ci_low = unname(est[i] - z975 * se[i]), ci_high = unname(est[i] + z975 * se[i]))),
+    ci_low = unname(est[i] - z975 * se[i]), ci_high = unname(est[i] + z975 * se[i]),
+    df = if (tau2 > 0) unname(coefs[i, "df"]) else NULL, p_satterthwaite = if (tau2 > 0) unname(coefs[i, "Pr(>|t|)"]) else NULL)),
   tau2 = tau2, sigma2 = sigma2, icc = tau2 / (tau2 + sigma2))
 
 if (as_json) {
@@ -208,9 +265,12 @@ if (as_json) {
   for (h in result$hypotheses) {
     p <- h$primary
     if (is.null(p)) { cat(sprintf("%s: not enough data\n", h$id)); next }
-    verdict <- if (!p$as_predicted) "opposite to the prediction" else if (p$p_holm < 0.05) "supported" else "not significant"
-    cat(sprintf("%s: estimate %.3f [%.3f, %.3f], t(%.1f) = %.3f, one-sided p = %.4f, Holm p = %.4f: %s\n",
-                h$id, p$estimate, p$ci_low, p$ci_high, p$df, p$t, p$p_one_sided, p$p_holm, verdict))
+    verdict <- if (!p$as_predicted) "opposite to the prediction" else if (h$supported) "supported" else "not significant"
+    for (c in h$comparisons) {
+      t <- c$contrast
+      cat(sprintf("  %s: estimate %.3f [%.3f, %.3f], t(%.1f) = %.3f, one-sided p = %.4f\n", c$test, t$estimate, t$ci_low, t$ci_high, t$df, t$t, t$p_one_sided))
+    }
+    cat(sprintf("%s: one-sided p = %.4f, adjusted p = %.4f: %s\n", h$id, p$p_one_sided, p$p_adjusted, verdict))
   }
   cat(sprintf("\nMixed model (REML), %d rounds of %d participants, ICC = %.3f\n", result$model$n_observations, result$model$n_groups, result$model$icc))
   print(summary(fit)$coefficients)

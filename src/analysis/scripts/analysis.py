@@ -2,10 +2,11 @@
 """The analysis of a coteach study, from its exported CSV files.
 
 Prints what the server's analysis page shows: the descriptive table by condition with 95%
-intervals, H1-H3 one-sided in the paper's direction with Holm's adjustment, the robustness
+intervals, the study's declared hypotheses (read from datapackage.json) one-sided in their
+declared direction with the declared correction and effect sizes, the robustness
 checks (Welch, Mann-Whitney U, ANOVA, Kruskal-Wallis) and the primary linear mixed model
     performance_ratio ~ condition + configuration + position + (1 | participant)
-fitted by REML. The unit of H1-H3 is the participant; only completers (participants who
+fitted by REML. The unit of the hypotheses is the participant; only completers (participants who
 finished every round and the questionnaire, stage `completion` or `done`) and no excluded
 participant count, as on the server.
 
@@ -72,7 +73,92 @@ def contrast(groups, c):
     t = est / se
     half = se * stats.t.ppf(0.975, df)
     return {"estimate": est, "ci_low": est - half, "ci_high": est + half, "t": t, "df": df,
-            "p_one_sided": float(min(max(stats.t.sf(t, df), 0.0), 1.0)), "p_holm": None, "as_predicted": bool(est > 0)}
+            "p_one_sided": float(min(max(stats.t.sf(t, df), 0.0), 1.0)), "p_adjusted": None, "as_predicted": bool(est > 0)}
+
+
+def adjust(correction, p):
+    if correction == "holm":
+        return holm(p)
+    if correction == "bonferroni":
+        return [min(1.0, x * len(p)) for x in p]
+    return list(p)
+
+
+def standardised_contrast(groups, c):
+    """Hedges' g (one condition against one) or the standardised contrast: the contrast over
+    the pooled within-condition SD, times J = 1 - 3/(4 df - 1); 95% normal-approximation
+    interval with se = J sqrt(sum c^2/n + delta^2/(2 df)) (Hedges and Olkin)."""
+    if len(groups) != len(c) or any(len(g) < 2 for g in groups):
+        return None
+    groups = [np.asarray(g, dtype=float) for g in groups]
+    psi = sum(ci * g.mean() for g, ci in zip(groups, c))
+    ss = sum((len(g) - 1) * g.var(ddof=1) for g in groups)
+    df = sum(len(g) for g in groups) - len(groups)
+    sd = math.sqrt(ss / df)
+    if not sd > 0:
+        return None
+    delta = psi / sd
+    j = 1 - 3 / (4 * df - 1)
+    se = j * math.sqrt(sum(ci * ci / len(g) for g, ci in zip(groups, c)) + delta * delta / (2 * df))
+    z = stats.norm.ppf(0.975)
+    g = j * delta
+    kind = "hedges_g" if len(groups) == 2 and c[0] == 1.0 and c[1] == -1.0 else "standardised_contrast"
+    return {"kind": kind, "estimate": g, "se": se, "ci_low": g - z * se, "ci_high": g + z * se, "df": float(df)}
+
+
+def declared(directory):
+    """The study's declared hypotheses and analysis plan, from datapackage.json."""
+    with open(f"{directory}/datapackage.json", encoding="utf-8") as f:
+        package = json.load(f)
+    if "selection" in package:
+        print(f"selection: {json.dumps(package['selection'])}", file=sys.stderr)
+    return package["analysis"]
+
+
+def measure_values(per, measure):
+    """Each participant's value of a hypothesis's measure (NaN when they have none)."""
+    if measure["kind"] == "performance_ratio":
+        return per["ratio"]
+    if measure["kind"] == "strategy_accuracy":
+        return per["accuracy"]
+    scales = measure["scales"]
+    if any(s not in per for s in scales):
+        return pd.Series(np.nan, index=per.index)
+    return per[scales].mean(axis=1, skipna=False)
+
+
+def group_text(g):
+    return g[0] if len(g) == 1 else f"mean({', '.join(g)})"
+
+
+def test_hypothesis(h, per):
+    """Each comparison a one-sided contrast of equally weighted condition means; with several
+    (than_each) an intersection-union test, the hypothesis's p the largest."""
+    column = measure_values(per, h["measure"])
+
+    def values(c):
+        v = column[per["condition"] == c]
+        return v.dropna().values
+
+    names = list(h["better"])
+    for g in h["than"]:
+        names += [c for c in g if c not in names]
+    data = {c: values(c) for c in names}
+    comparisons = []
+    for group in h["than"]:
+        weights = [(c, 1.0 / len(h["better"])) for c in h["better"]] + [(c, -1.0 / len(group)) for c in group]
+        gs = [data[c] for c, _ in weights]
+        cs = [w for _, w in weights]
+        pooled = lambda side: np.concatenate([data[c] for c in side]) if side else np.array([])
+        comparisons.append({"test": f"{group_text(h['better'])} > {group_text(group)}", "weights": [[c, w] for c, w in weights],
+                            "contrast": contrast(gs, cs), "effect": standardised_contrast(gs, cs),
+                            "two_groups": two_groups(pooled(h["better"]), pooled(group))})
+    primary = None
+    if comparisons and all(c["contrast"] for c in comparisons):
+        primary = dict(max((c["contrast"] for c in comparisons), key=lambda t: t["p_one_sided"]))
+    groups = [data[c] for c in names]
+    return {"id": h["id"], "groups": [describe(g) for g in groups], "comparisons": comparisons, "primary": primary,
+            "many_groups": many_groups(groups) if len(groups) >= 3 else None, "supported": False}
 
 
 def holm(p):
@@ -233,21 +319,12 @@ def analyse(directory, simulated):
         out["conditions"].append({"condition": c, "performance_ratio": describe(values(c, "ratio")),
                                   "strategy_accuracy": describe(values(c, "accuracy")),
                                   "scales": {s: describe(values(c, s)) for s in scales}})
-    demos = [c for c in conditions if c != "explicit"]
-
-    def demo_vs_explicit(hid, column):
-        a, b = values(demos, column), values("explicit", column)
-        return {"id": hid, "groups": [describe(a), describe(b)], "primary": contrast([a, b], [1.0, -1.0]),
-                "two_groups": two_groups(a, b), "many_groups": None}
-
-    h2_groups = [values(c, "ratio") for c in demos]
-    weights = [1.0] + [-1.0 / (len(demos) - 1)] * (len(demos) - 1) if len(demos) >= 2 else []
-    h2 = {"id": "H2", "groups": [describe(g) for g in h2_groups], "primary": contrast(h2_groups, weights) if len(demos) >= 2 else None,
-          "two_groups": None, "many_groups": many_groups(h2_groups)}
-    hypotheses = [demo_vs_explicit("H1", "ratio"), h2, demo_vs_explicit("H3", "learning")]
+    plan = declared(directory)
+    hypotheses = [test_hypothesis(h, per) for h in plan["hypotheses"]]
     tested = [h for h in hypotheses if h["primary"]]
-    for h, p in zip(tested, holm([h["primary"]["p_one_sided"] for h in tested])):
-        h["primary"]["p_holm"] = p
+    for h, p in zip(tested, adjust(plan["correction"], [h["primary"]["p_one_sided"] for h in tested])):
+        h["primary"]["p_adjusted"] = p
+        h["supported"] = bool(h["primary"]["as_predicted"] and p < plan["alpha"])
     out["hypotheses"] = hypotheses
     out["model"] = mixed_model(rounds, conditions)
     return out
@@ -269,9 +346,13 @@ def report(r):
         if p is None:
             print(f"{h['id']}: not enough data")
             continue
-        verdict = "opposite to the prediction" if not p["as_predicted"] else ("supported" if p["p_holm"] < 0.05 else "not significant")
-        print(f"{h['id']}: estimate {p['estimate']:.3f} [{p['ci_low']:.3f}, {p['ci_high']:.3f}], t({p['df']:.1f}) = {p['t']:.3f}, "
-              f"one-sided p = {p['p_one_sided']:.4f}, Holm p = {p['p_holm']:.4f}: {verdict}")
+        verdict = "opposite to the prediction" if not p["as_predicted"] else ("supported" if h["supported"] else "not significant")
+        for c in h["comparisons"]:
+            t, e = c["contrast"], c["effect"]
+            effect = f", {e['kind']} {e['estimate']:.3f} [{e['ci_low']:.3f}, {e['ci_high']:.3f}]" if e else ""
+            print(f"  {c['test']}: estimate {t['estimate']:.3f} [{t['ci_low']:.3f}, {t['ci_high']:.3f}], t({t['df']:.1f}) = {t['t']:.3f}, "
+                  f"one-sided p = {t['p_one_sided']:.4f}{effect}")
+        print(f"{h['id']}: one-sided p = {p['p_one_sided']:.4f}, adjusted p = {p['p_adjusted']:.4f}: {verdict}")
     m = r["model"]
     print(f"\nMixed model (REML), {m['n_observations']} rounds of {m['n_groups']} participants, ICC = {m['icc']:.3f}")
     for f in m["fixed"]:
@@ -286,7 +367,16 @@ def main():
     a = ap.parse_args()
     r = analyse(a.directory, a.simulated)
     if a.json:
-        json.dump(r, sys.stdout, indent=1, default=float)
+        # Infinity and NaN are not JSON: null, as the server writes them.
+        def finite(x):
+            if isinstance(x, dict):
+                return {k: finite(v) for k, v in x.items()}
+            if isinstance(x, (list, tuple)):
+                return [finite(v) for v in x]
+            if isinstance(x, (float, np.floating)):
+                return float(x) if math.isfinite(x) else None
+            return x
+        json.dump(finite(r), sys.stdout, indent=1, default=float)
         print()
     else:
         report(r)

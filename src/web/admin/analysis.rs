@@ -24,18 +24,28 @@ struct HypothesisView {
     claim: String,
     measure: String,
     groups: Vec<FigureRow>,
-    /// The one-sided test in the hypothesis's direction, then the robustness checks.
+    /// The declared test in words, its one-sided comparisons, the hypothesis's test, then the
+    /// robustness checks.
+    test: String,
+    comparisons: Vec<ComparisonRow>,
     primary: Option<PrimaryRow>,
     tests: Vec<TestRow>,
     exploratory: bool,
 }
 
-struct PrimaryRow {
+struct ComparisonRow {
     test: String,
     estimate: String,
     statistic: String,
     p: String,
-    p_holm: String,
+    effect: String,
+}
+
+struct PrimaryRow {
+    estimate: String,
+    statistic: String,
+    p: String,
+    p_adjusted: String,
     verdict: String,
     as_predicted: bool,
 }
@@ -57,6 +67,9 @@ struct AnalysisPage {
     title: String,
     simulated: String,
     n: usize,
+    /// The study's correction and level, e.g. "Holm" and "0.05".
+    correction: String,
+    alpha: String,
     hypotheses: Vec<HypothesisView>,
     model: Option<ModelView>,
     stopping_stages: Vec<String>,
@@ -70,15 +83,18 @@ fn p_value(p: f64) -> String {
 
 fn hypothesis_view(h: &Hypothesis) -> HypothesisView {
     let mut tests = Vec::new();
-    if let Some(t) = &h.two_groups {
+    let several = h.comparisons.len() > 1;
+    for c in &h.comparisons {
+        let Some(t) = &c.two_groups else { continue };
+        let of = if several { format!(", {}", c.test) } else { String::new() };
         tests.push(TestRow {
-            name: "Welch's t (two-sided)".into(),
+            name: format!("Welch's t (two-sided, participants pooled{of})"),
             statistic: format!("t({:.1}) = {:.3}", t.welch_df, t.welch_t),
             p: p_value(t.welch_p),
             effect: format!("Hedges' g = {:.3}", t.hedges_g),
         });
         tests.push(TestRow {
-            name: "Mann-Whitney U".into(),
+            name: format!("Mann-Whitney U (participants pooled{of})"),
             statistic: format!("U = {:.1}", t.mann_whitney_u),
             p: p_value(t.mann_whitney_p),
             effect: format!("rank-biserial r = {:.3}", t.rank_biserial),
@@ -98,19 +114,34 @@ fn hypothesis_view(h: &Hypothesis) -> HypothesisView {
             effect: format!("ε² = {:.3}", m.epsilon_squared),
         });
     }
+    let comparisons = h
+        .comparisons
+        .iter()
+        .map(|c| ComparisonRow {
+            test: c.test.clone(),
+            estimate: c.contrast.map(|t| format!("{:.3} [{:.3}, {:.3}]", t.estimate, t.ci_low, t.ci_high)).unwrap_or_else(|| "–".into()),
+            statistic: c.contrast.map(|t| format!("t({:.1}) = {:.3}", t.df, t.t)).unwrap_or_else(|| "–".into()),
+            p: c.contrast.map(|t| p_value(t.p_one_sided)).unwrap_or_else(|| "–".into()),
+            effect: c
+                .effect
+                .map(|e| format!("{} = {:.3} [{:.3}, {:.3}]", if e.kind == "hedges_g" { "Hedges' g" } else { "standardised contrast" }, e.estimate, e.ci_low, e.ci_high))
+                .unwrap_or_else(|| "–".into()),
+        })
+        .collect();
     let primary = h.primary.map(|t| PrimaryRow {
-        test: h.test.into(),
         estimate: format!("{:.3} [{:.3}, {:.3}]", t.estimate, t.ci_low, t.ci_high),
         statistic: format!("t({:.1}) = {:.3}", t.df, t.t),
         p: p_value(t.p_one_sided),
-        p_holm: t.p_holm.map(p_value).unwrap_or_else(|| "–".into()),
+        p_adjusted: t.p_adjusted.map(p_value).unwrap_or_else(|| "–".into()),
         verdict: h.verdict().into(),
         as_predicted: t.as_predicted,
     });
     HypothesisView {
-        id: h.id.into(),
-        claim: h.claim.into(),
-        measure: h.measure.into(),
+        id: h.id.clone(),
+        claim: h.claim.clone(),
+        measure: h.measure.clone(),
+        test: h.test.clone(),
+        comparisons,
         groups: h.groups.iter().map(|(l, d)| FigureRow::of(l.clone(), d)).collect(),
         primary,
         tests,
@@ -141,6 +172,12 @@ pub(super) async fn analysis(State(s): State<Arc<AppState>>, _: AdminPage, Query
         title: s.study.title.clone(),
         simulated: filter.as_str().into(),
         n: r.n,
+        correction: match r.correction {
+            crate::study::plan::Correction::Holm => "Holm".into(),
+            crate::study::plan::Correction::Bonferroni => "Bonferroni".into(),
+            crate::study::plan::Correction::None => "none".into(),
+        },
+        alpha: format!("{}", r.alpha),
         hypotheses: r.hypotheses.iter().map(hypothesis_view).collect(),
         model,
         stopping_stages,
