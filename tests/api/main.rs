@@ -2,11 +2,13 @@
 
 mod admin;
 mod analysis;
+mod attacks;
 mod bench;
 mod checks;
 mod common;
 mod dashboard;
 mod errors;
+mod exclusion_rules;
 mod exports;
 mod flow;
 mod front;
