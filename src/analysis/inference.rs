@@ -290,6 +290,14 @@ pub fn many_groups(groups: &[&[f64]]) -> Option<ManyGroupTest> {
         ss_between += g.len() as f64 * (m - grand).powi(2);
         ss_within += g.iter().map(|x| (x - m).powi(2)).sum::<f64>();
     }
+    // Means summed in different orders differ in the last bits: spread within the tie
+    // tolerance is none, as the scripts shipped with the exports take it.
+    if groups.iter().all(|g| mean(g).is_some_and(|m| (m - grand).abs() <= TIE_TOLERANCE)) {
+        ss_between = 0.0;
+    }
+    if groups.iter().all(|g| mean(g).is_some_and(|m| g.iter().all(|x| (x - m).abs() <= TIE_TOLERANCE))) {
+        ss_within = 0.0;
+    }
     let df_b = k as f64 - 1.0;
     let df_w = n - k as f64;
     let (f, p) = if ss_within > 0.0 {

@@ -128,6 +128,9 @@ many_groups <- function(groups) {
   grand <- mean(all)
   ssb <- sum(sapply(groups, function(x) length(x) * (mean(x) - grand)^2))
   ssw <- sum(sapply(groups, function(x) sum((x - mean(x))^2)))
+  # Spread within the tie tolerance is none, as on the server.
+  if (all(sapply(groups, function(x) abs(mean(x) - grand) <= TIE))) ssb <- 0
+  if (all(sapply(groups, function(x) all(abs(x - mean(x)) <= TIE)))) ssw <- 0
   if (ssw > 0) {
     f <- (ssb / (k - 1)) / (ssw / (n - k)); p <- pf(f, k - 1, n - k, lower.tail = FALSE)
   } else if (ssb > 0) { f <- Inf; p <- 0 } else { f <- 0; p <- 1 }

@@ -221,6 +221,11 @@ def many_groups(groups):
     grand = allv.mean()
     ssb = sum(len(g) * (g.mean() - grand) ** 2 for g in groups)
     ssw = sum(((g - g.mean()) ** 2).sum() for g in groups)
+    # Spread within the tie tolerance is none, as on the server.
+    if all(abs(g.mean() - grand) <= TIE for g in groups):
+        ssb = 0.0
+    if all(np.all(np.abs(g - g.mean()) <= TIE) for g in groups):
+        ssw = 0.0
     if ssw > 0:
         f = (ssb / (k - 1)) / (ssw / (n - k))
         p = stats.f.sf(f, k - 1, n - k)
