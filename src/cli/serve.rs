@@ -40,7 +40,8 @@ pub struct ServeArgs {
     pub sync: String,
     /// Register a changed study file as a new version in this database (else `serve`
     /// refuses a database whose participants ran another version, with status 2).
-    #[arg(long, env = "COTEACH_NEW_VERSION")]
+    /// The variable takes 1/0, true/false, yes/no (on/off).
+    #[arg(long, env = "COTEACH_NEW_VERSION", value_parser = clap::builder::BoolishValueParser::new())]
     pub new_version: bool,
     /// The reverse proxy's address or network (e.g. 127.0.0.1, 10.0.0.0/8; comma-separated
     /// for several): from it only, rate limits use the client address it forwards (last

@@ -193,8 +193,10 @@ fn text(s: &str) -> String {
 fn opt_text(s: &Option<String>) -> String {
     s.as_deref().map(neutralise).unwrap_or_else(|| "NA".into())
 }
+/// Full precision (the shortest text that reads back as the same number): a rank test on
+/// the CSV must find the ties the server finds in the database.
 fn num(x: f64) -> String {
-    if x.is_finite() { format!("{}", (x * 1e9).round() / 1e9) } else { "NA".into() }
+    if x.is_finite() { format!("{x}") } else { "NA".into() }
 }
 fn opt_num(x: Option<f64>) -> String {
     x.map(num).unwrap_or_else(|| "NA".into())
@@ -376,6 +378,10 @@ mod tests {
         assert_eq!(neutralise("\u{200B}duck"), "\u{200B}duck");
         assert_eq!(neutralise("a=1"), "a=1");
         assert_eq!(num(-1.0), "-1");
-        assert_eq!(num(0.1 + 0.2), "0.3");
+        // Full precision (issue 28): the text reads back as the same number, so ties found in the
+        // database are the ties found in the CSV and no others.
+        assert_eq!(num(0.1 + 0.2), "0.30000000000000004");
+        assert_eq!(num(0.1 + 0.2).parse::<f64>().unwrap(), 0.1 + 0.2);
+        assert_ne!(num(0.1 + 0.2), num(0.3));
     }
 }
