@@ -49,8 +49,9 @@ pub fn contrast(groups: &[&[f64]], c: &[f64]) -> Option<DirectionalTest> {
         var += v;
         df_den += v * v / (n - 1.0);
     }
-    // NaN as well as 0: no spread, no test.
-    if var.is_nan() || var <= 0.0 {
+    // NaN as well as 0: no spread, no test. Values within the tie tolerance of their mean
+    // (scores summed in another order) are no spread either, as the shipped scripts take it.
+    if var.is_nan() || var <= 0.0 || groups.iter().all(|g| spread_free(g)) {
         return None;
     }
     let se = var.sqrt();
@@ -68,6 +69,11 @@ pub fn contrast(groups: &[&[f64]], c: &[f64]) -> Option<DirectionalTest> {
         p_adjusted: None,
         as_predicted: estimate > 0.0,
     })
+}
+
+/// Every value within the tie tolerance of the group's mean.
+fn spread_free(g: &[f64]) -> bool {
+    mean(g).is_some_and(|m| g.iter().all(|x| (x - m).abs() <= TIE_TOLERANCE))
 }
 
 /// A family of p values adjusted by the study's correction, in the given order.
@@ -229,10 +235,10 @@ pub fn two_groups(a: &[f64], b: &[f64]) -> Option<TwoGroupTest> {
     // Welch's t is the two-group case of the contrast; here tested two-sided.
     let (welch_t, welch_df, welch_p) = match contrast(&[a, b], &[1.0, -1.0]) {
         Some(c) => (c.t, c.df, 2.0 * StudentsT::new(0.0, 1.0, c.df).ok()?.sf(c.t.abs())),
-        None => (0.0, na + nb - 2.0, if ma == mb { 1.0 } else { 0.0 }),
+        None => (0.0, na + nb - 2.0, if (ma - mb).abs() <= TIE_TOLERANCE { 1.0 } else { 0.0 }),
     };
     // Without spread in either group there is no standardised difference to report.
-    let d = cohens_d(a, b).filter(|d| d.is_finite()).unwrap_or(0.0);
+    let d = if spread_free(a) && spread_free(b) { 0.0 } else { cohens_d(a, b).filter(|d| d.is_finite()).unwrap_or(0.0) };
     let hedges_g = d * (1.0 - 3.0 / (4.0 * (na + nb) - 9.0));
 
     let (ranks, tie_term) = rank(&[a, b].concat());

@@ -279,9 +279,10 @@ fn satterthwaite(groups: &[Group], p: usize, n_obs: usize, sigma2: f64, tau2: f6
     };
     let h = 1e-3;
     let mut hess = [[0.0; 2]; 2];
-    for i in 0..2 {
-        for j in 0..2 {
-            hess[i][j] = (4.0 * second(i, j, h / 2.0)? - second(i, j, h)?) / 3.0;
+    for (i, row) in hess.iter_mut().enumerate() {
+        for (j, cell) in row.iter_mut().enumerate() {
+            // Richardson extrapolation of the central second difference.
+            *cell = (4.0 * second(i, j, h / 2.0)? - second(i, j, h)?) / 3.0;
         }
     }
     let det = hess[0][0] * hess[1][1] - hess[0][1] * hess[1][0];

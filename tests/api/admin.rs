@@ -15,8 +15,7 @@ async fn the_summary_counts_participants_and_their_performance() {
         } else {
             // Stops after one round game, played badly: not a finisher, so not in the means.
             finish_practice(&c, &app.study).await;
-            let (_, me) = c.call(Call::Me).await;
-            let cfg = me["rounds"][0]["configuration"].as_str().unwrap().to_string();
+            let cfg = configurations(&c).await[0].clone();
             watch_teaching(&c, 0).await;
             let (st, g) = c.call(Call::StartGame(Game::Round(0))).await;
             assert_eq!(st, StatusCode::OK, "{g}");

@@ -111,7 +111,11 @@ async fn a_schema_0001_database_opened_by_this_code_gives_the_same_exports() {
                 let same = match (instant(a), instant(b)) {
                     (Some(x), Some(y)) => (x - y).abs() <= time::Duration::milliseconds(1),
                     _ if col == "server_ms" => (a.parse::<f64>().unwrap() - b.parse::<f64>().unwrap()).abs() <= 2.0,
-                    _ => false,
+                    // The older export rounded numbers to 9 digits; today's writes them whole.
+                    _ => match (a.parse::<f64>(), b.parse::<f64>()) {
+                        (Ok(x), Ok(y)) => (x - y).abs() <= 5e-10 * x.abs().max(1.0),
+                        _ => false,
+                    },
                 };
                 assert!(same, "{name} row {} column {col}: {a} then {b}", i + 1);
             }

@@ -51,12 +51,15 @@ describe <- function(v) {
 }
 
 # Welch-type test of sum c_i mean_i > 0 with Satterthwaite df; one-sided p.
+# Every value within TIE of the group's mean: no spread (sums in another order).
+spread_free <- function(g) all(abs(g - mean(g)) <= TIE)
+
 contrast <- function(groups, c) {
   if (length(groups) != length(c) || any(sapply(groups, length) < 2)) return(NULL)
   v <- mapply(function(g, ci) ci^2 * var(g) / length(g), groups, c)
   est <- sum(mapply(function(g, ci) ci * mean(g), groups, c))
   se2 <- sum(v)
-  if (!(se2 > 0)) return(NULL)
+  if (!(se2 > 0) || all(sapply(groups, spread_free))) return(NULL)
   df <- se2^2 / sum(v^2 / (sapply(groups, length) - 1))
   t <- est / sqrt(se2)
   half <- sqrt(se2) * qt(0.975, df)
@@ -100,14 +103,15 @@ two_groups <- function(a, b) {
   na <- length(a); nb <- length(b)
   if (na < 2 || nb < 2) return(NULL)
   va <- var(a) / na; vb <- var(b) / nb
-  if (va + vb > 0) {
+  flat <- spread_free(a) && spread_free(b)
+  if (va + vb > 0 && !flat) {
     w <- t.test(a, b, var.equal = FALSE)
     t <- unname(w$statistic); df <- unname(w$parameter); p <- w$p.value
   } else {
-    t <- 0; df <- na + nb - 2; p <- if (mean(a) == mean(b)) 1 else 0
+    t <- 0; df <- na + nb - 2; p <- if (abs(mean(a) - mean(b)) <= TIE) 1 else 0
   }
   pooled <- sqrt(((na - 1) * var(a) + (nb - 1) * var(b)) / (na + nb - 2))
-  d <- if (pooled > 0) (mean(a) - mean(b)) / pooled else 0
+  d <- if (pooled > 0 && !flat) (mean(a) - mean(b)) / pooled else 0
   s <- snap_ties(c(a, b))
   if (diff(range(s)) > 0) {
     mw <- suppressWarnings(wilcox.test(s[1:na], s[(na + 1):(na + nb)], exact = FALSE, correct = TRUE))

@@ -55,6 +55,12 @@ def describe(v):
     return out
 
 
+def spread_free(g):
+    """Every value within TIE of the group's mean: no spread (sums in another order)."""
+    g = np.asarray(g, dtype=float)
+    return bool(np.all(np.abs(g - g.mean()) <= TIE))
+
+
 def contrast(groups, c):
     """Welch-type test of sum c_i mean_i > 0 with Satterthwaite df; one-sided p."""
     if len(groups) != len(c) or any(len(g) < 2 for g in groups):
@@ -66,7 +72,7 @@ def contrast(groups, c):
         est += ci * g.mean()
         var += v
         den += v * v / (len(g) - 1)
-    if not var > 0:
+    if not var > 0 or all(spread_free(g) for g in groups):
         return None
     se = math.sqrt(var)
     df = var * var / den
@@ -191,14 +197,15 @@ def two_groups(a, b):
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     na, nb = len(a), len(b)
     va, vb = a.var(ddof=1) / na, b.var(ddof=1) / nb
-    if va + vb > 0:
+    flat = spread_free(a) and spread_free(b)
+    if va + vb > 0 and not flat:
         t = (a.mean() - b.mean()) / math.sqrt(va + vb)
         df = (va + vb) ** 2 / (va * va / (na - 1) + vb * vb / (nb - 1))
         p = 2 * stats.t.sf(abs(t), df)
     else:
-        t, df, p = 0.0, na + nb - 2.0, 1.0 if a.mean() == b.mean() else 0.0
+        t, df, p = 0.0, na + nb - 2.0, 1.0 if abs(a.mean() - b.mean()) <= TIE else 0.0
     pooled = math.sqrt(((na - 1) * a.var(ddof=1) + (nb - 1) * b.var(ddof=1)) / (na + nb - 2))
-    d = (a.mean() - b.mean()) / pooled if pooled > 0 else 0.0
+    d = (a.mean() - b.mean()) / pooled if pooled > 0 and not flat else 0.0
     snapped = snap_ties(np.concatenate([a, b]))
     sa, sb = snapped[:na], snapped[na:]
     if np.ptp(snapped) > 0:
