@@ -273,8 +273,22 @@ def mixed_model(rounds, conditions):
         except (np.linalg.LinAlgError, ValueError):
             continue
     if fit is not None and float(fit.cov_re.values[0][0]) > 1e-8 * float(fit.scale):
-        params, bse = fit.fe_params, fit.bse_fe
         tau2, sigma2 = float(fit.cov_re.values[0][0]), float(fit.scale)
+        # The fixed effects and their covariance by generalised least squares at the fitted
+        # variances, as lme4 and the server compute them: statsmodels' own standard errors
+        # come from a numerical Hessian that drifts near the boundary.
+        x, y = np.asarray(fit.model.exog), np.asarray(fit.model.endog)
+        xvx = np.zeros((x.shape[1], x.shape[1]))
+        xvy = np.zeros(x.shape[1])
+        for rows in fit.model.row_indices.values():
+            xi, yi = x[rows], y[rows]
+            shrink = tau2 / (sigma2 + len(rows) * tau2)
+            si, sy = xi.sum(axis=0), yi.sum()
+            xvx += (xi.T @ xi - shrink * np.outer(si, si)) / sigma2
+            xvy += (xi.T @ yi - shrink * si * sy) / sigma2
+        cov = np.linalg.inv(xvx)
+        params = pd.Series(cov @ xvy, index=fit.fe_params.index)
+        bse = pd.Series(np.sqrt(np.diag(cov)), index=fit.fe_params.index)
     else:
         # No participant variance: REML's optimum is on the boundary tau2 = 0, where the
         # model is ordinary least squares (lme4 reports the same); statsmodels' MixedLM
