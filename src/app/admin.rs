@@ -2,6 +2,7 @@
 //! list and detail, and exclusion.
 
 use super::enrolment::rounds_named;
+use super::exclusions::Exclusions;
 use super::{AppError, AppResult, Context};
 use crate::analysis::descriptive::mean_se;
 use crate::analysis::results::{ParticipantResult, Results, RoundResult, SimulatedFilter, results};
@@ -169,17 +170,14 @@ pub async fn participants_and_results(s: &Context, q: &FilterQuery) -> AppResult
     let store = &s.store;
     let participants: Vec<ParticipantRow> = store.participants().await?.into_iter().filter(|p| q.in_scope(&s.version, p)).collect();
     let games = store.games().await?;
-    let by_rule = store.rule_exclusions().await?;
+    let exclusions = Exclusions::read(store).await?;
     let strategies = store.strategy_answers().await?;
     let answers = store.survey_answers().await?;
     let since = minutes_ago(s.study.active_window_minutes);
     let mut by_id: HashMap<i64, ParticipantResult> = participants
         .iter()
         .map(|p| {
-            let mut exclusions: Vec<String> = by_rule.iter().filter(|r| r.participant_id == p.id).map(|r| r.rule.clone()).collect();
-            if p.excluded {
-                exclusions.push("manual".into());
-            }
+            let exclusions = exclusions.of(p);
             let record = ParticipantResult {
                 id: p.id,
                 code: p.code.clone(),
@@ -241,7 +239,7 @@ pub async fn filtered_participants(s: &Context, q: &FilterQuery) -> AppResult<Ve
     let since = minutes_ago(s.study.active_window_minutes);
     // The list shows everyone unless asked otherwise; statistics default to people only.
     let filter = q.simulated.as_deref().map_or(SimulatedFilter::Include, |f| SimulatedFilter::parse(Some(f)));
-    let by_rule: std::collections::HashSet<i64> = s.store.rule_exclusions().await?.into_iter().map(|r| r.participant_id).collect();
+    let exclusions = Exclusions::read(&s.store).await?;
     let mut v: Vec<ParticipantRow> = s
         .store
         .participants()
@@ -253,8 +251,8 @@ pub async fn filtered_participants(s: &Context, q: &FilterQuery) -> AppResult<Ve
         .filter(|p| q.condition.as_deref().is_none_or(|c| c.is_empty() || p.condition == c))
         .filter(|p| q.stage.as_deref().is_none_or(|st| st.is_empty() || p.stage.as_str() == st || status(p, &since) == st))
         .filter(|p| match q.excluded.as_deref() {
-            Some("only") => p.excluded || by_rule.contains(&p.id),
-            Some("hide") => !p.excluded && !by_rule.contains(&p.id),
+            Some("only") => p.excluded || !exclusions.rules_of(p.id).is_empty(),
+            Some("hide") => !p.excluded && exclusions.rules_of(p.id).is_empty(),
             _ => true,
         })
         .collect();
@@ -422,11 +420,11 @@ pub async fn switch_phase(s: &Context, phase: &str) -> AppResult<bool> {
 pub async fn participant_list(s: &Context, q: &FilterQuery) -> AppResult<ParticipantList> {
     let since = minutes_ago(s.study.active_window_minutes);
     let list = filtered_participants(s, q).await?;
-    let rules = s.store.rule_exclusions().await?;
+    let exclusions = Exclusions::read(&s.store).await?;
     let participants = list
         .into_iter()
         .map(|p| ParticipantEntry {
-            excluded_by: rules.iter().filter(|r| r.participant_id == p.id).map(|r| r.rule.clone()).chain(p.excluded.then(|| "manual".to_string())).collect(),
+            excluded_by: exclusions.of(&p),
             status: status(&p, &since).to_string(),
             participant_id: p.code,
             condition: p.condition,

@@ -54,3 +54,29 @@ pub async fn reapply(s: &Context) -> AppResult<usize> {
     }
     Ok(changed)
 }
+
+/// Every participant's exclusions, read once: the rules broken in the study file's order,
+/// then `manual` for the experimenter's exclusion. What the lists, the flow and the
+/// analysis all count as "excluded".
+pub struct Exclusions(std::collections::HashMap<i64, Vec<String>>);
+
+impl Exclusions {
+    pub async fn read(store: &crate::store::Store) -> crate::store::StoreResult<Exclusions> {
+        let mut by_participant: std::collections::HashMap<i64, Vec<String>> = std::collections::HashMap::new();
+        // In participant and rule order, as the store answers them.
+        for r in store.rule_exclusions().await? {
+            by_participant.entry(r.participant_id).or_default().push(r.rule);
+        }
+        Ok(Exclusions(by_participant))
+    }
+
+    /// The rules a participant broke, in the study file's order.
+    pub fn rules_of(&self, participant_id: i64) -> &[String] {
+        self.0.get(&participant_id).map_or(&[], Vec::as_slice)
+    }
+
+    /// The rules, then `manual` when the experimenter excluded them.
+    pub fn of(&self, p: &crate::store::ParticipantRow) -> Vec<String> {
+        self.rules_of(p.id).iter().cloned().chain(p.excluded.then(|| "manual".to_string())).collect()
+    }
+}

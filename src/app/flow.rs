@@ -9,24 +9,18 @@ use crate::study::selection::Selection;
 /// The flow of the selected participants.
 pub async fn compute(store: &Store, study: &Study, selection: &Selection) -> StoreResult<Flow> {
     let since = minutes_ago(study.active_window_minutes);
-    let rules = store.rule_exclusions().await?;
+    let exclusions = super::exclusions::Exclusions::read(store).await?;
     let people: Vec<FlowParticipant> = store
         .participants()
         .await?
         .into_iter()
         .filter(|p| selection.keeps(p.study_version.as_deref(), p.phase, p.simulated))
-        .map(|p| {
-            let mut exclusions: Vec<String> = rules.iter().filter(|r| r.participant_id == p.id).map(|r| r.rule.clone()).collect();
-            if p.excluded {
-                exclusions.push("manual".into());
-            }
-            FlowParticipant {
-                active: p.completed_at.is_none() && p.last_seen_at.as_str() >= since.as_str(),
-                condition: p.condition,
-                stage: p.stage,
-                round: p.round.max(0) as u32,
-                exclusions,
-            }
+        .map(|p| FlowParticipant {
+            exclusions: exclusions.of(&p),
+            active: p.completed_at.is_none() && p.last_seen_at.as_str() >= since.as_str(),
+            condition: p.condition,
+            stage: p.stage,
+            round: p.round.max(0) as u32,
         })
         .collect();
     let conditions: Vec<String> = study.conditions.iter().map(|c| c.name.clone()).collect();

@@ -37,11 +37,11 @@ struct ParticipantsPage {
 pub(super) async fn participants(State(s): State<Arc<AppState>>, _: AdminPage, Query(q): Query<FilterQuery>) -> Result<Response, ApiError> {
     let since = minutes_ago(s.study.active_window_minutes);
     let list = filtered_participants(&s, &q).await?;
-    let rules = s.store.rule_exclusions().await?;
+    let exclusions = crate::app::exclusions::Exclusions::read(&s.store).await?;
     let rows = list
         .iter()
         .map(|p| {
-            let broken: Vec<String> = rules.iter().filter(|r| r.participant_id == p.id).map(|r| format!("rule {}", r.rule)).collect();
+            let broken: Vec<String> = exclusions.rules_of(p.id).iter().map(|r| format!("rule {r}")).collect();
             ListRow {
                 code: p.code.clone(),
                 condition: p.condition.clone(),
