@@ -102,19 +102,42 @@ pub struct Me {
 // ---------------------------------------------------------------- teaching
 
 /// `GET /api/v1/rounds/{i}/teaching`: what the participant's condition shows (never the
-/// configuration's name).
+/// configuration's name, nor how the demonstrations were chosen).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum TeachingMaterial {
-    Demonstrations { k: u8, demonstrations: Vec<DemonstrationJson> },
-    ScoreSheet { rewards: Rewards, step_cost: f64 },
+    Demonstrations {
+        k: u8,
+        demonstrations: Vec<DemonstrationJson>,
+    },
+    ScoreSheet {
+        rewards: Rewards,
+        step_cost: f64,
+    },
+    /// Demonstrations, and the score sheet beside them and the game.
+    DemonstrationsAndSheet {
+        k: u8,
+        demonstrations: Vec<DemonstrationJson>,
+        rewards: Rewards,
+        step_cost: f64,
+    },
+    /// Nothing to watch or read: the round's game can start at once.
+    None,
 }
 
 impl TeachingMaterial {
     pub fn demonstrations(&self) -> &[DemonstrationJson] {
         match self {
-            TeachingMaterial::Demonstrations { demonstrations, .. } => demonstrations,
-            TeachingMaterial::ScoreSheet { .. } => &[],
+            TeachingMaterial::Demonstrations { demonstrations, .. } | TeachingMaterial::DemonstrationsAndSheet { demonstrations, .. } => demonstrations,
+            TeachingMaterial::ScoreSheet { .. } | TeachingMaterial::None => &[],
+        }
+    }
+
+    /// The score sheet, when the round shows one.
+    pub fn sheet(&self) -> Option<(&Rewards, f64)> {
+        match self {
+            TeachingMaterial::ScoreSheet { rewards, step_cost } | TeachingMaterial::DemonstrationsAndSheet { rewards, step_cost, .. } => Some((rewards, *step_cost)),
+            _ => None,
         }
     }
 
@@ -123,6 +146,8 @@ impl TeachingMaterial {
         match self {
             TeachingMaterial::Demonstrations { .. } => "demonstrations",
             TeachingMaterial::ScoreSheet { .. } => "score_sheet",
+            TeachingMaterial::DemonstrationsAndSheet { .. } => "demonstrations_and_sheet",
+            TeachingMaterial::None => "none",
         }
     }
 }
@@ -580,6 +605,17 @@ mod tests {
         let text = serde_json::to_string(&sheet).unwrap();
         assert_eq!(text, r#"{"kind":"score_sheet","rewards":{"human":{"lego":3.0,"duck":1.0},"robot":{"lego":1.0,"duck":3.0}},"step_cost":-1.0}"#);
         assert_eq!(serde_json::from_str::<TeachingMaterial>(&text).unwrap(), sheet);
+        assert_eq!(serde_json::to_string(&TeachingMaterial::None).unwrap(), r#"{"kind":"none"}"#);
+        let both = TeachingMaterial::DemonstrationsAndSheet {
+            k: 2,
+            demonstrations: vec![],
+            rewards: Rewards { human: PerKind::new(&names, [3.0, 1.0]), robot: PerKind::new(&names, [1.0, 3.0]) },
+            step_cost: -1.0,
+        };
+        let text = serde_json::to_string(&both).unwrap();
+        assert!(text.starts_with(r#"{"kind":"demonstrations_and_sheet","k":2,"demonstrations":[],"rewards":"#), "{text}");
+        assert_eq!(serde_json::from_str::<TeachingMaterial>(&text).unwrap(), both);
+        assert_eq!(both.sheet().map(|(_, c)| c), Some(-1.0));
     }
 
     #[test]

@@ -220,6 +220,14 @@ pub async fn enrol(state: &Context, e: &Enrolment, token_hash: Option<&str>) -> 
     };
     let id = tx.insert_participant(&new, condition, latin_row as i64).await?;
     let participant = tx.participant(id).await?;
+    // The random control's draws are fixed at enrolment, as the order of the rounds is.
+    for (round, name) in participant.rounds().iter().enumerate() {
+        let Some(cfg) = state.study.configuration(name) else { continue };
+        if let Some((seed, contexts)) = state.round_teaching(&participant, round as i64, cfg).draw {
+            let counts: Vec<Vec<u8>> = contexts.iter().map(|c| c.counts.0.clone()).collect();
+            tx.record_random_draw(id, round as i64, seed, &counts).await?;
+        }
+    }
     tx.commit().await?;
     tracing::info!(participant = %participant.code, condition = %participant.condition, "participant enrolled");
     Ok(Enrolled { participant, token, created: true })

@@ -165,16 +165,16 @@ pub async fn start_round(s: &Context, p: &ParticipantRow, round: i64) -> AppResu
     // The views acknowledged so far, read before taking the writer: a view only counts once
     // its request was answered, and views are never taken back.
     let views = s.store.views(p.id, round).await?;
-    match s.teaching_level(p, cfg) {
-        Some(level) => {
-            let missing: Vec<i64> = (0..level.demonstrations.len() as i64).filter(|d| !views.contains(d)).collect();
-            if !missing.is_empty() {
-                let verb = if missing.len() == 1 { "is" } else { "are" };
-                return Err(AppError::wrong_stage(format!("please watch every demonstration to its end first: {} {verb} not watched yet", demonstration_list(&missing))));
-            }
-        }
-        None if !views.contains(&SCORE_SHEET) => return Err(AppError::wrong_stage("please read the score sheet first (the API: GET the round's teaching)")),
-        None => {}
+    let teaching = s.round_teaching(p, round, cfg);
+    let missing: Vec<i64> = (0..teaching.shown().len() as i64).filter(|d| !views.contains(d)).collect();
+    if !missing.is_empty() {
+        let verb = if missing.len() == 1 { "is" } else { "are" };
+        return Err(AppError::wrong_stage(format!("please watch every demonstration to its end first: {} {verb} not watched yet", demonstration_list(&missing))));
+    }
+    // Without demonstrations, the sheet is read when the round's teaching is fetched; a
+    // round that shows nothing (the `none` control) opens its game at once.
+    if teaching.sheet && teaching.shown().is_empty() && !views.contains(&SCORE_SHEET) {
+        return Err(AppError::wrong_stage("please read the score sheet first (the API: GET the round's teaching)"));
     }
     // The participant's turns wait until the game is in memory.
     let entry = s.live.entry(p.id);

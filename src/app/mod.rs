@@ -21,9 +21,29 @@ pub mod tokens;
 
 use crate::game::{PolicyTable, Solver, TIE_TOLERANCE};
 use crate::store::{ParticipantRow, Store, StoreError};
-use crate::study::bundle::{Bundle, Level};
-use crate::study::{Configuration, Position, Stage, Study, balanced_latin_square};
+use crate::study::bundle::{Bundle, DemonstrationJson};
+use crate::study::plan::TeachingMethod;
+use crate::study::random_draw::DemonstrationPool;
+use crate::study::{Configuration, Position, Stage, Study, balanced_latin_square, random_draw};
+use std::borrow::Cow;
 use std::collections::HashMap;
+
+/// What a round shows a participant, by the condition's teaching method.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RoundTeaching<'a> {
+    /// The demonstrations (the SCOT set, or the random draw) and the complexity they come from.
+    pub demonstrations: Option<(u8, Cow<'a, [DemonstrationJson]>)>,
+    /// The score sheet is shown (at the teaching and beside the game).
+    pub sheet: bool,
+    /// The random control's draw: the round's seed and the drawn contexts.
+    pub draw: Option<(i64, Vec<&'a crate::game::Context>)>,
+}
+
+impl RoundTeaching<'_> {
+    pub fn shown(&self) -> &[DemonstrationJson] {
+        self.demonstrations.as_ref().map_or(&[], |(_, d)| d)
+    }
+}
 
 /// What the use cases work with, built once at start-up.
 pub struct Context {
@@ -43,6 +63,8 @@ pub struct Context {
     pub figures: figures::FigureCache,
     /// The games being played, as of their last committed turn.
     pub live: live::LiveGames,
+    /// Per configuration and complexity a random condition draws from: its pool.
+    pub pools: HashMap<(String, u8), DemonstrationPool>,
 }
 
 impl Context {
@@ -58,7 +80,8 @@ impl Context {
             None => rand_chacha::ChaCha8Rng::from_os_rng(),
         });
         let version = crate::study::version::version(&study, &bundle).0;
-        Context { study, bundle, robots, store, latin_square, study_rng, version, figures: figures::FigureCache::default(), live: live::LiveGames::default() }
+        let pools = random_draw::pools(&study);
+        Context { study, bundle, robots, store, latin_square, study_rng, version, figures: figures::FigureCache::default(), live: live::LiveGames::default(), pools }
     }
 
     /// The configuration a participant plays in round `round`.
@@ -71,10 +94,28 @@ impl Context {
         self.study.configuration(name).ok_or_else(|| AppError::internal("round configuration", format!("configuration {name} missing from study")))
     }
 
-    /// The teaching set a participant sees in a round, or `None` in the explicit condition.
-    pub fn teaching_level(&self, p: &ParticipantRow, cfg: &Configuration) -> Option<&Level> {
-        let k = self.study.condition(&p.condition)?.complexity()?;
-        self.bundle.level(&cfg.name, k)
+    /// What the participant's condition shows in round `round` (of configuration `cfg`).
+    pub fn round_teaching(&self, p: &ParticipantRow, round: i64, cfg: &Configuration) -> RoundTeaching<'_> {
+        let method = self.study.condition(&p.condition).map_or(TeachingMethod::ScoreSheet, |c| c.method);
+        let scot = |k: u8| self.bundle.level(&cfg.name, k);
+        let (demonstrations, draw) = match method {
+            TeachingMethod::Demonstrations { complexity: k } | TeachingMethod::DemonstrationsAndSheet { complexity: k } => {
+                (scot(k).map(|l| (k, Cow::Borrowed(l.demonstrations.as_slice()))), None)
+            }
+            TeachingMethod::Random { complexity: k } => match self.pools.get(&(cfg.name.clone(), k)) {
+                Some(pool) => {
+                    // As many as the machine-taught set of the same complexity shows.
+                    let count = scot(k).map_or(0, |l| l.demonstrations.len());
+                    let seed = random_draw::round_seed(p.option_seed, round.max(0) as usize);
+                    let picked = random_draw::draw(&pool.contexts, count, seed);
+                    let shown = picked.iter().map(|&i| pool.demonstrations[i].clone()).collect();
+                    (Some((k, Cow::Owned(shown))), Some((seed, picked.iter().map(|&i| &pool.contexts[i]).collect())))
+                }
+                None => (None, None),
+            },
+            TeachingMethod::ScoreSheet | TeachingMethod::None => (None, None),
+        };
+        RoundTeaching { demonstrations, sheet: method.shows_sheet(), draw }
     }
 }
 

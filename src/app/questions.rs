@@ -3,6 +3,7 @@
 use super::{AppError, AppResult, Context, position, require_stage};
 use crate::api::{Completion, StrategyChoice, StrategyOption, StrategyQuestion, Survey, SurveyAnswers, SurveyItem};
 use crate::store::{ParticipantRow, StrategyRow, now};
+use crate::study::plan::TeachingMethod;
 use crate::study::{Position, Stage, shuffled_options};
 use rand::Rng;
 use serde_json::{Map, Value};
@@ -11,11 +12,19 @@ use std::collections::BTreeMap;
 /// The strategy question, as the API and the page ask it.
 pub const STRATEGY_QUESTION: &str = "Which strategy was the robot teaching you in this round?";
 
-/// The strategy question in the words of the participant's condition: the explicit
-/// condition saw a score sheet, not a robot teaching.
+/// The strategy question in the words of the participant's condition: the score sheet alone
+/// is no robot teaching, and without any teaching the robot only played.
 pub fn strategy_wording(state: &Context, p: &ParticipantRow) -> &'static str {
-    if state.study.condition(&p.condition).is_none_or(|c| c.is_explicit()) { EXPLICIT_STRATEGY_QUESTION } else { STRATEGY_QUESTION }
+    let method = state.study.condition(&p.condition).map_or(TeachingMethod::ScoreSheet, |c| c.method);
+    match (method.shows_demonstrations(), method.shows_sheet()) {
+        (true, _) => STRATEGY_QUESTION,
+        (false, true) => EXPLICIT_STRATEGY_QUESTION,
+        (false, false) => UNTAUGHT_STRATEGY_QUESTION,
+    }
 }
+
+/// The strategy question of a condition that shows nothing before the game.
+pub const UNTAUGHT_STRATEGY_QUESTION: &str = "Which strategy was the robot following in this round?";
 
 /// The strategy question of the explicit condition.
 pub const EXPLICIT_STRATEGY_QUESTION: &str = "Which strategy did the score sheet of this round reward most?";

@@ -1,5 +1,5 @@
-//! A round's teaching: the demonstrations of the participant's complexity, or the score
-//! sheet in the explicit condition; the plays of a demonstration as their start and end
+//! A round's teaching, by the condition's method: the demonstrations (machine-taught or
+//! drawn at random), the score sheet, both, or nothing; the plays of a demonstration as their start and end
 //! events arrive, and the record of which demonstrations were watched.
 //!
 //! A demonstration counts as watched only through a recorded play of it: started at its
@@ -38,21 +38,29 @@ pub fn shortest_play_ms(study: &Study, steps: usize) -> i64 {
     steps as i64 * fastest_step_ms().max(study.min_step_ms as i64)
 }
 
-pub fn score_sheet(study: &Study, cfg: &Configuration) -> TeachingMaterial {
+fn rewards(study: &Study, cfg: &Configuration) -> (Rewards, f64) {
     let names = study.kinds.names();
     let per_agent = |f: &dyn Fn(usize) -> f64| PerKind::new(names, (0..names.len()).map(f));
-    TeachingMaterial::ScoreSheet {
-        rewards: Rewards { human: per_agent(&|i| cfg.weights.human(i)), robot: per_agent(&|i| cfg.weights.robot(i)) },
-        step_cost: cfg.weights.step_cost(),
-    }
+    (Rewards { human: per_agent(&|i| cfg.weights.human(i)), robot: per_agent(&|i| cfg.weights.robot(i)) }, cfg.weights.step_cost())
+}
+
+pub fn score_sheet(study: &Study, cfg: &Configuration) -> TeachingMaterial {
+    let (rewards, step_cost) = rewards(study, cfg);
+    TeachingMaterial::ScoreSheet { rewards, step_cost }
 }
 
 /// The teaching material of a round, as the API and the pages show it.
 pub fn material(state: &Context, p: &ParticipantRow, round: i64) -> AppResult<TeachingMaterial> {
     let cfg = state.round_configuration(p, round)?;
-    Ok(match state.teaching_level(p, cfg) {
-        Some(level) => TeachingMaterial::Demonstrations { k: level.k, demonstrations: level.demonstrations.clone() },
-        None => score_sheet(&state.study, cfg),
+    let t = state.round_teaching(p, round, cfg);
+    Ok(match (t.demonstrations, t.sheet) {
+        (Some((k, d)), false) => TeachingMaterial::Demonstrations { k, demonstrations: d.into_owned() },
+        (Some((k, d)), true) => {
+            let (rewards, step_cost) = rewards(&state.study, cfg);
+            TeachingMaterial::DemonstrationsAndSheet { k, demonstrations: d.into_owned(), rewards, step_cost }
+        }
+        (None, true) => score_sheet(&state.study, cfg),
+        (None, false) => TeachingMaterial::None,
     })
 }
 
@@ -64,12 +72,13 @@ pub async fn read_teaching(state: &Context, p: &ParticipantRow, round: i64) -> A
         require_stage(p, Stage::Game, Some(round))?;
     }
     let m = material(state, p, round)?;
-    if matches!(m, TeachingMaterial::ScoreSheet { .. }) && position(p).stage == Stage::Teaching {
+    if m.sheet().is_some() && position(p).stage == Stage::Teaching {
         let mut tx = state.store.begin().await?;
         tx.record_view(p.id, round, SCORE_SHEET).await?;
         tx.commit().await?;
     }
-    if let TeachingMaterial::Demonstrations { demonstrations, .. } = &m {
+    let demonstrations = m.demonstrations();
+    if !demonstrations.is_empty() {
         // When each was first sent, for the exports (`served_at`).
         let steps: Vec<(i64, i64)> = demonstrations.iter().enumerate().map(|(i, d)| (i as i64, d.steps.len() as i64)).collect();
         state.store.record_serves(p.id, round, &steps).await?;
@@ -81,12 +90,14 @@ pub async fn read_teaching(state: &Context, p: &ParticipantRow, round: i64) -> A
 /// such demonstration.
 fn steps_of(state: &Context, p: &ParticipantRow, round: i64, j: i64) -> AppResult<usize> {
     let cfg = state.round_configuration(p, round)?;
-    let Some(level) = state.teaching_level(p, cfg) else {
-        return Err(AppError::invalid("no_demonstrations", "this condition shows a score sheet, not demonstrations"));
-    };
-    match usize::try_from(j).ok().and_then(|j| level.demonstrations.get(j)) {
+    let t = state.round_teaching(p, round, cfg);
+    let shown = t.shown();
+    if shown.is_empty() {
+        return Err(AppError::invalid("no_demonstrations", "this round shows no demonstrations"));
+    }
+    match usize::try_from(j).ok().and_then(|j| shown.get(j)) {
         Some(d) => Ok(d.steps.len()),
-        None => Err(AppError::invalid("invalid_body", format!("demonstration must be between 0 and {}", level.demonstrations.len().saturating_sub(1)))),
+        None => Err(AppError::invalid("invalid_body", format!("demonstration must be between 0 and {}", shown.len() - 1))),
     }
 }
 

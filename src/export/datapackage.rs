@@ -114,6 +114,13 @@ impl Exporter<'_> {
             "kind" if table == Table::Checks => owned(&["comprehension", "attention"]),
             "table" if table == Table::Flow => owned(&["flow", "broken"]),
             "material" => owned(&["demonstration", "score_sheet"]),
+            // The methods of the study's conditions, in their order.
+            "teaching" => study.conditions.iter().map(|c| c.method.word().to_string()).fold(Vec::new(), |mut v, w| {
+                if !v.contains(&w) {
+                    v.push(w);
+                }
+                v
+            }),
             "phase" => owned(&["pilot", "live", "simulated"]),
             "action" if table == Table::Audit => owned(&["exclude", "include", "delete", "phase"]),
             "type" if table == Table::Codebook => owned(&TYPES),

@@ -188,18 +188,18 @@ enum Mind<'a> {
 
 /// The round's teaching material turned into what the learner sees.
 pub fn teaching_of(kinds: &Kinds, t: &api::TeachingMaterial) -> anyhow::Result<Teaching> {
-    match t {
-        api::TeachingMaterial::Demonstrations { demonstrations, .. } => Ok(Teaching::Demonstrations(demonstrations_of(kinds, demonstrations)?)),
-        api::TeachingMaterial::ScoreSheet { rewards, step_cost, .. } => {
-            let per = |agent: &str, values: &api::PerKind<f64>| -> anyhow::Result<Vec<f64>> {
-                kinds.names().iter().map(|k| values.get(k).copied().ok_or_else(|| anyhow!("score sheet without {agent}.{k}"))).collect()
-            };
-            let mut w = per("human", &rewards.human)?;
-            w.extend(per("robot", &rewards.robot)?);
-            w.push(*step_cost);
-            Ok(Teaching::ScoreSheet(w))
-        }
+    // The sheet's weights are read exactly, so with demonstrations beside it the bot goes by
+    // the sheet; with nothing shown its posterior is its prior.
+    if let Some((rewards, step_cost)) = t.sheet() {
+        let per = |agent: &str, values: &api::PerKind<f64>| -> anyhow::Result<Vec<f64>> {
+            kinds.names().iter().map(|k| values.get(k).copied().ok_or_else(|| anyhow!("score sheet without {agent}.{k}"))).collect()
+        };
+        let mut w = per("human", &rewards.human)?;
+        w.extend(per("robot", &rewards.robot)?);
+        w.push(step_cost);
+        return Ok(Teaching::ScoreSheet(w));
     }
+    Ok(Teaching::Demonstrations(demonstrations_of(kinds, t.demonstrations())?))
 }
 
 /// Demonstrations as the server shows them (and the bundle holds them), as states and joint
@@ -308,10 +308,7 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
     for (i, configuration) in e.rounds.iter().enumerate() {
         let t = api.teaching(i).await?;
         let teaching = teaching_of(&study.kinds, &t)?;
-        let shown = match &teaching {
-            Teaching::Demonstrations(d) => d.len(),
-            Teaching::ScoreSheet(_) => 0,
-        };
+        let shown = t.demonstrations().len();
         // Each demonstration played from its first step to its last, by the bot's own clock.
         for (j, d) in t.demonstrations().iter().enumerate() {
             api.watch(i, j as i64, d.steps.len()).await?;

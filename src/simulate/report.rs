@@ -52,16 +52,22 @@ fn power_line(label: &str, a_name: &str, a: &[f64], b_name: &str, b: &[f64]) -> 
 /// The prediction table: performance ratio and strategy accuracy by condition with 95 %
 /// t intervals, and the participants per condition a two-sample t test would need to tell
 /// `easy` (the first demonstration condition) from `explicit` at 80 % power.
+/// The width of the condition column: the longest name, and at least the header's.
+fn name_width(study: &Study) -> usize {
+    study.conditions.iter().map(|c| c.name.len()).chain([12]).max().unwrap_or(12)
+}
+
 pub fn prediction_table(study: &Study, run: &RunReport, seed: u64) -> String {
     let mut out = String::new();
     let groups = by_condition(study, &run.outcomes);
     let _ = writeln!(out, "prediction from {} simulated participants (seed {seed})", run.outcomes.len());
     let _ = writeln!(out, "per participant: mean over the rounds; 95 % intervals: t-based, mean ± t(0.975, n-1)·sd/√n");
-    let _ = writeln!(out, "{:<12} {:>4}  {:<26} {:<26}", "condition", "n", "performance ratio", "strategy accuracy");
+    let w = name_width(study);
+    let _ = writeln!(out, "{:<w$} {:>4}  {:<26} {:<26}", "condition", "n", "performance ratio", "strategy accuracy");
     for (name, members) in &groups {
         let ratio: Vec<f64> = members.iter().map(|o| o.mean_ratio()).collect();
         let acc: Vec<f64> = members.iter().map(|o| o.accuracy()).collect();
-        let _ = writeln!(out, "{:<12} {:>4}  {:<26} {:<26}", name, members.len(), interval(&describe(&ratio)), interval(&describe(&acc)));
+        let _ = writeln!(out, "{:<w$} {:>4}  {:<26} {:<26}", name, members.len(), interval(&describe(&ratio)), interval(&describe(&acc)));
     }
     // Which configurations are hard to teach: round-level means, configuration by condition.
     let _ = write!(out, "{:<16}", "ratio by round");
@@ -71,14 +77,15 @@ pub fn prediction_table(study: &Study, run: &RunReport, seed: u64) -> String {
     out.push('\n');
     for cfg in &study.configurations {
         let _ = write!(out, "{:<16}", cfg.name);
-        for (_, members) in &groups {
+        for (name, members) in &groups {
+            let cw = name.len().max(9);
             let v: Vec<f64> = members.iter().flat_map(|o| &o.rounds).filter(|r| r.configuration == cfg.name).map(|r| r.performance_ratio).collect();
             match mean(&v) {
                 Some(m) => {
-                    let _ = write!(out, " {m:>9.3}");
+                    let _ = write!(out, " {m:>cw$.3}");
                 }
                 None => {
-                    let _ = write!(out, " {:>9}", "-");
+                    let _ = write!(out, " {:>cw$}", "-");
                 }
             }
         }
@@ -266,13 +273,14 @@ pub fn sweep_table(study: &Study, points: &[SweepPoint], seed: u64) -> String {
     let _ = writeln!(out, "per participant: mean over the rounds; 95 % intervals: t-based");
     for (i, p) in points.iter().enumerate() {
         let _ = writeln!(out, "[{}] {}", i + 1, p.label);
-        let _ = writeln!(out, "  {:<10} {:>4}  {:<24} {:<24} {:<24}", "condition", "n", "performance ratio", "strategy accuracy", "learning scale");
+        let w = name_width(study);
+        let _ = writeln!(out, "  {:<w$} {:>4}  {:<24} {:<24} {:<24}", "condition", "n", "performance ratio", "strategy accuracy", "learning scale");
         for (name, members) in by_condition(study, &p.run.outcomes) {
             let ratio: Vec<f64> = members.iter().map(|o| o.mean_ratio()).collect();
             let acc: Vec<f64> = members.iter().map(|o| o.accuracy()).collect();
             let learning: Vec<f64> = members.iter().filter_map(|o| learning_score(study, o)).collect();
             let _ =
-                writeln!(out, "  {:<10} {:>4}  {:<24} {:<24} {:<24}", name, members.len(), interval(&describe(&ratio)), interval(&describe(&acc)), interval(&describe(&learning)));
+                writeln!(out, "  {:<w$} {:>4}  {:<24} {:<24} {:<24}", name, members.len(), interval(&describe(&ratio)), interval(&describe(&acc)), interval(&describe(&learning)));
         }
     }
     let _ = writeln!(

@@ -102,6 +102,10 @@ pub struct RoundExport {
     #[sqlx(json(nullable))]
     pub strategy_option_order: Option<Vec<String>>,
     pub strategy_answered_at: Option<String>,
+    /// The random control's draw for the round: its seed and the drawn contexts' counts.
+    pub draw_seed: Option<i64>,
+    #[sqlx(json(nullable))]
+    pub drawn_contexts: Option<Vec<Vec<u8>>>,
 }
 
 #[derive(Debug, Clone, FromRow)]
@@ -278,8 +282,10 @@ impl Store {
             "g.id, g.round, g.configuration, g.score, g.optimal_score, g.performance_ratio, g.human_idle_share, g.robot_idle_share, g.concurrent_share,
              g.collisions, g.mean_decision_ms, g.started_at, g.finished_at,
              (SELECT COUNT(*) FROM turns t WHERE t.game_id = g.id) AS turns,
-             s.choice AS strategy_choice, s.correct AS strategy_correct, s.option_order AS strategy_option_order, s.answered_at AS strategy_answered_at",
-            "games g JOIN participants p ON p.id = g.participant_id LEFT JOIN strategy_answers s ON s.participant_id = g.participant_id AND s.round = g.round",
+             s.choice AS strategy_choice, s.correct AS strategy_correct, s.option_order AS strategy_option_order, s.answered_at AS strategy_answered_at,
+             d.seed AS draw_seed, d.contexts AS drawn_contexts",
+            "games g JOIN participants p ON p.id = g.participant_id LEFT JOIN strategy_answers s ON s.participant_id = g.participant_id AND s.round = g.round
+             LEFT JOIN random_draws d ON d.participant_id = g.participant_id AND d.round = g.round",
             people,
         );
         q.push(" AND g.id > ").push_bind(after);

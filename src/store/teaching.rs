@@ -98,6 +98,19 @@ impl Store {
 }
 
 impl WriteTx {
+    /// The random control's draw of a round (table `random_draws`): its seed and the drawn
+    /// contexts' counts, in the order shown. Kept once: a draw is never drawn again.
+    pub async fn record_random_draw(&mut self, participant_id: i64, round: i64, seed: i64, contexts: &[Vec<u8>]) -> StoreResult<()> {
+        let contexts = super::types::to_json(contexts);
+        self.conn().prepare_cached("INSERT OR IGNORE INTO random_draws (participant_id, round, seed, contexts) VALUES (?, ?, ?, ?)")?.execute((
+            participant_id,
+            round,
+            seed,
+            contexts,
+        ))?;
+        Ok(())
+    }
+
     pub async fn record_view(&mut self, participant_id: i64, round: i64, demonstration: i64) -> StoreResult<()> {
         self.conn().prepare_cached("INSERT OR IGNORE INTO demonstration_views (participant_id, round, demonstration, viewed_at) VALUES (?, ?, ?, ?)")?.execute((
             participant_id,

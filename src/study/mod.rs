@@ -7,6 +7,7 @@ pub mod bundle;
 pub mod exclusions;
 pub mod file;
 pub mod plan;
+pub mod random_draw;
 pub mod selection;
 pub mod turn;
 pub mod version;

@@ -132,6 +132,21 @@ pub fn contexts_of_complexity(kinds: &Kinds, k: u8) -> Vec<Context> {
     }
 }
 
+/// The demonstration of `pi*` from every context of complexity `k`, in the order of
+/// `contexts_of_complexity`: the pool a control condition draws its random demonstrations
+/// from, each played as the robot would play it.
+pub fn demonstration_pool(problem: &TeachingProblem, k: u8) -> Vec<Demonstration> {
+    let contexts = contexts_of_complexity(&problem.kinds, k);
+    let table = Solver::covering(contexts.iter()).solve(&problem.weights, problem.gamma, TIE_TOLERANCE);
+    contexts.into_iter().map(|c| Demonstration { steps: table.rollout(&c), context: c }).collect()
+}
+
+/// The order a set of demonstrations is shown in: fewest objects first, then the smallest
+/// count vector (the order of every teaching set).
+pub fn shown_order(a: &Context, b: &Context) -> std::cmp::Ordering {
+    count_key(a).cmp(&count_key(b))
+}
+
 /// Unit constraint vectors `mu(s, pi*(s)) - mu(s, b)` of one state, in joint-action order.
 fn state_constraints(table: &PolicyTable, s: &State) -> Vec<Vec<f64>> {
     let Some(best) = table.policy(s) else {
@@ -361,7 +376,7 @@ pub fn teach(problem: &TeachingProblem, k: u8) -> Result<TeachingSet, optim::Sol
 
     let exact_minimum = exact_minimum_cover(&covers, &uncovered, target.len(), greedy);
 
-    chosen.sort_by(|&a, &b| count_key(&contexts[a]).cmp(&count_key(&contexts[b])));
+    chosen.sort_by(|&a, &b| shown_order(&contexts[a], &contexts[b]));
     let demonstrations = chosen.iter().map(|&i| Demonstration { context: contexts[i].clone(), steps: rollouts[i].clone() }).collect();
 
     Ok(TeachingSet { k, target: target.len(), uncovered: uncovered.len(), greedy, added, exact_minimum, learner, greedy_loss, loss, game_loss, demonstrations, effort })

@@ -1,4 +1,5 @@
-/* The teaching page: the demonstration player (or the score sheet) and the way on to the game.
+/* The teaching page: the demonstration player and/or the score sheet (or nothing to watch)
+   and the way on to the game.
    The server times each play itself: the start and the end of a play are sent as they happen
    (one after the other, never two plays at once), and a demonstration counts once the server
    has a play of it from its first step to its last that lasted as long as it takes at 2x.
@@ -28,7 +29,7 @@ function showError(msg) {
   errBox.hidden = !msg;
 }
 function update() {
-  if (cfg.kind !== "demonstrations") return;
+  if (total === 0) return;
   let left = 0;
   for (let j = 0; j < total; j++) if (!confirmed[j]) left++;
   const was = cont.disabled;
@@ -125,11 +126,7 @@ function notCounted(j, res) {
   showError(errorMessage(res));
 }
 
-if (cfg.kind === "demonstrations" && total === 0) {
-  // Nothing to watch (a study whose teaching set is empty): straight on to the game.
-  cont.disabled = false;
-  hint.textContent = "";
-} else if (cfg.kind === "demonstrations") {
+if (total > 0) {
   player = mountPlayer(document.getElementById("player"), cfg.demonstrations, {
     kinds: cfg.kinds,
     viewed: cfg.viewed,
@@ -141,6 +138,7 @@ if (cfg.kind === "demonstrations" && total === 0) {
   });
   update();
 } else {
+  // The score sheet alone, or nothing to watch: the game can start.
   cont.disabled = false;
 }
 
@@ -150,7 +148,7 @@ cont.addEventListener("click", () => {
   showError("");
   api("POST", cfg.startApi).then((res) => {
     if (res.ok) { location.href = cfg.gameUrl; return; }
-    if (errorCode(res) === "wrong_stage" && cfg.kind !== "demonstrations") { location.href = "/study"; return; }
+    if (errorCode(res) === "wrong_stage" && total === 0) { location.href = "/study"; return; }
     showError(errorMessage(res));
     cont.disabled = false;
   }, () => {

@@ -8,10 +8,13 @@ use reqwest::StatusCode;
 async fn results_use_completers_and_list_the_partial_participants_apart() {
     let app = spawn_app().await;
     let mut finished = 0;
-    // Two per condition: every hypothesis has its primary test.
-    for i in 0..8 {
-        let (c, _) = app.enrol().await;
-        run_participant(&c, &app.study, if i % 2 == 0 { Play::Greedy } else { Play::Optimal }).await;
+    // Two per condition, one greedy and one optimal player in each, so that every condition
+    // has a spread and every hypothesis its primary test (assignment order is random).
+    let mut seen = std::collections::HashSet::new();
+    for _ in 0..8 {
+        let (c, v) = app.enrol().await;
+        let first = seen.insert(v["condition"].as_str().unwrap().to_string());
+        run_participant(&c, &app.study, if first { Play::Greedy } else { Play::Optimal }).await;
         finished += 1;
     }
     // One stops after the practice game: counted as started, in no figure or test.

@@ -277,7 +277,7 @@ pub async fn play_game_ms(c: &Client, study: &Study, game: Game, configuration: 
 pub async fn watch_teaching(c: &Client, round: usize) -> Value {
     let (st, t) = c.call(Call::Teaching(round)).await;
     assert_eq!(st, StatusCode::OK, "{t}");
-    if t["kind"] == "demonstrations" {
+    {
         for (j, d) in wire::<api::TeachingMaterial>(&t).demonstrations().iter().enumerate() {
             let (start, end) = api::client::whole_play(j as i64, d.steps.len());
             for e in [start, end] {

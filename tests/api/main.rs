@@ -6,6 +6,7 @@ mod attacks;
 mod bench;
 mod checks;
 mod common;
+mod controls;
 mod dashboard;
 mod errors;
 mod exclusion_rules;

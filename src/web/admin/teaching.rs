@@ -2,6 +2,7 @@
 //! learner's answer and losses, and the score sheets of the explicit condition.
 
 use super::AdminPage;
+use crate::study::plan::TeachingMethod;
 use crate::web::AppState;
 use askama::Template;
 use askama_web::WebTemplate;
@@ -36,12 +37,14 @@ struct TeachingPage {
     sheets: Vec<(String, String, String, String)>,
     /// Teaching sets that lose reward, served only because the study file accepts it.
     loss_warnings: Vec<String>,
+    /// Each condition: its name and what its rounds show.
+    conditions: Vec<(String, String)>,
 }
 
 pub(super) async fn teaching(State(s): State<Arc<AppState>>, _: AdminPage) -> Response {
     let mut cells = Vec::new();
     for cfg in &s.study.configurations {
-        for cond in s.study.conditions.iter().filter(|c| !c.is_explicit()) {
+        for cond in &s.study.conditions {
             let Some(k) = cond.complexity() else { continue };
             let Some(l) = s.bundle.level(&cfg.name, k) else { continue };
             cells.push(TeachingCell {
@@ -76,5 +79,32 @@ pub(super) async fn teaching(State(s): State<Arc<AppState>>, _: AdminPage) -> Re
         .collect();
     // The server started, so every loss left here was accepted by the study file.
     let loss_warnings = crate::study::bundle::check_teaching_loss(&s.study, &s.bundle).unwrap_or_else(|e| e.losses).iter().map(|l| l.to_string()).collect();
-    TeachingPage { title: s.study.title.clone(), kinds_json: serde_json::to_string(kinds.names()).unwrap_or_default(), cells, sheets, loss_warnings }.into_response()
+    let conditions = s.study.conditions.iter().map(|c| (c.name.clone(), condition_line(&s, c.method))).collect();
+    TeachingPage { title: s.study.title.clone(), kinds_json: serde_json::to_string(kinds.names()).unwrap_or_default(), cells, sheets, loss_warnings, conditions }.into_response()
+}
+
+/// What a condition's rounds show, for the experimenter: the random control's draw is named
+/// with the size of the set it matches and of the pool it draws from.
+fn condition_line(s: &AppState, m: TeachingMethod) -> String {
+    match m {
+        TeachingMethod::Random { complexity: k } => {
+            let per: Vec<String> = s
+                .study
+                .configurations
+                .iter()
+                .map(|c| {
+                    let n = s.bundle.level(&c.name, k).map_or(0, |l| l.demonstrations.len());
+                    let pool = s.pools.get(&(c.name.clone(), k)).map_or(0, |p| p.contexts.len());
+                    format!("{}: {n} of {pool}", c.name)
+                })
+                .collect();
+            format!(
+                "{}: as many demonstrations as the machine-taught set of k = {k}, drawn per participant and round from every context of that complexity ({})",
+                m.describe(),
+                per.join(", ")
+            )
+        }
+        TeachingMethod::None => "no teaching: each round goes from its page straight to the game".into(),
+        _ => m.describe(),
+    }
 }

@@ -2,7 +2,7 @@
 //! the section of the instructions that explains it), and the page of a participant screened
 //! out, who is asked to return the submission.
 
-use super::study::{Screen, is_explicit, kinds, rounds};
+use super::study::{Screen, kinds, method, rounds};
 use super::{PageMeta, error_page, participant_at, render, title_case};
 use crate::api::{ComprehensionAnswers, ComprehensionCheck};
 use crate::app::{AppError, checks};
@@ -37,7 +37,8 @@ pub struct ComprehensionPage {
     pub error: Option<String>,
     // What the instructions' sections shown again need.
     pub rounds: usize,
-    pub explicit: bool,
+    pub sheet: bool,
+    pub demonstrations: bool,
     pub kinds: Vec<(String, String, String)>,
 }
 
@@ -62,7 +63,8 @@ fn page(state: &AppState, p: &ParticipantRow, check: ComprehensionCheck, chosen:
             .collect(),
         error,
         rounds: rounds(p),
-        explicit: is_explicit(state, p),
+        sheet: method(state, p).shows_sheet(),
+        demonstrations: method(state, p).shows_demonstrations(),
         kinds: kinds(state).into_iter().map(|k| (title_case(&k), k.chars().next().unwrap_or('?').to_ascii_uppercase().to_string(), k)).collect(),
     }
 }

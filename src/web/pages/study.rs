@@ -9,6 +9,7 @@ use crate::app::questions::{answer_strategy, check_answers, finish, store_survey
 use crate::app::teaching::{PLAYER_GAP_MS, PLAYER_STEP_MS, material, read_teaching, shortest_play_ms};
 use crate::store::ParticipantRow;
 use crate::study::bundle::DemonstrationJson;
+use crate::study::plan::TeachingMethod;
 use crate::study::{Position, Stage};
 use crate::web::{AppState, round_param, same_origin};
 use askama::Template;
@@ -51,8 +52,9 @@ pub(super) fn rounds(p: &ParticipantRow) -> usize {
     p.rounds().len()
 }
 
-pub(super) fn is_explicit(state: &AppState, p: &ParticipantRow) -> bool {
-    state.study.condition(&p.condition).is_none_or(|c| c.is_explicit())
+/// How the participant's condition teaches, as the instructions describe it.
+pub(super) fn method(state: &AppState, p: &ParticipantRow) -> TeachingMethod {
+    state.study.condition(&p.condition).map_or(TeachingMethod::ScoreSheet, |c| c.method)
 }
 
 // ---------------------------------------------------------------- instructions
@@ -87,7 +89,9 @@ pub struct InstructionsPage {
     pub screen: Screen,
     pub screens: u32,
     pub rounds: usize,
-    pub explicit: bool,
+    /// Each round shows the score sheet / demonstrations (neither: the game straight away).
+    pub sheet: bool,
+    pub demonstrations: bool,
     pub prev: Option<String>,
     pub next: String,
     pub next_label: String,
@@ -115,7 +119,8 @@ pub async fn instructions(State(state): State<Arc<AppState>>, headers: HeaderMap
         screen: Screen(screen),
         screens: INSTRUCTION_SCREENS,
         rounds: rounds(&p),
-        explicit: is_explicit(&state, &p),
+        sheet: method(&state, &p).shows_sheet(),
+        demonstrations: method(&state, &p).shows_demonstrations(),
         prev: (screen > 1).then(|| format!("/study/instructions/{}", screen - 1)),
         next: if last { "/study/practice".into() } else { format!("/study/instructions/{}", screen + 1) },
         next_label: if last { "Start the practice game".into() } else { "Next".into() },
@@ -141,7 +146,7 @@ pub struct ScoreSheet {
 }
 
 fn score_sheet(state: &AppState, material: &TeachingMaterial) -> Option<ScoreSheet> {
-    let TeachingMaterial::ScoreSheet { rewards, step_cost, .. } = material else { return None };
+    let (rewards, step_cost) = material.sheet()?;
     let value = |who: &str, k: &str| {
         let per_kind = if who == "human" { &rewards.human } else { &rewards.robot };
         per_kind.get(k).copied().unwrap_or(0.0)
@@ -151,7 +156,7 @@ fn score_sheet(state: &AppState, material: &TeachingMaterial) -> Option<ScoreShe
         .map(|k| SheetRow { label: title_case(&k), figure: figure(state, &k), human: points(value("human", &k)), robot: points(value("robot", &k)) })
         .collect();
     let names = kinds(state);
-    let cost = *step_cost;
+    let cost = step_cost;
     let sum = |parts: &[f64]| {
         let total: f64 = parts.iter().sum();
         let written = parts.iter().map(|&x| points(x)).collect::<Vec<_>>().join(" ");
@@ -247,7 +252,11 @@ pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Pa
         plays_api: format!("/api/v1/rounds/{round}/teaching/plays"),
         game_url: format!("/study/rounds/{round}/game"),
     };
-    let title = if sheet.is_some() { "The score sheet" } else { "Watch the robot" };
+    let title = match (sheet.is_some(), demonstrations > 0) {
+        (_, true) => "Watch the robot",
+        (true, false) => "The score sheet",
+        (false, false) => "Ready to play",
+    };
     let t = TeachingPage {
         page: PageMeta::new(&state, Some(&p), format!("Round {}: {title}", round + 1)),
         round_number: round + 1,
