@@ -39,11 +39,7 @@ impl FilterQuery {
 
     /// The version shown: a fingerprint (prefix), or `None` for every version.
     pub fn version(&self, current: &str) -> Option<String> {
-        match self.version.as_deref().map(str::trim) {
-            None | Some("") | Some("current") => Some(current.to_string()),
-            Some("all") => None,
-            Some(v) => Some(v.to_ascii_lowercase()),
-        }
+        crate::study::selection::version_choice(self.version.as_deref(), current)
     }
 
     /// Whether a participant of `phase` is shown.
@@ -61,7 +57,7 @@ impl FilterQuery {
         let phase = self.phase.as_deref().map(str::trim);
         let simulated = if phase == Some("simulated") { SimulatedFilter::Only } else { self.simulated() };
         let phase = match phase {
-            None | Some("") => PhaseChoice::Live,
+            None | Some("") | Some("live") => PhaseChoice::Live,
             Some("pilot") => PhaseChoice::Pilot,
             _ => PhaseChoice::All,
         };

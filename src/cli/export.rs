@@ -1,12 +1,12 @@
 //! `coteach export` and `coteach backup`: work on the database file, no server needed.
 
 use super::StudyArg;
-use crate::analysis::results::SimulatedFilter;
 use crate::export::{Exporter, zip_files};
 use crate::game::{Solver, TIE_TOLERANCE};
 use crate::startup::load_or_compute_bundle;
 use crate::store::Store;
 use crate::study::Study;
+use crate::study::selection::Selection;
 use anyhow::Context as _;
 use std::path::PathBuf;
 
@@ -21,12 +21,18 @@ pub struct ExportArgs {
     /// Directory to write the CSV files, the codebook and the zip into.
     #[arg(long, default_value = "./export")]
     pub out: PathBuf,
-    /// Simulated participants: exclude (default), include or only.
-    #[arg(long, default_value = "exclude")]
+    /// The phase whose participants are exported: `live` (the default: the live study, as
+    /// the dashboard shows it), `pilot`, or `all`.
+    #[arg(long, default_value = "live", value_parser = ["live", "pilot", "all"])]
+    pub phase: String,
+    /// Simulated participants: `exclude` (the default), `include` (with the live or pilot
+    /// phase: its people and the bots) or `only`.
+    #[arg(long, default_value = "exclude", value_parser = ["exclude", "include", "only"])]
     pub simulated: String,
     /// The study version exported: `current` (the study file's, the default), `all`, or a
-    /// fingerprint (or its first characters) as the dashboard lists them.
-    #[arg(long, default_value = "current")]
+    /// fingerprint (or its first characters) as the dashboard lists them. `--study-version`
+    /// is the same flag.
+    #[arg(long = "version", visible_alias = "study-version", default_value = "current", value_name = "FINGERPRINT|current|all")]
     pub study_version: String,
     /// Also write the recruiting platform's files (platform ids, approvals, bonuses) into
     /// OUT/confidential/, apart from the analysis files and never into the zip.
@@ -56,8 +62,10 @@ pub fn export(args: ExportArgs) -> anyhow::Result<()> {
     rt.block_on(async {
         let store = Store::open(&args.db).await.with_context(|| format!("cannot open {}", args.db.display()))?;
         let current = crate::study::version::version(&study, &bundle).0;
-        let version = crate::app::admin::FilterQuery { version: Some(args.study_version.clone()), ..Default::default() }.version(&current);
-        let ex = Exporter { store: &store, study: &study, bundle: &bundle, robots: &robots, simulated: SimulatedFilter::parse(Some(&args.simulated)), version };
+        let selection = Selection::parse(&args.study_version, &args.phase, &args.simulated, &current).map_err(anyhow::Error::msg)?;
+        let kept = store.count_selected(&selection).await?;
+        println!("exporting {kept} participants: {}", selection.describe());
+        let ex = Exporter { store: &store, study: &study, bundle: &bundle, robots: &robots, selection };
         let files = ex.write_dir(&args.out, args.platform_ids).await?;
         let zip = args.out.join(crate::export::ZIP_NAME);
         zip_files(&files.analysis, &zip)?;

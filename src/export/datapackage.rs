@@ -20,6 +20,21 @@ pub struct DataPackage {
     /// The study's declared hypotheses and their analysis plan (a custom property, which the
     /// Data Package standard allows): the shipped scripts test exactly these.
     pub analysis: DeclaredAnalysis,
+    /// Which participants the files hold (a custom property): the shipped scripts analyse
+    /// these and no others, and say which they are.
+    pub selection: ExportedSelection,
+}
+
+#[derive(Debug, Serialize)]
+pub struct ExportedSelection {
+    /// `version` (a fingerprint or its first characters, null for every version), `phase`
+    /// (live, pilot or all) and `simulated` (exclude, include or only).
+    #[serde(flatten)]
+    pub selection: crate::study::selection::Selection,
+    /// The participants kept: the rows of participants.csv, finished or not, excluded or not.
+    pub participants: i64,
+    /// The selection in words.
+    pub description: String,
 }
 
 #[derive(Debug, Serialize)]
@@ -128,7 +143,7 @@ impl Exporter<'_> {
         })
     }
 
-    pub fn data_package(&self) -> DataPackage {
+    pub async fn data_package(&self) -> crate::store::StoreResult<DataPackage> {
         let resources = Table::ANALYSIS
             .iter()
             .map(|&t| Resource {
@@ -142,7 +157,8 @@ impl Exporter<'_> {
                 schema: Schema { fields: self.columns(t).into_iter().map(|(name, ty, description)| self.field(t, name, ty, description)).collect(), missing_values: vec!["NA"] },
             })
             .collect();
-        DataPackage {
+        let participants = self.store.count_selected(&self.selection).await?;
+        Ok(DataPackage {
             profile: "tabular-data-package",
             name: "coteach-export",
             title: self.study.title.clone(),
@@ -157,7 +173,8 @@ impl Exporter<'_> {
                 declared: self.study.hypotheses_declared,
                 hypotheses: self.study.hypotheses.clone(),
             },
-        }
+            selection: ExportedSelection { selection: self.selection.clone(), participants, description: self.selection.describe() },
+        })
     }
 
     fn field(&self, table: Table, name: String, ty: &'static str, description: String) -> Field {

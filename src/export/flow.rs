@@ -17,7 +17,7 @@ pub(super) const COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    let f = compute(ex.store, ex.study, &ex.selection()).await?;
+    let f = compute(ex.store, ex.study, &ex.selection).await?;
     let mut rows = Vec::new();
     let mut add = |table: &str, r: &FlowRow| {
         for (c, n) in f.conditions.iter().zip(&r.by_condition) {

@@ -35,7 +35,7 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
                 s.max.to_string(),
                 logical(it.is_attention()),
                 opt_text(&passing),
-                opt_text(&ex.version),
+                opt_text(&ex.selection.version),
             ]
         })
         .collect();

@@ -20,12 +20,11 @@ mod teaching_plays;
 mod teaching_views;
 mod turns;
 
-use crate::analysis::results::SimulatedFilter;
 use crate::game::PolicyTable;
-use crate::store::export_rows::People;
 use crate::store::{Store, StoreResult, millis_between};
 use crate::study::Study;
 use crate::study::bundle::Bundle;
+use crate::study::selection::Selection;
 use std::collections::HashMap;
 
 const PAGE: i64 = 500;
@@ -210,10 +209,10 @@ pub struct Exporter<'a> {
     pub study: &'a Study,
     pub bundle: &'a Bundle,
     pub robots: &'a HashMap<String, PolicyTable>,
-    pub simulated: SimulatedFilter,
-    /// The study version whose participants are exported (a fingerprint); `None`: every
-    /// version. The audit log is always whole.
-    pub version: Option<String>,
+    /// The participants whose rows are exported: the version, the phase and the simulated
+    /// ones, as the dashboard's filter chooses them. The audit log is always whole, and the
+    /// platform's files list everyone the platform must hear of, whatever the selection.
+    pub selection: Selection,
 }
 
 fn rows_to_csv(rows: Vec<Vec<String>>) -> anyhow::Result<Vec<u8>> {
@@ -245,13 +244,8 @@ async fn keyset<R, K: Clone, Page: Future<Output = StoreResult<Vec<R>>>>(
 
 impl Exporter<'_> {
     /// The participants whose rows are exported.
-    fn people(&self) -> People<'_> {
-        People { simulated: self.simulated, version: self.version.as_deref() }
-    }
-
-    /// The same participants, as the one definition of a selection says it.
-    pub fn selection(&self) -> crate::study::selection::Selection {
-        crate::study::selection::Selection { version: self.version.clone(), phase: crate::study::selection::PhaseChoice::All, simulated: self.simulated }
+    fn people(&self) -> &Selection {
+        &self.selection
     }
 
     /// The header of a table, as its codebook rows name it.
@@ -309,7 +303,7 @@ impl Exporter<'_> {
             written.analysis.push(self.write_file(t, dir).await?);
         }
         let package = dir.join(datapackage::FILE_NAME);
-        std::fs::write(&package, serde_json::to_vec_pretty(&self.data_package())?)?;
+        std::fs::write(&package, serde_json::to_vec_pretty(&self.data_package().await?)?)?;
         written.analysis.push(package);
         // The scripts that reproduce the analysis page from these files travel with them.
         for (name, text) in crate::analysis::scripts::ANALYSIS_SCRIPTS {

@@ -2,23 +2,14 @@
 //! study never sits in memory. These are the experimenter's long reads: on sqlx's pool, on
 //! its own threads, with row types of their own. Every query of the participants' files is
 //! built the same way: the participant columns (`WHO`), the table's own, the filter
-//! (`People`), the key the page starts after, the order and the limit; `QueryBuilder`
+//! (the `Selection`), the key the page starts after, the order and the limit; `QueryBuilder`
 //! numbers each parameter as it is bound, so no query counts its placeholders by hand.
 
 use super::{Store, StoreError, StoreResult};
-use crate::study::selection::SimulatedFilter;
+use crate::study::selection::{PhaseChoice, Selection, SimulatedFilter};
 use crate::study::{Phase, Stage};
 use sqlx::sqlite::SqliteRow;
 use sqlx::{FromRow, QueryBuilder, Sqlite};
-
-/// Which participants an export keeps.
-#[derive(Debug, Clone, Copy)]
-pub struct People<'a> {
-    pub simulated: SimulatedFilter,
-    /// A study-version fingerprint or its prefix; `None`: every version (a participant of
-    /// no recorded version is always kept).
-    pub version: Option<&'a str>,
-}
 
 /// The participant columns that lead every per-participant file (`Who`). `excluded`: left
 /// out of the analysis, by the experimenter or by a declared rule.
@@ -41,17 +32,36 @@ pub struct Who {
 
 /// `SELECT` the participant columns and `columns`, `FROM` and joins `from` (where `p` is
 /// the participant), kept by `people`: the caller adds the page's key condition.
-fn select(columns: &str, from: &str, people: People<'_>) -> QueryBuilder<Sqlite> {
+fn select(columns: &str, from: &str, people: &Selection) -> QueryBuilder<Sqlite> {
     let mut q = QueryBuilder::new(format!("SELECT {WHO}, {columns} FROM {from} WHERE "));
+    push_kept(&mut q, people);
+    q
+}
+
+/// The condition that keeps `people`'s participants (`p`), as `Selection::keeps` says it:
+/// the version (a participant of no recorded version is in every version), the phase (bots
+/// are in the simulated phase, which the live and pilot selections keep when the simulated
+/// filter includes them) and the kind.
+fn push_kept(q: &mut QueryBuilder<Sqlite>, people: &Selection) {
     q.push(match people.simulated {
         SimulatedFilter::Exclude => "p.simulated = 0",
         SimulatedFilter::Include => "1",
         SimulatedFilter::Only => "p.simulated = 1",
     });
-    q.push(" AND (").push_bind(people.version.map(str::to_string));
-    q.push(" IS NULL OR p.study_version IS NULL OR substr(p.study_version, 1, length(").push_bind(people.version.map(str::to_string));
-    q.push(")) = ").push_bind(people.version.map(str::to_string)).push(")");
-    q
+    let version = people.version.clone();
+    q.push(" AND (").push_bind(version.clone());
+    q.push(" IS NULL OR p.study_version IS NULL OR substr(p.study_version, 1, length(").push_bind(version.clone());
+    q.push(")) = ").push_bind(version).push(")");
+    let bots = if people.simulated == SimulatedFilter::Exclude { "" } else { " OR p.phase = 'simulated'" };
+    match people.phase {
+        PhaseChoice::All => {}
+        PhaseChoice::Live => {
+            q.push(format!(" AND (p.phase = 'live'{bots})"));
+        }
+        PhaseChoice::Pilot => {
+            q.push(format!(" AND (p.phase = 'pilot'{bots})"));
+        }
+    }
 }
 
 #[derive(Debug, Clone, FromRow)]
@@ -254,8 +264,15 @@ impl Store {
         q.build_query_as::<T>().fetch_all(&self.long).await.map_err(StoreError::from)
     }
 
+    /// How many participants `people` keeps: the export's participants.csv has this many rows.
+    pub async fn count_selected(&self, people: &Selection) -> StoreResult<i64> {
+        let mut q = QueryBuilder::new("SELECT COUNT(*) FROM participants p WHERE ");
+        push_kept(&mut q, people);
+        q.build_query_scalar::<i64>().fetch_one(&self.long).await.map_err(StoreError::from)
+    }
+
     /// Participants after participant `after`.
-    pub async fn export_participants(&self, after: i64, people: People<'_>, limit: i64) -> StoreResult<Vec<ParticipantExport>> {
+    pub async fn export_participants(&self, after: i64, people: &Selection, limit: i64) -> StoreResult<Vec<ParticipantExport>> {
         let mut q = select(
             &format!(
                 "p.id, p.latin_row, p.round_order, p.stage, p.round, p.demographics, p.exclusion_reason, {EXCLUDED_BY} AS excluded_by,
@@ -273,7 +290,7 @@ impl Store {
     }
 
     /// Games after game `after`.
-    pub async fn export_rounds(&self, after: i64, people: People<'_>, limit: i64) -> StoreResult<Vec<RoundExport>> {
+    pub async fn export_rounds(&self, after: i64, people: &Selection, limit: i64) -> StoreResult<Vec<RoundExport>> {
         let mut q = select(
             "g.id, g.round, g.configuration, g.score, g.optimal_score, g.performance_ratio, g.human_idle_share, g.robot_idle_share, g.concurrent_share,
              g.collisions, g.mean_decision_ms, g.started_at, g.finished_at,
@@ -287,7 +304,7 @@ impl Store {
     }
 
     /// Turns after `(game, turn)` in (game, turn) order.
-    pub async fn export_turns(&self, after: (i64, i64), people: People<'_>, limit: i64) -> StoreResult<Vec<TurnExport>> {
+    pub async fn export_turns(&self, after: (i64, i64), people: &Selection, limit: i64) -> StoreResult<Vec<TurnExport>> {
         let mut q = select(
             "t.game_id, t.turn, t.counts_before, t.steps_left_before, t.human, t.robot, t.collision, t.reward, t.score, t.shown_at, t.received_at, t.decision_ms,
              g.round, g.configuration",
@@ -299,7 +316,7 @@ impl Store {
     }
 
     /// Survey answers after `(participant, item)`.
-    pub async fn export_survey(&self, after: (i64, &str), people: People<'_>, limit: i64) -> StoreResult<Vec<SurveyExport>> {
+    pub async fn export_survey(&self, after: (i64, &str), people: &Selection, limit: i64) -> StoreResult<Vec<SurveyExport>> {
         let mut q = select(
             "a.participant_id, a.item_id, a.value, a.answered_at, o.position AS shown_position",
             "survey_answers a JOIN participants p ON p.id = a.participant_id LEFT JOIN survey_item_orders o ON o.participant_id = a.participant_id AND o.item_id = a.item_id",
@@ -316,7 +333,7 @@ impl Store {
     }
 
     /// Comprehension answers after `(participant, attempt, item)`.
-    pub async fn export_comprehension(&self, after: (i64, i64, &str), people: People<'_>, limit: i64) -> StoreResult<Vec<ComprehensionExport>> {
+    pub async fn export_comprehension(&self, after: (i64, i64, &str), people: &Selection, limit: i64) -> StoreResult<Vec<ComprehensionExport>> {
         let mut q = select(
             "a.participant_id, a.attempt, a.item_id, a.answer, a.correct, a.answered_at, a.ms",
             "comprehension_answers a JOIN participants p ON p.id = a.participant_id",
@@ -327,7 +344,7 @@ impl Store {
     }
 
     /// Teaching views after `(participant, round, demonstration)`.
-    pub async fn export_views(&self, after: (i64, i64, i64), people: People<'_>, limit: i64) -> StoreResult<Vec<ViewExport>> {
+    pub async fn export_views(&self, after: (i64, i64, i64), people: &Selection, limit: i64) -> StoreResult<Vec<ViewExport>> {
         let mut q = select(
             "v.participant_id, v.round, v.demonstration, v.steps, v.served_at, v.viewed_at, p.round_order,
              (SELECT COUNT(*) FROM demonstration_plays pl WHERE (pl.participant_id, pl.round, pl.demonstration) = (v.participant_id, v.round, v.demonstration)) AS plays,
@@ -348,7 +365,7 @@ impl Store {
     }
 
     /// Plays of demonstrations after play `after`.
-    pub async fn export_plays(&self, after: i64, people: People<'_>, limit: i64) -> StoreResult<Vec<PlayExport>> {
+    pub async fn export_plays(&self, after: i64, people: &Selection, limit: i64) -> StoreResult<Vec<PlayExport>> {
         let mut q = select(
             "pl.id, pl.participant_id, pl.round, pl.demonstration, pl.started_at, pl.ended_at, pl.reached_end, pl.watched_ms, pl.speed, pl.replaced_at, pl.complete, s.steps, p.round_order",
             "demonstration_plays pl JOIN participants p ON p.id = pl.participant_id
@@ -360,7 +377,7 @@ impl Store {
     }
 
     /// Stage events after event `after`, each with the time of the participant's next.
-    pub async fn export_stage_events(&self, after: i64, people: People<'_>, limit: i64) -> StoreResult<Vec<StageExport>> {
+    pub async fn export_stage_events(&self, after: i64, people: &Selection, limit: i64) -> StoreResult<Vec<StageExport>> {
         let mut q = select(
             "e.id, e.stage, e.round, e.entered_at AS reached_at, sp.shown_at,
              n.entered_at AS next_reached_at,

@@ -83,7 +83,44 @@ pub struct Selection {
     pub simulated: SimulatedFilter,
 }
 
+/// A version as the dashboard and `coteach export` name it: `current` (and empty) is the
+/// running study file's `current` fingerprint, `all` every version (`None`), anything else a
+/// fingerprint or its first characters.
+pub fn version_choice(s: Option<&str>, current: &str) -> Option<String> {
+    match s.map(str::trim) {
+        None | Some("") | Some("current") => Some(current.to_string()),
+        Some("all") => None,
+        Some(v) => Some(v.to_ascii_lowercase()),
+    }
+}
+
 impl Selection {
+    /// The selection `coteach export` is asked for: `version` as `version_choice` reads it,
+    /// `phase` live, pilot or all, `simulated` exclude, include or only. Unlike the
+    /// dashboard's query, which falls back to its defaults, a word it does not know is an
+    /// error: an export of other participants than the ones asked for would go unnoticed.
+    pub fn parse(version: &str, phase: &str, simulated: &str, current: &str) -> Result<Selection, String> {
+        let phase = match phase.trim() {
+            "live" => PhaseChoice::Live,
+            "pilot" => PhaseChoice::Pilot,
+            "all" => PhaseChoice::All,
+            other => return Err(format!("--phase {other:?}: live, pilot or all")),
+        };
+        let simulated = match simulated.trim() {
+            "exclude" => SimulatedFilter::Exclude,
+            "include" => SimulatedFilter::Include,
+            "only" => SimulatedFilter::Only,
+            other => return Err(format!("--simulated {other:?}: exclude, include or only")),
+        };
+        let version = version_choice(Some(version), current);
+        if let Some(v) = &version
+            && (v.is_empty() || !v.chars().all(|c| c.is_ascii_hexdigit()))
+        {
+            return Err(format!("--version {v:?}: current, all, or a fingerprint (or its first characters) as the dashboard lists them"));
+        }
+        Ok(Selection { version, phase, simulated })
+    }
+
     /// The analysis's default: the live people of the given version.
     pub fn live(version: &str) -> Selection {
         Selection { version: Some(version.to_string()), phase: PhaseChoice::Live, simulated: SimulatedFilter::Exclude }
@@ -149,5 +186,20 @@ mod tests {
         assert_eq!(PhaseChoice::parse(Some("simulated")), Some(PhaseChoice::All));
         assert_eq!(PhaseChoice::parse(Some("moon")), None);
         assert_eq!(live.describe(), format!("study version {}, the live study, people only", &v[..12]));
+    }
+
+    #[test]
+    fn the_export_command_asks_for_a_selection_in_the_dashboard_words() {
+        let v = "ab".repeat(32);
+        assert_eq!(Selection::parse("current", "live", "exclude", &v), Ok(Selection::live(&v)));
+        let all = Selection::parse("all", "all", "include", &v).unwrap();
+        assert_eq!(all, Selection { version: None, phase: PhaseChoice::All, simulated: SimulatedFilter::Include });
+        let pilot = Selection::parse("ABCD", "pilot", "only", &v).unwrap();
+        assert_eq!(pilot, Selection { version: Some("abcd".into()), phase: PhaseChoice::Pilot, simulated: SimulatedFilter::Only });
+        assert!(Selection::parse("current", "simulated", "exclude", &v).is_err());
+        assert!(Selection::parse("current", "live", "yes", &v).is_err());
+        assert!(Selection::parse("last week", "live", "exclude", &v).is_err());
+        assert_eq!(version_choice(None, &v), Some(v.clone()));
+        assert_eq!(version_choice(Some(" all "), &v), None);
     }
 }

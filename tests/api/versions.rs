@@ -225,15 +225,23 @@ async fn pilot_and_live_participants_are_balanced_apart() {
     assert_eq!(s["participants"], 3, "{s}");
     let (_, s) = adm.get("/api/v1/admin/summary?phase=all").await;
     assert_eq!(s["participants"], 11, "{s}");
-    // The participants export names each one's phase.
-    let csv = adm.http.get(format!("{}/admin/export/participants.csv", app.base)).bearer_auth(ADMIN_TOKEN).send().await.unwrap().text().await.unwrap();
-    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
-    let col = header.iter().position(|h| *h == "phase").expect("phase column");
-    let mut n: BTreeMap<String, usize> = BTreeMap::new();
-    for l in csv.lines().skip(1) {
-        *n.entry(l.split(',').nth(col).unwrap().to_string()).or_default() += 1;
-    }
-    assert_eq!(n, BTreeMap::from([("live".to_string(), 8), ("pilot".to_string(), 3)]));
+    // The participants export names each one's phase, and holds the phases the dashboard's
+    // filter shows: live people by default, every phase with ?phase=all.
+    let phases = |query: &'static str| {
+        let (http, base) = (adm.http.clone(), app.base.clone());
+        async move {
+            let csv = http.get(format!("{base}/admin/export/participants.csv{query}")).bearer_auth(ADMIN_TOKEN).send().await.unwrap().text().await.unwrap();
+            let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+            let col = header.iter().position(|h| *h == "phase").expect("phase column");
+            let mut n: BTreeMap<String, usize> = BTreeMap::new();
+            for l in csv.lines().skip(1) {
+                *n.entry(l.split(',').nth(col).unwrap().to_string()).or_default() += 1;
+            }
+            n
+        }
+    };
+    assert_eq!(phases("?phase=all").await, BTreeMap::from([("live".to_string(), 8), ("pilot".to_string(), 3)]));
+    assert_eq!(phases("").await, BTreeMap::from([("live".to_string(), 8)]));
     // The dashboard shows the phase and the switch.
     let page = adm.http.get(format!("{}/admin", app.base)).bearer_auth(ADMIN_TOKEN).send().await.unwrap().text().await.unwrap();
     assert!(page.contains("Phase: live") && page.contains("action=\"/admin/phase\""), "dashboard");

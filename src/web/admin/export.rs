@@ -2,9 +2,9 @@
 //! script, or the zip of all analysis tables with the scripts, under the dashboard's filter.
 //! Errors are SPEC's JSON: scripts and tools download these.
 
-use crate::analysis::results::SimulatedFilter;
 use crate::app::admin::FilterQuery;
 use crate::export::{Exporter, Sink, Table, ZIP_NAME, datapackage, zip_files};
+use crate::study::selection::Selection;
 use crate::web::AppState;
 use crate::web::auth::Admin;
 use crate::web::error::{ApiError, ApiResult};
@@ -15,17 +15,17 @@ use axum::http::header;
 use axum::response::{IntoResponse, Response};
 use std::sync::Arc;
 
-fn exporter(s: &AppState, simulated: SimulatedFilter, version: Option<String>) -> Exporter<'_> {
-    Exporter { store: &s.store, study: &s.study, bundle: &s.bundle, robots: &s.robots, simulated, version }
+fn exporter(s: &AppState, selection: Selection) -> Exporter<'_> {
+    Exporter { store: &s.store, study: &s.study, bundle: &s.bundle, robots: &s.robots, selection }
 }
 
 /// Streams one CSV (or the zip of all analysis tables) to the client.
 pub(super) async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<String>, Query(q): Query<FilterQuery>) -> ApiResult<Response> {
-    let filter = q.simulated();
-    let version = q.version(&s.version);
+    // The dashboard's participants: the same query parameters choose the same selection.
+    let selection = q.selection(&s.version);
     if file == ZIP_NAME {
         let dir = std::env::temp_dir().join(format!("coteach-export-{}", crate::web::auth::new_token()));
-        let exporter = exporter(&s, filter, version.clone());
+        let exporter = exporter(&s, selection);
         let files = exporter.write_dir(&dir, false).await.map_err(|e| ApiError::internal("export", e))?;
         let zip_path = dir.join(ZIP_NAME);
         zip_files(&files.analysis, &zip_path).map_err(|e| ApiError::internal("zip", e))?;
@@ -36,9 +36,9 @@ pub(super) async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file):
         return Ok(([(header::CONTENT_TYPE, "application/zip".to_string()), (header::CONTENT_DISPOSITION, format!("attachment; filename=\"{ZIP_NAME}\""))], body).into_response());
     }
     if file == datapackage::FILE_NAME {
-        let exporter = exporter(&s, filter, version.clone());
+        let package = exporter(&s, selection).data_package().await?;
         let disposition = format!("attachment; filename=\"{}\"", datapackage::FILE_NAME);
-        return Ok(([(header::CONTENT_DISPOSITION, disposition)], Json(exporter.data_package())).into_response());
+        return Ok(([(header::CONTENT_DISPOSITION, disposition)], Json(package)).into_response());
     }
     if let Some((name, text)) = crate::analysis::scripts::ANALYSIS_SCRIPTS.iter().find(|(n, _)| *n == file) {
         let disposition = format!("attachment; filename=\"{name}\"");
@@ -48,7 +48,7 @@ pub(super) async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file):
     let (tx, rx) = tokio::sync::mpsc::channel::<Result<Vec<u8>, std::io::Error>>(8);
     let state = s.clone();
     tokio::spawn(async move {
-        let exporter = exporter(&state, filter, version);
+        let exporter = exporter(&state, selection);
         let mut sink = Sink::Channel(tx.clone());
         if let Err(e) = exporter.write(table, &mut sink).await {
             tracing::error!(error = %e, "export stopped");
