@@ -12,6 +12,10 @@
 #
 #     Rscript analysis.R EXPORT_DIR [--simulated exclude|include|only] [--json]
 #
+# The participants are the export's (datapackage.json's `selection`: study version, phase,
+# simulated ones), which `coteach export --version --phase --simulated` or the dashboard's
+# filter chose; the output names them. `--simulated` only narrows them further.
+#
 # Needs lme4, lmerTest and jsonlite: install.packages(c("lme4", "lmerTest", "jsonlite")), or
 # on Debian apt-get install r-cran-lme4 r-cran-lmertest r-cran-jsonlite.
 
@@ -21,9 +25,21 @@ suppressPackageStartupMessages(library(lmerTest))
 args <- commandArgs(trailingOnly = TRUE)
 if (length(args) < 1) stop("usage: Rscript analysis.R EXPORT_DIR [--simulated exclude|include|only] [--json]")
 directory <- args[1]
-simulated <- "exclude"
+# The participants are the export's, as datapackage.json names them (version, phase, simulated,
+# how many): the server kept exactly these under the dashboard's filter, so no phase or version
+# is filtered again here; --simulated only narrows them. An export written before it named its
+# selection is taken as people only.
+package <- jsonlite::fromJSON(file.path(directory, "datapackage.json"), simplifyVector = FALSE)
+chosen <- package$selection
+if (is.null(chosen)) chosen <- list(version = NULL, phase = NULL, simulated = "exclude", participants = NULL, description = "not named by the export (people only assumed)")
+simulated <- chosen$simulated
 if ("--simulated" %in% args) simulated <- args[which(args == "--simulated") + 1]
 as_json <- "--json" %in% args
+if (!as_json) {
+  narrowed <- if (simulated != chosen$simulated) sprintf("; narrowed to --simulated %s", simulated) else ""
+  exported <- if (is.null(chosen$participants)) "NA" else format(chosen$participants)
+  cat(sprintf("Selection: %s (%s participants exported)%s\n\n", chosen$description, exported, narrowed))
+}
 
 FINISHED <- c("completion", "done")
 # Participant means summed in different orders differ in the last bits: values this close
@@ -188,8 +204,6 @@ result <- list(n = nrow(per), conditions = lapply(conditions, function(c) {
        scales = setNames(lapply(scales, function(s) describe(values(c, s))), scales))
 }))
 # The study's declared hypotheses and analysis plan, from datapackage.json.
-package <- jsonlite::fromJSON(file.path(directory, "datapackage.json"), simplifyVector = FALSE)
-if (!is.null(package$selection)) message("selection: ", jsonlite::toJSON(package$selection, auto_unbox = TRUE))
 plan <- package$analysis
 measure_values <- function(measure) {
   if (measure$kind == "performance_ratio") return(per$ratio)
@@ -260,6 +274,7 @@ result$model <- list(n_observations = nrow(d), n_groups = length(unique(d$partic
     df = if (tau2 > 0) unname(coefs[i, "df"]) else NULL, p_satterthwaite = if (tau2 > 0) unname(coefs[i, "Pr(>|t|)"]) else NULL)),
   tau2 = tau2, sigma2 = sigma2, icc = tau2 / (tau2 + sigma2))
 
+result$selection <- c(chosen, list(simulated_analysed = simulated))
 if (as_json) {
   cat(jsonlite::toJSON(result, auto_unbox = TRUE, null = "null", digits = NA), "\n")
 } else {

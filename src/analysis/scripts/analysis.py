@@ -12,6 +12,10 @@ participant count, as on the server.
 
     python3 analysis.py EXPORT_DIR [--simulated exclude|include|only] [--json]
 
+The participants are the export's (datapackage.json's `selection`: study version, phase,
+simulated ones), which `coteach export --version --phase --simulated` or the dashboard's
+filter chose; the output names them. `--simulated` only narrows them further.
+
 Needs pandas, scipy and statsmodels (pip install pandas statsmodels).
 """
 import argparse
@@ -116,9 +120,18 @@ def declared(directory):
     """The study's declared hypotheses and analysis plan, from datapackage.json."""
     with open(f"{directory}/datapackage.json", encoding="utf-8") as f:
         package = json.load(f)
-    if "selection" in package:
-        print(f"selection: {json.dumps(package['selection'])}", file=sys.stderr)
     return package["analysis"]
+
+
+def exported_selection(directory):
+    """Which participants the export holds, as datapackage.json names them (version, phase,
+    simulated, how many): the server kept exactly these, under the dashboard's filter, so
+    the analysis takes them as they are and filters no phase or version again. An export
+    written before it named its selection is taken as people only."""
+    with open(f"{directory}/datapackage.json", encoding="utf-8") as f:
+        package = json.load(f)
+    return package.get("selection") or {"version": None, "phase": None, "simulated": "exclude", "participants": None,
+                                        "description": "not named by the export (people only assumed)"}
 
 
 def measure_values(per, measure):
@@ -388,10 +401,16 @@ def report(r):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("directory")
-    ap.add_argument("--simulated", choices=["exclude", "include", "only"], default="exclude")
+    ap.add_argument("--simulated", choices=["exclude", "include", "only"], default=None,
+                    help="narrow the export's participants further; by default the export's own selection (datapackage.json)")
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     a = ap.parse_args()
-    r = analyse(a.directory, a.simulated)
+    chosen = exported_selection(a.directory)
+    # The export's own simulated filter, applied again, keeps every row it holds.
+    simulated = a.simulated or chosen["simulated"]
+    r = analyse(a.directory, simulated)
+    narrowed = f"; narrowed to --simulated {simulated}" if simulated != chosen["simulated"] else ""
+    r["selection"] = dict(chosen, simulated_analysed=simulated)
     if a.json:
         # Infinity and NaN are not JSON: null, as the server writes them.
         def finite(x):
@@ -405,6 +424,8 @@ def main():
         json.dump(finite(r), sys.stdout, indent=1, default=float)
         print()
     else:
+        exported = "NA" if chosen["participants"] is None else chosen["participants"]
+        print(f"Selection: {chosen['description']} ({exported} participants exported){narrowed}\n")
         report(r)
 
 
