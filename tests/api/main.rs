@@ -22,6 +22,7 @@ mod pages;
 mod reliability;
 mod restart;
 mod scripts;
+mod selection;
 mod simulate;
 mod teaching_loss;
 mod twice;
