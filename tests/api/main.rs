@@ -23,6 +23,7 @@ mod pages;
 mod reliability;
 mod restart;
 mod scripts;
+mod selection;
 mod simulate;
 mod teaching_loss;
 mod twice;
