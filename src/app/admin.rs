@@ -42,12 +42,15 @@ impl FilterQuery {
         crate::study::selection::version_choice(self.version.as_deref(), current)
     }
 
-    /// Whether a participant of `phase` is shown.
+    /// Whether a participant of `phase` is shown. Bots are in the simulated phase; the live
+    /// or pilot phase asked for keeps them when the simulated filter includes them, as
+    /// `Selection::keeps` (the export's and the flow's rule) does.
     pub fn keeps_phase(&self, phase: Phase) -> bool {
-        match self.phase.as_deref().map(str::trim) {
-            None | Some("") => phase != Phase::Pilot,
-            Some("all") => true,
-            Some(x) => x == phase.as_str(),
+        match (self.phase.as_deref().map(str::trim), phase) {
+            (None | Some(""), p) => p != Phase::Pilot,
+            (Some("all"), _) => true,
+            (Some("live" | "pilot"), Phase::Simulated) => self.simulated() != SimulatedFilter::Exclude,
+            (Some(x), p) => x == p.as_str(),
         }
     }
 
@@ -434,4 +437,25 @@ pub async fn participant_list(s: &Context, q: &FilterQuery) -> AppResult<Partici
         })
         .collect();
     Ok(ParticipantList { participants })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The dashboard's figures (`in_scope`, then the simulated filter) and its downloads and
+    /// flow (`Selection::keeps`) choose the same participants for every phase asked for.
+    #[test]
+    fn the_page_filter_and_the_selection_keep_the_same_participants() {
+        for word in ["live", "pilot", "all"] {
+            for sim in ["exclude", "include", "only"] {
+                let q = FilterQuery { phase: Some(word.into()), simulated: Some(sim.into()), ..FilterQuery::default() };
+                for phase in Phase::ALL {
+                    let bot = phase == Phase::Simulated;
+                    let page = q.keeps_phase(phase) && q.simulated().keeps(bot);
+                    assert_eq!(page, q.selection("abc").keeps(Some("abc"), phase, bot), "phase={word} simulated={sim}: a {phase:?} participant");
+                }
+            }
+        }
+    }
 }
