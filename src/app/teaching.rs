@@ -199,6 +199,14 @@ pub async fn record_viewed(state: &Context, p: &ParticipantRow, round: i64, body
     Err(refusal)
 }
 
+/// The teaching page's report of its first paint: the teaching stage's time starts there.
+/// Only while the participant is at that round's teaching (a late report changes nothing).
+pub async fn painted(state: &Context, p: &ParticipantRow, round: i64) -> AppResult<()> {
+    require_stage(p, Stage::Teaching, Some(round))?;
+    state.store.page_painted(p.id, Stage::Teaching, round).await?;
+    Ok(())
+}
+
 /// The demonstrations of a round the participant watched to their end.
 pub async fn watched(state: &Context, p: &ParticipantRow, round: i64) -> AppResult<Vec<i64>> {
     Ok(state.store.views(p.id, round).await?.into_iter().filter(|&v| v != SCORE_SHEET).collect())

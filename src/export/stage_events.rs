@@ -11,7 +11,7 @@ pub(super) const COLUMNS: &[Column] = &[
     Column(
         "entered_at",
         "datetime",
-        "the stage's page was first shown (sent to the participant's browser; ISO-8601, UTC); for a stage whose page was not sent at that stage (API clients; the practice, whose page itself opens it from the instructions), reached_at",
+        "the stage's page was first shown (ISO-8601, UTC): for teaching, its first paint in the participant's browser as the page reported it, else when it was sent; for the other stages, when the page was sent to the browser; for a stage whose page was not sent at that stage (API clients; the practice, whose page itself opens it from the instructions), reached_at",
     ),
     Column("reached_at", "datetime", "the step before was answered and the participant reached the stage (ISO-8601, UTC); the first stage, instructions, at consent"),
     Column("left_at", "datetime", "entered_at of the participant's next stage (ISO-8601, UTC); NA while there, or where they stopped"),

@@ -385,9 +385,9 @@ impl Store {
     /// Stage events after event `after`, each with the time of the participant's next.
     pub async fn export_stage_events(&self, after: i64, people: &Selection, limit: i64) -> StoreResult<Vec<StageExport>> {
         let mut q = select(
-            "e.id, e.stage, e.round, e.entered_at AS reached_at, sp.shown_at,
+            "e.id, e.stage, e.round, e.entered_at AS reached_at, COALESCE(sp.painted_at, sp.shown_at) AS shown_at,
              n.entered_at AS next_reached_at,
-             (SELECT np.shown_at FROM stage_pages np WHERE (np.participant_id, np.stage, np.round) = (n.participant_id, n.stage, n.round)) AS next_shown_at",
+             (SELECT COALESCE(np.painted_at, np.shown_at) FROM stage_pages np WHERE (np.participant_id, np.stage, np.round) = (n.participant_id, n.stage, n.round)) AS next_shown_at",
             "stage_events e JOIN participants p ON p.id = e.participant_id
              LEFT JOIN stage_pages sp ON (sp.participant_id, sp.stage, sp.round) = (e.participant_id, e.stage, e.round)
              LEFT JOIN stage_events n ON n.id = (SELECT m.id FROM stage_events m WHERE m.participant_id = e.participant_id AND m.id > e.id ORDER BY m.id LIMIT 1)",

@@ -26,4 +26,21 @@ impl Store {
         ))?;
         tx.commit().await
     }
+
+    /// Records that the page of `stage` was first painted in the browser now (the first
+    /// report only). A page that was not sent through the server's HTML (an API client) has
+    /// no shown time: it gets this one as both.
+    pub async fn page_painted(&self, participant_id: i64, stage: Stage, round: i64) -> StoreResult<()> {
+        let round = if stage.has_round() { round } else { 0 };
+        let tx = self.begin().await?;
+        let at = now();
+        tx.conn().prepare_cached("INSERT OR IGNORE INTO stage_pages (participant_id, stage, round, shown_at) VALUES (?, ?, ?, ?)")?.execute((participant_id, stage, round, &at))?;
+        tx.conn().prepare_cached("UPDATE stage_pages SET painted_at = ? WHERE participant_id = ? AND stage = ? AND round = ? AND painted_at IS NULL")?.execute((
+            &at,
+            participant_id,
+            stage,
+            round,
+        ))?;
+        tx.commit().await
+    }
 }

@@ -17,6 +17,12 @@ pub fn router() -> Router<Arc<AppState>> {
         .route("/api/v1/rounds/{round}/teaching", get(teaching))
         .route("/api/v1/rounds/{round}/teaching/viewed", post(viewed))
         .route("/api/v1/rounds/{round}/teaching/plays", post(plays))
+        .route("/api/v1/rounds/{round}/teaching/painted", post(painted))
+}
+
+async fn painted(State(state): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<StatusCode> {
+    crate::app::teaching::painted(&state, &p, round_param(&round)?).await?;
+    Ok(StatusCode::NO_CONTENT)
 }
 
 async fn teaching(State(state): State<Arc<AppState>>, Participant(p): Participant, Path(round): Path<String>) -> ApiResult<Json<TeachingMaterial>> {

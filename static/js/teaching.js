@@ -142,6 +142,10 @@ if (total > 0) {
   cont.disabled = false;
 }
 
+// The first frame shown: the teaching stage's time starts here (two frames: the first
+// callback runs before the browser paints). Lost reports are harmless: the send time stands.
+requestAnimationFrame(() => requestAnimationFrame(() => { api("POST", cfg.paintedApi).catch(() => {}); }));
+
 cont.addEventListener("click", () => {
   if (cont.disabled) return;
   cont.disabled = true;

@@ -454,3 +454,34 @@ async fn a_strategy_answer_sent_again_from_another_tab_says_the_first_was_kept()
     assert_eq!(p.status, StatusCode::CONFLICT, "{}", p.body);
     assert!(p.body.contains("Round 1: you had answered this question already") && p.body.contains("is the one kept"), "{}", p.body);
 }
+
+/// The teaching stage starts at the teaching page's first paint, as the page reports it:
+/// `stage_events.csv` gives that time as the stage's `entered_at`; a report from another
+/// stage is refused and changes nothing.
+#[tokio::test]
+async fn the_teaching_stage_starts_at_the_pages_first_paint() {
+    let app = spawn_app().await;
+    let (c, v) = app.enrol().await;
+    let token = v["token"].as_str().unwrap().to_string();
+    refused(c.post("/api/v1/rounds/0/teaching/painted", json!({})).await, StatusCode::CONFLICT, "wrong_stage");
+    finish_practice(&c, &app.study).await;
+    let page = get(&app, Some(&token), "/study/rounds/0/teaching").await;
+    assert_eq!(page.status, StatusCode::OK);
+    assert!(page.body.contains("/api/v1/rounds/0/teaching/painted"), "the page knows where to report its paint");
+    tokio::time::sleep(std::time::Duration::from_millis(30)).await;
+    let (st, b) = c.post("/api/v1/rounds/0/teaching/painted", json!({})).await;
+    assert_eq!(st, StatusCode::NO_CONTENT, "{b}");
+    // A second report (a reload) keeps the first paint.
+    tokio::time::sleep(std::time::Duration::from_millis(30)).await;
+    let (st, _) = c.post("/api/v1/rounds/0/teaching/painted", json!({})).await;
+    assert_eq!(st, StatusCode::NO_CONTENT);
+    let db = app.db().await;
+    let (shown, painted): (String, String) = sqlx::query_as("SELECT shown_at, painted_at FROM stage_pages WHERE stage = 'teaching' AND round = 0").fetch_one(&db).await.unwrap();
+    assert!(painted > shown, "painted {painted} after sent {shown}");
+    let csv = reqwest::Client::new().get(format!("{}/admin/export/stage_events.csv", app.base)).bearer_auth(ADMIN_TOKEN).send().await.unwrap().text().await.unwrap();
+    let mut rd = csv::Reader::from_reader(csv.as_bytes());
+    let header = rd.headers().unwrap().clone();
+    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
+    let teaching = rd.records().map(|r| r.unwrap()).find(|r| &r[col("stage")] == "teaching").expect("a teaching row");
+    assert_eq!(&teaching[col("entered_at")], painted.as_str());
+}

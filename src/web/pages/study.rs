@@ -206,6 +206,8 @@ struct TeachingData<'a> {
     start_api: String,
     viewed_api: String,
     plays_api: String,
+    /// Where the page reports its first paint (the teaching stage's time starts there).
+    painted_api: String,
     game_url: String,
 }
 
@@ -250,6 +252,7 @@ pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Pa
         start_api: format!("/api/v1/rounds/{round}/game"),
         viewed_api: format!("/api/v1/rounds/{round}/teaching/viewed"),
         plays_api: format!("/api/v1/rounds/{round}/teaching/plays"),
+        painted_api: format!("/api/v1/rounds/{round}/teaching/painted"),
         game_url: format!("/study/rounds/{round}/game"),
     };
     let title = match (sheet.is_some(), demonstrations > 0) {
