@@ -18,7 +18,7 @@ pub mod questions;
 pub mod serve;
 pub mod teaching;
 
-use crate::app::{AppResult, Context};
+use crate::app::Context;
 use crate::store::Store;
 use crate::study::Study;
 use crate::study::bundle::Bundle;
@@ -123,14 +123,6 @@ pub fn same_origin(headers: &axum::http::HeaderMap) -> Result<(), ApiError> {
     } else {
         Err(ApiError::new(axum::http::StatusCode::FORBIDDEN, "cross_origin", "this form must be sent from the study's own pages"))
     }
-}
-
-/// Parses a JSON body into `T`, refusing other content types (415) and malformed or
-/// ill-typed JSON (422), for handlers that take the body as `Bytes`; the participant API
-/// takes it as `RequestBody` and interprets it after its stage check.
-pub fn json_body<T: serde::de::DeserializeOwned>(headers: &axum::http::HeaderMap, body: &[u8]) -> AppResult<T> {
-    let ct = headers.get(axum::http::header::CONTENT_TYPE).and_then(|v| v.to_str().ok());
-    crate::app::body::RequestBody::new(ct, axum::body::Bytes::copy_from_slice(body)).json()
 }
 
 /// A round number from the path; anything but a small non-negative integer is no round.

@@ -5,13 +5,13 @@ use crate::analysis::flow::Flow;
 use crate::analysis::results::Results;
 use crate::api::{Exclusion, LiveMonitor, ParticipantDetail, ParticipantList, Summary};
 use crate::app::admin::{FilterQuery, participant_detail, participant_list, set_exclusion, study_results, summary};
+use crate::app::body::RequestBody;
 use crate::app::monitor::live_monitor;
 use crate::web::AppState;
 use crate::web::auth::Admin;
 use crate::web::error::ApiResult;
-use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
-use axum::http::{HeaderMap, StatusCode};
+use axum::http::StatusCode;
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use std::sync::Arc;
@@ -59,8 +59,8 @@ async fn participant_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): P
     Ok(Json(participant_detail(&s, &code).await?))
 }
 
-async fn exclusion_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<StatusCode> {
-    let e: Exclusion = crate::web::json_body(&headers, &body)?;
+async fn exclusion_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Path<String>, body: RequestBody) -> ApiResult<StatusCode> {
+    let e: Exclusion = body.json()?;
     set_exclusion(&s, &code, &e).await?;
     Ok(StatusCode::NO_CONTENT)
 }
