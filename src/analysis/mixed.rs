@@ -423,4 +423,56 @@ mod tests {
         assert_eq!((f.n_observations, f.n_groups), (32, 8));
         assert!(fit("y ~ treated", &terms[..1], &data[..1]).is_none(), "no residual degrees of freedom");
     }
+
+    /// Eight participants in two conditions (a, b), each playing configurations x, y, z once;
+    /// the conditions differ in which configuration goes worst.
+    fn crossed() -> Vec<(i64, usize, usize, f64)> {
+        let y = [[0.62, 0.70, 0.55], [0.91, 0.88, 0.80], [0.40, 0.52, 0.37], [0.75, 0.69, 0.60], [0.85, 0.73, 0.90], [0.66, 0.54, 0.83], [0.97, 0.85, 1.00], [0.58, 0.51, 0.79]];
+        y.iter().enumerate().flat_map(|(g, ys)| ys.iter().enumerate().map(move |(k, &v)| (g as i64 + 1, g / 4, k, v))).collect()
+    }
+
+    #[test]
+    fn the_interaction_test_is_lme4s_likelihood_ratio_of_the_ml_refits() {
+        let rows = crossed();
+        let main = |c: usize, k: usize| vec![1.0, c as f64, (k == 1) as u8 as f64, (k == 2) as u8 as f64];
+        let smaller: Vec<Observation> = rows.iter().map(|&(g, c, k, y)| Observation { group: g, x: main(c, k), y }).collect();
+        let larger: Vec<Observation> = rows
+            .iter()
+            .map(|&(g, c, k, y)| {
+                let mut x = main(c, k);
+                x.extend([x[1] * x[2], x[1] * x[3]]);
+                Observation { group: g, x, y }
+            })
+            .collect();
+        let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let m0 = fit("y ~ condition + configuration + (1 | g)", &names(&["(Intercept)", "conditionb", "configurationy", "configurationz"]), &smaller).unwrap();
+        let terms = names(&["(Intercept)", "conditionb", "configurationy", "configurationz", "conditionb:configurationy", "conditionb:configurationz"]);
+        let m1 = fit("y ~ condition * configuration + (1 | g)", &terms, &larger).unwrap();
+        // R 4, lme4 1.1-31:
+        //   d <- data.frame(g = factor(rep(1:8, each = 3)), condition = factor(rep(c("a", "b"), each = 12)),
+        //                   configuration = factor(rep(c("x", "y", "z"), 8)), y = y)   # y: crossed()'s, row by row
+        //   m0 <- lmer(y ~ condition + configuration + (1 | g), d); m1 <- lmer(y ~ condition * configuration + (1 | g), d)
+        //   a <- anova(m0, m1); sprintf("%.12g", c(a$deviance, a$Chisq[2], a$Df[2], a[["Pr(>Chisq)"]][2]))
+        //   -30.0927725166 -57.7704684483 27.6776959317 2 9.76932803348e-07
+        //   sprintf("%.12g", c(fixef(m1), as.data.frame(VarCorr(m1))$vcov))
+        //   0.67 0.095 0.0275 -0.09 -0.135 0.205 0.025441666871 0.00210555554744
+        assert!((m0.ml_deviance - -30.0927725166).abs() < 1e-8, "{}", m0.ml_deviance);
+        assert!((m1.ml_deviance - -57.7704684483).abs() < 1e-8, "{}", m1.ml_deviance);
+        let lr = likelihood_ratio(&m0, &m1).unwrap();
+        assert!((lr.chi2 - 27.6776959317).abs() < 1e-8, "{lr:?}");
+        assert_eq!(lr.df, 2.0);
+        assert!((lr.p - 9.76932803348e-07).abs() < 1e-15, "{lr:?}");
+        for (fe, want) in m1.fixed.iter().zip([0.67, 0.095, 0.0275, -0.09, -0.135, 0.205]) {
+            assert!((fe.estimate - want).abs() < 1e-9, "{fe:?}");
+        }
+        // Balanced, so REML's variances are the ANOVA estimates: sigma2 = 0.025267 / 12 and
+        // tau2 = (MS between participants - sigma2) / 3 = 0.0254416667; lme4's optimiser
+        // and this one's stop within 1e-9 of them.
+        assert!((m1.tau2 - 0.025441666871).abs() < 1e-9 && (m1.sigma2 - 0.00210555554744).abs() < 1e-10, "{m1:?}");
+        // Not nested the other way round, nor on other rows.
+        assert!(likelihood_ratio(&m1, &m0).is_none());
+        assert!(
+            likelihood_ratio(&fit("y ~ condition + configuration + (1 | g)", &m0.fixed.iter().map(|f| f.term.clone()).collect::<Vec<_>>(), &smaller[3..]).unwrap(), &m1).is_none()
+        );
+    }
 }

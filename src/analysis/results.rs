@@ -5,7 +5,7 @@
 
 use super::descriptive::{Descriptive, describe};
 use super::inference::{DirectionalTest, ManyGroupTest, StandardisedEffect, TwoGroupTest, adjust, contrast, many_groups, standardised_contrast, two_groups};
-use super::mixed::{MixedFit, Observation};
+use super::mixed::{LikelihoodRatio, MixedFit, Observation};
 use crate::study::Study;
 use crate::study::plan::{Correction, Hypothesis as Declared, Measure};
 use serde::Serialize;
@@ -185,8 +185,21 @@ pub struct Results {
     pub reliability: Vec<Reliability>,
     /// The primary model: `ratio ~ condition + configuration + position + (1 | participant)`.
     pub model: Option<MixedFit>,
+    /// The secondary model with the condition x configuration interaction, and its
+    /// likelihood-ratio test against the primary model.
+    pub interaction: Option<InteractionTest>,
     pub attrition: Vec<AttritionRow>,
     pub partial: Vec<PartialParticipant>,
+}
+
+/// The secondary model, `ratio ~ condition * configuration + position + (1 | participant)`
+/// fitted by REML, and the likelihood-ratio test of the interaction: both models refitted
+/// by ML, as lme4's `anova(primary, secondary)` does (a REML criterion is not comparable
+/// across fixed-effects designs).
+#[derive(Debug, Clone, Serialize)]
+pub struct InteractionTest {
+    pub model: MixedFit,
+    pub likelihood_ratio: LikelihoodRatio,
 }
 
 /// The stages a participant can stop at, in the order they meet them.
@@ -247,6 +260,8 @@ pub fn results(study: &Study, people: &[ParticipantResult], filter: SimulatedFil
             Reliability { scale: scale.clone(), items: items.len(), n: rows.len(), alpha: super::inference::cronbach_alpha(&rows) }
         })
         .collect();
+    let model = ratio_model(study, &kept);
+    let interaction = model.as_ref().and_then(|m| interaction_test(study, &kept, m));
     Results {
         filter,
         reliability,
@@ -255,7 +270,8 @@ pub fn results(study: &Study, people: &[ParticipantResult], filter: SimulatedFil
         n: kept.len(),
         conditions,
         hypotheses,
-        model: ratio_model(study, &kept),
+        model,
+        interaction,
         attrition,
         partial,
     }
@@ -353,6 +369,24 @@ fn dummies(levels: &[String], value: &str) -> Vec<f64> {
 /// byte order of its name, the first position; levels without data are left out so that
 /// the design stays of full rank.
 pub fn ratio_model(study: &Study, completers: &[&ParticipantResult]) -> Option<MixedFit> {
+    let (terms, data) = ratio_design(study, completers, false)?;
+    super::mixed::fit("performance_ratio ~ condition + configuration + position + (1 | participant)", &terms, &data)
+}
+
+/// The secondary model and the likelihood-ratio test of its interaction against `primary`.
+pub fn interaction_test(study: &Study, completers: &[&ParticipantResult], primary: &MixedFit) -> Option<InteractionTest> {
+    let (terms, data) = ratio_design(study, completers, true)?;
+    let model = super::mixed::fit("performance_ratio ~ condition * configuration + position + (1 | participant)", &terms, &data)?;
+    let likelihood_ratio = super::mixed::likelihood_ratio(primary, &model)?;
+    Some(InteractionTest { model, likelihood_ratio })
+}
+
+/// The design of the primary model (treatment coding, levels as `ratio_model` says), with
+/// `interaction` the condition x configuration columns after the main effects, named and
+/// ordered as R's `model.matrix` does (the condition varying fastest). A cell without rounds
+/// would be a column of zeros: it is left out, as lme4 drops the columns that make the
+/// design rank-deficient.
+fn ratio_design(study: &Study, completers: &[&ParticipantResult], interaction: bool) -> Option<(Vec<String>, Vec<Observation>)> {
     let present = |name: &str| completers.iter().any(|p| p.condition == name && !p.rounds.is_empty());
     let mut conditions: Vec<String> = study.conditions.iter().filter(|c| c.is_explicit() && present(&c.name)).map(|c| c.name.clone()).collect();
     conditions.extend(study.conditions.iter().filter(|c| !c.is_explicit() && present(&c.name)).map(|c| c.name.clone()));
@@ -363,24 +397,31 @@ pub fn ratio_model(study: &Study, completers: &[&ParticipantResult]) -> Option<M
     configurations.sort();
     let max_position = completers.iter().flat_map(|p| p.rounds.iter().map(|r| r.position)).max()?;
     let positions: Vec<String> = (0..=max_position).filter(|i| completers.iter().any(|p| p.rounds.iter().any(|r| r.position == *i))).map(|i| (i + 1).to_string()).collect();
+    let rounds = || completers.iter().flat_map(|p| p.rounds.iter().filter(|r| r.performance_ratio.is_finite()).map(move |r| (*p, r)));
+    let cells: Vec<(usize, usize)> = if interaction {
+        (1..configurations.len())
+            .flat_map(|k| (1..conditions.len()).map(move |c| (c, k)))
+            .filter(|&(c, k)| rounds().any(|(p, r)| p.condition == conditions[c] && r.configuration == configurations[k]))
+            .collect()
+    } else {
+        Vec::new()
+    };
     let mut terms = vec!["(Intercept)".to_string()];
     terms.extend(conditions.iter().skip(1).map(|l| format!("condition{l}")));
     terms.extend(configurations.iter().skip(1).map(|l| format!("configuration{l}")));
     terms.extend(positions.iter().skip(1).map(|l| format!("position{l}")));
-    let data: Vec<Observation> = completers
-        .iter()
-        .flat_map(|p| {
-            let (conditions, configurations, positions) = (&conditions, &configurations, &positions);
-            p.rounds.iter().filter(|r| r.performance_ratio.is_finite()).map(move |r| {
-                let mut x = vec![1.0];
-                x.extend(dummies(conditions, &p.condition));
-                x.extend(dummies(configurations, &r.configuration));
-                x.extend(dummies(positions, &(r.position + 1).to_string()));
-                Observation { group: p.id, x, y: r.performance_ratio }
-            })
+    terms.extend(cells.iter().map(|&(c, k)| format!("condition{}:configuration{}", conditions[c], configurations[k])));
+    let data: Vec<Observation> = rounds()
+        .map(|(p, r)| {
+            let mut x = vec![1.0];
+            x.extend(dummies(&conditions, &p.condition));
+            x.extend(dummies(&configurations, &r.configuration));
+            x.extend(dummies(&positions, &(r.position + 1).to_string()));
+            x.extend(cells.iter().map(|&(c, k)| if p.condition == conditions[c] && r.configuration == configurations[k] { 1.0 } else { 0.0 }));
+            Observation { group: p.id, x, y: r.performance_ratio }
         })
         .collect();
-    super::mixed::fit("performance_ratio ~ condition + configuration + position + (1 | participant)", &terms, &data)
+    Some((terms, data))
 }
 
 #[cfg(test)]
@@ -503,5 +544,13 @@ mod tests {
         let effect = |t: &str| m.fixed.iter().find(|f| f.term == t).unwrap().estimate;
         assert!((effect("conditioneasy") - (0.9 - 0.95)).abs() < 1e-9, "{}", effect("conditioneasy"));
         assert!((effect("conditionhard") - (0.75 - 0.95)).abs() < 1e-9);
+        // The secondary model: the primary's terms, then condition x configuration, the
+        // condition varying fastest as in R's model.matrix; its test has 3 x 3 df.
+        let i = r.interaction.unwrap();
+        let terms: Vec<&str> = i.model.fixed.iter().map(|f| f.term.as_str()).collect();
+        assert_eq!(terms[..10], m.fixed.iter().map(|f| f.term.as_str()).collect::<Vec<_>>()[..]);
+        assert_eq!(terms[10..13], ["conditioneasy:configurationhuman_solo", "conditionmedium:configurationhuman_solo", "conditionhard:configurationhuman_solo"]);
+        assert_eq!((terms.len(), i.likelihood_ratio.df), (19, 9.0));
+        assert!((i.likelihood_ratio.chi2 - (m.ml_deviance - i.model.ml_deviance)).abs() < 1e-12 && i.likelihood_ratio.chi2 >= 0.0);
     }
 }

@@ -218,7 +218,87 @@ pub fn flow(title: &str, boxes: &[FlowBox]) -> String {
     s
 }
 
+/// A scatter plot of residuals against fitted values with the zero line: the y range is
+/// symmetric about 0 so that a skew or a funnel shows as such; a point per observation,
+/// half transparent, as a ceiling stacks many on one line.
+pub fn residuals(title: &str, x_label: &str, y_label: &str, points: &[(f64, f64)]) -> String {
+    let (w, h, left, bottom, top, right) = (420.0, 260.0, 52.0, 44.0, 28.0, 12.0);
+    let plot_h = h - bottom - top;
+    let plot_w = w - left - right;
+    let finite: Vec<(f64, f64)> = points.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite()).collect();
+    let (mut x0, mut x1) = finite.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
+    if !(x0.is_finite() && x1 > x0) {
+        (x0, x1) = if x0.is_finite() { (x0 - 0.5, x0 + 0.5) } else { (0.0, 1.0) };
+    }
+    let pad = (x1 - x0) * 0.04;
+    let (x0, x1) = (x0 - pad, x1 + pad);
+    let reach = finite.iter().map(|p| p.1.abs()).fold(0.0, f64::max);
+    let y1 = if reach > 0.0 { reach * 1.1 } else { 1.0 };
+    let x = |v: f64| left + plot_w * (v - x0) / (x1 - x0);
+    let y = |v: f64| top + plot_h * (1.0 - (v + y1) / (2.0 * y1));
+    let mut s = String::new();
+    let _ = write!(s, r#"<svg class="chart residuals" viewBox="0 0 {w} {h}" role="img" aria-label="{}"><title>{}</title>"#, esc(title), esc(title));
+    let _ = write!(s, r##"<text x="{}" y="16" text-anchor="middle" font-size="13" font-weight="600" fill="#222">{}</text>"##, w / 2.0, esc(title));
+    for i in 0..=4 {
+        let v = -y1 + 2.0 * y1 * i as f64 / 4.0;
+        let _ = write!(
+            s,
+            r##"<line x1="{left}" x2="{}" y1="{:.1}" y2="{:.1}" stroke="#eee"/><text x="{}" y="{:.1}" text-anchor="end" font-size="10" fill="#555">{}</text>"##,
+            w - right,
+            y(v),
+            y(v),
+            left - 4.0,
+            y(v) + 3.0,
+            tick(v, y1)
+        );
+    }
+    for i in 0..=4 {
+        let v = x0 + (x1 - x0) * i as f64 / 4.0;
+        let _ = write!(s, r##"<text x="{:.1}" y="{:.1}" text-anchor="middle" font-size="10" fill="#555">{}</text>"##, x(v), top + plot_h + 14.0, tick(v, x1 - x0));
+    }
+    let _ = write!(s, r##"<line class="zero" x1="{left}" x2="{}" y1="{:.1}" y2="{:.1}" stroke="#222" stroke-dasharray="4 3"/>"##, w - right, y(0.0), y(0.0));
+    let _ = write!(s, r##"<text x="{:.1}" y="{:.1}" text-anchor="middle" font-size="10" fill="#555">{}</text>"##, left + plot_w / 2.0, top + plot_h + 30.0, esc(x_label));
+    let _ = write!(
+        s,
+        r##"<text x="12" y="{}" font-size="10" fill="#555" transform="rotate(-90 12 {})" text-anchor="middle">{}</text>"##,
+        top + plot_h / 2.0,
+        top + plot_h / 2.0,
+        esc(y_label)
+    );
+    for &(px, py) in &finite {
+        let _ = write!(s, r#"<circle cx="{:.1}" cy="{:.1}" r="2.5" fill="{}" fill-opacity="0.45"/>"#, x(px), y(py), PALETTE[0]);
+    }
+    if finite.is_empty() {
+        let _ = write!(s, r##"<text x="{:.1}" y="{:.1}" text-anchor="middle" font-size="10" fill="#777">no data</text>"##, left + plot_w / 2.0, top + plot_h / 2.0 - 6.0);
+    }
+    s.push_str("</svg>");
+    s
+}
+
+/// A tick label with as many decimals as a range of `span` needs.
+fn tick(v: f64, span: f64) -> String {
+    let digits = if span >= 4.0 { 0 } else { (1.0 - span.log10().floor()).clamp(1.0, 6.0) as usize };
+    let t = format!("{v:.digits$}");
+    if t.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') { format!("{:.digits$}", 0.0) } else { t }
+}
+
 fn trim(v: f64) -> String {
     let r = (v * 100.0).round() / 100.0;
     if r.fract() == 0.0 { format!("{}", r as i64) } else { format!("{r}") }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_residual_figure_has_a_point_per_observation_a_zero_line_and_labelled_axes() {
+        let svg = residuals("Residuals", "fitted performance ratio", "residual", &[(0.8, 0.05), (0.9, -0.1), (1.0, 0.0), (f64::NAN, 0.0)]);
+        assert_eq!(svg.matches("<circle").count(), 3, "{svg}");
+        assert!(svg.contains(r#"class="zero""#) && svg.contains(">fitted performance ratio</text>") && svg.contains(">residual</text>"), "{svg}");
+        // The zero line is in the middle of the plot: the y range is symmetric.
+        assert!(svg.contains(r#"y1="122.0" y2="122.0""#), "{svg}");
+        assert!(residuals("Residuals", "x", "y", &[]).contains("no data"));
+        assert_eq!((tick(0.25, 0.5), tick(-0.0000001, 0.2), tick(1.234, 0.05)), ("0.25".to_string(), "0.00".to_string(), "1.234".to_string()));
+    }
 }

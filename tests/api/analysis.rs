@@ -1,5 +1,6 @@
 //! The analysis a reviewer expects, through the API and the page: completers only, the
-//! attrition table, one-sided hypotheses with Holm's adjustment, and the mixed model.
+//! attrition table, one-sided hypotheses with Holm's adjustment, the mixed model with its
+//! residual figure, the interaction test, the scales' alpha and the ceiling.
 
 use crate::common::*;
 use reqwest::StatusCode;
@@ -50,4 +51,16 @@ async fn results_use_completers_and_list_the_partial_participants_apart() {
     assert!(html.contains("Attrition by condition"));
     assert!(html.contains(&format!("/admin/participants/{stopper_code}")), "the partial participant is listed");
     assert!(html.contains("p (Holm)") && html.contains("95% CI"));
+    // What a reviewer asks for besides: the residuals of the primary model, the interaction's
+    // likelihood-ratio test (3 conditions x 3 configurations beyond the references), alpha
+    // per scale and the ceiling by condition.
+    let lr = &r["interaction"]["likelihood_ratio"];
+    assert_eq!(lr["df"], 9.0, "{}", r["interaction"]);
+    assert!(lr["chi2"].as_f64().unwrap() >= 0.0 && (0.0..=1.0).contains(&lr["p"].as_f64().unwrap()));
+    assert_eq!(r["interaction"]["model"]["fixed"].as_array().unwrap().len(), model["fixed"].as_array().unwrap().len() + 9);
+    let figure = html.split(r#"<svg class="chart residuals""#).nth(1).expect("the residual figure").split("</svg>").next().unwrap();
+    assert_eq!(figure.matches("<circle").count() as u64, finished * app.study.configurations.len() as u64, "a point per round");
+    assert!(figure.contains(r#"class="zero""#) && figure.contains("fitted performance ratio") && figure.contains("residual"));
+    assert!(html.contains("Secondary model: condition × configuration interaction") && html.contains("Likelihood-ratio test: χ²(9) = "), "the interaction test");
+    assert!(html.contains("Cronbach's α") && html.contains("at the ceiling") && html.contains("df (Satterthwaite)"));
 }

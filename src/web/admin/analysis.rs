@@ -1,8 +1,10 @@
-//! `GET /admin/analysis`: the hypotheses with their tests, the mixed model, attrition and
+//! `GET /admin/analysis`: the hypotheses with their tests, the mixed model with its
+//! residuals and the interaction test, the scales' reliability, the ceiling, attrition and
 //! the participants who stopped part-way.
 
 use super::{AdminPage, FigureRow};
-use crate::analysis::results::{AttritionRow, Hypothesis, PartialParticipant};
+use crate::analysis::mixed::FixedEffect;
+use crate::analysis::results::{AttritionRow, Hypothesis, PartialParticipant, Results};
 use crate::app::admin::FilterQuery;
 use crate::web::AppState;
 use crate::web::error::ApiError;
@@ -50,15 +52,68 @@ struct PrimaryRow {
     as_predicted: bool,
 }
 
+struct FixedRow {
+    term: String,
+    estimate: String,
+    se: String,
+    z: String,
+    p: String,
+    ci: String,
+    /// Satterthwaite's df and the t test's p; a dash on the boundary (no participant variance).
+    df: String,
+    p_t: String,
+}
+
+impl FixedRow {
+    fn of(f: &FixedEffect) -> Self {
+        FixedRow {
+            term: f.term.clone(),
+            estimate: format!("{:.4}", f.estimate),
+            se: format!("{:.4}", f.se),
+            z: format!("{:.3}", f.z),
+            p: p_value(f.p),
+            ci: format!("[{:.4}, {:.4}]", f.ci_low, f.ci_high),
+            df: super::fmt(f.df, 1),
+            p_t: f.p_satterthwaite.map(p_value).unwrap_or_else(|| "–".into()),
+        }
+    }
+}
+
 struct ModelView {
     formula: String,
     observations: usize,
     participants: usize,
-    fixed: Vec<(String, String, String, String, String, String)>,
+    fixed: Vec<FixedRow>,
     tau2: String,
     sigma2: String,
     icc: String,
     reml: String,
+    /// Residuals against fitted values (with the participants' predicted intercepts), SVG.
+    residual_figure: String,
+}
+
+struct InteractionView {
+    formula: String,
+    statistic: String,
+    p: String,
+    deviances: String,
+    /// The interaction's terms only: the main effects are the primary model's business.
+    fixed: Vec<FixedRow>,
+    tau2: String,
+    sigma2: String,
+}
+
+struct ReliabilityRow {
+    scale: String,
+    items: usize,
+    n: usize,
+    alpha: String,
+}
+
+struct CeilingRow {
+    condition: String,
+    rounds: usize,
+    share: String,
 }
 
 #[derive(Template, WebTemplate)]
@@ -72,6 +127,9 @@ struct AnalysisPage {
     alpha: String,
     hypotheses: Vec<HypothesisView>,
     model: Option<ModelView>,
+    interaction: Option<InteractionView>,
+    reliability: Vec<ReliabilityRow>,
+    ceiling: Vec<CeilingRow>,
     stopping_stages: Vec<String>,
     attrition: Vec<AttritionRow>,
     partial: Vec<PartialParticipant>,
@@ -157,16 +215,14 @@ pub(super) async fn analysis(State(s): State<Arc<AppState>>, _: AdminPage, Query
         formula: m.formula.clone(),
         observations: m.n_observations,
         participants: m.n_groups,
-        fixed: m
-            .fixed
-            .iter()
-            .map(|f| (f.term.clone(), format!("{:.4}", f.estimate), format!("{:.4}", f.se), format!("{:.3}", f.z), p_value(f.p), format!("[{:.4}, {:.4}]", f.ci_low, f.ci_high)))
-            .collect(),
+        fixed: m.fixed.iter().map(FixedRow::of).collect(),
         tau2: format!("{:.5}", m.tau2),
         sigma2: format!("{:.5}", m.sigma2),
         icc: format!("{:.3}", m.icc),
         reml: format!("{:.3}", m.reml_criterion),
+        residual_figure: crate::web::charts::residuals("Residuals against fitted values", "fitted performance ratio", "residual (ratio - fitted)", &m.residuals),
     });
+    let (interaction, reliability, ceiling) = reviewer_views(r);
     let stopping_stages = r.attrition.first().map(|a| a.stopped.iter().map(|(s, _)| s.clone()).collect()).unwrap_or_default();
     Ok(AnalysisPage {
         title: s.study.title.clone(),
@@ -180,9 +236,44 @@ pub(super) async fn analysis(State(s): State<Arc<AppState>>, _: AdminPage, Query
         alpha: format!("{}", r.alpha),
         hypotheses: r.hypotheses.iter().map(hypothesis_view).collect(),
         model,
+        interaction,
+        reliability,
+        ceiling,
         stopping_stages,
         attrition: r.attrition.clone(),
         partial: r.partial.clone(),
     }
     .into_response())
+}
+
+/// The interaction test, the scales' reliability and the ceiling shares, as the page shows them.
+fn reviewer_views(r: &Results) -> (Option<InteractionView>, Vec<ReliabilityRow>, Vec<CeilingRow>) {
+    let interaction = r.interaction.as_ref().map(|i| {
+        let primary = r.model.as_ref().map(|m| m.ml_deviance).unwrap_or(f64::NAN);
+        InteractionView {
+            formula: i.model.formula.clone(),
+            statistic: format!("χ²({:.0}) = {:.3}", i.likelihood_ratio.df, i.likelihood_ratio.chi2),
+            p: p_value(i.likelihood_ratio.p),
+            deviances: format!("{primary:.3} (primary) and {:.3} (with the interaction)", i.model.ml_deviance),
+            fixed: i.model.fixed.iter().filter(|f| f.term.contains(':')).map(FixedRow::of).collect(),
+            tau2: format!("{:.5}", i.model.tau2),
+            sigma2: format!("{:.5}", i.model.sigma2),
+        }
+    });
+    let reliability = r
+        .reliability
+        .iter()
+        .map(|s| ReliabilityRow {
+            scale: s.scale.clone(),
+            items: s.items,
+            n: s.n,
+            alpha: s.alpha.as_ref().map(|a| format!("{:.3} [{:.3}, {:.3}]", a.alpha, a.ci_low, a.ci_high)).unwrap_or_else(|| "–".into()),
+        })
+        .collect();
+    let ceiling = r
+        .conditions
+        .iter()
+        .map(|c| CeilingRow { condition: c.condition.clone(), rounds: c.rounds, share: c.ceiling_share.map(|s| format!("{:.1} %", 100.0 * s)).unwrap_or_else(|| "–".into()) })
+        .collect();
+    (interaction, reliability, ceiling)
 }
