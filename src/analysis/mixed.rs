@@ -68,6 +68,27 @@ struct Group {
     sy: f64,
 }
 
+impl Group {
+    /// The statistics of `y - X beta`: the fit is the same but for `beta` added to the fixed
+    /// effects, and near the estimate the residual sum of squares is no longer the small
+    /// difference of two large numbers (`y'Wy - b'A^-1 b`), whose rounding a second difference
+    /// of the deviance would divide by `h^2`.
+    #[allow(clippy::needless_range_loop, reason = "matrix code: rows and columns are indexed together")]
+    fn shifted(&self, beta: &[f64]) -> Group {
+        let p = beta.len();
+        let xtx_beta: Vec<f64> = (0..p).map(|i| (0..p).map(|j| self.xtx[i][j] * beta[j]).sum()).collect();
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        Group {
+            n: self.n,
+            xtx: self.xtx.clone(),
+            xty: (0..p).map(|i| self.xty[i] - xtx_beta[i]).collect(),
+            yty: self.yty - 2.0 * dot(beta, &self.xty) + dot(beta, &xtx_beta),
+            sx: self.sx.clone(),
+            sy: self.sy - dot(&self.sx, beta),
+        }
+    }
+}
+
 /// `X'WX`, `X'Wy`, `y'Wy` for `W = blockdiag(I - theta/(1 + n theta) J)` and `sum log(1 + n theta)`.
 #[allow(clippy::needless_range_loop, reason = "matrix code: rows and columns are indexed together")]
 fn weighted(groups: &[Group], p: usize, theta: f64) -> (Vec<Vec<f64>>, Vec<f64>, f64, f64) {
@@ -170,7 +191,7 @@ pub fn fit(formula: &str, terms: &[String], data: &[Observation]) -> Option<Mixe
     }
     let groups: Vec<Group> = by_group.into_values().collect();
     let (theta, pr) = optimum(&groups, p, n_obs, true)?;
-    let sat = if theta > 0.0 { satterthwaite(&groups, p, n_obs, pr.sigma2, theta * pr.sigma2) } else { None };
+    let sat = if theta > 0.0 { satterthwaite(&groups, p, n_obs, pr.sigma2, theta * pr.sigma2, &pr.beta) } else { None };
 
     let normal = Normal::new(0.0, 1.0).ok()?;
     let z975 = normal.inverse_cdf(0.975);
@@ -265,7 +286,9 @@ fn deviance_at(groups: &[Group], p: usize, n_obs: usize, ls2: f64, lt2: f64) -> 
 /// covariance from the Hessian `H` of the REML deviance. The derivatives are taken in the
 /// logarithms of the variances (the result does not depend on the parametrisation away from
 /// the boundary), by central differences with one Richardson step.
-fn satterthwaite(groups: &[Group], p: usize, n_obs: usize, sigma2: f64, tau2: f64) -> Option<Vec<f64>> {
+fn satterthwaite(groups: &[Group], p: usize, n_obs: usize, sigma2: f64, tau2: f64, beta: &[f64]) -> Option<Vec<f64>> {
+    let shifted: Vec<Group> = groups.iter().map(|g| g.shifted(beta)).collect();
+    let groups = &shifted[..];
     let x0 = [sigma2.ln(), tau2.ln()];
     let at = |dx: [f64; 2]| deviance_at(groups, p, n_obs, x0[0] + dx[0], x0[1] + dx[1]);
     let second = |i: usize, j: usize, h: f64| -> Option<f64> {
@@ -469,6 +492,14 @@ mod tests {
         // tau2 = (MS between participants - sigma2) / 3 = 0.0254416667; lme4's optimiser
         // and this one's stop within 1e-9 of them.
         assert!((m1.tau2 - 0.025441666871).abs() < 1e-9 && (m1.sigma2 - 0.00210555554744).abs() < 1e-10, "{m1:?}");
+        // Satterthwaite's df, as lmerTest 3.1-3 reports them:
+        //   sprintf("%.10g", summary(lmerTest::lmer(y ~ condition * configuration + (1 | g), d))$coefficients[, "df"])
+        //   6.652015353 6.652015356 12.00000003 12.00000002 12.00000003 12.00000002
+        // In this balanced design a within-participant effect's df is exactly the within
+        // stratum's, 24 - 8 - 4 = 12.
+        for (fe, want) in m1.fixed.iter().zip([6.652015353, 6.652015356, 12.0, 12.0, 12.0, 12.0]) {
+            assert!((fe.df.unwrap() - want).abs() < 1e-6, "{fe:?}");
+        }
         // Not nested the other way round, nor on other rows.
         assert!(likelihood_ratio(&m1, &m0).is_none());
         assert!(

@@ -260,6 +260,82 @@ result$model <- list(n_observations = nrow(d), n_groups = length(unique(d$partic
     df = if (tau2 > 0) unname(coefs[i, "df"]) else NULL, p_satterthwaite = if (tau2 > 0) unname(coefs[i, "Pr(>|t|)"]) else NULL)),
   tau2 = tau2, sigma2 = sigma2, icc = tau2 / (tau2 + sigma2))
 
+# A round at or above this ratio is at the ceiling (the optimum, up to the last bits).
+CEILING <- 1 - 1e-9
+
+fixed_effects <- function(fit, tau2) {
+  coefs <- summary(fit, ddf = "Satterthwaite")$coefficients
+  est <- fixef(fit)
+  se <- sqrt(diag(as.matrix(vcov(fit))))
+  z975 <- qnorm(0.975)
+  lapply(seq_along(est), function(i) list(term = names(est)[i], estimate = unname(est[i]), se = unname(se[i]),
+    z = unname(est[i] / se[i]), p = 2 * pnorm(-abs(unname(est[i] / se[i]))),
+    ci_low = unname(est[i] - z975 * se[i]), ci_high = unname(est[i] + z975 * se[i]),
+    df = if (tau2 > 0) unname(coefs[i, "df"]) else NULL, p_satterthwaite = if (tau2 > 0) unname(coefs[i, "Pr(>|t|)"]) else NULL))
+}
+
+# The secondary model with the condition x configuration interaction (REML; lme4 drops the
+# columns of cells without rounds, as the server does), and the likelihood-ratio test
+# against the primary model: lme4's anova refits both by ML.
+interaction_test <- function(d, primary) {
+  fit1 <- tryCatch(suppressMessages(lmerTest::lmer(ratio ~ condition * configuration + position + (1 | participant), data = d, REML = TRUE)),
+                   error = function(e) NULL)
+  if (is.null(fit1)) return(NULL)
+  a <- suppressMessages(anova(primary, fit1))
+  vc <- as.data.frame(VarCorr(fit1))
+  tau2 <- vc$vcov[vc$grp == "participant"]
+  sigma2 <- vc$vcov[vc$grp == "Residual"]
+  ml <- suppressMessages(update(fit1, REML = FALSE))
+  ml_vc <- as.data.frame(VarCorr(ml))
+  list(model = list(n_observations = nrow(d), n_groups = length(unique(d$participant)), fixed = fixed_effects(fit1, tau2),
+                    tau2 = tau2, sigma2 = sigma2, icc = tau2 / (tau2 + sigma2), ml_deviance = a$deviance[2],
+                    ml_tau2 = ml_vc$vcov[ml_vc$grp == "participant"]),
+       likelihood_ratio = list(chi2 = a$Chisq[2], df = a$Df[2], p = a[["Pr(>Chisq)"]][2]),
+       primary_ml_deviance = a$deviance[1])
+}
+
+# Cronbach's alpha per scale over the participants who answered all its items (attention
+# items in no scale), with Feldt's 95% interval.
+reliability <- function(survey) {
+  items <- survey[survey$attention != "TRUE" & survey$scale != "NA", ]
+  lapply(unique(items$scale), function(scale) {
+    names <- unique(items$item[items$scale == scale])
+    here <- items[items$item %in% names, ]
+    wide <- tapply(here$scored, list(here$participant, here$item), function(x) x[1])
+    rows <- wide[stats::complete.cases(wide), names, drop = FALSE]
+    k <- length(names); n <- nrow(rows)
+    alpha <- NULL
+    if (k >= 2 && n >= 3) {
+      total <- var(rowSums(rows))
+      if (total > 0) {
+        a <- k / (k - 1) * (1 - sum(apply(rows, 2, var)) / total)
+        df1 <- n - 1; df2 <- (n - 1) * (k - 1)
+        alpha <- list(alpha = a, ci_low = 1 - (1 - a) * qf(0.975, df1, df2), ci_high = 1 - (1 - a) * qf(0.025, df1, df2))
+      }
+    }
+    list(scale = scale, items = k, n = n, alpha = alpha)
+  })
+}
+
+# Per condition: the completers' rounds with a ratio and the share of them at the ceiling.
+ceiling_shares <- function(rounds, conditions) {
+  lapply(conditions, function(c) {
+    r <- rounds$ratio[rounds$condition == c & !is.na(rounds$ratio)]
+    list(condition = c, rounds = length(r), ceiling_share = if (length(r) > 0) mean(r >= CEILING) else NULL)
+  })
+}
+
+interaction <- interaction_test(d, fit)
+if (!is.null(interaction)) {
+  result$model$ml_deviance <- interaction$primary_ml_deviance
+  ml_vc <- as.data.frame(VarCorr(suppressMessages(update(fit, REML = FALSE))))
+  result$model$ml_tau2 <- ml_vc$vcov[ml_vc$grp == "participant"]
+  interaction$primary_ml_deviance <- NULL
+}
+result$interaction <- interaction
+result$reliability <- reliability(survey)
+result$ceiling <- ceiling_shares(rounds, conditions)
+
 if (as_json) {
   cat(jsonlite::toJSON(result, auto_unbox = TRUE, null = "null", digits = NA), "\n")
 } else {

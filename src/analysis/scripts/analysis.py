@@ -263,15 +263,7 @@ def mixed_model(rounds, conditions):
     for column, cats in levels.items():
         d[column] = pd.Categorical(d[column], categories=cats)
     formula = "ratio ~ condition + configuration + position"
-    fit = None
-    for method in (["lbfgs"], ["powell"]):
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                fit = smf.mixedlm(formula, d, groups=d["participant"]).fit(reml=True, method=method)
-            break
-        except (np.linalg.LinAlgError, ValueError):
-            continue
+    fit = fit_mixedlm(smf.mixedlm(formula, d, groups=d["participant"]), reml=True)
     if fit is not None and float(fit.cov_re.values[0][0]) > 1e-8 * float(fit.scale):
         tau2, sigma2 = float(fit.cov_re.values[0][0]), float(fit.scale)
         # The fixed effects and their covariance by generalised least squares at the fitted
@@ -305,6 +297,159 @@ def mixed_model(rounds, conditions):
                       "ci_low": float(e - z975 * s), "ci_high": float(e + z975 * s)})
     return {"n_observations": int(len(d)), "n_groups": int(d["participant"].nunique()), "fixed": fixed,
             "tau2": tau2, "sigma2": sigma2, "icc": tau2 / (tau2 + sigma2)}
+
+
+# A round at or above this ratio is at the ceiling (the optimum, up to the last bits).
+CEILING = 1 - 1e-9
+
+
+def model_frame(rounds, conditions):
+    """The rounds with a ratio, the factors' levels as the server orders them (see mixed_model)."""
+    d = rounds.dropna(subset=["ratio"]).copy()
+    present = [c for c in conditions if (d["condition"] == c).any()]
+    levels = {
+        "condition": [c for c in present if c == "explicit"] + [c for c in present if c != "explicit"],
+        "configuration": sorted(d["configuration"].unique()),
+        "position": sorted(d["position"].unique()),
+    }
+    for column, cats in levels.items():
+        d[column] = pd.Categorical(d[column], categories=cats)
+    return d.reset_index(drop=True)
+
+
+def server_term(name):
+    """patsy's "condition[T.easy]:configuration[T.robot_solo]" is the server's (and R's)
+    "conditioneasy:configurationrobot_solo"."""
+    return "(Intercept)" if name == "Intercept" else name.replace("[T.", "").replace("]", "")
+
+
+def design(d, interaction):
+    """The fixed-effects design of the primary model, or with `interaction` of the secondary
+    one; a condition x configuration cell without rounds is a column of zeros, left out as
+    lme4 and the server leave it out."""
+    import patsy
+    formula = "ratio ~ condition * configuration + position" if interaction else "ratio ~ condition + configuration + position"
+    y, x = patsy.dmatrices(formula, d, return_type="dataframe")
+    x = x.loc[:, (x != 0).any(axis=0)]
+    # The server's order: the main effects, then the interaction columns.
+    main = [c for c in x.columns if ":" not in c]
+    x = x[main + [c for c in x.columns if ":" in c]]
+    x.columns = [server_term(c) for c in x.columns]
+    return y.iloc[:, 0], x
+
+
+def fit_mixedlm(model, reml):
+    """statsmodels' fit with the highest likelihood of three optimisers: L-BFGS at its
+    defaults stops (or fails on a singular step) while the variances still move in the sixth
+    digit, BFGS to a gradient of 1e-10 can wander near the boundary. None when all fail."""
+    best = None
+    for method, options in ((["lbfgs"], {}), (["bfgs"], {"gtol": 1e-10}), (["powell"], {"xtol": 1e-10, "ftol": 1e-14})):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                fit = model.fit(reml=reml, method=method, **options)
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        if np.isfinite(fit.llf) and (best is None or fit.llf > best.llf):
+            best = fit
+    return best
+
+
+def ml_deviance(y, x, groups):
+    """-2 log L of the ML fit (statsmodels MixedLM, reml=False), and its participant variance;
+    on the boundary (no participant variance) ordinary least squares' ML deviance."""
+    from statsmodels.regression.mixed_linear_model import MixedLM
+    fit = fit_mixedlm(MixedLM(y, x, groups=groups), reml=False)
+    n = len(y)
+    beta, *_ = np.linalg.lstsq(np.asarray(x), np.asarray(y), rcond=None)
+    rss = float(((np.asarray(y) - np.asarray(x) @ beta) ** 2).sum())
+    ols = n * (math.log(2 * math.pi * rss / n) + 1)
+    if fit is None or not float(fit.cov_re.values[0][0]) > 1e-8 * float(fit.scale):
+        return ols, 0.0
+    return min(-2 * float(fit.llf), ols), float(fit.cov_re.values[0][0])
+
+
+def reml_fixed(y, x, groups):
+    """REML fit (statsmodels MixedLM) and the fixed effects by generalised least squares at
+    its variances, as mixed_model computes them."""
+    from statsmodels.regression.mixed_linear_model import MixedLM
+    fit = fit_mixedlm(MixedLM(y, x, groups=groups), reml=True)
+    xs, ys = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if fit is not None and float(fit.cov_re.values[0][0]) > 1e-8 * float(fit.scale):
+        tau2, sigma2 = float(fit.cov_re.values[0][0]), float(fit.scale)
+        xvx = np.zeros((xs.shape[1], xs.shape[1]))
+        xvy = np.zeros(xs.shape[1])
+        for rows in fit.model.row_indices.values():
+            xi, yi = xs[rows], ys[rows]
+            shrink = tau2 / (sigma2 + len(rows) * tau2)
+            si, sy = xi.sum(axis=0), yi.sum()
+            xvx += (xi.T @ xi - shrink * np.outer(si, si)) / sigma2
+            xvy += (xi.T @ yi - shrink * si * sy) / sigma2
+        cov = np.linalg.inv(xvx)
+        params = cov @ xvy
+    else:
+        params, *_ = np.linalg.lstsq(xs, ys, rcond=None)
+        sigma2 = float(((ys - xs @ params) ** 2).sum()) / (len(ys) - xs.shape[1])
+        tau2 = 0.0
+        cov = sigma2 * np.linalg.inv(xs.T @ xs)
+    z975 = stats.norm.ppf(0.975)
+    fixed = []
+    for name, e, s in zip(x.columns, params, np.sqrt(np.diag(cov))):
+        fixed.append({"term": name, "estimate": float(e), "se": float(s), "z": float(e / s), "p": float(2 * stats.norm.sf(abs(e / s))),
+                      "ci_low": float(e - z975 * s), "ci_high": float(e + z975 * s)})
+    return {"n_observations": int(len(ys)), "n_groups": int(pd.Series(groups).nunique()), "fixed": fixed,
+            "tau2": tau2, "sigma2": sigma2, "icc": tau2 / (tau2 + sigma2)}
+
+
+def interaction_test(rounds, conditions):
+    """The secondary model with the condition x configuration interaction (REML), and the
+    likelihood-ratio test against the primary model from both models' ML fits, as lme4's
+    anova(primary, secondary). Returns it and the primary model's ML deviance and variance."""
+    d = model_frame(rounds, conditions)
+    groups = d["participant"].values
+    y0, x0 = design(d, False)
+    y1, x1 = design(d, True)
+    if len(y1) <= x1.shape[1] or np.linalg.matrix_rank(np.asarray(x1)) < x1.shape[1]:
+        return None, {}
+    dev0, ml_tau2_0 = ml_deviance(y0, x0, groups)
+    dev1, ml_tau2 = ml_deviance(y1, x1, groups)
+    df = x1.shape[1] - x0.shape[1]
+    chi2 = max(dev0 - dev1, 0.0)
+    model = reml_fixed(y1, x1, groups)
+    model.update(ml_deviance=dev1, ml_tau2=ml_tau2)
+    return {"model": model, "likelihood_ratio": {"chi2": chi2, "df": float(df), "p": float(stats.chi2.sf(chi2, df))}}, {"ml_deviance": dev0, "ml_tau2": ml_tau2_0}
+
+
+def reliability(survey):
+    """Cronbach's alpha per scale over the participants who answered all its items (attention
+    items in no scale), with Feldt's 95% interval."""
+    items = survey[(survey["attention"] != "TRUE") & (survey["scale"] != "NA")]
+    wide = items.pivot_table(index="participant", columns="item", values="scored", aggfunc="first")
+    out = []
+    for scale in dict.fromkeys(items["scale"]):
+        names = list(dict.fromkeys(items.loc[items["scale"] == scale, "item"]))
+        rows = wide[names].dropna().values.astype(float) if len(names) else np.empty((0, 0))
+        k, n = len(names), len(rows)
+        alpha = None
+        if k >= 2 and n >= 3:
+            total = rows.sum(axis=1).var(ddof=1)
+            if total > 0:
+                a = k / (k - 1) * (1 - rows.var(axis=0, ddof=1).sum() / total)
+                df1, df2 = n - 1, (n - 1) * (k - 1)
+                alpha = {"alpha": float(a), "ci_low": float(1 - (1 - a) * stats.f.ppf(0.975, df1, df2)),
+                         "ci_high": float(1 - (1 - a) * stats.f.ppf(0.025, df1, df2))}
+        out.append({"scale": scale, "items": k, "n": n, "alpha": alpha})
+    return out
+
+
+def ceiling(rounds, conditions):
+    """Per condition: the completers' rounds with a ratio and the share of them at the ceiling."""
+    d = rounds.dropna(subset=["ratio"])
+    out = []
+    for c in conditions:
+        r = d.loc[d["condition"] == c, "ratio"].values
+        out.append({"condition": c, "rounds": int(len(r)), "ceiling_share": float((r >= CEILING).mean()) if len(r) else None})
+    return out
 
 
 def analyse(directory, simulated):
@@ -353,6 +498,10 @@ def analyse(directory, simulated):
         h["supported"] = bool(h["primary"]["as_predicted"] and p < plan["alpha"])
     out["hypotheses"] = hypotheses
     out["model"] = mixed_model(rounds, conditions)
+    out["interaction"], primary_ml = interaction_test(rounds, conditions)
+    out["model"].update(primary_ml)
+    out["reliability"] = reliability(survey)
+    out["ceiling"] = ceiling(rounds, conditions)
     return out
 
 
