@@ -44,6 +44,10 @@ pub struct DeclaredAnalysis {
     /// False when the study file declares none and these are the paper's H1-H3.
     pub declared: bool,
     pub hypotheses: Vec<crate::study::plan::Hypothesis>,
+    /// The conditions in the study's order (the tables'), and in the models' level order
+    /// (the first is the reference), as the server analyses them.
+    pub conditions: Vec<String>,
+    pub model_conditions: Vec<String>,
 }
 
 #[derive(Debug, Serialize)]
@@ -179,6 +183,8 @@ impl Exporter<'_> {
                 correction: self.study.analysis.correction.word(),
                 declared: self.study.hypotheses_declared,
                 hypotheses: self.study.hypotheses.clone(),
+                conditions: self.study.conditions.iter().map(|c| c.name.clone()).collect(),
+                model_conditions: crate::analysis::results::model_conditions(self.study),
             },
             selection: ExportedSelection { selection: self.selection.clone(), participants, description: self.selection.describe() },
         })

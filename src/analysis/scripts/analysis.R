@@ -175,10 +175,10 @@ codes <- completers$participant
 rounds <- rounds[rounds$participant %in% codes & rounds$practice == "FALSE", ]
 rounds$ratio <- num(rounds$performance_ratio)
 rounds$position <- num(rounds$round) + 1
-complexity <- tapply(num(rounds$complexity), rounds$condition, function(x) x[1])
-demos <- names(complexity)[!is.na(complexity)]
-demos <- demos[order(complexity[demos], demos, method = "radix")]
-conditions <- c(demos, names(complexity)[is.na(complexity)])
+# The study's conditions in its order, and in the models' level order (the first is the
+# reference: a condition without demonstrations when there is one), as the server has them.
+conditions <- Filter(function(c) any(rounds$condition == c), unlist(package$analysis$conditions))
+model_levels <- Filter(function(c) c %in% conditions, unlist(package$analysis$model_conditions))
 
 ratio <- tapply(rounds$ratio, rounds$participant, function(x) if (all(is.na(x))) NA else mean(x, na.rm = TRUE))
 answered <- rounds[rounds$strategy_correct != "NA", ]
@@ -250,11 +250,11 @@ if (length(tested) > 0) {
 }
 result$hypotheses <- hypotheses
 
-# References as on the server: explicit (then the conditions by complexity), the
+# References as on the server: the first of the models' condition order, the
 # configuration first in byte order of its name, the first position.
 d <- rounds[!is.na(rounds$ratio), ]
-present <- conditions[conditions %in% d$condition]
-d$condition <- factor(d$condition, levels = c(present[present == "explicit"], present[present != "explicit"]))
+present <- model_levels[model_levels %in% d$condition]
+d$condition <- factor(d$condition, levels = present)
 d$configuration <- factor(d$configuration, levels = sort(unique(d$configuration), method = "radix"))
 d$position <- factor(d$position, levels = sort(unique(d$position)))
 fit <- lmerTest::lmer(ratio ~ condition + configuration + position + (1 | participant), data = d, REML = TRUE)
@@ -275,6 +275,83 @@ result$model <- list(n_observations = nrow(d), n_groups = length(unique(d$partic
   tau2 = tau2, sigma2 = sigma2, icc = tau2 / (tau2 + sigma2))
 
 result$selection <- c(chosen, list(simulated_analysed = simulated))
+
+# A round at or above this ratio is at the ceiling (the optimum, up to the last bits).
+CEILING <- 1 - 1e-9
+
+fixed_effects <- function(fit, tau2) {
+  coefs <- summary(fit, ddf = "Satterthwaite")$coefficients
+  est <- fixef(fit)
+  se <- sqrt(diag(as.matrix(vcov(fit))))
+  z975 <- qnorm(0.975)
+  lapply(seq_along(est), function(i) list(term = names(est)[i], estimate = unname(est[i]), se = unname(se[i]),
+    z = unname(est[i] / se[i]), p = 2 * pnorm(-abs(unname(est[i] / se[i]))),
+    ci_low = unname(est[i] - z975 * se[i]), ci_high = unname(est[i] + z975 * se[i]),
+    df = if (tau2 > 0) unname(coefs[i, "df"]) else NULL, p_satterthwaite = if (tau2 > 0) unname(coefs[i, "Pr(>|t|)"]) else NULL))
+}
+
+# The secondary model with the condition x configuration interaction (REML; lme4 drops the
+# columns of cells without rounds, as the server does), and the likelihood-ratio test
+# against the primary model: lme4's anova refits both by ML.
+interaction_test <- function(d, primary) {
+  fit1 <- tryCatch(suppressMessages(lmerTest::lmer(ratio ~ condition * configuration + position + (1 | participant), data = d, REML = TRUE)),
+                   error = function(e) NULL)
+  if (is.null(fit1)) return(NULL)
+  a <- suppressMessages(anova(primary, fit1))
+  vc <- as.data.frame(VarCorr(fit1))
+  tau2 <- vc$vcov[vc$grp == "participant"]
+  sigma2 <- vc$vcov[vc$grp == "Residual"]
+  ml <- suppressMessages(update(fit1, REML = FALSE))
+  ml_vc <- as.data.frame(VarCorr(ml))
+  list(model = list(n_observations = nrow(d), n_groups = length(unique(d$participant)), fixed = fixed_effects(fit1, tau2),
+                    tau2 = tau2, sigma2 = sigma2, icc = tau2 / (tau2 + sigma2), ml_deviance = a$deviance[2],
+                    ml_tau2 = ml_vc$vcov[ml_vc$grp == "participant"]),
+       likelihood_ratio = list(chi2 = a$Chisq[2], df = a$Df[2], p = a[["Pr(>Chisq)"]][2]),
+       primary_ml_deviance = a$deviance[1])
+}
+
+# Cronbach's alpha per scale over the participants who answered all its items (attention
+# items in no scale), with Feldt's 95% interval.
+reliability <- function(survey) {
+  items <- survey[survey$attention != "TRUE" & survey$scale != "NA", ]
+  lapply(unique(items$scale), function(scale) {
+    names <- unique(items$item[items$scale == scale])
+    here <- items[items$item %in% names, ]
+    wide <- tapply(here$scored, list(here$participant, here$item), function(x) x[1])
+    rows <- wide[stats::complete.cases(wide), names, drop = FALSE]
+    k <- length(names); n <- nrow(rows)
+    alpha <- NULL
+    if (k >= 2 && n >= 3) {
+      total <- var(rowSums(rows))
+      if (total > 0) {
+        a <- k / (k - 1) * (1 - sum(apply(rows, 2, var)) / total)
+        df1 <- n - 1; df2 <- (n - 1) * (k - 1)
+        alpha <- list(alpha = a, ci_low = 1 - (1 - a) * qf(0.975, df1, df2), ci_high = 1 - (1 - a) * qf(0.025, df1, df2))
+      }
+    }
+    list(scale = scale, items = k, n = n, alpha = alpha)
+  })
+}
+
+# Per condition: the completers' rounds with a ratio and the share of them at the ceiling.
+ceiling_shares <- function(rounds, conditions) {
+  lapply(conditions, function(c) {
+    r <- rounds$ratio[rounds$condition == c & !is.na(rounds$ratio)]
+    list(condition = c, rounds = length(r), ceiling_share = if (length(r) > 0) mean(r >= CEILING) else NULL)
+  })
+}
+
+interaction <- interaction_test(d, fit)
+if (!is.null(interaction)) {
+  result$model$ml_deviance <- interaction$primary_ml_deviance
+  ml_vc <- as.data.frame(VarCorr(suppressMessages(update(fit, REML = FALSE))))
+  result$model$ml_tau2 <- ml_vc$vcov[ml_vc$grp == "participant"]
+  interaction$primary_ml_deviance <- NULL
+}
+result$interaction <- interaction
+result$reliability <- reliability(survey)
+result$ceiling <- ceiling_shares(rounds, conditions)
+
 if (as_json) {
   cat(jsonlite::toJSON(result, auto_unbox = TRUE, null = "null", digits = NA), "\n")
 } else {
@@ -296,4 +373,14 @@ if (as_json) {
   }
   cat(sprintf("\nMixed model (REML), %d rounds of %d participants, ICC = %.3f\n", result$model$n_observations, result$model$n_groups, result$model$icc))
   print(summary(fit)$coefficients)
+  if (!is.null(result$interaction)) {
+    lr <- result$interaction$likelihood_ratio
+    cat(sprintf("Condition x configuration: likelihood-ratio chi2(%d) = %.3f, p = %.4f\n", as.integer(lr$df), lr$chi2, lr$p))
+  }
+  for (r in result$reliability) {
+    a <- r$alpha
+    cat(sprintf("Cronbach's alpha, %s (%d items, n = %d): %s\n", r$scale, r$items, r$n,
+                if (is.null(a)) "NA" else sprintf("%.3f [%.3f, %.3f]", a$alpha, a$ci_low, a$ci_high)))
+  }
+  for (c in result$ceiling) cat(sprintf("Rounds at the ceiling, %s: %s of %d\n", c$condition, f(c$ceiling_share), c$rounds))
 }
