@@ -209,3 +209,16 @@ fn the_short_form_of_conditions_is_the_same_design() {
     let bundle = bundle(&a);
     assert_eq!(coteach::study::version::version(&a, &bundle).0, coteach::study::version::version(&b, &bundle).0);
 }
+
+/// The shipped scripts on the export of the study with controls: the same numbers as the
+/// server, with its reference condition (the score sheet: no demonstrations) and its order.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_scripts_reproduce_the_results_of_the_study_with_controls() {
+    let (app, _dir) = controls_app(Some(7)).await;
+    let config = SimConfig { participants: 20, seed: 7, bot: BotKind::Learner, concurrency: 8, ..SimConfig::default() };
+    driver::run(&app.base, &app.study, &config, |_| {}).await.unwrap();
+    let server = crate::scripts::scripts_agree_with_the_server(&app, "only").await;
+    assert_eq!(server["n"], 20);
+    let terms: Vec<&str> = server["model"]["fixed"].as_array().unwrap().iter().map(|f| f["term"].as_str().unwrap()).collect();
+    assert!(terms.contains(&"conditionuntaught") && !terms.contains(&"conditionexplicit"), "explicit is the reference: {terms:?}");
+}

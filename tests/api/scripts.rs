@@ -179,7 +179,7 @@ async fn server_and_scripts(app: &TestApp, simulated: &str, dir: &std::path::Pat
 }
 
 /// Runs both scripts and compares them with the server's results.
-async fn scripts_agree_with_the_server(app: &TestApp, simulated: &str) -> Value {
+pub(crate) async fn scripts_agree_with_the_server(app: &TestApp, simulated: &str) -> Value {
     let dir = tempfile::tempdir().unwrap();
     let (server, python, r) = server_and_scripts(app, simulated, dir.path()).await;
     compare(&python, &server, "analysis.py");
