@@ -10,7 +10,9 @@
 # (participants who finished every round and the questionnaire, stage `completion` or
 # `done`) and no excluded participant count, as on the server.
 #
-#     Rscript analysis.R EXPORT_DIR [--simulated exclude|include|only] [--json]
+#     Rscript analysis.R [EXPORT_DIR] [--simulated exclude|include|only] [--json]
+#
+# Without EXPORT_DIR it reads the export it sits in (the folder of this script).
 #
 # The participants are the export's (datapackage.json's `selection`: study version, phase,
 # simulated ones), which `coteach export --version --phase --simulated` or the dashboard's
@@ -23,8 +25,10 @@ suppressPackageStartupMessages(library(lme4))
 suppressPackageStartupMessages(library(lmerTest))
 
 args <- commandArgs(trailingOnly = TRUE)
-if (length(args) < 1) stop("usage: Rscript analysis.R EXPORT_DIR [--simulated exclude|include|only] [--json]")
-directory <- args[1]
+# The script travels inside its export: run beside the data, it needs no directory.
+positional <- args[!startsWith(args, "--") & !(seq_along(args) %in% (which(args == "--simulated") + 1))]
+script <- sub("^--file=", "", grep("^--file=", commandArgs(trailingOnly = FALSE), value = TRUE))
+directory <- if (length(positional) > 0) positional[1] else if (length(script) > 0) dirname(normalizePath(script[1])) else "."
 # The participants are the export's, as datapackage.json names them (version, phase, simulated,
 # how many): the server kept exactly these under the dashboard's filter, so no phase or version
 # is filtered again here; --simulated only narrows them. An export written before it named its

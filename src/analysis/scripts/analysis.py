@@ -10,7 +10,9 @@ fitted by REML. The unit of the hypotheses is the participant; only completers (
 finished every round and the questionnaire, stage `completion` or `done`) and no excluded
 participant count, as on the server.
 
-    python3 analysis.py EXPORT_DIR [--simulated exclude|include|only] [--json]
+    python3 analysis.py [EXPORT_DIR] [--simulated exclude|include|only] [--json]
+
+Without EXPORT_DIR it reads the export it sits in (the folder of this script).
 
 The participants are the export's (datapackage.json's `selection`: study version, phase,
 simulated ones), which `coteach export --version --phase --simulated` or the dashboard's
@@ -21,6 +23,7 @@ Needs pandas, scipy and statsmodels (pip install pandas statsmodels).
 import argparse
 import json
 import math
+import os
 import sys
 import warnings
 
@@ -400,7 +403,9 @@ def report(r):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("directory")
+    # The script travels inside its export: run beside the data, it needs no directory.
+    ap.add_argument("directory", nargs="?", default=os.path.dirname(os.path.abspath(__file__)),
+                    help="the export's folder (default: the folder of this script)")
     ap.add_argument("--simulated", choices=["exclude", "include", "only"], default=None,
                     help="narrow the export's participants further; by default the export's own selection (datapackage.json)")
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
