@@ -8,6 +8,7 @@ mod checks;
 mod common;
 mod controls;
 mod dashboard;
+mod deployment;
 mod errors;
 mod exclusion_rules;
 mod exports;
