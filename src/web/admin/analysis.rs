@@ -88,6 +88,8 @@ struct ModelView {
     sigma2: String,
     icc: String,
     reml: String,
+    /// The reference condition: the first of the models' order with finished rounds.
+    reference: String,
     /// Residuals against fitted values (with the participants' predicted intercepts), SVG.
     residual_figure: String,
 }
@@ -216,6 +218,10 @@ pub(super) async fn analysis(State(s): State<Arc<AppState>>, _: AdminPage, Query
         observations: m.n_observations,
         participants: m.n_groups,
         fixed: m.fixed.iter().map(FixedRow::of).collect(),
+        reference: crate::analysis::results::model_conditions(&s.study)
+            .into_iter()
+            .find(|c| r.conditions.iter().any(|rc| &rc.condition == c && rc.performance_ratio.n > 0))
+            .unwrap_or_default(),
         tau2: format!("{:.5}", m.tau2),
         sigma2: format!("{:.5}", m.sigma2),
         icc: format!("{:.3}", m.icc),
