@@ -246,6 +246,10 @@ impl Application {
         let (state, new_admin_token) = build_state(&config).await?;
         let listener = tokio::net::TcpListener::bind(&config.bind).await.with_context(|| format!("cannot listen on {}", config.bind))?;
         let address = listener.local_addr()?;
+        // `coteach delete` deletes through this server while it holds the file (see src/cli/delete.rs).
+        if let Err(e) = state.store.announce(&address.to_string()) {
+            tracing::warn!(error = %e, "cannot write the server's address beside the database; `coteach delete` then needs --url");
+        }
         let files = crate::web::serve::raise_open_file_limit();
         let limits = crate::web::serve::ConnLimits::from_file_limit(files, std::time::Duration::from_secs(config.header_read_timeout_s.max(1)));
         tracing::info!(open_file_limit = ?files, max_connections = limits.max_connections, "open connections capped below the open-file limit");

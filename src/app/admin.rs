@@ -30,6 +30,9 @@ pub struct FilterQuery {
     /// `live`, `pilot`, `simulated` or `all`; by default everyone but pilots (the simulated
     /// filter then decides about bots, so the analysis shows live people).
     pub phase: Option<String>,
+    /// The participant list only: the participant who enrolled with this recruiting-platform
+    /// id (a withdrawal arrives as one), whatever the other filters say.
+    pub platform_id: Option<String>,
 }
 
 impl FilterQuery {
@@ -233,8 +236,29 @@ pub async fn study_results(s: &Context, q: &FilterQuery) -> AppResult<Results> {
     Ok(results(&s.study, &participant_results(s, q).await?, q.simulated()))
 }
 
-/// Participants with the list filters applied, newest first.
+/// The participant who enrolled with a recruiting-platform id as the experimenter typed it:
+/// normalised as enrolment stores it (trimmed, case-folded), else as typed but trimmed (an id
+/// stored before ids were normalised, or one enrolment would not take). Exact matches only,
+/// so a search reveals no id but the one typed.
+pub async fn platform_id_holder(store: &crate::store::Store, typed: &str) -> AppResult<Option<ParticipantRow>> {
+    let typed = typed.trim();
+    if typed.is_empty() {
+        return Ok(None);
+    }
+    if let Some(id) = super::enrolment::normalised_platform_id(Some(typed)).ok().flatten()
+        && let Some(h) = store.platform_holder(&id).await?
+    {
+        return Ok(Some(h.participant));
+    }
+    Ok(store.platform_holder(typed).await?.map(|h| h.participant))
+}
+
+/// Participants with the list filters applied, newest first; with a platform id, only the
+/// participant who enrolled with it (or nobody).
 pub async fn filtered_participants(s: &Context, q: &FilterQuery) -> AppResult<Vec<ParticipantRow>> {
+    if let Some(typed) = q.platform_id.as_deref().filter(|t| !t.trim().is_empty()) {
+        return Ok(platform_id_holder(&s.store, typed).await?.into_iter().collect());
+    }
     let since = minutes_ago(s.study.active_window_minutes);
     // The list shows everyone unless asked otherwise; statistics default to people only.
     let filter = q.simulated.as_deref().map_or(SimulatedFilter::Include, |f| SimulatedFilter::parse(Some(f)));

@@ -1,7 +1,10 @@
 //! What paying on the recruiting platform needs, kept with the platform ids in the
 //! confidential folder: `prolific_approvals.csv` (every finished participant, APPROVE or
 //! REVIEW with the reason) and `prolific_bonuses.csv` in Prolific's bulk-bonus format
-//! (`id,amount` lines, no header) from the study's `[study.bonus]` rule.
+//! (`id,amount` lines, no header) from the study's `[study.bonus]` rule. A finisher deleted on
+//! their request is in both, after everyone else, from the payment line their deletion kept
+//! (`withdrawn_payments`) until the experimenter has paid them: withdrawing never costs pay
+//! that was earned.
 
 use super::{Column, Exporter, PAGE, Sink, keyset, opt_text, text};
 use crate::store::export_rows::FinishedExport;
@@ -24,7 +27,8 @@ pub(super) const BONUS_COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write_approvals(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    keyset(sink, 0, |after| ex.store.export_finished_on_platform(after, PAGE), |r| r.id, |r| approval(ex, r)).await
+    keyset(sink, 0, |after| ex.store.export_finished_on_platform(after, PAGE), |r| r.id, |r| approval(ex, r)).await?;
+    keyset(sink, 0, |after| ex.store.export_withdrawn_payments(after, PAGE), |r| r.id, |r| approval(ex, r)).await
 }
 
 fn approval(ex: &Exporter<'_>, r: &FinishedExport) -> Vec<String> {
@@ -45,20 +49,24 @@ fn approval(ex: &Exporter<'_>, r: &FinishedExport) -> Vec<String> {
 /// Excluded participants are reviewed, not rewarded; an amount of 0 is not a bonus.
 pub(super) async fn write_bonuses(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
     let Some(rule) = ex.study.bonus else { return Ok(()) };
-    let mut after = 0;
-    loop {
-        let page = ex.store.export_finished_on_platform(after, PAGE).await?;
-        let Some(last) = page.last() else { return Ok(()) };
-        after = last.id;
-        let rows: Vec<Vec<String>> = page
-            .iter()
-            // Excluded or screened-out participants are reviewed or returned, not rewarded.
-            .filter(|r| !r.excluded && r.rule.is_none() && r.stage != crate::study::Stage::ScreenedOut)
-            .filter_map(|r| {
-                let amount = rule.amount(r.mean_ratio.unwrap_or(0.0));
-                (amount > 0.0).then(|| vec![text(&r.prolific_pid), format!("{amount:.2}")])
-            })
-            .collect();
-        sink.send(super::rows_to_csv(rows)?).await?;
+    // Those still in the data, then the withdrawn finishers (ids of two tables: two passes).
+    for withdrawn in [false, true] {
+        let mut after = 0;
+        loop {
+            let page = if withdrawn { ex.store.export_withdrawn_payments(after, PAGE).await? } else { ex.store.export_finished_on_platform(after, PAGE).await? };
+            let Some(last) = page.last() else { break };
+            after = last.id;
+            let rows: Vec<Vec<String>> = page
+                .iter()
+                // Excluded or screened-out participants are reviewed or returned, not rewarded.
+                .filter(|r| !r.excluded && r.rule.is_none() && r.stage != crate::study::Stage::ScreenedOut)
+                .filter_map(|r| {
+                    let amount = rule.amount(r.mean_ratio.unwrap_or(0.0));
+                    (amount > 0.0).then(|| vec![text(&r.prolific_pid), format!("{amount:.2}")])
+                })
+                .collect();
+            sink.send(super::rows_to_csv(rows)?).await?;
+        }
     }
+    Ok(())
 }

@@ -258,6 +258,19 @@ pub struct AuditRow {
 /// A participant's mean performance ratio over their finished rounds (not the practice).
 const MEAN_RATIO: &str = "(SELECT AVG(g.performance_ratio) FROM games g WHERE g.participant_id = p.id AND g.round >= 0 AND g.done = 1)";
 
+/// What paying a participant on the platform needs, of `p` (participants), `x` (platform_ids)
+/// and `r` (their first rule broken), in the columns of `FinishedExport` and of
+/// `withdrawn_payments`: the payment export and the deletion of a finisher read the same.
+pub(super) fn payment_columns() -> String {
+    format!("x.prolific_pid, p.stage, p.excluded, p.exclusion_reason, r.rule, r.value AS rule_value, r.bound AS rule_bound, p.completion_code, {MEAN_RATIO} AS mean_ratio")
+}
+
+/// The participants the platform must hear of to pay them: finished or screened out, with a
+/// platform id.
+pub(super) const PAYMENT_FROM: &str = "FROM platform_ids x JOIN participants p ON p.id = x.participant_id
+     LEFT JOIN rule_exclusions r ON r.participant_id = p.id AND r.rank = (SELECT MIN(rank) FROM rule_exclusions m WHERE m.participant_id = p.id)
+     WHERE (p.completed_at IS NOT NULL OR p.stage = 'screened_out') AND x.prolific_pid IS NOT NULL";
+
 impl Store {
     /// A page: `q` in `order`, at most `limit` rows.
     async fn page<T>(&self, mut q: QueryBuilder<Sqlite>, order: &str, limit: i64) -> StoreResult<Vec<T>>
@@ -399,14 +412,19 @@ impl Store {
 
     /// Finished participants who came with a platform id, after participant `after`.
     pub async fn export_finished_on_platform(&self, after: i64, limit: i64) -> StoreResult<Vec<FinishedExport>> {
-        let mut q = QueryBuilder::new(format!(
-            "SELECT p.id, x.prolific_pid, p.stage, p.excluded, p.exclusion_reason, r.rule, r.value AS rule_value, r.bound AS rule_bound, p.completion_code, {MEAN_RATIO} AS mean_ratio
-             FROM platform_ids x JOIN participants p ON p.id = x.participant_id
-             LEFT JOIN rule_exclusions r ON r.participant_id = p.id AND r.rank = (SELECT MIN(rank) FROM rule_exclusions m WHERE m.participant_id = p.id)
-             WHERE (p.completed_at IS NOT NULL OR p.stage = 'screened_out') AND x.prolific_pid IS NOT NULL AND p.id > "
-        ));
+        let mut q = QueryBuilder::new(format!("SELECT p.id, {} {} AND p.id > ", payment_columns(), PAYMENT_FROM));
         q.push_bind(after);
         self.page(q, "p.id", limit).await
+    }
+
+    /// The payment lines of finished participants deleted on their request and not yet paid,
+    /// after line `after`: what `export_finished_on_platform` gave of them before they went.
+    pub async fn export_withdrawn_payments(&self, after: i64, limit: i64) -> StoreResult<Vec<FinishedExport>> {
+        let mut q = QueryBuilder::new(
+            "SELECT id, prolific_pid, stage, excluded, exclusion_reason, rule, rule_value, rule_bound, completion_code, mean_ratio FROM withdrawn_payments WHERE id > ",
+        );
+        q.push_bind(after);
+        self.page(q, "id", limit).await
     }
 
     /// The audit log after line `after`.

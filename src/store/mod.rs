@@ -75,9 +75,7 @@ impl Default for StoreOptions {
 
 /// Takes the lock beside the database file, or says who holds it.
 fn lock_beside(path: &Path) -> StoreResult<std::fs::File> {
-    let mut name = path.as_os_str().to_owned();
-    name.push(".lock");
-    let lock_path = std::path::PathBuf::from(name);
+    let lock_path = lock_path(path);
     let file = std::fs::OpenOptions::new()
         .create(true)
         .truncate(false)
@@ -94,6 +92,20 @@ fn lock_beside(path: &Path) -> StoreResult<std::fs::File> {
         ))),
         Err(std::fs::TryLockError::Error(e)) => Err(StoreError::InUse(format!("cannot lock {}: {e}", lock_path.display()))),
     }
+}
+
+/// The lock file beside a database file.
+fn lock_path(path: &Path) -> std::path::PathBuf {
+    let mut name = path.as_os_str().to_owned();
+    name.push(".lock");
+    std::path::PathBuf::from(name)
+}
+
+/// Where the server holding a database file's lock said it listens (`Store::announce`), if
+/// it did: a command that must not write beside a running server (`coteach delete`) asks it
+/// instead. Meaningful only while the lock is held; a stopped server leaves its last address.
+pub fn announced_address(path: &Path) -> Option<String> {
+    std::fs::read_to_string(lock_path(path)).ok().map(|s| s.trim().to_string()).filter(|s| !s.is_empty())
 }
 
 /// The rest of migration 0012, which SQLite cannot do itself: the platform session ids
@@ -131,7 +143,7 @@ pub struct Store {
     balance: Arc<balance::Way>,
     /// Held while the store is open when it was opened exclusive (`serve`): the live games
     /// in memory are the authority between commits, so no second server may write the file.
-    _lock: Option<Arc<std::fs::File>>,
+    lock: Option<Arc<std::fs::File>>,
 }
 
 impl Store {
@@ -173,8 +185,20 @@ impl Store {
             cache,
             balance: Arc::default(),
             long,
-            _lock: lock,
+            lock,
         })
+    }
+
+    /// Writes the address this server listens on into the lock it holds (opened exclusive
+    /// only; else nothing), for `announced_address`.
+    pub fn announce(&self, address: &str) -> std::io::Result<()> {
+        use std::io::{Seek, Write};
+        let Some(lock) = &self.lock else { return Ok(()) };
+        let mut file: &std::fs::File = lock;
+        file.set_len(0)?;
+        file.seek(std::io::SeekFrom::Start(0))?;
+        file.write_all(address.as_bytes())?;
+        file.flush()
     }
 
     /// How the group commit has gone so far.

@@ -233,9 +233,27 @@ impl Store {
         };
         // The audit line first: it keeps the code and the phase the row is about to lose.
         audit_participant(tx.conn(), "delete", participant_id, reason)?;
+        // A finisher is still owed their pay: the payment line stays (in this transaction, so
+        // no deletion loses it) until the experimenter has paid.
+        let keep = format!(
+            "INSERT INTO withdrawn_payments (prolific_pid, stage, excluded, exclusion_reason, rule, rule_value, rule_bound, completion_code, mean_ratio, withdrawn_at)
+             SELECT {}, ? {} AND p.id = ?",
+            super::export_rows::payment_columns(),
+            super::export_rows::PAYMENT_FROM
+        );
+        tx.conn().prepare_cached(&keep)?.execute(rusqlite::params![now(), participant_id])?;
         tx.conn().prepare_cached("DELETE FROM participants WHERE id = ?")?.execute([participant_id])?;
         tx.commit().await?;
         Ok(Some(code))
+    }
+
+    /// Removes the payment lines kept for withdrawn finishers of a platform id once they are
+    /// paid; how many went. Nothing of them is in a server's memory, so this may run beside
+    /// one.
+    pub async fn forget_withdrawn_payment(&self, prolific_pid: &str) -> StoreResult<u64> {
+        let job = self.single().await?;
+        let r = job.conn().prepare_cached("DELETE FROM withdrawn_payments WHERE prolific_pid = ?").and_then(|mut st| st.execute([prolific_pid])).map_err(Into::into);
+        Ok(job.settle(r).await? as u64)
     }
 
     /// Participants enrolled before versions were recorded join `fingerprint`; how many.

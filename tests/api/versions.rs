@@ -315,11 +315,12 @@ async fn deleting_a_participant_removes_every_row_and_writes_the_audit_line() {
     assert_eq!(row_counts(&app).await, during);
     assert_eq!(post(code.clone()).await, StatusCode::SEE_OTHER);
 
-    // Every table is as before the participant came, but for the three audit lines.
+    // Every table is as before the participant came, but for the three audit lines and the
+    // finisher's payment line (kept until paid).
     let after = row_counts(&app).await;
     assert_eq!(after.keys().collect::<Vec<_>>(), before.keys().collect::<Vec<_>>());
     for (t, n) in &after {
-        let want = before[t] + if t == "audit_log" { 3 } else { 0 };
+        let want = before[t] + if t == "audit_log" { 3 } else { i64::from(t == "withdrawn_payments") };
         assert_eq!(*n, want, "{t}: {} before, {} with the participant, {n} after", before[t], during[t]);
     }
     let db = app.db().await;
@@ -380,7 +381,7 @@ async fn the_delete_command_removes_a_participant_by_platform_id() {
     assert!(String::from_utf8_lossy(&out.stdout).contains(&code));
     let after = row_counts(&app).await;
     for (t, n) in &after {
-        assert_eq!(*n, before[t] + i64::from(t == "audit_log"), "{t}");
+        assert_eq!(*n, before[t] + i64::from(t == "audit_log" || t == "withdrawn_payments"), "{t}");
     }
     // By participant code too; an unknown one is an error.
     let (_c, code2) = full_participant(&app, "PID_CLI2").await;
@@ -388,6 +389,6 @@ async fn the_delete_command_removes_a_participant_by_platform_id() {
     assert!(!run(&["--participant", &code2]).status.success());
     let after = row_counts(&app).await;
     for (t, n) in &after {
-        assert_eq!(*n, before[t] + 2 * i64::from(t == "audit_log"), "{t}");
+        assert_eq!(*n, before[t] + 2 * i64::from(t == "audit_log" || t == "withdrawn_payments"), "{t}");
     }
 }

@@ -1,10 +1,11 @@
 //! The experimenter's JSON API (`/api/v1/admin/...`): the summary, results, live monitor,
-//! participant list and detail, and exclusion, each answering SPEC's JSON.
+//! participant list (searchable by platform id) and detail, exclusion and deletion, each
+//! answering SPEC's JSON.
 
 use crate::analysis::flow::Flow;
 use crate::analysis::results::Results;
 use crate::api::{Exclusion, LiveMonitor, ParticipantDetail, ParticipantList, Summary};
-use crate::app::admin::{FilterQuery, participant_detail, participant_list, set_exclusion, study_results, summary};
+use crate::app::admin::{FilterQuery, delete_participant, participant_detail, participant_list, set_exclusion, study_results, summary};
 use crate::app::monitor::live_monitor;
 use crate::web::AppState;
 use crate::web::auth::Admin;
@@ -26,6 +27,7 @@ pub(super) fn router() -> Router<Arc<AppState>> {
         .route("/api/v1/admin/participants", get(participants_api))
         .route("/api/v1/admin/participants/{code}", get(participant_api))
         .route("/api/v1/admin/participants/{code}/exclusion", post(exclusion_api))
+        .route("/api/v1/admin/participants/{code}/delete", post(delete_api))
 }
 
 async fn summary_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Summary>> {
@@ -63,4 +65,18 @@ async fn exclusion_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Pat
     let e: Exclusion = crate::web::json_body(&headers, &body)?;
     set_exclusion(&s, &code, &e).await?;
     Ok(StatusCode::NO_CONTENT)
+}
+
+/// A deletion asked for over the API (`coteach delete` beside a running server): the
+/// participant code in the path is the confirmation.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Deletion {
+    reason: Option<String>,
+}
+
+async fn delete_api(State(s): State<Arc<AppState>>, _: Admin, Path(code): Path<String>, headers: HeaderMap, body: Bytes) -> ApiResult<Json<serde_json::Value>> {
+    let d: Deletion = crate::web::json_body(&headers, &body)?;
+    let deleted = delete_participant(&s, &code, d.reason.as_deref()).await?;
+    Ok(Json(serde_json::json!({ "deleted": deleted })))
 }

@@ -1,4 +1,5 @@
-//! `GET /admin/participants`: the participants under the list's filters, newest first.
+//! `GET /admin/participants`: the participants under the list's filters, newest first, or the
+//! one who enrolled with a recruiting-platform id (a withdrawal arrives as one).
 
 use super::AdminPage;
 use crate::app::admin::{FilterQuery, filtered_participants, status};
@@ -32,6 +33,8 @@ struct ParticipantsPage {
     stage: String,
     excluded: String,
     simulated: String,
+    /// The platform id searched for, as the experimenter typed it (the only id the page shows).
+    platform_id: String,
 }
 
 pub(super) async fn participants(State(s): State<Arc<AppState>>, _: AdminPage, Query(q): Query<FilterQuery>) -> Result<Response, ApiError> {
@@ -63,6 +66,7 @@ pub(super) async fn participants(State(s): State<Arc<AppState>>, _: AdminPage, Q
         stage: q.stage.clone().unwrap_or_default(),
         excluded: q.excluded.clone().unwrap_or_default(),
         simulated: q.simulated.clone().unwrap_or_else(|| "include".into()),
+        platform_id: q.platform_id.clone().unwrap_or_default().trim().to_string(),
     }
     .into_response())
 }
