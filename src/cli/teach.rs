@@ -1,5 +1,5 @@
 use super::StudyArg;
-use crate::study::{Study, bundle};
+use crate::study::{Study, bundle, size};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -23,10 +23,35 @@ pub fn run(args: TeachArgs) -> anyhow::Result<()> {
     let study = Study::from_path(&args.study.study)?;
     let k_max = args.k_max.unwrap_or(study.k_max);
     anyhow::ensure!((1..=12).contains(&k_max), "--k-max must be between 1 and 12");
+    // Reading the file refused a study too large at its k_max; a higher --k-max is held to
+    // the same bounds, before anything is computed.
+    let estimate = size::estimate(&study, k_max);
+    estimate.check(size::Bounds::of(&study))?;
     let total = (study.configurations.len() * k_max as usize) as u64;
-    let bar = if std::io::stderr().is_terminal() && !args.json { ProgressBar::new(total) } else { ProgressBar::hidden() };
+    let terminal = std::io::stderr().is_terminal() && !args.json;
+    if !args.json
+        && let Some(l) = estimate.largest()
+    {
+        eprintln!(
+            "computing {total} teaching sets: largest game table {} states ({} at k = {}), about {} joint actions to evaluate",
+            size::thousands(l.states),
+            l.configuration,
+            l.k,
+            size::thousands(estimate.work())
+        );
+    }
+    let bar = if terminal { ProgressBar::new(total) } else { ProgressBar::hidden() };
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} teaching sets {elapsed}").expect("valid template"));
-    let computed = bundle::compute(&study, k_max, |done, _| bar.set_position(done as u64));
+    let started = std::time::Instant::now();
+    let per_configuration = k_max as usize;
+    let computed = bundle::compute(&study, k_max, |done, _| {
+        bar.set_position(done as u64);
+        // Without a terminal (a log, a pipe), one line per configuration instead of the bar.
+        if !terminal && !args.json && done.is_multiple_of(per_configuration) {
+            let name = &study.configurations[done / per_configuration - 1].name;
+            eprintln!("teaching sets of {name} done ({done}/{total}, {:.1} s)", started.elapsed().as_secs_f64());
+        }
+    });
     bar.finish_and_clear();
     let (bundle, _) = computed?;
     let json = bundle.to_json();

@@ -104,6 +104,8 @@ struct RawHeader {
     consent: Spanned<String>,
     #[serde(default)]
     accept_teaching_loss: bool,
+    max_teaching_states: Option<Spanned<i64>>,
+    max_teaching_work: Option<Spanned<i64>>,
     #[serde(default = "default_min_step_ms")]
     min_step_ms: Spanned<i64>,
     #[serde(default)]
@@ -313,6 +315,11 @@ pub struct Study {
     /// Serve teaching sets whose learner loses more than `epsilon` (shown as a warning)
     /// instead of refusing the study.
     pub accept_teaching_loss: bool,
+    /// The bounds on the teaching problem's size that `teach` and `serve` refuse a study
+    /// beyond before computing anything (`size::Bounds`): states of one game table, joint
+    /// actions evaluated in all.
+    pub max_teaching_states: u64,
+    pub max_teaching_work: u64,
     /// What `prolific_bonuses.csv` pays; none without a `[study.bonus]` table.
     pub bonus: Option<Bonus>,
     pub active_window_minutes: u32,
@@ -394,6 +401,13 @@ impl Study {
         if !(1..=12).contains(&k_max) {
             return Err(lines.err(&h.k_max.span(), "study.k_max", format!("must be between 1 and 12, got {k_max}")));
         }
+        let bound = |v: &Option<Spanned<i64>>, field: &str, default: u64| match v {
+            None => Ok(default),
+            Some(b) if *b.get_ref() >= 1 => Ok(*b.get_ref() as u64),
+            Some(b) => Err(lines.err(&b.span(), field, format!("must be a whole number >= 1, got {}", b.get_ref()))),
+        };
+        let max_teaching_states = bound(&h.max_teaching_states, "study.max_teaching_states", super::size::DEFAULT_MAX_STATES)?;
+        let max_teaching_work = bound(&h.max_teaching_work, "study.max_teaching_work", super::size::DEFAULT_MAX_WORK)?;
         let window = *h.active_window_minutes.get_ref();
         if !(1..=100_000).contains(&window) {
             return Err(lines.err(&h.active_window_minutes.span(), "study.active_window_minutes", "must be between 1 and 100000"));
@@ -433,10 +447,10 @@ impl Study {
 
         let conditions = conditions(&lines, &raw.conditions, k_max)?;
 
-        let practice = configuration(&lines, &kinds, gamma, raw.practice.get_ref(), "practice")?;
+        let practice = configuration(&lines, &kinds, raw.practice.get_ref(), "practice")?;
         let mut configurations = Vec::new();
         for (i, c) in raw.configurations.get_ref().iter().enumerate() {
-            let cfg = configuration(&lines, &kinds, gamma, c.get_ref(), &format!("configurations[{i}]"))?;
+            let cfg = configuration(&lines, &kinds, c.get_ref(), &format!("configurations[{i}]"))?;
             if configurations.iter().any(|o: &Configuration| o.name == cfg.name) || cfg.name == practice.name {
                 return Err(lines.err(&c.get_ref().name.span(), format!("configurations[{i}].name"), format!("name {:?} is used twice", cfg.name)));
             }
@@ -444,6 +458,20 @@ impl Study {
         }
         if configurations.is_empty() {
             return Err(lines.err(&raw.configurations.span(), "configurations", "at least one configuration is needed"));
+        }
+        // Before any game is solved: a study too large is refused at once, at the game of the
+        // configuration beyond the bounds.
+        let bounds = super::size::Bounds { max_states: max_teaching_states, max_work: max_teaching_work };
+        if let Err(e) = super::size::estimate_of(&kinds, &practice, &configurations, k_max as u8).check(bounds) {
+            let (span, field) = match raw.configurations.get_ref().iter().position(|c| c.get_ref().name.get_ref() == e.configuration()) {
+                Some(i) => (raw.configurations.get_ref()[i].get_ref().game.span(), format!("configurations[{i}].game")),
+                None => (raw.practice.get_ref().game.span(), "practice.game".to_string()),
+            };
+            return Err(lines.err(&span, field, e.to_string()));
+        }
+        positive_optimum(&lines, gamma, &practice, raw.practice.get_ref(), "practice")?;
+        for (i, (cfg, c)) in configurations.iter().zip(raw.configurations.get_ref()).enumerate() {
+            positive_optimum(&lines, gamma, cfg, c.get_ref(), &format!("configurations[{i}]"))?;
         }
 
         let mut demographics = Vec::new();
@@ -523,6 +551,8 @@ impl Study {
             epsilon,
             k_max: k_max as u8,
             accept_teaching_loss: h.accept_teaching_loss,
+            max_teaching_states,
+            max_teaching_work,
             bonus,
             active_window_minutes: window as u32,
             completion_url,
@@ -871,7 +901,7 @@ pub fn default_hypotheses(conditions: &[Condition], survey: &Survey) -> Vec<Hypo
     out
 }
 
-fn configuration(lines: &Lines, kinds: &Kinds, gamma: Gamma, r: &RawConfiguration, field: &str) -> Result<Configuration, StudyFileError> {
+fn configuration(lines: &Lines, kinds: &Kinds, r: &RawConfiguration, field: &str) -> Result<Configuration, StudyFileError> {
     let name = r.name.get_ref();
     if !is_identifier(name) {
         return Err(lines.err(&r.name.span(), format!("{field}.name"), "names are lower-case words of letters, digits and _"));
@@ -890,17 +920,22 @@ fn configuration(lines: &Lines, kinds: &Kinds, gamma: Gamma, r: &RawConfiguratio
         return Err(lines.err(&hspan, format!("{field}.horizon"), "at most 64 steps"));
     }
     let game = Context::with_horizon(kinds, counts.0, horizon).map_err(|e| lines.err(&hspan, format!("{field}.game"), e.to_string()))?;
-    // The performance ratio divides by the optimal score: it must be positive.
-    let table = Solver::covering([&game]).solve(&weights, gamma, TIE_TOLERANCE);
-    let optimal = table.value(&game.start());
+    Ok(Configuration { name: name.clone(), weights, strategy: r.strategy.get_ref().trim().to_string(), game })
+}
+
+/// The performance ratio divides by the optimal score: it must be positive. Solves the game,
+/// so it runs once the study's size is known to be within its bounds.
+fn positive_optimum(lines: &Lines, gamma: Gamma, cfg: &Configuration, r: &RawConfiguration, field: &str) -> Result<(), StudyFileError> {
+    let table = Solver::covering([&cfg.game]).solve(&cfg.weights, gamma, TIE_TOLERANCE);
+    let optimal = table.value(&cfg.game.start());
     if optimal <= 1e-9 {
         return Err(lines.err(
             &r.weights.span(),
             format!("{field}.weights"),
-            format!("the optimal score of configuration {name:?} on its game is {optimal}, not positive, so the performance ratio would be meaningless"),
+            format!("the optimal score of configuration {:?} on its game is {optimal}, not positive, so the performance ratio would be meaningless", cfg.name),
         ));
     }
-    Ok(Configuration { name: name.clone(), weights, strategy: r.strategy.get_ref().trim().to_string(), game })
+    Ok(())
 }
 
 #[cfg(test)]

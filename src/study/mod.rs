@@ -9,6 +9,7 @@ pub mod file;
 pub mod plan;
 pub mod random_draw;
 pub mod selection;
+pub mod size;
 pub mod turn;
 pub mod version;
 

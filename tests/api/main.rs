@@ -28,3 +28,4 @@ mod simulate;
 mod teaching_loss;
 mod twice;
 mod versions;
+mod withdrawal;
