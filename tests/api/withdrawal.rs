@@ -34,13 +34,15 @@ async fn withdrawn_lines(app: &TestApp) -> i64 {
     n
 }
 
-fn coteach_delete(app: &TestApp, args: &[&str], token: Option<&str>) -> std::process::Output {
+/// `coteach delete` as the experimenter runs it; on a blocking thread, since the server it
+/// may call runs on this test's runtime.
+async fn coteach_delete(app: &TestApp, args: &[&str], token: Option<&str>) -> std::process::Output {
     let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_coteach"));
     cmd.arg("delete").args(args).env("COTEACH_DB", app.db_path()).env("COTEACH_STUDY", repo_file("study.toml")).env_remove("COTEACH_URL").env_remove("COTEACH_ADMIN_TOKEN");
     if let Some(t) = token {
         cmd.env("COTEACH_ADMIN_TOKEN", t);
     }
-    cmd.output().unwrap()
+    tokio::task::spawn_blocking(move || cmd.output().unwrap()).await.unwrap()
 }
 
 #[tokio::test]
@@ -137,9 +139,9 @@ async fn deleting_a_finisher_from_the_page_keeps_their_payment_line_until_paid()
     assert!(!ids.contains("pid_paid_later") && !ids.contains(&code));
 
     // Paid: the line goes, by the id as typed; a second time there is nothing to remove.
-    let out = coteach_delete(&app, &["--prolific-pid", "PID_PAID_LATER", "--paid"], None);
+    let out = coteach_delete(&app, &["--prolific-pid", "PID_PAID_LATER", "--paid"], None).await;
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(!coteach_delete(&app, &["--prolific-pid", "pid_paid_later", "--paid"], None).status.success());
+    assert!(!coteach_delete(&app, &["--prolific-pid", "pid_paid_later", "--paid"], None).await.status.success());
     let (approvals, bonuses) = payment_files(&app).await;
     assert!(line_of(&approvals, "pid_paid_later").is_none() && line_of(&bonuses, "pid_paid_later").is_none());
     assert_eq!(withdrawn_lines(&app).await, 0);
@@ -166,17 +168,17 @@ async fn coteach_delete_works_through_the_running_server_by_platform_id_and_by_c
     let (c2, code2) = finisher(&app, "pid_cli_2").await;
 
     // Without the admin token it says what it needs, and deletes nothing.
-    let out = coteach_delete(&app, &["--prolific-pid", "pid_cli_1"], None);
+    let out = coteach_delete(&app, &["--prolific-pid", "pid_cli_1"], None).await;
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("admin token") && err.contains(&app.base), "{err}");
     assert_eq!(c.call(Call::Me).await.0, StatusCode::OK);
     // A wrong token is refused by the server.
-    let out = coteach_delete(&app, &["--prolific-pid", "pid_cli_1"], Some("not-the-admin-token-at-all"));
+    let out = coteach_delete(&app, &["--prolific-pid", "pid_cli_1"], Some("not-the-admin-token-at-all")).await;
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("refused the admin token"));
 
-    let out = coteach_delete(&app, &["--prolific-pid", "PID_CLI_1", "--reason", "e-mail of 2026-12-20"], Some(ADMIN_TOKEN));
+    let out = coteach_delete(&app, &["--prolific-pid", "PID_CLI_1", "--reason", "e-mail of 2026-12-20"], Some(ADMIN_TOKEN)).await;
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let said = String::from_utf8_lossy(&out.stdout);
     assert!(said.contains(&code) && said.contains("through the server"), "{said}");
@@ -189,15 +191,15 @@ async fn coteach_delete_works_through_the_running_server_by_platform_id_and_by_c
     db.close().await;
     assert_eq!(audit, vec![(code.clone(), Some("e-mail of 2026-12-20".to_string()))]);
     // A second time: nobody has that id any more.
-    let out = coteach_delete(&app, &["--prolific-pid", "pid_cli_1"], Some(ADMIN_TOKEN));
+    let out = coteach_delete(&app, &["--prolific-pid", "pid_cli_1"], Some(ADMIN_TOKEN)).await;
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no participant with that platform id"));
 
     // By participant code too.
-    let out = coteach_delete(&app, &["--participant", &code2], Some(ADMIN_TOKEN));
+    let out = coteach_delete(&app, &["--participant", &code2], Some(ADMIN_TOKEN)).await;
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(c2.call(Call::Me).await.0, StatusCode::UNAUTHORIZED);
-    assert!(!coteach_delete(&app, &["--participant", &code2], Some(ADMIN_TOKEN)).status.success());
+    assert!(!coteach_delete(&app, &["--participant", &code2], Some(ADMIN_TOKEN)).await.status.success());
 
     // Both finishers are still paid; the server kept serving others throughout.
     let (approvals, bonuses) = payment_files(&app).await;
