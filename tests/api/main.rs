@@ -29,3 +29,4 @@ mod simulate;
 mod teaching_loss;
 mod twice;
 mod versions;
+mod withdrawal;

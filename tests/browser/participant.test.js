@@ -601,6 +601,9 @@ test("four participants, one per condition, go from consent to completion in the
       const stages = sql(db, "SELECT COUNT(*) FROM stage_events WHERE participant_id = ?", [id])[0][0];
       // instructions, practice, comprehension, 4 x (teaching, game, strategy), survey, completion, done
       assert.equal(stages, 18, `${who}: every stage entered is stored`);
+      // Each round's teaching page reported its first paint, no sooner than it was sent.
+      const painted = sql(db, "SELECT round, painted_at IS NOT NULL AND painted_at >= shown_at FROM stage_pages WHERE participant_id = ? AND stage = 'teaching' ORDER BY round", [id]);
+      assert.deepEqual(painted, [[0, 1], [1, 1], [2, 1], [3, 1]], `${who}: the teaching pages' first paint`);
       if (who === "explicit") {
         assert.equal(views, 4, "one score-sheet view per round");
       } else {
