@@ -12,7 +12,7 @@ pub(super) const BALANCE_COUNTS_SQL: &str = "SELECT condition, SUM(n) FROM (
         SELECT condition, n FROM balance_completed WHERE study_version = ?2 AND phase = ?3
         UNION ALL
         SELECT a.condition, (SELECT COUNT(*) FROM participants p WHERE p.study_version = ?2 AND p.phase = ?3
-            AND p.completed_at IS NULL AND p.condition = a.condition AND p.last_seen_at >= ?1 AND p.stage <> 'screened_out')
+            AND p.completed_at IS NULL AND p.condition = a.condition AND p.last_seen_at >= ?1 AND p.stage <> 'screened_out' AND p.balance_counted = 1)
         FROM assigned_counts a WHERE a.study_version = ?2 AND a.phase = ?3
     ) GROUP BY condition HAVING SUM(n) > 0";
 /// The same counts as everyone assigned minus the stale: ?1: since, ?2: version, ?3: phase.
@@ -20,7 +20,7 @@ pub(super) const BALANCE_COUNTS_SQL: &str = "SELECT condition, SUM(n) FROM (
 /// count), from the first entry they count to the last.
 pub(super) const BALANCE_BY_STALE_SQL: &str = "WITH balance(condition, n) AS MATERIALIZED (
         SELECT a.condition, a.n - (SELECT COUNT(*) FROM participants p WHERE p.study_version = ?2 AND p.phase = ?3
-            AND p.completed_at IS NULL AND p.condition = a.condition AND p.last_seen_at < ?1 AND p.stage <> 'screened_out')
+            AND p.completed_at IS NULL AND p.condition = a.condition AND p.last_seen_at < ?1 AND p.stage <> 'screened_out' AND p.balance_counted = 1)
         FROM assigned_counts a WHERE a.study_version = ?2 AND a.phase = ?3
     ) SELECT condition, n FROM balance WHERE n > 0";
 /// Everyone assigned and everyone completed in version ?1 and phase ?2 (both kept).
@@ -80,10 +80,11 @@ mod tests {
 
     /// The count as migration 0006 read it, from every participant.
     const BY_EVERY_ROW: &str = "SELECT condition, COUNT(*) FROM participants
-        WHERE (completed_at IS NOT NULL OR last_seen_at >= ?1) AND study_version IS ?2 AND phase = ?3 AND stage <> 'screened_out' GROUP BY condition";
+        WHERE (completed_at IS NOT NULL OR last_seen_at >= ?1) AND study_version IS ?2 AND phase = ?3 AND stage <> 'screened_out' AND balance_counted = 1 GROUP BY condition";
 
     /// The Latin-square count as it was read before migration 0009, from every participant.
-    const ASSIGNED_BY_EVERY_ROW: &str = "SELECT COUNT(*) FROM participants WHERE condition = ?1 AND study_version IS ?2 AND phase = ?3 AND stage <> 'screened_out'";
+    const ASSIGNED_BY_EVERY_ROW: &str =
+        "SELECT COUNT(*) FROM participants WHERE condition = ?1 AND study_version IS ?2 AND phase = ?3 AND stage <> 'screened_out' AND balance_counted = 1";
 
     fn counts(db: &rusqlite::Connection, sql: &str, since: &str, version: &str, phase: &str) -> Vec<(String, i64)> {
         let mut v: Vec<(String, i64)> = db.prepare(sql).unwrap().query_map((since, version, phase), |r| Ok((r.get(0)?, r.get(1)?))).unwrap().collect::<Result<_, _>>().unwrap();
@@ -99,17 +100,19 @@ mod tests {
             db.execute("INSERT INTO study_versions (fingerprint, registered_at, summary) VALUES (?, '2026-12-01T00:00:00.000Z', '{}')", [v]).unwrap();
         }
         // Participants of two versions (and none), two phases, three conditions, seen at
-        // different times; every fourth completed.
+        // different times; every fourth completed; every ninth a repeat of an earlier
+        // platform id (migration 0016), who counts for nothing.
         for i in 0..120 {
             let version = [Some(&v1), Some(&v2), None][i % 3];
             let phase = ["live", "pilot"][i / 3 % 2];
             let condition = ["easy", "hard", "mixed"][i / 6 % 3];
             let seen = format!("2026-12-15T{:02}:00:00.000Z", i % 24);
             let done = (i % 4 == 0).then(|| seen.clone());
+            let counted = i % 9 != 4;
             db.execute(
-                "INSERT INTO participants (code, condition, latin_row, round_order, option_seed, stage, created_at, last_seen_at, completed_at, completion_code, study_version, phase)
-                 VALUES (?, ?, 0, '[]', 1, 'practice', ?, ?, ?, ?, ?, ?)",
-                rusqlite::params![format!("P{i}"), condition, seen, seen, done, done.as_ref().map(|_| "C"), version, phase],
+                "INSERT INTO participants (code, condition, latin_row, round_order, option_seed, stage, created_at, last_seen_at, completed_at, completion_code, study_version, phase, balance_counted)
+                 VALUES (?, ?, 0, '[]', 1, 'practice', ?, ?, ?, ?, ?, ?, ?)",
+                rusqlite::params![format!("P{i}"), condition, seen, seen, done, done.as_ref().map(|_| "C"), version, phase, counted],
             )
             .unwrap();
         }
@@ -209,6 +212,64 @@ mod tests {
         let all = vec![("easy".to_string(), 20), ("hard".to_string(), 20)];
         assert_eq!(count("2026-12-15T09:00:00.000Z").await, (all.clone(), true));
         assert_eq!(count("2026-12-15T09:00:00.000Z").await, (all, true));
+        store.close().await;
+    }
+
+    /// Ids stored before migration 0012 that differ only in case are one person: the
+    /// first participant keeps counting, the repeats count for balance in neither count.
+    #[tokio::test]
+    async fn repeats_of_a_platform_id_from_before_its_normalisation_do_not_count_for_balance() {
+        use sqlx::sqlite::{SqliteConnectOptions, SqlitePoolOptions};
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.db");
+        let pool = SqlitePoolOptions::new().max_connections(1).connect_with(SqliteConnectOptions::new().filename(&path).create_if_missing(true)).await.unwrap();
+        sqlx::migrate!("./migrations").run_to(11, &pool).await.unwrap();
+        pool.close().await;
+        let v = "1".repeat(64);
+        {
+            let db = rusqlite::Connection::open(&path).unwrap();
+            db.execute("INSERT INTO study_versions (fingerprint, registered_at, summary) VALUES (?, '2026-12-01T00:00:00.000Z', '{}')", [&v]).unwrap();
+            // One person three times (P0, P1, P2, in two spellings and a padded one), P3
+            // once, P4 without an id; P0 and P1 completed.
+            let ids = [Some("5F1A2B3C4D5E6F7A8B9C0D1E"), Some("5f1a2b3c4d5e6f7a8b9c0d1e"), Some(" 5F1A2B3C4D5E6F7A8B9C0D1E"), Some("aaaaaaaaaaaaaaaaaaaaaaaa"), None];
+            for (i, id) in ids.iter().enumerate() {
+                let done = (i < 2).then_some("2026-12-15T10:00:00.000Z");
+                db.execute(
+                    "INSERT INTO participants (code, condition, latin_row, round_order, option_seed, stage, created_at, last_seen_at, completed_at, completion_code, study_version, phase)
+                     VALUES (?, 'easy', 0, '[]', 1, 'practice', '2026-12-15T10:00:00.000Z', '2026-12-15T10:00:00.000Z', ?, ?, ?, 'live')",
+                    rusqlite::params![format!("P{i}"), done, done.map(|_| "C"), v],
+                )
+                .unwrap();
+                if let Some(id) = id {
+                    db.execute("INSERT INTO platform_ids (participant_id, prolific_pid) VALUES (?, ?)", rusqlite::params![i as i64 + 1, id]).unwrap();
+                }
+            }
+        }
+        let store = Store::open(&path).await.unwrap();
+        {
+            let db = rusqlite::Connection::open(&path).unwrap();
+            let counted: Vec<(String, bool)> = db
+                .prepare("SELECT code, balance_counted FROM participants ORDER BY id")
+                .unwrap()
+                .query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
+                .unwrap()
+                .collect::<Result<_, _>>()
+                .unwrap();
+            let expected = [("P0", true), ("P1", false), ("P2", false), ("P3", true), ("P4", true)];
+            assert_eq!(counted, expected.map(|(c, b)| (c.to_string(), b)));
+            let kept = |table: &str| db.query_row(&format!("SELECT COALESCE(SUM(n), 0) FROM {table}"), [], |r| r.get::<_, i64>(0)).unwrap();
+            assert_eq!((kept("assigned_counts"), kept("balance_completed")), (3, 1));
+            // A counted one deleted and a repeat deleted: the kept counts follow only the first.
+            db.execute("DELETE FROM participants WHERE code IN ('P2', 'P4')", []).unwrap();
+            assert_eq!((kept("assigned_counts"), kept("balance_completed")), (2, 1));
+            db.execute("UPDATE participants SET completed_at = last_seen_at, completion_code = 'C' WHERE code = 'P3'", []).unwrap();
+            db.execute("UPDATE participants SET condition = 'hard' WHERE code = 'P1'", []).unwrap();
+            assert_eq!((kept("assigned_counts"), kept("balance_completed")), (2, 2));
+        }
+        let mut tx = store.begin().await.unwrap();
+        let counts = tx.balance_counts("2026-12-15T00:00:00.000Z", &v, Phase::Live).await.unwrap();
+        tx.commit().await.unwrap();
+        assert_eq!(counts, vec![("easy".to_string(), 2)], "P0 and P3; P1's repeat in hard counts nowhere");
         store.close().await;
     }
 }

@@ -201,7 +201,6 @@ pub async fn serve(listener: TcpListener, router: Router, limits: ConnLimits, sh
         };
         let _ = stream.set_nodelay(true);
         let conn_state = Arc::new(Conn::default());
-        idle.park(&conn_state);
         let svc = {
             let (router, conn_state, idle) = (router.clone(), conn_state.clone(), idle.clone());
             hyper::service::service_fn(move |req: hyper::Request<hyper::body::Incoming>| {
@@ -229,11 +228,14 @@ pub async fn serve(listener: TcpListener, router: Router, limits: ConnLimits, sh
                     }
                     _ => {
                         tracing::warn!("connection cap reached and no connection idle; a new connection was closed");
-                        idle.unpark(&conn_state);
                         return;
                     }
                 },
             };
+            // Among the idle only with its room: one still waiting for room frees none when
+            // closed, and being told to close then would end it as soon as it got in, before
+            // its request was read (a fresh health check reset during a flood).
+            idle.park(&conn_state);
             let conn = http.serve_connection(TokioIo::new(stream), svc);
             tokio::pin!(conn);
             let mut stopping = false;
@@ -286,5 +288,45 @@ mod tests {
         let l = ConnLimits::from_file_limit(Some(65536), Duration::from_secs(10));
         assert_eq!(l.max_connections, 65536 - 8192);
         assert!(open_file_limit().is_some());
+    }
+
+    /// At the cap, a new connection that sends its request while later connections keep
+    /// arriving is answered: the connections closed for room are ones holding room.
+    #[tokio::test]
+    async fn a_request_waiting_for_room_is_answered_while_a_flood_goes_on() {
+        use tokio::io::{AsyncReadExt, AsyncWriteExt};
+        use tokio::net::TcpStream;
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let router = Router::new().route("/healthz", axum::routing::get(|| async { "ok" }));
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let limits = ConnLimits { header_read_timeout: Duration::from_secs(30), max_connections: 4 };
+        let server = tokio::spawn(serve(listener, router, limits, async move {
+            let _ = stopped.await;
+        }));
+        let half_sent = || async {
+            let mut c = TcpStream::connect(addr).await.unwrap();
+            c.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n").await.unwrap();
+            c
+        };
+        let mut flood = Vec::new();
+        for _ in 0..4 {
+            flood.push(half_sent().await);
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        for _ in 0..20 {
+            let mut check = TcpStream::connect(addr).await.unwrap();
+            check.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n").await.unwrap();
+            for _ in 0..6 {
+                flood.push(half_sent().await);
+            }
+            let mut answer = Vec::new();
+            let read = tokio::time::timeout(Duration::from_secs(5), check.read_to_end(&mut answer)).await;
+            let answer = String::from_utf8_lossy(&answer);
+            assert!(matches!(read, Ok(Ok(_))) && answer.starts_with("HTTP/1.1 200"), "{read:?}: {answer:?}");
+        }
+        drop(flood);
+        stop.send(()).unwrap();
+        server.await.unwrap().unwrap();
     }
 }
