@@ -1,4 +1,4 @@
--- Balance counts a person once (issue 31). Since migration 0012 a platform id is stored
+-- Balance counts a person once. Since migration 0012 a platform id is stored
 -- normalised and held by one participant, so a person cannot enrol twice under a changed
 -- case. Ids stored before it that differ only in case or surrounding space are one person
 -- enrolled more than once: after the first participant, the repeats must not steer the

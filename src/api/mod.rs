@@ -166,8 +166,8 @@ pub struct Rewards {
 #[serde(deny_unknown_fields)]
 pub struct Viewed {
     pub demonstration: i64,
-    /// Accepted from clients of the second round and not used: the play's end event carries
-    /// its time and speed.
+    /// Accepted from older clients and not used: the play's end event carries its time and
+    /// speed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub watched_ms: Option<i64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]

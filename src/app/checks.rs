@@ -1,4 +1,4 @@
-//! The comprehension check after the practice (issue 27): every question of the game's rules
+//! The comprehension check after the practice: every question of the game's rules
 //! answered right within the study's attempts, or the participant is screened out: asked to
 //! return the submission, kept in the data, never counted towards balance.
 

@@ -372,7 +372,7 @@ mod tests {
         assert_eq!(neutralise("\u{200B}duck"), "\u{200B}duck");
         assert_eq!(neutralise("a=1"), "a=1");
         assert_eq!(num(-1.0), "-1");
-        // Full precision (issue 28): the text reads back as the same number, so ties found in the
+        // Full precision: the text reads back as the same number, so ties found in the
         // database are the ties found in the CSV and no others.
         assert_eq!(num(0.1 + 0.2), "0.30000000000000004");
         assert_eq!(num(0.1 + 0.2).parse::<f64>().unwrap(), 0.1 + 0.2);

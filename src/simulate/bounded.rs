@@ -1,4 +1,4 @@
-//! Bounded learners (issue 16): what makes a simulated participant differ from the ideal
+//! Bounded learners: what makes a simulated participant differ from the ideal
 //! Bayesian observer and the exact planner, so that the conditions can come out differently.
 //! Pure functions; the parameters come from the command line and are assumptions, not
 //! estimates (docs/researcher-guide.md, section 7, says where each comes from).

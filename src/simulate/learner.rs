@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 pub enum LearnerModel {
     /// Every demonstrated step is evidence at the same rationality, every demonstration is
     /// remembered, the score sheet is planned exactly, the strategy is named by cosine: the
-    /// learner of issue 7, an upper bound.
+    /// ideal learner, an upper bound.
     Ideal,
     /// The learners of [`super::bounded`].
     Bounded(Bounds),

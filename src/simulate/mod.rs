@@ -1,4 +1,4 @@
-//! Simulated participants (issue 7): bots that take part in the study through the real
+//! Simulated participants: bots that take part in the study through the real
 //! HTTP JSON API, so that the data they leave is exactly the data a person would leave, and a
 //! pilot prediction of the study's results from them.
 //!

@@ -236,7 +236,7 @@ mod bounded_learners {
     #[test]
     fn a_longer_demonstration_never_makes_the_complexity_noise_learner_more_certain() {
         let study = shipped();
-        // MCMC error of a concentration at 8000 samples, measured: under 0.005.
+        // Above the MCMC error of a concentration at 8000 samples (under 0.005 for these chains).
         let tol = 0.005;
         for cfg in &study.configurations {
             for chain in chains(cfg.weights.as_slice()) {

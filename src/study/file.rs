@@ -859,7 +859,7 @@ fn hypotheses(lines: &Lines, raw: &[Spanned<RawHypothesis>], conditions: &[Condi
 /// The paper's H1-H3 for a file that declares no hypotheses, over its conditions: the
 /// demonstration conditions against the score sheet; the simplest demonstrations against
 /// each of the others; confidence in the robot as a teacher (the `teacher_confidence` scale,
-/// else the `learning` scale a file of the second round has).
+/// else the `learning` scale of files written before that scale was named).
 pub fn default_hypotheses(conditions: &[Condition], survey: &Survey) -> Vec<Hypothesis> {
     let demos: Vec<String> = conditions.iter().filter(|c| matches!(c.method, TeachingMethod::Demonstrations { .. })).map(|c| c.name.clone()).collect();
     let sheet: Vec<String> = conditions.iter().filter(|c| c.is_explicit()).map(|c| c.name.clone()).collect();

@@ -64,7 +64,7 @@ pub fn summary(study: &Study, bundle: &Bundle) -> Value {
         "teaching_bundle": hex::encode(Sha256::digest(teaching.as_bytes())),
     });
     // The declared plan, each part only where the file has one that differs from what a
-    // file of the second round meant, so that such a file keeps its fingerprint.
+    // file without a declared plan meant, so that such a file keeps its fingerprint.
     if let Some(c) = &study.comprehension {
         v["comprehension"] = json!(c);
     }
@@ -77,16 +77,16 @@ pub fn summary(study: &Study, bundle: &Bundle) -> Value {
     if study.analysis != AnalysisPlan::default() {
         v["analysis"] = json!(study.analysis);
     }
-    // Who may enrol changes who is in the data; a file that leaves it at its default (all of
-    // the second round's) keeps its fingerprint.
+    // Who may enrol changes who is in the data; a file that leaves it at its default (every
+    // file written before the setting existed) keeps its fingerprint.
     if study.require_platform_id != study.requires_platform_id_by_default() {
         v["require_platform_id"] = json!(study.require_platform_id);
     }
     v
 }
 
-/// A condition as the second round wrote it (name and complexity, null for the score sheet),
-/// with the method named for the methods it did not have.
+/// A condition as files before teaching methods wrote it (name and complexity, null for the
+/// score sheet), with the method named for the methods they did not have.
 fn condition(c: &Condition) -> Value {
     match c.method {
         TeachingMethod::Demonstrations { complexity } => json!({ "name": c.name, "complexity": complexity }),
@@ -202,7 +202,7 @@ mod tests {
 mod shipped {
     use super::*;
 
-    /// A study file of the second round (the shipped study as it was then), its fingerprint
+    /// A study file without a declared plan (the shipped study before it had one), its fingerprint
     /// pinned: it parses to the same design under the declared-plan parser, with the paper's
     /// H1-H3 as its hypotheses, and what goes into a fingerprint may change only on purpose
     /// (a running study whose fingerprint changes must be registered again as a new version).

@@ -15,9 +15,9 @@ use tokio::sync::Semaphore;
 /// Reads, and state changes, handled at once by default (each; 48 in all). More in flight
 /// adds no throughput on a core (the handlers are short and the writes share one
 /// connection), only a longer run queue: every request that waits once (a write for its
-/// commit) waits again behind all the others, so the slowest requests took three times the
-/// median at 500 participants at once. Beyond this, requests wait their turn in arrival
-/// order. docs/benchmarks.md has the figures.
+/// commit) waits again behind all the others, so the slowest requests' time grows with the
+/// number in flight rather than with the work. Beyond this, requests wait their turn in
+/// arrival order. docs/benchmarks.md has the figures and their command.
 pub const DEFAULT_MAX_IN_FLIGHT: usize = 24;
 
 pub struct InFlight {
