@@ -2,6 +2,7 @@
 //! token become the server's state, and a listener serves it. The `serve` command, the
 //! tests, `simulate` and `bench` all start the server through `Application::build`.
 
+use crate::app::StudyVersion;
 use crate::store::{Store, StoreOptions};
 use crate::study::Study;
 use crate::study::bundle::{self, Bundle};
@@ -159,7 +160,7 @@ impl std::error::Error for VersionChanged {}
 /// Registers the served study version, or refuses when the database's participants ran
 /// another one and `new_version` is not given. Participants of a database from before
 /// versions were recorded join the version served at the first start.
-pub async fn check_version(store: &Store, study: &Study, bundle: &Bundle, db: &Path, new_version: bool) -> anyhow::Result<()> {
+pub async fn check_version(store: &Store, study: &Study, study_file: &str, bundle: &Bundle, db: &Path, new_version: bool) -> anyhow::Result<()> {
     let (fingerprint, summary) = crate::study::version::version(study, bundle);
     let versions = store.versions().await?;
     let known = versions.iter().any(|v| v.fingerprint == fingerprint);
@@ -177,8 +178,10 @@ pub async fn check_version(store: &Store, study: &Study, bundle: &Bundle, db: &P
         }
         .into());
     }
+    // Kept with its file and bundle, also when it was registered before they were kept: its
+    // participants are served under it after a newer version is.
+    store.register_version(&fingerprint, &summary.to_string(), study_file, &bundle.to_json()).await?;
     if !known {
-        store.register_version(&fingerprint, &summary.to_string()).await?;
         tracing::info!(version = %fingerprint, "study version registered");
     }
     let adopted = store.adopt_unversioned(&fingerprint).await?;
@@ -188,9 +191,42 @@ pub async fn check_version(store: &Store, study: &Study, bundle: &Bundle, db: &P
     Ok(())
 }
 
+/// The older versions whose participants are still taking part, each from its kept study
+/// file and bundle, so that they finish under the version they enrolled in.
+pub async fn older_versions(store: &Store, current: &str) -> anyhow::Result<Vec<StudyVersion>> {
+    use crate::study::version::short;
+    let mut running: std::collections::BTreeMap<String, i64> =
+        store.versions().await?.into_iter().filter(|v| v.fingerprint != current && v.unfinished > 0).map(|v| (v.fingerprint, v.unfinished)).collect();
+    let mut out = Vec::new();
+    for kept in store.version_sources(current).await? {
+        let Some(unfinished) = running.remove(&kept.fingerprint) else { continue };
+        let parsed = Study::parse(&kept.study_file).map_err(anyhow::Error::from).and_then(|study| Ok((study, serde_json::from_str::<Bundle>(&kept.bundle)?)));
+        let (study, bundle) = match parsed {
+            Ok(v) => v,
+            Err(e) => {
+                tracing::warn!(version = %kept.fingerprint, unfinished, error = %e, "the kept study file of an older version cannot be read by this server: its unfinished participants are served under the current version");
+                continue;
+            }
+        };
+        let mut v = StudyVersion::new(study, bundle);
+        if v.version != kept.fingerprint {
+            // Read by a newer parser, the same file may summarise differently; its participants
+            // keep the fingerprint they were recorded under.
+            tracing::warn!(version = %kept.fingerprint, read_as = %v.version, "an older version's kept study file reads as another fingerprint now; served as kept");
+            v.version = kept.fingerprint;
+        }
+        tracing::info!(version = %short(&v.version), unfinished, "participants of an older version are served under it until they finish");
+        out.push(v);
+    }
+    for (fingerprint, unfinished) in running {
+        tracing::warn!(version = %fingerprint, unfinished, "an older version without its kept study file (served before files were kept): its unfinished participants are served under the current version");
+    }
+    Ok(out)
+}
+
 /// The server's state, and the admin token when one was made now (to be printed once).
 pub async fn build_state(config: &Config) -> anyhow::Result<(Arc<AppState>, Option<String>)> {
-    let study = Study::from_path(&config.study)?;
+    let (study, study_file) = Study::read(&config.study)?;
     let bundle = load_or_compute_bundle(&study, &config.bundle)?;
     for loss in bundle::check_teaching_loss(&study, &bundle)? {
         tracing::warn!("teaching loss accepted by the study file: {loss}");
@@ -205,9 +241,12 @@ pub async fn build_state(config: &Config) -> anyhow::Result<(Arc<AppState>, Opti
         exclusive: config.exclusive,
     };
     let store = Store::open_with(&config.db, &opts).await.with_context(|| format!("cannot open the database {}", config.db.display()))?;
-    check_version(&store, &study, &bundle, &config.db, config.new_version).await?;
+    check_version(&store, &study, &study_file, &bundle, &config.db, config.new_version).await?;
+    let current = crate::study::version::version(&study, &bundle).0;
+    let older = older_versions(&store, &current).await?;
     let (hash, printed) = admin_token_hash(&store, config.admin_token.clone()).await?;
     let mut state = AppState::new(study, bundle, store, hash, config.secure_cookies, config.seed);
+    state.app = state.app.with_older(older);
     state.trust_proxy = config.trust_proxy.clone();
     state.body_timeout = std::time::Duration::from_secs(config.body_timeout_s.max(1));
     state.in_flight = crate::web::overload::InFlight::new(config.max_in_flight, std::time::Duration::from_millis(config.queue_wait_ms));

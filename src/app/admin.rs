@@ -287,10 +287,12 @@ pub async fn filtered_participants(s: &Context, q: &FilterQuery) -> AppResult<Ve
 /// the measures, the strategy answers and the questionnaire.
 pub async fn participant_detail(s: &Context, code: &str) -> AppResult<ParticipantDetail> {
     let p = s.store.participant_by_code(code).await?.ok_or_else(|| AppError::not_found("no such participant"))?;
-    let kinds = &s.study.kinds;
+    // Shown in the participant's own version: its robot, kinds and questionnaire.
+    let v = s.of(&p);
+    let kinds = &v.study.kinds;
     let mut games = Vec::new();
     for g in s.store.games_of(p.id).await? {
-        let table = s.robots.get(&g.configuration);
+        let table = v.robots.get(&g.configuration);
         let turns = s.store.turns(g.id).await?;
         let rows = turns
             .into_iter()
@@ -347,12 +349,12 @@ pub async fn participant_detail(s: &Context, code: &str) -> AppResult<Participan
         .await?
         .into_iter()
         .map(|a| {
-            let item = s.study.survey.items.iter().find(|i| i.id == a.item_id);
+            let item = v.study.survey.items.iter().find(|i| i.id == a.item_id);
             SurveyDetail {
                 scale: item.map(|i| i.scale.clone()),
                 text: item.map(|i| i.text.clone()),
                 reverse: item.map(|i| i.reverse),
-                scored: item.map(|i| s.study.survey.scored(i, a.value)),
+                scored: item.map(|i| v.study.survey.scored(i, a.value)),
                 item: a.item_id,
                 raw: a.value,
             }

@@ -2,14 +2,14 @@
 //! answered right within the study's attempts, or the participant is screened out: asked to
 //! return the submission, kept in the data, never counted towards balance.
 
-use super::{AppError, AppResult, Context, position, require_stage};
+use super::{AppError, AppResult, Context, StudyVersion, position, require_stage};
 use crate::api::{ComprehensionAnswers, ComprehensionCheck, ComprehensionQuestion, ComprehensionResult, InstructionSection};
 use crate::store::{ComprehensionRow, ParticipantRow, millis_between, now};
 use crate::study::plan::{Comprehension, ComprehensionItem, INSTRUCTION_SECTIONS, instruction_screen};
 use crate::study::{Position, Stage};
 use std::collections::{BTreeMap, BTreeSet};
 
-fn plan(s: &Context) -> AppResult<&Comprehension> {
+fn plan(s: &StudyVersion) -> AppResult<&Comprehension> {
     s.study.comprehension.as_ref().ok_or_else(|| AppError::internal("comprehension check", "a participant at the check of a study without one"))
 }
 
@@ -34,7 +34,7 @@ fn section(item: &ComprehensionItem) -> Option<InstructionSection> {
 /// right, each with the section of the instructions that explains it.
 pub async fn check(s: &Context, p: &ParticipantRow) -> AppResult<ComprehensionCheck> {
     require_stage(p, Stage::Comprehension, None)?;
-    let c = plan(s)?;
+    let c = plan(s.of(p))?;
     let done = progress(&s.store.comprehension_answers_of(p.id).await?);
     Ok(attempt_of(c, &done))
 }
@@ -59,7 +59,7 @@ pub async fn answer(s: &Context, p: &ParticipantRow, body: impl FnOnce() -> AppR
     if p.stage != Stage::ScreenedOut {
         require_stage(p, Stage::Comprehension, None)?;
     }
-    let c = plan(s)?;
+    let c = plan(s.of(p))?;
     let a = body()?;
     let mut tx = s.store.begin().await?;
     let rows = tx.comprehension_answers_of(p.id).await?;
@@ -70,7 +70,7 @@ pub async fn answer(s: &Context, p: &ParticipantRow, body: impl FnOnce() -> AppR
         if last != a.answers {
             return Err(AppError::WrongAttempt(format!("attempt {} was answered already, with other answers", a.attempt)));
         }
-        return Ok(result(s, c, &rows, a.attempt));
+        return Ok(result(s.of(p), c, &rows, a.attempt));
     }
     if p.stage == Stage::ScreenedOut {
         tx.end_read().await?;
@@ -119,15 +119,15 @@ pub async fn answer(s: &Context, p: &ParticipantRow, body: impl FnOnce() -> AppR
     let after = progress(&all);
     let here = position(p);
     if after.right.len() == c.items.len() {
-        tx.move_on(p.id, here, here.next(s.study.flow(p.rounds().len()))).await?;
+        tx.move_on(p.id, here, here.next(s.of(p).study.flow(p.rounds().len()))).await?;
     } else if after.attempts >= c.max_attempts {
         tx.move_on(p.id, here, Position { stage: Stage::ScreenedOut, round: 0 }).await?;
     }
     tx.commit().await?;
-    Ok(result(s, c, &all, a.attempt))
+    Ok(result(s.of(p), c, &all, a.attempt))
 }
 
-fn result(s: &Context, c: &Comprehension, rows: &[ComprehensionRow], attempt: u32) -> ComprehensionResult {
+fn result(s: &StudyVersion, c: &Comprehension, rows: &[ComprehensionRow], attempt: u32) -> ComprehensionResult {
     let upto: Vec<ComprehensionRow> = rows.iter().filter(|r| r.attempt as u32 <= attempt).cloned().collect();
     let done = progress(&upto);
     let passed = done.right.len() == c.items.len();
@@ -140,7 +140,7 @@ fn result(s: &Context, c: &Comprehension, rows: &[ComprehensionRow], attempt: u3
 
 /// The platform's screened-out code and the return address that carries it: the study's
 /// completion URL with its code (`cc=` or `{code}`) replaced by the screened-out one.
-pub fn screened_out_return(s: &Context) -> (Option<String>, Option<String>) {
+pub fn screened_out_return(s: &StudyVersion) -> (Option<String>, Option<String>) {
     let Some(code) = s.study.comprehension.as_ref().and_then(|c| c.screened_out_code.clone()) else { return (None, None) };
     let url = s.study.completion_url.as_ref().and_then(|u| {
         if u.contains("{code}") {

@@ -260,9 +260,9 @@ pub fn me_of(state: &Context, p: &ParticipantRow) -> Me {
         stage: pos.stage.as_str().to_string(),
         round: pos.stage.has_round().then_some(pos.round),
         rounds: rounds(p),
-        progress: pos.progress(state.study.flow(p.rounds().len())),
+        progress: pos.progress(state.of(p).study.flow(p.rounds().len())),
         completion_code: p.completion_code.clone(),
-        redirect_url: p.completion_code.as_ref().and_then(|c| state.study.completion_url.as_ref().map(|u| u.replace("{code}", c))),
+        redirect_url: p.completion_code.as_ref().and_then(|c| state.of(p).study.completion_url.as_ref().map(|u| u.replace("{code}", c))),
     }
 }
 

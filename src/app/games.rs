@@ -4,7 +4,7 @@
 use super::live::LiveGame;
 use super::practice::{self, Played};
 use super::teaching::{SCORE_SHEET, demonstration_list};
-use super::{AppError, AppResult, Context, position, require_stage};
+use super::{AppError, AppResult, Context, StudyVersion, position, require_stage};
 use crate::api::{GameState as GameAnswer, PerKind, TurnAnswer, TurnRequest};
 use crate::game::{Counts, State as GameState, check_action};
 use crate::store::{GameEnd, GameRow, ParticipantRow, StoreError, TurnRow, WriteTx, now};
@@ -36,18 +36,19 @@ fn stored_answer(t: &TurnRow) -> AppResult<TurnAnswer> {
 }
 
 /// A game's stored turns as the practice's hints read them.
-fn played_of(state: &Context, history: &[TurnRow]) -> Vec<Played> {
-    let kinds = &state.study.kinds;
+fn played_of(v: &StudyVersion, history: &[TurnRow]) -> Vec<Played> {
+    let kinds = &v.study.kinds;
     history.iter().filter_map(|t| Some(Played { human: kinds.parse_action(&t.human).ok()?, robot: kinds.parse_action(&t.robot).ok()?, collision: t.collision })).collect()
 }
 
 /// The practice's hint for the next move of a practice game in `now` after `played`.
-fn practice_hint(state: &Context, configuration: &str, now: &GameState, played: &[Played]) -> Option<crate::api::PracticeHint> {
-    practice::hint(&state.study.kinds, state.robots.get(configuration)?, now, played)
+fn practice_hint(v: &StudyVersion, configuration: &str, now: &GameState, played: &[Played]) -> Option<crate::api::PracticeHint> {
+    practice::hint(&v.study.kinds, v.robots.get(configuration)?, now, played)
 }
 
-/// A game as the participant's answers show it: never the configuration's name.
-pub fn game_answer(state: &Context, g: &GameRow, history: &[TurnRow]) -> AppResult<GameAnswer> {
+/// A game as the participant's answers show it (in the participant's version `state`):
+/// never the configuration's name.
+pub fn game_answer(state: &StudyVersion, g: &GameRow, history: &[TurnRow]) -> AppResult<GameAnswer> {
     let practice_now = (g.round == PRACTICE && !g.done).then(|| GameState { counts: Counts(g.counts.clone()), steps_left: g.steps_left as u32 });
     Ok(GameAnswer {
         round: (g.round != PRACTICE).then_some(g.round),
@@ -72,7 +73,7 @@ async fn load_state(state: &Context, p: &ParticipantRow, slot: Slot) -> AppResul
         return Err(AppError::wrong_stage("this game has not started"));
     };
     let history = state.store.turns(g.id).await?;
-    game_answer(state, &g, &history)
+    game_answer(state.of(p), &g, &history)
 }
 
 /// The game of a round (or the practice, `PRACTICE`) as it stands, for the participant
@@ -81,15 +82,16 @@ pub async fn game(state: &Context, token_hash: &str, round: i64) -> AppResult<Ga
     if let Some(entry) = state.store.participant_id_by_token(token_hash).await?.and_then(|id| state.live.existing(id))
         && let Some(l) = entry.lock().await.as_ref().filter(|l| l.game.round == round)
     {
-        return game_answer(state, &l.game, &l.turns);
+        return game_answer(state.of(&l.participant), &l.game, &l.turns);
     }
     let p = state.store.participant_by_token(token_hash).await?.ok_or(AppError::UnknownParticipant)?;
     load_state(state, &p, Slot { round }).await
 }
 
 async fn create_game(state: &Context, tx: &mut WriteTx, p: &ParticipantRow, round: i64) -> AppResult<()> {
-    let cfg = if round == PRACTICE { &state.study.practice } else { state.round_configuration(p, round)? };
-    let optimal = state.robots[&cfg.name].value(&cfg.game.start());
+    let v = state.of(p);
+    let cfg = if round == PRACTICE { &v.study.practice } else { v.round_configuration(p, round)? };
+    let optimal = v.robots[&cfg.name].value(&cfg.game.start());
     tx.insert_game(p.id, round, &cfg.name, &cfg.game.counts.0, cfg.game.horizon as i64, optimal).await?;
     Ok(())
 }
@@ -136,7 +138,7 @@ async fn opened_game(tx: &mut WriteTx, participant_id: i64, round: i64) -> AppRe
 /// Keeps a game just opened in memory, under the participant's lock (taken before the
 /// transaction that opened it, so that no turn of theirs ran meanwhile).
 fn hold_live(s: &Context, held: &mut Option<LiveGame>, p: ParticipantRow, (g, turns): (GameRow, Vec<TurnRow>)) -> AppResult<GameAnswer> {
-    let answer = game_answer(s, &g, &turns)?;
+    let answer = game_answer(s.of(&p), &g, &turns)?;
     *held = (!g.done).then_some(LiveGame { participant: p, game: g, turns });
     Ok(answer)
 }
@@ -212,8 +214,8 @@ fn just_finished(p: &ParticipantRow, slot: Slot) -> bool {
 }
 
 /// The action of a turn request, refused when it is not one at all.
-fn parse_request(s: &Context, req: &TurnRequest) -> AppResult<crate::game::Action> {
-    let kinds = &s.study.kinds;
+fn parse_request(v: &StudyVersion, req: &TurnRequest) -> AppResult<crate::game::Action> {
+    let kinds = &v.study.kinds;
     let human = kinds.parse_action(&req.action).map_err(|_| AppError::invalid("invalid_action", format!("action must be \"none\" or one of {}", kinds.names().join(", "))))?;
     if let Some(ms) = req.decision_ms
         && !(ms.is_finite() && (0.0..=3_600_000.0).contains(&ms))
@@ -251,9 +253,10 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
     }
     let live = held.as_mut().expect("loaded above");
     let req = body()?;
-    let human = parse_request(s, &req)?;
+    let v = s.of(&live.participant);
+    let human = parse_request(v, &req)?;
     let received_at = now();
-    let kinds = &s.study.kinds;
+    let kinds = &v.study.kinds;
     let (p, g) = (&live.participant, &live.game);
     let turn = req.turn as i64;
     if turn + 1 == g.turn {
@@ -269,14 +272,14 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
     }
     let before = GameState { counts: Counts(g.counts.clone()), steps_left: g.steps_left as u32 };
     check_action(kinds, &before, "you", human).map_err(|e| AppError::invalid("illegal_action", e.to_string()))?;
-    let out = play_one(&before, human, &s.robots[&g.configuration]).ok_or_else(|| AppError::internal("robot", "no robot action in a live state"))?;
+    let out = play_one(&before, human, &v.robots[&g.configuration]).ok_or_else(|| AppError::internal("robot", "no robot action in a live state"))?;
     let (robot, reward, done) = (out.robot, out.reward, out.done);
     let score = g.score + reward;
     // The practice's next hint comes with the answer, so that it shows with the buttons.
     let hint = if g.round == PRACTICE && !done {
-        let mut played = played_of(s, &live.turns);
+        let mut played = played_of(v, &live.turns);
         played.push(Played { human, robot, collision: out.collision });
-        practice_hint(s, &g.configuration, &out.next, &played)
+        practice_hint(v, &g.configuration, &out.next, &played)
     } else {
         None
     };
@@ -339,7 +342,7 @@ pub async fn play(s: &Context, token_hash: &str, round: i64, body: impl FnOnce()
         collisions: f.collisions as i64,
         mean_decision_ms: f.mean_decision_ms,
     };
-    let next = position(p).next(s.study.flow(p.rounds().len()));
+    let next = position(p).next(v.study.flow(p.rounds().len()));
     if !s.store.record_last_turn(&new_turn, &end, p.id, position(p), next, started).await? {
         let game_id = g.id;
         *held = None;
@@ -360,7 +363,7 @@ async fn refuse_or_replay(s: &Context, p: &ParticipantRow, game: Option<GameRow>
         Err(e) => Some(e),
     };
     let req = body()?;
-    parse_request(s, &req)?;
+    parse_request(s.of(p), &req)?;
     let Some(g) = game else {
         return Err(AppError::wrong_stage("start the game first (POST the game)"));
     };

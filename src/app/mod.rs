@@ -45,43 +45,31 @@ impl RoundTeaching<'_> {
     }
 }
 
-/// What the use cases work with, built once at start-up.
-pub struct Context {
+/// A study version as served: its study, its teaching, the robot of each configuration,
+/// its Latin square and its random draws' pools. A participant is served under the version
+/// they enrolled in until they finish, even after the server moves to a newer one.
+pub struct StudyVersion {
+    /// Its fingerprint (`study::version`).
+    pub version: String,
     pub study: Study,
     pub bundle: Bundle,
     /// `pi*` of each configuration (and the practice) over its game context: the robot.
     pub robots: HashMap<String, PolicyTable>,
-    pub store: Store,
     pub latin_square: Vec<Vec<usize>>,
-    /// Drives assignment ties and option orders: seeded for reproducible pilots and bots,
-    /// from the OS otherwise. Tokens never come from it.
-    pub study_rng: std::sync::Mutex<rand_chacha::ChaCha8Rng>,
-    /// The fingerprint of the study version served (`study::version`): new participants
-    /// run it, and the dashboard, analysis and exports show it unless asked otherwise.
-    pub version: String,
-    /// The dashboard's and analysis page's figures, refreshed at most every few seconds.
-    pub figures: figures::FigureCache,
-    /// The games being played, as of their last committed turn.
-    pub live: live::LiveGames,
     /// Per configuration and complexity a random condition draws from: its pool.
     pub pools: HashMap<(String, u8), DemonstrationPool>,
 }
 
-impl Context {
-    pub fn new(study: Study, bundle: Bundle, store: Store, seed: Option<u64>) -> Self {
-        use rand_chacha::rand_core::SeedableRng;
+impl StudyVersion {
+    pub fn new(study: Study, bundle: Bundle) -> Self {
         let robots = std::iter::once(&study.practice)
             .chain(&study.configurations)
             .map(|c| (c.name.clone(), Solver::covering([&c.game]).solve(&c.weights, study.gamma, TIE_TOLERANCE)))
             .collect();
         let latin_square = balanced_latin_square(study.configurations.len());
-        let study_rng = std::sync::Mutex::new(match seed {
-            Some(s) => rand_chacha::ChaCha8Rng::seed_from_u64(s),
-            None => rand_chacha::ChaCha8Rng::from_os_rng(),
-        });
         let version = crate::study::version::version(&study, &bundle).0;
         let pools = random_draw::pools(&study);
-        Context { study, bundle, robots, store, latin_square, study_rng, version, figures: figures::FigureCache::default(), live: live::LiveGames::default(), pools }
+        StudyVersion { version, study, bundle, robots, latin_square, pools }
     }
 
     /// The configuration a participant plays in round `round`.
@@ -116,6 +104,66 @@ impl Context {
             TeachingMethod::ScoreSheet | TeachingMethod::None => (None, None),
         };
         RoundTeaching { demonstrations, sheet: method.shows_sheet(), draw }
+    }
+}
+
+/// What the use cases work with, built once at start-up.
+pub struct Context {
+    /// The version served to new participants, and shown by the dashboard, analysis and
+    /// exports unless asked otherwise.
+    pub current: StudyVersion,
+    /// Older versions kept with their study file and bundle, whose participants are still
+    /// taking part: each is served under their own until they finish.
+    pub older: HashMap<String, StudyVersion>,
+    pub store: Store,
+    /// Drives assignment ties and option orders: seeded for reproducible pilots and bots,
+    /// from the OS otherwise. Tokens never come from it.
+    pub study_rng: std::sync::Mutex<rand_chacha::ChaCha8Rng>,
+    /// The dashboard's and analysis page's figures, refreshed at most every few seconds.
+    pub figures: figures::FigureCache,
+    /// The games being played, as of their last committed turn.
+    pub live: live::LiveGames,
+}
+
+// New participants, the experimenter's pages and the server's own checks read the current
+// version as the context's own; a participant's requests go through `Context::of`.
+impl std::ops::Deref for Context {
+    type Target = StudyVersion;
+    fn deref(&self) -> &StudyVersion {
+        &self.current
+    }
+}
+
+impl Context {
+    pub fn new(study: Study, bundle: Bundle, store: Store, seed: Option<u64>) -> Self {
+        use rand_chacha::rand_core::SeedableRng;
+        let study_rng = std::sync::Mutex::new(match seed {
+            Some(s) => rand_chacha::ChaCha8Rng::seed_from_u64(s),
+            None => rand_chacha::ChaCha8Rng::from_os_rng(),
+        });
+        Context { current: StudyVersion::new(study, bundle), older: HashMap::new(), store, study_rng, figures: figures::FigureCache::default(), live: live::LiveGames::default() }
+    }
+
+    /// Serves the participants of these older versions under their own.
+    pub fn with_older(mut self, older: impl IntoIterator<Item = StudyVersion>) -> Self {
+        self.older.extend(older.into_iter().filter(|v| v.version != self.current.version).map(|v| (v.version.clone(), v)));
+        self
+    }
+
+    /// The version a participant is served under: the one they enrolled in when it is kept,
+    /// else the current one (participants of versions served before versions were kept).
+    pub fn of(&self, p: &ParticipantRow) -> &StudyVersion {
+        p.study_version.as_deref().and_then(|v| self.older.get(v)).unwrap_or(&self.current)
+    }
+
+    /// The configuration a participant plays in round `round`, in their version.
+    pub fn round_configuration(&self, p: &ParticipantRow, round: i64) -> AppResult<&Configuration> {
+        self.of(p).round_configuration(p, round)
+    }
+
+    /// What the participant's condition shows in round `round`, in their version.
+    pub fn round_teaching(&self, p: &ParticipantRow, round: i64, cfg: &Configuration) -> RoundTeaching<'_> {
+        self.of(p).round_teaching(p, round, cfg)
     }
 }
 

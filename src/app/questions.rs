@@ -1,6 +1,6 @@
 //! After each game the strategy question; at the end the questionnaire and completion.
 
-use super::{AppError, AppResult, Context, position, require_stage};
+use super::{AppError, AppResult, Context, StudyVersion, position, require_stage};
 use crate::api::{Completion, StrategyChoice, StrategyOption, StrategyQuestion, Survey, SurveyAnswers, SurveyItem};
 use crate::store::{ParticipantRow, StrategyRow, now};
 use crate::study::plan::TeachingMethod;
@@ -15,7 +15,7 @@ pub const STRATEGY_QUESTION: &str = "Which strategy was the robot teaching you i
 /// The strategy question in the words of the participant's condition: the score sheet alone
 /// is no robot teaching, and without any teaching the robot only played.
 pub fn strategy_wording(state: &Context, p: &ParticipantRow) -> &'static str {
-    let method = state.study.condition(&p.condition).map_or(TeachingMethod::ScoreSheet, |c| c.method);
+    let method = state.of(p).study.condition(&p.condition).map_or(TeachingMethod::ScoreSheet, |c| c.method);
     match (method.shows_demonstrations(), method.shows_sheet()) {
         (true, _) => STRATEGY_QUESTION,
         (false, true) => EXPLICIT_STRATEGY_QUESTION,
@@ -38,13 +38,13 @@ fn option_id(index: usize) -> String {
 /// The configurations' sentences in this participant's order (same order on every reload),
 /// as (option id, sentence).
 pub fn strategy_options(state: &Context, p: &ParticipantRow) -> Vec<(String, String)> {
-    let cfgs = &state.study.configurations;
+    let cfgs = &state.of(p).study.configurations;
     shuffled_options(cfgs.len(), p.option_seed as u64).into_iter().map(|i| (option_id(i), cfgs[i].strategy.clone())).collect()
 }
 
 /// The configurations in this participant's option order, by name (as stored).
 fn option_configurations(state: &Context, p: &ParticipantRow) -> Vec<String> {
-    let cfgs = &state.study.configurations;
+    let cfgs = &state.of(p).study.configurations;
     shuffled_options(cfgs.len(), p.option_seed as u64).into_iter().map(|i| cfgs[i].name.clone()).collect()
 }
 
@@ -52,7 +52,7 @@ fn option_configurations(state: &Context, p: &ParticipantRow) -> Vec<String> {
 /// Shared by the JSON API and the participant's form. The answer is stored by the chosen
 /// configuration's name, for the analysis.
 pub async fn answer_strategy(s: &Context, p: &ParticipantRow, round: i64, choice: &str) -> AppResult<()> {
-    let cfgs = &s.study.configurations;
+    let cfgs = &s.of(p).study.configurations;
     let Some(chosen) = (0..cfgs.len()).find(|&i| option_id(i) == choice).map(|i| cfgs[i].name.clone()) else {
         return Err(AppError::invalid("invalid_choice", "choice must be the id of one of the options"));
     };
@@ -66,7 +66,7 @@ pub async fn answer_strategy(s: &Context, p: &ParticipantRow, round: i64, choice
         option_order: option_configurations(s, p),
         answered_at: now(),
     };
-    let next = position(p).next(s.study.flow(p.rounds().len()));
+    let next = position(p).next(s.of(p).study.flow(p.rounds().len()));
     let mut tx = s.store.begin().await?;
     // The step moves on first: of two simultaneous answers, the second finds it gone.
     if !tx.move_on(p.id, position(p), next).await? {
@@ -78,7 +78,7 @@ pub async fn answer_strategy(s: &Context, p: &ParticipantRow, round: i64, choice
     Ok(())
 }
 
-pub fn survey(s: &Context) -> Survey {
+pub fn survey(s: &StudyVersion) -> Survey {
     let sv = &s.study.survey;
     Survey {
         min: sv.min,
@@ -90,7 +90,7 @@ pub fn survey(s: &Context) -> Survey {
 }
 
 /// Every item answered once with an integer in range, and nothing else.
-pub fn check_answers(s: &Context, a: &Map<String, Value>) -> AppResult<BTreeMap<String, i64>> {
+pub fn check_answers(s: &StudyVersion, a: &Map<String, Value>) -> AppResult<BTreeMap<String, i64>> {
     let sv = &s.study.survey;
     let mut out = BTreeMap::new();
     for (k, v) in a {
@@ -132,16 +132,16 @@ pub async fn finish(s: &Context, p: &ParticipantRow) -> AppResult<Completion> {
     require_stage(p, Stage::Completion, None)?;
     // With a platform's completion URL the code is the platform's, so that what the page
     // shows is what the platform accepts.
-    let code = s.study.platform_completion_code().unwrap_or_else(completion_code);
+    let code = s.of(p).study.platform_completion_code().unwrap_or_else(completion_code);
     let mut tx = s.store.begin().await?;
     if !tx.complete(p.id, &code).await? {
         tx.end_read().await?;
         return Err(AppError::wrong_stage("the study is already complete"));
     }
     // The declared rules, with the completion: applied to everyone alike, never later by hand.
-    super::exclusions::apply(&mut tx, &s.study, p.id).await?;
+    super::exclusions::apply(&mut tx, &s.of(p).study, p.id).await?;
     tx.commit().await?;
-    let redirect_url = s.study.completion_url.as_ref().map(|u| u.replace("{code}", &code));
+    let redirect_url = s.of(p).study.completion_url.as_ref().map(|u| u.replace("{code}", &code));
     Ok(Completion { completion_code: code, redirect_url })
 }
 
@@ -165,7 +165,7 @@ pub async fn post_strategy(s: &Context, p: &ParticipantRow, round: i64, body: im
 pub async fn questionnaire(s: &Context, p: &ParticipantRow) -> AppResult<Survey> {
     require_stage(p, Stage::Survey, None)?;
     let order = item_order(s, p).await?;
-    let mut q = survey(s);
+    let mut q = survey(s.of(p));
     q.items.sort_by_key(|i| order.iter().position(|o| *o == i.id).unwrap_or(usize::MAX));
     Ok(q)
 }
@@ -174,7 +174,7 @@ pub async fn questionnaire(s: &Context, p: &ParticipantRow) -> AppResult<Survey>
 pub async fn post_survey(s: &Context, p: &ParticipantRow, body: impl FnOnce() -> AppResult<SurveyAnswers>) -> AppResult<()> {
     require_stage(p, Stage::Survey, None)?;
     let a = body()?;
-    let answers = check_answers(s, &a.answers)?;
+    let answers = check_answers(s.of(p), &a.answers)?;
     store_survey(s, p, &answers).await
 }
 
@@ -187,7 +187,7 @@ pub async fn item_order(s: &Context, p: &ParticipantRow) -> AppResult<Vec<String
     if !stored.is_empty() {
         return Ok(stored);
     }
-    let mut order: Vec<String> = s.study.survey.items.iter().map(|i| i.id.clone()).collect();
+    let mut order: Vec<String> = s.of(p).study.survey.items.iter().map(|i| i.id.clone()).collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64((p.option_seed as u64) ^ 0x5155_5256_4559_u64);
     order.shuffle(&mut rng);
     let mut tx = s.store.begin().await?;

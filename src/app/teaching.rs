@@ -56,10 +56,10 @@ pub fn material(state: &Context, p: &ParticipantRow, round: i64) -> AppResult<Te
     Ok(match (t.demonstrations, t.sheet) {
         (Some((k, d)), false) => TeachingMaterial::Demonstrations { k, demonstrations: d.into_owned() },
         (Some((k, d)), true) => {
-            let (rewards, step_cost) = rewards(&state.study, cfg);
+            let (rewards, step_cost) = rewards(&state.of(p).study, cfg);
             TeachingMaterial::DemonstrationsAndSheet { k, demonstrations: d.into_owned(), rewards, step_cost }
         }
-        (None, true) => score_sheet(&state.study, cfg),
+        (None, true) => score_sheet(&state.of(p).study, cfg),
         (None, false) => TeachingMaterial::None,
     })
 }
@@ -154,7 +154,7 @@ pub async fn record_play(state: &Context, p: &ParticipantRow, round: i64, body: 
             };
             let reached_end = e.reached_end.unwrap_or(false);
             let top = speed.or(open.speed).map(|s| s.max(open.speed.unwrap_or(s)));
-            let complete = counts(p, open, &at, reached_end, watched_ms, top, shortest_play_ms(&state.study, steps));
+            let complete = counts(p, open, &at, reached_end, watched_ms, top, shortest_play_ms(&state.of(p).study, steps));
             tx.end_play(open.id, PlayEnd { ended_at: &at, reached_end, watched_ms, speed: top, complete }).await?;
         }
     }
@@ -169,7 +169,7 @@ pub async fn record_viewed(state: &Context, p: &ParticipantRow, round: i64, body
     require_stage(p, Stage::Teaching, Some(round))?;
     let v = body()?;
     let steps = steps_of(state, p, round, v.demonstration)?;
-    let need = shortest_play_ms(&state.study, steps);
+    let need = shortest_play_ms(&state.of(p).study, steps);
     let number = v.demonstration + 1;
     let mut tx = state.store.begin().await?;
     let plays = tx.plays(p.id, round, v.demonstration).await?;

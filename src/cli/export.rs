@@ -65,7 +65,8 @@ pub fn export(args: ExportArgs) -> anyhow::Result<()> {
         let selection = Selection::parse(&args.study_version, &args.phase, &args.simulated, &current).map_err(anyhow::Error::msg)?;
         let kept = store.count_selected(&selection).await?;
         println!("exporting {kept} participants: {}", selection.describe());
-        let ex = Exporter { store: &store, study: &study, bundle: &bundle, robots: &robots, selection };
+        let older = crate::export::kept_studies(&store, &current).await?;
+        let ex = Exporter { store: &store, study: &study, bundle: &bundle, robots: &robots, selection, older: &older };
         let files = ex.write_dir(&args.out, args.platform_ids).await?;
         let zip = args.out.join(crate::export::ZIP_NAME);
         zip_files(&files.analysis, &zip)?;

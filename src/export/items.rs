@@ -13,16 +13,18 @@ pub(super) const COLUMNS: &[Column] = &[
     Column("max", "integer", "highest answer of the item's scale"),
     Column("attention", "logical", "an attention item (an instructed response or a statement nobody could agree with): counted in no scale"),
     Column("passing_answers", "string", "an attention item's passing answers, separated by ';'; NA for the scales' items"),
-    Column("study_version", "string", "fingerprint of the study version whose questionnaire this is (the exported one; NA when every version is exported)"),
+    Column(
+        "study_version",
+        "string",
+        "fingerprint (sha256) of the study version whose questionnaire this is: each exported version lists its own items, as its participants read them",
+    ),
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    let s = &ex.study.survey;
-    let rows = s
-        .items
-        .iter()
-        .enumerate()
-        .map(|(i, it)| {
+    let mut rows = Vec::new();
+    for (version, study) in ex.selected_studies() {
+        let s = &study.survey;
+        rows.extend(s.items.iter().enumerate().map(|(i, it)| {
             let scale = if it.is_attention() { "NA".to_string() } else { text(&it.scale) };
             let passing = it.attention.as_ref().map(|p| p.iter().map(i64::to_string).collect::<Vec<_>>().join(";"));
             vec![
@@ -35,9 +37,9 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
                 s.max.to_string(),
                 logical(it.is_attention()),
                 opt_text(&passing),
-                opt_text(&ex.selection.version),
+                text(&version),
             ]
-        })
-        .collect();
+        }));
+    }
     sink.send(rows_to_csv(rows)?).await
 }

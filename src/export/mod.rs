@@ -213,6 +213,26 @@ pub struct Exporter<'a> {
     /// ones, as the dashboard's filter chooses them. The audit log is always whole, and the
     /// platform's files list everyone the platform must hear of, whatever the selection.
     pub selection: Selection,
+    /// The other versions' studies, read from the files kept with them (`kept_studies`): a
+    /// participant's answers are read against their own version's questionnaire.
+    pub older: &'a [(String, Study)],
+}
+
+/// The studies of every kept version but `current`, oldest first; a kept file this code
+/// cannot read is left out (its participants' answers are read against `current`'s study).
+pub async fn kept_studies(store: &Store, current: &str) -> StoreResult<Vec<(String, Study)>> {
+    Ok(store
+        .version_sources(current)
+        .await?
+        .into_iter()
+        .filter_map(|v| match Study::parse(&v.study_file) {
+            Ok(study) => Some((v.fingerprint, study)),
+            Err(e) => {
+                tracing::warn!(version = %v.fingerprint, error = %e, "a kept study file cannot be read by this code");
+                None
+            }
+        })
+        .collect())
 }
 
 fn rows_to_csv(rows: Vec<Vec<String>>) -> anyhow::Result<Vec<u8>> {
@@ -246,6 +266,24 @@ impl Exporter<'_> {
     /// The participants whose rows are exported.
     fn people(&self) -> &Selection {
         &self.selection
+    }
+
+    /// The fingerprint of the study exported as the current one.
+    fn current_version(&self) -> String {
+        crate::study::version::version(self.study, self.bundle).0
+    }
+
+    /// The study a participant of `version` ran: their kept version's, else the current one.
+    fn study_of(&self, version: Option<&str>) -> &Study {
+        version.and_then(|v| self.older.iter().find(|(f, _)| f == v)).map_or(self.study, |(_, s)| s)
+    }
+
+    /// Every version whose study is known here and that the selection keeps, oldest first
+    /// and the current one last, with its full fingerprint.
+    fn selected_studies(&self) -> Vec<(String, &Study)> {
+        let current = self.current_version();
+        let keeps = |f: &str| self.selection.version.as_deref().is_none_or(|v| f.starts_with(v));
+        self.older.iter().map(|(f, s)| (f.clone(), s)).chain(std::iter::once((current, self.study))).filter(|(f, _)| keeps(f)).collect()
     }
 
     /// The header of a table, as its codebook rows name it.

@@ -31,14 +31,15 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
 }
 
 fn row(ex: &Exporter<'_>, a: &SurveyExport) -> Vec<String> {
-    let item = ex.study.survey.items.iter().find(|i| i.id == a.item_id);
+    let survey = &ex.study_of(a.who.study_version.as_deref()).survey;
+    let item = survey.items.iter().find(|i| i.id == a.item_id);
     let mut row = who(&a.who);
     row.extend([
         text(&a.item_id),
         item.filter(|i| !i.is_attention()).map(|i| text(&i.scale)).unwrap_or_else(|| "NA".into()),
         item.map(|i| logical(i.reverse)).unwrap_or_else(|| "NA".into()),
         a.value.to_string(),
-        item.filter(|i| !i.is_attention()).map(|i| ex.study.survey.scored(i, a.value).to_string()).unwrap_or_else(|| "NA".into()),
+        item.filter(|i| !i.is_attention()).map(|i| survey.scored(i, a.value).to_string()).unwrap_or_else(|| "NA".into()),
         item.map(|i| logical(i.is_attention())).unwrap_or_else(|| "NA".into()),
         item.filter(|i| i.is_attention()).map(|i| logical(i.passes(a.value))).unwrap_or_else(|| "NA".into()),
         text(&a.answered_at),

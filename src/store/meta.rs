@@ -17,11 +17,25 @@ pub struct VersionRow {
     pub summary: String,
     /// Participants who ran it.
     pub participants: i64,
+    /// Of them, those still taking part (not completed, not screened out).
+    pub unfinished: i64,
+    /// Its study file and teaching bundle are kept, so its participants can be served under it.
+    pub kept: bool,
+}
+
+/// A version's study file and teaching bundle as served (`study_versions`, migration 0018).
+#[derive(Debug, Clone)]
+pub struct VersionSources {
+    pub fingerprint: String,
+    pub study_file: String,
+    pub bundle: String,
 }
 
 /// The study's phase for new people: the last switch, live when there was none.
 const CURRENT_PHASE_SQL: &str = "SELECT COALESCE((SELECT phase FROM phase_switches ORDER BY id DESC LIMIT 1), 'live')";
-const VERSIONS_SQL: &str = "SELECT v.fingerprint, v.registered_at, v.summary, (SELECT COUNT(*) FROM participants p WHERE p.study_version = v.fingerprint)
+const VERSIONS_SQL: &str = "SELECT v.fingerprint, v.registered_at, v.summary, (SELECT COUNT(*) FROM participants p WHERE p.study_version = v.fingerprint),
+        (SELECT COUNT(*) FROM participants p WHERE p.study_version = v.fingerprint AND p.completed_at IS NULL AND p.stage <> 'screened_out'),
+        v.study_file IS NOT NULL AND v.bundle IS NOT NULL
      FROM study_versions v ORDER BY v.registered_at, v.fingerprint";
 
 fn set_setting(conn: &Connection, key: &str, value: &str) -> StoreResult<()> {
@@ -81,16 +95,35 @@ impl Store {
         Ok(count < max)
     }
 
-    /// Registers a study version (nothing when it is known already).
-    pub async fn register_version(&self, fingerprint: &str, summary: &str) -> StoreResult<()> {
+    /// Registers a study version with its study file and bundle; a version known already
+    /// keeps its registration and gains the file and bundle if it was kept without them.
+    pub async fn register_version(&self, fingerprint: &str, summary: &str, study_file: &str, bundle: &str) -> StoreResult<()> {
         let job = self.single().await?;
         let r = job
             .conn()
-            .prepare_cached("INSERT INTO study_versions (fingerprint, registered_at, summary) VALUES (?, ?, ?) ON CONFLICT(fingerprint) DO NOTHING")
-            .and_then(|mut q| q.execute((fingerprint, now(), summary)))
+            .prepare_cached(
+                "INSERT INTO study_versions (fingerprint, registered_at, summary, study_file, bundle) VALUES (?, ?, ?, ?, ?)
+                 ON CONFLICT(fingerprint) DO UPDATE SET study_file = COALESCE(study_file, excluded.study_file), bundle = COALESCE(bundle, excluded.bundle)",
+            )
+            .and_then(|mut q| q.execute((fingerprint, now(), summary, study_file, bundle)))
             .map(|_| ())
             .map_err(StoreError::from);
         job.settle(r).await
+    }
+
+    /// The kept study files and bundles of every version but `except`, oldest first.
+    pub async fn version_sources(&self, except: &str) -> StoreResult<Vec<VersionSources>> {
+        let except = except.to_string();
+        self.reads
+            .experimenter(move |c| {
+                c.prepare_cached(
+                    "SELECT fingerprint, study_file, bundle FROM study_versions
+                     WHERE fingerprint <> ? AND study_file IS NOT NULL AND bundle IS NOT NULL ORDER BY registered_at, fingerprint",
+                )?
+                .query_map([&except], |r| Ok(VersionSources { fingerprint: r.get(0)?, study_file: r.get(1)?, bundle: r.get(2)? }))?
+                .collect()
+            })
+            .await
     }
 
     /// Every registered version, oldest first, with its number of participants.
@@ -98,7 +131,9 @@ impl Store {
         self.reads
             .experimenter(|c| {
                 c.prepare_cached(VERSIONS_SQL)?
-                    .query_map([], |r| Ok(VersionRow { fingerprint: r.get(0)?, registered_at: r.get(1)?, summary: r.get(2)?, participants: r.get(3)? }))?
+                    .query_map([], |r| {
+                        Ok(VersionRow { fingerprint: r.get(0)?, registered_at: r.get(1)?, summary: r.get(2)?, participants: r.get(3)?, unfinished: r.get(4)?, kept: r.get(5)? })
+                    })?
                     .collect()
             })
             .await

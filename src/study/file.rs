@@ -379,8 +379,13 @@ fn is_identifier(s: &str) -> bool {
 
 impl Study {
     pub fn from_path(path: &std::path::Path) -> Result<Self, StudyFileError> {
+        Ok(Self::read(path)?.0)
+    }
+
+    /// The study and its file's text, as the server keeps it with the version.
+    pub fn read(path: &std::path::Path) -> Result<(Self, String), StudyFileError> {
         let text = std::fs::read_to_string(path).map_err(|e| StudyFileError { line: None, field: "(file)".into(), message: format!("cannot read {}: {e}", path.display()) })?;
-        Self::parse(&text)
+        Ok((Self::parse(&text)?, text))
     }
 
     pub fn parse(text: &str) -> Result<Self, StudyFileError> {

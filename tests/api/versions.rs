@@ -1,6 +1,7 @@
-//! Study versions, phases and withdrawal (issue #12 items 1, 2, 4).
+//! Study versions (each participant served under their own), phases and withdrawal.
 
 use crate::common::*;
+use coteach::game::{Solver, TIE_TOLERANCE};
 use coteach::startup::{Application, VersionChanged};
 use reqwest::StatusCode;
 use serde_json::{Value, json};
@@ -391,4 +392,113 @@ async fn the_delete_command_removes_a_participant_by_platform_id() {
     for (t, n) in &after {
         assert_eq!(*n, before[t] + 2 * i64::from(t == "audit_log" || t == "withdrawn_payments"), "{t}");
     }
+}
+
+/// A participant mid-study when the study file changes finishes under the version they
+/// enrolled in: the robot, the optimal scores and the questionnaire's wording of that
+/// version, and the export labels and words their rows as it. New participants run the new one.
+#[tokio::test]
+async fn a_participant_mid_study_finishes_under_the_version_they_enrolled_in() {
+    let app = spawn_app().await;
+    let v1 = app.study.clone();
+    let (a, _) = app.enrol().await;
+    finish_practice(&a, &v1).await;
+
+    // v2: one configuration's weights and one item's wording changed.
+    let text = std::fs::read_to_string(repo_file("study.toml")).unwrap();
+    let (old_weights, new_weights) = ("weights = [3, 1, 1, 3, -1]", "weights = [4, 1, 1, 4, -1]");
+    let item = v1.survey.items[0].clone();
+    let old_text = format!("text = \"{}\"", item.text);
+    assert!(text.contains(old_weights) && text.contains(&old_text));
+    let v2_text = text.replacen(old_weights, new_weights, 1).replacen(&old_text, "text = \"A question asked differently.\"", 1);
+    let v2_path = app.dir.path().join("v2.toml");
+    std::fs::write(&v2_path, &v2_text).unwrap();
+    let v2 = coteach::study::Study::parse(&v2_text).unwrap();
+    let optimal = |s: &coteach::study::Study, name: &str| {
+        let cfg = s.configuration(name).unwrap();
+        Solver::covering([&cfg.game]).solve(&cfg.weights, s.gamma, TIE_TOLERANCE).value(&cfg.game.start())
+    };
+    let (o1, o2) = (optimal(&v1, "divide_by_kind"), optimal(&v2, "divide_by_kind"));
+    assert_ne!(o1, o2, "the change must change the configuration's optimal score");
+
+    let mut config = config(app.dir.path());
+    config.study = v2_path;
+    config.bundle = app.dir.path().join("v2.json");
+    config.new_version = true;
+    let second = Application::build(config).await.expect("v2 with --new-version");
+    let v2_version = second.state().version.clone();
+    let v1_version = app_version(&app).await;
+    assert_ne!(v1_version, v2_version);
+    let base = format!("http://{}", second.address());
+    tokio::spawn(async move { second.run_until_stopped(std::future::pending()).await.unwrap() });
+    let a = Client::new(base.clone(), a.token.clone(), reqwest::Client::new());
+    let adm = Client::new(base.clone(), Some(ADMIN_TOKEN.into()), reqwest::Client::new());
+
+    // The dashboard says who is still running on the older version, and how.
+    let dashboard = adm.http.get(format!("{base}/admin")).bearer_auth(ADMIN_TOKEN).send().await.unwrap().text().await.unwrap();
+    assert!(dashboard.contains("1 still taking part, under this version"), "{dashboard}");
+
+    // A plays every round on the v2 server, as v1's robot and v1's optimal scores have it.
+    let configurations = configurations(&a).await;
+    let mut played_divide = false;
+    for (i, cfg) in configurations.iter().enumerate() {
+        watch_teaching(&a, i).await;
+        let (st, g) = a.call(Call::StartGame(Game::Round(i))).await;
+        assert_eq!(st, StatusCode::OK, "{g}");
+        let last = play_game(&a, &v1, Game::Round(i), cfg, Play::Optimal).await;
+        assert_eq!(last["optimal_score"].as_f64().unwrap(), optimal(&v1, cfg), "{cfg}: {last}");
+        assert_eq!(last["performance_ratio"], 1.0, "v1's optimal play is optimal for v1's robot: {cfg}");
+        played_divide |= cfg == "divide_by_kind";
+        let (st, v) = a.call(Call::ChooseStrategy(i, &choosing(option_for(&a, &v1, i, cfg).await))).await;
+        assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
+    }
+    assert!(played_divide);
+    let (st, survey) = a.call(Call::Survey).await;
+    assert_eq!(st, StatusCode::OK, "{survey}");
+    let asked = survey["items"].as_array().unwrap().iter().find(|i| i["id"] == item.id.as_str()).unwrap()["text"].clone();
+    assert_eq!(asked, item.text.as_str(), "A reads v1's wording");
+    let (st, v) = a.call(Call::AnswerSurvey(&answering(all_answers(&v1, 5)))).await;
+    assert_eq!(st, StatusCode::NO_CONTENT, "{v}");
+    let (st, done) = a.call(Call::Complete).await;
+    assert_eq!(st, StatusCode::OK, "{done}");
+
+    // A new participant runs v2 and reads its wording.
+    let (st, b) = Client::new(base.clone(), None, reqwest::Client::new()).call(Call::Enrol(&consenting())).await;
+    assert_eq!(st, StatusCode::CREATED, "{b}");
+    let b = Client::new(base.clone(), b["token"].as_str().map(str::to_string), reqwest::Client::new());
+    finish_practice(&b, &v2).await;
+    let (st, survey_b) = adm.get("/api/v1/admin/summary").await;
+    assert_eq!((st, survey_b["participants"].as_i64()), (StatusCode::OK, Some(1)), "the dashboard's default is v2's participants: {survey_b}");
+
+    // The export: A's rows under v1 with v1's optimal score; items.csv words each version
+    // as its own participants read it, with full fingerprints.
+    let csv = |file: &str| {
+        let (adm, base) = (adm.clone(), base.clone());
+        let file = file.to_string();
+        async move { adm.http.get(format!("{base}/admin/export/{file}?version=all")).bearer_auth(ADMIN_TOKEN).send().await.unwrap().text().await.unwrap() }
+    };
+    let rows = |text: &str| -> Vec<BTreeMap<String, String>> {
+        let mut r = csv::ReaderBuilder::new().from_reader(text.as_bytes());
+        let header: Vec<String> = r.headers().unwrap().iter().map(str::to_string).collect();
+        r.records().map(|x| header.iter().cloned().zip(x.unwrap().iter().map(str::to_string)).collect()).collect()
+    };
+    let rounds = rows(&csv("rounds.csv").await);
+    let divide = rounds.iter().find(|r| r["configuration"] == "divide_by_kind").expect("A's divide_by_kind round");
+    assert_eq!(divide["study_version"], v1_version);
+    assert_eq!(divide["optimal_score"].parse::<f64>().unwrap(), o1);
+    let items = rows(&csv("items.csv").await);
+    let wording = |version: &str| items.iter().find(|r| r["item"] == item.id && r["study_version"] == version).map(|r| r["text"].clone());
+    assert_eq!(wording(&v1_version).as_deref(), Some(item.text.as_str()));
+    assert_eq!(wording(&v2_version).as_deref(), Some("A question asked differently."));
+    assert!(items.iter().all(|r| r["study_version"].len() == 64), "full fingerprints");
+    let only_v1 = rows(&adm.http.get(format!("{base}/admin/export/items.csv?version={}", &v1_version[..12])).bearer_auth(ADMIN_TOKEN).send().await.unwrap().text().await.unwrap());
+    assert_eq!(only_v1.len(), v1.survey.items.len());
+    assert!(only_v1.iter().all(|r| r["study_version"] == v1_version), "a v1-only export names v1 in full");
+    // A's answers are scored on v1's questionnaire.
+    let survey = rows(&csv("survey.csv").await);
+    assert!(survey.iter().filter(|r| r["study_version"] == v1_version).count() == v1.survey.items.len());
+
+    // After A finished, the dashboard has no one left on v1.
+    let dashboard = adm.http.get(format!("{base}/admin")).bearer_auth(ADMIN_TOKEN).send().await.unwrap().text().await.unwrap();
+    assert!(!dashboard.contains("still taking part"), "{dashboard}");
 }

@@ -24,8 +24,9 @@ struct DashboardPage {
     phase_shown: String,
     /// The version shown ("" for the current one, "all", or a fingerprint).
     version_shown: String,
-    /// Registered versions: short fingerprint, full fingerprint, registered at, participants, current.
-    versions: Vec<(String, String, String, i64, bool)>,
+    /// Registered versions: short fingerprint, full fingerprint, registered at, participants,
+    /// current, and for an older one whose participants are still taking part, how they are served.
+    versions: Vec<(String, String, String, i64, bool, String)>,
     /// `figures::DashboardFigures` rendered: what the page's script fetches again.
     figures: String,
     pareto: Vec<ParetoTable>,
@@ -94,7 +95,15 @@ pub(super) async fn dashboard(State(s): State<Arc<AppState>>, _: AdminPage, Quer
         .versions()
         .await?
         .into_iter()
-        .map(|v| (crate::study::version::short(&v.fingerprint).to_string(), v.fingerprint.clone(), v.registered_at, v.participants, v.fingerprint == s.version))
+        .map(|v| {
+            let current = v.fingerprint == s.version;
+            let running = match (current, v.unfinished) {
+                (true, _) | (_, 0) => String::new(),
+                _ if s.older.contains_key(&v.fingerprint) => format!("{} still taking part, under this version", v.unfinished),
+                _ => format!("{} still taking part, under the current version (this version's study file was not kept)", v.unfinished),
+            };
+            (crate::study::version::short(&v.fingerprint).to_string(), v.fingerprint.clone(), v.registered_at, v.participants, current, running)
+        })
         .collect();
     Ok(DashboardPage {
         title: s.study.title.clone(),

@@ -15,17 +15,18 @@ use axum::http::header;
 use axum::response::{IntoResponse, Response};
 use std::sync::Arc;
 
-fn exporter(s: &AppState, selection: Selection) -> Exporter<'_> {
-    Exporter { store: &s.store, study: &s.study, bundle: &s.bundle, robots: &s.robots, selection }
+fn exporter<'a>(s: &'a AppState, selection: Selection, older: &'a [(String, crate::study::Study)]) -> Exporter<'a> {
+    Exporter { store: &s.store, study: &s.study, bundle: &s.bundle, robots: &s.robots, selection, older }
 }
 
 /// Streams one CSV (or the zip of all analysis tables) to the client.
 pub(super) async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file): Path<String>, Query(q): Query<FilterQuery>) -> ApiResult<Response> {
     // The dashboard's participants: the same query parameters choose the same selection.
     let selection = q.selection(&s.version);
+    let older = crate::export::kept_studies(&s.store, &s.version).await?;
     if file == ZIP_NAME {
         let dir = std::env::temp_dir().join(format!("coteach-export-{}", crate::web::auth::new_token()));
-        let exporter = exporter(&s, selection);
+        let exporter = exporter(&s, selection, &older);
         let files = exporter.write_dir(&dir, false).await.map_err(|e| ApiError::internal("export", e))?;
         let zip_path = dir.join(ZIP_NAME);
         zip_files(&files.analysis, &zip_path).map_err(|e| ApiError::internal("zip", e))?;
@@ -36,7 +37,7 @@ pub(super) async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file):
         return Ok(([(header::CONTENT_TYPE, "application/zip".to_string()), (header::CONTENT_DISPOSITION, format!("attachment; filename=\"{ZIP_NAME}\""))], body).into_response());
     }
     if file == datapackage::FILE_NAME {
-        let package = exporter(&s, selection).data_package().await?;
+        let package = exporter(&s, selection, &older).data_package().await?;
         let disposition = format!("attachment; filename=\"{}\"", datapackage::FILE_NAME);
         return Ok(([(header::CONTENT_DISPOSITION, disposition)], Json(package)).into_response());
     }
@@ -48,7 +49,7 @@ pub(super) async fn export(State(s): State<Arc<AppState>>, _: Admin, Path(file):
     let (tx, rx) = tokio::sync::mpsc::channel::<Result<Vec<u8>, std::io::Error>>(8);
     let state = s.clone();
     tokio::spawn(async move {
-        let exporter = exporter(&state, selection);
+        let exporter = exporter(&state, selection, &older);
         let mut sink = Sink::Channel(tx.clone());
         if let Err(e) = exporter.write(table, &mut sink).await {
             tracing::error!(error = %e, "export stopped");

@@ -65,7 +65,7 @@ fn page(state: &AppState, p: &ParticipantRow, check: ComprehensionCheck, chosen:
         rounds: rounds(p),
         sheet: method(state, p).shows_sheet(),
         demonstrations: method(state, p).shows_demonstrations(),
-        kinds: kinds(state).into_iter().map(|k| (title_case(&k), k.chars().next().unwrap_or('?').to_ascii_uppercase().to_string(), k)).collect(),
+        kinds: kinds(state.of(p)).into_iter().map(|k| (title_case(&k), k.chars().next().unwrap_or('?').to_ascii_uppercase().to_string(), k)).collect(),
     }
 }
 
@@ -122,6 +122,6 @@ pub async fn screened_out(State(state): State<Arc<AppState>>, headers: HeaderMap
         Ok(p) => p,
         Err(r) => return r,
     };
-    let (code, redirect_url) = checks::screened_out_return(&state);
+    let (code, redirect_url) = checks::screened_out_return(state.of(&p));
     render(StatusCode::OK, &ScreenedOutPage { page: PageMeta::new(&state, Some(&p), "Thank you"), code, redirect_url })
 }

@@ -82,12 +82,13 @@ impl PageMeta {
             Some(p) => {
                 let pos = position(p);
                 let rounds = p.rounds().len() as u32;
-                let pct = (pos.progress(state.study.flow(rounds as usize)) * 100.0).round().clamp(0.0, 100.0) as u32;
+                let pct = (pos.progress(state.of(p).study.flow(rounds as usize)) * 100.0).round().clamp(0.0, 100.0) as u32;
                 (Some(pct), step_label(pos, rounds))
             }
             None => (None, String::new()),
         };
-        PageMeta { title: title.into(), study_title: state.study.title.clone(), progress, step }
+        let study_title = p.map_or(&state.study, |p| &state.of(p).study).title.clone();
+        PageMeta { title: title.into(), study_title, progress, step }
     }
 }
 

@@ -3,10 +3,10 @@
 
 use super::{PageMeta, cookie_participant, error_page, participant_at, points, render, script_json, step_url, title_case};
 use crate::api::{Completion, TeachingMaterial};
-use crate::app::AppError;
 use crate::app::games::PRACTICE;
 use crate::app::questions::{answer_strategy, check_answers, finish, store_survey, strategy_options};
 use crate::app::teaching::{PLAYER_GAP_MS, PLAYER_STEP_MS, material, read_teaching, shortest_play_ms};
+use crate::app::{AppError, StudyVersion};
 use crate::store::ParticipantRow;
 use crate::study::bundle::DemonstrationJson;
 use crate::study::plan::TeachingMethod;
@@ -36,15 +36,15 @@ fn in_round(stage: Stage, round: i64) -> impl Fn(Position) -> bool {
     move |pos| pos.stage == stage && pos.round as i64 == round
 }
 
-pub(super) fn kinds(state: &AppState) -> Vec<String> {
-    state.study.kinds.names().to_vec()
+pub(super) fn kinds(v: &StudyVersion) -> Vec<String> {
+    v.study.kinds.names().to_vec()
 }
 
 /// The figure of a kind in /static/img/figures.svg (as `CoteachTable.figureId` picks it).
-fn figure(state: &AppState, kind: &str) -> String {
+fn figure(v: &StudyVersion, kind: &str) -> String {
     match kind {
         "duck" | "lego" => kind.to_string(),
-        _ => format!("kind{}", 2 + state.study.kinds.names().iter().position(|k| k == kind).unwrap_or(0) % 2),
+        _ => format!("kind{}", 2 + v.study.kinds.names().iter().position(|k| k == kind).unwrap_or(0) % 2),
     }
 }
 
@@ -54,7 +54,7 @@ pub(super) fn rounds(p: &ParticipantRow) -> usize {
 
 /// How the participant's condition teaches, as the instructions describe it.
 pub(super) fn method(state: &AppState, p: &ParticipantRow) -> TeachingMethod {
-    state.study.condition(&p.condition).map_or(TeachingMethod::ScoreSheet, |c| c.method)
+    state.of(p).study.condition(&p.condition).map_or(TeachingMethod::ScoreSheet, |c| c.method)
 }
 
 // ---------------------------------------------------------------- instructions
@@ -114,7 +114,7 @@ pub async fn instructions(State(state): State<Arc<AppState>>, headers: HeaderMap
     let last = screen == INSTRUCTION_SCREENS;
     let t = InstructionsPage {
         page: PageMeta::new(&state, Some(&p), format!("How the game works ({screen} of {INSTRUCTION_SCREENS})"))
-            .with_progress_within((screen - 1) as f64 / (INSTRUCTION_SCREENS + 1) as f64, state.study.flow(rounds(&p))),
+            .with_progress_within((screen - 1) as f64 / (INSTRUCTION_SCREENS + 1) as f64, state.of(&p).study.flow(rounds(&p))),
         title: crate::study::plan::INSTRUCTION_SECTIONS[screen as usize - 1].1,
         screen: Screen(screen),
         screens: INSTRUCTION_SCREENS,
@@ -124,7 +124,7 @@ pub async fn instructions(State(state): State<Arc<AppState>>, headers: HeaderMap
         prev: (screen > 1).then(|| format!("/study/instructions/{}", screen - 1)),
         next: if last { "/study/practice".into() } else { format!("/study/instructions/{}", screen + 1) },
         next_label: if last { "Start the practice game".into() } else { "Next".into() },
-        kinds: kinds(&state).into_iter().map(|k| (title_case(&k), k.chars().next().unwrap_or('?').to_ascii_uppercase().to_string(), k)).collect(),
+        kinds: kinds(state.of(&p)).into_iter().map(|k| (title_case(&k), k.chars().next().unwrap_or('?').to_ascii_uppercase().to_string(), k)).collect(),
     };
     render(StatusCode::OK, &t)
 }
@@ -145,7 +145,7 @@ pub struct ScoreSheet {
     pub examples: Vec<(String, String)>,
 }
 
-fn score_sheet(state: &AppState, material: &TeachingMaterial) -> Option<ScoreSheet> {
+fn score_sheet(state: &StudyVersion, material: &TeachingMaterial) -> Option<ScoreSheet> {
     let (rewards, step_cost) = material.sheet()?;
     let value = |who: &str, k: &str| {
         let per_kind = if who == "human" { &rewards.human } else { &rewards.robot };
@@ -230,7 +230,7 @@ pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Pa
         Ok(m) => m,
         Err(e) => return error_page(&state, e),
     };
-    let sheet = score_sheet(&state, &m);
+    let sheet = score_sheet(state.of(&p), &m);
     let viewed = match crate::app::teaching::watched(&state, &p, round).await {
         Ok(v) => v,
         Err(e) => return error_page(&state, e),
@@ -238,11 +238,11 @@ pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Pa
     shown(&state, &p).await;
     let demonstrations = m.demonstrations().len();
     // Simulated participants go by their own clock; a person's plays by the server's.
-    let shortest = |d: &DemonstrationJson| if p.simulated { 0 } else { shortest_play_ms(&state.study, d.steps.len()) };
+    let shortest = |d: &DemonstrationJson| if p.simulated { 0 } else { shortest_play_ms(&state.of(&p).study, d.steps.len()) };
     let data = TeachingData {
         round,
         rounds: rounds(&p),
-        kinds: kinds(&state),
+        kinds: kinds(state.of(&p)),
         kind: m.kind(),
         demonstrations: m.demonstrations(),
         viewed,
@@ -306,32 +306,32 @@ fn game_page(state: &AppState, p: &ParticipantRow, round: i64) -> Response {
         None
     } else {
         match material(state, p, round) {
-            Ok(m) => score_sheet(state, &m),
+            Ok(m) => score_sheet(state.of(p), &m),
             Err(e) => return error_page(state, e),
         }
     };
     let api = if practice { "/api/v1/practice/game".to_string() } else { format!("/api/v1/rounds/{round}/game") };
     let data = GameData {
-        step_cost: practice.then(|| state.study.practice.weights.step_cost()),
+        step_cost: practice.then(|| state.of(p).study.practice.weights.step_cost()),
         practice,
         round: (!practice).then_some(round),
         rounds: rounds(p),
-        kinds: kinds(state),
+        kinds: kinds(state.of(p)),
         api,
         next: "/study",
     };
     // (kind, label, keyboard key): the first letter of the name, W is for waiting.
-    let kinds = kinds(state)
+    let kinds = kinds(state.of(p))
         .into_iter()
         .map(|k| {
             let key = k.chars().next().unwrap_or('?').to_ascii_uppercase().to_string();
-            (title_case(&k), key, figure(state, &k), k)
+            (title_case(&k), key, figure(state.of(p), &k), k)
         })
         .collect();
     let title = if practice { "Practice game".to_string() } else { format!("Round {}: the game", round + 1) };
     let mut page = PageMeta::new(state, Some(p), title);
     if practice {
-        page = page.with_progress_within(INSTRUCTION_SCREENS as f64 / (INSTRUCTION_SCREENS + 1) as f64, state.study.flow(rounds(p)));
+        page = page.with_progress_within(INSTRUCTION_SCREENS as f64 / (INSTRUCTION_SCREENS + 1) as f64, state.of(p).study.flow(rounds(p)));
     }
     let t = GamePage { page, practice, round_number: round + 1, rounds: rounds(p), sheet, kinds, data: script_json(&data) };
     render(StatusCode::OK, &t)
@@ -467,7 +467,7 @@ pub struct SurveyPage {
 }
 
 fn survey_page(state: &AppState, p: &ParticipantRow, order: &[String], given: Option<&Map<String, Value>>, error: Option<String>) -> SurveyPage {
-    let sv = &state.study.survey;
+    let sv = &state.of(p).study.survey;
     // The items in this participant's order, in parts as large as the scales (so the page
     // keeps its rhythm) but not grouped by scale; the attention items, which belong to no
     // scale, make the last part longer.
@@ -534,20 +534,22 @@ pub async fn survey_submit(State(state): State<Arc<AppState>>, headers: HeaderMa
     if let Err(e) = same_origin(&headers) {
         return error_page(&state, e);
     }
-    let items = &state.study.survey.items;
+    let items = &state.of(&p).study.survey.items;
     let answers: Map<String, Value> =
         f.into_iter().filter(|(k, _)| items.iter().any(|i| &i.id == k)).filter_map(|(k, v)| v.trim().parse::<i64>().ok().map(|n| (k, Value::from(n)))).collect();
-    match check_answers(&state, &answers) {
+    match check_answers(state.of(&p), &answers) {
         Ok(checked) => match store_survey(&state, &p, &checked).await {
             Ok(()) => Redirect::to("/study").into_response(),
             Err(e) => error_page(&state, e),
         },
         Err(_) => {
-            let missing =
-                items.iter().filter(|i| !answers.get(&i.id).and_then(Value::as_i64).is_some_and(|v| (state.study.survey.min..=state.study.survey.max).contains(&v))).count();
+            let missing = items
+                .iter()
+                .filter(|i| !answers.get(&i.id).and_then(Value::as_i64).is_some_and(|v| (state.of(&p).study.survey.min..=state.of(&p).study.survey.max).contains(&v)))
+                .count();
             let msg = format!("Please answer every statement: {missing} still without an answer (marked below).");
             let valid: Map<String, Value> =
-                answers.into_iter().filter(|(_, v)| v.as_i64().is_some_and(|v| (state.study.survey.min..=state.study.survey.max).contains(&v))).collect();
+                answers.into_iter().filter(|(_, v)| v.as_i64().is_some_and(|v| (state.of(&p).study.survey.min..=state.of(&p).study.survey.max).contains(&v))).collect();
             let order = match crate::app::questions::item_order(&state, &p).await {
                 Ok(o) => o,
                 Err(e) => return error_page(&state, e),
@@ -582,7 +584,7 @@ pub async fn complete(State(state): State<Arc<AppState>>, headers: HeaderMap) ->
         Err(r) => return r,
     };
     let (code, redirect_url) = match (&p.completion_code, Some(p.stage)) {
-        (Some(c), Some(Stage::Done)) => (c.clone(), state.study.completion_url.as_ref().map(|u| u.replace("{code}", c))),
+        (Some(c), Some(Stage::Done)) => (c.clone(), state.of(&p).study.completion_url.as_ref().map(|u| u.replace("{code}", c))),
         _ => match finish(&state, &p).await {
             Ok(Completion { completion_code, redirect_url }) => (completion_code, redirect_url),
             Err(e) => return error_page(&state, e),
@@ -592,10 +594,16 @@ pub async fn complete(State(state): State<Arc<AppState>>, headers: HeaderMap) ->
         Ok(p) => p,
         _ => p,
     };
-    let debrief = super::consent::paragraphs(&state.study.debrief);
-    let t = CompletePage { page: PageMeta::new(&state, Some(&p), "Thank you!"), code, redirect_url, debrief, lab_countdown: state.study.lab_mode.then_some(LAB_COUNTDOWN_SECONDS) };
+    let debrief = super::consent::paragraphs(&state.of(&p).study.debrief);
+    let t = CompletePage {
+        page: PageMeta::new(&state, Some(&p), "Thank you!"),
+        code,
+        redirect_url,
+        debrief,
+        lab_countdown: state.of(&p).study.lab_mode.then_some(LAB_COUNTDOWN_SECONDS),
+    };
     let r = render(StatusCode::OK, &t);
-    if state.study.lab_mode {
+    if state.of(&p).study.lab_mode {
         // The next person at this computer starts afresh: the session ends with this page.
         let clear = crate::web::auth::set_cookie(crate::web::auth::PARTICIPANT_COOKIE, "", state.secure_cookies, 0);
         return ([(axum::http::header::SET_COOKIE, clear)], r).into_response();
