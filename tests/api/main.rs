@@ -3,6 +3,7 @@
 mod admin;
 mod analysis;
 mod attacks;
+mod backup;
 mod bench;
 mod checks;
 mod common;
