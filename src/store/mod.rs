@@ -206,6 +206,16 @@ impl Store {
         self.writer.stats()
     }
 
+    /// The change counter: advanced by every committed batch of writes that changed a row
+    /// (an enrolment, a turn, an answer, an exclusion, a deletion, a phase switch, a version;
+    /// also an experimenter's session extended, which no figure shows), before the writers
+    /// hear of the commit. Read it before reading the rows a figure is made of: a figure
+    /// whose counter is still the store's holds every change. In memory: it counts what
+    /// this process wrote, and the server is the database's only writer while it runs.
+    pub fn changes(&self) -> u64 {
+        self.writer.changes()
+    }
+
     pub async fn close(&self) {
         self.writer.close().await;
         let st = self.writer.stats();

@@ -104,6 +104,7 @@ const BY_PLATFORM_ID_SQL: &str =
     concat!("SELECT ", participant_columns!(), ", x.session_hash FROM platform_ids x JOIN participants p ON p.id = x.participant_id WHERE x.prolific_pid = ?");
 const UNFINISHED_SINCE_SQL: &str =
     concat!("SELECT ", participant_columns!(), " FROM participants p WHERE p.completed_at IS NULL AND p.last_seen_at >= ? ORDER BY p.last_seen_at DESC, p.id DESC LIMIT ?");
+const OLDEST_ACTIVE_SQL: &str = "SELECT MIN(last_seen_at) FROM participants WHERE completed_at IS NULL AND last_seen_at >= ?";
 const EVERYONE_SQL: &str = concat!("SELECT ", participant_columns!(), " FROM participants p ORDER BY p.id");
 const PLATFORM_ID_OF_SQL: &str = "SELECT prolific_pid FROM platform_ids WHERE participant_id = ?";
 /// A participant's last request.
@@ -202,6 +203,14 @@ impl Store {
     pub async fn unfinished_since(&self, since: &str, limit: i64) -> StoreResult<Vec<ParticipantRow>> {
         let since = since.to_string();
         self.reads.experimenter(move |c| every(c, UNFINISHED_SINCE_SQL, (since, limit))).await
+    }
+
+    /// The earliest last action of the unfinished participants who acted at `since` or
+    /// later (the active ones): until it is older than the active window, nobody's status
+    /// changes without a write.
+    pub async fn oldest_active_since(&self, since: &str) -> StoreResult<Option<String>> {
+        let since = since.to_string();
+        self.reads.experimenter(move |c| c.prepare_cached(OLDEST_ACTIVE_SQL)?.query_row([since], |r| r.get::<_, Option<String>>(0))).await
     }
 
     /// Every participant, in the order they enrolled.

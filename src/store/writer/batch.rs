@@ -39,6 +39,9 @@ pub(super) struct Batch {
     /// The participants whose rows it changed: read again before it commits, and replaced
     /// in the cache when it has.
     pub(super) touched: Touched,
+    /// The connection's count of rows changed when the batch began: a batch that changed
+    /// none (reads that ended, a refused turn) does not advance the change counter.
+    changes_before: u64,
 }
 
 /// What the holder of the writer owns: the connection (opened by the first holder that
@@ -143,7 +146,11 @@ impl<W: Queued> GroupWriter<W> {
             return Err(e);
         }
         let id = self.next_batch.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        *slot = Slot::Open(conn, Batch { id, outcome: watch::channel(Outcome::Open).0, jobs: 0, opened: Instant::now(), committer: false, touched: Touched::default() });
+        let changes_before = conn.total_changes();
+        *slot = Slot::Open(
+            conn,
+            Batch { id, outcome: watch::channel(Outcome::Open).0, jobs: 0, opened: Instant::now(), committer: false, touched: Touched::default(), changes_before },
+        );
         Ok(())
     }
 
@@ -194,11 +201,17 @@ impl<W: Queued> GroupWriter<W> {
         let Some((conn, mut b)) = slot.take_batch() else { return };
         // The touched participants' rows as they are about to be committed.
         let rows = self.cache.read_again(conn, &mut b.touched);
+        // Rows changed in savepoints rolled back count too: the counter may move for nothing,
+        // never stay for a change.
+        let changed = conn.total_changes() != b.changes_before;
         match run(conn, "COMMIT") {
             Ok(()) => {
                 // Before anyone hears of the commit: their next request must not find the
-                // rows as they were.
+                // rows as they were, nor an experimenter's figure cached before it.
                 self.cache.committed(&b.touched, rows);
+                if changed {
+                    self.counters.changed();
+                }
                 self.counters.committed(b.jobs);
                 b.outcome.send_replace(Outcome::Committed);
             }

@@ -145,6 +145,10 @@ impl<W: Queued> GroupWriter<W> {
         self.counters.stats()
     }
 
+    pub(super) fn changes(&self) -> u64 {
+        self.counters.changes()
+    }
+
     /// The connection, within the budget.
     async fn connection(self: &Arc<Self>, start: Instant) -> StoreResult<OwnedMutexGuard<Slot>> {
         let got = tokio::time::timeout(self.budget.saturating_sub(start.elapsed()), self.slot.clone().lock_owned()).await;
@@ -333,6 +337,25 @@ mod tests {
         for i in 0..200 {
             assert_eq!(store.setting(&format!("k{i}")).await.unwrap().as_deref(), Some("v"));
         }
+        store.close().await;
+    }
+
+    /// The change counter moves with each committed batch that changed a row, before the
+    /// writer hears of the commit, and not for a transaction that wrote nothing.
+    #[tokio::test]
+    async fn the_change_counter_moves_with_each_committed_change_and_only_then() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(&dir.path().join("t.db")).await.unwrap();
+        let before = store.changes();
+        store.set_setting("k", "v").await.unwrap();
+        let after_write = store.changes();
+        assert_eq!(after_write, before + 1);
+        store.begin().await.unwrap().end_read().await.unwrap();
+        assert_eq!(store.setting("k").await.unwrap().as_deref(), Some("v"));
+        assert_eq!(store.changes(), after_write, "a transaction that changed nothing");
+        // Another write moves it again.
+        store.set_setting("k", "w").await.unwrap();
+        assert!(store.changes() > after_write);
         store.close().await;
     }
 

@@ -33,6 +33,8 @@ pub(super) struct Counters {
     checkpoint_us: AtomicU64,
     longest_checkpoint_us: AtomicU64,
     copy_us: AtomicU64,
+    /// Batches committed that changed a row: the change counter (`Store::changes`).
+    changes: AtomicU64,
 }
 
 fn micros(d: Duration) -> u64 {
@@ -43,6 +45,15 @@ impl Counters {
     pub(super) fn committed(&self, jobs: usize) {
         self.batches_committed.fetch_add(1, Ordering::Relaxed);
         self.jobs_committed.fetch_add(jobs as u64, Ordering::Relaxed);
+    }
+
+    pub(super) fn changed(&self) {
+        // Release: whoever reads the new count also sees what the commit wrote.
+        self.changes.fetch_add(1, Ordering::Release);
+    }
+
+    pub(super) fn changes(&self) -> u64 {
+        self.changes.load(Ordering::Acquire)
     }
 
     pub(super) fn lost(&self) {

@@ -2,17 +2,17 @@
 //! participant list (searchable by platform id) and detail, exclusion and deletion, each
 //! answering SPEC's JSON.
 
-use crate::analysis::flow::Flow;
-use crate::analysis::results::Results;
-use crate::api::{Exclusion, LiveMonitor, ParticipantDetail, ParticipantList, Summary};
-use crate::app::admin::{FilterQuery, delete_participant, participant_detail, participant_list, set_exclusion, study_results, summary};
+use crate::api::{Exclusion, LiveMonitor, ParticipantDetail};
+use crate::app::admin::{FilterQuery, delete_participant, participant_detail, participant_list, set_exclusion};
 use crate::app::body::RequestBody;
+use crate::app::figures::{AnswerKey, FigureKey, answer};
 use crate::app::monitor::live_monitor;
 use crate::web::AppState;
 use crate::web::auth::Admin;
 use crate::web::error::ApiResult;
 use axum::extract::{Path, Query, State};
-use axum::http::StatusCode;
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use std::sync::Arc;
@@ -30,17 +30,23 @@ pub(super) fn router() -> Router<Arc<AppState>> {
         .route("/api/v1/admin/participants/{code}/delete", post(delete_api))
 }
 
-async fn summary_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Summary>> {
-    Ok(Json(summary(&s, &q).await?))
+/// A cached answer's JSON, as `Json` would have written it.
+async fn cached(s: &Arc<AppState>, key: AnswerKey) -> ApiResult<Response> {
+    let a = answer(s, key).await?;
+    Ok(([(header::CONTENT_TYPE, "application/json")], a.json.clone()).into_response())
 }
 
-async fn results_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Results>> {
-    Ok(Json(study_results(&s, &q).await?))
+async fn summary_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Response> {
+    cached(&s, AnswerKey::Summary(FigureKey::of(&q))).await
 }
 
-/// The participant flow of the filter's selection (version, phase, simulated), fresh.
-async fn flow_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<Flow>> {
-    Ok(Json(crate::app::flow::compute(&s.store, &s.study, &q.selection(&s.version)).await?))
+async fn results_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Response> {
+    cached(&s, AnswerKey::Results(FigureKey::of(&q))).await
+}
+
+/// The participant flow of the filter's selection (version, phase, simulated).
+async fn flow_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Response> {
+    cached(&s, AnswerKey::Flow(FigureKey::of(&q))).await
 }
 
 /// Applies the study's exclusion rules again to everyone who finished; how many changed.
@@ -49,8 +55,11 @@ async fn apply_rules_api(State(s): State<Arc<AppState>>, _: Admin) -> ApiResult<
     Ok(Json(serde_json::json!({ "changed": changed })))
 }
 
-async fn participants_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Json<ParticipantList>> {
-    Ok(Json(participant_list(&s, &q).await?))
+async fn participants_api(State(s): State<Arc<AppState>>, _: Admin, Query(q): Query<FilterQuery>) -> ApiResult<Response> {
+    match AnswerKey::participants(&q) {
+        Some(key) => cached(&s, key).await,
+        None => Ok(Json(participant_list(&s, &q).await?).into_response()),
+    }
 }
 
 async fn live_api(State(s): State<Arc<AppState>>, _: Admin) -> ApiResult<Json<LiveMonitor>> {
