@@ -1,7 +1,7 @@
 //! `audit.csv`: one row per exclusion, inclusion, deletion and phase switch, oldest first.
 //! Never the deleted data: the random participant code, their phase and the reason given.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, opt_text, text};
+use super::{Column, Exporter, Sink, opt_text, stream, text};
 use crate::store::export_rows::AuditRow;
 
 pub(super) const COLUMNS: &[Column] = &[
@@ -13,7 +13,7 @@ pub(super) const COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    keyset(sink, 0, |after| ex.store.export_audit(after, PAGE), |r| r.id, row).await
+    stream(sink, ex.store.export_audit(), row).await
 }
 
 fn row(r: &AuditRow) -> Vec<String> {

@@ -1,7 +1,7 @@
 //! `checks.csv`: every answer to a check, one row each: the comprehension check's items by
 //! attempt, then the questionnaire's attention items, each with whether it passed.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, text, who};
+use super::{Column, Exporter, Sink, logical, stream, text, who};
 use crate::store::export_rows::{ComprehensionExport, SurveyExport};
 
 pub(super) const COLUMNS: &[Column] = &[
@@ -15,32 +15,19 @@ pub(super) const COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    keyset(
-        sink,
-        (0, 0, String::new()),
-        |after: (i64, i64, String)| async move { ex.store.export_comprehension((after.0, after.1, &after.2), ex.people(), PAGE).await },
-        |a| (a.participant_id, a.attempt, a.item_id.clone()),
-        |a| comprehension(ex, a),
-    )
-    .await?;
+    stream(sink, ex.store.export_comprehension(ex.people()), |a| comprehension(ex, a)).await?;
     let attention = |id: &str| ex.study.survey.items.iter().find(|i| i.id == id && i.is_attention());
     if !ex.study.survey.items.iter().any(|i| i.is_attention()) {
         return Ok(());
     }
-    keyset(
-        sink,
-        (0, String::new()),
-        |after: (i64, String)| async move { ex.store.export_survey((after.0, &after.1), ex.people(), PAGE).await },
-        |a| (a.participant_id, a.item_id.clone()),
-        |a: &SurveyExport| match attention(&a.item_id) {
-            Some(item) => {
-                let mut row = who(&a.who);
-                row.extend([text(&a.item_id), "attention".into(), "1".into(), a.value.to_string(), logical(item.passes(a.value)), text(&a.answered_at), "NA".into()]);
-                row
-            }
-            None => Vec::new(),
-        },
-    )
+    stream(sink, ex.store.export_survey(ex.people()), |a: &SurveyExport| match attention(&a.item_id) {
+        Some(item) => {
+            let mut row = who(&a.who);
+            row.extend([text(&a.item_id), "attention".into(), "1".into(), a.value.to_string(), logical(item.passes(a.value)), text(&a.answered_at), "NA".into()]);
+            row
+        }
+        None => Vec::new(),
+    })
     .await
 }
 

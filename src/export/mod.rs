@@ -21,13 +21,12 @@ mod teaching_views;
 mod turns;
 
 use crate::game::PolicyTable;
-use crate::store::{Store, StoreResult, millis_between};
+use crate::store::export_rows::Rows;
+use crate::store::{Store, millis_between};
 use crate::study::Study;
 use crate::study::bundle::Bundle;
 use crate::study::selection::Selection;
 use std::collections::HashMap;
-
-const PAGE: i64 = 500;
 
 /// The zip of every analysis table, the codebook, the data package and the scripts.
 pub const ZIP_NAME: &str = "coteach-export.zip";
@@ -224,22 +223,13 @@ fn rows_to_csv(rows: Vec<Vec<String>>) -> anyhow::Result<Vec<u8>> {
     w.into_inner().map_err(|e| anyhow::anyhow!("csv: {e}"))
 }
 
-/// The one keyset pager of every table: `fetch` returns the rows after a key, `key` gives a
-/// row's key, `row` its cells; each page goes to the sink as it comes, so no table is held
-/// in memory whole.
-async fn keyset<R, K: Clone, Page: Future<Output = StoreResult<Vec<R>>>>(
-    sink: &mut Sink,
-    mut after: K,
-    mut fetch: impl FnMut(K) -> Page,
-    key: impl Fn(&R) -> K,
-    row: impl Fn(&R) -> Vec<String>,
-) -> anyhow::Result<()> {
-    loop {
-        let page = fetch(after.clone()).await?;
-        let Some(last) = page.last() else { return Ok(()) };
-        after = key(last);
+/// Every table's writer: `row` gives a row's cells; each page of rows goes to the sink as
+/// it is read, so no table is held in memory whole.
+async fn stream<R>(sink: &mut Sink, mut rows: Rows<R>, row: impl Fn(&R) -> Vec<String>) -> anyhow::Result<()> {
+    while let Some(page) = rows.next_page().await? {
         sink.send(rows_to_csv(page.iter().map(&row).collect())?).await?;
     }
+    Ok(())
 }
 
 impl Exporter<'_> {

@@ -1,6 +1,6 @@
 //! `participants.csv`: one row per participant, with the study's demographic questions.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, opt_num, opt_text, text};
+use super::{Column, Exporter, Sink, logical, opt_num, opt_text, stream, text};
 use crate::store::export_rows::ParticipantExport;
 use crate::study::{DemographicKind, Study, asks_for_description, description_key};
 
@@ -62,7 +62,7 @@ fn describing_choice(d: &crate::study::file::Demographic) -> Option<&str> {
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
     let since = crate::store::minutes_ago(ex.study.active_window_minutes);
-    keyset(sink, 0, |after| ex.store.export_participants(after, ex.people(), PAGE), |r| r.id, |r| row(ex, &since, r)).await
+    stream(sink, ex.store.export_participants(ex.people()), |r| row(ex, &since, r)).await
 }
 
 fn row(ex: &Exporter<'_>, since: &str, r: &ParticipantExport) -> Vec<String> {

@@ -1,6 +1,6 @@
 //! `platform_ids_CONFIDENTIAL.csv`: the recruiting platform's ids, for payment only.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, opt_text, text};
+use super::{Column, Exporter, Sink, opt_text, stream, text};
 
 pub(super) const COLUMNS: &[Column] = &[
     Column("participant", "string", "random participant code, as in the analysis tables"),
@@ -10,6 +10,5 @@ pub(super) const COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    keyset(sink, 0, |after| ex.store.export_platform_ids(after, PAGE), |r| r.id, |r| vec![text(&r.code), opt_text(&r.prolific_pid), opt_text(&r.study_id), opt_text(&r.session_id)])
-        .await
+    stream(sink, ex.store.export_platform_ids(), |r| vec![text(&r.code), opt_text(&r.prolific_pid), opt_text(&r.study_id), opt_text(&r.session_id)]).await
 }

@@ -6,7 +6,7 @@
 //! (`withdrawn_payments`) until the experimenter has paid them: withdrawing never costs pay
 //! that was earned.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, opt_text, text};
+use super::{Column, Exporter, Sink, opt_text, stream, text};
 use crate::store::export_rows::FinishedExport;
 
 pub(super) const APPROVAL_COLUMNS: &[Column] = &[
@@ -27,8 +27,8 @@ pub(super) const BONUS_COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write_approvals(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    keyset(sink, 0, |after| ex.store.export_finished_on_platform(after, PAGE), |r| r.id, |r| approval(ex, r)).await?;
-    keyset(sink, 0, |after| ex.store.export_withdrawn_payments(after, PAGE), |r| r.id, |r| approval(ex, r)).await
+    stream(sink, ex.store.export_finished_on_platform(), |r| approval(ex, r)).await?;
+    stream(sink, ex.store.export_withdrawn_payments(), |r| approval(ex, r)).await
 }
 
 fn approval(ex: &Exporter<'_>, r: &FinishedExport) -> Vec<String> {
@@ -51,12 +51,9 @@ pub(super) async fn write_bonuses(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow:
     let Some(rule) = ex.study.bonus else { return Ok(()) };
     // Those still in the data, then the withdrawn finishers (ids of two tables: two passes).
     for withdrawn in [false, true] {
-        let mut after = 0;
-        loop {
-            let page = if withdrawn { ex.store.export_withdrawn_payments(after, PAGE).await? } else { ex.store.export_finished_on_platform(after, PAGE).await? };
-            let Some(last) = page.last() else { break };
-            after = last.id;
-            let rows: Vec<Vec<String>> = page
+        let mut rows = if withdrawn { ex.store.export_withdrawn_payments() } else { ex.store.export_finished_on_platform() };
+        while let Some(page) = rows.next_page().await? {
+            let lines: Vec<Vec<String>> = page
                 .iter()
                 // Excluded or screened-out participants are reviewed or returned, not rewarded.
                 .filter(|r| !r.excluded && r.rule.is_none() && r.stage != crate::study::Stage::ScreenedOut)
@@ -65,7 +62,7 @@ pub(super) async fn write_bonuses(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow:
                     (amount > 0.0).then(|| vec![text(&r.prolific_pid), format!("{amount:.2}")])
                 })
                 .collect();
-            sink.send(super::rows_to_csv(rows)?).await?;
+            sink.send(super::rows_to_csv(lines)?).await?;
         }
     }
     Ok(())

@@ -1,6 +1,6 @@
 //! `rounds.csv`: one row per participant and game: the round games and, flagged, the practice.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, millis_between, num, opt_num, opt_text, text, who};
+use super::{Column, Exporter, Sink, logical, millis_between, num, opt_num, opt_text, stream, text, who};
 use crate::store::export_rows::RoundExport;
 use crate::study::plan::TeachingMethod;
 use crate::study::random_draw::DemonstrationPool;
@@ -46,7 +46,7 @@ pub(super) const COLUMNS: &[Column] = &[
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
     let pools = crate::study::random_draw::pools(ex.study);
-    keyset(sink, 0, |after| ex.store.export_rounds(after, ex.people(), PAGE), |r| r.id, |r| row(ex, &pools, r)).await
+    stream(sink, ex.store.export_rounds(ex.people()), |r| row(ex, &pools, r)).await
 }
 
 /// A context as `demonstrated_contexts` writes it: `duck=1 lego=0 cup=2`.

@@ -1,7 +1,7 @@
 //! `stage_events.csv`: one row per stage a participant entered: when they reached it, when
 //! its page was first shown, and the time on the page (until the next stage's page).
 
-use super::{Column, Exporter, PAGE, Sink, keyset, millis_between, opt_num, opt_text, text, who};
+use super::{Column, Exporter, Sink, millis_between, opt_num, opt_text, stream, text, who};
 use crate::store::export_rows::StageExport;
 use crate::study::Stage;
 
@@ -23,7 +23,7 @@ pub(super) const COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    keyset(sink, 0, |after| ex.store.export_stage_events(after, ex.people(), PAGE), |r| r.id, row).await
+    stream(sink, ex.store.export_stage_events(ex.people()), row).await
 }
 
 fn row(r: &StageExport) -> Vec<String> {

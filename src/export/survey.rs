@@ -1,6 +1,6 @@
 //! `survey.csv`: one row per participant and questionnaire item, raw and scored.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, text, who};
+use super::{Column, Exporter, Sink, logical, stream, text, who};
 use crate::store::export_rows::SurveyExport;
 
 pub(super) const COLUMNS: &[Column] = &[
@@ -20,14 +20,7 @@ pub(super) const COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    keyset(
-        sink,
-        (0, String::new()),
-        |after: (i64, String)| async move { ex.store.export_survey((after.0, &after.1), ex.people(), PAGE).await },
-        |a| (a.participant_id, a.item_id.clone()),
-        |a| row(ex, a),
-    )
-    .await
+    stream(sink, ex.store.export_survey(ex.people()), |a| row(ex, a)).await
 }
 
 fn row(ex: &Exporter<'_>, a: &SurveyExport) -> Vec<String> {

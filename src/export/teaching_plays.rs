@@ -2,7 +2,7 @@
 //! its start and end events arrived, what the end event said, and whether it counts as
 //! watching.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, millis_between, opt_num, opt_text, text, who};
+use super::{Column, Exporter, Sink, logical, millis_between, opt_num, opt_text, stream, text, who};
 use crate::store::export_rows::PlayExport;
 
 pub(super) const COLUMNS: &[Column] = &[
@@ -29,22 +29,16 @@ pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<
     // A play's number among the participant's plays of the same demonstration: plays come in
     // id order, so counting the earlier ones on the way is enough, also across pages.
     let counter = std::sync::Mutex::new(std::collections::HashMap::<(i64, i64, i64), u32>::new());
-    keyset(
-        sink,
-        0,
-        |after| ex.store.export_plays(after, ex.people(), PAGE),
-        |r| r.id,
-        |r| {
-            let key = (r.participant_id, r.round, r.demonstration);
-            let n = {
-                let mut c = counter.lock().expect("not poisoned");
-                let n = c.entry(key).or_insert(0);
-                *n += 1;
-                *n
-            };
-            row(r, n)
-        },
-    )
+    stream(sink, ex.store.export_plays(ex.people()), |r| {
+        let key = (r.participant_id, r.round, r.demonstration);
+        let n = {
+            let mut c = counter.lock().expect("not poisoned");
+            let n = c.entry(key).or_insert(0);
+            *n += 1;
+            *n
+        };
+        row(r, n)
+    })
     .await
 }
 

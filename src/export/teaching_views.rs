@@ -2,7 +2,7 @@
 //! demonstration served (with when, its plays and the time they ran) and the score sheet of
 //! the explicit condition.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, opt_text, text, who};
+use super::{Column, Exporter, Sink, opt_text, stream, text, who};
 use crate::store::export_rows::ViewExport;
 
 pub(super) const COLUMNS: &[Column] = &[
@@ -20,7 +20,7 @@ pub(super) const COLUMNS: &[Column] = &[
 ];
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    keyset(sink, (0, -1, -2), |after| ex.store.export_views(after, ex.people(), PAGE), |v| (v.participant_id, v.round, v.demonstration), row).await
+    stream(sink, ex.store.export_views(ex.people()), row).await
 }
 
 fn row(v: &ViewExport) -> Vec<String> {

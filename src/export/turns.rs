@@ -1,7 +1,7 @@
 //! `turns.csv`: one row per participant, round and turn, with the counts before the turn
 //! (a column per kind) and the optimal human action there.
 
-use super::{Column, Exporter, PAGE, Sink, keyset, logical, millis_between, num, opt_num, text, who};
+use super::{Column, Exporter, Sink, logical, millis_between, num, opt_num, stream, text, who};
 use crate::game::{Counts, State};
 use crate::store::export_rows::TurnExport;
 use crate::study::Study;
@@ -39,7 +39,7 @@ pub(super) fn columns(study: &Study) -> Vec<(String, &'static str, String)> {
 }
 
 pub(super) async fn write(ex: &Exporter<'_>, sink: &mut Sink) -> anyhow::Result<()> {
-    keyset(sink, (0, -1), |after| ex.store.export_turns(after, ex.people(), PAGE), |r| (r.game_id, r.turn), |r| row(ex, r)).await
+    stream(sink, ex.store.export_turns(ex.people()), |r| row(ex, r)).await
 }
 
 fn row(ex: &Exporter<'_>, r: &TurnExport) -> Vec<String> {

@@ -11,7 +11,7 @@ pub struct Failure {
 }
 
 impl Failure {
-    fn new(code: Option<i32>, message: impl Into<String>) -> Self {
+    pub(super) fn new(code: Option<i32>, message: impl Into<String>) -> Self {
         Failure { code, message: message.into() }
     }
 

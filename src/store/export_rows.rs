@@ -1,9 +1,11 @@
-//! Rows of the CSV exports, read a page at a time (keyset pagination) so that a large
-//! study never sits in memory. These are the experimenter's long reads: on sqlx's pool, on
+//! Rows of the CSV exports, each table read by one statement and handed on a page at a time
+//! as it is read (`Rows`), so that a large study never sits in memory and no page reads the
+//! table again up to where the last one ended (the keyset pages did: 10,000 participants'
+//! teaching views took 15 s). These are the experimenter's long reads: on sqlx's pool, on
 //! its own threads, with row types of their own. Every query of the participants' files is
-//! built the same way: the participant columns (`WHO`), the table's own, the filter
-//! (the `Selection`), the key the page starts after, the order and the limit; `QueryBuilder`
-//! numbers each parameter as it is bound, so no query counts its placeholders by hand.
+//! built the same way: the participant columns (`WHO`), the table's own, the filter (the
+//! `Selection`) and the order; `QueryBuilder` numbers each parameter as it is bound, so no
+//! query counts its placeholders by hand.
 
 use super::{Store, StoreError, StoreResult};
 use crate::study::selection::{PhaseChoice, Selection, SimulatedFilter};
@@ -18,6 +20,31 @@ const WHO: &str = "p.code, p.condition, (p.excluded OR EXISTS (SELECT 1 FROM rul
 /// The first declared rule that excluded participant `p`, else `manual` for the
 /// experimenter's exclusion; NULL when included.
 const EXCLUDED_BY: &str = "COALESCE((SELECT r.rule FROM rule_exclusions r WHERE r.participant_id = p.id ORDER BY r.rank LIMIT 1), CASE WHEN p.excluded THEN 'manual' END)";
+
+/// Rows handed on together: what one CSV write holds.
+const PAGE: usize = 500;
+/// Pages read ahead of the sink.
+const PAGES_AHEAD: usize = 4;
+
+/// The rows of one export as they are read, a page at a time.
+pub struct Rows<T> {
+    pages: tokio::sync::mpsc::Receiver<StoreResult<Vec<T>>>,
+    reader: Option<tokio::task::JoinHandle<()>>,
+}
+
+impl<T> Rows<T> {
+    /// The next page; `None` once every row was handed on. A reader that stopped without
+    /// saying why (a panic) is an error, not the end of the table.
+    pub async fn next_page(&mut self) -> StoreResult<Option<Vec<T>>> {
+        if let Some(page) = self.pages.recv().await {
+            return page.map(Some);
+        }
+        if let Some(reader) = self.reader.take() {
+            reader.await.map_err(|e| StoreError::Other(super::Failure::new(None, format!("the export's reader stopped: {e}"))))?;
+        }
+        Ok(None)
+    }
+}
 
 /// Who a row of a per-participant file is about: the same six columns lead every file.
 #[derive(Debug, Clone, FromRow)]
@@ -272,13 +299,39 @@ pub(super) const PAYMENT_FROM: &str = "FROM platform_ids x JOIN participants p O
      WHERE (p.completed_at IS NOT NULL OR p.stage = 'screened_out') AND x.prolific_pid IS NOT NULL";
 
 impl Store {
-    /// A page: `q` in `order`, at most `limit` rows.
-    async fn page<T>(&self, mut q: QueryBuilder<Sqlite>, order: &str, limit: i64) -> StoreResult<Vec<T>>
+    /// The rows of `q` in `order`, read by one statement on a task of its own and handed on a
+    /// page at a time; at most `PAGES_AHEAD` pages wait for the reader, so a slow sink (a
+    /// client downloading) holds the read back rather than memory filling up. The statement
+    /// holds one read transaction throughout: WAL keeps the writer going beside it.
+    fn rows<T>(&self, mut q: QueryBuilder<Sqlite>, order: &str) -> Rows<T>
     where
-        T: for<'r> FromRow<'r, SqliteRow> + Send + Unpin,
+        T: for<'r> FromRow<'r, SqliteRow> + Send + Unpin + 'static,
     {
-        q.push(" ORDER BY ").push(order).push(" LIMIT ").push_bind(limit);
-        q.build_query_as::<T>().fetch_all(&self.long).await.map_err(StoreError::from)
+        use futures::StreamExt;
+        q.push(" ORDER BY ").push(order);
+        let pool = self.long.clone();
+        let (tx, rx) = tokio::sync::mpsc::channel(PAGES_AHEAD);
+        let reader = tokio::spawn(async move {
+            let mut read = q.build_query_as::<T>().fetch(&pool);
+            let mut page = Vec::with_capacity(PAGE);
+            while let Some(row) = read.next().await {
+                match row {
+                    Ok(r) => page.push(r),
+                    Err(e) => {
+                        let _ = tx.send(Err(StoreError::from(e))).await;
+                        return;
+                    }
+                }
+                // A reader gone (the client went away) ends the read.
+                if page.len() == PAGE && tx.send(Ok(std::mem::replace(&mut page, Vec::with_capacity(PAGE)))).await.is_err() {
+                    return;
+                }
+            }
+            if !page.is_empty() {
+                let _ = tx.send(Ok(page)).await;
+            }
+        });
+        Rows { pages: rx, reader: Some(reader) }
     }
 
     /// How many participants `people` keeps: the export's participants.csv has this many rows.
@@ -288,9 +341,9 @@ impl Store {
         q.build_query_scalar::<i64>().fetch_one(&self.long).await.map_err(StoreError::from)
     }
 
-    /// Participants after participant `after`.
-    pub async fn export_participants(&self, after: i64, people: &Selection, limit: i64) -> StoreResult<Vec<ParticipantExport>> {
-        let mut q = select(
+    /// Participants, in the order they enrolled.
+    pub fn export_participants(&self, people: &Selection) -> Rows<ParticipantExport> {
+        let q = select(
             &format!(
                 "p.id, p.latin_row, p.round_order, p.stage, p.round, p.demographics, p.exclusion_reason, {EXCLUDED_BY} AS excluded_by,
                  (SELECT group_concat(rule, '|') FROM (SELECT r.rule FROM rule_exclusions r WHERE r.participant_id = p.id ORDER BY r.rank)) AS rules_broken,
@@ -302,13 +355,12 @@ impl Store {
             "participants p",
             people,
         );
-        q.push(" AND p.id > ").push_bind(after);
-        self.page(q, "p.id", limit).await
+        self.rows(q, "p.id")
     }
 
-    /// Games after game `after`.
-    pub async fn export_rounds(&self, after: i64, people: &Selection, limit: i64) -> StoreResult<Vec<RoundExport>> {
-        let mut q = select(
+    /// Games, in the order they started.
+    pub fn export_rounds(&self, people: &Selection) -> Rows<RoundExport> {
+        let q = select(
             "g.id, g.round, g.configuration, g.score, g.optimal_score, g.performance_ratio, g.human_idle_share, g.robot_idle_share, g.concurrent_share,
              g.collisions, g.mean_decision_ms, g.started_at, g.finished_at,
              (SELECT COUNT(*) FROM turns t WHERE t.game_id = g.id) AS turns,
@@ -318,53 +370,43 @@ impl Store {
              LEFT JOIN random_draws d ON d.participant_id = g.participant_id AND d.round = g.round",
             people,
         );
-        q.push(" AND g.id > ").push_bind(after);
-        self.page(q, "g.id", limit).await
+        self.rows(q, "g.id")
     }
 
-    /// Turns after `(game, turn)` in (game, turn) order.
-    pub async fn export_turns(&self, after: (i64, i64), people: &Selection, limit: i64) -> StoreResult<Vec<TurnExport>> {
-        let mut q = select(
+    /// Turns in (game, turn) order.
+    pub fn export_turns(&self, people: &Selection) -> Rows<TurnExport> {
+        let q = select(
             "t.game_id, t.turn, t.counts_before, t.steps_left_before, t.human, t.robot, t.collision, t.reward, t.score, t.shown_at, t.received_at, t.decision_ms,
              g.round, g.configuration",
             "turns t JOIN games g ON g.id = t.game_id JOIN participants p ON p.id = g.participant_id",
             people,
         );
-        q.push(" AND (t.game_id > ").push_bind(after.0).push(" OR (t.game_id = ").push_bind(after.0).push(" AND t.turn > ").push_bind(after.1).push("))");
-        self.page(q, "t.game_id, t.turn", limit).await
+        self.rows(q, "t.game_id, t.turn")
     }
 
-    /// Survey answers after `(participant, item)`.
-    pub async fn export_survey(&self, after: (i64, &str), people: &Selection, limit: i64) -> StoreResult<Vec<SurveyExport>> {
-        let mut q = select(
+    /// Survey answers by participant and item.
+    pub fn export_survey(&self, people: &Selection) -> Rows<SurveyExport> {
+        let q = select(
             "a.participant_id, a.item_id, a.value, a.answered_at, o.position AS shown_position",
             "survey_answers a JOIN participants p ON p.id = a.participant_id LEFT JOIN survey_item_orders o ON o.participant_id = a.participant_id AND o.item_id = a.item_id",
             people,
         );
-        q.push(" AND (a.participant_id > ")
-            .push_bind(after.0)
-            .push(" OR (a.participant_id = ")
-            .push_bind(after.0)
-            .push(" AND a.item_id > ")
-            .push_bind(after.1.to_string())
-            .push("))");
-        self.page(q, "a.participant_id, a.item_id", limit).await
+        self.rows(q, "a.participant_id, a.item_id")
     }
 
-    /// Comprehension answers after `(participant, attempt, item)`.
-    pub async fn export_comprehension(&self, after: (i64, i64, &str), people: &Selection, limit: i64) -> StoreResult<Vec<ComprehensionExport>> {
-        let mut q = select(
+    /// Comprehension answers by participant, attempt and item.
+    pub fn export_comprehension(&self, people: &Selection) -> Rows<ComprehensionExport> {
+        let q = select(
             "a.participant_id, a.attempt, a.item_id, a.answer, a.correct, a.answered_at, a.ms",
             "comprehension_answers a JOIN participants p ON p.id = a.participant_id",
             people,
         );
-        q.push(" AND (a.participant_id, a.attempt, a.item_id) > (").push_bind(after.0).push(", ").push_bind(after.1).push(", ").push_bind(after.2.to_string()).push(")");
-        self.page(q, "a.participant_id, a.attempt, a.item_id", limit).await
+        self.rows(q, "a.participant_id, a.attempt, a.item_id")
     }
 
-    /// Teaching views after `(participant, round, demonstration)`.
-    pub async fn export_views(&self, after: (i64, i64, i64), people: &Selection, limit: i64) -> StoreResult<Vec<ViewExport>> {
-        let mut q = select(
+    /// Teaching views by participant, round and demonstration.
+    pub fn export_views(&self, people: &Selection) -> Rows<ViewExport> {
+        let q = select(
             "v.participant_id, v.round, v.demonstration, v.steps, v.served_at, v.viewed_at, p.round_order,
              (SELECT COUNT(*) FROM demonstration_plays pl WHERE (pl.participant_id, pl.round, pl.demonstration) = (v.participant_id, v.round, v.demonstration)) AS plays,
              (SELECT COUNT(*) FROM demonstration_plays pl WHERE (pl.participant_id, pl.round, pl.demonstration) = (v.participant_id, v.round, v.demonstration) AND pl.complete = 1) AS complete_plays,
@@ -379,25 +421,23 @@ impl Store {
              ) v JOIN participants p ON p.id = v.participant_id",
             people,
         );
-        q.push(" AND (v.participant_id, v.round, v.demonstration) > (").push_bind(after.0).push(", ").push_bind(after.1).push(", ").push_bind(after.2).push(")");
-        self.page(q, "v.participant_id, v.round, v.demonstration", limit).await
+        self.rows(q, "v.participant_id, v.round, v.demonstration")
     }
 
-    /// Plays of demonstrations after play `after`.
-    pub async fn export_plays(&self, after: i64, people: &Selection, limit: i64) -> StoreResult<Vec<PlayExport>> {
-        let mut q = select(
+    /// Plays of demonstrations, in the order they started.
+    pub fn export_plays(&self, people: &Selection) -> Rows<PlayExport> {
+        let q = select(
             "pl.id, pl.participant_id, pl.round, pl.demonstration, pl.started_at, pl.ended_at, pl.reached_end, pl.watched_ms, pl.speed, pl.replaced_at, pl.complete, s.steps, p.round_order",
             "demonstration_plays pl JOIN participants p ON p.id = pl.participant_id
              LEFT JOIN demonstration_serves s ON (s.participant_id, s.round, s.demonstration) = (pl.participant_id, pl.round, pl.demonstration)",
             people,
         );
-        q.push(" AND pl.id > ").push_bind(after);
-        self.page(q, "pl.id", limit).await
+        self.rows(q, "pl.id")
     }
 
-    /// Stage events after event `after`, each with the time of the participant's next.
-    pub async fn export_stage_events(&self, after: i64, people: &Selection, limit: i64) -> StoreResult<Vec<StageExport>> {
-        let mut q = select(
+    /// Stage events, each with the time of the participant's next.
+    pub fn export_stage_events(&self, people: &Selection) -> Rows<StageExport> {
+        let q = select(
             "e.id, e.stage, e.round, e.entered_at AS reached_at, COALESCE(sp.painted_at, sp.shown_at) AS shown_at,
              n.entered_at AS next_reached_at,
              (SELECT COALESCE(np.painted_at, np.shown_at) FROM stage_pages np WHERE (np.participant_id, np.stage, np.round) = (n.participant_id, n.stage, n.round)) AS next_shown_at",
@@ -406,39 +446,30 @@ impl Store {
              LEFT JOIN stage_events n ON n.id = (SELECT m.id FROM stage_events m WHERE m.participant_id = e.participant_id AND m.id > e.id ORDER BY m.id LIMIT 1)",
             people,
         );
-        q.push(" AND e.id > ").push_bind(after);
-        self.page(q, "e.id", limit).await
+        self.rows(q, "e.id")
     }
 
-    /// Finished participants who came with a platform id, after participant `after`.
-    pub async fn export_finished_on_platform(&self, after: i64, limit: i64) -> StoreResult<Vec<FinishedExport>> {
-        let mut q = QueryBuilder::new(format!("SELECT p.id, {} {} AND p.id > ", payment_columns(), PAYMENT_FROM));
-        q.push_bind(after);
-        self.page(q, "p.id", limit).await
+    /// Finished participants who came with a platform id.
+    pub fn export_finished_on_platform(&self) -> Rows<FinishedExport> {
+        self.rows(QueryBuilder::new(format!("SELECT p.id, {} {}", payment_columns(), PAYMENT_FROM)), "p.id")
     }
 
     /// The payment lines of finished participants deleted on their request and not yet paid,
-    /// after line `after`: what `export_finished_on_platform` gave of them before they went.
-    pub async fn export_withdrawn_payments(&self, after: i64, limit: i64) -> StoreResult<Vec<FinishedExport>> {
-        let mut q = QueryBuilder::new(
-            "SELECT id, prolific_pid, stage, excluded, exclusion_reason, rule, rule_value, rule_bound, completion_code, mean_ratio FROM withdrawn_payments WHERE id > ",
-        );
-        q.push_bind(after);
-        self.page(q, "id", limit).await
+    /// what `export_finished_on_platform` gave of them before they went.
+    pub fn export_withdrawn_payments(&self) -> Rows<FinishedExport> {
+        self.rows(
+            QueryBuilder::new("SELECT id, prolific_pid, stage, excluded, exclusion_reason, rule, rule_value, rule_bound, completion_code, mean_ratio FROM withdrawn_payments"),
+            "id",
+        )
     }
 
-    /// The audit log after line `after`.
-    pub async fn export_audit(&self, after: i64, limit: i64) -> StoreResult<Vec<AuditRow>> {
-        let mut q = QueryBuilder::new("SELECT id, at, action, participant, phase, reason FROM audit_log WHERE id > ");
-        q.push_bind(after);
-        self.page(q, "id", limit).await
+    /// The audit log, line by line.
+    pub fn export_audit(&self) -> Rows<AuditRow> {
+        self.rows(QueryBuilder::new("SELECT id, at, action, participant, phase, reason FROM audit_log"), "id")
     }
 
-    /// The platform ids after participant `after`.
-    pub async fn export_platform_ids(&self, after: i64, limit: i64) -> StoreResult<Vec<PlatformExport>> {
-        let mut q =
-            QueryBuilder::new("SELECT p.id, p.code, x.prolific_pid, x.study_id, x.session_id FROM platform_ids x JOIN participants p ON p.id = x.participant_id WHERE p.id > ");
-        q.push_bind(after);
-        self.page(q, "p.id", limit).await
+    /// The platform ids, by participant.
+    pub fn export_platform_ids(&self) -> Rows<PlatformExport> {
+        self.rows(QueryBuilder::new("SELECT p.id, p.code, x.prolific_pid, x.study_id, x.session_id FROM platform_ids x JOIN participants p ON p.id = x.participant_id"), "p.id")
     }
 }
