@@ -234,7 +234,7 @@ pub async fn enrol(state: &Context, e: &Enrolment, token_hash: Option<&str>) -> 
 }
 
 /// A random code for exports and the admin side: never the platform id.
-fn participant_code() -> String {
+pub fn participant_code() -> String {
     const ALPHABET: &[u8] = b"ABCDEFGHJKLMNPQRSTUVWXYZ23456789";
     let mut rng = rand::rng();
     let s: String = (0..10).map(|_| ALPHABET[rng.random_range(0..ALPHABET.len())] as char).collect();

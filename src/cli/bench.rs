@@ -55,16 +55,26 @@ pub enum BenchWhat {
         #[arg(long)]
         seconds: Option<u64>,
     },
-    /// Participants' `GET /api/v1/me` while experimenters reload the dashboard, on a
-    /// database of simulated completers.
+    /// The experimenter's side on a database of simulated completers: each admin API's
+    /// first and cached answers, the export's time and peak memory, then participants'
+    /// `GET /api/v1/me` while experimenters reload the dashboard.
     Admin {
         #[arg(long, default_value_t = 3000)]
         participants: usize,
+        /// How many of them are played over HTTP; the others are copies of those, every row
+        /// included, made in the database (`Store::copy_participants`), so that 10,000 take
+        /// seconds instead of minutes.
+        #[arg(long, default_value_t = 250)]
+        played: usize,
         #[arg(long, default_value_t = 8)]
         dashboards: usize,
         /// Seconds of each measured phase.
         #[arg(long, default_value_t = 20)]
         seconds: u64,
+        /// Keep the database (with its teaching bundle) in this new folder, for `coteach
+        /// export` or `serve` on it afterwards, instead of a temporary one that goes.
+        #[arg(long)]
+        keep: Option<PathBuf>,
     },
     /// One engine case (used by `bench engine`, one child process per case).
     #[command(hide = true)]
@@ -85,7 +95,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             load(&participants, think_ms, remote.as_ref(), seconds)
         }
         Some(BenchWhat::EngineCase { name }) => engine_case(&name),
-        Some(BenchWhat::Admin { participants, dashboards, seconds }) => admin(participants, dashboards, seconds),
+        Some(BenchWhat::Admin { participants, played, dashboards, seconds, keep }) => admin(participants, played, dashboards, seconds, keep),
     }
 }
 
@@ -837,18 +847,48 @@ fn pin_to_cpu(cpu: usize) {
     }
 }
 
-/// `bench admin`: enrols and simulates `n` whole participants, then measures 16 paced
-/// participants' `GET /api/v1/me` alone and while `dashboards` loops reload `/admin`.
-/// The server (its runtime, database threads and figure thread) runs on CPU 0, the
-/// clients on CPU 1 when there are two.
-fn admin(n: usize, dashboards: usize, seconds: u64) -> anyhow::Result<()> {
+/// The peak resident memory of the largest child process waited for so far, in MB.
+fn children_peak_rss_mb() -> Option<f64> {
+    // SAFETY: getrusage fills the zeroed struct it is given.
+    #[cfg(target_os = "linux")]
+    unsafe {
+        let mut usage: libc::rusage = std::mem::zeroed();
+        if libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) == 0 {
+            return Some(usage.ru_maxrss as f64 / 1024.0);
+        }
+    }
+    None
+}
+
+/// The admin answers measured, each asked first (cold: read and fitted) and then again
+/// with nothing changed (cached).
+const ADMIN_GETS: [&str; 8] = [
+    "/api/v1/admin/summary?simulated=include",
+    "/api/v1/admin/results?simulated=include",
+    "/api/v1/admin/flow?simulated=include",
+    "/api/v1/admin/live",
+    "/api/v1/admin/participants",
+    "/api/v1/admin/participants/{code}",
+    "/admin?simulated=include",
+    "/admin/analysis?simulated=include",
+];
+
+/// `bench admin`: `n` whole simulated participants (`played` of them over HTTP, the others
+/// copies of those made in the database), then each admin answer cold and cached, the export
+/// command's time and peak memory, and 16 paced participants' `GET /api/v1/me` alone and
+/// while `dashboards` loops reload `/admin`. The server (its runtime, database threads and
+/// figure thread) runs on CPU 0, the clients on CPU 1 when there are two.
+fn admin(n: usize, played: usize, dashboards: usize, seconds: u64, keep: Option<PathBuf>) -> anyhow::Result<()> {
     // SAFETY: no other thread runs yet; the simulated enrolments all come from loopback.
     unsafe { std::env::set_var("COTEACH_CREATE_PER_MINUTE", "100000000") };
     let two_cpus = std::thread::available_parallelism().map(|p| p.get() >= 2).unwrap_or(false);
     if two_cpus {
         pin_to_cpu(0);
     }
-    let dir = std::env::temp_dir().join(format!("coteach-bench-admin-{}", std::process::id()));
+    if let Some(k) = &keep {
+        anyhow::ensure!(!k.exists(), "{} exists already; give a new folder to keep the database in", k.display());
+    }
+    let dir = keep.clone().unwrap_or_else(|| std::env::temp_dir().join(format!("coteach-bench-admin-{}", std::process::id())));
     std::fs::create_dir_all(&dir)?;
     let server_rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     let client_rt = tokio::runtime::Builder::new_multi_thread()
@@ -861,21 +901,58 @@ fn admin(n: usize, dashboards: usize, seconds: u64) -> anyhow::Result<()> {
         .enable_all()
         .build()?;
     let token = "bench-admin-token-0123456789";
-    let config = Config { seed: Some(1), ..Config::local(PathBuf::from("study.toml"), dir.join("admin.db"), dir.join("teaching.json"), token.into()) };
-    let (addr, study) = server_rt.block_on(async {
+    let (db, bundle) = (dir.join("admin.db"), dir.join("teaching.json"));
+    let config = Config { seed: Some(1), ..Config::local(PathBuf::from("study.toml"), db.clone(), bundle.clone(), token.into()) };
+    let (addr, study, state) = server_rt.block_on(async {
         let application = Application::build(config).await?;
         let addr = application.address();
-        let study = application.state().study.clone();
+        let state = application.state();
+        let study = state.study.clone();
         tokio::spawn(application.run_until_stopped(std::future::pending()));
-        anyhow::Ok((addr, study))
+        anyhow::Ok((addr, study, state))
     })?;
     let base = format!("http://{addr}");
-    println!("bench admin: {n} simulated participants, {dashboards} dashboard loops, {seconds} s per phase; server on CPU 0, clients on CPU 1: {two_cpus}");
+    let played = played.clamp(1, n.max(1));
+    let copies = n / played - 1;
+    let rest = n - played * (copies + 1);
+    println!(
+        "bench admin: {n} simulated participants ({played} played over HTTP, {copies} copies of them made in the database, {rest} more played), {dashboards} dashboard loops, {seconds} s per phase; server on CPU 0, clients on CPU 1: {two_cpus}"
+    );
+    let sim = |participants: usize| crate::simulate::SimConfig { participants, concurrency: 32, ..Default::default() };
+    let t = Instant::now();
+    client_rt.block_on(crate::simulate::driver::run(&base, &study, &sim(played), |_| {}))?;
+    let played_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let total = server_rt.block_on(state.store.copy_participants(copies as i64, crate::app::enrolment::participant_code))?;
+    let copied_s = t.elapsed().as_secs_f64();
+    if rest > 0 {
+        client_rt.block_on(crate::simulate::driver::run(&base, &study, &sim(rest), |_| {}))?;
+    }
+    println!("played {played} in {played_s:.1} s, copied to {total} in {copied_s:.1} s; database {:.0} MB", file_mb(&db));
+    client_rt.block_on(async {
+        let http = reqwest::Client::builder().pool_max_idle_per_host(64).build()?;
+        let list: Value = http.get(format!("{base}/api/v1/admin/participants")).bearer_auth(token).send().await?.json().await?;
+        let code = list["participants"][0]["participant_id"].as_str().unwrap_or_default().to_string();
+        println!("\n{:<45} {:>9} {:>11} {:>11} {:>9}", "admin answer (nothing changed between calls)", "cold_ms", "cached_p50", "cached_max", "bytes");
+        for path in ADMIN_GETS {
+            let url = format!("{base}{}", path.replace("{code}", &code));
+            let mut times = Vec::new();
+            let mut bytes = 0;
+            for _ in 0..11 {
+                let t = Instant::now();
+                let r = http.get(&url).bearer_auth(token).send().await?;
+                anyhow::ensure!(r.status().is_success(), "{path} answered {}", r.status());
+                bytes = r.bytes().await?.len();
+                times.push(t.elapsed().as_secs_f64() * 1000.0);
+            }
+            let cold = times.remove(0);
+            times.sort_by(f64::total_cmp);
+            println!("{path:<45} {cold:>9.1} {:>11.1} {:>11.1} {bytes:>9}", percentile(&times, 0.5), percentile(&times, 1.0));
+        }
+        anyhow::Ok(())
+    })?;
+    export_figures(&db, &bundle, &dir)?;
     client_rt.block_on(async move {
-        let t = Instant::now();
-        let sim = crate::simulate::SimConfig { participants: n, concurrency: 32, ..Default::default() };
-        crate::simulate::driver::run(&base, &study, &sim, |_| {}).await?;
-        println!("simulated {n} participants in {:.0} s", t.elapsed().as_secs_f64());
         let http = reqwest::Client::builder().pool_max_idle_per_host(64).build()?;
         let mut tokens = Vec::new();
         for _ in 0..16 {
@@ -886,7 +963,7 @@ fn admin(n: usize, dashboards: usize, seconds: u64) -> anyhow::Result<()> {
         let t = Instant::now();
         let r = http.get(format!("{base}/admin?simulated=include")).bearer_auth(token).send().await?;
         anyhow::ensure!(r.status().is_success(), "dashboard answered {}", r.status());
-        println!("first dashboard view (figures computed): {:.0} ms", t.elapsed().as_secs_f64() * 1000.0);
+        println!("\ndashboard view after 16 enrolments (figures computed again): {:.0} ms", t.elapsed().as_secs_f64() * 1000.0);
         for with in [0, dashboards] {
             let until = Instant::now() + Duration::from_secs(seconds);
             let mut players = Vec::new();
@@ -952,6 +1029,51 @@ fn admin(n: usize, dashboards: usize, seconds: u64) -> anyhow::Result<()> {
         }
         anyhow::Ok(())
     })?;
-    std::fs::remove_dir_all(&dir).ok();
+    server_rt.block_on(state.store.close());
+    match keep {
+        Some(k) => println!("\nthe database is kept in {} (admin.db, teaching.json)", k.display()),
+        None => {
+            std::fs::remove_dir_all(&dir).ok();
+        }
+    }
+    Ok(())
+}
+
+fn file_mb(path: &std::path::Path) -> f64 {
+    std::fs::metadata(path).map(|m| m.len() as f64 / 1e6).unwrap_or(0.0)
+}
+
+/// `coteach export` of everyone on the database, in a child process beside the running
+/// server (exports only read): its time, its peak memory and what it wrote.
+fn export_figures(db: &std::path::Path, bundle: &std::path::Path, dir: &std::path::Path) -> anyhow::Result<()> {
+    let out = dir.join("export");
+    let t = Instant::now();
+    let run = std::process::Command::new(std::env::current_exe()?)
+        .arg("export")
+        .arg("--study")
+        .arg("study.toml")
+        .arg("--db")
+        .arg(db)
+        .arg("--bundle")
+        .arg(bundle)
+        .arg("--out")
+        .arg(&out)
+        .args(["--phase", "all", "--simulated", "include"])
+        .output()?;
+    let secs = t.elapsed().as_secs_f64();
+    anyhow::ensure!(run.status.success(), "coteach export failed: {}", String::from_utf8_lossy(&run.stderr));
+    let mut csv = 0.0;
+    for entry in std::fs::read_dir(&out)? {
+        let path = entry?.path();
+        if path.extension().is_some_and(|e| e == "csv") {
+            csv += file_mb(&path);
+        }
+    }
+    println!(
+        "\ncoteach export --phase all --simulated include: {secs:.2} s, peak RSS {:.1} MB; CSV files {csv:.0} MB, zip {:.0} MB",
+        children_peak_rss_mb().unwrap_or(f64::NAN),
+        file_mb(&out.join(crate::export::ZIP_NAME))
+    );
+    std::fs::remove_dir_all(&out).ok();
     Ok(())
 }

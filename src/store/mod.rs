@@ -22,6 +22,7 @@ use std::time::Duration;
 mod answers;
 mod balance;
 mod cache;
+mod copies;
 mod engine;
 mod error;
 mod exclusions;
