@@ -12,6 +12,7 @@ mod deployment;
 mod errors;
 mod exclusion_rules;
 mod exports;
+mod figure_cache;
 mod flow;
 mod front;
 mod group_commit;
