@@ -13,6 +13,7 @@ mod deployment;
 mod errors;
 mod exclusion_rules;
 mod exports;
+mod figure_cache;
 mod flow;
 mod front;
 mod group_commit;
