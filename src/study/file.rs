@@ -1,7 +1,9 @@
 //! The study file (`study.toml`): parsed, then validated into typed values. Every error
 //! names the line and the field so a researcher can fix the file without reading code.
 
-use super::plan::{AnalysisPlan, Bound, Comprehension, ComprehensionItem, Correction, ExclusionMeasure, ExclusionRule, Hypothesis, INSTRUCTION_SECTIONS, Measure, TeachingMethod};
+use super::plan::{
+    AnalysisPlan, Bound, Comprehension, ComprehensionItem, Correction, ExclusionMeasure, ExclusionRule, Hypothesis, INSTRUCTION_SECTIONS, Measure, SamplePlan, TeachingMethod,
+};
 use crate::game::{Context, Gamma, Kinds, Solver, TIE_TOLERANCE, Weights};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
@@ -34,6 +36,7 @@ struct RawStudy {
     #[serde(default)]
     hypotheses: Vec<Spanned<RawHypothesis>>,
     analysis: Option<Spanned<RawAnalysis>>,
+    sample: Option<Spanned<RawSample>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -82,6 +85,13 @@ struct RawHypothesis {
 struct RawAnalysis {
     alpha: Option<f64>,
     correction: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSample {
+    per_condition: i64,
+    stopping_rule: String,
 }
 
 #[derive(Debug, Deserialize)]
@@ -352,6 +362,8 @@ pub struct Study {
     pub hypotheses: Vec<Hypothesis>,
     pub hypotheses_declared: bool,
     pub analysis: AnalysisPlan,
+    /// The declared sample size and stopping rule (`[sample]`), when the file has one.
+    pub sample: Option<SamplePlan>,
     /// SHA-256 of the file's bytes: ties a teaching bundle to the study it was computed for.
     pub hash: String,
 }
@@ -541,6 +553,10 @@ impl Study {
             None => AnalysisPlan::default(),
             Some(a) => analysis_plan(&lines, a)?,
         };
+        let sample = match &raw.sample {
+            None => None,
+            Some(r) => Some(sample_plan(&lines, r)?),
+        };
         let hypotheses_declared = !raw.hypotheses.is_empty();
         let hypotheses = if hypotheses_declared { hypotheses(&lines, &raw.hypotheses, &conditions, &survey)? } else { default_hypotheses(&conditions, &survey) };
 
@@ -572,6 +588,7 @@ impl Study {
             hypotheses,
             hypotheses_declared,
             analysis,
+            sample,
             hash: hex::encode(Sha256::digest(text.as_bytes())),
         })
     }
@@ -792,6 +809,17 @@ fn analysis_plan(lines: &Lines, raw: &Spanned<RawAnalysis>) -> Result<AnalysisPl
         plan.correction = Correction::parse(c).ok_or_else(|| lines.err(&raw.span(), "analysis.correction", "use holm, bonferroni or none"))?;
     }
     Ok(plan)
+}
+
+fn sample_plan(lines: &Lines, raw: &Spanned<RawSample>) -> Result<SamplePlan, StudyFileError> {
+    let r = raw.get_ref();
+    if !(1..=100_000).contains(&r.per_condition) {
+        return Err(lines.err(&raw.span(), "sample.per_condition", "must be a whole number of participants between 1 and 100000"));
+    }
+    if r.stopping_rule.trim().is_empty() {
+        return Err(lines.err(&raw.span(), "sample.stopping_rule", "say in words when recruitment stops"));
+    }
+    Ok(SamplePlan { per_condition: r.per_condition as u32, stopping_rule: r.stopping_rule.trim().to_string() })
 }
 
 /// `measure = "performance_ratio" | "strategy_accuracy" | "<scale>" | ["<scale>", ...]`.
@@ -1041,6 +1069,22 @@ mod tests {
         assert_eq!(s.hypotheses[2].measure, Measure::Scales(vec!["teacher_confidence".into()]));
         // Declared as the paper states them, H1-H3 are the defaults a file without them gets.
         assert_eq!(s.hypotheses, default_hypotheses(&s.conditions, &s.survey));
+    }
+
+    #[test]
+    fn the_sample_is_declared_with_its_stopping_rule() {
+        let s = Study::parse(SHIPPED).unwrap();
+        let sample = s.sample.as_ref().unwrap();
+        assert_eq!(sample.per_condition, 40);
+        assert!(sample.stopping_rule.starts_with("Recruitment stops when every condition has 40 completers"));
+        let e = broken("per_condition = 40", "per_condition = 0");
+        assert_eq!(e.field, "sample.per_condition");
+        assert!(e.line.unwrap() >= line_of("[sample]"), "{e:?}");
+        let rule = &SHIPPED[SHIPPED.find("stopping_rule = ").unwrap()..];
+        let e = broken(&rule[..rule.find('\n').unwrap()], "stopping_rule = \" \"");
+        assert_eq!(e.field, "sample.stopping_rule");
+        let without = &SHIPPED[..SHIPPED.find("\n[sample]").unwrap()];
+        assert_eq!(Study::parse(without).unwrap().sample, None);
     }
 
     #[test]

@@ -314,3 +314,13 @@ impl Default for AnalysisPlan {
         AnalysisPlan { alpha: 0.05, correction: Correction::Holm }
     }
 }
+
+/// The sample the study plans to collect, declared before the data come in (`[sample]`):
+/// what a pre-registration states as its sample size and stopping rule.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct SamplePlan {
+    /// Completers per condition (finished and not excluded) the study recruits for.
+    pub per_condition: u32,
+    /// When recruitment stops, in words.
+    pub stopping_rule: String,
+}

@@ -77,6 +77,11 @@ pub fn summary(study: &Study, bundle: &Bundle) -> Value {
     if study.analysis != AnalysisPlan::default() {
         v["analysis"] = json!(study.analysis);
     }
+    // The declared sample (`[sample]`) is part of the plan a pre-registration states; a file
+    // without one keeps its fingerprint.
+    if let Some(sample) = &study.sample {
+        v["sample"] = json!(sample);
+    }
     // Who may enrol changes who is in the data; a file that leaves it at its default (all of
     // the second round's) keeps its fingerprint.
     if study.require_platform_id != study.requires_platform_id_by_default() {
@@ -168,6 +173,9 @@ pub fn changes(old: &Value, new: &Value) -> Vec<String> {
     if old["analysis"] != new["analysis"] {
         out.push(format!("analysis: {} -> {}", old["analysis"], new["analysis"]));
     }
+    if old["sample"] != new["sample"] {
+        out.push(format!("sample: {} -> {}", old["sample"], new["sample"]));
+    }
     if old["teaching_bundle"] != new["teaching_bundle"] && out.is_empty() {
         out.push("the teaching bundle's demonstrations changed".into());
     }
@@ -195,6 +203,9 @@ mod tests {
         assert!(c.contains(&"condition hard added".to_string()), "{c:?}");
         assert!(c.iter().any(|l| l.starts_with("survey item q1: text")), "{c:?}");
         assert_ne!(fingerprint_of(&a), fingerprint_of(&b));
+        let mut c = a.clone();
+        c["sample"] = json!({"per_condition": 40, "stopping_rule": "at 40"});
+        assert_eq!(changes(&a, &c), [r#"sample: null -> {"per_condition":40,"stopping_rule":"at 40"}"#]);
     }
 }
 
