@@ -19,6 +19,22 @@ pub struct VersionRow {
     pub participants: i64,
 }
 
+/// The setting that holds the recorded pre-registration (`coteach preregister`): its JSON
+/// record, with the fingerprint of the version registered.
+pub const PREREGISTRATION_SETTING: &str = "preregistration";
+
+/// Participants per study version and phase (screened-out and withdrawn ones counted as
+/// their rows stand).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PhaseCount {
+    /// `None` for participants from before versions were recorded.
+    pub study_version: Option<String>,
+    pub phase: Phase,
+    pub participants: i64,
+}
+
+const PHASE_COUNTS_SQL: &str = "SELECT study_version, phase, COUNT(*) FROM participants GROUP BY study_version, phase ORDER BY study_version, phase";
+
 /// The study's phase for new people: the last switch, live when there was none.
 const CURRENT_PHASE_SQL: &str = "SELECT COALESCE((SELECT phase FROM phase_switches ORDER BY id DESC LIMIT 1), 'live')";
 const VERSIONS_SQL: &str = "SELECT v.fingerprint, v.registered_at, v.summary, (SELECT COUNT(*) FROM participants p WHERE p.study_version = v.fingerprint)
@@ -64,6 +80,26 @@ impl Store {
         let job = self.single().await?;
         let r = set_setting(job.conn(), key, value);
         job.settle(r).await
+    }
+
+    /// The recorded pre-registration's JSON, when `coteach preregister` recorded one.
+    pub async fn preregistration(&self) -> StoreResult<Option<String>> {
+        self.setting(PREREGISTRATION_SETTING).await
+    }
+
+    /// Records a pre-registration (its JSON), in place of any recorded before.
+    pub async fn record_preregistration(&self, record: &str) -> StoreResult<()> {
+        self.set_setting(PREREGISTRATION_SETTING, record).await
+    }
+
+    /// How many participants each study version has in each phase: what data a
+    /// pre-registration says were collected already.
+    pub async fn phase_counts(&self) -> StoreResult<Vec<PhaseCount>> {
+        self.reads
+            .experimenter(|c| {
+                c.prepare_cached(PHASE_COUNTS_SQL)?.query_map([], |r| Ok(PhaseCount { study_version: r.get(0)?, phase: r.get(1)?, participants: r.get(2)? }))?.collect()
+            })
+            .await
     }
 
     /// Whether a write can commit now: one small write through the writer, then whether the

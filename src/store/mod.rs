@@ -42,7 +42,7 @@ pub use engine::configure_sqlite;
 pub use error::{Failure, StoreError, StoreResult};
 pub use exclusions::{ExclusionFacts, RuleExclusionRow};
 pub use games::{GameEnd, GameMove, GameRow, TurnRow};
-pub use meta::VersionRow;
+pub use meta::{PREREGISTRATION_SETTING, PhaseCount, VersionRow};
 pub use participants::{NewParticipant, ParticipantRow, PlatformHolder};
 pub use teaching::{PlayEnd, PlayRow, ServeRow};
 pub use time::{millis_between, minutes_ago, now};
