@@ -13,6 +13,7 @@ pub mod app;
 pub mod cli;
 pub mod export;
 pub mod game;
+pub mod preregister;
 pub mod simulate;
 pub mod startup;
 pub mod store;

@@ -11,6 +11,11 @@ use crate::study::plan::{Correction, Hypothesis as Declared, Measure};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
+/// The primary model's formula, as the analysis fits it and the pre-registration states it.
+pub const PRIMARY_FORMULA: &str = "performance_ratio ~ condition + configuration + position + (1 | participant)";
+/// The secondary model's formula (the condition x configuration interaction).
+pub const INTERACTION_FORMULA: &str = "performance_ratio ~ condition * configuration + position + (1 | participant)";
+
 /// Below this many participants in any group, results are labelled exploratory.
 pub const EXPLORATORY_BELOW: usize = 10;
 
@@ -370,7 +375,7 @@ fn dummies(levels: &[String], value: &str) -> Vec<f64> {
 /// the design stays of full rank.
 pub fn ratio_model(study: &Study, completers: &[&ParticipantResult]) -> Option<MixedFit> {
     let (terms, data) = ratio_design(study, completers, false)?;
-    super::mixed::fit("performance_ratio ~ condition + configuration + position + (1 | participant)", &terms, &data)
+    super::mixed::fit(PRIMARY_FORMULA, &terms, &data)
 }
 
 /// The conditions in the models' level order: those that show no demonstrations first (the
@@ -385,7 +390,7 @@ pub fn model_conditions(study: &Study) -> Vec<String> {
 /// The secondary model and the likelihood-ratio test of its interaction against `primary`.
 pub fn interaction_test(study: &Study, completers: &[&ParticipantResult], primary: &MixedFit) -> Option<InteractionTest> {
     let (terms, data) = ratio_design(study, completers, true)?;
-    let model = super::mixed::fit("performance_ratio ~ condition * configuration + position + (1 | participant)", &terms, &data)?;
+    let model = super::mixed::fit(INTERACTION_FORMULA, &terms, &data)?;
     let likelihood_ratio = super::mixed::likelihood_ratio(primary, &model)?;
     Some(InteractionTest { model, likelihood_ratio })
 }

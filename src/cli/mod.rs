@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod delete;
 pub mod export;
+pub mod preregister;
 pub mod serve;
 pub mod simulate;
 pub mod teach;
@@ -33,6 +34,8 @@ pub enum Command {
     Backup(export::BackupArgs),
     /// Delete a participant's data on their request (withdrawal); the audit log keeps a line.
     Delete(delete::DeleteArgs),
+    /// Write the study's pre-registration (Markdown and HTML) from the study file and record it.
+    Preregister(preregister::PreregisterArgs),
 }
 
 /// The study file flag shared by every subcommand.
@@ -52,5 +55,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Export(a) => export::export(a),
         Command::Backup(a) => export::backup(a),
         Command::Delete(a) => delete::delete(a),
+        Command::Preregister(a) => preregister::run(a),
     }
 }
