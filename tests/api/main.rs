@@ -21,6 +21,7 @@ mod migration;
 mod monitor;
 mod oneshot;
 mod pages;
+mod preregister;
 mod reliability;
 mod restart;
 mod scripts;

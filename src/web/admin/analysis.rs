@@ -135,6 +135,8 @@ struct AnalysisPage {
     stopping_stages: Vec<String>,
     attrition: Vec<AttritionRow>,
     partial: Vec<PartialParticipant>,
+    /// The recorded pre-registration, when there is one: it labels what is confirmatory.
+    prereg: Option<super::Preregistered>,
 }
 
 fn p_value(p: f64) -> String {
@@ -229,6 +231,7 @@ pub(super) async fn analysis(State(s): State<Arc<AppState>>, _: AdminPage, Query
         residual_figure: crate::web::charts::residuals("Residuals against fitted values", "fitted performance ratio", "residual (ratio - fitted)", &m.residuals),
     });
     let (interaction, reliability, ceiling) = reviewer_views(r);
+    let prereg = super::preregistered(&s, &q).await?;
     let stopping_stages = r.attrition.first().map(|a| a.stopped.iter().map(|(s, _)| s.clone()).collect()).unwrap_or_default();
     Ok(AnalysisPage {
         title: s.study.title.clone(),
@@ -248,6 +251,7 @@ pub(super) async fn analysis(State(s): State<Arc<AppState>>, _: AdminPage, Query
         stopping_stages,
         attrition: r.attrition.clone(),
         partial: r.partial.clone(),
+        prereg,
     }
     .into_response())
 }

@@ -30,6 +30,8 @@ struct DashboardPage {
     figures: String,
     pareto: Vec<ParetoTable>,
     exports: Vec<ExportLink>,
+    /// The recorded pre-registration, when there is one.
+    prereg: Option<super::Preregistered>,
 }
 
 struct ParetoTable {
@@ -89,6 +91,7 @@ pub(super) async fn dashboard(State(s): State<Arc<AppState>>, _: AdminPage, Quer
     let filter = q.simulated();
     let figures = super::figures::shown(&s, &q).await?.render().map_err(|e| ApiError::internal("dashboard figures", e))?;
     let phase = s.store.phase().await?.as_str().to_string();
+    let prereg = super::preregistered(&s, &q).await?;
     let versions = s
         .store
         .versions()
@@ -106,6 +109,7 @@ pub(super) async fn dashboard(State(s): State<Arc<AppState>>, _: AdminPage, Quer
         figures,
         pareto: pareto(&s),
         exports: export_links(&export_query(filter.as_str(), q.version.as_deref())),
+        prereg,
     }
     .into_response())
 }

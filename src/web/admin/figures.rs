@@ -33,6 +33,8 @@ pub(super) struct DashboardFigures {
     scale_figures: Vec<Figure>,
     n: usize,
     flow: FlowView,
+    /// A pre-registration is recorded: these figures are not among its declared tests.
+    exploratory: bool,
 }
 
 /// The participant flow as the dashboard shows it: the diagram, the table by condition
@@ -223,6 +225,7 @@ pub(super) async fn shown(s: &Arc<AppState>, q: &FilterQuery) -> ApiResult<Dashb
         scale_figures,
         n: r.n,
         flow: flow_view(&f.flow),
+        exploratory: super::preregistered(s, q).await?.is_some(),
     })
 }
 

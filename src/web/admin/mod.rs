@@ -93,3 +93,40 @@ impl FigureRow {
         FigureRow { label, n: d.n, mean: fmt(d.mean, 3), se: fmt(d.se, 3), ci }
     }
 }
+
+/// The recorded pre-registration (`coteach preregister`) as the admin pages label their
+/// analyses by it: the declared hypotheses of the pre-registered version are confirmatory,
+/// everything else exploratory.
+struct Preregistered {
+    /// The version pre-registered, short and in full, and when.
+    short: String,
+    fingerprint: String,
+    registered_at: String,
+    /// The version the server serves now (short), and whether it is the one pre-registered.
+    served: String,
+    matches_served: bool,
+    /// Whether the page shows the pre-registered version's participants (and no other
+    /// version's): then its hypotheses are confirmatory.
+    confirmatory: bool,
+}
+
+/// The pre-registration recorded in the database, compared with the version served and
+/// the version the page shows; `None` when none is recorded.
+async fn preregistered(s: &AppState, q: &crate::app::admin::FilterQuery) -> Result<Option<Preregistered>, ApiError> {
+    let Some(text) = s.store.preregistration().await? else { return Ok(None) };
+    // A record that does not parse is no pre-registration the page can compare with.
+    let Ok(record) = serde_json::from_str::<crate::preregister::Record>(&text) else {
+        tracing::warn!("the recorded pre-registration cannot be read; the pages show none");
+        return Ok(None);
+    };
+    let shown = q.version(&s.version);
+    let confirmatory = shown.is_some_and(|v| !v.is_empty() && record.fingerprint.starts_with(&v));
+    Ok(Some(Preregistered {
+        short: crate::study::version::short(&record.fingerprint).to_string(),
+        served: crate::study::version::short(&s.version).to_string(),
+        matches_served: record.fingerprint == s.version,
+        fingerprint: record.fingerprint,
+        registered_at: record.registered_at,
+        confirmatory,
+    }))
+}
