@@ -22,7 +22,7 @@ mod turns;
 
 use crate::game::PolicyTable;
 use crate::store::export_rows::Rows;
-use crate::store::{Store, millis_between};
+use crate::store::{Store, StoreResult, millis_between};
 use crate::study::Study;
 use crate::study::bundle::Bundle;
 use crate::study::selection::Selection;
