@@ -11,6 +11,7 @@
 use crate::api::PracticeHint;
 use crate::game::{Action, Kinds, PolicyTable, State, legal_actions};
 use crate::study::turn::turn as play_one;
+use crate::study::words::words_of;
 
 /// What the practice asks the participant to try, in the order it prefers them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -81,18 +82,17 @@ fn best_reachable(robot: &PolicyTable, state: &State, shown: u8) -> u32 {
         .unwrap_or(0)
 }
 
-fn article(kind: &str) -> String {
-    let an = kind.chars().next().is_some_and(|c| "aeiouAEIOU".contains(c));
-    format!("{} {kind}", if an { "an" } else { "a" })
+fn article(kinds: &Kinds, kind: &str) -> String {
+    words_of(kinds, kind).a
 }
 
-fn key(kind: &str) -> String {
-    kind.chars().next().map(|c| c.to_ascii_uppercase().to_string()).unwrap_or_default()
+fn key(kinds: &Kinds, kind: &str) -> char {
+    words_of(kinds, kind).key
 }
 
 /// "a duck (D)" or "a duck (D) or a lego (L)".
-fn choices(kinds: &[&str]) -> String {
-    kinds.iter().map(|k| format!("{} ({})", article(k), key(k))).collect::<Vec<_>>().join(" or ")
+fn choices(kinds: &Kinds, names: &[&str]) -> String {
+    names.iter().map(|k| format!("{} ({})", article(kinds, k), key(kinds, k))).collect::<Vec<_>>().join(" or ")
 }
 
 /// The hint for the next move of a practice game in `state` after `history`; `None` once the
@@ -122,8 +122,8 @@ pub fn hint(kinds: &Kinds, robot: &PolicyTable, state: &State, history: &[Played
     let Some(t) = chosen else {
         let left: Vec<&str> = kinds.names().iter().zip(&state.counts.0).filter(|(_, c)| **c > 0).map(|(k, _)| k.as_str()).collect();
         let text = match goes {
-            Some(r) => format!("You have tried the controls. The robot is going for {}: finish the game as you like.", article(r)),
-            None => format!("You have tried the controls. The robot waits this step: pick {} or wait (W), as you like.", choices(&left)),
+            Some(r) => format!("You have tried the controls. The robot is going for {}: finish the game as you like.", article(kinds, r)),
+            None => format!("You have tried the controls. The robot waits this step: pick {} or wait (W), as you like.", choices(kinds, &left)),
         };
         let mut actions: Vec<String> = left.iter().map(|k| k.to_string()).collect();
         actions.push("none".into());
@@ -132,10 +132,10 @@ pub fn hint(kinds: &Kinds, robot: &PolicyTable, state: &State, history: &[Played
     let actions: Vec<Action> = moves.iter().filter(|m| m.1 == Some(t) && m.2 == best).map(|m| m.0).collect();
     let names: Vec<&str> = actions.iter().map(|&a| kinds.action_name(a)).collect();
     let text = match (t, goes) {
-        (Try::Bump, Some(r)) => format!("Try a bump first: the robot is going for {}. Pick {} too ({}) and see what happens.", article(r), article(r), key(r)),
-        (Try::Wait, Some(r)) => format!("Now wait (W) and watch the robot pick {} on its own.", article(r)),
-        (Try::Pick, Some(r)) => format!("Now pick something yourself: the robot is going for {}, so pick {} to avoid a bump.", article(r), choices(&names)),
-        (Try::Pick, None) => format!("The robot waits this step: pick {} yourself.", choices(&names)),
+        (Try::Bump, Some(r)) => format!("Try a bump first: the robot is going for {}. Pick {} too ({}) and see what happens.", article(kinds, r), article(kinds, r), key(kinds, r)),
+        (Try::Wait, Some(r)) => format!("Now wait (W) and watch the robot pick {} on its own.", article(kinds, r)),
+        (Try::Pick, Some(r)) => format!("Now pick something yourself: the robot is going for {}, so pick {} to avoid a bump.", article(kinds, r), choices(kinds, &names)),
+        (Try::Pick, None) => format!("The robot waits this step: pick {} yourself.", choices(kinds, &names)),
         // A bump and a wait both need the robot to go for something.
         (Try::Bump | Try::Wait, None) => unreachable!("a bump or a wait is only shown while the robot picks"),
     };

@@ -12,6 +12,7 @@ pub mod selection;
 pub mod size;
 pub mod turn;
 pub mod version;
+pub mod words;
 
 pub use file::{Condition, Configuration, DemographicKind, EXPLICIT, Study, StudyFileError, SurveyItem};
 

@@ -7,12 +7,13 @@
    the buttons. */
 import { data, api, errorCode, errorMessage } from "./common.js";
 import { createTable, apply } from "./table.js";
-import { describeStep, points, choicesText, article, pointsWords } from "./words.js";
+import { describeStep, points, choicesText, article, plural, pointsWords, useKindWords } from "./words.js";
 
 {
   var cfg = data("game-data");
   var REDUCED_MOTION = window.matchMedia && window.matchMedia("(prefers-reduced-motion: reduce)").matches;
   var kinds = cfg.kinds;
+  useKindWords(cfg.kindWords);
   var buttons = Array.prototype.slice.call(document.querySelectorAll(".choice"));
   var said = document.getElementById("robot-said");
   var scoreEl = document.getElementById("score");
@@ -54,7 +55,7 @@ import { describeStep, points, choicesText, article, pointsWords } from "./words
       var a = b.getAttribute("data-action");
       var legal = a === "none" || (state && state.counts[a] > 0);
       b.disabled = !on || !legal;
-      b.title = legal ? "" : "No " + a + "s left on the table";
+      b.title = legal ? "" : "No " + plural(a, 2) + " left on the table";
     });
   }
 

@@ -4,6 +4,7 @@
  *
  *   const player = mountPlayer(element, demonstrations, {
  *       kinds,                         // kind names, in the study's order (from the page's data)
+ *       kindWords,                     // how the sentences name them (the page's data)
  *       viewed: [0],                   // demonstrations already watched (shown as watched)
  *       stepMs: 1500, gapMs: 450,      // a step's animation and the pause after it, at 1x
  *       onPlayStart: (j, speed) => {}, // a play from the first step started
@@ -23,7 +24,7 @@
  *   {counts: {duck: 2, lego: 1}, horizon: 3, steps: [{counts, steps_left, human, robot, collision, reward, score}]}
  */
 import { createTable, apply, figureId, html } from "./table.js";
-import { describeStep, points, countText } from "./words.js";
+import { describeStep, points, countText, listText, useKindWords } from "./words.js";
 
 const global = window;
 
@@ -51,6 +52,7 @@ const global = window;
   function mountPlayer(host, demos, opts) {
     opts = opts || {};
     var kinds = opts.kinds || Object.keys((demos[0] || {}).counts || {});
+    useKindWords(opts.kindWords);
     var humanLabel = opts.humanLabel || "You";
     var STEP_MS = opts.stepMs || 1500, GAP_MS = opts.gapMs || 450;
     // With onFinished the page confirms each watch with the server before it counts.
@@ -142,7 +144,7 @@ const global = window;
       backBtn.disabled = i === 0 && pending === null;
       fwdBtn.disabled = i >= n();
       if (i === 0 && !playing && pending === null && !run) {
-        caption.textContent = "Start: " + kinds.map(function (k) { return countText(k, demo().counts[k] || 0); }).join(" and ") + ", " + demo().horizon + " steps allowed. Press Play.";
+        caption.textContent = "Start: " + listText(kinds.map(function (k) { return countText(k, demo().counts[k] || 0); }), "and") + ", " + demo().horizon + (demo().horizon === 1 ? " step" : " steps") + " allowed. Press Play.";
       } else if (i >= n() && pending === null) {
         var end = kinds.every(function (k) { return (states[i].state.counts[k] || 0) === 0; }) ? "the table is clear" : "no steps are left";
         caption.textContent = "End of demonstration " + (d + 1) + ": " + end + ". Team score " + points(states[i].score).replace("+", "") + "." +

@@ -129,6 +129,7 @@ function notCounted(j, res) {
 if (total > 0) {
   player = mountPlayer(document.getElementById("player"), cfg.demonstrations, {
     kinds: cfg.kinds,
+    kindWords: cfg.kindWords,
     viewed: cfg.viewed,
     stepMs: cfg.stepMs,
     gapMs: cfg.gapMs,

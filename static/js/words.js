@@ -15,15 +15,31 @@ export function pointsWords(x) {
   return points(r) + (Math.abs(r) === 1 ? " point" : " points");
 }
 
-export function plural(kind, n) { return n === 1 ? kind : kind + "s"; }
+/* How each kind is named ({kind, one, many, a}), as the server made it from the study
+   (src/study/words.rs): the page hands over its data block's kindWords. */
+const WORDS = {};
+export function useKindWords(list) {
+  (list || []).forEach(function (w) { WORDS[w.kind] = w; });
+}
+function wordsOf(kind) {
+  return WORDS[kind] || { one: kind, many: kind + "s", a: (/^[aeiou]/i.test(kind) ? "an " : "a ") + kind };
+}
+
+/** "duck" for 1, "ducks" otherwise. */
+export function plural(kind, n) { const w = wordsOf(kind); return n === 1 ? w.one : w.many; }
 export function countText(kind, n) { return n + " " + plural(kind, n); }
 /** "a duck", "an owl". */
-export function article(kind) { return (/^[aeiou]/i.test(kind) ? "an " : "a ") + kind; }
+export function article(kind) { return wordsOf(kind).a; }
+
+/** "a", "a and b", "a, b and c" (`and` = "or" for a choice). */
+export function listText(items, and) {
+  if (items.length < 2) return items.join("");
+  return items.slice(0, -1).join(", ") + " " + and + " " + items[items.length - 1];
+}
 
 /** "a duck, a lego or wait": the choices of a turn, from the study's kinds. */
 export function choicesText(kinds) {
-  const a = kinds.map(article);
-  return a.length ? a.join(", ") + " or wait" : "wait";
+  return listText(kinds.map(article).concat(["wait"]), "or");
 }
 
 /**

@@ -30,3 +30,4 @@ mod teaching_loss;
 mod twice;
 mod versions;
 mod withdrawal;
+mod wording;

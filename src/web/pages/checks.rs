@@ -2,8 +2,8 @@
 //! the section of the instructions that explains it), and the page of a participant screened
 //! out, who is asked to return the submission.
 
-use super::study::{Screen, kinds, method, rounds};
-use super::{PageMeta, error_page, participant_at, render, title_case};
+use super::study::{KindView, Pictures, Screen, kind_views, method, pictures, rounds};
+use super::{PageMeta, error_page, participant_at, render};
 use crate::api::{ComprehensionAnswers, ComprehensionCheck};
 use crate::app::{AppError, checks};
 use crate::store::ParticipantRow;
@@ -39,7 +39,8 @@ pub struct ComprehensionPage {
     pub rounds: usize,
     pub sheet: bool,
     pub demonstrations: bool,
-    pub kinds: Vec<(String, String, String)>,
+    pub kinds: Vec<KindView>,
+    pub pictures: Pictures,
 }
 
 fn page(state: &AppState, p: &ParticipantRow, check: ComprehensionCheck, chosen: &BTreeMap<String, u32>, error: Option<String>) -> ComprehensionPage {
@@ -65,7 +66,8 @@ fn page(state: &AppState, p: &ParticipantRow, check: ComprehensionCheck, chosen:
         rounds: rounds(p),
         sheet: method(state, p).shows_sheet(),
         demonstrations: method(state, p).shows_demonstrations(),
-        kinds: kinds(state).into_iter().map(|k| (title_case(&k), k.chars().next().unwrap_or('?').to_ascii_uppercase().to_string(), k)).collect(),
+        pictures: pictures(&kind_views(state)),
+        kinds: kind_views(state),
     }
 }
 

@@ -200,15 +200,6 @@ pub fn points(x: f64) -> String {
     }
 }
 
-/// "duck" → "Duck"; kinds are ASCII names.
-pub fn title_case(s: &str) -> String {
-    let mut c = s.chars();
-    match c.next() {
-        Some(f) => f.to_ascii_uppercase().to_string() + c.as_str(),
-        None => String::new(),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,7 +1,7 @@
 //! The pages of the study proper: instructions, practice, each round's teaching, game and
 //! strategy question, the questionnaire and the completion code.
 
-use super::{PageMeta, cookie_participant, error_page, participant_at, points, render, script_json, step_url, title_case};
+use super::{PageMeta, cookie_participant, error_page, participant_at, points, render, script_json, step_url};
 use crate::api::{Completion, TeachingMaterial};
 use crate::app::AppError;
 use crate::app::games::PRACTICE;
@@ -10,6 +10,7 @@ use crate::app::teaching::{PLAYER_GAP_MS, PLAYER_STEP_MS, material, read_teachin
 use crate::store::ParticipantRow;
 use crate::study::bundle::DemonstrationJson;
 use crate::study::plan::TeachingMethod;
+use crate::study::words::{KindWords, kind_words, list};
 use crate::study::{Position, Stage};
 use crate::web::{AppState, round_param, same_origin};
 use askama::Template;
@@ -40,11 +41,81 @@ pub(super) fn kinds(state: &AppState) -> Vec<String> {
     state.study.kinds.names().to_vec()
 }
 
+/// The study's kinds as the pages name and draw them (every page takes them from here).
+pub(super) fn kind_views(state: &AppState) -> Vec<KindView> {
+    kind_words(&state.study.kinds).into_iter().enumerate().map(|(i, w)| KindView { label: w.label(), figure: figure(&w.kind, i), words: w }).collect()
+}
+
+/// A kind on a page: its words, its label and its figure.
+pub struct KindView {
+    pub words: KindWords,
+    pub label: String,
+    pub figure: String,
+}
+
+impl std::ops::Deref for KindView {
+    type Target = KindWords;
+    fn deref(&self) -> &KindWords {
+        &self.words
+    }
+}
+
 /// The figure of a kind in /static/img/figures.svg (as `CoteachTable.figureId` picks it).
-fn figure(state: &AppState, kind: &str) -> String {
+fn figure(kind: &str, index: usize) -> String {
     match kind {
         "duck" | "lego" => kind.to_string(),
-        _ => format!("kind{}", 2 + state.study.kinds.names().iter().position(|k| k == kind).unwrap_or(0) % 2),
+        _ => format!("kind{}", 2 + index % 2),
+    }
+}
+
+/// A figure placed in an instruction picture.
+pub struct Placed {
+    pub figure: String,
+    pub x: u32,
+    pub y: u32,
+    pub size: u32,
+}
+
+/// The instruction pictures drawn with the study's kinds: the table of screen 1 (two of each
+/// kind, named under them), the two thoughts of screen 2 (the robot's of the second kind,
+/// yours of the first) and the bump of screen 3 (over the first kind).
+pub struct Pictures {
+    pub table: Vec<Placed>,
+    /// (x of the label's middle, the kind's plural)
+    pub table_labels: Vec<(u32, String)>,
+    pub table_label: String,
+    pub robot_thinks: String,
+    pub human_thinks: String,
+    pub thoughts_label: String,
+    pub bumped: String,
+    pub bump_label: String,
+}
+
+pub(super) fn pictures(kinds: &[KindView]) -> Pictures {
+    let n = kinds.len().max(1) as u32;
+    let width = 304 / n;
+    let size = 48.min(width.saturating_sub(24) / 2).max(12);
+    let mut table = Vec::new();
+    let mut table_labels = Vec::new();
+    for (i, k) in kinds.iter().enumerate() {
+        let middle = 8 + i as u32 * width + width / 2;
+        let y = 74 + (48 - size) / 2;
+        table.push(Placed { figure: k.figure.clone(), x: middle - size - 4, y, size });
+        table.push(Placed { figure: k.figure.clone(), x: middle + 4, y, size });
+        table_labels.push((middle, k.many.clone()));
+    }
+    let many: Vec<String> = kinds.iter().map(|k| k.many.clone()).collect();
+    let first = &kinds[0];
+    let second = kinds.get(1).unwrap_or(first);
+    Pictures {
+        table,
+        table_labels,
+        table_label: format!("A table with {}; the robot sits at the top, you at the bottom, each with a tray.", list(&many, "and")),
+        robot_thinks: second.figure.clone(),
+        human_thinks: first.figure.clone(),
+        thoughts_label: format!("The robot thinks of {} while you think of {}; both choices are shown together.", second.a, first.a),
+        bumped: first.figure.clone(),
+        bump_label: format!("You and the robot reach for the same {} and bump; nobody gets it.", first.one),
     }
 }
 
@@ -95,8 +166,8 @@ pub struct InstructionsPage {
     pub prev: Option<String>,
     pub next: String,
     pub next_label: String,
-    /// (label, keyboard key, kind) from the study's kinds.
-    pub kinds: Vec<(String, String, String)>,
+    pub kinds: Vec<KindView>,
+    pub pictures: Pictures,
 }
 
 pub async fn instructions(State(state): State<Arc<AppState>>, headers: HeaderMap, Path(screen): Path<String>) -> Response {
@@ -124,7 +195,8 @@ pub async fn instructions(State(state): State<Arc<AppState>>, headers: HeaderMap
         prev: (screen > 1).then(|| format!("/study/instructions/{}", screen - 1)),
         next: if last { "/study/practice".into() } else { format!("/study/instructions/{}", screen + 1) },
         next_label: if last { "Start the practice game".into() } else { "Next".into() },
-        kinds: kinds(&state).into_iter().map(|k| (title_case(&k), k.chars().next().unwrap_or('?').to_ascii_uppercase().to_string(), k)).collect(),
+        pictures: pictures(&kind_views(&state)),
+        kinds: kind_views(&state),
     };
     render(StatusCode::OK, &t)
 }
@@ -151,11 +223,11 @@ fn score_sheet(state: &AppState, material: &TeachingMaterial) -> Option<ScoreShe
         let per_kind = if who == "human" { &rewards.human } else { &rewards.robot };
         per_kind.get(k).copied().unwrap_or(0.0)
     };
-    let rows = kinds(state)
-        .into_iter()
-        .map(|k| SheetRow { label: title_case(&k), figure: figure(state, &k), human: points(value("human", &k)), robot: points(value("robot", &k)) })
+    let kinds = kind_views(state);
+    let rows = kinds
+        .iter()
+        .map(|k| SheetRow { label: k.label.clone(), figure: k.figure.clone(), human: points(value("human", &k.kind)), robot: points(value("robot", &k.kind)) })
         .collect();
-    let names = kinds(state);
     let cost = step_cost;
     let sum = |parts: &[f64]| {
         let total: f64 = parts.iter().sum();
@@ -163,14 +235,13 @@ fn score_sheet(state: &AppState, material: &TeachingMaterial) -> Option<ScoreShe
         if parts.len() > 1 { format!("{written} = {}", points(total)) } else { points(total) }
     };
     let mut examples = Vec::new();
-    if names.len() >= 2 {
-        let (a, b) = (&names[0], &names[1]);
-        examples.push((format!("You pick a {a}, the robot picks a {b}"), sum(&[value("human", a), value("robot", b), cost])));
-        examples.push((format!("You pick a {b}, the robot picks a {a}"), sum(&[value("human", b), value("robot", a), cost])));
-        examples.push((format!("You wait, the robot picks a {a}"), sum(&[value("robot", a), cost])));
+    if let [a, b, ..] = kinds.as_slice() {
+        examples.push((format!("You pick {}, the robot picks {}", a.a, b.a), sum(&[value("human", &a.kind), value("robot", &b.kind), cost])));
+        examples.push((format!("You pick {}, the robot picks {}", b.a, a.a), sum(&[value("human", &b.kind), value("robot", &a.kind), cost])));
+        examples.push((format!("You wait, the robot picks {}", a.a), sum(&[value("robot", &a.kind), cost])));
     }
-    if let Some(a) = names.first() {
-        examples.push((format!("You both reach for a {a}: a collision"), sum(&[cost])));
+    if let Some(a) = kinds.first() {
+        examples.push((format!("You both reach for {}: a collision", a.a), sum(&[cost])));
     }
     Some(ScoreSheet { rows, step_cost: points(cost), examples })
 }
@@ -195,6 +266,8 @@ struct TeachingData<'a> {
     round: i64,
     rounds: usize,
     kinds: Vec<String>,
+    /// How the page's sentences name each kind.
+    kind_words: Vec<KindWords>,
     kind: &'static str,
     demonstrations: &'a [DemonstrationJson],
     viewed: Vec<i64>,
@@ -243,6 +316,7 @@ pub async fn teaching(State(state): State<Arc<AppState>>, headers: HeaderMap, Pa
         round,
         rounds: rounds(&p),
         kinds: kinds(&state),
+        kind_words: kind_views(&state).into_iter().map(|k| k.words).collect(),
         kind: m.kind(),
         demonstrations: m.demonstrations(),
         viewed,
@@ -281,8 +355,7 @@ pub struct GamePage {
     pub round_number: i64,
     pub rounds: usize,
     pub sheet: Option<ScoreSheet>,
-    /// (label, keyboard key, kind, figure)
-    pub kinds: Vec<(String, String, String, String)>,
+    pub kinds: Vec<KindView>,
     pub data: String,
 }
 
@@ -296,6 +369,8 @@ struct GameData {
     round: Option<i64>,
     rounds: usize,
     kinds: Vec<String>,
+    /// How the page's sentences name each kind.
+    kind_words: Vec<KindWords>,
     api: String,
     next: &'static str,
 }
@@ -317,17 +392,11 @@ fn game_page(state: &AppState, p: &ParticipantRow, round: i64) -> Response {
         round: (!practice).then_some(round),
         rounds: rounds(p),
         kinds: kinds(state),
+        kind_words: kind_views(state).into_iter().map(|k| k.words).collect(),
         api,
         next: "/study",
     };
-    // (kind, label, keyboard key): the first letter of the name, W is for waiting.
-    let kinds = kinds(state)
-        .into_iter()
-        .map(|k| {
-            let key = k.chars().next().unwrap_or('?').to_ascii_uppercase().to_string();
-            (title_case(&k), key, figure(state, &k), k)
-        })
-        .collect();
+    let kinds = kind_views(state);
     let title = if practice { "Practice game".to_string() } else { format!("Round {}: the game", round + 1) };
     let mut page = PageMeta::new(state, Some(p), title);
     if practice {
