@@ -73,15 +73,18 @@ impl Config {
     }
 }
 
-/// The teaching bundle for the study: the file when it fits, else computed and written.
-pub fn load_or_compute_bundle(study: &Study, path: &Path) -> anyhow::Result<Bundle> {
+/// The teaching bundle for the study: the file when it fits, else computed, and whether it
+/// was computed. Nothing is written here: the file may be a running server's, and only the
+/// server that serves a bundle writes it (`write_bundle`, once its database and version are
+/// its own), so that a refused `serve` or an `export --study OLD.toml` leaves it as it was.
+pub fn load_or_compute_bundle(study: &Study, path: &Path) -> anyhow::Result<(Bundle, bool)> {
     match std::fs::read_to_string(path) {
         Ok(text) => {
             let reason = match serde_json::from_str::<Bundle>(&text) {
                 Ok(b) => match b.fits(study) {
                     Ok(()) => {
                         tracing::info!(path = %path.display(), "teaching bundle loaded");
-                        return Ok(b);
+                        return Ok((b, false));
                     }
                     Err(why) => format!("the teaching bundle {} does not fit the study file: {why}", path.display()),
                 },
@@ -94,10 +97,14 @@ pub fn load_or_compute_bundle(study: &Study, path: &Path) -> anyhow::Result<Bund
         Err(e) => tracing::warn!(path = %path.display(), error = %e, "cannot read the teaching bundle; computing it now"),
     }
     let (b, _) = bundle::compute(study, study.k_max, |_, _| {})?;
+    Ok((b, true))
+}
+
+/// Writes the bundle a server serves, so that its next start loads it.
+pub fn write_bundle(path: &Path, b: &Bundle) {
     if let Err(e) = std::fs::write(path, b.to_json()) {
         tracing::warn!(error = %e, "could not write the teaching bundle; serving the computed one from memory");
     }
-    Ok(b)
 }
 
 /// The admin token hash: from the flag or environment, else the stored one, else a new token
@@ -191,7 +198,7 @@ pub async fn check_version(store: &Store, study: &Study, bundle: &Bundle, db: &P
 /// The server's state, and the admin token when one was made now (to be printed once).
 pub async fn build_state(config: &Config) -> anyhow::Result<(Arc<AppState>, Option<String>)> {
     let study = Study::from_path(&config.study)?;
-    let bundle = load_or_compute_bundle(&study, &config.bundle)?;
+    let (bundle, computed) = load_or_compute_bundle(&study, &config.bundle)?;
     for loss in bundle::check_teaching_loss(&study, &bundle)? {
         tracing::warn!("teaching loss accepted by the study file: {loss}");
     }
@@ -206,6 +213,9 @@ pub async fn build_state(config: &Config) -> anyhow::Result<(Arc<AppState>, Opti
     };
     let store = Store::open_with(&config.db, &opts).await.with_context(|| format!("cannot open the database {}", config.db.display()))?;
     check_version(&store, &study, &bundle, &config.db, config.new_version).await?;
+    if computed {
+        write_bundle(&config.bundle, &bundle);
+    }
     let (hash, printed) = admin_token_hash(&store, config.admin_token.clone()).await?;
     let mut state = AppState::new(study, bundle, store, hash, config.secure_cookies, config.seed);
     state.trust_proxy = config.trust_proxy.clone();

@@ -443,6 +443,9 @@ pub struct ParticipantList {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ParticipantEntry {
     pub participant_id: String,
+    /// The study phase they enrolled in: `pilot`, `live` or `simulated`.
+    #[serde(default)]
+    pub phase: String,
     pub condition: String,
     pub stage: String,
     pub round: i64,
@@ -472,6 +475,9 @@ pub struct RuleBreach {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ParticipantDetail {
     pub participant_id: String,
+    /// The study phase they enrolled in: `pilot`, `live` or `simulated`.
+    #[serde(default)]
+    pub phase: String,
     pub condition: String,
     pub stage: String,
     pub round: i64,

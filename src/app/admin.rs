@@ -363,6 +363,7 @@ pub async fn participant_detail(s: &Context, code: &str) -> AppResult<Participan
         status: status(&p, &since).to_string(),
         rounds: rounds_named(&p),
         demographics: serde_json::from_str::<Value>(&p.demographics).unwrap_or_default(),
+        phase: p.phase.as_str().to_string(),
         participant_id: p.code,
         condition: p.condition,
         stage: p.stage.as_str().to_string(),
@@ -449,6 +450,7 @@ pub async fn participant_list(s: &Context, q: &FilterQuery) -> AppResult<Partici
         .map(|p| ParticipantEntry {
             excluded_by: exclusions.of(&p),
             status: status(&p, &since).to_string(),
+            phase: p.phase.as_str().to_string(),
             participant_id: p.code,
             condition: p.condition,
             stage: p.stage.as_str().to_string(),

@@ -16,6 +16,7 @@ pub struct ExportArgs {
     pub study: StudyArg,
     #[arg(long, env = "COTEACH_DB", default_value = "./coteach.db")]
     pub db: PathBuf,
+    /// The teaching bundle, read when it fits the study file, else computed; never written.
     #[arg(long, env = "COTEACH_BUNDLE", default_value = "./teaching.json")]
     pub bundle: PathBuf,
     /// Directory to write the CSV files, the codebook and the zip into.
@@ -53,7 +54,9 @@ pub fn export(args: ExportArgs) -> anyhow::Result<()> {
     crate::init_tracing();
     anyhow::ensure!(args.db.exists(), "there is no database at {}", args.db.display());
     let study = Study::from_path(&args.study.study)?;
-    let bundle = load_or_compute_bundle(&study, &args.bundle)?;
+    // Read, or computed for the study file given: never written, since the file may be the
+    // running server's bundle of another study file.
+    let (bundle, _) = load_or_compute_bundle(&study, &args.bundle)?;
     let robots = std::iter::once(&study.practice)
         .chain(&study.configurations)
         .map(|c| (c.name.clone(), Solver::covering([&c.game]).solve(&c.weights, study.gamma, TIE_TOLERANCE)))

@@ -368,7 +368,7 @@ fn check(args: &SimulateArgs) -> anyhow::Result<()> {
 /// differences between points come from the parameters). Returns the table and the runs.
 pub fn sweep(args: &SimulateArgs) -> anyhow::Result<(String, Vec<(Bounds, RunReport)>)> {
     check(args)?;
-    let study = Study::from_path(&args.study.study)?;
+    let study = study_of(args)?;
     let grid = args.grid();
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let bar = progress_bar(grid.len() * args.participants);
@@ -390,6 +390,23 @@ pub fn sweep(args: &SimulateArgs) -> anyhow::Result<(String, Vec<(Bounds, RunRep
     Ok((table, runs))
 }
 
+/// The study the bots play. Its file is needed even with `--url`: the server serves no study
+/// file, and the bots learn from its rewards and strategies; a missing one says what to pass.
+fn study_of(args: &SimulateArgs) -> anyhow::Result<Study> {
+    let path = &args.study.study;
+    if !path.exists() {
+        let whose = match &args.url {
+            Some(url) => format!("the study file of the server at {url}"),
+            None => "the study file to simulate".into(),
+        };
+        anyhow::bail!(
+            "there is no study file at {}: simulate needs {whose} (its bots play from its rewards and strategies); pass it with --study PATH or COTEACH_STUDY",
+            path.display()
+        );
+    }
+    Ok(Study::from_path(path)?)
+}
+
 pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     if std::env::var_os("COTEACH_LOG").is_some() {
         crate::init_tracing();
@@ -403,7 +420,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         println!("wall time: {} grid points, {n} simulated participants in {:.2} s", runs.len(), started.elapsed().as_secs_f64());
         return Ok(());
     }
-    let study = Study::from_path(&args.study.study)?;
+    let study = study_of(&args)?;
     let config = args.config();
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let bar = progress_bar(args.participants);

@@ -103,7 +103,9 @@ pub fn table(b: &bundle::Bundle, kinds: &[String]) -> String {
     );
     for c in &b.configurations {
         for l in &c.levels {
-            let shown: Vec<String> = l.demonstrations.iter().map(|d| format!("({})", d.counts.values().map(|v| v.to_string()).collect::<Vec<_>>().join(","))).collect();
+            // In the order of `kinds`, as the line under the table says, whatever the map's order.
+            let count = |d: &bundle::DemonstrationJson, k: &String| d.counts.get(k).map_or_else(|| "?".into(), |v| v.to_string());
+            let shown: Vec<String> = l.demonstrations.iter().map(|d| format!("({})", kinds.iter().map(|k| count(d, k)).collect::<Vec<_>>().join(","))).collect();
             out += &format!(
                 "{:<16} {:>2} {:>6} {:>9} {:>6} {:>5} {:>5} {:>5} {:>9.4} {:>8.4} {:>9.4} {:>7.3} {:>10.4} {:>5} {:>3}  {}\n",
                 c.name,

@@ -373,6 +373,20 @@ impl Lines<'_> {
     }
 }
 
+/// When line `line` (1-based) is the header of an array of tables (`[[configurations]]`):
+/// the table as a field (`configurations[1]`) and its `name` or `id`, when it has one.
+fn table_at(text: &str, line: usize) -> Option<(String, Option<String>)> {
+    let lines: Vec<&str> = text.lines().collect();
+    let header = lines.get(line - 1)?.trim();
+    let table = header.strip_prefix("[[")?.strip_suffix("]]")?.trim();
+    let index = lines[..line - 1].iter().filter(|l| l.trim() == header).count();
+    let name = lines[line..].iter().take_while(|l| !l.trim_start().starts_with('[')).find_map(|l| {
+        let (key, value) = l.split_once('=')?;
+        matches!(key.trim(), "name" | "id").then(|| value.trim().trim_matches('"').to_string())
+    });
+    Some((format!("{table}[{index}]"), name))
+}
+
 fn is_identifier(s: &str) -> bool {
     !s.is_empty() && s.len() <= 64 && s.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_')
 }
@@ -386,7 +400,13 @@ impl Study {
     pub fn parse(text: &str) -> Result<Self, StudyFileError> {
         let raw: RawStudy = toml::from_str(text).map_err(|e| {
             let line = e.span().map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
-            StudyFileError { line, field: "(syntax)".into(), message: e.message().to_string() }
+            let (field, message) = match line.and_then(|l| table_at(text, l)) {
+                // A field missing from one of several `[[...]]` tables: say which one.
+                Some((field, Some(name))) => (field, format!("{} (in the table named {name:?})", e.message())),
+                Some((field, None)) => (field, e.message().to_string()),
+                None => ("(syntax)".into(), e.message().to_string()),
+            };
+            StudyFileError { line, field, message }
         })?;
         let lines = Lines(text);
         let h = &raw.study;
@@ -965,6 +985,15 @@ mod tests {
 
     fn line_of(needle: &str) -> usize {
         SHIPPED[..SHIPPED.find(needle).unwrap()].matches('\n').count() + 1
+    }
+
+    /// A field missing from the second of the `[[configurations]]` is reported at its header
+    /// with the configuration's index and name.
+    #[test]
+    fn a_missing_field_names_its_configuration() {
+        let e = broken("strategy = \"The robot picks the ducks; you help with legos only while ducks remain.\"\n", "");
+        assert_eq!((e.field.as_str(), e.line), ("configurations[1]", Some(line_of("name = \"robot_leads\"") - 1)));
+        assert!(e.message.contains("missing field `strategy`") && e.message.contains("\"robot_leads\""), "{}", e.message);
     }
 
     #[test]

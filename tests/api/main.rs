@@ -26,6 +26,7 @@ mod restart;
 mod scripts;
 mod selection;
 mod simulate;
+mod smaller;
 mod teaching_loss;
 mod twice;
 mod versions;

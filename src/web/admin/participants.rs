@@ -14,6 +14,7 @@ use std::sync::Arc;
 
 struct ListRow {
     code: String,
+    phase: &'static str,
     condition: String,
     stage: String,
     status: String,
@@ -33,6 +34,8 @@ struct ParticipantsPage {
     stage: String,
     excluded: String,
     simulated: String,
+    /// The phase shown (`FilterQuery::keeps_phase`): the list shows every phase by default.
+    phase: String,
     /// The platform id searched for, as the experimenter typed it (the only id the page shows).
     platform_id: String,
 }
@@ -47,6 +50,7 @@ pub(super) async fn participants(State(s): State<Arc<AppState>>, _: AdminPage, Q
             let broken: Vec<String> = exclusions.rules_of(p.id).iter().map(|r| format!("rule {r}")).collect();
             ListRow {
                 code: p.code.clone(),
+                phase: p.phase.as_str(),
                 condition: p.condition.clone(),
                 stage: if p.stage.has_round() { format!("{} (round {})", p.stage.as_str(), p.round) } else { p.stage.as_str().to_string() },
                 status: status(p, &since).into(),
@@ -66,6 +70,7 @@ pub(super) async fn participants(State(s): State<Arc<AppState>>, _: AdminPage, Q
         stage: q.stage.clone().unwrap_or_default(),
         excluded: q.excluded.clone().unwrap_or_default(),
         simulated: q.simulated.clone().unwrap_or_else(|| "include".into()),
+        phase: q.phase.clone().filter(|p| !p.trim().is_empty()).unwrap_or_else(|| "all".into()),
         platform_id: q.platform_id.clone().unwrap_or_default().trim().to_string(),
     }
     .into_response())
