@@ -242,16 +242,7 @@ pub fn results(study: &Study, people: &[ParticipantResult], filter: SimulatedFil
         })
         .collect();
 
-    let mut hypotheses: Vec<Hypothesis> = study.hypotheses.iter().map(|h| test_hypothesis(h, &kept)).collect();
-    let tested: Vec<usize> = (0..hypotheses.len()).filter(|&i| hypotheses[i].primary.is_some()).collect();
-    let adjusted = adjust(study.analysis.correction, &tested.iter().map(|&i| hypotheses[i].primary.map_or(1.0, |t| t.p_one_sided)).collect::<Vec<_>>());
-    for (&i, p) in tested.iter().zip(adjusted) {
-        let h = &mut hypotheses[i];
-        if let Some(t) = h.primary.as_mut() {
-            t.p_adjusted = Some(p);
-            h.supported = t.as_predicted && p < study.analysis.alpha;
-        }
-    }
+    let hypotheses = decide_hypotheses(study, &kept);
     let reliability = scales
         .iter()
         .map(|scale| {
@@ -275,6 +266,23 @@ pub fn results(study: &Study, people: &[ParticipantResult], filter: SimulatedFil
         attrition,
         partial,
     }
+}
+
+/// The study's hypotheses tested on the completers, their p adjusted by the declared
+/// correction and each judged supported or not at the declared alpha: what the dashboard
+/// shows and `simulate --power` counts.
+pub fn decide_hypotheses(study: &Study, kept: &[&ParticipantResult]) -> Vec<Hypothesis> {
+    let mut hypotheses: Vec<Hypothesis> = study.hypotheses.iter().map(|h| test_hypothesis(h, kept)).collect();
+    let tested: Vec<usize> = (0..hypotheses.len()).filter(|&i| hypotheses[i].primary.is_some()).collect();
+    let adjusted = adjust(study.analysis.correction, &tested.iter().map(|&i| hypotheses[i].primary.map_or(1.0, |t| t.p_one_sided)).collect::<Vec<_>>());
+    for (&i, p) in tested.iter().zip(adjusted) {
+        let h = &mut hypotheses[i];
+        if let Some(t) = h.primary.as_mut() {
+            t.p_adjusted = Some(p);
+            h.supported = t.as_predicted && p < study.analysis.alpha;
+        }
+    }
+    hypotheses
 }
 
 /// A participant's value of a hypothesis's measure; `None` when they have none (no round, no

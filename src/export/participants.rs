@@ -32,7 +32,31 @@ pub(super) const COLUMNS: &[Column] = &[
     super::PHASE,
 ];
 
-/// The fixed columns, then one per demographic question of the study.
+/// A simulated participant's own parameters, as `coteach simulate` drew them (NA for people
+/// and for bots of a run that stored none): what made this bot differ from the others.
+pub(super) const BOT_COLUMNS: &[Column] = &[
+    Column("bot_rationality", "number", "simulated participants only: the softmax rationality of the bot's play (unit-norm action values); NA for people"),
+    Column(
+        "bot_complexity_noise",
+        "number",
+        "simulated participants only: lambda of the demonstration learner, a demonstration of N objects taken as rational at beta / (1 + lambda (N - 1)); NA for people",
+    ),
+    Column("bot_memory", "integer", "simulated participants only: demonstrations remembered per round, the last ones shown; NA for people and for a bot that remembers all"),
+    Column(
+        "bot_plan_depth",
+        "integer",
+        "simulated participants only: lookahead of the score-sheet learner, in steps; NA for people and for a bot that solves the joint game exactly",
+    ),
+    Column(
+        "bot_sheet_errors",
+        "number",
+        "simulated participants only: the chance of misreading each number of the score sheet (taken as another number of the sheet); NA for people",
+    ),
+    Column("bot_decision_ms", "number", "simulated participants only: the median decision time the bot reports, ms; NA for people"),
+    Column("bot_careless", "number", "simulated participants only: the chance of answering each questionnaire item at random without reading it; NA for people"),
+];
+
+/// The fixed columns, one per demographic question of the study, then the bots' parameters.
 pub(super) fn columns(study: &Study) -> Vec<(String, &'static str, String)> {
     let mut v = super::fixed(COLUMNS);
     for d in &study.demographics {
@@ -49,6 +73,7 @@ pub(super) fn columns(study: &Study) -> Vec<(String, &'static str, String)> {
             ));
         }
     }
+    v.extend(super::fixed(BOT_COLUMNS));
     v
 }
 
@@ -109,5 +134,15 @@ fn row(ex: &Exporter<'_>, since: &str, r: &ParticipantExport) -> Vec<String> {
             row.push(cell(&demo[&description_key(&d.id)]));
         }
     }
+    let count = |c: Option<i64>| c.map_or_else(|| "NA".to_string(), |c| c.to_string());
+    row.extend([
+        opt_num(r.bot_rationality),
+        opt_num(r.bot_complexity_noise),
+        count(r.bot_memory),
+        count(r.bot_plan_depth),
+        opt_num(r.bot_sheet_errors),
+        opt_num(r.bot_decision_ms),
+        opt_num(r.bot_careless),
+    ]);
     row
 }

@@ -10,7 +10,8 @@
 use super::irl::{Demonstration, standard_normal};
 use super::learner::{Learned, LearnerModel, PosteriorStats, Teaching, learn};
 use super::model::Graph;
-use super::player::{GameValues, PolicyOption, SurveySignal, closest, closest_policy, survey_answers};
+use super::player::{GameValues, PolicyOption, SurveySignal, careless_answers, closest, closest_policy, survey_answers};
+use super::population::{BotParameters, quirks_rng, read_sheet};
 use super::{BotKind, SimConfig};
 use crate::api;
 use crate::api::client::{Client, Game};
@@ -56,6 +57,8 @@ pub struct ParticipantOutcome {
     pub participant_id: String,
     pub condition: String,
     pub bot: BotKind,
+    /// The bot's own parameters, as drawn.
+    pub parameters: BotParameters,
     pub practice_ratio: f64,
     pub rounds: Vec<RoundOutcome>,
     pub survey: BTreeMap<String, i64>,
@@ -220,7 +223,15 @@ pub fn demonstrations_of(kinds: &Kinds, shown: &[DemonstrationJson]) -> anyhow::
 
 /// Plays a started game to its end; returns the human actions, the last answer and, for a
 /// learner, the share of turns whose robot move it expected.
-async fn play(ctx: &Ctx, api: &Client, game: Game, start: api::GameState, mind: Mind<'_>, rng: &mut ChaCha8Rng) -> anyhow::Result<(Vec<String>, api::TurnAnswer, Option<f64>)> {
+async fn play(
+    ctx: &Ctx,
+    api: &Client,
+    game: Game,
+    start: api::GameState,
+    mind: Mind<'_>,
+    p: &BotParameters,
+    rng: &mut ChaCha8Rng,
+) -> anyhow::Result<(Vec<String>, api::TurnAnswer, Option<f64>)> {
     let kinds = &ctx.study.kinds;
     let mut state = State { counts: counts_of(kinds, &start.counts)?, steps_left: start.steps_left as u32 };
     let mut turn = u32::try_from(start.turn)?;
@@ -231,7 +242,7 @@ async fn play(ctx: &Ctx, api: &Client, game: Game, start: api::GameState, mind: 
     }
     loop {
         let a = match &mind {
-            Mind::Values(v) => v.choose(&state, ctx.config.rationality, rng).ok_or_else(|| anyhow!("state {state:?} outside the learner's game"))?,
+            Mind::Values(v) => v.choose(&state, p.rationality, rng).ok_or_else(|| anyhow!("state {state:?} outside the learner's game"))?,
             Mind::Random => {
                 let legal = legal_actions(&state);
                 legal[rng.random_range(0..legal.len())]
@@ -242,8 +253,8 @@ async fn play(ctx: &Ctx, api: &Client, game: Game, start: api::GameState, mind: 
             Mind::Values(v) => v.believed(&state).map(|j| j.robot),
             _ => None,
         };
-        // A lognormal decision time around the configured median: reported, not waited.
-        let ms = (ctx.config.decision_ms * (0.4 * standard_normal(rng)).exp()).round();
+        // A lognormal decision time around the bot's own median: reported, not waited.
+        let ms = (p.decision_ms * (0.4 * standard_normal(rng)).exp()).round();
         let request = api::TurnRequest { turn, action: kinds.action_name(a).to_string(), decision_ms: Some(ms) };
         let ans = api.turn(game, &request).await?;
         actions.push(request.action);
@@ -282,6 +293,9 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
     let gamma = study.gamma.value();
     let bot = ctx.config.bot;
     let mut rng = participant_rng(ctx.config.seed, e.index);
+    let parameters = ctx.config.parameters(e.index);
+    let model = ctx.config.model_of(&parameters);
+    let mut quirks = quirks_rng(ctx.config.seed, e.index);
 
     // Practice: told the practice's scores (the instructions), so learners play them.
     let start = api.start_game(Game::Practice).await?;
@@ -295,7 +309,7 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
         BotKind::Random => Mind::Random,
         BotKind::Optimal => Mind::Optimal(&ctx.optimal[&study.practice.name]),
     };
-    let (_, last, _) = play(ctx, api, Game::Practice, start, mind, &mut rng).await?;
+    let (_, last, _) = play(ctx, api, Game::Practice, start, mind, &parameters, &mut rng).await?;
     let practice_ratio = ratio_of(&last)?.2;
     // The bots know the rules they play by: they pass the comprehension check.
     if let Some(plan) = &study.comprehension {
@@ -307,7 +321,11 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
     let mut confidences = Vec::new();
     for (i, configuration) in e.rounds.iter().enumerate() {
         let t = api.teaching(i).await?;
-        let teaching = teaching_of(&study.kinds, &t)?;
+        let teaching = match teaching_of(&study.kinds, &t)? {
+            // A learner plays and names the strategy from the sheet as it read it.
+            Teaching::ScoreSheet(w) if bot == BotKind::Learner => Teaching::ScoreSheet(read_sheet(&w, parameters.sheet_errors, &mut quirks)),
+            other => other,
+        };
         let shown = t.demonstrations().len();
         // Each demonstration played from its first step to its last, by the bot's own clock.
         for (j, d) in t.demonstrations().iter().enumerate() {
@@ -318,7 +336,6 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
             BotKind::Learner => {
                 let s = State { counts: counts_of(&study.kinds, &start.counts)?, steps_left: start.steps_left as u32 };
                 let params = ctx.config.irl;
-                let model = ctx.config.model;
                 let mut sub = ChaCha8Rng::seed_from_u64(rng.random());
                 let teaching = teaching.clone();
                 Some(tokio::task::spawn_blocking(move || learn(&teaching, &s, k, gamma, &params, &model, &mut sub)).await?)
@@ -331,7 +348,7 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
             (None, BotKind::Optimal) => Mind::Optimal(table),
             _ => Mind::Random,
         };
-        let (human_actions, last, predicted_robot) = play(ctx, api, Game::Round(i), start, mind, &mut rng).await?;
+        let (human_actions, last, predicted_robot) = play(ctx, api, Game::Round(i), start, mind, &parameters, &mut rng).await?;
         let (score, optimal_score, performance_ratio) = ratio_of(&last)?;
 
         let question = api.strategy(i).await?;
@@ -402,7 +419,10 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
             SurveySignal::Learner { confidence, performance }
         }
     };
-    let survey = survey_answers(&items, min, max, signal, &mut rng);
+    let mut survey = survey_answers(&items, min, max, signal, &mut rng);
+    if bot == BotKind::Learner {
+        survey = careless_answers(survey, min, max, parameters.careless, &mut quirks);
+    }
     let answers = survey.iter().map(|(id, &v)| (id.clone(), Value::from(v))).collect();
     api.answer_survey(&api::SurveyAnswers { answers }).await?;
     let completion_code = api.complete().await?.completion_code;
@@ -415,6 +435,7 @@ async fn run_participant(ctx: &Ctx, e: Enrolled) -> anyhow::Result<ParticipantOu
         participant_id: e.participant_id,
         condition: e.condition,
         bot,
+        parameters,
         practice_ratio,
         rounds,
         survey,

@@ -7,6 +7,8 @@
 //! - [`bounded`]: the bounded learners (complexity noise, memory, limited-depth planning).
 //! - [`learner`]: teaching material in, game values, weight estimate and confidence out.
 //! - [`player`]: softmax play, the strategy answer, the questionnaire rule.
+//! - [`population`]: how the bots differ: each draws its own parameters.
+//! - [`power`]: power of the declared hypotheses from replications of simulated studies.
 //! - [`report`]: the prediction table (its statistics are `crate::analysis`'s).
 //! - [`driver`]: the only module that speaks HTTP.
 //!
@@ -21,6 +23,8 @@ pub mod irl;
 pub mod learner;
 pub mod model;
 pub mod player;
+pub mod population;
+pub mod power;
 pub mod report;
 
 #[cfg(test)]
@@ -71,12 +75,35 @@ pub struct SimConfig {
     pub seed: u64,
     pub concurrency: usize,
     pub bot: BotKind,
-    /// Softmax rationality of the learners' play (unit-norm action values).
-    pub rationality: f64,
     pub irl: irl::IrlParams,
+    /// The learners' mind. A bounded learner's complexity noise, memory and planning depth
+    /// are each bot's own draw from `population`; only `episodic` is taken from here.
     pub model: learner::LearnerModel,
-    /// Median of the reported (simulated, not waited) decision time, ms.
-    pub decision_ms: f64,
+    /// Where each bot's parameters come from (play rationality, bounds, reading errors,
+    /// decision time, carelessness).
+    pub population: population::Population,
+}
+
+impl SimConfig {
+    /// The parameters of the bot of `index`: drawn from the population. The ideal learner
+    /// and the test oracles take the population as given, so a run of them asks for a fixed
+    /// one ([`population::Population::fixed`]) to stay the run it was.
+    pub fn parameters(&self, index: usize) -> population::BotParameters {
+        self.population.draw(self.seed, index)
+    }
+
+    /// The mind of a bot with parameters `p`.
+    pub fn model_of(&self, p: &population::BotParameters) -> learner::LearnerModel {
+        match self.model {
+            learner::LearnerModel::Ideal => learner::LearnerModel::Ideal,
+            learner::LearnerModel::Bounded(b) => learner::LearnerModel::Bounded(bounded::Bounds {
+                complexity_noise: p.complexity_noise,
+                memory: p.memory.map(|m| m as usize),
+                plan_depth: p.plan_depth,
+                episodic: b.episodic,
+            }),
+        }
+    }
 }
 
 impl Default for SimConfig {
@@ -86,10 +113,9 @@ impl Default for SimConfig {
             seed: 1,
             concurrency: 16,
             bot: BotKind::Learner,
-            rationality: 10.0,
             irl: irl::IrlParams::default(),
             model: learner::LearnerModel::default(),
-            decision_ms: 1500.0,
+            population: population::Population::default(),
         }
     }
 }

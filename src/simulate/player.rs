@@ -230,3 +230,13 @@ pub fn survey_answers(items: &[SurveyItem], min: i64, max: i64, signal: SurveySi
         })
         .collect()
 }
+
+/// A careless participant's questionnaire: each answer, with chance `careless`, replaced by
+/// one drawn uniformly from the scale without reading the item (attention checks too, which
+/// then mostly fail). From its own generator, so the careful answers stay as they were.
+pub fn careless_answers(answers: BTreeMap<String, i64>, min: i64, max: i64, careless: f64, rng: &mut impl Rng) -> BTreeMap<String, i64> {
+    if careless <= 0.0 {
+        return answers;
+    }
+    answers.into_iter().map(|(id, v)| if rng.random::<f64>() < careless { (id, rng.random_range(min..=max)) } else { (id, v) }).collect()
+}

@@ -375,3 +375,156 @@ mod bounded_learners {
         }
     }
 }
+
+/// Simulated participants who differ (issue 29): what each drawn parameter changes.
+mod differing_bots {
+    use super::super::bounded::Bounds;
+    use super::super::irl::IrlParams;
+    use super::super::learner::{LearnerModel, Teaching, learn};
+    use super::super::player::{PolicyOption, SurveySignal, careless_answers, closest_policy, survey_answers};
+    use super::super::population::{Count, Distribution, PARAMETERS, Population, quirks_rng, read_sheet};
+    use super::shipped;
+    use crate::game::{Solver, TIE_TOLERANCE};
+    use rand_chacha::ChaCha8Rng;
+    use rand_chacha::rand_core::SeedableRng;
+
+    #[test]
+    fn distributions_read_back_as_written_and_refuse_what_they_cannot_draw() {
+        for text in ["10", "normal(10, 3)", "normal(10, 3) at least 1", "lognormal(1500, 0.4)", "uniform(0, 0.2)"] {
+            let d: Distribution = text.parse().unwrap();
+            assert_eq!(d.to_string(), text);
+            assert_eq!(d.to_string().parse::<Distribution>().unwrap(), d);
+        }
+        assert_eq!("normal(10, 3) at least 1".parse::<Distribution>().unwrap().describe(), "normal(mean 10, sd 3) truncated at 1");
+        assert_eq!("lognormal(1500, 0.4)".parse::<Distribution>().unwrap().describe(), "lognormal(median 1500, sd of log 0.4)");
+        for bad in
+            ["", "normal(1)", "normal(1, -1)", "normal(0, 1) at least 9", "uniform(1, 0)", "lognormal(0, 1)", "gamma(1, 2)", "normal(1, 2", "uniform(0, 1) at least 0", "nan"]
+        {
+            assert!(bad.parse::<Distribution>().is_err(), "{bad:?} parsed");
+        }
+        assert_eq!(Count::parse("all", &["all"]).unwrap(), Count::Unlimited);
+        assert!(Count::parse("0", &["all"]).is_err() && Count::parse("2.5", &["all"]).is_err());
+        // A chance outside 0..1, a rationality below 0: refused, naming the parameter.
+        let p = Population { sheet_errors: "uniform(0, 1.5)".parse().unwrap(), ..Population::default() };
+        assert!(p.check().unwrap_err().starts_with("simulate.sheet_errors"));
+        let p = Population { rationality: "normal(10, 3)".parse().unwrap(), ..Population::default() };
+        assert!(p.check().unwrap_err().starts_with("simulate.rationality"));
+        assert_eq!(Population::default().check(), Ok(()));
+        assert_eq!(Population::default().describe().iter().map(|d| d.0).collect::<Vec<_>>(), PARAMETERS);
+    }
+
+    #[test]
+    fn each_bot_draws_its_own_parameters_from_the_seed_and_its_index() {
+        let p = Population::default();
+        let a: Vec<_> = (0..200).map(|i| p.draw(7, i)).collect();
+        assert_eq!(a, (0..200).map(|i| p.draw(7, i)).collect::<Vec<_>>(), "the same seed draws the same bots");
+        assert_ne!(a[..10], (0..10).map(|i| p.draw(8, i)).collect::<Vec<_>>()[..]);
+        let mean = |f: &dyn Fn(&super::super::population::BotParameters) -> f64| a.iter().map(f).sum::<f64>() / a.len() as f64;
+        let sd = |f: &dyn Fn(&super::super::population::BotParameters) -> f64| {
+            let m = mean(f);
+            (a.iter().map(|x| (f(x) - m).powi(2)).sum::<f64>() / (a.len() - 1) as f64).sqrt()
+        };
+        // The default distributions, roughly: centres and spreads as documented.
+        assert!((mean(&|x| x.rationality.ln()) - 10f64.ln()).abs() < 0.1 && (sd(&|x| x.rationality.ln()) - 0.6).abs() < 0.08, "{}", mean(&|x| x.rationality));
+        assert!(a.iter().all(|x| x.rationality > 0.0 && x.complexity_noise >= 0.0 && (0.0..=0.2).contains(&x.sheet_errors) && (0.0..=0.3).contains(&x.careless)));
+        assert!(a.iter().all(|x| x.memory.is_some_and(|m| m >= 1) && x.plan_depth.is_some_and(|d| d >= 1)));
+        let memories: std::collections::BTreeSet<u32> = a.iter().filter_map(|x| x.memory).collect();
+        assert!(memories.len() >= 4, "memory varies: {memories:?}");
+        let mut times: Vec<f64> = a.iter().map(|x| x.decision_ms).collect();
+        times.sort_by(f64::total_cmp);
+        assert!((times[100] - 1500.0).abs() < 200.0, "median decision time {}", times[100]);
+        // A fixed population: every bot alike, no reading errors, careful.
+        let fixed = Population::fixed(10.0, 1500.0);
+        let b: Vec<_> = (0..5).map(|i| fixed.draw(7, i)).collect();
+        assert!(b.iter().all(|x| *x == b[0] && x.rationality == 10.0 && x.sheet_errors == 0.0 && x.careless == 0.0 && x.memory == Some(3) && x.plan_depth == Some(2)));
+        // Fixing one parameter (as the sweep does) leaves the others' draws as they were.
+        let swept = Population { complexity_noise: Distribution::Fixed(0.5), ..p };
+        let c = swept.draw(7, 3);
+        assert_eq!((c.complexity_noise, c.rationality, c.memory, c.careless), (0.5, a[3].rationality, a[3].memory, a[3].careless));
+    }
+
+    #[test]
+    fn reading_errors_take_another_number_of_the_sheet_at_their_rate() {
+        let sheet = [3.0, 1.0, -1.0, 2.0, -0.5];
+        let mut rng = quirks_rng(1, 0);
+        assert!((0..100).all(|_| read_sheet(&sheet, 0.0, &mut rng) == sheet));
+        let (mut misread, mut all) = (0, 0);
+        for _ in 0..2000 {
+            let read = read_sheet(&sheet, 0.2, &mut rng);
+            for (i, v) in read.iter().enumerate() {
+                assert!(sheet.contains(v), "a misread number is one of the sheet's");
+                all += 1;
+                misread += (*v != sheet[i]) as usize;
+            }
+        }
+        let rate = misread as f64 / all as f64;
+        assert!((rate - 0.2).abs() < 0.02, "{rate}");
+        assert!(read_sheet(&sheet, 1.0, &mut rng).iter().zip(&sheet).all(|(a, b)| a != b), "every number misread");
+    }
+
+    #[test]
+    fn a_score_sheet_bot_names_the_strategy_it_read_not_the_true_one() {
+        // The explicit condition's strategy answer comes from the sheet as read: the robot's
+        // and the human's rows mixed up on divide_by_kind's sheet give another strategy.
+        let study = shipped();
+        let cfg = study.configuration("divide_by_kind").unwrap();
+        let game = cfg.game.clone();
+        let options: Vec<(String, Vec<f64>, crate::game::PolicyTable)> =
+            study.configurations.iter().map(|c| (c.name.clone(), c.weights.as_slice().to_vec(), Solver::covering([&game]).solve(&c.weights, study.gamma, TIE_TOLERANCE))).collect();
+        let weighed: Vec<PolicyOption> = options.iter().map(|(id, w, t)| PolicyOption { id, weights: w, policy: t }).collect();
+        let answer = |w: Vec<f64>| {
+            let l = learn(&Teaching::ScoreSheet(w), &game.start(), 2, 1.0, &IrlParams::default(), &LearnerModel::Bounded(Bounds::default()), &mut ChaCha8Rng::seed_from_u64(1));
+            closest_policy(&l.values, &game.start(), &l.estimate, &weighed).to_string()
+        };
+        let truth = cfg.weights.as_slice().to_vec();
+        assert_eq!(answer(truth.clone()), "divide_by_kind");
+        // [3, 1, 1, 3, -1] read as [1, 3, 3, 1, -1]: the human's duck reward taken from the robot's row, and so on.
+        let mixed = vec![truth[2], truth[3], truth[0], truth[1], truth[4]];
+        assert_ne!(answer(mixed), "divide_by_kind");
+    }
+
+    #[test]
+    fn a_careless_bot_answers_at_random_and_a_careful_one_as_before() {
+        let study = shipped();
+        let items = &study.survey.items;
+        let signal = SurveySignal::Learner { confidence: 0.8, performance: 0.9 };
+        let careful = survey_answers(items, 1, 7, signal, &mut ChaCha8Rng::seed_from_u64(4));
+        assert_eq!(careless_answers(careful.clone(), 1, 7, 0.0, &mut quirks_rng(1, 0)), careful);
+        // Always careless: the attention checks fail at the chance of a random answer.
+        let mut failed = 0;
+        let runs = 400;
+        for i in 0..runs {
+            let a = careless_answers(careful.clone(), 1, 7, 1.0, &mut quirks_rng(1, i));
+            assert!(a.values().all(|v| (1..=7).contains(v)));
+            failed += items.iter().filter(|it| it.is_attention() && !it.passes(a[&it.id])).count();
+        }
+        // attention_1 passes 1 of 7 answers, attention_2 3 of 7: 6/7 + 4/7 failures a bot.
+        let per_bot = failed as f64 / runs as f64;
+        assert!((per_bot - 10.0 / 7.0).abs() < 0.12, "{per_bot}");
+        assert!(items.iter().filter(|it| it.is_attention()).all(|it| it.passes(careful[&it.id])), "a careful bot passes them");
+    }
+
+    #[test]
+    fn the_study_file_sets_the_population_and_leaves_the_version_alone() {
+        let text = include_str!("../../study.toml");
+        let plain = crate::study::Study::parse(text).unwrap();
+        assert_eq!(plain.simulate, Population::default());
+        let with = format!("{text}\n[simulate]\nrationality = 5\nmemory = \"all\"\nsheet_errors = \"uniform(0, 0.5)\"\nplan_depth = \"normal(3, 1)\"\n");
+        let s = crate::study::Study::parse(&with).unwrap();
+        assert_eq!(s.simulate.rationality, Distribution::Fixed(5.0));
+        assert_eq!(s.simulate.memory, Count::Unlimited);
+        assert_eq!(s.simulate.sheet_errors, Distribution::Uniform { low: 0.0, high: 0.5 });
+        assert_eq!(s.simulate.plan_depth, Count::Drawn(Distribution::Normal { mean: 3.0, sd: 1.0, min: None }));
+        assert_eq!(s.simulate.careless, Population::default().careless, "a parameter not named keeps its default");
+        // No participant sees the bots' population: the version is the same.
+        let b = crate::study::bundle::compute(&plain, plain.k_max, |_, _| {}).unwrap().0;
+        assert_eq!(crate::study::version::version(&plain, &b).0, crate::study::version::version(&s, &b).0);
+        for (bad, field) in
+            [("rationality = \"normal(1, 2\"", "simulate.rationality"), ("patience = 3", "simulate.patience"), ("careless = 2", "simulate"), ("memory = 0", "simulate.memory")]
+        {
+            let e = crate::study::Study::parse(&format!("{text}\n[simulate]\n{bad}\n")).unwrap_err();
+            assert_eq!(e.field, field, "{bad}: {e}");
+            assert!(e.line.is_some(), "{bad}: {e}");
+        }
+    }
+}

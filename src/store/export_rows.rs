@@ -86,6 +86,14 @@ pub struct ParticipantExport {
     pub rounds_finished: i64,
     pub mean_ratio: Option<f64>,
     pub strategy_accuracy: Option<f64>,
+    /// A simulated participant's own parameters (`bot_parameters`); NULL for people.
+    pub bot_rationality: Option<f64>,
+    pub bot_complexity_noise: Option<f64>,
+    pub bot_memory: Option<i64>,
+    pub bot_plan_depth: Option<i64>,
+    pub bot_sheet_errors: Option<f64>,
+    pub bot_decision_ms: Option<f64>,
+    pub bot_careless: Option<f64>,
 }
 
 /// A game, with its turns counted and the round's strategy answer.
@@ -297,9 +305,11 @@ impl Store {
                  p.completion_code, p.created_at, p.last_seen_at, p.completed_at,
                  (SELECT COUNT(*) FROM games g WHERE g.participant_id = p.id AND g.round >= 0 AND g.done = 1) AS rounds_finished,
                  {MEAN_RATIO} AS mean_ratio,
-                 (SELECT AVG(s.correct) FROM strategy_answers s WHERE s.participant_id = p.id) AS strategy_accuracy"
+                 (SELECT AVG(s.correct) FROM strategy_answers s WHERE s.participant_id = p.id) AS strategy_accuracy,
+                 b.rationality AS bot_rationality, b.complexity_noise AS bot_complexity_noise, b.memory AS bot_memory, b.plan_depth AS bot_plan_depth,
+                 b.sheet_errors AS bot_sheet_errors, b.decision_ms AS bot_decision_ms, b.careless AS bot_careless"
             ),
-            "participants p",
+            "participants p LEFT JOIN bot_parameters b ON b.participant_id = p.id",
             people,
         );
         q.push(" AND p.id > ").push_bind(after);

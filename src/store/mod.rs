@@ -9,7 +9,7 @@
 //!
 //! By table: `participants` (participants, sessions, platform ids, stage events), `games`
 //! (games, turns), `teaching` (demonstrations served, played, watched), `pages` (a stage's page first shown), `answers` (strategy,
-//! questionnaire), `balance` (assignment's counts), `meta` (settings, versions, phases,
+//! questionnaire), `balance` (assignment's counts), `bots` (simulated participants' parameters), `meta` (settings, versions, phases,
 //! audit, experimenter sessions). Each row type is read by one function from one column
 //! list; each question is one query under one name, asked on the writer inside a
 //! transaction (`WriteTx`) or on a reader outside one (`Store`).
@@ -21,6 +21,7 @@ use std::time::Duration;
 
 mod answers;
 mod balance;
+mod bots;
 mod cache;
 mod engine;
 mod error;
@@ -38,6 +39,7 @@ mod types;
 mod writer;
 
 pub use answers::{ComprehensionRow, StrategyRow, SurveyRow};
+pub use bots::BotParameterRow;
 pub use engine::configure_sqlite;
 pub use error::{Failure, StoreError, StoreResult};
 pub use exclusions::{ExclusionFacts, RuleExclusionRow};

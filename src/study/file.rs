@@ -34,6 +34,8 @@ struct RawStudy {
     #[serde(default)]
     hypotheses: Vec<Spanned<RawHypothesis>>,
     analysis: Option<Spanned<RawAnalysis>>,
+    /// `parameter = number | "distribution"`: how the simulated participants differ.
+    simulate: Option<Spanned<BTreeMap<String, Spanned<toml::Value>>>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -352,6 +354,9 @@ pub struct Study {
     pub hypotheses: Vec<Hypothesis>,
     pub hypotheses_declared: bool,
     pub analysis: AnalysisPlan,
+    /// How `coteach simulate`'s bots differ (`[simulate]`; the defaults without one). Not
+    /// part of the version: no participant sees it.
+    pub simulate: crate::simulate::population::Population,
     /// SHA-256 of the file's bytes: ties a teaching bundle to the study it was computed for.
     pub hash: String,
 }
@@ -543,6 +548,10 @@ impl Study {
         };
         let hypotheses_declared = !raw.hypotheses.is_empty();
         let hypotheses = if hypotheses_declared { hypotheses(&lines, &raw.hypotheses, &conditions, &survey)? } else { default_hypotheses(&conditions, &survey) };
+        let simulate = match &raw.simulate {
+            None => crate::simulate::population::Population::default(),
+            Some(t) => simulate_table(&lines, t)?,
+        };
 
         Ok(Study {
             title: h.title.clone(),
@@ -572,6 +581,7 @@ impl Study {
             hypotheses,
             hypotheses_declared,
             analysis,
+            simulate,
             hash: hex::encode(Sha256::digest(text.as_bytes())),
         })
     }
@@ -792,6 +802,35 @@ fn analysis_plan(lines: &Lines, raw: &Spanned<RawAnalysis>) -> Result<AnalysisPl
         plan.correction = Correction::parse(c).ok_or_else(|| lines.err(&raw.span(), "analysis.correction", "use holm, bonferroni or none"))?;
     }
     Ok(plan)
+}
+
+/// `[simulate]`: each parameter of the simulated participants a number (every bot the same)
+/// or a distribution's text (`"normal(10, 3) at least 1"`); the others keep their defaults.
+fn simulate_table(lines: &Lines, raw: &Spanned<BTreeMap<String, Spanned<toml::Value>>>) -> Result<crate::simulate::population::Population, StudyFileError> {
+    use crate::simulate::population::{Count, Distribution, PARAMETERS, Population};
+    let mut p = Population::default();
+    for (name, value) in raw.get_ref() {
+        let field = format!("simulate.{name}");
+        let text = match value.get_ref() {
+            toml::Value::Integer(i) => i.to_string(),
+            toml::Value::Float(f) => f.to_string(),
+            toml::Value::String(s) => s.clone(),
+            _ => return Err(lines.err(&value.span(), field, "use a number or a distribution's text, e.g. \"normal(10, 3) at least 1\"")),
+        };
+        let dist = |t: &str| t.parse::<Distribution>().map_err(|e| lines.err(&value.span(), field.clone(), e));
+        match name.as_str() {
+            "rationality" => p.rationality = dist(&text)?,
+            "complexity_noise" => p.complexity_noise = dist(&text)?,
+            "memory" => p.memory = Count::parse(&text, &["all"]).map_err(|e| lines.err(&value.span(), field.clone(), e))?,
+            "plan_depth" => p.plan_depth = Count::parse(&text, &["exact"]).map_err(|e| lines.err(&value.span(), field.clone(), e))?,
+            "sheet_errors" => p.sheet_errors = dist(&text)?,
+            "decision_ms" => p.decision_ms = dist(&text)?,
+            "careless" => p.careless = dist(&text)?,
+            _ => return Err(lines.err(&value.span(), field, format!("unknown parameter; the parameters are {}", PARAMETERS.join(", ")))),
+        }
+    }
+    p.check().map_err(|e| lines.err(&raw.span(), "simulate", e))?;
+    Ok(p)
 }
 
 /// `measure = "performance_ratio" | "strategy_accuracy" | "<scale>" | ["<scale>", ...]`.

@@ -4,6 +4,7 @@ use crate::common::*;
 use coteach::simulate::driver::{self, RunReport};
 use coteach::simulate::{BotKind, SimConfig};
 use reqwest::StatusCode;
+use serde_json::{Value, json};
 use sqlx::SqlitePool;
 use sqlx::sqlite::SqliteConnectOptions;
 
@@ -253,4 +254,167 @@ fn sweep_refuses_what_it_cannot_do() {
         coteach::cli::Cli::try_parse_from(["coteach", "simulate", "--memory", "0"])
     };
     assert!(parsed.is_err(), "memory 0 remembers nothing");
+}
+
+/// Everything the bots of a kept database chose, as `stored_choices` lists it, as one digest.
+async fn choices_digest(db: &std::path::Path) -> String {
+    use sha2::{Digest, Sha256};
+    let pool = SqlitePool::connect_with(SqliteConnectOptions::new().filename(db).read_only(true)).await.unwrap();
+    let rows = stored_choices(&pool).await;
+    pool.close().await;
+    hex::encode(Sha256::digest(rows.join("\n").as_bytes()))
+}
+
+fn simulate_command(dir: &std::path::Path, extra: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_coteach"))
+        .args(["simulate", "--concurrency", "2", "--mcmc-samples", "600", "--burn-in", "200", "--study"])
+        .arg(repo_file("study.toml"))
+        .arg("--bundle")
+        .arg(dir.join("no-bundle.json"))
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+/// The ideal learner draws nothing (issue 29): with the same seed it makes the very choices,
+/// turns, decision times, strategy answers and questionnaire answers it made before bots
+/// differed. The digest is that of the run of commit 2fcb06d's binary with these arguments.
+#[test]
+fn the_ideal_learner_makes_the_choices_it_made_before_bots_differed() {
+    let dir = tempfile::tempdir().unwrap();
+    let keep = dir.path().join("kept.db");
+    let out = simulate_command(dir.path(), &["--learner", "ideal", "--participants", "8", "--seed", "3", "--keep-db", keep.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let digest = tokio::runtime::Runtime::new().unwrap().block_on(choices_digest(&keep));
+    assert_eq!(digest, "ba0ec98b4093bc9c81bf732a7b1e05862e129d61e5ebb2139fb112c009d043f0");
+}
+
+/// Each bot draws its own parameters, stored beside its data and exported in participants.csv
+/// (NA for people); the run's bots differ in what they did.
+#[test]
+fn differing_bots_are_stored_and_exported_with_their_parameters() {
+    let dir = tempfile::tempdir().unwrap();
+    let keep = dir.path().join("kept.db");
+    let out = simulate_command(dir.path(), &["--participants", "8", "--seed", "5", "--keep-db", keep.to_str().unwrap(), "--out", dir.path().join("out.jsonl").to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("rationality: lognormal(median 10, sd of log 0.6)"), "{stdout}");
+    let outcomes: Vec<Value> = std::fs::read_to_string(dir.path().join("out.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let stored: Vec<(String, f64, Option<i64>, f64)> = rt.block_on(async {
+        let db = SqlitePool::connect_with(SqliteConnectOptions::new().filename(&keep).read_only(true)).await.unwrap();
+        sqlx::query_as("SELECT p.code, b.rationality, b.memory, b.careless FROM bot_parameters b JOIN participants p ON p.id = b.participant_id ORDER BY p.id")
+            .fetch_all(&db)
+            .await
+            .unwrap()
+    });
+    assert_eq!(stored.len(), 8);
+    for o in &outcomes {
+        let row = stored.iter().find(|r| r.0 == o["participant_id"].as_str().unwrap()).unwrap();
+        assert_eq!(row.1, o["parameters"]["rationality"].as_f64().unwrap());
+        assert_eq!(row.2, o["parameters"]["memory"].as_i64());
+    }
+    let rationalities: std::collections::BTreeSet<String> = stored.iter().map(|r| r.1.to_string()).collect();
+    assert_eq!(rationalities.len(), 8, "every bot its own rationality");
+    let export = dir.path().join("export");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_coteach"))
+        .args(["export", "--simulated", "include", "--out"])
+        .arg(&export)
+        .env("COTEACH_DB", &keep)
+        .env("COTEACH_STUDY", repo_file("study.toml"))
+        .env("COTEACH_BUNDLE", dir.path().join("teaching.json"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut rd = csv::Reader::from_path(export.join("participants.csv")).unwrap();
+    let header: Vec<String> = rd.headers().unwrap().iter().map(String::from).collect();
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no {name} in {header:?}"));
+    let (code, rationality, careless) = (col("participant"), col("bot_rationality"), col("bot_careless"));
+    let rows: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 8);
+    for r in &rows {
+        let s = stored.iter().find(|s| s.0 == r[code]).unwrap();
+        assert_eq!(r[rationality].parse::<f64>().unwrap(), s.1);
+        assert_eq!(r[careless].parse::<f64>().unwrap(), s.3);
+    }
+    let codebook = std::fs::read_to_string(export.join("codebook.csv")).unwrap();
+    for c in ["bot_rationality", "bot_complexity_noise", "bot_memory", "bot_plan_depth", "bot_sheet_errors", "bot_decision_ms", "bot_careless"] {
+        assert!(codebook.contains(&format!("participants.csv,{c},")), "{c} in the codebook");
+    }
+}
+
+/// `--power` on a tiny grid: the same seed gives the same JSON (but for the wall time), in
+/// the format `preregister` reads; an empty grid, a 0 in it or no replications stop at once.
+#[test]
+fn power_from_the_declared_plan_repeats_for_a_seed_and_refuses_bad_grids() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("power.json");
+    let args = simulate_args(&[
+        "--power",
+        "--grid",
+        "3,6",
+        "--replications",
+        "20",
+        "--pool",
+        "6",
+        "--seed",
+        "2",
+        "--mcmc-samples",
+        "400",
+        "--burn-in",
+        "150",
+        "--concurrency",
+        "4",
+        "--power-out",
+        out.to_str().unwrap(),
+    ]);
+    let (report, table) = coteach::cli::simulate::power(&args).unwrap();
+    let first: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let (_, again) = coteach::cli::simulate::power(&args).unwrap();
+    let second: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let without_time = |v: &Value| {
+        let mut v = v.clone();
+        v.as_object_mut().unwrap().remove("seconds");
+        v
+    };
+    assert_eq!(without_time(&first), without_time(&second), "the same seed gave another power estimate");
+    assert_eq!(table.lines().skip(2).take(4).collect::<Vec<_>>(), again.lines().skip(2).take(4).collect::<Vec<_>>());
+    assert!(first["seconds"].as_f64().unwrap() > 0.0);
+    let version = first["study_version"].as_str().unwrap();
+    assert!(version.len() == 64 && version.chars().all(|c| c.is_ascii_hexdigit()), "{version}");
+    assert_eq!((first["seed"].clone(), first["replications"].clone(), first["grid"].clone()), (json!(2), json!(20), json!([3, 6])));
+    assert_eq!((first["alpha"].clone(), first["correction"].clone()), (json!(0.05), json!("holm")));
+    for p in ["rationality", "complexity_noise", "memory", "plan_depth", "sheet_errors", "decision_ms", "careless"] {
+        assert!(first["bots"][p].is_string(), "bots.{p}");
+    }
+    let hs = first["hypotheses"].as_array().unwrap();
+    assert_eq!(hs.iter().map(|h| h["id"].as_str().unwrap()).collect::<Vec<_>>(), ["H1", "H2", "H3"]);
+    for (h, declared) in hs.iter().zip(&report.hypotheses) {
+        assert_eq!(h["statement"].as_str().unwrap(), declared.statement);
+        assert!(h["test"].as_str().unwrap().contains("one-sided"), "{h}");
+        let support = h["support"].as_array().unwrap();
+        assert_eq!(support.iter().map(|s| s["n"].as_u64().unwrap()).collect::<Vec<_>>(), [3, 6]);
+        for s in support {
+            let (share, low, high) = (s["share"].as_f64().unwrap(), s["low"].as_f64().unwrap(), s["high"].as_f64().unwrap());
+            assert!((0.0..=1.0).contains(&share) && low <= share && share <= high && high <= 1.0, "{s}");
+            assert!((share * 20.0 - (share * 20.0).round()).abs() < 1e-9, "a share of 20 replications: {share}");
+        }
+        // The n for 80 % is the first grid n whose share reaches it, else null.
+        let first_reaching = support.iter().find(|s| s["share"].as_f64().unwrap() >= 0.8).map(|s| s["n"].clone()).unwrap_or(Value::Null);
+        assert_eq!(h["n_for_80"], first_reaching, "{h}");
+        assert!(h.get("n_for_90").is_some());
+    }
+    for (extra, says) in [
+        (&["--power", "--grid", ""][..], "the power grid is empty"),
+        (&["--power", "--grid", "0,10"], "0 participants per condition"),
+        (&["--power", "--grid", "10,x"], "whole numbers"),
+        (&["--power", "--replications", "0"], "--replications is 0"),
+    ] {
+        let e = coteach::cli::simulate::power(&simulate_args(extra)).unwrap_err().to_string();
+        assert!(e.contains(says), "{extra:?}: {e}");
+    }
+    // And the command says so and stops.
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_coteach")).args(["simulate", "--power", "--grid", "", "--study"]).arg(repo_file("study.toml")).output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("the power grid is empty"), "{}", String::from_utf8_lossy(&o.stderr));
 }
