@@ -331,7 +331,9 @@ pub struct Written {
 pub fn zip_files(files: &[std::path::PathBuf], zip_path: &std::path::Path) -> anyhow::Result<()> {
     let f = std::fs::File::create(zip_path)?;
     let mut z = zip::ZipWriter::new(f);
-    let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    // Deflate's fastest level: at the default one compressing was the longest part of a large
+    // export, and CSV text (repeated codes, factors and timestamps) compresses well at any.
+    let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated).compression_level(Some(1));
     for path in files {
         let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file.csv");
         z.start_file(name, opts)?;
