@@ -928,10 +928,12 @@ fn admin(n: usize, played: usize, dashboards: usize, seconds: u64, keep: Option<
     if rest > 0 {
         client_rt.block_on(crate::simulate::driver::run(&base, &study, &sim(rest), |_| {}))?;
     }
-    println!("played {played} in {played_s:.1} s, copied to {total} in {copied_s:.1} s; database {:.0} MB", file_mb(&db));
+    let wal = PathBuf::from(format!("{}-wal", db.display()));
+    println!("played {played} in {played_s:.1} s, copied to {total} in {copied_s:.1} s; database {:.0} MB (and its WAL)", file_mb(&db) + file_mb(&wal));
     client_rt.block_on(async {
         let http = reqwest::Client::builder().pool_max_idle_per_host(64).build()?;
-        let list: Value = http.get(format!("{base}/api/v1/admin/participants")).bearer_auth(token).send().await?.json().await?;
+        // A list of another filter than the one measured: that one's first answer stays cold.
+        let list: Value = http.get(format!("{base}/api/v1/admin/participants?stage=done")).bearer_auth(token).send().await?.json().await?;
         let code = list["participants"][0]["participant_id"].as_str().unwrap_or_default().to_string();
         println!("\n{:<45} {:>9} {:>11} {:>11} {:>9}", "admin answer (nothing changed between calls)", "cold_ms", "cached_p50", "cached_max", "bytes");
         for path in ADMIN_GETS {
@@ -963,7 +965,7 @@ fn admin(n: usize, played: usize, dashboards: usize, seconds: u64, keep: Option<
         let t = Instant::now();
         let r = http.get(format!("{base}/admin?simulated=include")).bearer_auth(token).send().await?;
         anyhow::ensure!(r.status().is_success(), "dashboard answered {}", r.status());
-        println!("\ndashboard view after 16 enrolments (figures computed again): {:.0} ms", t.elapsed().as_secs_f64() * 1000.0);
+        println!("\ndashboard view after 16 enrolments (the previous figures, refreshed behind it): {:.0} ms", t.elapsed().as_secs_f64() * 1000.0);
         for with in [0, dashboards] {
             let until = Instant::now() + Duration::from_secs(seconds);
             let mut players = Vec::new();

@@ -129,3 +129,22 @@ async fn bench_load_steady_state_drives_a_running_server_and_finds_its_turns_sto
     assert_eq!(count("SELECT COUNT(*) FROM participants WHERE simulated = 1").await, participants, "{stdout}");
     assert_eq!(count("SELECT COUNT(*) FROM participants WHERE simulated = 1 AND stage = 'done'").await, finished, "{stdout}");
 }
+
+/// `bench admin` builds its study from a few played participants and their copies, and
+/// prints each admin answer cold and cached and the export's time and memory.
+#[test]
+fn bench_admin_copies_played_participants_and_times_each_admin_answer() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_coteach"))
+        .args(["bench", "admin", "--participants", "12", "--played", "4", "--dashboards", "1", "--seconds", "1"])
+        .current_dir(repo_file(""))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("played 4 in ") && stdout.contains("copied to 12 in "), "{stdout}");
+    for path in ["/api/v1/admin/summary", "/api/v1/admin/results", "/api/v1/admin/flow", "/api/v1/admin/live", "/api/v1/admin/participants ", "/admin/analysis"] {
+        let row: Vec<&str> = stdout.lines().find(|l| l.starts_with(path)).unwrap_or_else(|| panic!("no {path} row:\n{stdout}")).split_whitespace().collect();
+        assert!(row[1..4].iter().all(|ms| ms.parse::<f64>().is_ok_and(|v| v >= 0.0)), "{stdout}");
+    }
+    assert!(stdout.contains("coteach export --phase all --simulated include: "), "{stdout}");
+}
