@@ -187,7 +187,7 @@ pub async fn check_version(store: &Store, study: &Study, study_file: &str, bundl
     }
     // Kept with its file and bundle, also when it was registered before they were kept: its
     // participants are served under it after a newer version is.
-    store.register_version(&fingerprint, &summary.to_string(), study_file, &bundle.to_json()).await?;
+    store.register_version(&fingerprint, &summary.to_string(), study_file, &serde_json::to_string(bundle)?).await?;
     if !known {
         tracing::info!(version = %fingerprint, "study version registered");
     }

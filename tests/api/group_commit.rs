@@ -55,8 +55,9 @@ async fn play_until_refused(c: Client, study: coteach::study::Study) -> (String,
 #[tokio::test]
 async fn a_batch_that_cannot_commit_leaves_nothing_in_the_database_or_in_memory() {
     let dir = tempfile::tempdir().unwrap();
-    // Room for the schema and a few dozen participants' rows, not for all their turns.
-    let mut server = start_server_with(dir.path(), &[], &[("COTEACH_MAX_PAGES", "60")]);
+    // Room for the schema, the study version's kept file and bundle (about 68 pages in all)
+    // and a few dozen participants' rows, not for all their turns.
+    let mut server = start_server_with(dir.path(), &[], &[("COTEACH_MAX_PAGES", "70")]);
     let anon = Client::new(server.base.clone(), None, reqwest::Client::new());
     let study = coteach::study::Study::from_path(&repo_file("study.toml")).unwrap();
     let mut clients = Vec::new();

@@ -309,9 +309,9 @@ async fn a_locked_database_answers_503_and_recovers() {
 #[tokio::test]
 async fn a_full_database_answers_503_and_keeps_what_it_had() {
     let dir = tempfile::tempdir().unwrap();
-    // The migrations and the shipped study's version need about 58 pages; 68 leaves room for
-    // a few participants only.
-    let mut server = start_server_with(dir.path(), &[], &[("COTEACH_MAX_PAGES", "68")]);
+    // The migrations and the shipped study's version (with its kept study file and bundle)
+    // need about 68 pages; 78 leaves room for a few participants only.
+    let mut server = start_server_with(dir.path(), &[], &[("COTEACH_MAX_PAGES", "78")]);
     let anon = Client::new(server.base.clone(), None, reqwest::Client::new());
     let mut created = 0;
     let mut refused = None;
