@@ -199,7 +199,7 @@ async fn the_scripts_reproduce_the_results_of_a_simulated_study() {
     assert!(server["hypotheses"].as_array().unwrap().iter().all(|h| !h["primary"].is_null()), "every test ran");
 }
 
-/// Twenty people and a dropout, with a participant effect written into the stored ratios
+/// Twenty people and two dropouts, with a participant effect written into the stored ratios
 /// (see the test below).
 async fn people_who_differ() -> TestApp {
     let app = spawn_app().await;
@@ -235,6 +235,10 @@ async fn people_who_differ() -> TestApp {
         .unwrap();
     }
     db.close().await;
+    // The server caches its figures by the changes it commits itself: one more arrival
+    // through it, so that nothing it read before the rows were edited behind its back is
+    // served again.
+    let _ = app.enrol().await;
     app
 }
 
