@@ -519,7 +519,7 @@ fn sample_size(study: &Study, sample: &SamplePlan, power: Option<&PowerFile>) ->
         None => blocks.push(Block::Paragraph("No power analysis accompanies this pre-registration.".into())),
         Some(p) => {
             blocks.push(Block::Paragraph(format!(
-                "Justification: a simulation of the declared plan (coteach simulate --power; seed {}; R = {} replications at each n; the declared hypotheses and exclusion rules, alpha {} after {} correction; {:.1} s). Each replication runs n simulated participants per condition through the server and tests the hypotheses; the table gives the share of replications that supported each hypothesis, with its Monte Carlo 95% interval:",
+                "Justification: a simulation of the declared plan (coteach simulate --power; seed {}; R = {} replications at each n; the declared hypotheses and exclusion rules, alpha {} after {} correction; {:.1} s). A pool of simulated participants took the study through the server (its assignment, teaching, games, questions and declared exclusions); each replication draws n of its finishers per condition with replacement and tests the hypotheses as the dashboard does; the table gives the share of replications that supported each hypothesis, with its Monte Carlo 95% interval:",
                 p.seed, p.replications, p.alpha, p.correction, p.seconds
             )));
             let mut head = vec!["n per condition".to_string()];

@@ -173,7 +173,6 @@ pub fn estimate(
             }
         }
     }
-    let correction = study.analysis.correction.word();
     study
         .hypotheses
         .iter()
@@ -188,14 +187,7 @@ pub fn estimate(
                 })
                 .collect();
             let reaching = |level: f64| support.iter().find(|s| s.share >= level).map(|s| s.n);
-            HypothesisPower {
-                id: h.id.clone(),
-                statement: h.claim.clone(),
-                test: format!("{} on the {}, {correction}-adjusted p below alpha {}", h.test_text(), h.measure.describe(), study.analysis.alpha),
-                n_for_80: reaching(0.8),
-                n_for_90: reaching(0.9),
-                support,
-            }
+            HypothesisPower { id: h.id.clone(), statement: h.claim.clone(), test: h.test_text(), n_for_80: reaching(0.8), n_for_90: reaching(0.9), support }
         })
         .collect()
 }

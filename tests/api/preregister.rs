@@ -44,6 +44,30 @@ fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// The file `simulate --power` writes is one `preregister` takes for the same study: the two
+/// name each hypothesis's test alike.
+#[test]
+fn a_power_run_of_the_study_is_accepted_by_its_preregistration() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = repo_file("study.toml");
+    let power = dir.path().join("power.json");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_coteach"))
+        .current_dir(dir.path())
+        .args(["simulate", "--power", "--grid", "4", "--replications", "3", "--pool", "4", "--seed", "2"])
+        .arg("--study")
+        .arg(&study)
+        .arg("--power-out")
+        .arg(&power)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", stderr(&run));
+    let out = dir.path().join("prereg");
+    let done = preregister(&study, &dir.path().join("none.db"), &out, &["--power", power.to_str().unwrap()]);
+    assert!(done.status.success(), "{}", stderr(&done));
+    let text = std::fs::read_to_string(out.join("preregistration.md")).unwrap();
+    assert!(text.contains("R = 3 replications"), "the document cites the run: {text}");
+}
+
 #[test]
 fn the_shipped_study_is_preregistered_with_its_record() {
     let dir = tempfile::tempdir().unwrap();
